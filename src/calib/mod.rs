@@ -1,0 +1,7 @@
+//! The numerical core: kinematics, error models, objectives, solvers. No web or database code.
+
+pub mod kinematics;
+pub mod objective;
+pub mod params;
+pub mod robots;
+pub mod solve;

@@ -1,0 +1,586 @@
+//! The two calibration objectives as least-squares problems with analytic Jacobians.
+//!
+//! 3DCAL (eq. 3.9): residuals `dl_ij = |p_i - p_j| - |m_i - m_j|` over all `N(N-1)/2` pairs, so the
+//! measuring device's frame never enters. Row of the Jacobian: `u_ij^T (J_i - J_j)` with
+//! `u_ij = (p_i - p_j)/|p_i - p_j|` and `J_i = dp_i/de`.
+//! 1DCAL (eq. 3.11): residuals `|p_e - p_i| - r_i` over the variables `(e, p_e)`; row
+//! `[-u_i^T J_i, u_i^T]` with `u_i = (p_e - p_i)/|p_e - p_i|`.
+//!
+//! The solver never sees the Jacobian itself: `normal` accumulates `J^T J` and `J^T r` in blocks
+//! (a 12.5 M x p Jacobian is never stored), in parallel over fixed blocks of rows so the sums
+//! do not depend on the thread count. Costs are `0.5 * sum r^2`; eq. 3.9's `y` is `2 cost / M`.
+
+use super::kinematics::{Frames, Geometry, frames_into, point_jacobian};
+use super::params::Method;
+use nalgebra::Vector3;
+use rayon::prelude::*;
+
+/// Measured data in core units: joint angles in radians (without DH offsets), mm.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Measurements {
+    pub joints: usize,
+    /// Row-major `points x joints`.
+    pub q: Vec<f64>,
+    pub values: MeasuredValues,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum MeasuredValues {
+    Points(Vec<Vector3<f64>>),
+    Radii(Vec<f64>),
+}
+
+impl Measurements {
+    pub fn three_d(joints: usize, q: Vec<f64>, xyz: Vec<f64>) -> Self {
+        let pts = xyz
+            .chunks_exact(3)
+            .map(|c| Vector3::new(c[0], c[1], c[2]))
+            .collect();
+        Measurements {
+            joints,
+            q,
+            values: MeasuredValues::Points(pts),
+        }
+    }
+
+    pub fn one_d(joints: usize, q: Vec<f64>, r: Vec<f64>) -> Self {
+        Measurements {
+            joints,
+            q,
+            values: MeasuredValues::Radii(r),
+        }
+    }
+
+    pub fn points(&self) -> usize {
+        self.q.len() / self.joints
+    }
+
+    pub fn method(&self) -> Method {
+        match self.values {
+            MeasuredValues::Points(_) => Method::ThreeD,
+            MeasuredValues::Radii(_) => Method::OneD,
+        }
+    }
+
+    pub fn q_row(&self, i: usize) -> &[f64] {
+        &self.q[i * self.joints..(i + 1) * self.joints]
+    }
+
+    /// Number of residuals the objective has: pairs (3D) or points (1D).
+    pub fn residual_count(&self) -> usize {
+        let n = self.points();
+        match self.values {
+            MeasuredValues::Points(_) => n * (n - 1) / 2,
+            MeasuredValues::Radii(_) => n,
+        }
+    }
+}
+
+/// Rows handled per flush of the gathered Jacobian block.
+const BLOCK_ROWS: usize = 32;
+/// Residual rows per parallel work unit (fixed, so sums are thread-count independent).
+const ROWS_PER_TASK: usize = 1 << 16;
+/// Largest pair count whose measured distances are cached (32 MB).
+const CACHE_PAIRS: usize = 1 << 22;
+
+/// A least-squares calibration problem over the selected error parameters (and, for 1DCAL, the
+/// encoder location appended as the last three variables, in absolute mm).
+#[derive(Debug, Clone)]
+pub struct Problem {
+    nominal: Geometry,
+    selection: Vec<usize>,
+    meas: Measurements,
+    parallel: bool,
+    work: Geometry,
+    frames: Frames,
+    pts: Vec<Vector3<f64>>,
+    jac: Vec<f64>,
+    measured_dist: Option<Vec<f64>>,
+}
+
+/// Partial sums of one block of residual rows.
+#[derive(Clone)]
+struct Partial {
+    cost: f64,
+    jtj: Vec<f64>,
+    jtr: Vec<f64>,
+}
+
+impl Partial {
+    fn new(dim: usize) -> Self {
+        Partial {
+            cost: 0.0,
+            jtj: vec![0.0; dim * dim],
+            jtr: vec![0.0; dim],
+        }
+    }
+}
+
+/// Gathered Jacobian rows, column-major (`dim` columns of `BLOCK_ROWS`).
+struct Gather {
+    dim: usize,
+    rows: usize,
+    g: Vec<f64>,
+    r: Vec<f64>,
+}
+
+impl Gather {
+    fn new(dim: usize) -> Self {
+        Gather {
+            dim,
+            rows: 0,
+            g: vec![0.0; dim * BLOCK_ROWS],
+            r: vec![0.0; BLOCK_ROWS],
+        }
+    }
+
+    fn flush(&mut self, out: &mut Partial) {
+        let (b, m) = (self.rows, self.dim);
+        if b == 0 {
+            return;
+        }
+        for a in 0..m {
+            let ga = &self.g[a * BLOCK_ROWS..a * BLOCK_ROWS + b];
+            out.jtr[a] += dot(ga, &self.r[..b]);
+            for c in a..m {
+                let gc = &self.g[c * BLOCK_ROWS..c * BLOCK_ROWS + b];
+                out.jtj[a * m + c] += dot(ga, gc);
+            }
+        }
+        self.rows = 0;
+    }
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+impl Problem {
+    /// `selection` holds geometry indices (see `ParamKind::index`).
+    pub fn new(nominal: Geometry, selection: Vec<usize>, meas: Measurements) -> Self {
+        let n = meas.points();
+        let m = selection.len();
+        let measured_dist = match &meas.values {
+            MeasuredValues::Points(p) if n * (n - 1) / 2 <= CACHE_PAIRS => {
+                let mut d = Vec::with_capacity(n * (n - 1) / 2);
+                for i in 0..n {
+                    for j in i + 1..n {
+                        d.push((p[i] - p[j]).norm());
+                    }
+                }
+                Some(d)
+            }
+            _ => None,
+        };
+        Problem {
+            work: nominal.clone(),
+            frames: Frames::with_joints(nominal.joints),
+            nominal,
+            selection,
+            parallel: true,
+            pts: vec![Vector3::zeros(); n],
+            jac: vec![0.0; n * 3 * m],
+            measured_dist,
+            meas,
+        }
+    }
+
+    /// Runs the residual sums on one thread (for callers that parallelise across problems).
+    pub fn single_threaded(mut self) -> Self {
+        self.parallel = false;
+        self
+    }
+
+    pub fn method(&self) -> Method {
+        self.meas.method()
+    }
+
+    pub fn measurements(&self) -> &Measurements {
+        &self.meas
+    }
+
+    pub fn nominal(&self) -> &Geometry {
+        &self.nominal
+    }
+
+    pub fn selection(&self) -> &[usize] {
+        &self.selection
+    }
+
+    /// Number of variables: selected errors, plus the encoder for 1DCAL.
+    pub fn dim(&self) -> usize {
+        self.selection.len() + if self.method() == Method::OneD { 3 } else { 0 }
+    }
+
+    pub fn residual_count(&self) -> usize {
+        self.meas.residual_count()
+    }
+
+    /// The geometry at error vector `x` (only the first `selection.len()` entries are read).
+    pub fn geometry_at(&self, x: &[f64]) -> Geometry {
+        let mut g = self.nominal.clone();
+        for (k, &idx) in self.selection.iter().enumerate() {
+            g.values[idx] += x[k];
+        }
+        g
+    }
+
+    fn set_geometry(&mut self, x: &[f64]) {
+        self.work.values.copy_from_slice(&self.nominal.values);
+        for (k, &idx) in self.selection.iter().enumerate() {
+            self.work.values[idx] += x[k];
+        }
+    }
+
+    /// Tool points (and their Jacobians when `with_jac`) of every configuration at `x`.
+    fn forward(&mut self, x: &[f64], with_jac: bool) {
+        self.set_geometry(x);
+        let m = self.selection.len();
+        for i in 0..self.meas.points() {
+            frames_into(&self.work, self.meas.q_row(i), &mut self.frames);
+            self.pts[i] = self.frames.point;
+            if with_jac {
+                let jac = &mut self.jac[i * 3 * m..(i + 1) * 3 * m];
+                point_jacobian(&self.frames, self.work.joints, &self.selection, jac);
+            }
+        }
+    }
+
+    /// Computed tool points at `x`, in the robot base frame.
+    pub fn points_at(&mut self, x: &[f64]) -> Vec<Vector3<f64>> {
+        self.forward(x, false);
+        self.pts.clone()
+    }
+
+    /// `0.5 * sum r^2` at `x`.
+    pub fn cost(&mut self, x: &[f64]) -> f64 {
+        self.forward(x, false);
+        self.sum(x, None)
+    }
+
+    /// Cost at `x`, and `J^T J` (row-major, dim x dim, full) and `J^T r` written into the buffers.
+    pub fn normal(&mut self, x: &[f64], jtj: &mut [f64], jtr: &mut [f64]) -> f64 {
+        self.forward(x, true);
+        let dim = self.dim();
+        let mut acc = Partial::new(dim);
+        let cost = self.sum(x, Some(&mut acc));
+        for a in 0..dim {
+            for c in 0..dim {
+                jtj[a * dim + c] = if c >= a {
+                    acc.jtj[a * dim + c]
+                } else {
+                    acc.jtj[c * dim + a]
+                };
+            }
+        }
+        jtr.copy_from_slice(&acc.jtr);
+        cost
+    }
+
+    /// Signed residuals at `x`: every pair in order (0,1),(0,2).. for 3D, every point for 1D.
+    pub fn residuals(&mut self, x: &[f64]) -> Vec<f64> {
+        self.forward(x, false);
+        let n = self.meas.points();
+        let mut out = Vec::with_capacity(self.residual_count());
+        match &self.meas.values {
+            MeasuredValues::Points(p) => {
+                for i in 0..n {
+                    for j in i + 1..n {
+                        out.push((self.pts[i] - self.pts[j]).norm() - (p[i] - p[j]).norm());
+                    }
+                }
+            }
+            MeasuredValues::Radii(r) => {
+                let pe = encoder(x, self.selection.len());
+                for i in 0..n {
+                    out.push((pe - self.pts[i]).norm() - r[i]);
+                }
+            }
+        }
+        out
+    }
+
+    /// Per-point residual: RMS of a point's pair residuals (3D) or its radial residual (1D).
+    pub fn point_residuals(&mut self, x: &[f64]) -> Vec<f64> {
+        let n = self.meas.points();
+        match self.method() {
+            Method::OneD => self.residuals(x),
+            Method::ThreeD => {
+                let res = self.residuals(x);
+                let mut sq = vec![0.0; n];
+                let mut k = 0;
+                for i in 0..n {
+                    for j in i + 1..n {
+                        let r2 = res[k] * res[k];
+                        sq[i] += r2;
+                        sq[j] += r2;
+                        k += 1;
+                    }
+                }
+                sq.iter().map(|s| (s / (n - 1) as f64).sqrt()).collect()
+            }
+        }
+    }
+
+    /// Sums cost (and normal equations when `acc` is given) over all residual rows.
+    fn sum(&self, x: &[f64], acc: Option<&mut Partial>) -> f64 {
+        let n = self.meas.points();
+        let tasks = self.tasks();
+        let with_jac = acc.is_some();
+        let dim = self.dim();
+        let run = |t: &(usize, usize)| {
+            let mut part = Partial::new(if with_jac { dim } else { 0 });
+            self.sum_rows(x, t.0, t.1, with_jac, &mut part);
+            part
+        };
+        let parts: Vec<Partial> = if self.parallel && tasks.len() > 1 {
+            tasks.par_iter().map(run).collect()
+        } else {
+            tasks.iter().map(run).collect()
+        };
+        let _ = n;
+        let mut cost = 0.0;
+        match acc {
+            Some(acc) => {
+                for p in &parts {
+                    cost += p.cost;
+                    for (a, b) in acc.jtj.iter_mut().zip(&p.jtj) {
+                        *a += b;
+                    }
+                    for (a, b) in acc.jtr.iter_mut().zip(&p.jtr) {
+                        *a += b;
+                    }
+                }
+                acc.cost = cost;
+            }
+            None => cost = parts.iter().map(|p| p.cost).sum(),
+        }
+        cost
+    }
+
+    /// Splits the rows into fixed tasks: ranges of the outer point index `i`.
+    fn tasks(&self) -> Vec<(usize, usize)> {
+        let n = self.meas.points();
+        match self.meas.values {
+            MeasuredValues::Radii(_) => vec![(0, n)],
+            MeasuredValues::Points(_) => {
+                let mut out = Vec::new();
+                let (mut start, mut rows) = (0, 0);
+                for i in 0..n {
+                    rows += n - 1 - i;
+                    if rows >= ROWS_PER_TASK {
+                        out.push((start, i + 1));
+                        start = i + 1;
+                        rows = 0;
+                    }
+                }
+                if start < n {
+                    out.push((start, n));
+                }
+                out
+            }
+        }
+    }
+
+    fn sum_rows(&self, x: &[f64], lo: usize, hi: usize, with_jac: bool, out: &mut Partial) {
+        let m = self.selection.len();
+        let dim = self.dim();
+        let n = self.meas.points();
+        let mut gather = if with_jac {
+            Some(Gather::new(dim))
+        } else {
+            None
+        };
+        let mut cost = 0.0;
+        match &self.meas.values {
+            MeasuredValues::Points(meas) => {
+                for i in lo..hi {
+                    let base = i * n - i * (i + 1) / 2;
+                    let ji = &self.jac[i * 3 * m..(i + 1) * 3 * m];
+                    for j in i + 1..n {
+                        let d = self.pts[i] - self.pts[j];
+                        let l = d.norm();
+                        let target = match &self.measured_dist {
+                            Some(md) => md[base + j - i - 1],
+                            None => (meas[i] - meas[j]).norm(),
+                        };
+                        let r = l - target;
+                        cost += r * r;
+                        if let Some(g) = gather.as_mut() {
+                            let u = if l > 0.0 { d / l } else { Vector3::zeros() };
+                            let jj = &self.jac[j * 3 * m..(j + 1) * 3 * m];
+                            let row = g.rows;
+                            for c in 0..m {
+                                g.g[c * BLOCK_ROWS + row] = u.x * (ji[c] - jj[c])
+                                    + u.y * (ji[m + c] - jj[m + c])
+                                    + u.z * (ji[2 * m + c] - jj[2 * m + c]);
+                            }
+                            g.r[row] = r;
+                            g.rows += 1;
+                            if g.rows == BLOCK_ROWS {
+                                g.flush(out);
+                            }
+                        }
+                    }
+                }
+            }
+            MeasuredValues::Radii(radii) => {
+                let pe = encoder(x, m);
+                for i in lo..hi {
+                    let d = pe - self.pts[i];
+                    let l = d.norm();
+                    let r = l - radii[i];
+                    cost += r * r;
+                    if let Some(g) = gather.as_mut() {
+                        let u = if l > 0.0 { d / l } else { Vector3::zeros() };
+                        let ji = &self.jac[i * 3 * m..(i + 1) * 3 * m];
+                        let row = g.rows;
+                        for c in 0..m {
+                            g.g[c * BLOCK_ROWS + row] =
+                                -(u.x * ji[c] + u.y * ji[m + c] + u.z * ji[2 * m + c]);
+                        }
+                        for k in 0..3 {
+                            g.g[(m + k) * BLOCK_ROWS + row] = u[k];
+                        }
+                        g.r[row] = r;
+                        g.rows += 1;
+                        if g.rows == BLOCK_ROWS {
+                            g.flush(out);
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(g) = gather.as_mut() {
+            g.flush(out);
+        }
+        out.cost = 0.5 * cost;
+    }
+
+    /// For 3DCAL: `J^T B`, where `B = d(measured distances)/d(measured points)`, dim x 3N
+    /// (row-major). Used for the sandwich covariance, since pair residuals share point noise.
+    pub fn jt_b(&mut self, x: &[f64]) -> Option<Vec<f64>> {
+        let MeasuredValues::Points(meas) = &self.meas.values else {
+            return None;
+        };
+        let meas = meas.clone();
+        self.forward(x, true);
+        let n = self.meas.points();
+        let m = self.selection.len();
+        let mut out = vec![0.0; m * 3 * n];
+        let mut g = vec![0.0; m];
+        for i in 0..n {
+            let ji = &self.jac[i * 3 * m..(i + 1) * 3 * m];
+            for j in i + 1..n {
+                let d = self.pts[i] - self.pts[j];
+                let l = d.norm();
+                let u = if l > 0.0 { d / l } else { Vector3::zeros() };
+                let jj = &self.jac[j * 3 * m..(j + 1) * 3 * m];
+                for c in 0..m {
+                    g[c] = u.x * (ji[c] - jj[c])
+                        + u.y * (ji[m + c] - jj[m + c])
+                        + u.z * (ji[2 * m + c] - jj[2 * m + c]);
+                }
+                let dm = meas[i] - meas[j];
+                let lm = dm.norm();
+                let um = if lm > 0.0 { dm / lm } else { Vector3::zeros() };
+                for c in 0..m {
+                    let row = &mut out[c * 3 * n..(c + 1) * 3 * n];
+                    for k in 0..3 {
+                        row[3 * i + k] += g[c] * um[k];
+                        row[3 * j + k] -= g[c] * um[k];
+                    }
+                }
+            }
+        }
+        Some(out)
+    }
+}
+
+/// The encoder location stored after the `m` error variables.
+pub fn encoder(x: &[f64], m: usize) -> Vector3<f64> {
+    Vector3::new(x[m], x[m + 1], x[m + 2])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::robots::find_preset;
+
+    fn sample(method: Method) -> Problem {
+        let robot = find_preset("HP20D").unwrap();
+        let geo = robot.geometry();
+        let n = 9;
+        let mut q = Vec::new();
+        for i in 0..n {
+            for j in 0..6 {
+                q.push(((i * 7 + j * 3) % 11) as f64 * 0.2 - 1.0);
+            }
+        }
+        let sel = vec![1, 7, 11, 15, 12, 24, 26];
+        let mut truth = geo.clone();
+        for (k, &s) in sel.iter().enumerate() {
+            truth.values[s] += 0.01 * (k as f64 + 1.0);
+        }
+        let pts: Vec<f64> = (0..n)
+            .flat_map(|i| {
+                let p = crate::calib::kinematics::tool_point(&truth, &q[i * 6..i * 6 + 6]);
+                [p.x, p.y, p.z]
+            })
+            .collect();
+        let meas = match method {
+            Method::ThreeD => Measurements::three_d(6, q, pts),
+            Method::OneD => {
+                let e = Vector3::new(900.0, -450.0, 100.0);
+                let r = pts
+                    .chunks(3)
+                    .map(|c| (Vector3::new(c[0], c[1], c[2]) - e).norm())
+                    .collect();
+                Measurements::one_d(6, q, r)
+            }
+        };
+        Problem::new(geo, sel, meas)
+    }
+
+    fn check_normal_equations(mut p: Problem, x: Vec<f64>) {
+        let dim = p.dim();
+        let mut jtj = vec![0.0; dim * dim];
+        let mut jtr = vec![0.0; dim];
+        let c0 = p.normal(&x, &mut jtj, &mut jtr);
+        assert!((c0 - p.cost(&x)).abs() < 1e-12 * (1.0 + c0));
+        for k in 0..dim {
+            let h = 1e-6;
+            let mut xp = x.clone();
+            xp[k] += h;
+            let mut xm = x.clone();
+            xm[k] -= h;
+            let fd = (p.cost(&xp) - p.cost(&xm)) / (2.0 * h);
+            assert!(
+                (fd - jtr[k]).abs() < 1e-5 * (1.0 + jtr[k].abs()),
+                "gradient {k}: {fd} vs {}",
+                jtr[k]
+            );
+        }
+    }
+
+    #[test]
+    fn gradients_match_finite_differences_3d_and_1d() {
+        check_normal_equations(sample(Method::ThreeD), vec![0.0; 7]);
+        let mut x = vec![0.0; 10];
+        x[7..].copy_from_slice(&[880.0, -460.0, 95.0]);
+        check_normal_equations(sample(Method::OneD), x);
+    }
+}

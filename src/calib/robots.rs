@@ -1,0 +1,338 @@
+//! Robot descriptions and the dissertation's presets as data: HP20D (Table 2.1, tool of §4.1),
+//! MH5-Hi (Table 2.2, tool of eq. 3.6, Table 2.3 resolutions), MH6 (Table 2.4, tool of eq. 3.7).
+//! `RobotSpec` is the user-facing form (degrees and mm); `Robot` is the core form (radians).
+//! The reference errors are the dissertation's Stage 2 estimates (Tables 4.1, 4.3, 4.6), used as
+//! the default "true robot" of the simulator.
+
+use super::kinematics::{DhRow, Geometry, Tool};
+use serde::{Deserialize, Serialize};
+
+/// A robot in the core's units (mm, radians).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Robot {
+    pub name: String,
+    pub rows: Vec<DhRow>,
+    pub tool: Tool,
+    pub pulses_per_rev: Option<Vec<f64>>,
+}
+
+impl Robot {
+    pub fn joints(&self) -> usize {
+        self.rows.len()
+    }
+
+    pub fn geometry(&self) -> Geometry {
+        Geometry::new(&self.rows, &self.tool)
+    }
+
+    pub fn to_spec(&self) -> RobotSpec {
+        RobotSpec {
+            name: self.name.clone(),
+            joints: self
+                .rows
+                .iter()
+                .map(|r| DhRowSpec {
+                    d: r.d,
+                    a: r.a,
+                    alpha: r.alpha.to_degrees(),
+                    theta: r.theta.to_degrees(),
+                })
+                .collect(),
+            tool: ToolSpec {
+                x: self.tool.x,
+                y: self.tool.y,
+                z: self.tool.z,
+                rx: self.tool.rx.to_degrees(),
+                ry: self.tool.ry.to_degrees(),
+                rz: self.tool.rz.to_degrees(),
+            },
+            pulses_per_rev: self.pulses_per_rev.clone(),
+        }
+    }
+}
+
+/// One DH row as users write it: mm and degrees; `theta` is the joint offset (e.g. 90 for joint 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DhRowSpec {
+    pub d: f64,
+    pub a: f64,
+    pub alpha: f64,
+    #[serde(default)]
+    pub theta: f64,
+}
+
+/// The tool as users write it: mm and degrees.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToolSpec {
+    #[serde(default)]
+    pub x: f64,
+    #[serde(default)]
+    pub y: f64,
+    #[serde(default)]
+    pub z: f64,
+    #[serde(default)]
+    pub rx: f64,
+    #[serde(default)]
+    pub ry: f64,
+    #[serde(default)]
+    pub rz: f64,
+}
+
+/// A robot file (JSON): DH rows, tool, optional pulses per revolution per axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    pub name: String,
+    pub joints: Vec<DhRowSpec>,
+    #[serde(default)]
+    pub tool: ToolSpec,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pulses_per_rev: Option<Vec<f64>>,
+}
+
+/// Largest number of joints a robot file may have.
+pub const MAX_JOINTS: usize = 12;
+
+impl RobotSpec {
+    /// Checks the description and converts it to core units; the error names the field.
+    pub fn to_robot(&self) -> Result<Robot, String> {
+        let name = self.name.trim();
+        if name.is_empty() || name.len() > 64 {
+            return Err("robot name must be 1 to 64 characters".into());
+        }
+        if self.joints.is_empty() || self.joints.len() > MAX_JOINTS {
+            return Err(format!(
+                "a robot needs 1 to {MAX_JOINTS} joints, this one has {}",
+                self.joints.len()
+            ));
+        }
+        let mut rows = Vec::with_capacity(self.joints.len());
+        for (i, j) in self.joints.iter().enumerate() {
+            for (field, v) in [
+                ("d", j.d),
+                ("a", j.a),
+                ("alpha", j.alpha),
+                ("theta", j.theta),
+            ] {
+                if !v.is_finite() {
+                    return Err(format!("joint {} {field} is not a finite number", i + 1));
+                }
+            }
+            rows.push(DhRow {
+                d: j.d,
+                a: j.a,
+                alpha: j.alpha.to_radians(),
+                theta: j.theta.to_radians(),
+            });
+        }
+        let t = &self.tool;
+        for (field, v) in [
+            ("x", t.x),
+            ("y", t.y),
+            ("z", t.z),
+            ("rx", t.rx),
+            ("ry", t.ry),
+            ("rz", t.rz),
+        ] {
+            if !v.is_finite() {
+                return Err(format!("tool {field} is not a finite number"));
+            }
+        }
+        if let Some(p) = &self.pulses_per_rev {
+            if p.len() != rows.len() {
+                return Err(format!(
+                    "pulses_per_rev has {} entries but the robot has {} joints",
+                    p.len(),
+                    rows.len()
+                ));
+            }
+            if let Some(i) = p.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err(format!("pulses_per_rev of axis {} must be positive", i + 1));
+            }
+        }
+        Ok(Robot {
+            name: name.to_string(),
+            rows,
+            tool: Tool {
+                x: t.x,
+                y: t.y,
+                z: t.z,
+                rx: t.rx.to_radians(),
+                ry: t.ry.to_radians(),
+                rz: t.rz.to_radians(),
+            },
+            pulses_per_rev: self.pulses_per_rev.clone(),
+        })
+    }
+}
+
+fn preset(name: &str, rows: [[f64; 4]; 6], tool: [f64; 3], pulses: Option<[f64; 6]>) -> Robot {
+    RobotSpec {
+        name: name.into(),
+        joints: rows
+            .iter()
+            .map(|r| DhRowSpec {
+                d: r[0],
+                a: r[1],
+                alpha: r[2],
+                theta: r[3],
+            })
+            .collect(),
+        tool: ToolSpec {
+            x: tool[0],
+            y: tool[1],
+            z: tool[2],
+            ..Default::default()
+        },
+        pulses_per_rev: pulses.map(|p| p.to_vec()),
+    }
+    .to_robot()
+    .expect("presets are valid")
+}
+
+/// Table 2.3, manufacturer MH5.
+pub const MH5_PULSES: [f64; 6] = [
+    391_791.3043,
+    436_906.6666,
+    364_088.8888,
+    327_680.0,
+    327_680.0,
+    204_800.0,
+];
+/// Table 2.3, rebuilt MH5-Hi.
+pub const MH5_HI_PULSES: [f64; 6] = [
+    1_253_732.1739,
+    873_813.3333,
+    728_177.7777,
+    1_048_576.0,
+    491_520.0,
+    409_600.0,
+];
+
+const MH5_ROWS: [[f64; 4]; 6] = [
+    [0.0, 88.0, 90.0, 0.0],
+    [0.0, 310.0, 0.0, 90.0],
+    [0.0, 40.0, 90.0, 0.0],
+    [305.0, 0.0, -90.0, 0.0],
+    [0.0, 0.0, 90.0, 0.0],
+    [80.0, 0.0, 0.0, 0.0],
+];
+
+/// The built-in robots, in the order `kincal robots` lists them.
+pub fn presets() -> Vec<Robot> {
+    vec![
+        preset(
+            "HP20D",
+            [
+                [0.0, 150.0, 90.0, 0.0],
+                [0.0, 760.0, 0.0, 90.0],
+                [0.0, 140.0, 90.0, 0.0],
+                [795.0, 0.0, -90.0, 0.0],
+                [0.0, 0.0, 90.0, -90.0],
+                [105.0, 0.0, 0.0, 0.0],
+            ],
+            [2.549, 0.342, 70.079],
+            None,
+        ),
+        preset(
+            "MH5-Hi",
+            MH5_ROWS,
+            [0.0, 100.0, -17.78],
+            Some(MH5_HI_PULSES),
+        ),
+        preset(
+            "MH6",
+            [
+                [0.0, 150.0, 90.0, 0.0],
+                [0.0, 614.0, 0.0, 90.0],
+                [0.0, 155.0, 90.0, 0.0],
+                [640.0, 0.0, -90.0, 0.0],
+                [0.0, 0.0, 90.0, -90.0],
+                [95.0, 0.0, 0.0, 0.0],
+            ],
+            [0.951, -149.920, 138.040],
+            None,
+        ),
+        preset("MH5", MH5_ROWS, [0.0, 100.0, -17.78], Some(MH5_PULSES)),
+    ]
+}
+
+/// Finds a preset by name, ignoring letter case.
+pub fn find_preset(name: &str) -> Option<Robot> {
+    presets()
+        .into_iter()
+        .find(|r| r.name.eq_ignore_ascii_case(name.trim()))
+}
+
+/// The dissertation's Stage 2 estimates for a preset, as `(parameter, value)` in user units:
+/// absolute mm for lengths and tool, the offset error in degrees for `theta`.
+pub fn reference_estimates(name: &str) -> Option<&'static [(&'static str, f64)]> {
+    const HP20D: &[(&str, f64)] = &[
+        ("a1", 149.901),
+        ("a2", 760.971),
+        ("a3", 140.071),
+        ("d4", 794.966),
+        ("theta2", 0.135),
+        ("theta3", 1.001),
+        ("theta4", -0.156),
+        ("theta5", 0.614),
+        ("tool_x", 0.046),
+        ("tool_y", 0.015),
+        ("tool_z", 70.615),
+    ];
+    const MH5_HI: &[(&str, f64)] = &[
+        ("a1", 87.864),
+        ("a2", 310.391),
+        ("a3", 40.003),
+        ("d4", 305.034),
+        ("d6", 79.824),
+        ("theta2", -0.159),
+        ("theta3", 0.169),
+        ("theta4", 0.333),
+        ("theta5", 0.049),
+        ("theta6", -0.209),
+    ];
+    const MH6: &[(&str, f64)] = &[
+        ("a1", 148.140),
+        ("a2", 614.381),
+        ("a3", 155.281),
+        ("d4", 640.534),
+        ("d6", 94.855),
+        ("theta2", -0.128),
+        ("theta3", 0.046),
+        ("theta4", -0.117),
+        ("theta5", -0.915),
+        ("theta6", -0.837),
+    ];
+    match name.to_ascii_lowercase().as_str() {
+        "hp20d" => Some(HP20D),
+        "mh5-hi" | "mh5" => Some(MH5_HI),
+        "mh6" => Some(MH6),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_found_in_any_case() {
+        assert_eq!(find_preset("hp20d").unwrap().name, "HP20D");
+        assert_eq!(find_preset("mh5-HI").unwrap().name, "MH5-Hi");
+        assert!(find_preset("KR16").is_none());
+        assert_eq!(find_preset("MH5-Hi").unwrap().rows[3].d, 305.0);
+    }
+
+    #[test]
+    fn robot_spec_rejects_bad_fields_by_name() {
+        let mut spec = find_preset("MH6").unwrap().to_spec();
+        spec.joints[2].a = f64::NAN;
+        assert!(spec.to_robot().unwrap_err().contains("joint 3 a"));
+        let mut spec = find_preset("MH6").unwrap().to_spec();
+        spec.pulses_per_rev = Some(vec![1.0; 5]);
+        assert!(spec.to_robot().unwrap_err().contains("pulses_per_rev"));
+    }
+}

@@ -1,0 +1,5 @@
+#![forbid(unsafe_code)]
+//! kincal: kinematic calibration of industrial robots from 3D positions or 1D radial distances.
+
+pub mod calib;
+pub mod dataset;
