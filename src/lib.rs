@@ -2,4 +2,7 @@
 //! kincal: kinematic calibration of industrial robots from 3D positions or 1D radial distances.
 
 pub mod calib;
+pub mod cli;
 pub mod dataset;
+pub mod report;
+pub mod run;

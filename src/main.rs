@@ -1,3 +1,32 @@
-fn main() {
-    println!("Hello, world!");
+use clap::Parser;
+use kincal::cli::{self, Cli, Command};
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "kincal=info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Cli::parse();
+    let result = match &args.command {
+        Command::Robots { json } => cli::robots_cmd(*json),
+        Command::Model {
+            robot,
+            model,
+            calibrate_tool,
+            json,
+        } => cli::model_cmd(robot, model, *calibrate_tool, *json),
+        Command::Simulate(a) => cli::simulate_cmd(a),
+        Command::Calibrate(a) => cli::calibrate_cmd(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
 }

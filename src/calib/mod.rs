@@ -1,7 +1,11 @@
 //! The numerical core: kinematics, error models, objectives, solvers. No web or database code.
 
+pub mod identify;
 pub mod kinematics;
 pub mod objective;
 pub mod params;
 pub mod robots;
 pub mod solve;
+pub mod stage1;
+pub mod stage2;
+pub mod synth;

@@ -316,28 +316,46 @@ impl Problem {
     /// Per-point residual: RMS of a point's pair residuals (3D) or its radial residual (1D).
     pub fn point_residuals(&mut self, x: &[f64]) -> Vec<f64> {
         let n = self.meas.points();
-        match self.method() {
-            Method::OneD => self.residuals(x),
-            Method::ThreeD => {
-                let res = self.residuals(x);
-                let mut sq = vec![0.0; n];
-                let mut k = 0;
-                for i in 0..n {
-                    for j in i + 1..n {
-                        let r2 = res[k] * res[k];
-                        sq[i] += r2;
-                        sq[j] += r2;
-                        k += 1;
-                    }
-                }
-                sq.iter().map(|s| (s / (n - 1) as f64).sqrt()).collect()
+        if self.method() == Method::OneD {
+            return self.residuals(x);
+        }
+        let mut sq = vec![0.0; n];
+        self.for_each_pair_residual(x, |i, j, r| {
+            sq[i] += r * r;
+            sq[j] += r * r;
+        });
+        sq.iter().map(|s| (s / (n - 1) as f64).sqrt()).collect()
+    }
+
+    /// Largest absolute residual at `x`, without storing the residuals.
+    pub fn max_abs_residual(&mut self, x: &[f64]) -> f64 {
+        if self.method() == Method::OneD {
+            return self.residuals(x).iter().fold(0.0, |m, r| m.max(r.abs()));
+        }
+        let mut max = 0.0f64;
+        self.for_each_pair_residual(x, |_, _, r| max = max.max(r.abs()));
+        max
+    }
+
+    fn for_each_pair_residual(&mut self, x: &[f64], mut f: impl FnMut(usize, usize, f64)) {
+        self.forward(x, false);
+        let MeasuredValues::Points(p) = &self.meas.values else {
+            return;
+        };
+        let n = p.len();
+        for i in 0..n {
+            for j in i + 1..n {
+                f(
+                    i,
+                    j,
+                    (self.pts[i] - self.pts[j]).norm() - (p[i] - p[j]).norm(),
+                );
             }
         }
     }
 
     /// Sums cost (and normal equations when `acc` is given) over all residual rows.
     fn sum(&self, x: &[f64], acc: Option<&mut Partial>) -> f64 {
-        let n = self.meas.points();
         let tasks = self.tasks();
         let with_jac = acc.is_some();
         let dim = self.dim();
@@ -351,7 +369,6 @@ impl Problem {
         } else {
             tasks.iter().map(run).collect()
         };
-        let _ = n;
         let mut cost = 0.0;
         match acc {
             Some(acc) => {

@@ -6,6 +6,7 @@
 //! gradient points outward is held there, and every trial point is projected onto the box.
 //! Not converging is an outcome (`Termination`), never an error.
 
+pub mod anneal;
 pub mod lm;
 pub mod tr;
 
@@ -242,9 +243,13 @@ impl Linearised {
         }
     }
 
-    /// Variables free to move: not held at a bound by an outward gradient.
+    /// Variables free to move: not held at a bound by an outward gradient, and seen by the
+    /// data at all (a zero Jacobian column has only round-off for a gradient).
     pub fn free(&self, bounds: &Bounds) -> Vec<usize> {
+        let n = self.dim;
+        let dmax = (0..n).map(|k| self.h[k * n + k]).fold(0.0, f64::max).sqrt();
         (0..self.dim)
+            .filter(|&k| self.h[k * n + k].max(0.0).sqrt() > 1e-10 * dmax)
             .filter(|&k| {
                 let at_lo = self.x[k] <= bounds.lower[k] && self.g[k] > 0.0;
                 let at_hi = self.x[k] >= bounds.upper[k] && self.g[k] < 0.0;
@@ -315,7 +320,7 @@ impl Linearised {
 
 /// Exact solution of the scaled trust-region subproblem `min g.s + s.H.s/2, |s| <= radius`
 /// by the eigen-decomposition of `H` and Newton's method on the secular equation; singular
-/// directions without gradient are left alone (pseudo-inverse).
+/// directions are left alone (pseudo-inverse).
 pub(crate) fn trust_region_step(h: DMatrix<f64>, g: &DVector<f64>, radius: f64) -> DVector<f64> {
     let eig = SymmetricEigen::new(h);
     let lmax = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
@@ -323,9 +328,9 @@ pub(crate) fn trust_region_step(h: DMatrix<f64>, g: &DVector<f64>, radius: f64) 
     let a = eig.eigenvectors.transpose() * g;
     let anorm = a.norm();
     let lam: Vec<f64> = eig.eigenvalues.iter().map(|v| v.max(0.0)).collect();
-    let keep: Vec<bool> = (0..a.len())
-        .map(|i| lam[i] > tiny || a[i].abs() > 1e-12 * anorm)
-        .collect();
+    // For least squares g lies in the range of J^T, so a null direction of H carries no
+    // gradient: whatever shows there is round-off and must not move the point.
+    let keep: Vec<bool> = (0..a.len()).map(|i| lam[i] > tiny).collect();
     let norm_at = |mu: f64| -> (f64, f64) {
         let (mut s2, mut ds2) = (0.0, 0.0);
         for i in 0..a.len() {

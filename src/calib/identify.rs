@@ -1,0 +1,134 @@
+//! Identifiability from the Jacobian: eigen-decomposition of the column-scaled normal matrix
+//! `D^-1 J^T J D^-1` (its eigenvalues are the squared singular values of the column-scaled
+//! Jacobian). Zero columns are parameters the data cannot see; each further null direction is a
+//! group of linearly dependent parameters, from which one is removed (the one with the largest
+//! weight in the null vector, a DH parameter before a tool one, never the encoder) until the
+//! rest has full rank. Scaling by column norms makes the test independent of units.
+
+use nalgebra::{DMatrix, SymmetricEigen};
+
+/// Singular values below this fraction of the largest count as zero.
+pub const RANK_TOL: f64 = 1e-7;
+/// A parameter belongs to a dependency when its weight in the null vector exceeds this.
+const GROUP_WEIGHT: f64 = 0.05;
+
+/// What the Jacobian says about a selection.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Identifiability {
+    /// Numerical rank of the scaled Jacobian.
+    pub rank: usize,
+    /// Largest over smallest singular value of the scaled Jacobian (over the identifiable part
+    /// when some columns are zero; infinite when a dependency remains).
+    pub condition_number: f64,
+    pub singular_values: Vec<f64>,
+    /// Variables whose Jacobian column is zero.
+    pub unidentifiable: Vec<usize>,
+    /// Groups of linearly dependent variables (indices).
+    pub dependent_groups: Vec<Vec<usize>>,
+    /// Variables to keep so that the rest has full rank.
+    pub recommended: Vec<usize>,
+}
+
+/// `protect[k]` marks variables never proposed for removal (the encoder);
+/// `prefer_keep[k]` marks variables removed only when nothing else in the group can be (tool).
+pub fn analyze(jtj: &[f64], dim: usize, protect: &[bool], prefer_keep: &[bool]) -> Identifiability {
+    let diag: Vec<f64> = (0..dim).map(|k| jtj[k * dim + k].max(0.0).sqrt()).collect();
+    let dmax = diag.iter().cloned().fold(0.0, f64::max);
+    let unidentifiable: Vec<usize> = (0..dim)
+        .filter(|&k| diag[k] <= 1e-10 * dmax.max(1e-300))
+        .collect();
+    let mut keep: Vec<usize> = (0..dim).filter(|k| !unidentifiable.contains(k)).collect();
+    let full = spectrum(jtj, dim, &keep, &diag);
+    let singular_values = full.0.clone();
+    let rank = singular_values
+        .iter()
+        .filter(|s| **s > RANK_TOL * singular_values.first().copied().unwrap_or(0.0))
+        .count();
+    let condition_number = match (singular_values.first(), singular_values.last()) {
+        (Some(a), Some(b)) if *b > RANK_TOL * a => a / b,
+        (Some(_), Some(_)) => f64::INFINITY,
+        _ => f64::INFINITY,
+    };
+    let mut dependent_groups = Vec::new();
+    loop {
+        let (sv, vecs) = spectrum(jtj, dim, &keep, &diag);
+        let (Some(&smax), Some(&smin)) = (sv.first(), sv.last()) else {
+            break;
+        };
+        if smin > RANK_TOL * smax {
+            break;
+        }
+        let null = vecs.column(sv.len() - 1);
+        let group: Vec<usize> = (0..keep.len())
+            .filter(|&a| null[a].abs() > GROUP_WEIGHT)
+            .map(|a| keep[a])
+            .collect();
+        let pick = (0..keep.len())
+            .filter(|&a| !protect[keep[a]])
+            .max_by(|&a, &b| {
+                let wa = null[a].abs() * if prefer_keep[keep[a]] { 0.5 } else { 1.0 };
+                let wb = null[b].abs() * if prefer_keep[keep[b]] { 0.5 } else { 1.0 };
+                wa.total_cmp(&wb)
+            });
+        let Some(pick) = pick else { break };
+        dependent_groups.push(group);
+        keep.remove(pick);
+    }
+    Identifiability {
+        rank,
+        condition_number,
+        singular_values,
+        unidentifiable,
+        dependent_groups,
+        recommended: keep,
+    }
+}
+
+/// Singular values (descending) and the eigenvectors of the scaled normal matrix over `keep`.
+fn spectrum(jtj: &[f64], dim: usize, keep: &[usize], diag: &[f64]) -> (Vec<f64>, DMatrix<f64>) {
+    let k = keep.len();
+    if k == 0 {
+        return (Vec::new(), DMatrix::zeros(0, 0));
+    }
+    let m = DMatrix::from_fn(k, k, |a, c| {
+        let (i, j) = (keep[a], keep[c]);
+        jtj[i * dim + j] / (diag[i] * diag[j])
+    });
+    let eig = SymmetricEigen::new(m);
+    let mut order: Vec<usize> = (0..k).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let sv = order
+        .iter()
+        .map(|&i| eig.eigenvalues[i].max(0.0).sqrt())
+        .collect();
+    let vecs = DMatrix::from_fn(k, k, |r, c| eig.eigenvectors[(r, order[c])]);
+    (sv, vecs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn finds_zero_columns_and_a_duplicated_column() {
+        // Columns: c0, c1 = c0 duplicated (dependent), c2 independent, c3 zero.
+        let cols = [
+            [1.0, 2.0, 0.5],
+            [1.0, 2.0, 0.5],
+            [0.0, 1.0, -1.0],
+            [0.0, 0.0, 0.0],
+        ];
+        let mut jtj = vec![0.0; 16];
+        for a in 0..4 {
+            for c in 0..4 {
+                jtj[a * 4 + c] = (0..3).map(|r| cols[a][r] * cols[c][r]).sum();
+            }
+        }
+        let r = analyze(&jtj, 4, &[false; 4], &[false, true, false, false]);
+        assert_eq!(r.unidentifiable, vec![3]);
+        assert_eq!(r.dependent_groups, vec![vec![0, 1]]);
+        assert_eq!(r.recommended, vec![1, 2]);
+        assert_eq!(r.rank, 2);
+        assert!(r.condition_number.is_infinite());
+    }
+}

@@ -1,0 +1,265 @@
+//! Stage 1 (§3.5): SA-TR global search as an automated relevance assessment.
+//!
+//! K annealing runs (default 50) from random points of Omega propose starting points; the Stage 2
+//! trust region polishes each. A parameter whose estimates vary across the K solutions while the
+//! objective does not is redundant or irrelevant (Table 3.6): it is flagged when its variance (in
+//! its own unit squared, mm^2 or deg^2) exceeds the threshold. The default threshold, 0.1, sits
+//! well between Table 3.6's identifiable 0.000-0.006 and its redundant 1.184-2.263.
+//! `StartsFrom::Uniform` skips the annealing (the comparison of §4.3).
+//!
+//! Starts run in parallel (rayon), each on its own single-threaded problem with its own
+//! ChaCha stream, and results are kept in start order, so they do not depend on the thread count.
+
+use super::identify::Identifiability;
+use super::kinematics::ParamKind;
+use super::objective::{Measurements, Problem};
+use super::params::{BoundSettings, Method, Selection};
+use super::robots::Robot;
+use super::solve::anneal::{SaSettings, anneal, uniform_point};
+use super::solve::{Control, Settings, tr};
+use super::stage2::{self, CalibError};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// Where the trust region's starting points come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StartsFrom {
+    Sa,
+    Uniform,
+}
+
+impl StartsFrom {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "sa" => Some(StartsFrom::Sa),
+            "uniform" => Some(StartsFrom::Uniform),
+            _ => None,
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StartsFrom::Sa => "sa",
+            StartsFrom::Uniform => "uniform",
+        }
+    }
+}
+
+/// Default variance threshold (unit^2) above which a parameter is flagged.
+pub const DEFAULT_THRESHOLD: f64 = 0.1;
+
+/// Settings of an assessment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AssessSpec {
+    pub starts: usize,
+    pub seed: u64,
+    pub threshold: f64,
+    pub starts_from: StartsFrom,
+    pub sa: SaSettings,
+    pub tr_iterations: usize,
+}
+
+impl Default for AssessSpec {
+    fn default() -> Self {
+        AssessSpec {
+            starts: 50,
+            seed: 1,
+            threshold: DEFAULT_THRESHOLD,
+            starts_from: StartsFrom::Sa,
+            sa: SaSettings::default(),
+            tr_iterations: 100,
+        }
+    }
+}
+
+/// Hooks: cancel flag and progress `(starts done, starts)`.
+#[derive(Default, Clone, Copy)]
+pub struct AssessControl<'a> {
+    pub cancel: Option<&'a AtomicBool>,
+    pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
+}
+
+/// Spread of one parameter across the solutions, in user units (mm or degrees).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamSpread {
+    pub kind: ParamKind,
+    pub nominal: f64,
+    pub mean: f64,
+    pub variance: f64,
+    pub min: f64,
+    pub max: f64,
+    pub flagged: bool,
+}
+
+/// One polished start.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solution {
+    /// Eq. (3.9) or (3.11): mean squared residual, mm^2.
+    pub objective: f64,
+    pub start_objective: f64,
+    pub iterations: usize,
+    pub evaluations: usize,
+}
+
+/// The assessment.
+#[derive(Debug, Clone)]
+pub struct AssessResult {
+    pub method: Method,
+    pub params: Vec<ParamSpread>,
+    pub solutions: Vec<Solution>,
+    pub at_nominal: Identifiability,
+    pub at_solution: Identifiability,
+    pub cancelled: bool,
+    pub elapsed_ms: f64,
+}
+
+/// Stage 1 accepts parameters Stage 2 refuses; it only needs matching joints and enough points.
+pub fn check(
+    robot: &Robot,
+    meas: &Measurements,
+    selection: &Selection,
+    spec: &AssessSpec,
+) -> Result<(), CalibError> {
+    if meas.joints != robot.joints() {
+        return Err(CalibError::Refused(format!(
+            "the data has {} joint columns but robot {} has {} joints",
+            meas.joints,
+            robot.name,
+            robot.joints()
+        )));
+    }
+    let p = selection.len() + if meas.method() == Method::OneD { 3 } else { 0 };
+    if meas.points() < 2 * p {
+        return Err(CalibError::Refused(format!(
+            "too few points: {} configurations for {p} unknowns; at least {} are needed (twice the unknowns, §4.3)",
+            meas.points(),
+            2 * p
+        )));
+    }
+    if spec.starts < 2 {
+        return Err(CalibError::Refused(
+            "Stage 1 needs at least 2 starts to measure a variance".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Runs the SA-TR global search and the Jacobian analysis.
+pub fn assess(
+    robot: &Robot,
+    meas: &Measurements,
+    selection: &Selection,
+    bounds: &BoundSettings,
+    spec: &AssessSpec,
+    control: AssessControl<'_>,
+) -> Result<AssessResult, CalibError> {
+    let start = Instant::now();
+    check(robot, meas, selection, spec)?;
+    let method = meas.method();
+    let m = selection.len();
+    let encoder = match method {
+        Method::OneD => {
+            let (c, r) = stage2::locate_encoder(robot, meas)?;
+            Some((c, r + base_motion_reach(selection, bounds, c.xy().norm())))
+        }
+        Method::ThreeD => None,
+    };
+    let vb = stage2::variable_bounds(selection, bounds, encoder);
+    let base =
+        Problem::new(robot.geometry(), selection.indices.clone(), meas.clone()).single_threaded();
+    let done = AtomicUsize::new(0);
+    let cancel = control.cancel;
+    let run = |k: usize| -> (Vec<f64>, Solution) {
+        let mut problem = base.clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+        rng.set_stream(k as u64);
+        let ctl = Control { cancel };
+        let x0 = match spec.starts_from {
+            StartsFrom::Sa => anneal(&mut problem, &vb, &spec.sa, &mut rng, ctl).0,
+            StartsFrom::Uniform => uniform_point(&vb, &mut rng),
+        };
+        let start_cost = problem.cost(&x0);
+        let settings = Settings::default().with_max_iterations(spec.tr_iterations);
+        let rep = tr::minimize(&mut problem, &x0, &vb, &settings, ctl);
+        let count = problem.residual_count().max(1) as f64;
+        let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+        if let Some(p) = control.progress {
+            p(n, spec.starts);
+        }
+        let sol = Solution {
+            objective: 2.0 * rep.cost / count,
+            start_objective: 2.0 * start_cost / count,
+            iterations: rep.iterations,
+            evaluations: rep.evaluations,
+        };
+        (rep.x, sol)
+    };
+    let runs: Vec<(Vec<f64>, Solution)> = (0..spec.starts).into_par_iter().map(run).collect();
+    let cancelled = cancel.is_some_and(|c| c.load(Ordering::Relaxed));
+    let geo = robot.geometry();
+    let params = (0..m)
+        .map(|k| {
+            let kind = selection.kinds[k];
+            let to_user = |v: f64| if kind.is_angle() { v.to_degrees() } else { v };
+            let nominal = geo.values[selection.indices[k]];
+            let vals: Vec<f64> = runs.iter().map(|(x, _)| to_user(nominal + x[k])).collect();
+            spread(kind, to_user(nominal), &vals, spec.threshold)
+        })
+        .collect();
+    let mut problem = base.clone();
+    let mut x_nom = vec![0.0; problem.dim()];
+    if let Some((c, _)) = encoder {
+        x_nom[m..].copy_from_slice(c.as_slice());
+    }
+    let at_nominal = stage2::identifiability(&mut problem, &x_nom, &selection.kinds);
+    let best = runs
+        .iter()
+        .min_by(|a, b| a.1.objective.total_cmp(&b.1.objective))
+        .map(|r| r.0.clone())
+        .unwrap_or(x_nom);
+    let at_solution = stage2::identifiability(&mut problem, &best, &selection.kinds);
+    Ok(AssessResult {
+        method,
+        params,
+        solutions: runs.into_iter().map(|r| r.1).collect(),
+        at_nominal,
+        at_solution,
+        cancelled,
+        elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
+    })
+}
+
+/// How far the encoder must be free to move to follow a base rotation (theta1) or lift (d1).
+fn base_motion_reach(selection: &Selection, bounds: &BoundSettings, radius_xy: f64) -> f64 {
+    selection
+        .kinds
+        .iter()
+        .map(|k| match k {
+            ParamKind::Theta(0) => 1.5 * radius_xy * bounds.half_width(*k),
+            ParamKind::D(0) => 1.5 * bounds.half_width(*k),
+            _ => 0.0,
+        })
+        .sum()
+}
+
+fn spread(kind: ParamKind, nominal: f64, vals: &[f64], threshold: f64) -> ParamSpread {
+    let n = vals.len().max(1) as f64;
+    let mean = vals.iter().sum::<f64>() / n;
+    let variance = if vals.len() > 1 {
+        vals.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    ParamSpread {
+        kind,
+        nominal,
+        mean,
+        variance,
+        min: vals.iter().cloned().fold(f64::INFINITY, f64::min),
+        max: vals.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+        flagged: variance > threshold,
+    }
+}

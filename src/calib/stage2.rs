@@ -1,0 +1,364 @@
+//! Stage 2: identify the chosen error parameters (eqs. 3.10 and 3.13) and report them with their
+//! uncertainty. For 1DCAL the encoder is first located with the nominal robot (eqs. 3.14-3.15,
+//! from a linear least-squares guess), and confined to the sphere V of §4.3 (centre `p_e0`,
+//! radius twice the largest discrepancy, at least `MIN_V_RADIUS`), enforced as its bounding box.
+//!
+//! Standard errors: for 1DCAL `s^2 H^-1` with `s^2 = SSR / (N - p)`. For 3DCAL the pair
+//! distances share the noise of their points, so the sandwich `sigma^2 H^-1 (J^T B)(J^T B)^T H^-1`
+//! is used, with `B = dl/dm` and `sigma^2 = SSR / (2M - tr(H^-1 (J^T B)(J^T B)^T))`.
+
+use super::identify::{self, Identifiability};
+use super::kinematics::{Geometry, ParamKind};
+use super::objective::{Measurements, Problem};
+use super::params::{BoundSettings, Method, Selection, invisible_reason};
+use super::robots::Robot;
+use super::solve::{self, Bounds, Control, Report, Settings, SolverKind};
+use nalgebra::{DMatrix, Matrix4, Vector3, Vector4};
+use std::time::Instant;
+
+/// Smallest radius of the encoder's sphere V, mm.
+pub const MIN_V_RADIUS: f64 = 10.0;
+
+/// A refusal to calibrate, with a message a person can act on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibError {
+    #[error("{0}")]
+    Refused(String),
+}
+
+fn refuse(msg: impl Into<String>) -> CalibError {
+    CalibError::Refused(msg.into())
+}
+
+/// Everything a Stage 2 solve needs.
+#[derive(Debug, Clone)]
+pub struct Stage2Input<'a> {
+    pub robot: &'a Robot,
+    pub meas: &'a Measurements,
+    pub selection: &'a Selection,
+    pub bounds: &'a BoundSettings,
+    pub solver: SolverKind,
+    pub settings: Settings,
+}
+
+/// One estimated parameter in core units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate {
+    pub kind: ParamKind,
+    pub nominal: f64,
+    pub delta: f64,
+    pub std_error: f64,
+    pub at_bound: bool,
+}
+
+/// The Stage 2 outcome.
+#[derive(Debug, Clone)]
+pub struct Stage2Result {
+    pub method: Method,
+    pub estimates: Vec<Estimate>,
+    /// Encoder location and its standard errors (1DCAL).
+    pub encoder: Option<(Vector3<f64>, Vector3<f64>, bool)>,
+    pub calibrated: Geometry,
+    pub report: Report,
+    /// Full correlation matrix over the variables (errors, then encoder).
+    pub correlation: Vec<Vec<f64>>,
+    pub rms_before: f64,
+    pub rms_after: f64,
+    pub max_before: f64,
+    pub max_after: f64,
+    pub point_residuals_before: Vec<f64>,
+    pub point_residuals_after: Vec<f64>,
+    /// Estimated measurement noise, mm.
+    pub sigma: f64,
+    pub residual_count: usize,
+    pub elapsed_ms: f64,
+}
+
+/// Checks that a selection can be identified from this data at all (Stage 2's refusals).
+pub fn check_selection(
+    robot: &Robot,
+    meas: &Measurements,
+    selection: &Selection,
+) -> Result<(), CalibError> {
+    if meas.joints != robot.joints() {
+        return Err(refuse(format!(
+            "the data has {} joint columns but robot {} has {} joints",
+            meas.joints,
+            robot.name,
+            robot.joints()
+        )));
+    }
+    for k in &selection.kinds {
+        if let Some(why) = invisible_reason(*k) {
+            return Err(refuse(format!(
+                "{} cannot be identified: {why}. Remove it, or run Stage 1 (--stage assess) to examine it",
+                k.name()
+            )));
+        }
+    }
+    let extra = if meas.method() == Method::OneD { 3 } else { 0 };
+    let p = selection.len() + extra;
+    let n = meas.points();
+    if n < 2 * p {
+        return Err(refuse(format!(
+            "too few points: {n} configurations for {p} unknowns{}; at least {} are needed (twice the unknowns, §4.3)",
+            if extra > 0 {
+                " (including the 3 encoder coordinates)"
+            } else {
+                ""
+            },
+            2 * p
+        )));
+    }
+    Ok(())
+}
+
+/// Identifiability of `selection` at error vector `x` (errors, then encoder for 1DCAL).
+pub fn identifiability(problem: &mut Problem, x: &[f64], kinds: &[ParamKind]) -> Identifiability {
+    let dim = problem.dim();
+    let mut h = vec![0.0; dim * dim];
+    let mut g = vec![0.0; dim];
+    problem.normal(x, &mut h, &mut g);
+    let protect: Vec<bool> = (0..dim).map(|k| k >= kinds.len()).collect();
+    let tool: Vec<bool> = (0..dim)
+        .map(|k| k < kinds.len() && kinds[k].is_tool())
+        .collect();
+    identify::analyze(&h, dim, &protect, &tool)
+}
+
+/// Refuses a rank-deficient selection, naming the dependent parameters.
+fn check_rank(problem: &mut Problem, x: &[f64], sel: &Selection) -> Result<(), CalibError> {
+    let id = identifiability(problem, x, &sel.kinds);
+    let name = |k: usize| {
+        if k < sel.len() {
+            sel.kinds[k].name()
+        } else {
+            ["encoder_x", "encoder_y", "encoder_z"][k - sel.len()].to_string()
+        }
+    };
+    if !id.unidentifiable.is_empty() {
+        let names: Vec<String> = id.unidentifiable.iter().map(|&k| name(k)).collect();
+        return Err(refuse(format!(
+            "the data cannot identify {}: the measurements do not change when it does. Remove it or add configurations that move those joints",
+            names.join(", ")
+        )));
+    }
+    if let Some(group) = id.dependent_groups.first() {
+        let names: Vec<String> = group.iter().map(|&k| name(k)).collect();
+        let distinct = distinct_configurations(problem.measurements());
+        return Err(refuse(format!(
+            "the problem is rank-deficient: {} are linearly dependent with this data ({} distinct configurations). Freeze one of them (Stage 1, --stage assess, shows which) or measure more varied configurations",
+            names.join(", "),
+            distinct
+        )));
+    }
+    Ok(())
+}
+
+fn distinct_configurations(meas: &Measurements) -> usize {
+    let mut rows: Vec<Vec<i64>> = (0..meas.points())
+        .map(|i| {
+            meas.q_row(i)
+                .iter()
+                .map(|v| (v * 1e7).round() as i64)
+                .collect()
+        })
+        .collect();
+    rows.sort();
+    rows.dedup();
+    rows.len()
+}
+
+/// Box bounds for the error variables (and the encoder box around `pe0`).
+pub fn variable_bounds(
+    selection: &Selection,
+    settings: &BoundSettings,
+    encoder: Option<(Vector3<f64>, f64)>,
+) -> Bounds {
+    let mut lower: Vec<f64> = selection
+        .kinds
+        .iter()
+        .map(|k| -settings.half_width(*k))
+        .collect();
+    let mut upper: Vec<f64> = lower.iter().map(|v| -v).collect();
+    if let Some((c, r)) = encoder {
+        for k in 0..3 {
+            lower.push(c[k] - r);
+            upper.push(c[k] + r);
+        }
+    }
+    Bounds { lower, upper }
+}
+
+/// Locates the encoder for the nominal robot (eqs. 3.14-3.15) and the sphere V around it.
+pub fn locate_encoder(
+    robot: &Robot,
+    meas: &Measurements,
+) -> Result<(Vector3<f64>, f64), CalibError> {
+    let super::objective::MeasuredValues::Radii(radii) = &meas.values else {
+        return Err(refuse("encoder location needs radial (1D) data"));
+    };
+    let mut probe = Problem::new(robot.geometry(), Vec::new(), meas.clone()).single_threaded();
+    let pts = probe.points_at(&[0.0, 0.0, 0.0]);
+    // |pe - p|^2 = r^2  =>  -2 p.pe + |pe|^2 = r^2 - |p|^2, linear in (pe, |pe|^2).
+    let mut ata = Matrix4::zeros();
+    let mut atb = Vector4::zeros();
+    for (p, r) in pts.iter().zip(radii) {
+        let row = Vector4::new(-2.0 * p.x, -2.0 * p.y, -2.0 * p.z, 1.0);
+        ata += row * row.transpose();
+        atb += row * (r * r - p.norm_squared());
+    }
+    let guess = ata
+        .cholesky()
+        .map(|c| c.solve(&atb))
+        .ok_or_else(|| refuse("cannot locate the encoder: the configurations' tool points are (nearly) coplanar or repeated; measure more varied configurations"))?;
+    let x0 = [guess[0], guess[1], guess[2]];
+    let wide = Bounds {
+        lower: x0.iter().map(|v| v - 1e5).collect(),
+        upper: x0.iter().map(|v| v + 1e5).collect(),
+    };
+    let rep = solve::tr::minimize(
+        &mut probe,
+        &x0,
+        &wide,
+        &Settings::default(),
+        Control::default(),
+    );
+    let pe0 = Vector3::new(rep.x[0], rep.x[1], rep.x[2]);
+    let max_disc = probe
+        .residuals(&rep.x)
+        .iter()
+        .fold(0.0f64, |m, r| m.max(r.abs()));
+    Ok((pe0, (2.0 * max_disc).max(MIN_V_RADIUS)))
+}
+
+/// Runs Stage 2.
+pub fn calibrate(
+    input: &Stage2Input<'_>,
+    control: Control<'_>,
+) -> Result<Stage2Result, CalibError> {
+    let start = Instant::now();
+    let sel = input.selection;
+    check_selection(input.robot, input.meas, sel)?;
+    let method = input.meas.method();
+    let encoder0 = match method {
+        Method::OneD => Some(locate_encoder(input.robot, input.meas)?),
+        Method::ThreeD => None,
+    };
+    let bounds = variable_bounds(sel, input.bounds, encoder0);
+    let mut problem = Problem::new(
+        input.robot.geometry(),
+        sel.indices.clone(),
+        input.meas.clone(),
+    );
+    let mut x0 = vec![0.0; problem.dim()];
+    if let Some((c, _)) = encoder0 {
+        x0[sel.len()..].copy_from_slice(c.as_slice());
+    }
+    check_rank(&mut problem, &x0, sel)?;
+    let report = solve::solve(
+        input.solver,
+        &mut problem,
+        &x0,
+        &bounds,
+        &input.settings,
+        control,
+    );
+    let (rms_before, max_before) = residual_stats(&mut problem, &x0);
+    let (rms_after, max_after) = residual_stats(&mut problem, &report.x);
+    let (cov, sigma) = covariance(&mut problem, &report.x, report.cost);
+    let at_bound = bounds.at_bound(&report.x);
+    let nominal = input.robot.geometry();
+    let m = sel.len();
+    let estimates = (0..m)
+        .map(|k| Estimate {
+            kind: sel.kinds[k],
+            nominal: nominal.values[sel.indices[k]],
+            delta: report.x[k],
+            std_error: cov[(k, k)].max(0.0).sqrt(),
+            at_bound: at_bound[k],
+        })
+        .collect();
+    let encoder = encoder0.map(|_| {
+        let e = Vector3::new(report.x[m], report.x[m + 1], report.x[m + 2]);
+        let s = Vector3::from_fn(|k, _| cov[(m + k, m + k)].max(0.0).sqrt());
+        (e, s, at_bound[m..].iter().any(|b| *b))
+    });
+    let dim = problem.dim();
+    let correlation = (0..dim)
+        .map(|a| {
+            (0..dim)
+                .map(|c| {
+                    let d = (cov[(a, a)] * cov[(c, c)]).sqrt();
+                    if d > 0.0 { cov[(a, c)] / d } else { 0.0 }
+                })
+                .collect()
+        })
+        .collect();
+    Ok(Stage2Result {
+        method,
+        estimates,
+        encoder,
+        calibrated: problem.geometry_at(&report.x),
+        point_residuals_before: problem.point_residuals(&x0),
+        point_residuals_after: problem.point_residuals(&report.x),
+        residual_count: problem.residual_count(),
+        report,
+        correlation,
+        rms_before,
+        rms_after,
+        max_before,
+        max_after,
+        sigma,
+        elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
+    })
+}
+
+/// RMS and largest absolute residual at `x`.
+pub fn residual_stats(problem: &mut Problem, x: &[f64]) -> (f64, f64) {
+    let cost = problem.cost(x);
+    let count = problem.residual_count().max(1);
+    let max = problem.max_abs_residual(x);
+    ((2.0 * cost / count as f64).sqrt(), max)
+}
+
+/// Covariance of the variables at the solution, and the noise estimate (mm).
+fn covariance(problem: &mut Problem, x: &[f64], cost: f64) -> (DMatrix<f64>, f64) {
+    let dim = problem.dim();
+    let mut h = vec![0.0; dim * dim];
+    let mut g = vec![0.0; dim];
+    problem.normal(x, &mut h, &mut g);
+    let hm = DMatrix::from_row_slice(dim, dim, &h);
+    let Some(hinv) = pseudo_inverse(&hm) else {
+        return (DMatrix::from_element(dim, dim, f64::NAN), f64::NAN);
+    };
+    let ssr = 2.0 * cost;
+    match problem.jt_b(x) {
+        Some(jtb) => {
+            let n3 = jtb.len() / dim;
+            let jtb = DMatrix::from_row_slice(dim, n3, &jtb);
+            let c = &jtb * jtb.transpose();
+            let m = problem.residual_count() as f64;
+            let dof = 2.0 * m - (&hinv * &c).trace();
+            let sigma2 = if dof > 0.0 { ssr / dof } else { f64::NAN };
+            (&hinv * c * &hinv * sigma2, sigma2.sqrt())
+        }
+        None => {
+            let dof = problem.residual_count() as f64 - dim as f64;
+            let s2 = if dof > 0.0 { ssr / dof } else { f64::NAN };
+            (hinv * s2, s2.sqrt())
+        }
+    }
+}
+
+fn pseudo_inverse(h: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let d: Vec<f64> = (0..h.nrows()).map(|k| h[(k, k)].max(0.0).sqrt()).collect();
+    if d.iter().any(|v| *v == 0.0) {
+        return None;
+    }
+    let scaled = DMatrix::from_fn(h.nrows(), h.ncols(), |a, c| h[(a, c)] / (d[a] * d[c]));
+    let inv = scaled.try_inverse()?;
+    Some(DMatrix::from_fn(h.nrows(), h.ncols(), |a, c| {
+        inv[(a, c)] / (d[a] * d[c])
+    }))
+}

@@ -1,0 +1,285 @@
+//! Rendering results: the `--json` documents (also the service's job results) and the tables
+//! printed without `--json`, in the manner of Tables 3.6 and 4.1. Units: mm and degrees.
+
+use crate::calib::identify::Identifiability;
+use crate::calib::kinematics::ParamKind;
+use crate::calib::stage1::AssessResult;
+use crate::calib::stage2::Stage2Result;
+use crate::run::Prepared;
+use serde_json::{Value, json};
+use std::fmt::Write;
+
+fn unit(k: ParamKind) -> &'static str {
+    if k.is_angle() { "deg" } else { "mm" }
+}
+
+fn user(k: ParamKind, v: f64) -> f64 {
+    if k.is_angle() { v.to_degrees() } else { v }
+}
+
+/// Finite numbers as JSON numbers, anything else as null.
+fn num(v: f64) -> Value {
+    if v.is_finite() { json!(v) } else { Value::Null }
+}
+
+/// The Stage 2 document (`kincal calibrate --json`).
+pub fn stage2_json(job: &Prepared, r: &Stage2Result) -> Value {
+    let params: Vec<Value> = r
+        .estimates
+        .iter()
+        .map(|e| {
+            let k = e.kind;
+            json!({
+                "name": k.name(),
+                "unit": unit(k),
+                "nominal": user(k, e.nominal),
+                "estimate": user(k, e.nominal + e.delta),
+                "delta": user(k, e.delta),
+                "std_error": num(user(k, e.std_error)),
+                "at_bound": e.at_bound,
+            })
+        })
+        .collect();
+    let count = r.residual_count.max(1) as f64;
+    let mut out = json!({
+        "stage": "identify",
+        "method": r.method.as_str(),
+        "robot": job.robot.name,
+        "model": job.model.map(|m| m.as_str()),
+        "calibrate_tool": job.calibrate_tool,
+        "solver": job.solver.as_str(),
+        "bounds": job.bounds.scenario.as_str(),
+        "points": job.dataset.points(),
+        "residuals": r.residual_count,
+        "parameters": params,
+        "rms_before_mm": r.rms_before,
+        "rms_after_mm": r.rms_after,
+        "max_before_mm": r.max_before,
+        "max_after_mm": r.max_after,
+        "sigma_mm": num(r.sigma),
+        "iterations": r.report.iterations,
+        "evaluations": r.report.evaluations,
+        "termination": r.report.termination.as_str(),
+        "converged": r.report.termination.converged(),
+        "cost_history": r.report.cost_history.iter().map(|c| 2.0 * c / count).collect::<Vec<_>>(),
+        "correlation": r.correlation.iter().map(|row| row.iter().map(|v| num(*v)).collect::<Vec<_>>()).collect::<Vec<_>>(),
+        "point_residuals_before_mm": r.point_residuals_before,
+        "point_residuals_after_mm": r.point_residuals_after,
+        "elapsed_ms": r.elapsed_ms,
+    });
+    if let Some((e, s, at_bound)) = &r.encoder {
+        out["encoder"] = json!({
+            "x": e.x, "y": e.y, "z": e.z,
+            "std_error": [num(s.x), num(s.y), num(s.z)],
+            "at_bound": at_bound,
+        });
+    }
+    out
+}
+
+fn var_name(job: &Prepared, k: usize) -> String {
+    match job.selection.kinds.get(k) {
+        Some(kind) => kind.name(),
+        None => ["encoder_x", "encoder_y", "encoder_z"][k - job.selection.len()].to_string(),
+    }
+}
+
+fn identifiability_json(job: &Prepared, id: &Identifiability) -> Value {
+    let names = |v: &[usize]| v.iter().map(|&k| var_name(job, k)).collect::<Vec<_>>();
+    json!({
+        "rank": id.rank,
+        "condition_number": num(id.condition_number),
+        "singular_values": id.singular_values,
+        "unidentifiable": names(&id.unidentifiable),
+        "dependent_groups": id.dependent_groups.iter().map(|g| names(g)).collect::<Vec<_>>(),
+        "recommended": names(&id.recommended),
+    })
+}
+
+/// Where the variance test and the Jacobian agree: both should name the same suspects.
+fn agreement(job: &Prepared, r: &AssessResult) -> Value {
+    let id = &r.at_nominal;
+    let mut suspects: Vec<usize> = id.unidentifiable.clone();
+    for g in &id.dependent_groups {
+        suspects.extend(g.iter().copied());
+    }
+    let flagged: Vec<usize> = (0..r.params.len())
+        .filter(|&k| r.params[k].flagged)
+        .collect();
+    let only_variance: Vec<String> = flagged
+        .iter()
+        .filter(|k| !suspects.contains(k))
+        .map(|&k| var_name(job, k))
+        .collect();
+    let only_jacobian: Vec<String> = suspects
+        .iter()
+        .filter(|&&k| k < r.params.len() && !flagged.contains(&k))
+        .map(|&k| var_name(job, k))
+        .collect();
+    let groups_flagged = id
+        .dependent_groups
+        .iter()
+        .all(|g| g.iter().any(|k| flagged.contains(k)));
+    json!({
+        "agrees": only_variance.is_empty() && groups_flagged,
+        "flagged_not_in_jacobian": only_variance,
+        "in_dependency_not_flagged": only_jacobian,
+        "note": "a parameter can sit in a dependency yet vary little when its lever arm is short (e.g. tool_x with theta6)",
+    })
+}
+
+/// The Stage 1 document (`kincal calibrate --stage assess --json`).
+pub fn stage1_json(job: &Prepared, r: &AssessResult) -> Value {
+    let params: Vec<Value> = r
+        .params
+        .iter()
+        .map(|p| {
+            json!({
+                "name": p.kind.name(), "unit": unit(p.kind), "nominal": p.nominal,
+                "mean": p.mean, "variance": p.variance, "min": p.min, "max": p.max,
+                "flagged": p.flagged,
+            })
+        })
+        .collect();
+    let n = r.solutions.len().max(1) as f64;
+    json!({
+        "stage": "assess",
+        "method": r.method.as_str(),
+        "robot": job.robot.name,
+        "starts": r.solutions.len(),
+        "starts_from": job.assess.starts_from.as_str(),
+        "seed": job.assess.seed,
+        "threshold": job.assess.threshold,
+        "parameters": params,
+        "flagged": r.params.iter().filter(|p| p.flagged).map(|p| p.kind.name()).collect::<Vec<_>>(),
+        "solutions": r.solutions.iter().map(|s| json!({
+            "cost": s.objective, "start_cost": s.start_objective,
+            "iterations": s.iterations, "evaluations": s.evaluations,
+        })).collect::<Vec<_>>(),
+        "mean_tr_iterations": r.solutions.iter().map(|s| s.iterations as f64).sum::<f64>() / n,
+        "identifiability": identifiability_json(job, &r.at_nominal),
+        "identifiability_at_solution": identifiability_json(job, &r.at_solution),
+        "agreement": agreement(job, r),
+        "elapsed_ms": r.elapsed_ms,
+    })
+}
+
+fn f(v: &Value) -> String {
+    v.as_f64()
+        .map(|x| format!("{x:.3}"))
+        .unwrap_or_else(|| "-".into())
+}
+
+/// A readable table of a result document (either stage).
+pub fn table(doc: &Value) -> String {
+    let mut s = String::new();
+    let stage = doc["stage"].as_str().unwrap_or("identify");
+    let _ = writeln!(
+        s,
+        "{} {} of {} ({} method)",
+        if stage == "assess" {
+            "Stage 1 assessment"
+        } else {
+            "Stage 2 calibration"
+        },
+        doc["solver"].as_str().unwrap_or("SA-TR"),
+        doc["robot"].as_str().unwrap_or("?"),
+        doc["method"].as_str().unwrap_or("?"),
+    );
+    let empty = vec![];
+    let params = doc["parameters"].as_array().unwrap_or(&empty);
+    if stage == "assess" {
+        let _ = writeln!(
+            s,
+            "{:<10} {:>12} {:>12} {:>10}  flag",
+            "parameter", "nominal", "mean", "variance"
+        );
+        for p in params {
+            let _ = writeln!(
+                s,
+                "{:<10} {:>12} {:>12} {:>10}  {}",
+                format!(
+                    "{} {}",
+                    p["name"].as_str().unwrap_or(""),
+                    p["unit"].as_str().unwrap_or("")
+                ),
+                f(&p["nominal"]),
+                f(&p["mean"]),
+                f(&p["variance"]),
+                if p["flagged"].as_bool() == Some(true) {
+                    "FLAGGED"
+                } else {
+                    ""
+                }
+            );
+        }
+        let _ = writeln!(
+            s,
+            "dependent groups: {}",
+            doc["identifiability"]["dependent_groups"]
+        );
+        let _ = writeln!(
+            s,
+            "unidentifiable:   {}",
+            doc["identifiability"]["unidentifiable"]
+        );
+        let _ = writeln!(
+            s,
+            "recommended:      {}",
+            doc["identifiability"]["recommended"]
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "{:<14} {:>11} {:>11} {:>9} {:>9}",
+            "parameter", "nominal", "estimate", "delta", "std err"
+        );
+        for p in params {
+            let _ = writeln!(
+                s,
+                "{:<14} {:>11} {:>11} {:>9} {:>9}{}",
+                format!(
+                    "{} in {}",
+                    p["name"].as_str().unwrap_or(""),
+                    p["unit"].as_str().unwrap_or("")
+                ),
+                f(&p["nominal"]),
+                f(&p["estimate"]),
+                f(&p["delta"]),
+                f(&p["std_error"]),
+                if p["at_bound"].as_bool() == Some(true) {
+                    "  at bound"
+                } else {
+                    ""
+                }
+            );
+        }
+        if doc.get("encoder").is_some() {
+            let e = &doc["encoder"];
+            let _ = writeln!(
+                s,
+                "encoder at ({}, {}, {}) mm",
+                f(&e["x"]),
+                f(&e["y"]),
+                f(&e["z"])
+            );
+        }
+        let _ = writeln!(
+            s,
+            "residual RMS {} -> {} mm, max {} -> {} mm; {} iterations, {} ({})",
+            f(&doc["rms_before_mm"]),
+            f(&doc["rms_after_mm"]),
+            f(&doc["max_before_mm"]),
+            f(&doc["max_after_mm"]),
+            doc["iterations"],
+            doc["termination"].as_str().unwrap_or(""),
+            if doc["converged"].as_bool() == Some(true) {
+                "converged"
+            } else {
+                "NOT converged"
+            }
+        );
+    }
+    let _ = writeln!(s, "elapsed {} ms", f(&doc["elapsed_ms"]));
+    s
+}

@@ -1,0 +1,254 @@
+//! One calibration job from request to JSON, shared by `kincal calibrate` and the service's
+//! worker so both give the same answer: `prepare` checks everything a person could get wrong
+//! (before anything is queued), `execute` runs Stage 1 or Stage 2 and renders the result.
+
+use crate::calib::kinematics::ParamKind;
+use crate::calib::params::{
+    BoundSettings, Method, ModelKind, Scenario, Selection, build_model, parse_selection,
+};
+use crate::calib::robots::{Robot, RobotSpec};
+use crate::calib::solve::{Control, Settings, SolverKind};
+use crate::calib::stage1::{self, AssessSpec, StartsFrom};
+use crate::calib::stage2::{self, CalibError, Stage2Input};
+use crate::dataset::Dataset;
+use crate::report;
+use serde::Deserialize;
+use std::sync::atomic::AtomicBool;
+
+/// Stage 2 (`identify`, the default) or Stage 1 (`assess`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stage {
+    #[default]
+    Identify,
+    Assess,
+}
+
+/// A robot by preset/saved name, or given whole.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum RobotRef {
+    Name(String),
+    Spec(RobotSpec),
+}
+
+/// What a client asks for; the same fields as the CLI's flags.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    pub robot: Option<RobotRef>,
+    #[serde(default)]
+    pub stage: Stage,
+    pub params: Option<Vec<String>>,
+    pub model: Option<String>,
+    #[serde(default)]
+    pub calibrate_tool: bool,
+    pub solver: Option<String>,
+    pub bounds: Option<String>,
+    pub tool_bound: Option<f64>,
+    /// Per-parameter half-widths of Omega (mm or degrees).
+    pub bound_overrides: Option<std::collections::BTreeMap<String, f64>>,
+    pub starts: Option<usize>,
+    pub seed: Option<u64>,
+    pub threshold: Option<f64>,
+    pub starts_from: Option<String>,
+}
+
+/// A validated job, ready to run.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub stage: Stage,
+    pub robot: Robot,
+    pub dataset: Dataset,
+    pub selection: Selection,
+    pub model: Option<ModelKind>,
+    pub calibrate_tool: bool,
+    pub bounds: BoundSettings,
+    pub solver: SolverKind,
+    pub assess: AssessSpec,
+}
+
+/// Why a job was refused or stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RunError {
+    /// The request or data cannot be calibrated as asked (a client error).
+    #[error("{0}")]
+    Invalid(String),
+    #[error("cancelled")]
+    Cancelled,
+}
+
+impl From<CalibError> for RunError {
+    fn from(e: CalibError) -> Self {
+        match e {
+            CalibError::Refused(m) => RunError::Invalid(m),
+        }
+    }
+}
+
+/// Hooks for a running job: a cancel flag and a progress callback (0..1).
+#[derive(Default, Clone, Copy)]
+pub struct Progress<'a> {
+    pub cancel: Option<&'a AtomicBool>,
+    pub on_progress: Option<&'a (dyn Fn(f64) + Sync)>,
+}
+
+fn invalid(m: impl Into<String>) -> RunError {
+    RunError::Invalid(m.into())
+}
+
+/// Largest number of Stage 1 starts a job may ask for.
+pub const MAX_STARTS: usize = 1000;
+
+/// Checks a request against its robot and data.
+pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared, RunError> {
+    if data.joints != robot.joints() {
+        return Err(invalid(format!(
+            "the dataset has {} joint columns (q1..q{}) but robot {} has {} joints",
+            data.joints,
+            data.joints,
+            robot.name,
+            robot.joints()
+        )));
+    }
+    let (selection, model) = match (&spec.params, &spec.model) {
+        (Some(_), Some(_)) => return Err(invalid("give either params or model, not both")),
+        (None, None) => {
+            return Err(invalid(
+                "give params (a list of parameter names) or model (dh, dh- or dh--)",
+            ));
+        }
+        (Some(p), None) => (
+            parse_selection(p, robot.joints()).map_err(|e| invalid(e.to_string()))?,
+            None,
+        ),
+        (None, Some(m)) => {
+            let kind = ModelKind::parse(m)
+                .ok_or_else(|| invalid(format!("unknown model '{m}': use dh, dh- or dh--")))?;
+            (
+                build_model(&robot, kind, spec.calibrate_tool).selection,
+                Some(kind),
+            )
+        }
+    };
+    let solver = match &spec.solver {
+        None => SolverKind::TrustRegion,
+        Some(s) => SolverKind::parse(s)
+            .ok_or_else(|| invalid(format!("unknown solver '{s}': use tr or lm")))?,
+    };
+    let scenario = match &spec.bounds {
+        None => Scenario::Repaired,
+        Some(s) => Scenario::parse(s)
+            .ok_or_else(|| invalid(format!("unknown bounds '{s}': use repaired or out-of-box")))?,
+    };
+    let mut overrides = Vec::new();
+    for (name, v) in spec.bound_overrides.iter().flatten() {
+        let k = ParamKind::parse(name, robot.joints())
+            .ok_or_else(|| invalid(format!("bound_overrides: unknown parameter '{name}'")))?;
+        overrides.push((k, *v));
+    }
+    let bounds = BoundSettings::new(scenario, spec.tool_bound.unwrap_or(10.0), overrides)
+        .map_err(invalid)?;
+    let assess = assess_spec(spec)?;
+    let meas = data.measurements();
+    match spec.stage {
+        Stage::Identify => stage2::check_selection(&robot, &meas, &selection)?,
+        Stage::Assess => stage1::check(&robot, &meas, &selection, &assess)?,
+    }
+    Ok(Prepared {
+        stage: spec.stage,
+        robot,
+        dataset: data.clone(),
+        selection,
+        model,
+        calibrate_tool: spec.calibrate_tool,
+        bounds,
+        solver,
+        assess,
+    })
+}
+
+fn assess_spec(spec: &JobSpec) -> Result<AssessSpec, RunError> {
+    let mut a = AssessSpec::default();
+    if let Some(s) = spec.starts {
+        if !(1..=MAX_STARTS).contains(&s) {
+            return Err(invalid(format!(
+                "starts must be 1 to {MAX_STARTS}, got {s}"
+            )));
+        }
+        a.starts = s;
+    }
+    if let Some(seed) = spec.seed {
+        a.seed = seed;
+    }
+    if let Some(t) = spec.threshold {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(invalid(format!(
+                "threshold must be a positive variance, got {t}"
+            )));
+        }
+        a.threshold = t;
+    }
+    if let Some(s) = &spec.starts_from {
+        a.starts_from = StartsFrom::parse(s)
+            .ok_or_else(|| invalid(format!("unknown starts_from '{s}': use sa or uniform")))?;
+    }
+    Ok(a)
+}
+
+/// Runs a prepared job and renders its result as the CLI's `--json` output.
+pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Value, RunError> {
+    let meas = job.dataset.measurements();
+    let control = Control {
+        cancel: progress.cancel,
+    };
+    let out = match job.stage {
+        Stage::Identify => {
+            let input = Stage2Input {
+                robot: &job.robot,
+                meas: &meas,
+                selection: &job.selection,
+                bounds: &job.bounds,
+                solver: job.solver,
+                settings: Settings::default(),
+            };
+            let res = stage2::calibrate(&input, control)?;
+            if res.report.termination == crate::calib::solve::Termination::Cancelled {
+                return Err(RunError::Cancelled);
+            }
+            report::stage2_json(job, &res)
+        }
+        Stage::Assess => {
+            let cb = |done: usize, total: usize| {
+                if let Some(f) = progress.on_progress {
+                    f(done as f64 / total.max(1) as f64);
+                }
+            };
+            let ctl = stage1::AssessControl {
+                cancel: progress.cancel,
+                progress: Some(&cb),
+            };
+            let res = stage1::assess(
+                &job.robot,
+                &meas,
+                &job.selection,
+                &job.bounds,
+                &job.assess,
+                ctl,
+            )?;
+            if res.cancelled {
+                return Err(RunError::Cancelled);
+            }
+            report::stage1_json(job, &res)
+        }
+    };
+    if let Some(f) = progress.on_progress {
+        f(1.0);
+    }
+    Ok(out)
+}
+
+/// The method of a dataset as the JSON names it.
+pub fn method_name(m: Method) -> &'static str {
+    m.as_str()
+}
