@@ -1,9 +1,9 @@
 //! Identifiability from the Jacobian: eigen-decomposition of the column-scaled normal matrix
 //! `D^-1 J^T J D^-1` (its eigenvalues are the squared singular values of the column-scaled
 //! Jacobian). Zero columns are parameters the data cannot see; each further null direction is a
-//! group of linearly dependent parameters, from which one is removed (the one with the largest
-//! weight in the null vector, a DH parameter before a tool one, never the encoder) until the
-//! rest has full rank. Scaling by column norms makes the test independent of units.
+//! group of linearly dependent parameters. Columns are taken in order of preference (encoder,
+//! tool, then DH parameters in table order); one that adds no rank is dropped and, with the
+//! columns its null vector involves, forms a group. What remains is the recommended selection. Scaling by column norms makes the test independent of units.
 
 use nalgebra::{DMatrix, SymmetricEigen};
 
@@ -49,31 +49,41 @@ pub fn analyze(jtj: &[f64], dim: usize, protect: &[bool], prefer_keep: &[bool]) 
         (Some(_), Some(_)) => f64::INFINITY,
         _ => f64::INFINITY,
     };
+    // Add columns one at a time, protected ones first, then preferred ones, then the rest:
+    // a column that does not raise the rank depends on those already kept, and the null
+    // vector of the kept set plus that column (unique, as the kept set has full rank) names
+    // exactly the parameters it depends on.
+    let mut order: Vec<usize> = keep.iter().copied().filter(|&k| protect[k]).collect();
+    order.extend(
+        keep.iter()
+            .copied()
+            .filter(|&k| !protect[k] && prefer_keep[k]),
+    );
+    order.extend(
+        keep.iter()
+            .copied()
+            .filter(|&k| !protect[k] && !prefer_keep[k]),
+    );
+    let mut kept: Vec<usize> = Vec::with_capacity(keep.len());
     let mut dependent_groups = Vec::new();
-    loop {
-        let (sv, vecs) = spectrum(jtj, dim, &keep, &diag);
-        let (Some(&smax), Some(&smin)) = (sv.first(), sv.last()) else {
-            break;
-        };
-        if smin > RANK_TOL * smax {
-            break;
+    for j in order {
+        kept.push(j);
+        let (sv, vecs) = spectrum(jtj, dim, &kept, &diag);
+        let (smax, smin) = (sv[0], sv[sv.len() - 1]);
+        if smin > RANK_TOL * smax || protect[j] {
+            continue;
         }
         let null = vecs.column(sv.len() - 1);
-        let group: Vec<usize> = (0..keep.len())
+        let mut group: Vec<usize> = (0..kept.len())
             .filter(|&a| null[a].abs() > GROUP_WEIGHT)
-            .map(|a| keep[a])
+            .map(|a| kept[a])
             .collect();
-        let pick = (0..keep.len())
-            .filter(|&a| !protect[keep[a]])
-            .max_by(|&a, &b| {
-                let wa = null[a].abs() * if prefer_keep[keep[a]] { 0.5 } else { 1.0 };
-                let wb = null[b].abs() * if prefer_keep[keep[b]] { 0.5 } else { 1.0 };
-                wa.total_cmp(&wb)
-            });
-        let Some(pick) = pick else { break };
+        group.sort_unstable();
         dependent_groups.push(group);
-        keep.remove(pick);
+        kept.pop();
     }
+    keep = kept;
+    keep.sort_unstable();
     Identifiability {
         rank,
         condition_number,
