@@ -80,6 +80,8 @@ impl Measurements {
 const BLOCK_ROWS: usize = 32;
 /// Residual rows per parallel work unit (fixed, so sums are thread-count independent).
 const ROWS_PER_TASK: usize = 1 << 16;
+/// Fixed number of chunks for the parallel one-off passes (statistics, covariance).
+const PARALLEL_CHUNKS: usize = 8;
 /// Largest pair count whose measured distances are cached (32 MB).
 const CACHE_PAIRS: usize = 1 << 22;
 
@@ -313,45 +315,78 @@ impl Problem {
         out
     }
 
-    /// Per-point residual: RMS of a point's pair residuals (3D) or its radial residual (1D).
-    pub fn point_residuals(&mut self, x: &[f64]) -> Vec<f64> {
+    /// RMS and largest absolute residual, and each point's residual: the RMS of its pair
+    /// residuals (3D) or its radial residual (1D). One pass, no residual vector stored.
+    pub fn summary(&mut self, x: &[f64]) -> ResidualSummary {
         let n = self.meas.points();
+        let count = self.residual_count().max(1) as f64;
         if self.method() == Method::OneD {
-            return self.residuals(x);
+            let r = self.residuals(x);
+            let ss: f64 = r.iter().map(|v| v * v).sum();
+            return ResidualSummary {
+                rms: (ss / count).sqrt(),
+                max_abs: r.iter().fold(0.0, |m, v| m.max(v.abs())),
+                per_point: r,
+            };
         }
-        let mut sq = vec![0.0; n];
-        self.for_each_pair_residual(x, |i, j, r| {
-            sq[i] += r * r;
-            sq[j] += r * r;
-        });
-        sq.iter().map(|s| (s / (n - 1) as f64).sqrt()).collect()
-    }
-
-    /// Largest absolute residual at `x`, without storing the residuals.
-    pub fn max_abs_residual(&mut self, x: &[f64]) -> f64 {
-        if self.method() == Method::OneD {
-            return self.residuals(x).iter().fold(0.0, |m, r| m.max(r.abs()));
-        }
-        let mut max = 0.0f64;
-        self.for_each_pair_residual(x, |_, _, r| max = max.max(r.abs()));
-        max
-    }
-
-    fn for_each_pair_residual(&mut self, x: &[f64], mut f: impl FnMut(usize, usize, f64)) {
         self.forward(x, false);
         let MeasuredValues::Points(p) = &self.meas.values else {
-            return;
+            unreachable!("3D data holds points")
         };
-        let n = p.len();
+        let pts = &self.pts;
+        let run = |&(lo, hi): &(usize, usize)| {
+            let (mut sq, mut max) = (vec![0.0; n], 0.0f64);
+            for i in lo..hi {
+                for j in i + 1..n {
+                    let r = (pts[i] - pts[j]).norm() - (p[i] - p[j]).norm();
+                    sq[i] += r * r;
+                    sq[j] += r * r;
+                    max = max.max(r.abs());
+                }
+            }
+            (sq, max)
+        };
+        let chunks = self.chunks(PARALLEL_CHUNKS);
+        let parts: Vec<(Vec<f64>, f64)> = if self.parallel && self.residual_count() > ROWS_PER_TASK
+        {
+            chunks.par_iter().map(run).collect()
+        } else {
+            chunks.iter().map(run).collect()
+        };
+        let mut sq = vec![0.0; n];
+        let mut max_abs = 0.0f64;
+        for (s, m) in parts {
+            sq.iter_mut().zip(s).for_each(|(a, b)| *a += b);
+            max_abs = max_abs.max(m);
+        }
+        let total: f64 = sq.iter().sum::<f64>() / 2.0;
+        ResidualSummary {
+            rms: (total / count).sqrt(),
+            max_abs,
+            per_point: sq.iter().map(|s| (s / (n - 1) as f64).sqrt()).collect(),
+        }
+    }
+
+    /// `parts` ranges of the outer index with about equal pair counts (fixed, so sums taken
+    /// over them in order do not depend on the thread count).
+    fn chunks(&self, parts: usize) -> Vec<(usize, usize)> {
+        let n = self.meas.points();
+        let total = n * n.saturating_sub(1) / 2;
+        let target = total.div_ceil(parts.max(1)).max(1);
+        let mut out = Vec::new();
+        let (mut start, mut rows) = (0, 0);
         for i in 0..n {
-            for j in i + 1..n {
-                f(
-                    i,
-                    j,
-                    (self.pts[i] - self.pts[j]).norm() - (p[i] - p[j]).norm(),
-                );
+            rows += n - 1 - i;
+            if rows >= target {
+                out.push((start, i + 1));
+                start = i + 1;
+                rows = 0;
             }
         }
+        if start < n {
+            out.push((start, n));
+        }
+        out
     }
 
     /// Sums cost (and normal equations when `acc` is given) over all residual rows.
@@ -388,27 +423,12 @@ impl Problem {
         cost
     }
 
-    /// Splits the rows into fixed tasks: ranges of the outer point index `i`.
+    /// Splits the rows into fixed tasks of about `ROWS_PER_TASK` pairs.
     fn tasks(&self) -> Vec<(usize, usize)> {
         let n = self.meas.points();
         match self.meas.values {
             MeasuredValues::Radii(_) => vec![(0, n)],
-            MeasuredValues::Points(_) => {
-                let mut out = Vec::new();
-                let (mut start, mut rows) = (0, 0);
-                for i in 0..n {
-                    rows += n - 1 - i;
-                    if rows >= ROWS_PER_TASK {
-                        out.push((start, i + 1));
-                        start = i + 1;
-                        rows = 0;
-                    }
-                }
-                if start < n {
-                    out.push((start, n));
-                }
-                out
-            }
+            MeasuredValues::Points(_) => self.chunks(self.residual_count().div_ceil(ROWS_PER_TASK)),
         }
     }
 
@@ -490,41 +510,62 @@ impl Problem {
     /// For 3DCAL: `J^T B`, where `B = d(measured distances)/d(measured points)`, dim x 3N
     /// (row-major). Used for the sandwich covariance, since pair residuals share point noise.
     pub fn jt_b(&mut self, x: &[f64]) -> Option<Vec<f64>> {
+        self.forward(x, true);
         let MeasuredValues::Points(meas) = &self.meas.values else {
             return None;
         };
-        let meas = meas.clone();
-        self.forward(x, true);
         let n = self.meas.points();
         let m = self.selection.len();
-        let mut out = vec![0.0; m * 3 * n];
-        let mut g = vec![0.0; m];
-        for i in 0..n {
-            let ji = &self.jac[i * 3 * m..(i + 1) * 3 * m];
-            for j in i + 1..n {
-                let d = self.pts[i] - self.pts[j];
-                let l = d.norm();
-                let u = if l > 0.0 { d / l } else { Vector3::zeros() };
-                let jj = &self.jac[j * 3 * m..(j + 1) * 3 * m];
-                for c in 0..m {
-                    g[c] = u.x * (ji[c] - jj[c])
-                        + u.y * (ji[m + c] - jj[m + c])
-                        + u.z * (ji[2 * m + c] - jj[2 * m + c]);
-                }
-                let dm = meas[i] - meas[j];
-                let lm = dm.norm();
-                let um = if lm > 0.0 { dm / lm } else { Vector3::zeros() };
-                for c in 0..m {
-                    let row = &mut out[c * 3 * n..(c + 1) * 3 * n];
-                    for k in 0..3 {
-                        row[3 * i + k] += g[c] * um[k];
-                        row[3 * j + k] -= g[c] * um[k];
+        let (pts, jac) = (&self.pts, &self.jac);
+        let run = |&(lo, hi): &(usize, usize)| {
+            let mut out = vec![0.0; m * 3 * n];
+            let mut g = vec![0.0; m];
+            for i in lo..hi {
+                let ji = &jac[i * 3 * m..(i + 1) * 3 * m];
+                for j in i + 1..n {
+                    let d = pts[i] - pts[j];
+                    let l = d.norm();
+                    let u = if l > 0.0 { d / l } else { Vector3::zeros() };
+                    let jj = &jac[j * 3 * m..(j + 1) * 3 * m];
+                    for c in 0..m {
+                        g[c] = u.x * (ji[c] - jj[c])
+                            + u.y * (ji[m + c] - jj[m + c])
+                            + u.z * (ji[2 * m + c] - jj[2 * m + c]);
+                    }
+                    let dm = meas[i] - meas[j];
+                    let lm = dm.norm();
+                    let um = if lm > 0.0 { dm / lm } else { Vector3::zeros() };
+                    for c in 0..m {
+                        let row = &mut out[c * 3 * n..(c + 1) * 3 * n];
+                        for k in 0..3 {
+                            row[3 * i + k] += g[c] * um[k];
+                            row[3 * j + k] -= g[c] * um[k];
+                        }
                     }
                 }
             }
+            out
+        };
+        let chunks = self.chunks(PARALLEL_CHUNKS);
+        let parts: Vec<Vec<f64>> = if self.parallel && self.residual_count() > ROWS_PER_TASK {
+            chunks.par_iter().map(run).collect()
+        } else {
+            chunks.iter().map(run).collect()
+        };
+        let mut total = vec![0.0; m * 3 * n];
+        for p in parts {
+            total.iter_mut().zip(p).for_each(|(a, b)| *a += b);
         }
-        Some(out)
+        Some(total)
     }
+}
+
+/// Residual statistics of one point in parameter space.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResidualSummary {
+    pub rms: f64,
+    pub max_abs: f64,
+    pub per_point: Vec<f64>,
 }
 
 /// The encoder location stored after the `m` error variables.

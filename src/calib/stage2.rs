@@ -264,8 +264,8 @@ pub fn calibrate(
         &input.settings,
         control,
     );
-    let (rms_before, max_before) = residual_stats(&mut problem, &x0);
-    let (rms_after, max_after) = residual_stats(&mut problem, &report.x);
+    let before = problem.summary(&x0);
+    let after = problem.summary(&report.x);
     let (cov, sigma) = covariance(&mut problem, &report.x, report.cost);
     let at_bound = bounds.at_bound(&report.x);
     let nominal = input.robot.geometry();
@@ -300,26 +300,18 @@ pub fn calibrate(
         estimates,
         encoder,
         calibrated: problem.geometry_at(&report.x),
-        point_residuals_before: problem.point_residuals(&x0),
-        point_residuals_after: problem.point_residuals(&report.x),
+        rms_before: before.rms,
+        max_before: before.max_abs,
+        rms_after: after.rms,
+        max_after: after.max_abs,
+        point_residuals_before: before.per_point,
+        point_residuals_after: after.per_point,
         residual_count: problem.residual_count(),
         report,
         correlation,
-        rms_before,
-        rms_after,
-        max_before,
-        max_after,
         sigma,
         elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
     })
-}
-
-/// RMS and largest absolute residual at `x`.
-pub fn residual_stats(problem: &mut Problem, x: &[f64]) -> (f64, f64) {
-    let cost = problem.cost(x);
-    let count = problem.residual_count().max(1);
-    let max = problem.max_abs_residual(x);
-    ((2.0 * cost / count as f64).sqrt(), max)
 }
 
 /// Covariance of the variables at the solution, and the noise estimate (mm).
