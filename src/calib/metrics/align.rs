@@ -1,0 +1,323 @@
+//! The alignment test of §4.1: a best rigid fit, then the misfit.
+//!
+//! The model's points `p_i` (robot base frame) are mapped into the measuring frame by the rigid
+//! transform `(R, t)` minimising `sum |m_i - (R p_i + t)|^2` (no scale). Kabsch/Horn: with the
+//! centroids `p_bar`, `m_bar` and `H = sum (p_i - p_bar)(m_i - m_bar)^T = U S V^T`,
+//! `R = V diag(1, 1, det(V U^T)) U^T` (the last sign rules out a reflection), `t = m_bar - R p_bar`.
+//! The residual `e_i = m_i - (R p_i + t)` is expressed in the measuring frame; `dX, dY, dZ` of
+//! Table 4.1 are `sqrt(mean_i e_{i,x}^2)` etc. in that frame (`axis_rms`), and `axis_rms_base`
+//! gives the same with `R^T e_i`, along the robot's base axes. The position error of Table 4.3 is
+//! `|e_i|`, summarised by `ErrorStats`.
+
+use super::iso::{IsoComparison, iso_comparison};
+use super::{ErrorStats, IMPROVEMENT_FORMULA, MetricsError, error_stats, improvement_percent, rms};
+use crate::calib::kinematics::{Frames, Geometry, frames_into};
+use nalgebra::{Matrix3, Vector3};
+use serde::Serialize;
+
+/// A rigid transform `x -> R x + t` (mm); `rotation` is row-major.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RigidTransform {
+    pub rotation: [[f64; 3]; 3],
+    pub translation: [f64; 3],
+}
+
+impl RigidTransform {
+    pub fn new(r: &Matrix3<f64>, t: &Vector3<f64>) -> Self {
+        let row = |i: usize| [r[(i, 0)], r[(i, 1)], r[(i, 2)]];
+        RigidTransform {
+            rotation: [row(0), row(1), row(2)],
+            translation: [t.x, t.y, t.z],
+        }
+    }
+
+    pub fn rotation_matrix(&self) -> Matrix3<f64> {
+        let r = &self.rotation;
+        Matrix3::new(
+            r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
+        )
+    }
+
+    pub fn translation_vector(&self) -> Vector3<f64> {
+        Vector3::from(self.translation)
+    }
+
+    /// `R p + t`.
+    pub fn apply(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        self.rotation_matrix() * p + self.translation_vector()
+    }
+}
+
+/// The rigid transform (no scale) that best maps `from` onto `to` in least squares.
+pub fn fit_rigid(
+    from: &[Vector3<f64>],
+    to: &[Vector3<f64>],
+) -> Result<RigidTransform, MetricsError> {
+    check_points(from, to)?;
+    let n = from.len() as f64;
+    let cf = from.iter().sum::<Vector3<f64>>() / n;
+    let ct = to.iter().sum::<Vector3<f64>>() / n;
+    let mut h = Matrix3::zeros();
+    for (f, t) in from.iter().zip(to) {
+        h += (f - cf) * (t - ct).transpose();
+    }
+    let svd = h.svd(true, true);
+    let (u, v_t) = match (svd.u, svd.v_t) {
+        (Some(u), Some(v_t)) => (u, v_t),
+        _ => return Err(MetricsError::NonFinite("the points")),
+    };
+    let v = v_t.transpose();
+    let d = (v * u.transpose()).determinant().signum();
+    let r = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
+    Ok(RigidTransform::new(&r, &(ct - r * cf)))
+}
+
+fn check_points(from: &[Vector3<f64>], to: &[Vector3<f64>]) -> Result<(), MetricsError> {
+    if from.len() != to.len() {
+        return Err(MetricsError::Length {
+            what: "the measured points",
+            got: to.len(),
+            expected: from.len(),
+        });
+    }
+    if from.len() < 3 {
+        return Err(MetricsError::TooFew {
+            what: "a rigid fit",
+            need: 3,
+            got: from.len(),
+        });
+    }
+    let finite = |p: &Vector3<f64>| p.iter().all(|v| v.is_finite());
+    if !from.iter().all(finite) {
+        return Err(MetricsError::NonFinite("the computed points"));
+    }
+    if !to.iter().all(finite) {
+        return Err(MetricsError::NonFinite("the measured points"));
+    }
+    Ok(())
+}
+
+/// The outcome of the alignment test for one model.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Alignment {
+    /// Maps model points (robot base frame) into the measuring frame.
+    pub transform: RigidTransform,
+    /// `dX, dY, dZ`: RMS of the residual's components in the measuring frame (Table 4.1).
+    pub axis_rms: [f64; 3],
+    /// The same along the robot's base axes (`R^T e_i`).
+    pub axis_rms_base: [f64; 3],
+    /// `sqrt(mean |e_i|^2)`.
+    pub rms: f64,
+    /// Position error `|e_i|` of each point, in input order.
+    pub errors: Vec<f64>,
+    /// Mean, min, max, spread, standard deviation of `errors` (Table 4.3).
+    pub stats: ErrorStats,
+}
+
+/// Fits `computed` (robot base frame) onto `measured` and reports the misfit.
+pub fn align(
+    computed: &[Vector3<f64>],
+    measured: &[Vector3<f64>],
+) -> Result<Alignment, MetricsError> {
+    let transform = fit_rigid(computed, measured)?;
+    let r = transform.rotation_matrix();
+    let resid: Vec<Vector3<f64>> = computed
+        .iter()
+        .zip(measured)
+        .map(|(p, m)| m - transform.apply(p))
+        .collect();
+    let axis = |k: usize, base: bool| {
+        rms(resid
+            .iter()
+            .map(|e| if base { (r.transpose() * e)[k] } else { e[k] }))
+    };
+    let errors: Vec<f64> = resid.iter().map(|e| e.norm()).collect();
+    Ok(Alignment {
+        transform,
+        axis_rms: [axis(0, false), axis(1, false), axis(2, false)],
+        axis_rms_base: [axis(0, true), axis(1, true), axis(2, true)],
+        rms: rms(errors.iter().copied()),
+        stats: error_stats(&errors).expect("a fit has at least 3 points"),
+        errors,
+    })
+}
+
+/// Improvement percents, calibrated over nominal, `None` where the nominal value is 0.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Improvement3d {
+    pub axis_rms: [Option<f64>; 3],
+    pub rms: Option<f64>,
+    pub mean: Option<f64>,
+    pub max: Option<f64>,
+    pub std_dev: Option<f64>,
+    pub formula: &'static str,
+}
+
+/// 3D validation: the nominal and calibrated models side by side.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Validation3d {
+    pub points: usize,
+    pub nominal: Alignment,
+    pub calibrated: Alignment,
+    pub improvement: Improvement3d,
+    /// ISO 9283 over rows sharing a `pose` label, when there are repeats.
+    pub iso9283: Option<IsoComparison>,
+}
+
+/// Tool points of every configuration; `q` is row-major `points x joints`, radians.
+pub fn model_points(geo: &Geometry, q: &[f64]) -> Vec<Vector3<f64>> {
+    let mut f = Frames::with_joints(geo.joints);
+    q.chunks_exact(geo.joints)
+        .map(|row| {
+            frames_into(geo, row, &mut f);
+            f.point
+        })
+        .collect()
+}
+
+/// Checks that `q` holds `points` rows of `joints` finite values.
+pub(crate) fn check_q(q: &[f64], joints: usize, points: usize) -> Result<(), MetricsError> {
+    if q.len() != joints * points {
+        return Err(MetricsError::Length {
+            what: "the joint values",
+            got: q.len(),
+            expected: joints * points,
+        });
+    }
+    if !q.iter().all(|v| v.is_finite()) {
+        return Err(MetricsError::NonFinite("the joint values"));
+    }
+    Ok(())
+}
+
+/// Validates both models on held-out 3D data: `q` row-major radians, `measured` in mm in the
+/// measuring frame, `poses` the optional `pose` column for ISO 9283.
+pub fn validate_3d(
+    nominal: &Geometry,
+    calibrated: &Geometry,
+    q: &[f64],
+    measured: &[Vector3<f64>],
+    poses: Option<&[String]>,
+) -> Result<Validation3d, MetricsError> {
+    check_q(q, nominal.joints, measured.len())?;
+    if calibrated.joints != nominal.joints {
+        return Err(MetricsError::Length {
+            what: "the calibrated geometry's joints",
+            got: calibrated.joints,
+            expected: nominal.joints,
+        });
+    }
+    let (pn, pc) = (model_points(nominal, q), model_points(calibrated, q));
+    let (an, ac) = (align(&pn, measured)?, align(&pc, measured)?);
+    let iso9283 = match poses {
+        Some(labels) => iso_comparison((&pn, &an), (&pc, &ac), measured, labels)?,
+        None => None,
+    };
+    let imp = |b: f64, a: f64| improvement_percent(b, a);
+    let improvement = Improvement3d {
+        axis_rms: [0, 1, 2].map(|k| imp(an.axis_rms[k], ac.axis_rms[k])),
+        rms: imp(an.rms, ac.rms),
+        mean: imp(an.stats.mean, ac.stats.mean),
+        max: imp(an.stats.max, ac.stats.max),
+        std_dev: imp(an.stats.std_dev, ac.stats.std_dev),
+        formula: IMPROVEMENT_FORMULA,
+    };
+    Ok(Validation3d {
+        points: measured.len(),
+        nominal: an,
+        calibrated: ac,
+        improvement,
+        iso9283,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::kinematics::{rot_x, rot_y, rot_z};
+    use crate::calib::robots::find_preset;
+
+    fn cube() -> Vec<Vector3<f64>> {
+        let mut v = Vec::new();
+        for &x in &[-100.0, 200.0] {
+            for &y in &[-300.0, 300.0] {
+                for &z in &[0.0, 350.0] {
+                    v.push(Vector3::new(x + 900.0, y, z + 400.0));
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn a_known_rotation_and_translation_are_recovered_exactly() {
+        let r = rot_z(0.7) * rot_y(-0.3) * rot_x(2.1);
+        let t = Vector3::new(1500.0, -250.0, 80.0);
+        let from = cube();
+        let to: Vec<_> = from.iter().map(|p| r * p + t).collect();
+        let a = align(&from, &to).unwrap();
+        assert!((a.transform.rotation_matrix() - r).abs().max() < 1e-12);
+        assert!((a.transform.translation_vector() - t).abs().max() < 1e-9);
+        assert!(a.stats.max < 1e-9 && a.rms < 1e-9);
+    }
+
+    #[test]
+    fn a_mirror_image_is_fitted_by_a_proper_rotation() {
+        let from = cube();
+        let to: Vec<_> = from.iter().map(|p| Vector3::new(p.x, p.y, -p.z)).collect();
+        let t = fit_rigid(&from, &to).unwrap();
+        assert!((t.rotation_matrix().determinant() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn misfit_matches_a_hand_computed_four_point_example() {
+        // p = (+-10,0,0), (0,+-10,0); errors e = (0,0,3) on the x pair and (0,0,1) on the y pair.
+        // sum p e^T = 0, so R = I; t = mean e = (0,0,2); residuals (0,0,+-1): dZ = 1, dX = dY = 0,
+        // every |e_i| = 1 (mean 1, std 0). The measuring frame is Rx(90 deg) from the base, so
+        // there the residual lies along -y: axis_rms = (0,1,0), axis_rms_base = (0,0,1).
+        let p = [(10.0, 0.0), (-10.0, 0.0), (0.0, 10.0), (0.0, -10.0)]
+            .map(|(x, y)| Vector3::new(x, y, 0.0));
+        let e = [3.0, 3.0, 1.0, 1.0];
+        let (q, s) = (
+            rot_x(std::f64::consts::FRAC_PI_2),
+            Vector3::new(5.0, 6.0, 7.0),
+        );
+        let m: Vec<_> = (0..4)
+            .map(|i| q * (p[i] + Vector3::new(0.0, 0.0, e[i])) + s)
+            .collect();
+        let a = align(&p, &m).unwrap();
+        let close = |x: [f64; 3], y: [f64; 3]| (0..3).all(|k| (x[k] - y[k]).abs() < 1e-12);
+        assert!(close(a.axis_rms, [0.0, 1.0, 0.0]), "{:?}", a.axis_rms);
+        assert!(
+            close(a.axis_rms_base, [0.0, 0.0, 1.0]),
+            "{:?}",
+            a.axis_rms_base
+        );
+        let want_t = q * Vector3::new(0.0, 0.0, 2.0) + s;
+        assert!((a.transform.translation_vector() - want_t).norm() < 1e-12);
+        assert!((a.stats.mean - 1.0).abs() < 1e-12 && a.stats.std_dev < 1e-12);
+    }
+
+    #[test]
+    fn validate_3d_shows_the_true_model_near_zero_and_the_nominal_far_off() {
+        let robot = find_preset("HP20D").unwrap();
+        let nominal = robot.geometry();
+        let mut truth = nominal.clone();
+        truth.values[1] -= 0.099;
+        truth.values[4 * 2 + 3] += 1.001f64.to_radians();
+        truth.values[24] -= 2.503;
+        let q: Vec<f64> = (0..10 * 6)
+            .map(|k| ((k * 37 % 17) as f64 / 17.0 - 0.5) * 1.6)
+            .collect();
+        let r = rot_z(1.2) * rot_x(0.1);
+        let measured: Vec<_> = model_points(&truth, &q)
+            .iter()
+            .map(|p| r * p + Vector3::new(2000.0, 100.0, -300.0))
+            .collect();
+        let v = validate_3d(&nominal, &truth, &q, &measured, None).unwrap();
+        assert!(v.calibrated.stats.max < 1e-9, "{:?}", v.calibrated.stats);
+        assert!(v.nominal.stats.mean > 1.0, "{:?}", v.nominal.stats);
+        assert!(v.improvement.mean.unwrap() > 99.99);
+        assert!(validate_3d(&nominal, &truth, &q[1..], &measured, None).is_err());
+    }
+}
