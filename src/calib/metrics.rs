@@ -14,7 +14,8 @@ pub mod iso;
 pub mod radial;
 
 pub use align::{
-    Alignment, Improvement3d, RigidTransform, Validation3d, align, fit_rigid, validate_3d,
+    Alignment, Improvement3d, RigidTransform, Validation3d, align, fit_rigid, model_points,
+    validate_3d,
 };
 pub use iso::{IsoPose, IsoReport, iso9283};
 pub use radial::{Improvement1d, Radial1d, Validation1d, fit_encoder, radial_metrics, validate_1d};
