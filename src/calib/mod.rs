@@ -1,7 +1,10 @@
 //! The numerical core: kinematics, error models, objectives, solvers. No web or database code.
 
+pub mod correct;
+pub mod export;
 pub mod identify;
 pub mod kinematics;
+pub mod metrics;
 pub mod objective;
 pub mod params;
 pub mod robots;
