@@ -1,4 +1,6 @@
 //! The numerical core: kinematics, error models, objectives, solvers. No web or database code.
+// Index loops over small fixed dimensions read like the equations they implement.
+#![allow(clippy::needless_range_loop)]
 
 pub mod correct;
 pub mod export;

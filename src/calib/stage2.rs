@@ -345,7 +345,7 @@ fn covariance(problem: &mut Problem, x: &[f64], cost: f64) -> (DMatrix<f64>, f64
 
 fn pseudo_inverse(h: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     let d: Vec<f64> = (0..h.nrows()).map(|k| h[(k, k)].max(0.0).sqrt()).collect();
-    if d.iter().any(|v| *v == 0.0) {
+    if d.contains(&0.0) {
         return None;
     }
     let scaled = DMatrix::from_fn(h.nrows(), h.ncols(), |a, c| h[(a, c)] / (d[a] * d[c]));

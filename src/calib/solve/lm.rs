@@ -57,12 +57,12 @@ pub fn minimize(
             .collect();
         let (xt, dx) = state.trial(&free, &step, bounds);
         let pred = state.predicted(&dx);
-        if !(pred > 0.0) || pred <= settings.ftol * state.cost * 1e-3 {
+        if pred.is_nan() || pred <= 0.0 || pred <= settings.ftol * state.cost * 1e-3 {
             break Termination::CostTolerance;
         }
         let trial_cost = problem.cost(&xt);
         evaluations += 1;
-        if !(trial_cost < state.cost) {
+        if trial_cost.is_nan() || trial_cost >= state.cost {
             lambda *= 10.0;
             failures += 1;
             if failures > 40

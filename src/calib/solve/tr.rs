@@ -51,7 +51,7 @@ pub fn minimize(
             .collect();
         let (xt, dx) = state.trial(&free, &step, bounds);
         let pred = state.predicted(&dx);
-        if !(pred > 0.0) || pred <= settings.ftol * state.cost * 1e-3 {
+        if pred.is_nan() || pred <= 0.0 || pred <= settings.ftol * state.cost * 1e-3 {
             // Nothing left that the model can gain.
             break Termination::CostTolerance;
         }
@@ -59,7 +59,7 @@ pub fn minimize(
         evaluations += 1;
         let rho = (state.cost - trial_cost) / pred;
         let step_norm = state.scaled_norm(&dx);
-        if !(rho >= settings.eta1) || !trial_cost.is_finite() {
+        if rho.is_nan() || rho < settings.eta1 || !trial_cost.is_finite() {
             radius = settings.gamma1 * radius.min(step_norm);
             if radius <= settings.xtol * (settings.xtol + state.scaled_norm(&state.x)) {
                 break Termination::StepTolerance;
