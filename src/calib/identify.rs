@@ -68,6 +68,9 @@ pub fn analyze(jtj: &[f64], dim: usize, protect: &[bool], prefer_keep: &[bool]) 
     let mut dependent_groups = Vec::new();
     for j in order {
         kept.push(j);
+        if protect[j] || full_rank(jtj, dim, &kept, &diag) {
+            continue;
+        }
         let (sv, vecs) = spectrum(jtj, dim, &kept, &diag);
         let (smax, smin) = (sv[0], sv[sv.len() - 1]);
         if smin > RANK_TOL * smax || protect[j] {
@@ -91,6 +94,23 @@ pub fn analyze(jtj: &[f64], dim: usize, protect: &[bool], prefer_keep: &[bool]) 
         unidentifiable,
         dependent_groups,
         recommended: keep,
+    }
+}
+
+/// A cheap first test: the scaled submatrix has a Cholesky factor whose pivots all exceed
+/// the rank tolerance (squared, as pivots are on the normal matrix's scale).
+fn full_rank(jtj: &[f64], dim: usize, keep: &[usize], diag: &[f64]) -> bool {
+    let k = keep.len();
+    let m = DMatrix::from_fn(k, k, |a, c| {
+        let (i, j) = (keep[a], keep[c]);
+        jtj[i * dim + j] / (diag[i] * diag[j])
+    });
+    match m.cholesky() {
+        Some(ch) => {
+            let l = ch.l_dirty();
+            (0..k).all(|a| l[(a, a)] * l[(a, a)] > 1e2 * RANK_TOL * RANK_TOL)
+        }
+        None => false,
     }
 }
 

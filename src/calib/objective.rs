@@ -98,6 +98,8 @@ pub struct Problem {
     pts: Vec<Vector3<f64>>,
     jac: Vec<f64>,
     measured_dist: Option<Vec<f64>>,
+    /// The last `normal` call: point, cost, `J^T J`, `J^T r`.
+    last_normal: Option<(Vec<f64>, f64, Vec<f64>, Vec<f64>)>,
 }
 
 /// Partial sums of one block of residual rows.
@@ -124,6 +126,7 @@ struct Gather {
     rows: usize,
     g: Vec<f64>,
     r: Vec<f64>,
+    tmp: Vec<f64>,
 }
 
 impl Gather {
@@ -133,6 +136,7 @@ impl Gather {
             rows: 0,
             g: vec![0.0; dim * BLOCK_ROWS],
             r: vec![0.0; BLOCK_ROWS],
+            tmp: vec![0.0; dim],
         }
     }
 
@@ -150,6 +154,19 @@ impl Gather {
             }
         }
         self.rows = 0;
+    }
+}
+
+/// `out = u^T (J_i - J_j)` for row-major 3 x m point Jacobians (slices re-cut to `m` so the
+/// loop runs without bounds checks).
+#[inline(always)]
+fn diff_row(ji: &[f64], jj: &[f64], u: &Vector3<f64>, out: &mut [f64]) {
+    let m = out.len();
+    let (i0, i1, i2) = (&ji[..m], &ji[m..2 * m], &ji[2 * m..3 * m]);
+    let (j0, j1, j2) = (&jj[..m], &jj[m..2 * m], &jj[2 * m..3 * m]);
+    let (ux, uy, uz) = (u.x, u.y, u.z);
+    for c in 0..m {
+        out[c] = ux * (i0[c] - j0[c]) + uy * (i1[c] - j1[c]) + uz * (i2[c] - j2[c]);
     }
 }
 
@@ -196,6 +213,7 @@ impl Problem {
             pts: vec![Vector3::zeros(); n],
             jac: vec![0.0; n * 3 * m],
             measured_dist,
+            last_normal: None,
             meas,
         }
     }
@@ -274,7 +292,15 @@ impl Problem {
     }
 
     /// Cost at `x`, and `J^T J` (row-major, dim x dim, full) and `J^T r` written into the buffers.
+    /// The last result is kept, so asking again at the same point costs nothing.
     pub fn normal(&mut self, x: &[f64], jtj: &mut [f64], jtr: &mut [f64]) -> f64 {
+        if let Some((cx, cost, h, g)) = &self.last_normal {
+            if cx.as_slice() == x {
+                jtj.copy_from_slice(h);
+                jtr.copy_from_slice(g);
+                return *cost;
+            }
+        }
         self.forward(x, true);
         let dim = self.dim();
         let mut acc = Partial::new(dim);
@@ -289,6 +315,7 @@ impl Problem {
             }
         }
         jtr.copy_from_slice(&acc.jtr);
+        self.last_normal = Some((x.to_vec(), cost, jtj.to_vec(), jtr.to_vec()));
         cost
     }
 
@@ -460,10 +487,9 @@ impl Problem {
                             let u = if l > 0.0 { d / l } else { Vector3::zeros() };
                             let jj = &self.jac[j * 3 * m..(j + 1) * 3 * m];
                             let row = g.rows;
+                            diff_row(ji, jj, &u, &mut g.tmp[..m]);
                             for c in 0..m {
-                                g.g[c * BLOCK_ROWS + row] = u.x * (ji[c] - jj[c])
-                                    + u.y * (ji[m + c] - jj[m + c])
-                                    + u.z * (ji[2 * m + c] - jj[2 * m + c]);
+                                g.g[c * BLOCK_ROWS + row] = g.tmp[c];
                             }
                             g.r[row] = r;
                             g.rows += 1;
@@ -527,19 +553,16 @@ impl Problem {
                     let l = d.norm();
                     let u = if l > 0.0 { d / l } else { Vector3::zeros() };
                     let jj = &jac[j * 3 * m..(j + 1) * 3 * m];
-                    for c in 0..m {
-                        g[c] = u.x * (ji[c] - jj[c])
-                            + u.y * (ji[m + c] - jj[m + c])
-                            + u.z * (ji[2 * m + c] - jj[2 * m + c]);
-                    }
+                    diff_row(ji, jj, &u, &mut g);
                     let dm = meas[i] - meas[j];
                     let lm = dm.norm();
                     let um = if lm > 0.0 { dm / lm } else { Vector3::zeros() };
+                    let (bi, bj) = (i * 3 * m, j * 3 * m);
                     for c in 0..m {
-                        let row = &mut out[c * 3 * n..(c + 1) * 3 * n];
                         for k in 0..3 {
-                            row[3 * i + k] += g[c] * um[k];
-                            row[3 * j + k] -= g[c] * um[k];
+                            let v = g[c] * um[k];
+                            out[bi + 3 * c + k] += v;
+                            out[bj + 3 * c + k] -= v;
                         }
                     }
                 }
@@ -552,9 +575,16 @@ impl Problem {
         } else {
             chunks.iter().map(run).collect()
         };
+        // Parts hold per-point blocks (point, parameter, axis); return parameter rows.
         let mut total = vec![0.0; m * 3 * n];
         for p in parts {
-            total.iter_mut().zip(p).for_each(|(a, b)| *a += b);
+            for i in 0..n {
+                for c in 0..m {
+                    for k in 0..3 {
+                        total[c * 3 * n + 3 * i + k] += p[i * 3 * m + 3 * c + k];
+                    }
+                }
+            }
         }
         Some(total)
     }
