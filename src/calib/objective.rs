@@ -99,8 +99,11 @@ pub struct Problem {
     jac: Vec<f64>,
     measured_dist: Option<Vec<f64>>,
     /// The last `normal` call: point, cost, `J^T J`, `J^T r`.
-    last_normal: Option<(Vec<f64>, f64, Vec<f64>, Vec<f64>)>,
+    last_normal: Option<Cached>,
 }
+
+/// A memoised `normal` result: point, cost, `J^T J`, `J^T r`.
+type Cached = (Vec<f64>, f64, Vec<f64>, Vec<f64>);
 
 /// Partial sums of one block of residual rows.
 #[derive(Clone)]
@@ -294,12 +297,12 @@ impl Problem {
     /// Cost at `x`, and `J^T J` (row-major, dim x dim, full) and `J^T r` written into the buffers.
     /// The last result is kept, so asking again at the same point costs nothing.
     pub fn normal(&mut self, x: &[f64], jtj: &mut [f64], jtr: &mut [f64]) -> f64 {
-        if let Some((cx, cost, h, g)) = &self.last_normal {
-            if cx.as_slice() == x {
-                jtj.copy_from_slice(h);
-                jtr.copy_from_slice(g);
-                return *cost;
-            }
+        if let Some((cx, cost, h, g)) = &self.last_normal
+            && cx.as_slice() == x
+        {
+            jtj.copy_from_slice(h);
+            jtr.copy_from_slice(g);
+            return *cost;
         }
         self.forward(x, true);
         let dim = self.dim();
