@@ -45,6 +45,10 @@ pub enum Command {
     Simulate(SimulateArgs),
     /// Calibrate a robot from a dataset (Stage 2), or assess parameters (Stage 1).
     Calibrate(CalibrateArgs),
+    /// Export a Stage 2 result: DH table (json, csv), URDF, or home-position pulses.
+    Export(ExportArgs),
+    /// Joint values to command so the calibrated robot reaches targets (from a Stage 2 result).
+    Correct(CorrectArgs),
 }
 
 #[derive(Args, Debug, Clone)]
@@ -155,8 +159,35 @@ pub struct CalibrateArgs {
     /// Variance (unit^2) above which Stage 1 flags a parameter.
     #[arg(long)]
     pub threshold: Option<f64>,
+    /// A held-out dataset (same format) to validate the calibration on.
+    #[arg(long)]
+    pub validate: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    #[command(flatten)]
+    pub robot: RobotArg,
+    /// The JSON that `kincal calibrate --json` printed.
+    #[arg(long)]
+    pub result: PathBuf,
+    /// json, csv, urdf or pulses
+    #[arg(long, default_value = "json")]
+    pub format: String,
+}
+
+#[derive(Args, Debug)]
+pub struct CorrectArgs {
+    #[command(flatten)]
+    pub robot: RobotArg,
+    /// The JSON that `kincal calibrate --json` printed.
+    #[arg(long)]
+    pub result: PathBuf,
+    /// CSV of targets: x,y,z[,rx,ry,rz][,q1..qn as seed] (mm, degrees) or q1..qn (joint targets).
+    #[arg(long)]
+    pub targets: PathBuf,
 }
 
 /// Largest dataset the CLI reads, in rows.
@@ -348,7 +379,14 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         threshold: a.threshold,
         starts_from: a.starts_from.clone(),
     };
-    let job = run::prepare(&spec, robot, &data)?;
+    let mut job = run::prepare(&spec, robot, &data)?;
+    if let Some(path) = &a.validate {
+        let bytes =
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let v = parse_csv(&bytes, CLI_MAX_ROWS)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        job = job.with_validation(v)?;
+    }
     let bar = progress_bar(stage == Stage::Assess);
     let cb = |p: f64| bar.tick(p);
     let doc = run::execute(
@@ -404,4 +442,37 @@ impl DelayedBar {
     fn finish(&self) {
         self.bar.finish_and_clear();
     }
+}
+
+fn read_result(path: &Path) -> Result<serde_json::Value> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a kincal result (JSON)", path.display()))
+}
+
+pub fn export_cmd(a: &ExportArgs) -> Result<()> {
+    let robot = a.robot.load()?;
+    let format = crate::post::ExportFormat::parse(&a.format).with_context(|| {
+        format!(
+            "unknown format '{}': use json, csv, urdf or pulses",
+            a.format
+        )
+    })?;
+    let (_, text) = crate::post::export(&read_result(&a.result)?, &robot, format)?;
+    print!("{text}");
+    if !text.ends_with('\n') {
+        println!();
+    }
+    Ok(())
+}
+
+pub fn correct_cmd(a: &CorrectArgs) -> Result<()> {
+    let robot = a.robot.load()?;
+    let text = std::fs::read_to_string(&a.targets)
+        .with_context(|| format!("cannot read {}", a.targets.display()))?;
+    let targets = crate::post::targets_from_csv(&text, robot.joints())?;
+    let doc = crate::post::correct(&read_result(&a.result)?, &robot, &targets)?;
+    println!("{}", serde_json::to_string_pretty(&doc)?);
+    Ok(())
 }

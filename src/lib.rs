@@ -4,5 +4,6 @@
 pub mod calib;
 pub mod cli;
 pub mod dataset;
+pub mod post;
 pub mod report;
 pub mod run;

@@ -21,6 +21,8 @@ fn main() -> ExitCode {
         } => cli::model_cmd(robot, model, *calibrate_tool, *json),
         Command::Simulate(a) => cli::simulate_cmd(a),
         Command::Calibrate(a) => cli::calibrate_cmd(a),
+        Command::Export(a) => cli::export_cmd(a),
+        Command::Correct(a) => cli::correct_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -63,6 +63,7 @@ pub fn stage2_json(job: &Prepared, r: &Stage2Result) -> Value {
         "converged": r.report.termination.converged(),
         "cost_history": r.report.cost_history.iter().map(|c| 2.0 * c / count).collect::<Vec<_>>(),
         "correlation": r.correlation.iter().map(|row| row.iter().map(|v| num(*v)).collect::<Vec<_>>()).collect::<Vec<_>>(),
+        "calibrated_robot": crate::post::calibrated_robot_spec(&job.robot, &r.calibrated),
         "point_residuals_before_mm": r.point_residuals_before,
         "point_residuals_after_mm": r.point_residuals_after,
         "elapsed_ms": r.elapsed_ms,

@@ -66,6 +66,28 @@ pub struct Prepared {
     pub bounds: BoundSettings,
     pub solver: SolverKind,
     pub assess: AssessSpec,
+    /// Held-out data to validate a Stage 2 result on.
+    pub validation: Option<Dataset>,
+}
+
+impl Prepared {
+    /// Adds a held-out validation dataset (same robot, same kind of measurement).
+    pub fn with_validation(mut self, data: Dataset) -> Result<Self, RunError> {
+        if self.stage != Stage::Identify {
+            return Err(invalid("validation needs a Stage 2 (identify) job"));
+        }
+        if data.joints != self.robot.joints() || data.kind != self.dataset.kind {
+            return Err(invalid(format!(
+                "the validation data ({}, {} joints) does not match the calibration data ({}, {} joints)",
+                data.kind.as_str(),
+                data.joints,
+                self.dataset.kind.as_str(),
+                self.dataset.joints
+            )));
+        }
+        self.validation = Some(data);
+        Ok(self)
+    }
 }
 
 /// Why a job was refused or stopped.
@@ -165,6 +187,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
         bounds,
         solver,
         assess,
+        validation: None,
     })
 }
 
@@ -216,7 +239,11 @@ pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Val
             if res.report.termination == crate::calib::solve::Termination::Cancelled {
                 return Err(RunError::Cancelled);
             }
-            report::stage2_json(job, &res)
+            let mut doc = report::stage2_json(job, &res);
+            if let Some(v) = &job.validation {
+                doc["validation"] = crate::post::validate(&doc, &job.robot, v)?;
+            }
+            doc
         }
         Stage::Assess => {
             let cb = |done: usize, total: usize| {

@@ -257,3 +257,79 @@ fn refusals_explain_themselves_on_stderr() {
         .contains("unknown robot")
     );
 }
+
+#[test]
+fn validate_export_and_correct_work_from_a_result_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = kincal(&[
+        "simulate",
+        "--robot",
+        "MH5-Hi",
+        "--kind",
+        "3d",
+        "--points",
+        "71",
+        "--noise",
+        "0",
+        "--seed",
+        "4",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let csv = dir.path().join("calibration.csv");
+    let val = dir.path().join("validation.csv");
+    let v = ok_json(&[
+        "calibrate",
+        "--robot",
+        "MH5-Hi",
+        "--data",
+        csv.to_str().unwrap(),
+        "--model",
+        "dh-",
+        "--validate",
+        val.to_str().unwrap(),
+        "--json",
+    ]);
+    let before = v["validation"]["nominal"]["stats"]["mean"]
+        .as_f64()
+        .unwrap();
+    let after = v["validation"]["calibrated"]["stats"]["mean"]
+        .as_f64()
+        .unwrap();
+    assert!(after < 1e-6 && before > 0.1, "{before} -> {after}");
+    let result = dir.path().join("result.json");
+    std::fs::write(&result, serde_json::to_string(&v).unwrap()).unwrap();
+    let r = result.to_str().unwrap();
+    let pulses = ok_json(&[
+        "export", "--robot", "MH5-Hi", "--result", r, "--format", "pulses",
+    ]);
+    assert!(pulses["convention"].as_str().unwrap().contains("pulses"));
+    let urdf = kincal(&[
+        "export", "--robot", "MH5-Hi", "--result", r, "--format", "urdf",
+    ]);
+    assert!(String::from_utf8_lossy(&urdf.stdout).contains("<robot name=\"MH5-Hi_calibrated\">"));
+    let targets = dir.path().join("targets.csv");
+    std::fs::write(
+        &targets,
+        "q1,q2,q3,q4,q5,q6\n10,20,-10,5,30,0\n-20,10,15,-5,-40,10\n",
+    )
+    .unwrap();
+    let c = ok_json(&[
+        "correct",
+        "--robot",
+        "MH5-Hi",
+        "--result",
+        r,
+        "--targets",
+        targets.to_str().unwrap(),
+    ]);
+    for corr in c["corrections"].as_array().unwrap() {
+        assert!(corr["position_error_mm"].as_f64().unwrap() < 0.05, "{corr}");
+        assert_eq!(corr["converged"], true);
+    }
+    let msg = refused(&[
+        "export", "--robot", "HP20D", "--result", r, "--format", "pulses",
+    ]);
+    assert!(msg.contains("joints") || msg.contains("pulses"), "{msg}");
+}

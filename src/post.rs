@@ -1,0 +1,262 @@
+//! After a calibration: validation on held-out data, exports for the controller, and target
+//! correction, all from a Stage 2 result document (its `calibrated_robot`) and the nominal
+//! robot, so the CLI and the service give the same answers from a stored result.
+
+use crate::calib::correct::{IkSettings, Target, correct_cartesian, correct_joints};
+use crate::calib::export::{PULSE_CONVENTION, dh_table, home_pulses, to_urdf};
+use crate::calib::kinematics::Geometry;
+use crate::calib::metrics::{validate_1d, validate_3d};
+use crate::calib::params::Method;
+use crate::calib::robots::{Robot, RobotSpec};
+use crate::dataset::Dataset;
+use crate::run::RunError;
+use nalgebra::Vector3;
+use serde::Deserialize;
+use serde_json::{Value, json};
+
+fn invalid(m: impl Into<String>) -> RunError {
+    RunError::Invalid(m.into())
+}
+
+/// The calibrated geometry a Stage 2 result describes.
+pub fn calibrated_geometry(result: &Value, nominal: &Robot) -> Result<Geometry, RunError> {
+    if result["stage"] != "identify" {
+        return Err(invalid(
+            "this needs a Stage 2 (identify) result; Stage 1 only assesses parameters",
+        ));
+    }
+    let spec: RobotSpec = serde_json::from_value(result["calibrated_robot"].clone())
+        .map_err(|e| invalid(format!("the result has no usable calibrated_robot: {e}")))?;
+    let robot = spec.to_robot().map_err(invalid)?;
+    if robot.joints() != nominal.joints() {
+        return Err(invalid(format!(
+            "the result is for {} joints but robot {} has {}",
+            robot.joints(),
+            nominal.name,
+            nominal.joints()
+        )));
+    }
+    Ok(robot.geometry())
+}
+
+/// The calibrated robot as a robot file, for the result document.
+pub fn calibrated_robot_spec(nominal: &Robot, calibrated: &Geometry) -> Value {
+    match dh_table(&nominal.name, &nominal.geometry(), calibrated) {
+        Ok(t) => serde_json::to_value(t.to_robot_spec(nominal.pulses_per_rev.clone()))
+            .unwrap_or(Value::Null),
+        Err(_) => Value::Null,
+    }
+}
+
+/// Nominal and calibrated models side by side on a held-out dataset.
+pub fn validate(result: &Value, nominal: &Robot, data: &Dataset) -> Result<Value, RunError> {
+    let cal = calibrated_geometry(result, nominal)?;
+    if data.joints != nominal.joints() {
+        return Err(invalid(format!(
+            "the validation data has {} joint columns but the robot has {} joints",
+            data.joints,
+            nominal.joints()
+        )));
+    }
+    let q: Vec<f64> = data.q_deg.iter().map(|v| v.to_radians()).collect();
+    let nom = nominal.geometry();
+    let doc = match data.kind {
+        Method::ThreeD => {
+            let pts: Vec<Vector3<f64>> = data
+                .values
+                .chunks(3)
+                .map(|c| Vector3::new(c[0], c[1], c[2]))
+                .collect();
+            let v = validate_3d(&nom, &cal, &q, &pts, data.pose.as_deref())
+                .map_err(|e| invalid(e.to_string()))?;
+            serde_json::to_value(v)
+        }
+        Method::OneD => {
+            let e = &result["encoder"];
+            let seed = match (e["x"].as_f64(), e["y"].as_f64(), e["z"].as_f64()) {
+                (Some(x), Some(y), Some(z)) => Some(Vector3::new(x, y, z)),
+                _ => None,
+            };
+            let v = validate_1d(&nom, &cal, &q, &data.values, data.group.as_deref(), seed)
+                .map_err(|e| invalid(e.to_string()))?;
+            serde_json::to_value(v)
+        }
+    }
+    .map_err(|e| invalid(e.to_string()))?;
+    let mut doc = doc;
+    doc["kind"] = json!(data.kind.as_str());
+    Ok(doc)
+}
+
+/// What `export` can write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExportFormat {
+    Json,
+    Csv,
+    Urdf,
+    Pulses,
+}
+
+impl ExportFormat {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "json" => Some(ExportFormat::Json),
+            "csv" => Some(ExportFormat::Csv),
+            "urdf" => Some(ExportFormat::Urdf),
+            "pulses" => Some(ExportFormat::Pulses),
+            _ => None,
+        }
+    }
+}
+
+/// An export: its media type and text.
+pub fn export(
+    result: &Value,
+    nominal: &Robot,
+    format: ExportFormat,
+) -> Result<(&'static str, String), RunError> {
+    let cal = calibrated_geometry(result, nominal)?;
+    let nom = nominal.geometry();
+    let table = dh_table(&nominal.name, &nom, &cal).map_err(|e| invalid(e.to_string()))?;
+    let json_text = |v: Value| serde_json::to_string_pretty(&v).unwrap_or_default();
+    Ok(match format {
+        ExportFormat::Json => (
+            "application/json",
+            json_text(serde_json::to_value(&table).unwrap_or(Value::Null)),
+        ),
+        ExportFormat::Csv => ("text/csv", table.to_csv()),
+        ExportFormat::Urdf => (
+            "application/xml",
+            to_urdf(&format!("{}_calibrated", nominal.name), &cal),
+        ),
+        ExportFormat::Pulses => {
+            let ppr = nominal.pulses_per_rev.as_ref().ok_or_else(|| {
+                invalid(format!(
+                    "robot {} has no axis resolutions (pulses_per_rev); pulses can be exported for robots that give them, e.g. MH5-Hi",
+                    nominal.name
+                ))
+            })?;
+            let p = home_pulses(&nom, &cal, ppr).map_err(|e| invalid(e.to_string()))?;
+            let mut v = serde_json::to_value(p).unwrap_or(Value::Null);
+            v["convention"] = json!(PULSE_CONVENTION);
+            ("application/json", json_text(v))
+        }
+    })
+}
+
+/// One target: a Cartesian position (mm) with optional RPY orientation (degrees) and an optional
+/// joint seed picking the branch, or joint values `q` (degrees) for the nominal controller.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetSpec {
+    pub x: Option<f64>,
+    pub y: Option<f64>,
+    pub z: Option<f64>,
+    pub rx: Option<f64>,
+    pub ry: Option<f64>,
+    pub rz: Option<f64>,
+    pub seed: Option<Vec<f64>>,
+    pub q: Option<Vec<f64>>,
+}
+
+/// Largest number of targets one request may correct.
+pub const MAX_TARGETS: usize = 10_000;
+
+/// Joint values to command to the nominal controller so the real robot reaches each target.
+pub fn correct(result: &Value, nominal: &Robot, targets: &[TargetSpec]) -> Result<Value, RunError> {
+    let cal = calibrated_geometry(result, nominal)?;
+    let nom = nominal.geometry();
+    if targets.is_empty() || targets.len() > MAX_TARGETS {
+        return Err(invalid(format!(
+            "give 1 to {MAX_TARGETS} targets, got {}",
+            targets.len()
+        )));
+    }
+    let settings = IkSettings::default();
+    let n = nominal.joints();
+    let mut out = Vec::with_capacity(targets.len());
+    for (i, t) in targets.iter().enumerate() {
+        let at = |m: String| invalid(format!("target {}: {m}", i + 1));
+        let c = match (&t.q, t.x, t.y, t.z) {
+            (Some(q), None, None, None) => {
+                correct_joints(&nom, &cal, q, &settings).map_err(|e| at(e.to_string()))?
+            }
+            (None, Some(x), Some(y), Some(z)) => {
+                let rpy = match (t.rx, t.ry, t.rz) {
+                    (Some(a), Some(b), Some(c)) => Some([a, b, c]),
+                    (None, None, None) => None,
+                    _ => return Err(at("give all of rx, ry, rz or none".into())),
+                };
+                let seed = t.seed.clone().unwrap_or_else(|| vec![0.0; n]);
+                let target = Target::from_xyz_rpy_deg([x, y, z], rpy);
+                correct_cartesian(&nom, &cal, &target, &seed, &settings)
+                    .map_err(|e| at(e.to_string()))?
+            }
+            _ => {
+                return Err(at(
+                    "give either q (joint values) or x, y, z (and optionally rx, ry, rz, seed)"
+                        .into(),
+                ));
+            }
+        };
+        out.push(serde_json::to_value(c).unwrap_or(Value::Null));
+    }
+    Ok(json!({ "robot": nominal.name, "corrections": out }))
+}
+
+/// Reads targets from CSV: `x,y,z[,rx,ry,rz][,q1..qn]` (the q columns are the seed) or `q1..qn`.
+pub fn targets_from_csv(text: &str, joints: usize) -> Result<Vec<TargetSpec>, RunError> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(text.trim_start_matches('\u{feff}').as_bytes());
+    let header: Vec<String> = rdr
+        .headers()
+        .map_err(|e| invalid(format!("targets: {e}")))?
+        .iter()
+        .map(|h| h.to_ascii_lowercase())
+        .collect();
+    let col = |name: &str| header.iter().position(|h| h == name);
+    let qcols: Vec<usize> = (1..=joints).filter_map(|i| col(&format!("q{i}"))).collect();
+    let mut out = Vec::new();
+    for (row, rec) in rdr.records().enumerate() {
+        let line = row + 2;
+        let rec = rec.map_err(|e| invalid(format!("targets line {line}: {e}")))?;
+        let num = |c: Option<usize>| -> Result<Option<f64>, RunError> {
+            let Some(c) = c else { return Ok(None) };
+            let s = rec.get(c).unwrap_or("");
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .map(Some)
+                .ok_or_else(|| {
+                    invalid(format!(
+                        "targets line {line}, column {}: '{s}' is not a number",
+                        c + 1
+                    ))
+                })
+        };
+        let q: Option<Vec<f64>> = if qcols.len() == joints {
+            Some(
+                qcols
+                    .iter()
+                    .map(|&c| num(Some(c)).map(|v| v.unwrap_or(0.0)))
+                    .collect::<Result<_, _>>()?,
+            )
+        } else {
+            None
+        };
+        let (x, y, z) = (num(col("x"))?, num(col("y"))?, num(col("z"))?);
+        let cart = x.is_some();
+        out.push(TargetSpec {
+            x,
+            y,
+            z,
+            rx: num(col("rx"))?,
+            ry: num(col("ry"))?,
+            rz: num(col("rz"))?,
+            seed: if cart { q.clone() } else { None },
+            q: if cart { None } else { q },
+        });
+    }
+    Ok(out)
+}
