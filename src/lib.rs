@@ -4,6 +4,7 @@
 pub mod calib;
 pub mod cli;
 pub mod dataset;
+pub mod html_report;
 pub mod post;
 pub mod report;
 pub mod run;
