@@ -136,3 +136,76 @@ fn standard_errors_match_the_spread_over_200_noisy_repetitions() {
         }
     }
 }
+
+#[test]
+fn a_parameter_held_by_a_tight_bound_is_reported_at_the_bound() {
+    use kincal::calib::kinematics::ParamKind;
+    use kincal::calib::params::{BoundSettings, Scenario};
+    use kincal::calib::solve::{Control, Settings};
+    use kincal::calib::stage2::{Stage2Input, calibrate};
+    let r = robot("HP20D");
+    let s = sim(&r, Method::ThreeD, 87, 0.0, 5);
+    let meas = measurements(&r, &s, Method::ThreeD);
+    let sel = dh_minus(&r);
+    // theta3's true error is 1.001 deg: a 0.5 deg bound must hold it there.
+    let bounds =
+        BoundSettings::new(Scenario::Repaired, 10.0, vec![(ParamKind::Theta(2), 0.5)]).unwrap();
+    let input = Stage2Input {
+        robot: &r,
+        meas: &meas,
+        selection: &sel,
+        bounds: &bounds,
+        solver: SolverKind::TrustRegion,
+        settings: Settings::default(),
+    };
+    let res = calibrate(&input, Control::default()).unwrap();
+    let t3 = res
+        .estimates
+        .iter()
+        .find(|e| e.kind == ParamKind::Theta(2))
+        .unwrap();
+    assert!(
+        t3.at_bound && (t3.delta.to_degrees() - 0.5).abs() < 1e-9,
+        "{t3:?}"
+    );
+    // Others may be pushed to their bounds while compensating; each flag must be true to fact.
+    for e in &res.estimates {
+        let w = bounds.half_width(e.kind);
+        assert_eq!(
+            e.at_bound,
+            (e.delta.abs() - w).abs() < 1e-9 * w,
+            "{}",
+            e.kind.name()
+        );
+    }
+}
+
+#[test]
+fn repeated_configurations_are_refused_as_rank_deficient() {
+    use kincal::calib::params::BoundSettings;
+    use kincal::calib::solve::{Control, Settings};
+    use kincal::calib::stage2::{Stage2Input, calibrate};
+    let r = robot("HP20D");
+    let s = sim(&r, Method::ThreeD, 3, 0.0, 6);
+    // 30 rows, but only three distinct configurations.
+    let q: Vec<f64> = (0..10).flat_map(|_| s.calibration.q.clone()).collect();
+    let xyz: Vec<f64> = (0..10).flat_map(|_| s.calibration.values.clone()).collect();
+    let meas = Measurements::three_d(6, q, xyz);
+    let sel = kincal::calib::params::parse_selection(&["a2", "theta2", "theta3", "d4"], 6).unwrap();
+    let bounds = BoundSettings::default();
+    let input = Stage2Input {
+        robot: &r,
+        meas: &meas,
+        selection: &sel,
+        bounds: &bounds,
+        solver: SolverKind::TrustRegion,
+        settings: Settings::default(),
+    };
+    let err = calibrate(&input, Control::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("rank-deficient") && err.contains("3 distinct configurations"),
+        "{err}"
+    );
+}
