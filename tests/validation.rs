@@ -12,23 +12,9 @@ use rand::{Rng, SeedableRng};
 
 /// Table 4.1's errors, plus (if `unmodeled`) ones DH(-) cannot represent: twists, a zero d.
 fn real_robot(nominal: &Geometry, unmodeled: bool) -> Geometry {
-    let mut g = nominal.clone();
+    let mut g = kincal::calib::synth::reference_truth(&find_preset("HP20D").unwrap()).unwrap();
+    assert_eq!(g.joints, nominal.joints);
     let deg = |v: f64| v.to_radians();
-    for (k, d) in [
-        (ParamKind::A(0), -0.099),
-        (ParamKind::A(1), 0.971),
-        (ParamKind::A(2), 0.071),
-        (ParamKind::D(3), -0.034),
-        (ParamKind::Theta(1), deg(0.135)),
-        (ParamKind::Theta(2), deg(1.001)),
-        (ParamKind::Theta(3), deg(-0.156)),
-        (ParamKind::Theta(4), deg(0.614)),
-        (ParamKind::ToolX, -2.503),
-        (ParamKind::ToolY, -0.327),
-        (ParamKind::ToolZ, 0.536),
-    ] {
-        g.values[k.index(6)] += d;
-    }
     if unmodeled {
         for (k, d) in [
             (ParamKind::Alpha(1), deg(0.03)),

@@ -120,32 +120,16 @@ fn correction(nominal: &Geometry, out: IkOutcome, q_nom: &[f64]) -> Correction {
 mod tests {
     use super::ik::rotation_vector;
     use super::*;
-    use crate::calib::kinematics::{ParamKind, rot_x, rot_y, rot_z, tool_point};
+    use crate::calib::kinematics::{rot_x, rot_y, rot_z, tool_point};
     use crate::calib::robots::find_preset;
     use nalgebra::Vector3;
     use rand::{Rng, SeedableRng};
 
     /// HP20D nominal and the "real" robot: nominal plus Table 4.1's 3DCAL deltas.
     fn hp20d() -> (Geometry, Geometry) {
-        let nominal = find_preset("HP20D").unwrap().geometry();
-        let mut real = nominal.clone();
-        let deg = |v: f64| v.to_radians();
-        for (k, d) in [
-            (ParamKind::A(0), -0.099),
-            (ParamKind::A(1), 0.971),
-            (ParamKind::A(2), 0.071),
-            (ParamKind::D(3), -0.034),
-            (ParamKind::Theta(1), deg(0.135)),
-            (ParamKind::Theta(2), deg(1.001)),
-            (ParamKind::Theta(3), deg(-0.156)),
-            (ParamKind::Theta(4), deg(0.614)),
-            (ParamKind::ToolX, -2.503),
-            (ParamKind::ToolY, -0.327),
-            (ParamKind::ToolZ, 0.536),
-        ] {
-            real.values[k.index(6)] += d;
-        }
-        (nominal, real)
+        let robot = find_preset("HP20D").unwrap();
+        let real = crate::calib::synth::reference_truth(&robot).unwrap();
+        (robot.geometry(), real)
     }
 
     /// Joint targets (degrees) away from the wrist singularity (|q5| >= 20 deg).

@@ -101,6 +101,17 @@ pub fn default_errors(robot: &Robot, rng: &mut impl Rng) -> Vec<(ParamKind, f64)
         .collect()
 }
 
+/// The nominal geometry plus the dissertation's errors for a preset (Tables 4.1, 4.3, 4.6).
+pub fn reference_truth(robot: &Robot) -> Option<Geometry> {
+    reference_estimates(&robot.name)?;
+    let mut g = robot.geometry();
+    let mut unused = ChaCha8Rng::seed_from_u64(0);
+    for (k, d) in default_errors(robot, &mut unused) {
+        g.values[k.index(robot.joints())] += d;
+    }
+    Some(g)
+}
+
 fn unmodeled_errors(
     robot: &Robot,
     (twist, length): (f64, f64),
