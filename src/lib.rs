@@ -2,4 +2,10 @@
 //! kincal: kinematic calibration of industrial robots from 3D positions or 1D radial distances.
 
 pub mod calib;
+pub mod config;
 pub mod dataset;
+pub mod db;
+pub mod http;
+pub mod run_shim;
+pub mod startup;
+pub mod worker;

@@ -1,0 +1,69 @@
+//! Settings of `kincal serve`, read once from flags or `KINCAL_*` variables.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Flags of `kincal serve`; every one can also come from the environment.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ServeArgs {
+    /// Address to listen on (loopback by default; port 0 picks a free port).
+    #[arg(long, env = "KINCAL_ADDR", default_value = "127.0.0.1:8080")]
+    pub addr: SocketAddr,
+    /// SQLite database file, created on first start.
+    #[arg(long, env = "KINCAL_DB", default_value = "kincal.db")]
+    pub db: PathBuf,
+    /// When set, every write needs `Authorization: Bearer <token>`.
+    #[arg(long, env = "KINCAL_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// Directory served at `/` (the browser GUI); nothing outside it is served.
+    #[arg(long, env = "KINCAL_STATIC_DIR", default_value = "static")]
+    pub static_dir: PathBuf,
+    /// Largest dataset upload in bytes (413 beyond it).
+    #[arg(long, env = "KINCAL_UPLOAD_LIMIT", default_value_t = 16 * 1024 * 1024)]
+    pub upload_limit: usize,
+    /// Most data rows a dataset may have.
+    #[arg(long, env = "KINCAL_MAX_ROWS", default_value_t = 100_000)]
+    pub max_rows: usize,
+    /// Most jobs that may wait in the queue (429 beyond it).
+    #[arg(long, env = "KINCAL_MAX_QUEUED", default_value_t = 1000)]
+    pub max_queued: i64,
+    /// Jobs run at once; defaults to the number of cores.
+    #[arg(long, env = "KINCAL_WORKERS")]
+    pub workers: Option<usize>,
+    /// Seconds a claimed job's lease lasts without a heartbeat.
+    #[arg(long, env = "KINCAL_LEASE_SECS", default_value_t = 30.0)]
+    pub lease_secs: f64,
+    /// Attempts before a job whose worker keeps dying is failed.
+    #[arg(long, env = "KINCAL_MAX_ATTEMPTS", default_value_t = 3)]
+    pub max_attempts: i64,
+    /// Origin allowed by CORS (none by default).
+    #[arg(long, env = "KINCAL_CORS_ORIGIN")]
+    pub cors_origin: Option<String>,
+    /// Seconds before a request (other than an upload) is answered with 408.
+    #[arg(long, env = "KINCAL_REQUEST_TIMEOUT", default_value_t = 30)]
+    pub request_timeout_secs: u64,
+}
+
+impl ServeArgs {
+    /// The defaults, as if `kincal serve` were given no flags (environment ignored).
+    pub fn defaults() -> Self {
+        use clap::{Args, FromArgMatches};
+        let cmd = ServeArgs::augment_args(clap::Command::new("kincal"));
+        let mut cmd = cmd.mut_args(|a| a.env(None::<&str>));
+        let matches = cmd
+            .try_get_matches_from_mut(["kincal"])
+            .expect("defaults parse");
+        ServeArgs::from_arg_matches(&matches).expect("defaults parse")
+    }
+
+    pub fn worker_count(&self) -> usize {
+        self.workers
+            .filter(|&n| n > 0)
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }
+
+    pub fn lease(&self) -> Duration {
+        Duration::from_secs_f64(self.lease_secs.clamp(0.2, 86_400.0))
+    }
+}

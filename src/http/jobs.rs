@@ -1,0 +1,232 @@
+//! `/api/jobs`: submit (validated with `prepare` before anything is stored), poll, cancel, delete.
+
+use super::AppState;
+use super::error::{ApiError, ApiJson, ApiResult, parse_id};
+use super::robots;
+use crate::dataset::parse_csv;
+use crate::db::{self, jobs::JobRow};
+use crate::run_shim::prepare;
+use crate::worker::request;
+use axum::Router;
+use axum::extract::{Path, Query, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct JobView {
+    pub id: i64,
+    /// queued | running | succeeded | failed | cancelled
+    pub status: String,
+    /// 0..1
+    pub progress: f64,
+    pub attempt: i64,
+    pub dataset_id: i64,
+    pub validation_dataset_id: Option<i64>,
+    /// The seed the run uses (the request's, or one chosen at submission).
+    pub seed: u64,
+    pub cancel_requested: bool,
+    pub created_at: String,
+    pub started_at: Option<String>,
+    pub finished_at: Option<String>,
+    pub error: Option<String>,
+    /// The request as submitted, with `seed` filled in.
+    #[schema(value_type = Object)]
+    pub request: Value,
+    /// Exactly what `kincal calibrate --json` prints; null until the job succeeds (and in lists).
+    #[schema(value_type = Object)]
+    pub result: Option<Value>,
+}
+
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Submitted {
+    pub id: i64,
+    pub status: &'static str,
+}
+
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+pub struct ListQuery {
+    /// Only jobs with this status.
+    pub status: Option<String>,
+    /// At most this many (default 100, at most 1000).
+    pub limit: Option<i64>,
+}
+
+const STATUSES: [&str; 5] = ["queued", "running", "succeeded", "failed", "cancelled"];
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/api/jobs", get(list_jobs).post(create_job))
+        .route("/api/jobs/{id}", get(get_job).delete(delete_job))
+        .route("/api/jobs/{id}/cancel", post(cancel_job))
+}
+
+fn view(row: JobRow) -> JobView {
+    let parse = |s: &str| serde_json::from_str(s).unwrap_or(Value::String(s.to_owned()));
+    JobView {
+        id: row.id,
+        status: row.status,
+        progress: row.progress,
+        attempt: row.attempt,
+        dataset_id: row.dataset_id,
+        validation_dataset_id: row.validation_dataset_id,
+        seed: row.seed as u64,
+        cancel_requested: row.cancel_requested,
+        created_at: row.created_at,
+        started_at: row.started_at,
+        finished_at: row.finished_at,
+        error: row.error,
+        request: parse(&row.request),
+        result: row.result.as_deref().map(parse),
+    }
+}
+
+/// Largest seed chosen by the server: exact in JSON's doubles.
+const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
+
+#[utoipa::path(post, path = "/api/jobs", tag = "jobs",
+    request_body(content = Object, description = "dataset_id, robot (a name or a robot object), stage, params or model, calibrate_tool, solver, bounds, tool_bound, starts, seed, threshold"),
+    responses((status = 202, body = Submitted), (status = 422), (status = 429)))]
+pub async fn create_job(
+    State(state): State<AppState>,
+    ApiJson(mut body): ApiJson<Value>,
+) -> ApiResult<Response> {
+    let mut req = request::split(&body).map_err(ApiError::Unprocessable)?;
+    let seed = match req.spec.seed {
+        Some(s) => s,
+        None => {
+            let s = rand::thread_rng().gen_range(0..=MAX_AUTO_SEED);
+            req.spec.seed = Some(s);
+            body["seed"] = Value::from(s);
+            s
+        }
+    };
+    for id in std::iter::once(req.dataset_id).chain(req.validation_dataset_id) {
+        if db::datasets::get(&state.pool, id).await?.is_none() {
+            return Err(ApiError::unprocessable(format!("no dataset with id {id}")));
+        }
+    }
+    let csv = db::datasets::csv(&state.pool, req.dataset_id)
+        .await?
+        .ok_or_else(|| ApiError::unprocessable(format!("no dataset with id {}", req.dataset_id)))?;
+    let robot = robots::resolve(&state.pool, &req.spec.robot).await?;
+    let robot_json = serde_json::to_string(&robot.to_spec()).map_err(anyhow::Error::from)?;
+    let spec = req.spec.clone();
+    tokio::task::spawn_blocking(move || -> Result<(), String> {
+        let data = parse_csv(&csv, usize::MAX).map_err(|e| format!("dataset: {e}"))?;
+        prepare(&spec, robot, &data)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    })
+    .await
+    .map_err(|e| anyhow::anyhow!("validating the job failed: {e}"))?
+    .map_err(ApiError::Unprocessable)?;
+
+    let request_json = serde_json::to_string(&body).map_err(anyhow::Error::from)?;
+    let new = db::jobs::NewJob {
+        dataset_id: req.dataset_id,
+        validation_dataset_id: req.validation_dataset_id,
+        request: &request_json,
+        robot: &robot_json,
+        seed: seed as i64,
+    };
+    let id = match db::jobs::insert(&state.pool, new, state.config.max_queued).await? {
+        db::jobs::Submitted::Queued(id) => id,
+        db::jobs::Submitted::QueueFull => {
+            return Err(ApiError::TooManyRequests(format!(
+                "the queue is full ({} jobs waiting); retry later",
+                state.config.max_queued
+            )));
+        }
+        db::jobs::Submitted::DatasetGone => {
+            return Err(ApiError::unprocessable("the dataset was deleted meanwhile"));
+        }
+    };
+    state.queue.notify.notify_one();
+    let location = format!("/api/jobs/{id}");
+    let body = Submitted {
+        id,
+        status: "queued",
+    };
+    Ok((
+        StatusCode::ACCEPTED,
+        [(header::LOCATION, location)],
+        ApiJson(body),
+    )
+        .into_response())
+}
+
+#[utoipa::path(get, path = "/api/jobs", tag = "jobs", params(ListQuery),
+    responses((status = 200, body = [JobView]), (status = 400)))]
+pub async fn list_jobs(
+    State(state): State<AppState>,
+    q: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<ApiJson<Vec<JobView>>> {
+    let Query(q) = q?;
+    if let Some(s) = q.status.as_deref()
+        && !STATUSES.contains(&s)
+    {
+        return Err(ApiError::BadRequest(format!(
+            "unknown status '{s}'; use one of {}",
+            STATUSES.join(", ")
+        )));
+    }
+    let limit = q.limit.unwrap_or(100).clamp(1, 1000);
+    let rows = db::jobs::list(&state.pool, q.status.as_deref(), limit).await?;
+    Ok(ApiJson(rows.into_iter().map(view).collect()))
+}
+
+async fn find(state: &AppState, raw: &str) -> ApiResult<JobRow> {
+    let id = parse_id("job", raw)?;
+    db::jobs::get(&state.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))
+}
+
+#[utoipa::path(get, path = "/api/jobs/{id}", tag = "jobs",
+    responses((status = 200, body = JobView), (status = 404)))]
+pub async fn get_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<ApiJson<JobView>> {
+    Ok(ApiJson(view(find(&state, &id).await?)))
+}
+
+#[utoipa::path(post, path = "/api/jobs/{id}/cancel", tag = "jobs",
+    responses((status = 200, body = JobView), (status = 404), (status = 409)))]
+pub async fn cancel_job(
+    State(state): State<AppState>,
+    Path(raw): Path<String>,
+) -> ApiResult<ApiJson<JobView>> {
+    let id = parse_id("job", &raw)?;
+    match db::jobs::request_cancel(&state.pool, id).await? {
+        db::jobs::Cancel::NotFound => {
+            return Err(ApiError::not_found(format!("no job with id {id}")));
+        }
+        db::jobs::Cancel::Finished => {
+            return Err(ApiError::Conflict(format!("job {id} has already finished")));
+        }
+        db::jobs::Cancel::Requested => state.queue.cancel_local(id),
+        db::jobs::Cancel::Cancelled => {}
+    }
+    Ok(ApiJson(view(find(&state, &raw).await?)))
+}
+
+#[utoipa::path(delete, path = "/api/jobs/{id}", tag = "jobs",
+    responses((status = 204), (status = 404), (status = 409)))]
+pub async fn delete_job(
+    State(state): State<AppState>,
+    Path(raw): Path<String>,
+) -> ApiResult<StatusCode> {
+    let id = parse_id("job", &raw)?;
+    match db::jobs::delete(&state.pool, id).await? {
+        db::jobs::Deleted::Yes => Ok(StatusCode::NO_CONTENT),
+        db::jobs::Deleted::NotFound => Err(ApiError::not_found(format!("no job with id {id}"))),
+        db::jobs::Deleted::Active => Err(ApiError::Conflict(format!(
+            "job {id} is queued or running; cancel it first"
+        ))),
+    }
+}

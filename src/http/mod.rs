@@ -1,0 +1,110 @@
+//! The HTTP side: one router per resource, merged here with auth, timeouts, CORS and static files.
+
+pub mod datasets;
+pub mod error;
+pub mod health;
+pub mod jobs;
+pub mod openapi;
+pub mod robots;
+
+use crate::config::ServeArgs;
+use crate::worker::Queue;
+use axum::Router;
+use axum::extract::{Request, State};
+use axum::http::{HeaderValue, Method, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::response::Response;
+use error::ApiError;
+use sqlx::SqlitePool;
+use std::sync::Arc;
+use std::time::Duration;
+use subtle::ConstantTimeEq;
+use tower_http::cors::CorsLayer;
+use tower_http::services::ServeDir;
+use tower_http::timeout::TimeoutLayer;
+use tower_http::trace::TraceLayer;
+
+#[derive(Clone)]
+pub struct AppState {
+    pub pool: SqlitePool,
+    pub config: Arc<ServeArgs>,
+    pub queue: Arc<Queue>,
+}
+
+pub fn app(state: AppState) -> anyhow::Result<Router> {
+    let cfg = state.config.clone();
+    let timeout = Duration::from_secs(cfg.request_timeout_secs.max(1));
+    let api = Router::new()
+        .merge(robots::router())
+        .merge(datasets::router())
+        .merge(jobs::router())
+        .merge(health::router())
+        .merge(openapi::router())
+        .route("/api/{*rest}", axum::routing::any(api_not_found))
+        .layer(TimeoutLayer::with_status_code(
+            StatusCode::REQUEST_TIMEOUT,
+            timeout,
+        ))
+        .merge(datasets::upload_router(cfg.upload_limit))
+        .layer(middleware::from_fn_with_state(state.clone(), require_token));
+    let mut app = api
+        .fallback_service(ServeDir::new(&cfg.static_dir))
+        .layer(TraceLayer::new_for_http())
+        .with_state(state);
+    if let Some(origin) = &cfg.cors_origin {
+        let origin: HeaderValue = origin
+            .parse()
+            .map_err(|_| anyhow::anyhow!("--cors-origin '{origin}' is not a valid origin"))?;
+        app = app.layer(
+            CorsLayer::new()
+                .allow_origin(origin)
+                .allow_methods([Method::GET, Method::POST, Method::DELETE])
+                .allow_headers([header::AUTHORIZATION, header::CONTENT_TYPE])
+                .expose_headers([header::LOCATION]),
+        );
+    }
+    Ok(app)
+}
+
+async fn api_not_found(method: Method, uri: axum::http::Uri) -> ApiError {
+    ApiError::not_found(format!("no such endpoint: {method} {}", uri.path()))
+}
+
+/// With a token configured, every write needs `Authorization: Bearer <token>`.
+async fn require_token(
+    State(state): State<AppState>,
+    req: Request,
+    next: Next,
+) -> Result<Response, ApiError> {
+    let Some(token) = state.config.token.as_deref() else {
+        return Ok(next.run(req).await);
+    };
+    let m = req.method();
+    if m == Method::GET || m == Method::HEAD || m == Method::OPTIONS {
+        return Ok(next.run(req).await);
+    }
+    let given = req
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .unwrap_or("");
+    if bool::from(given.as_bytes().ct_eq(token.as_bytes())) && !token.is_empty() {
+        Ok(next.run(req).await)
+    } else {
+        Err(ApiError::Unauthorized)
+    }
+}
+
+/// Percent-encodes a path segment (for `Location` headers).
+pub fn path_escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for b in s.bytes() {
+        if b.is_ascii_alphanumeric() || b"-._~".contains(&b) {
+            out.push(b as char);
+        } else {
+            out.push_str(&format!("%{b:02X}"));
+        }
+    }
+    out
+}

@@ -1,0 +1,61 @@
+use super::{AppState, datasets, health, jobs, robots};
+use axum::Router;
+use axum::routing::get;
+use utoipa::OpenApi;
+
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "kincal",
+        description = "Kinematic calibration of industrial robots"
+    ),
+    paths(
+        robots::list_robots,
+        robots::get_robot,
+        robots::create_robot,
+        robots::delete_robot,
+        datasets::create_dataset,
+        datasets::list_datasets,
+        datasets::get_dataset,
+        datasets::get_dataset_csv,
+        datasets::delete_dataset,
+        jobs::create_job,
+        jobs::list_jobs,
+        jobs::get_job,
+        jobs::cancel_job,
+        jobs::delete_job,
+        health::health,
+    ),
+    components(schemas(
+        robots::RobotSummary,
+        robots::RobotView,
+        robots::ModelView,
+        robots::FrozenParam,
+        datasets::DatasetView,
+        jobs::JobView,
+        jobs::Submitted,
+        ErrorBody,
+    ))
+)]
+pub struct ApiDoc;
+
+/// Every error response has this body (CSV errors add `line` and `column`).
+#[derive(serde::Serialize, utoipa::ToSchema)]
+pub struct ErrorBody {
+    pub error: String,
+}
+
+pub fn router() -> Router<AppState> {
+    let doc = ApiDoc::openapi()
+        .to_json()
+        .expect("OpenAPI document serialises");
+    Router::new().route(
+        "/api/openapi.json",
+        get(move || async move {
+            (
+                [(axum::http::header::CONTENT_TYPE, "application/json")],
+                doc,
+            )
+        }),
+    )
+}

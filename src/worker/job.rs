@@ -1,0 +1,147 @@
+//! One attempt at one job: load inputs, run `prepare` + `execute` on the blocking pool, keep the
+//! lease alive, write progress (throttled) and the outcome, all fenced on (id, attempt).
+
+use super::{Ctx, lease_until, request};
+use crate::calib::robots::RobotSpec;
+use crate::dataset::parse_csv;
+use crate::db::{self, jobs::Outcome};
+use crate::run_shim::{Progress, RunError, execute, prepare};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+use tokio::sync::OwnedSemaphorePermit;
+
+/// Progress is written at most this often.
+const PROGRESS_EVERY: Duration = Duration::from_millis(200);
+
+enum Ended {
+    Done(String),
+    Failed(String),
+    Stopped,
+}
+
+pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphorePermit) {
+    let (id, attempt) = (job.id, job.attempt);
+    tracing::info!(job = id, attempt, "job started");
+    let cancel = Arc::new(AtomicBool::new(job.cancel_requested));
+    ctx.queue.lock().insert(id, cancel.clone());
+    let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
+    let beat = tokio::spawn(heartbeat(
+        ctx.clone(),
+        id,
+        attempt,
+        cancel.clone(),
+        progress.clone(),
+    ));
+
+    let ended = match load_inputs(&ctx, &job).await {
+        Ok((csv, robot)) => solve(job.request.clone(), csv, robot, cancel, progress).await,
+        Err(msg) => Ended::Failed(msg),
+    };
+    beat.abort();
+    ctx.queue.lock().remove(&id);
+
+    let (outcome, label) = match &ended {
+        Ended::Done(result) => (Outcome::Succeeded(result), "succeeded"),
+        Ended::Failed(msg) => (Outcome::Failed(msg), "failed"),
+        Ended::Stopped => (Outcome::Stopped, "stopped"),
+    };
+    match db::jobs::finish(&ctx.pool, id, attempt, outcome).await {
+        Ok(true) => tracing::info!(job = id, attempt, outcome = label, "job ended"),
+        Ok(false) => tracing::warn!(job = id, attempt, "lease lost; outcome discarded"),
+        Err(e) => tracing::error!(job = id, attempt, error = %e, "recording the outcome failed"),
+    }
+}
+
+async fn load_inputs(ctx: &Ctx, job: &db::jobs::Claimed) -> Result<(Vec<u8>, RobotSpec), String> {
+    let csv = db::datasets::csv(&ctx.pool, job.dataset_id)
+        .await
+        .map_err(|e| format!("reading dataset {}: {e}", job.dataset_id))?
+        .ok_or_else(|| format!("dataset {} no longer exists", job.dataset_id))?;
+    let robot: RobotSpec =
+        serde_json::from_str(&job.robot).map_err(|e| format!("stored robot is unreadable: {e}"))?;
+    Ok((csv, robot))
+}
+
+async fn solve(
+    request: String,
+    csv: Vec<u8>,
+    robot: RobotSpec,
+    cancel: Arc<AtomicBool>,
+    progress: Arc<AtomicU64>,
+) -> Ended {
+    let task = tokio::task::spawn_blocking(move || -> Result<serde_json::Value, RunError> {
+        let body: serde_json::Value =
+            serde_json::from_str(&request).map_err(|e| RunError::Invalid(e.to_string()))?;
+        let req = request::split(&body).map_err(RunError::Invalid)?;
+        let data = parse_csv(&csv, usize::MAX).map_err(|e| RunError::Invalid(e.to_string()))?;
+        let robot = robot.to_robot().map_err(RunError::Invalid)?;
+        let prepared = prepare(&req.spec, robot, &data)?;
+        let report = |p: f64| progress.store(p.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
+        execute(
+            &prepared,
+            Progress {
+                cancel: Some(&cancel),
+                on_progress: Some(&report),
+            },
+        )
+    });
+    match task.await {
+        Ok(Ok(value)) => match serde_json::to_string(&value) {
+            Ok(s) => Ended::Done(s),
+            Err(e) => Ended::Failed(format!("the result could not be serialised: {e}")),
+        },
+        Ok(Err(RunError::Cancelled)) => Ended::Stopped,
+        Ok(Err(e)) => Ended::Failed(e.to_string()),
+        Err(e) => Ended::Failed(panic_message(e)),
+    }
+}
+
+fn panic_message(e: tokio::task::JoinError) -> String {
+    if !e.is_panic() {
+        return "the calibration task was aborted".into();
+    }
+    let p = e.into_panic();
+    let msg = p
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "no message".into());
+    format!("internal error: the calibration panicked ({msg}); please report it with the request")
+}
+
+/// Every 200 ms writes changed progress; every third of the lease extends the lease and reads
+/// the cancel flag (a cancel from another process, or a lost lease, stops the solve).
+async fn heartbeat(
+    ctx: Ctx,
+    id: i64,
+    attempt: i64,
+    cancel: Arc<AtomicBool>,
+    progress: Arc<AtomicU64>,
+) {
+    let beat_every = (ctx.lease / 3).max(PROGRESS_EVERY);
+    let mut tick = tokio::time::interval(PROGRESS_EVERY);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut last_beat = tokio::time::Instant::now();
+    let mut written = 0f64.to_bits();
+    loop {
+        tick.tick().await;
+        let p = progress.load(Ordering::Relaxed);
+        if last_beat.elapsed() >= beat_every {
+            last_beat = tokio::time::Instant::now();
+            written = p;
+            let lease = lease_until(ctx.lease);
+            match db::jobs::heartbeat(&ctx.pool, id, attempt, lease, f64::from_bits(p)).await {
+                Ok(Some(false)) => {}
+                Ok(Some(true)) | Ok(None) => cancel.store(true, Ordering::Relaxed),
+                Err(e) => tracing::warn!(job = id, error = %e, "heartbeat failed"),
+            }
+        } else if p != written {
+            written = p;
+            if let Err(e) = db::jobs::set_progress(&ctx.pool, id, attempt, f64::from_bits(p)).await
+            {
+                tracing::warn!(job = id, error = %e, "writing progress failed");
+            }
+        }
+    }
+}

@@ -1,0 +1,41 @@
+//! A job request as stored: the `JobSpec` fields plus the dataset references.
+
+use crate::run_shim::JobSpec;
+use serde_json::{Map, Value};
+
+#[derive(Debug, Clone)]
+pub struct JobRequest {
+    pub dataset_id: i64,
+    pub validation_dataset_id: Option<i64>,
+    pub spec: JobSpec,
+}
+
+/// Takes the dataset ids out of a request body and reads the rest as a `JobSpec`; the error
+/// says which field is wrong.
+pub fn split(body: &Value) -> Result<JobRequest, String> {
+    let Value::Object(obj) = body else {
+        return Err("the job request must be a JSON object".into());
+    };
+    let mut rest: Map<String, Value> = obj.clone();
+    let dataset_id = match rest.remove("dataset_id") {
+        None | Some(Value::Null) => {
+            return Err("missing field `dataset_id` (the id POST /api/datasets returned)".into());
+        }
+        Some(v) => id_field("dataset_id", &v)?,
+    };
+    let validation_dataset_id = match rest.remove("validation_dataset_id") {
+        None | Some(Value::Null) => None,
+        Some(v) => Some(id_field("validation_dataset_id", &v)?),
+    };
+    let spec: JobSpec = serde_json::from_value(Value::Object(rest)).map_err(|e| e.to_string())?;
+    Ok(JobRequest {
+        dataset_id,
+        validation_dataset_id,
+        spec,
+    })
+}
+
+fn id_field(name: &str, v: &Value) -> Result<i64, String> {
+    v.as_i64()
+        .ok_or_else(|| format!("`{name}` must be a dataset id (an integer), found {v}"))
+}
