@@ -122,20 +122,19 @@ pub enum Cancel {
 
 pub async fn request_cancel(pool: &SqlitePool, id: i64) -> sqlx::Result<Cancel> {
     let status: Option<String> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
-        "UPDATE jobs SET
-             cancel_requested = CASE WHEN status IN ('queued', 'running') THEN 1 ELSE cancel_requested END,
+        "UPDATE jobs SET cancel_requested = 1,
              status = CASE WHEN status = 'queued' THEN 'cancelled' ELSE status END,
              finished_at = CASE WHEN status = 'queued' THEN {NOW} ELSE finished_at END
-         WHERE id = ? RETURNING status"
+         WHERE id = ? AND status IN ('queued', 'running') RETURNING status"
     )))
     .bind(id)
     .fetch_optional(pool)
     .await?;
     Ok(match status.as_deref() {
-        None => Cancel::NotFound,
         Some("running") => Cancel::Requested,
-        Some("cancelled") => Cancel::Cancelled,
-        Some(_) => Cancel::Finished,
+        Some(_) => Cancel::Cancelled,
+        None if get(pool, id).await?.is_some() => Cancel::Finished,
+        None => Cancel::NotFound,
     })
 }
 
@@ -224,6 +223,19 @@ pub enum Outcome<'a> {
     Stopped,
 }
 
+const FINISH_SUCCEEDED: &str = "UPDATE jobs SET status = 'succeeded', result = ?3, progress = 1,
+         error = NULL, lease_owner = NULL, lease_expires_at = NULL, finished_at = {NOW}
+     WHERE id = ?1 AND attempt = ?2 AND status = 'running'";
+const FINISH_FAILED: &str = "UPDATE jobs SET status = 'failed', error = ?3,
+         lease_owner = NULL, lease_expires_at = NULL, finished_at = {NOW}
+     WHERE id = ?1 AND attempt = ?2 AND status = 'running'";
+// ?3 is NULL here; every variant binds the same three values.
+const FINISH_STOPPED: &str = "UPDATE jobs SET
+         status = CASE WHEN cancel_requested = 1 THEN 'cancelled' ELSE 'queued' END,
+         finished_at = CASE WHEN cancel_requested = 1 THEN {NOW} ELSE NULL END,
+         error = COALESCE(?3, error), lease_owner = NULL, lease_expires_at = NULL
+     WHERE id = ?1 AND attempt = ?2 AND status = 'running'";
+
 /// Records the end of an attempt; `false` if the attempt had lost the job (nothing written).
 pub async fn finish(
     pool: &SqlitePool,
@@ -231,28 +243,17 @@ pub async fn finish(
     attempt: i64,
     outcome: Outcome<'_>,
 ) -> sqlx::Result<bool> {
-    let q = match outcome {
-        Outcome::Succeeded(result) => sqlx::query(sqlx::AssertSqlSafe(format!(
-            "UPDATE jobs SET status = 'succeeded', result = ?3, progress = 1, error = NULL,
-                 lease_owner = NULL, lease_expires_at = NULL, finished_at = {NOW}
-             WHERE id = ?1 AND attempt = ?2 AND status = 'running'"
-        )))
-        .bind(result),
-        Outcome::Failed(error) => sqlx::query(sqlx::AssertSqlSafe(format!(
-            "UPDATE jobs SET status = 'failed', error = ?3,
-                 lease_owner = NULL, lease_expires_at = NULL, finished_at = {NOW}
-             WHERE id = ?1 AND attempt = ?2 AND status = 'running'"
-        )))
-        .bind(error),
-        Outcome::Stopped => sqlx::query(sqlx::AssertSqlSafe(format!(
-            "UPDATE jobs SET
-                 status = CASE WHEN cancel_requested = 1 THEN 'cancelled' ELSE 'queued' END,
-                 finished_at = CASE WHEN cancel_requested = 1 THEN {NOW} ELSE NULL END,
-                 lease_owner = NULL, lease_expires_at = NULL
-             WHERE id = ?1 AND attempt = ?2 AND status = 'running'"
-        ))),
+    let (sql, text) = match outcome {
+        Outcome::Succeeded(result) => (FINISH_SUCCEEDED, Some(result)),
+        Outcome::Failed(error) => (FINISH_FAILED, Some(error)),
+        Outcome::Stopped => (FINISH_STOPPED, None),
     };
-    let done = q.bind(id).bind(attempt).execute(pool).await?;
+    let done = sqlx::query(sqlx::AssertSqlSafe(sql.replace("{NOW}", NOW)))
+        .bind(id)
+        .bind(attempt)
+        .bind(text)
+        .execute(pool)
+        .await?;
     Ok(done.rows_affected() == 1)
 }
 

@@ -1,0 +1,231 @@
+use crate::helpers::{TestApp, csv_1d, csv_3d, error_of, job, spawn_app, spawn_app_with};
+use kincal::calib::robots::find_preset;
+use kincal::dataset::parse_csv;
+use kincal::run_shim::{JobSpec, Progress, execute, prepare};
+use serde_json::{Value, json};
+
+/// What `kincal calibrate --json` prints for this request: the same core calls, in process.
+fn expected_result(request: &Value, csv: &str) -> Value {
+    let mut spec = request.clone();
+    let obj = spec.as_object_mut().unwrap();
+    obj.remove("dataset_id");
+    obj.remove("validation_dataset_id");
+    let spec: JobSpec = serde_json::from_value(spec).unwrap();
+    let data = parse_csv(csv.as_bytes(), usize::MAX).unwrap();
+    let prepared = prepare(&spec, find_preset("HP20D").unwrap(), &data).unwrap();
+    execute(
+        &prepared,
+        Progress {
+            cancel: None,
+            on_progress: None,
+        },
+    )
+    .unwrap()
+}
+
+async fn full_flow(app: &TestApp, csv: &str, extra: Value) {
+    let id = app.dataset(csv).await;
+    let resp = app.post_json("/api/jobs", &job(id, extra)).await;
+    assert_eq!(resp.status(), 202);
+    let loc = resp.headers()["location"].to_str().unwrap().to_owned();
+    let body: Value = resp.json().await.unwrap();
+    assert_eq!(body["status"], "queued");
+    assert_eq!(loc, format!("/api/jobs/{}", body["id"]));
+    let done = app.wait_finished(body["id"].as_i64().unwrap()).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["progress"], 1.0);
+    assert_eq!(done["attempt"], 1);
+    assert!(done["error"].is_null());
+    assert!(done["started_at"].is_string() && done["finished_at"].is_string());
+    assert!(
+        done["request"]["seed"].is_u64(),
+        "the seed is stored with the job"
+    );
+    assert_eq!(done["result"], expected_result(&done["request"], csv));
+}
+
+#[tokio::test]
+async fn stage_2_of_a_3d_dataset_runs_to_the_cli_result() {
+    let app = spawn_app().await;
+    full_flow(&app, &csv_3d(30), json!({ "stage": "identify" })).await;
+}
+
+#[tokio::test]
+async fn stage_2_of_a_1d_dataset_runs_to_the_cli_result() {
+    let app = spawn_app().await;
+    full_flow(&app, &csv_1d(40), json!({})).await;
+}
+
+#[tokio::test]
+async fn stage_1_of_a_3d_dataset_runs_to_the_cli_result() {
+    let app = spawn_app().await;
+    full_flow(
+        &app,
+        &csv_3d(30),
+        json!({ "stage": "assess", "starts": 4, "seed": 5 }),
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn stage_1_of_a_1d_dataset_runs_to_the_cli_result() {
+    let app = spawn_app().await;
+    full_flow(
+        &app,
+        &csv_1d(40),
+        json!({ "stage": "assess", "starts": 4, "seed": 9 }),
+    )
+    .await;
+}
+
+async fn assert_job_refused(app: &TestApp, body: Value, status: u16, needle: &str) {
+    let before = app.job_count().await;
+    let resp = app.post_json("/api/jobs", &body).await;
+    assert_eq!(resp.status(), status, "{body}");
+    let msg = error_of(resp).await;
+    assert!(msg.contains(needle), "'{msg}' should contain '{needle}'");
+    assert_eq!(app.job_count().await, before, "nothing is stored");
+}
+
+#[tokio::test]
+async fn submit_returns_422_for_an_unknown_robot() {
+    let app = spawn_app().await;
+    let id = app.dataset(&csv_3d(30)).await;
+    let body = json!({ "dataset_id": id, "robot": "R2D2" });
+    assert_job_refused(&app, body, 422, "unknown robot 'R2D2'").await;
+}
+
+#[tokio::test]
+async fn submit_returns_422_for_an_unknown_parameter() {
+    let app = spawn_app().await;
+    let id = app.dataset(&csv_3d(30)).await;
+    let body = json!({ "dataset_id": id, "robot": "HP20D", "params": ["a1", "zz9"] });
+    assert_job_refused(&app, body, 422, "zz9").await;
+}
+
+#[tokio::test]
+async fn submit_returns_422_for_too_few_points() {
+    let app = spawn_app().await;
+    let id = app.dataset(&csv_3d(8)).await;
+    assert_job_refused(&app, job(id, json!({})), 422, "points").await;
+}
+
+#[tokio::test]
+async fn submit_returns_422_naming_an_unknown_field() {
+    let app = spawn_app().await;
+    let id = app.dataset(&csv_3d(30)).await;
+    assert_job_refused(&app, job(id, json!({ "colour": "red" })), 422, "colour").await;
+}
+
+#[tokio::test]
+async fn submit_returns_422_for_a_missing_or_unknown_dataset() {
+    let app = spawn_app().await;
+    assert_job_refused(&app, json!({ "robot": "HP20D" }), 422, "dataset_id").await;
+    assert_job_refused(&app, job(41, json!({})), 422, "no dataset with id 41").await;
+    assert_job_refused(
+        &app,
+        job(-1, json!({ "dataset_id": "x" })),
+        422,
+        "dataset_id",
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn submit_returns_400_for_malformed_json_and_415_without_json_type() {
+    let app = spawn_app().await;
+    let resp = app
+        .post_raw(
+            "/api/jobs",
+            "application/json",
+            b"{\"dataset_id\": 1,".to_vec(),
+        )
+        .await;
+    assert_eq!(resp.status(), 400);
+    assert!(error_of(resp).await.contains("JSON"));
+    let resp = app
+        .post_raw("/api/jobs", "text/plain", b"{}".to_vec())
+        .await;
+    assert_eq!(resp.status(), 415);
+    assert_eq!(app.job_count().await, 0);
+}
+
+#[tokio::test]
+async fn submit_returns_429_when_the_queue_is_full() {
+    let app = spawn_app_with(|a| a.max_queued = 0).await;
+    let id = app.dataset(&csv_3d(30)).await;
+    assert_job_refused(&app, job(id, json!({})), 429, "queue is full").await;
+}
+
+#[tokio::test]
+async fn unknown_job_ids_return_404() {
+    let app = spawn_app().await;
+    for path in ["/api/jobs/7", "/api/jobs/seven"] {
+        let resp = app.get(path).await;
+        assert_eq!(resp.status(), 404);
+        assert!(error_of(resp).await.contains("no job"));
+    }
+    let resp = app.post_json("/api/jobs/7/cancel", &json!({})).await;
+    assert_eq!(resp.status(), 404);
+    assert_eq!(app.delete("/api/jobs/7").await.status(), 404);
+}
+
+#[tokio::test]
+async fn cancel_stops_a_running_stage_1_job() {
+    let app = spawn_app().await;
+    let id = app.dataset(&csv_3d(30)).await;
+    let job_id = app
+        .submit(job(id, json!({ "stage": "assess", "starts": 100000 })))
+        .await;
+    app.wait_status(job_id, "running").await;
+    let resp = app
+        .post_json(&format!("/api/jobs/{job_id}/cancel"), &json!({}))
+        .await;
+    assert_eq!(resp.status(), 200);
+    let done = app.wait_finished(job_id).await;
+    assert_eq!(done["status"], "cancelled");
+    assert!(done["result"].is_null());
+    let resp = app
+        .post_json(&format!("/api/jobs/{job_id}/cancel"), &json!({}))
+        .await;
+    assert_eq!(resp.status(), 409, "a finished job cannot be cancelled");
+}
+
+#[tokio::test]
+async fn jobs_are_listed_newest_first_and_filtered_by_status() {
+    let app = spawn_app().await;
+    let id = app.dataset(&csv_3d(30)).await;
+    let a = app.submit(job(id, json!({}))).await;
+    app.wait_finished(a).await;
+    let b = app
+        .submit(job(id, json!({ "stage": "assess", "starts": 100000 })))
+        .await;
+    app.wait_status(b, "running").await;
+    let all = app.get_json("/api/jobs").await;
+    let ids: Vec<i64> = all
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j["id"].as_i64().unwrap())
+        .collect();
+    assert_eq!(ids, vec![b, a]);
+    let ok = app.get_json("/api/jobs?status=succeeded").await;
+    assert_eq!(ok.as_array().unwrap().len(), 1);
+    assert_eq!(ok[0]["id"], a);
+    assert_eq!(app.get("/api/jobs?status=bogus").await.status(), 400);
+    assert_eq!(app.delete(&format!("/api/jobs/{b}")).await.status(), 409);
+    app.post_json(&format!("/api/jobs/{b}/cancel"), &json!({}))
+        .await;
+    app.wait_finished(b).await;
+    assert_eq!(app.delete(&format!("/api/jobs/{a}")).await.status(), 204);
+    assert_eq!(app.job_count().await, 1);
+}
+
+#[tokio::test]
+async fn a_job_can_name_a_robot_object_instead_of_a_preset() {
+    let app = spawn_app().await;
+    let id = app.dataset(&csv_3d(30)).await;
+    let spec = serde_json::to_value(find_preset("HP20D").unwrap().to_spec()).unwrap();
+    let job_id = app.submit(json!({ "dataset_id": id, "robot": spec })).await;
+    assert_eq!(app.wait_finished(job_id).await["status"], "succeeded");
+}

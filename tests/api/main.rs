@@ -1,0 +1,7 @@
+mod auth;
+mod datasets;
+mod helpers;
+mod jobs;
+mod misc;
+mod proptests;
+mod robots;
