@@ -2,10 +2,12 @@
 //! kincal: kinematic calibration of industrial robots from 3D positions or 1D radial distances.
 
 pub mod calib;
+pub mod cli;
 pub mod config;
 pub mod dataset;
 pub mod db;
 pub mod http;
-pub mod run_shim;
+pub mod report;
+pub mod run;
 pub mod startup;
 pub mod worker;

@@ -5,7 +5,7 @@ use super::error::{ApiError, ApiJson, ApiResult, parse_id};
 use super::robots;
 use crate::dataset::parse_csv;
 use crate::db::{self, jobs::JobRow};
-use crate::run_shim::prepare;
+use crate::run::prepare;
 use crate::worker::request;
 use axum::Router;
 use axum::extract::{Path, Query, State};
@@ -112,7 +112,7 @@ pub async fn create_job(
     let csv = db::datasets::csv(&state.pool, req.dataset_id)
         .await?
         .ok_or_else(|| ApiError::unprocessable(format!("no dataset with id {}", req.dataset_id)))?;
-    let robot = robots::resolve(&state.pool, &req.spec.robot).await?;
+    let robot = robots::resolve(&state.pool, req.spec.robot.as_ref()).await?;
     let robot_json = serde_json::to_string(&robot.to_spec()).map_err(anyhow::Error::from)?;
     let spec = req.spec.clone();
     tokio::task::spawn_blocking(move || -> Result<(), String> {

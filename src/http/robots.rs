@@ -5,7 +5,7 @@ use super::error::{ApiError, ApiJson, ApiResult};
 use crate::calib::params::{ModelKind, build_model};
 use crate::calib::robots::{Robot, RobotSpec, find_preset, presets};
 use crate::db;
-use crate::run_shim::RobotRef;
+use crate::run::RobotRef;
 use axum::Router;
 use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
@@ -101,7 +101,12 @@ pub async fn find_robot(pool: &SqlitePool, name: &str) -> ApiResult<Option<(Robo
 }
 
 /// Resolves a job's `robot` (a name or a full description) to a robot; 422 if it names nothing.
-pub async fn resolve(pool: &SqlitePool, r: &RobotRef) -> ApiResult<Robot> {
+pub async fn resolve(pool: &SqlitePool, r: Option<&RobotRef>) -> ApiResult<Robot> {
+    let Some(r) = r else {
+        return Err(ApiError::unprocessable(
+            "missing field `robot`: a preset or saved robot's name, or a robot description object",
+        ));
+    };
     match r {
         RobotRef::Spec(spec) => spec
             .to_robot()

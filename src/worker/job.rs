@@ -5,7 +5,7 @@ use super::{Ctx, lease_until, request};
 use crate::calib::robots::RobotSpec;
 use crate::dataset::parse_csv;
 use crate::db::{self, jobs::Outcome};
-use crate::run_shim::{Progress, RunError, execute, prepare};
+use crate::run::{Progress, RunError, execute, prepare};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;

@@ -1,6 +1,6 @@
 //! A job request as stored: the `JobSpec` fields plus the dataset references.
 
-use crate::run_shim::JobSpec;
+use crate::run::JobSpec;
 use serde_json::{Map, Value};
 
 #[derive(Debug, Clone)]

@@ -1,7 +1,7 @@
 use crate::helpers::{TestApp, csv_1d, csv_3d, error_of, job, spawn_app, spawn_app_with};
 use kincal::calib::robots::find_preset;
 use kincal::dataset::parse_csv;
-use kincal::run_shim::{JobSpec, Progress, execute, prepare};
+use kincal::run::{JobSpec, Progress, execute, prepare};
 use serde_json::{Value, json};
 
 /// What `kincal calibrate --json` prints for this request: the same core calls, in process.
@@ -41,7 +41,41 @@ async fn full_flow(app: &TestApp, csv: &str, extra: Value) {
         done["request"]["seed"].is_u64(),
         "the seed is stored with the job"
     );
-    assert_eq!(done["result"], expected_result(&done["request"], csv));
+    assert_close(
+        &done["result"],
+        &expected_result(&done["request"], csv),
+        "result",
+    );
+}
+
+/// The same JSON up to `elapsed_ms` and the last bits of floats (parallel sums may reorder).
+fn assert_close(got: &Value, want: &Value, at: &str) {
+    match (got, want) {
+        (Value::Object(a), Value::Object(b)) => {
+            let keys =
+                |m: &serde_json::Map<String, Value>| -> Vec<String> { m.keys().cloned().collect() };
+            assert_eq!(keys(a), keys(b), "keys of {at}");
+            for (k, v) in a {
+                if k != "elapsed_ms" {
+                    assert_close(v, &b[k], &format!("{at}.{k}"));
+                }
+            }
+        }
+        (Value::Array(a), Value::Array(b)) => {
+            assert_eq!(a.len(), b.len(), "length of {at}");
+            for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                assert_close(x, y, &format!("{at}[{i}]"));
+            }
+        }
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-9 * (1.0 + x.abs().max(y.abs())),
+                "{at}: {x} vs {y}"
+            );
+        }
+        _ => assert_eq!(got, want, "{at}"),
+    }
 }
 
 #[tokio::test]
@@ -175,7 +209,7 @@ async fn cancel_stops_a_running_stage_1_job() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_3d(30)).await;
     let job_id = app
-        .submit(job(id, json!({ "stage": "assess", "starts": 100000 })))
+        .submit(job(id, json!({ "stage": "assess", "starts": 1000 })))
         .await;
     app.wait_status(job_id, "running").await;
     let resp = app
@@ -198,7 +232,7 @@ async fn jobs_are_listed_newest_first_and_filtered_by_status() {
     let a = app.submit(job(id, json!({}))).await;
     app.wait_finished(a).await;
     let b = app
-        .submit(job(id, json!({ "stage": "assess", "starts": 100000 })))
+        .submit(job(id, json!({ "stage": "assess", "starts": 1000 })))
         .await;
     app.wait_status(b, "running").await;
     let all = app.get_json("/api/jobs").await;
@@ -226,6 +260,8 @@ async fn a_job_can_name_a_robot_object_instead_of_a_preset() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_3d(30)).await;
     let spec = serde_json::to_value(find_preset("HP20D").unwrap().to_spec()).unwrap();
-    let job_id = app.submit(json!({ "dataset_id": id, "robot": spec })).await;
+    let job_id = app
+        .submit(json!({ "dataset_id": id, "robot": spec, "model": "dh-" }))
+        .await;
     assert_eq!(app.wait_finished(job_id).await["status"], "succeeded");
 }

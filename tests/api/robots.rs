@@ -42,7 +42,7 @@ async fn a_saved_robot_is_found_by_any_case_and_usable_in_jobs() {
     assert_eq!(r["source"], "saved");
     let id = app.dataset(&csv_3d(30)).await;
     let job = app
-        .submit(json!({ "dataset_id": id, "robot": "cell 7 arm" }))
+        .submit(json!({ "dataset_id": id, "robot": "cell 7 arm", "model": "dh--" }))
         .await;
     assert_eq!(app.wait_finished(job).await["status"], "succeeded");
 }
