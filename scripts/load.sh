@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Load benchmark on loopback against a release build (needs wrk, curl, jq):
+#  1. GET /api/jobs/{id} with wrk while a Stage 1 job runs (requests/s and p99 latency);
+#  2. a burst of 200 concurrent job submissions: 200 distinct jobs, none lost, none run twice.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+DURATION=${DURATION:-10s}
+CONNS=${CONNS:-32}
+BURST=${BURST:-200}
+PORT=${PORT:-18181}
+work=$(mktemp -d)
+trap 'kill "$server" 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$work"' EXIT
+
+cargo build --release --quiet --bin kincal --example serve
+bin=target/release/kincal
+if "$bin" serve --help >/dev/null 2>&1; then serve=("$bin" serve); else serve=(target/release/examples/serve); fi
+
+"${serve[@]}" --addr "127.0.0.1:$PORT" --db "$work/load.db" --max-queued 10000 \
+    >"$work/server.out" 2>"$work/server.log" &
+server=$!
+base="http://127.0.0.1:$PORT"
+for _ in $(seq 100); do curl -sf "$base/healthz" >/dev/null && break; sleep 0.1; done
+
+"$bin" simulate --robot HP20D --kind 3d --points 60 --validation-points 0 --out "$work/cal.csv" >/dev/null
+csv="$work/cal.csv"
+[ -f "$csv" ] || csv=$(ls "$work"/*.csv | head -1)
+ds=$(curl -sf -H 'content-type: text/csv' --data-binary @"$csv" "$base/api/datasets" | jq .id)
+
+job=$(curl -sf -H 'content-type: application/json' \
+    -d "{\"dataset_id\":$ds,\"robot\":\"HP20D\",\"model\":\"dh-\",\"stage\":\"assess\",\"starts\":1000}" \
+    "$base/api/jobs" | jq .id)
+until [ "$(curl -sf "$base/api/jobs/$job" | jq -r .status)" = running ]; do sleep 0.1; done
+
+echo "== wrk: GET /api/jobs/$job while a Stage 1 job runs ($CONNS connections, $DURATION)"
+wrk -t2 -c"$CONNS" -d"$DURATION" --latency "$base/api/jobs/$job" | tee "$work/wrk.txt"
+rps=$(awk '/Requests\/sec/ {print $2}' "$work/wrk.txt")
+p99=$(awk '$1 == "99%" {print $2}' "$work/wrk.txt")
+echo "RESULT get_job requests_per_s=$rps p99=$p99 status=$(curl -sf "$base/api/jobs/$job" | jq -r .status)"
+curl -sf -X POST "$base/api/jobs/$job/cancel" >/dev/null
+
+echo "== burst: $BURST concurrent submissions"
+body="{\"dataset_id\":$ds,\"robot\":\"HP20D\",\"model\":\"dh-\"}"
+seq "$BURST" | xargs -P "$BURST" -I{} curl -s -o /dev/null -w '%{http_code}\n' \
+    -H 'content-type: application/json' -d "$body" "$base/api/jobs" >"$work/codes.txt"
+accepted=$(grep -c '^202$' "$work/codes.txt" || true)
+until [ "$(curl -sf "$base/api/jobs?status=queued&limit=1000" | jq length)" = 0 ] &&
+      [ "$(curl -sf "$base/api/jobs?status=running&limit=1000" | jq length)" = 0 ]; do sleep 0.2; done
+curl -sf "$base/api/jobs?limit=1000" | jq '[.[] | select(.id != '"$job"')]' >"$work/jobs.json"
+distinct=$(jq '[.[].id] | unique | length' "$work/jobs.json")
+succeeded=$(jq '[.[] | select(.status == "succeeded")] | length' "$work/jobs.json")
+rerun=$(jq '[.[] | select(.attempt != 1)] | length' "$work/jobs.json")
+echo "RESULT burst accepted=$accepted distinct_jobs=$distinct succeeded=$succeeded run_more_than_once=$rerun"
+[ "$accepted" = "$BURST" ] && [ "$distinct" = "$BURST" ] && [ "$succeeded" = "$BURST" ] && [ "$rerun" = 0 ]
