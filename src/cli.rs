@@ -49,6 +49,8 @@ pub enum Command {
     Export(ExportArgs),
     /// Joint values to command so the calibrated robot reaches targets (from a Stage 2 result).
     Correct(CorrectArgs),
+    /// Run the web service (REST API, job queue, browser GUI).
+    Serve(crate::config::ServeArgs),
 }
 
 #[derive(Args, Debug, Clone)]

@@ -3,8 +3,13 @@
 
 pub mod calib;
 pub mod cli;
+pub mod config;
 pub mod dataset;
+pub mod db;
 pub mod html_report;
+pub mod http;
 pub mod post;
 pub mod report;
 pub mod run;
+pub mod startup;
+pub mod worker;
