@@ -117,7 +117,8 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("kincal.db");
     let c = reqwest::Client::new();
-    let csv = csv_3d(30);
+    // Enough points and starts that Stage 1 runs for seconds, so the kill lands mid-run.
+    let csv = csv_3d(150);
 
     let (mut server, url) = start_server(&db, 30.0);
     let ds: Value = c
@@ -153,14 +154,18 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
 
     let long = submit(
         json!({ "dataset_id": ds_id, "robot": "HP20D", "model": "dh-",
-                              "stage": "assess", "starts": 40, "seed": 1 }),
+                              "stage": "assess", "starts": 1000, "seed": 1 }),
     )
     .await;
     let job_url = format!("{url}/api/jobs/{long}");
-    wait_until(&c, &job_url, |j| {
-        j["status"] == "running" && j["progress"].as_f64() > Some(0.0)
+    let seen = wait_until(&c, &job_url, |j| {
+        finished(j) || (j["status"] == "running" && j["progress"].as_f64() > Some(0.0))
     })
     .await;
+    assert_eq!(
+        seen["status"], "running",
+        "the job must still run when the server is killed"
+    );
     server.kill().unwrap(); // SIGKILL
     server.wait().unwrap();
 
@@ -170,7 +175,7 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     assert_eq!(done["status"], "succeeded", "{done}");
     assert_eq!(done["attempt"], 2, "one killed attempt, one that finished");
     assert_eq!(done["result"]["stage"], "assess");
-    assert_eq!(done["result"]["starts"], 40);
+    assert_eq!(done["result"]["starts"], 1000);
 
     let jobs = get(&c, &format!("{url}/api/jobs")).await;
     assert_eq!(
