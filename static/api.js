@@ -1,0 +1,66 @@
+// Thin client for kincal's REST API (issue 4). Every call returns parsed JSON or throws an
+// Error whose message is the server's {"error": ...} text, so the page can show it verbatim.
+
+export class ApiError extends Error {
+  constructor(status, message, body) {
+    super(message);
+    this.status = status;
+    this.body = body;
+  }
+}
+
+async function request(method, path, body, headers = {}) {
+  const init = { method, headers: { Accept: 'application/json', ...headers } };
+  if (body instanceof FormData || typeof body === 'string') {
+    init.body = body;
+  } else if (body !== undefined) {
+    init.body = JSON.stringify(body);
+    init.headers['Content-Type'] = 'application/json';
+  }
+  let res;
+  try {
+    res = await fetch(path, init);
+  } catch (e) {
+    throw new ApiError(0, `cannot reach the server (${e.message})`);
+  }
+  const text = await res.text();
+  let data = null;
+  if (text) {
+    try { data = JSON.parse(text); } catch { data = text; }
+  }
+  if (!res.ok) {
+    const msg = (data && typeof data === 'object' && data.error) || (typeof data === 'string' && data) ||
+      `${res.status} ${res.statusText}`;
+    throw new ApiError(res.status, String(msg), data);
+  }
+  return data;
+}
+
+/** A list may come bare or wrapped ({robots:[...]}, {items:[...]}, ...). */
+export function asList(data, key) {
+  if (Array.isArray(data)) return data;
+  if (data && typeof data === 'object') {
+    for (const k of [key, 'items', 'data', 'results']) {
+      if (k && Array.isArray(data[k])) return data[k];
+    }
+  }
+  return [];
+}
+
+export const api = {
+  robots: () => request('GET', '/api/robots').then((d) => asList(d, 'robots')),
+  robot: (name) => request('GET', `/api/robots/${encodeURIComponent(name)}`),
+  saveRobot: (robot) => request('POST', '/api/robots', robot),
+  datasets: () => request('GET', '/api/datasets').then((d) => asList(d, 'datasets')),
+  uploadDataset(file, name) {
+    const form = new FormData();
+    form.append('file', file, file.name || 'data.csv');
+    if (name) form.append('name', name);
+    return request('POST', '/api/datasets', form);
+  },
+  jobs: () => request('GET', '/api/jobs').then((d) => asList(d, 'jobs')),
+  job: (id) => request('GET', `/api/jobs/${encodeURIComponent(id)}`),
+  submitJob: (body) => request('POST', '/api/jobs', body),
+  cancelJob: (id) => request('POST', `/api/jobs/${encodeURIComponent(id)}/cancel`),
+  health: () => request('GET', '/healthz'),
+};

@@ -1,0 +1,394 @@
+// kincal's page: robot -> data -> model -> run -> results, talking only to the REST API.
+
+import { api } from './api.js';
+import { esc, fixed, text, when, DASH } from './format.js';
+import { COLS, TOOL_KEYS, allParams, buildModel, normaliseRobot, sameRobot, serverModel } from './model.js';
+import { renderResult, resultCsv, isAssess } from './results.js';
+import { setupRobot } from './robot.js';
+
+const $ = (id) => document.getElementById(id);
+const POLL_MS = 300;
+const JOBS_MS = 3000;
+const TERMINAL = new Set(['succeeded', 'failed', 'cancelled']);
+
+export const state = {
+  robot: null, // {name, joints, tool}
+  pristine: null, // the robot as the server sent it
+  models: null, // the server's model selections
+  checked: new Set(),
+  reasons: {}, // name -> why it is frozen
+  modelKind: null,
+  datasetId: null,
+  validationId: null,
+  trackedJob: null,
+  shownJob: null,
+  pollTimer: null,
+};
+
+function show(el, msg) {
+  el.textContent = msg || '';
+  el.hidden = !msg;
+}
+
+// ---- model grid -------------------------------------------------------------------------
+
+function gridCell(name, label) {
+  return `<label class="pcell" data-cell="${name}"><input type="checkbox" data-param="${name}"><span>${label}</span></label>`;
+}
+
+export function renderGrid() {
+  const n = state.robot ? state.robot.joints.length : 0;
+  const rows = [];
+  for (let i = 1; i <= n; i++) {
+    rows.push(`<tr><th scope="row">${i}</th>${COLS.map((c) => `<td>${gridCell(`${c}${i}`, '')}</td>`).join('')}</tr>`);
+  }
+  rows.push(`<tr class="tool-row"><th scope="row">Tool</th><td colspan="4"><div class="tool-cells">${TOOL_KEYS.map((k) => gridCell(`tool_${k}`, k)).join('')}</div></td></tr>`);
+  $('param-grid').querySelector('tbody').innerHTML = rows.join('');
+  syncGrid();
+}
+
+/** Puts state.checked and the reasons onto the checkboxes. */
+export function syncGrid() {
+  for (const box of document.querySelectorAll('#param-grid input[data-param]')) {
+    const name = box.dataset.param;
+    const on = state.checked.has(name);
+    box.checked = on;
+    const cell = box.closest('.pcell');
+    const why = on ? `${name}: estimated` : `${name} frozen: ${state.reasons[name] || 'frozen by you'}`;
+    cell.title = why;
+    box.title = why;
+    cell.classList.toggle('on', on);
+  }
+  const total = state.robot ? allParams(state.robot.joints.length).length : 0;
+  $('model-count').textContent = `${state.checked.size} of ${total} estimated`;
+  for (const b of document.querySelectorAll('.model-buttons button[data-model]')) {
+    b.setAttribute('aria-pressed', String(b.dataset.model === state.modelKind));
+  }
+}
+
+export function applyModel(kind) {
+  if (!state.robot) return;
+  const tool = $('calibrate-tool').checked;
+  const fromServer = sameRobot(state.robot, state.pristine) ? serverModel(state.models, kind, tool) : null;
+  const model = fromServer && kind !== 'dh' ? fromServer : buildModel(state.robot, kind, tool);
+  const valid = new Set(allParams(state.robot.joints.length));
+  state.checked = new Set(model.params.filter((p) => valid.has(p)));
+  const local = buildModel(state.robot, kind, tool).frozen;
+  state.reasons = { ...local, ...model.frozen };
+  state.modelKind = kind;
+  syncGrid();
+}
+
+function onGridChange(e) {
+  const box = e.target.closest('input[data-param]');
+  if (!box) return;
+  const name = box.dataset.param;
+  if (box.checked) state.checked.add(name);
+  else {
+    state.checked.delete(name);
+    if (!state.reasons[name]) state.reasons[name] = 'frozen by you';
+  }
+  state.modelKind = null;
+  syncGrid();
+}
+
+function freezeFlagged(names) {
+  for (const name of names) {
+    state.checked.delete(name);
+    state.reasons[name] = 'flagged by Stage 1: its variance across the starts exceeds the threshold';
+  }
+  state.modelKind = null;
+  syncGrid();
+}
+
+function useRecommended(names) {
+  const valid = new Set(allParams(state.robot.joints.length));
+  const keep = new Set(names.filter((n) => valid.has(n)));
+  for (const n of state.checked) if (!keep.has(n)) state.reasons[n] = 'not in the identifiability analysis\'s recommended selection';
+  state.checked = keep;
+  state.modelKind = null;
+  syncGrid();
+}
+
+// ---- data ----------------------------------------------------------------------------
+
+function datasetLabel(d) {
+  return `${d.name || `dataset ${d.id}`} · ${String(d.kind || '?').toUpperCase()}, ${text(d.points)} points`;
+}
+
+function describeDataset(d) {
+  return `<dl class="facts"><div><dt>Name</dt><dd>${esc(text(d.name))}</dd></div><div><dt>Kind</dt><dd data-field="kind">${esc(String(text(d.kind)).toUpperCase())}</dd></div>
+<div><dt>Points</dt><dd data-field="points">${esc(text(d.points))}</dd></div><div><dt>Joints</dt><dd>${esc(text(d.joints))}</dd></div><div><dt>Id</dt><dd data-field="id">${esc(text(d.id))}</dd></div></dl>`;
+}
+
+async function refreshDatasets(select) {
+  let list = [];
+  try { list = await api.datasets(); } catch { /* the list is a convenience */ }
+  const sel = $('dataset-select');
+  const keep = select ?? state.datasetId;
+  sel.innerHTML = '<option value="">— choose or upload —</option>' +
+    list.map((d) => `<option value="${esc(d.id)}">${esc(datasetLabel(d))}</option>`).join('');
+  sel._datasets = Object.fromEntries(list.map((d) => [String(d.id), d]));
+  if (keep !== null && keep !== undefined) sel.value = String(keep);
+}
+
+async function upload(file, which) {
+  const info = $(which === 'validation' ? 'validation-info' : 'dataset-info');
+  const err = $(which === 'validation' ? 'validation-error' : 'dataset-error');
+  show(err, '');
+  info.innerHTML = `<span class="muted">uploading ${esc(file.name)}…</span>`;
+  try {
+    const d = await api.uploadDataset(file, file.name.replace(/\.[^.]*$/, ''));
+    info.innerHTML = describeDataset(d);
+    if (which === 'validation') state.validationId = d.id;
+    else {
+      state.datasetId = d.id;
+      await refreshDatasets(d.id);
+    }
+  } catch (e) {
+    info.innerHTML = '';
+    show(err, `${file.name}: ${e.message}`);
+    if (which === 'validation') state.validationId = null;
+    else state.datasetId = null;
+  }
+}
+
+function setupData() {
+  $('csv-file').addEventListener('change', (e) => e.target.files[0] && upload(e.target.files[0], 'data'));
+  $('validation-file').addEventListener('change', (e) => e.target.files[0] && upload(e.target.files[0], 'validation'));
+  const zone = $('drop-zone');
+  for (const ev of ['dragenter', 'dragover']) zone.addEventListener(ev, (e) => { e.preventDefault(); zone.classList.add('over'); });
+  for (const ev of ['dragleave', 'drop']) zone.addEventListener(ev, () => zone.classList.remove('over'));
+  zone.addEventListener('drop', (e) => {
+    e.preventDefault();
+    const f = e.dataTransfer && e.dataTransfer.files[0];
+    if (f) upload(f, 'data');
+  });
+  $('dataset-select').addEventListener('change', (e) => {
+    const d = e.target._datasets && e.target._datasets[e.target.value];
+    state.datasetId = e.target.value || null;
+    show($('dataset-error'), '');
+    $('dataset-info').innerHTML = d ? describeDataset(d) : '';
+  });
+}
+
+// ---- runs ----------------------------------------------------------------------------
+
+function numberOr(id) {
+  const v = $(id).value.trim();
+  return v === '' || !Number.isFinite(Number(v)) ? undefined : Number(v);
+}
+
+function jobBody(stage) {
+  const body = {
+    dataset_id: state.datasetId,
+    robot: sameRobot(state.robot, state.pristine) ? state.robot.name : { ...state.robot, name: state.robot.name || 'edited' },
+    stage,
+    params: allParams(state.robot.joints.length).filter((p) => state.checked.has(p)),
+    solver: $('solver').value,
+    bounds: $('bounds').value,
+  };
+  const tb = numberOr('tool-bound');
+  if (tb !== undefined) body.tool_bound = tb;
+  if (stage === 'assess') {
+    for (const [k, id] of [['starts', 'starts'], ['seed', 'seed'], ['threshold', 'threshold']]) {
+      const v = numberOr(id);
+      if (v !== undefined) body[k] = v;
+    }
+  }
+  if (state.validationId !== null) body.validation_dataset_id = state.validationId;
+  return body;
+}
+
+async function run(stage) {
+  const err = $('run-error');
+  show(err, '');
+  if (!state.datasetId) return show(err, 'Upload or choose a calibration dataset first (step 2).');
+  if (state.checked.size === 0) return show(err, 'Check at least one parameter to estimate (step 3).');
+  let body = jobBody(stage);
+  let job;
+  try {
+    job = await api.submitJob(body);
+  } catch (e) {
+    if (body.validation_dataset_id !== undefined && /validation/i.test(e.message)) {
+      delete body.validation_dataset_id;
+      try { job = await api.submitJob(body); } catch (e2) { return show(err, e2.message); }
+      show(err, 'The server does not take a validation set on a job; it ran without it.');
+    } else {
+      return show(err, e.message);
+    }
+  }
+  track(job.id, { id: job.id, status: job.status || 'queued', request: body, progress: 0 });
+  refreshJobs();
+}
+
+function setProgress(job) {
+  const box = $('current-job');
+  box.hidden = false;
+  const p = Math.max(0, Math.min(1, Number(job.progress) || 0));
+  const done = job.status === 'succeeded';
+  const pct = Math.round((done ? 1 : p) * 100);
+  $('progress-fill').style.width = `${pct}%`;
+  $('progress').setAttribute('aria-valuenow', String(pct));
+  $('progress').classList.toggle('indeterminate', job.status === 'queued' || (job.status === 'running' && p === 0));
+  const stage = (job.request && job.request.stage) === 'assess' ? 'Stage 1' : 'Stage 2';
+  $('job-label').textContent = `${stage} · job ${job.id} · ${pct} %`;
+  const st = $('job-status');
+  st.textContent = text(job.status);
+  st.className = `badge status-${job.status}`;
+  $('cancel-job').hidden = TERMINAL.has(job.status);
+}
+
+function track(id, initial) {
+  clearTimeout(state.pollTimer);
+  state.trackedJob = id;
+  if (initial) setProgress(initial);
+  const tick = async () => {
+    if (state.trackedJob !== id) return;
+    let job;
+    try { job = await api.job(id); } catch (e) {
+      $('job-status').textContent = `poll failed: ${e.message}`;
+      state.pollTimer = setTimeout(tick, POLL_MS * 4);
+      return;
+    }
+    if (state.trackedJob !== id) return;
+    setProgress(job);
+    if (TERMINAL.has(job.status)) {
+      showJob(job);
+      refreshJobs();
+    } else {
+      state.pollTimer = setTimeout(tick, POLL_MS);
+    }
+  };
+  tick();
+}
+
+async function cancel() {
+  if (!state.trackedJob) return;
+  try { await api.cancelJob(state.trackedJob); } catch (e) { show($('run-error'), e.message); }
+}
+
+// ---- jobs list and results -------------------------------------------------------------
+
+function jobRobot(req) {
+  if (!req) return DASH;
+  return typeof req.robot === 'string' ? req.robot : (req.robot && req.robot.name) || DASH;
+}
+
+function jobParams(req) {
+  if (!req) return DASH;
+  if (Array.isArray(req.params)) return `${req.params.length}`;
+  if (req.model) return `${req.model}${req.calibrate_tool ? ' + tool' : ''}`;
+  return DASH;
+}
+
+async function refreshJobs() {
+  let jobs;
+  try { jobs = await api.jobs(); } catch { return; }
+  const body = $('jobs').querySelector('tbody');
+  if (!jobs.length) {
+    body.innerHTML = '<tr><td colspan="6" class="muted">no jobs yet</td></tr>';
+    return jobs;
+  }
+  body.innerHTML = jobs.map((j) => {
+    const req = j.request || {};
+    const stage = req.stage === 'assess' ? '1 assess' : req.stage === 'identify' || req.stage === undefined ? '2 identify' : text(req.stage);
+    const sel = String(j.id) === String(state.shownJob) ? ' class="selected"' : '';
+    const pct = j.status === 'running' && Number(j.progress) > 0 ? ` ${Math.round(j.progress * 100)} %` : '';
+    return `<tr data-job-id="${esc(j.id)}" tabindex="0"${sel}><td>${esc(text(j.id))}</td><td>${esc(stage)}</td><td>${esc(jobRobot(req))}</td>
+<td>${esc(jobParams(req))}</td><td><span class="badge status-${esc(j.status)}">${esc(text(j.status))}${pct}</span></td><td>${esc(when(j.created_at))}</td></tr>`;
+  }).join('');
+  return jobs;
+}
+
+function download(name, type, content) {
+  const url = URL.createObjectURL(new Blob([content], { type }));
+  const a = document.createElement('a');
+  a.href = url;
+  a.download = name;
+  document.body.appendChild(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 1000);
+}
+
+function showJob(job) {
+  state.shownJob = job.id;
+  if (location.hash !== `#job=${job.id}`) history.replaceState(null, '', `#job=${job.id}`);
+  const req = job.request || {};
+  $('result-title').textContent = `job ${job.id} · ${jobRobot(req)} · ${job.status}${job.finished_at ? ` · ${when(job.finished_at)}` : ''}`;
+  const root = $('results');
+  root.innerHTML = renderResult(job);
+  root.dataset.jobId = String(job.id);
+  root.dataset.stage = isAssess(job) ? 'assess' : 'identify';
+  const ff = $('freeze-flagged');
+  if (ff) ff.addEventListener('click', () => freezeFlagged(ff.dataset.flagged ? ff.dataset.flagged.split(',') : []));
+  const ur = $('use-recommended');
+  if (ur) ur.addEventListener('click', () => useRecommended(job.result.identifiability.recommended.map(String)));
+  const base = `kincal-job-${job.id}-${isAssess(job) ? 'stage1' : 'stage2'}`;
+  const dj = $('download-json');
+  if (dj) dj.addEventListener('click', () => download(`${base}.json`, 'application/json', JSON.stringify(job.result, null, 2)));
+  const dc = $('download-csv');
+  if (dc) dc.addEventListener('click', () => download(`${base}.csv`, 'text/csv', resultCsv(job)));
+  for (const tr of document.querySelectorAll('#jobs tbody tr[data-job-id]')) tr.classList.toggle('selected', tr.dataset.jobId === String(job.id));
+}
+
+async function openJob(id) {
+  try {
+    const job = await api.job(id);
+    if (TERMINAL.has(job.status)) {
+      if (state.trackedJob === null || TERMINAL.has($('job-status').textContent)) setProgress(job);
+      showJob(job);
+    } else {
+      showJob(job);
+      track(job.id, job);
+    }
+  } catch (e) {
+    $('results').innerHTML = `<div class="error">job ${esc(id)}: ${esc(e.message)}</div>`;
+  }
+}
+
+function setupRuns() {
+  $('run-stage1').addEventListener('click', () => run('assess'));
+  $('run-stage2').addEventListener('click', () => run('identify'));
+  $('cancel-job').addEventListener('click', cancel);
+  const jobs = $('jobs');
+  jobs.addEventListener('click', (e) => {
+    const tr = e.target.closest('tr[data-job-id]');
+    if (tr) openJob(tr.dataset.jobId);
+  });
+  jobs.addEventListener('keydown', (e) => {
+    const tr = e.target.closest('tr[data-job-id]');
+    if (tr && (e.key === 'Enter' || e.key === ' ')) { e.preventDefault(); openJob(tr.dataset.jobId); }
+  });
+}
+
+// ---- start ---------------------------------------------------------------------------
+
+async function main() {
+  $('param-grid').addEventListener('change', onGridChange);
+  for (const b of document.querySelectorAll('.model-buttons button[data-model]')) b.addEventListener('click', () => applyModel(b.dataset.model));
+  $('calibrate-tool').addEventListener('change', () => applyModel(state.modelKind || 'dh-'));
+  setupData();
+  setupRuns();
+  try {
+    await api.health();
+    $('server-status').textContent = 'server connected';
+  } catch {
+    $('server-status').textContent = 'server not answering /healthz';
+  }
+  await setupRobot({ state, $, normaliseRobot, applyModel, renderGrid, fixed });
+  await refreshDatasets();
+  const jobs = (await refreshJobs()) || [];
+  const m = /^#job=(.+)$/.exec(location.hash);
+  if (m) openJob(decodeURIComponent(m[1]));
+  else if (jobs[0] && !TERMINAL.has(jobs[0].status)) openJob(jobs[0].id);
+  window.addEventListener('hashchange', () => {
+    const h = /^#job=(.+)$/.exec(location.hash);
+    if (h && decodeURIComponent(h[1]) !== String(state.shownJob)) openJob(decodeURIComponent(h[1]));
+  });
+  setInterval(() => { if (!document.hidden) refreshJobs(); }, JOBS_MS);
+  document.body.dataset.ready = 'true';
+}
+
+main();

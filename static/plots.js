@@ -1,0 +1,128 @@
+// Hand-drawn SVG plots (no chart library, works offline): the cost per iteration on a log scale
+// (Figure 3.6), each point's residual before and after calibration, and Stage 1's variances.
+
+import { esc, sig, isNum } from './format.js';
+
+const W = 480;
+const H = 250;
+const M = { l: 58, r: 14, t: 14, b: 40 };
+const PW = W - M.l - M.r;
+const PH = H - M.t - M.b;
+
+function frame(id, title, body, legend = '') {
+  return `<figure class="plot" id="${id}"><figcaption>${esc(title)}</figcaption>
+<svg viewBox="0 0 ${W} ${H}" role="img" aria-label="${esc(title)}" preserveAspectRatio="xMidYMid meet">${body}</svg>${legend}</figure>`;
+}
+
+function empty(id, title, why) {
+  return frame(id, title, `<text x="${W / 2}" y="${H / 2}" text-anchor="middle" class="plot-empty">${esc(why)}</text>`);
+}
+
+/** Log-axis ticks: the powers of ten covering [lo, hi], thinned to at most 6. */
+function logTicks(lo, hi) {
+  let a = Math.floor(Math.log10(lo));
+  let b = Math.ceil(Math.log10(hi));
+  if (a === b) { a -= 1; b += 1; }
+  const step = Math.max(1, Math.ceil((b - a) / 6));
+  const ticks = [];
+  for (let e = a; e <= b; e += step) ticks.push(e);
+  return { a, b: ticks[ticks.length - 1] < b ? ticks[ticks.length - 1] + step : b, ticks };
+}
+
+function niceTicks(lo, hi, count = 5) {
+  const span = hi - lo || 1;
+  const raw = span / count;
+  const mag = 10 ** Math.floor(Math.log10(raw));
+  const step = [1, 2, 2.5, 5, 10].map((m) => m * mag).find((s) => span / s <= count) || mag * 10;
+  const start = Math.floor(lo / step) * step;
+  const ticks = [];
+  for (let v = start; v <= hi + step * 1e-9; v += step) ticks.push(Number(v.toFixed(12)));
+  return { lo: start, hi: ticks[ticks.length - 1], ticks };
+}
+
+function powLabel(e) {
+  return e === 0 ? '1' : e === 1 ? '10' : `10<tspan dy="-5" font-size="9">${e}</tspan>`;
+}
+
+function axes(yTicksSvg, xTicksSvg, xlabel, ylabel) {
+  return `<g class="axis">${yTicksSvg}${xTicksSvg}
+<line x1="${M.l}" y1="${M.t}" x2="${M.l}" y2="${M.t + PH}"/><line x1="${M.l}" y1="${M.t + PH}" x2="${M.l + PW}" y2="${M.t + PH}"/>
+<text x="${M.l + PW / 2}" y="${H - 6}" text-anchor="middle" class="axis-label">${esc(xlabel)}</text>
+<text transform="translate(13 ${M.t + PH / 2}) rotate(-90)" text-anchor="middle" class="axis-label">${esc(ylabel)}</text></g>`;
+}
+
+function xIntTicks(n, xOf) {
+  const { ticks } = niceTicks(0, Math.max(1, n - 1), Math.min(8, Math.max(1, n - 1)));
+  return ticks.filter((t) => Number.isInteger(t) && t <= n - 1).map((t) =>
+    `<line x1="${xOf(t)}" y1="${M.t + PH}" x2="${xOf(t)}" y2="${M.t + PH + 4}"/><text x="${xOf(t)}" y="${M.t + PH + 16}" text-anchor="middle">${t}</text>`).join('');
+}
+
+/** Figure 3.6's convergence plot: cost at each iteration, log scale. */
+export function costPlot(history) {
+  const title = 'Cost at each iteration (log scale)';
+  const ys = Array.isArray(history) ? history.filter(isNum) : [];
+  const pos = ys.filter((v) => v > 0);
+  if (ys.length === 0 || pos.length === 0) return empty('plot-cost', title, 'no cost history in this result');
+  const floor = Math.min(...pos);
+  const vals = ys.map((v) => Math.max(v, floor));
+  const { a, b, ticks } = logTicks(Math.min(...vals), Math.max(...vals));
+  const n = vals.length;
+  const xOf = (i) => M.l + (n === 1 ? PW / 2 : (i / (n - 1)) * PW);
+  const yOf = (v) => M.t + PH - ((Math.log10(v) - a) / (b - a)) * PH;
+  const yt = ticks.map((e) => `<line class="grid" x1="${M.l}" y1="${yOf(10 ** e)}" x2="${M.l + PW}" y2="${yOf(10 ** e)}"/><text x="${M.l - 6}" y="${yOf(10 ** e) + 4}" text-anchor="end">${powLabel(e)}</text>`).join('');
+  const pts = vals.map((v, i) => `${xOf(i).toFixed(1)},${yOf(v).toFixed(1)}`).join(' ');
+  const dots = vals.map((v, i) => `<circle cx="${xOf(i).toFixed(1)}" cy="${yOf(v).toFixed(1)}" r="2.6"><title>iteration ${i}: ${sig(ys[i], 4)}</title></circle>`).join('');
+  return frame('plot-cost', title, `${axes(yt, xIntTicks(n, xOf), 'iteration', 'cost (mm²)')}<polyline class="series-a" points="${pts}"/><g class="series-a-dots">${dots}</g>`);
+}
+
+/** Each point's residual before and after calibration: dots on a log scale, dashed RMS lines. */
+export function residualPlot(before, after, rmsBefore, rmsAfter) {
+  const title = 'Residual of each point, before and after (log scale)';
+  const b = Array.isArray(before) ? before : [];
+  const a = Array.isArray(after) ? after : [];
+  const n = Math.max(b.length, a.length);
+  const all = b.concat(a).filter(isNum).map(Math.abs).filter((v) => v > 0);
+  if (n === 0 || all.length === 0) return empty('plot-residuals', title, 'no per-point residuals in this result');
+  const { a: lo, b: hi, ticks } = logTicks(Math.min(...all), Math.max(...all));
+  const xOf = (i) => M.l + (n === 1 ? PW / 2 : (i / (n - 1)) * PW);
+  const yOf = (v) => M.t + PH - ((Math.log10(Math.max(Math.abs(v), 10 ** lo)) - lo) / (hi - lo)) * PH;
+  const yt = ticks.map((e) => `<line class="grid" x1="${M.l}" y1="${yOf(10 ** e)}" x2="${M.l + PW}" y2="${yOf(10 ** e)}"/><text x="${M.l - 6}" y="${yOf(10 ** e) + 4}" text-anchor="end">${powLabel(e)}</text>`).join('');
+  const dots = (arr, cls) => arr.map((v, i) => (isNum(v)
+    ? `<circle class="${cls}" cx="${xOf(i).toFixed(1)}" cy="${yOf(v).toFixed(1)}" r="2.8"><title>point ${i + 1}: ${sig(v, 4)} mm</title></circle>` : '')).join('');
+  const rms = (v, cls) => (isNum(v) && v > 0 ? `<line class="${cls}" x1="${M.l}" y1="${yOf(v).toFixed(1)}" x2="${M.l + PW}" y2="${yOf(v).toFixed(1)}"><title>RMS ${sig(v, 4)} mm</title></line>` : '');
+  const xt = niceTicks(1, n, Math.min(8, n)).ticks.filter((t) => Number.isInteger(t) && t >= 1 && t <= n)
+    .map((t) => `<text x="${xOf(t - 1).toFixed(1)}" y="${M.t + PH + 16}" text-anchor="middle">${t}</text>`).join('');
+  const legend = '<div class="legend"><span class="key key-b"></span> before <span class="key key-a"></span> after <span class="key key-th"></span> RMS</div>';
+  return frame('plot-residuals', title, `${axes(yt, xt, 'point', 'residual (mm)')}${rms(rmsBefore, 'rms-before')}${rms(rmsAfter, 'rms-after')}<g>${dots(b, 'dot-before')}${dots(a, 'dot-after')}</g>`, legend);
+}
+
+/** Stage 1: variance of each parameter across the starts (log scale), flagged in red. */
+export function variancePlot(params, threshold) {
+  const title = 'Stage 1 variance across starts (log scale)';
+  const rows = (Array.isArray(params) ? params : []).filter((p) => p && isNum(p.variance));
+  if (rows.length === 0) return empty('plot-variance', title, 'no variances in this result');
+  const h = Math.max(H, M.t + M.b + rows.length * 16);
+  const ph = h - M.t - M.b;
+  const floorV = 1e-12;
+  const vals = rows.map((p) => Math.max(p.variance, floorV));
+  const lo = Math.max(floorV, Math.min(...vals, isNum(threshold) && threshold > 0 ? threshold : Infinity));
+  const { a, b, ticks } = logTicks(lo, Math.max(...vals, isNum(threshold) ? threshold : 0, lo * 10));
+  const left = 70;
+  const pw = W - left - M.r;
+  const xOf = (v) => left + ((Math.log10(Math.max(v, 10 ** a)) - a) / (b - a)) * pw;
+  const band = ph / rows.length;
+  const bars = rows.map((p, i) => {
+    const y = M.t + i * band + band * 0.15;
+    const cls = p.flagged ? 'bar-flagged' : 'bar-ok';
+    return `<rect class="${cls}" x="${left}" y="${y.toFixed(1)}" width="${Math.max(1, xOf(vals[i]) - left).toFixed(1)}" height="${(band * 0.7).toFixed(1)}"><title>${esc(p.name)}: ${sig(p.variance, 4)}</title></rect>
+<text x="${left - 6}" y="${(y + band * 0.5).toFixed(1)}" text-anchor="end" class="bar-label">${esc(p.name)}</text>`;
+  }).join('');
+  const xt = ticks.map((e) => `<line class="grid" x1="${xOf(10 ** e)}" y1="${M.t}" x2="${xOf(10 ** e)}" y2="${M.t + ph}"/><text x="${xOf(10 ** e)}" y="${M.t + ph + 16}" text-anchor="middle">${powLabel(e)}</text>`).join('');
+  const th = isNum(threshold) && threshold > 0
+    ? `<line class="threshold" x1="${xOf(threshold)}" y1="${M.t}" x2="${xOf(threshold)}" y2="${M.t + ph}"><title>threshold ${sig(threshold)}</title></line>` : '';
+  const body = `<g class="axis">${xt}<line x1="${left}" y1="${M.t + ph}" x2="${left + pw}" y2="${M.t + ph}"/>
+<text x="${left + pw / 2}" y="${h - 6}" text-anchor="middle" class="axis-label">variance (unit²)</text></g>${bars}${th}`;
+  const legend = `<div class="legend"><span class="key key-ok"></span> kept <span class="key key-flag"></span> flagged${th ? ' <span class="key key-th"></span> threshold' : ''}</div>`;
+  return `<figure class="plot" id="plot-variance"><figcaption>${esc(title)}</figcaption>
+<svg viewBox="0 0 ${W} ${h}" role="img" aria-label="${esc(title)}">${body}</svg>${legend}</figure>`;
+}

@@ -1,0 +1,149 @@
+// The results panel: Stage 2 in the manner of Table 4.1, Stage 1 in the manner of Table 3.6,
+// plots, and client-side JSON/CSV downloads. Every field may be missing: it shows as "—".
+
+import { DASH, esc, fixed, sig, text, ms, isNum, paramHtml, unitOf, unitLabel } from './format.js';
+import { costPlot, residualPlot, variancePlot } from './plots.js';
+
+export function isAssess(job) {
+  const r = job && job.result;
+  if (r && r.stage) return r.stage === 'assess';
+  if (job && job.request && job.request.stage) return job.request.stage === 'assess';
+  return !!(r && Array.isArray(r.parameters) && r.parameters.some((p) => p && 'variance' in p));
+}
+
+function chip(label, value, cls = '') {
+  return `<span class="chip ${cls}"><span class="chip-k">${esc(label)}</span> ${value}</span>`;
+}
+
+function paramCell(p) {
+  const name = p && p.name ? String(p.name) : '';
+  return `<th scope="row" class="pname">${name ? paramHtml(name) : DASH} <span class="muted small">in ${esc(unitLabel(unitOf(name, p && p.unit)))}</span></th>`;
+}
+
+function stage2Table(params) {
+  const rows = params.map((p) => {
+    const at = p.at_bound === true;
+    return `<tr data-param="${esc(p.name ?? '')}"${at ? ' class="at-bound"' : ''}>${paramCell(p)}
+<td data-col="nominal">${fixed(p.nominal)}</td><td data-col="estimate">${fixed(p.estimate)}</td>
+<td data-col="delta">${fixed(p.delta)}</td><td data-col="std_error">${sig(p.std_error)}</td>
+<td data-col="at_bound">${at ? '<span class="bound-mark" title="the estimate ended on a bound of Ω: widen the bounds or freeze this parameter">● at bound</span>' : p.at_bound === false ? '' : DASH}</td></tr>`;
+  }).join('');
+  return `<div class="table-wrap"><table id="result-table" class="result-table">
+<thead><tr><th>Selected parameter</th><th>Nominal</th><th>Estimate</th><th>Delta</th><th>Std error</th><th>Bound</th></tr></thead>
+<tbody>${rows || `<tr><td colspan="6">${DASH}</td></tr>`}</tbody></table></div>`;
+}
+
+function residualStats(r) {
+  const red = (b, a) => (isNum(b) && isNum(a) && b > 0 ? `${fixed(100 * (1 - a / b), 1)} %` : DASH);
+  return `<table id="residual-stats" class="stats-table">
+<thead><tr><th>Residual, mm</th><th>Before</th><th>After</th><th>Reduction</th></tr></thead>
+<tbody><tr data-stat="rms"><th scope="row">RMS</th><td data-col="before">${sig(r.rms_before_mm, 4)}</td><td data-col="after">${sig(r.rms_after_mm, 4)}</td><td>${red(r.rms_before_mm, r.rms_after_mm)}</td></tr>
+<tr data-stat="max"><th scope="row">Max</th><td data-col="before">${sig(r.max_before_mm, 4)}</td><td data-col="after">${sig(r.max_after_mm, 4)}</td><td>${red(r.max_before_mm, r.max_after_mm)}</td></tr></tbody></table>`;
+}
+
+function scalarList(obj) {
+  if (!obj || typeof obj !== 'object') return '';
+  const rows = Object.entries(obj).filter(([, v]) => v === null || typeof v !== 'object')
+    .map(([k, v]) => `<tr><th scope="row">${esc(k)}</th><td>${isNum(v) ? sig(v, 4) : esc(text(v))}</td></tr>`).join('');
+  return rows ? `<table class="stats-table kv">${rows}</table>` : '';
+}
+
+function stage2(job) {
+  const r = job.result || {};
+  const params = Array.isArray(r.parameters) ? r.parameters.filter(Boolean) : [];
+  const conv = r.converged === true ? chip('converged', 'yes', 'ok') : r.converged === false ? chip('converged', 'no', 'warn') : chip('converged', DASH);
+  const nb = params.filter((p) => p.at_bound === true).length;
+  const enc = r.encoder && typeof r.encoder === 'object'
+    ? `<p class="encoder" id="encoder">Encoder location: x ${fixed(r.encoder.x)}, y ${fixed(r.encoder.y)}, z ${fixed(r.encoder.z)} mm</p>` : '';
+  const val = r.validation ? `<h3>Validation</h3>${scalarList(r.validation)}` : '';
+  return `<div class="chips">${chip('stage', '2 · identify')}${chip('method', esc(String(text(r.method)).toUpperCase() + 'CAL'))}${chip('robot', esc(text(r.robot)))}
+${chip('solver', esc(text(r.solver).toUpperCase()))}${conv}${chip('termination', esc(text(r.termination)))}${chip('iterations', esc(text(r.iterations)))}
+${chip('evaluations', esc(text(r.evaluations)))}${chip('time', ms(r.elapsed_ms))}${nb ? chip('at bound', String(nb), 'warn') : ''}</div>
+<div class="result-grid"><div class="main-col">${stage2Table(params)}${enc}</div><div class="side-col">${residualStats(r)}${val}</div></div>
+<div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm)}</div>`;
+}
+
+function stage1Table(params) {
+  const rows = params.map((p) => `<tr data-param="${esc(p.name ?? '')}" class="${p.flagged ? 'flagged' : ''}">${paramCell(p)}
+<td data-col="nominal">${fixed(p.nominal)}</td><td data-col="mean">${fixed(p.mean)}</td>
+<td data-col="variance">${p.flagged ? `<strong>${fixed(p.variance)}</strong>` : fixed(p.variance)}</td>
+<td data-col="min">${fixed(p.min)}</td><td data-col="max">${fixed(p.max)}</td>
+<td data-col="flagged">${p.flagged ? '<span class="flag-mark">flagged</span>' : p.flagged === false ? '' : DASH}</td></tr>`).join('');
+  return `<div class="table-wrap"><table id="assess-table" class="result-table">
+<thead><tr><th>Selected parameter</th><th>Nominal</th><th>Mean</th><th>Variance</th><th>Min</th><th>Max</th><th></th></tr></thead>
+<tbody>${rows || `<tr><td colspan="7">${DASH}</td></tr>`}</tbody></table></div>`;
+}
+
+function names(list) {
+  return Array.isArray(list) && list.length ? list.map((n) => `<code>${esc(n)}</code>`).join(' ') : DASH;
+}
+
+function identifiability(idf) {
+  if (!idf || typeof idf !== 'object') return `<h3>Identifiability</h3><p>${DASH}</p>`;
+  const groups = Array.isArray(idf.dependent_groups) && idf.dependent_groups.length
+    ? `<ul class="groups">${idf.dependent_groups.map((g) => `<li>${names(g)}</li>`).join('')}</ul>` : `<p>${DASH}</p>`;
+  return `<h3>Identifiability (Jacobian SVD)</h3>
+<table class="stats-table kv" id="identifiability"><tr><th scope="row">Rank</th><td>${esc(text(idf.rank))}</td></tr>
+<tr><th scope="row">Condition number</th><td>${sig(idf.condition_number)}</td></tr>
+<tr><th scope="row">Unidentifiable</th><td data-list="unidentifiable">${names(idf.unidentifiable)}</td></tr>
+<tr><th scope="row">Recommended</th><td data-list="recommended">${names(idf.recommended)}</td></tr></table>
+<p class="small"><strong>Linearly dependent groups</strong> (keep one of each):</p><div id="dependent-groups">${groups}</div>`;
+}
+
+function stage1(job) {
+  const r = job.result || {};
+  const params = Array.isArray(r.parameters) ? r.parameters.filter(Boolean) : [];
+  const flagged = params.filter((p) => p.flagged === true);
+  const sols = Array.isArray(r.solutions) ? r.solutions.filter(Boolean) : [];
+  const costs = sols.map((s) => s.cost).filter(isNum);
+  const its = sols.map((s) => s.iterations).filter(isNum);
+  const mean = (a) => (a.length ? a.reduce((x, y) => x + y, 0) / a.length : NaN);
+  const threshold = isNum(r.threshold) ? r.threshold : job.request && isNum(job.request.threshold) ? job.request.threshold : null;
+  const rec = r.identifiability && Array.isArray(r.identifiability.recommended) && r.identifiability.recommended.length;
+  return `<div class="chips">${chip('stage', '1 · assess')}${chip('method', esc(String(text(r.method)).toUpperCase() + 'CAL'))}${chip('robot', esc(text(r.robot)))}
+${chip('starts', esc(text(r.starts)))}${chip('flagged', String(flagged.length), flagged.length ? 'warn' : 'ok')}${chip('best cost', sig(costs.length ? Math.min(...costs) : NaN))}
+${chip('TR iterations / start', sig(mean(its), 3))}${threshold !== null ? chip('threshold', sig(threshold)) : ''}${chip('time', ms(r.elapsed_ms))}</div>
+<div class="row wrap actions"><button type="button" id="freeze-flagged" class="primary" data-flagged="${esc(flagged.map((p) => p.name).join(','))}">Freeze flagged (${flagged.length})</button>
+${rec ? '<button type="button" id="use-recommended">Use recommended selection</button>' : ''}
+<span class="muted small">Flagged: ${names(flagged.map((p) => p.name))}</span></div>
+<div class="result-grid"><div class="main-col">${stage1Table(params)}</div><div class="side-col">${identifiability(r.identifiability)}</div></div>
+<div class="plots">${variancePlot(params, threshold)}</div>`;
+}
+
+function downloads() {
+  return `<div class="row wrap downloads"><button type="button" id="download-json">Download JSON</button><button type="button" id="download-csv">Download CSV</button></div>`;
+}
+
+/** HTML for a job's result (or its state while it has none). */
+export function renderResult(job) {
+  if (!job) return '<p class="muted">No job selected.</p>';
+  if (job.status === 'failed') return `<div class="error" id="job-error">Job ${esc(job.id)} failed: ${esc(text(job.error))}</div>`;
+  if (job.status === 'cancelled') return `<p class="muted" id="job-cancelled">Job ${esc(job.id)} was cancelled.</p>`;
+  if (!job.result) return `<p class="muted">Job ${esc(job.id)} is ${esc(text(job.status))}: the result appears here when it finishes.</p>`;
+  return (isAssess(job) ? stage1(job) : stage2(job)) + downloads();
+}
+
+function csvCell(v) {
+  if (v === undefined || v === null) return '';
+  const s = String(v);
+  return /[",\n]/.test(s) ? `"${s.replace(/"/g, '""')}"` : s;
+}
+
+/** The parameter table as CSV (full precision). */
+export function resultCsv(job) {
+  const r = (job && job.result) || {};
+  const params = Array.isArray(r.parameters) ? r.parameters.filter(Boolean) : [];
+  const cols = isAssess(job)
+    ? ['name', 'unit', 'nominal', 'mean', 'variance', 'min', 'max', 'flagged']
+    : ['name', 'unit', 'nominal', 'estimate', 'delta', 'std_error', 'at_bound'];
+  const lines = [cols.join(',')].concat(params.map((p) => cols.map((c) => csvCell(p[c])).join(',')));
+  if (!isAssess(job)) {
+    const b = r.point_residuals_before_mm || [];
+    const a = r.point_residuals_after_mm || [];
+    if (b.length || a.length) {
+      lines.push('', 'point,residual_before_mm,residual_after_mm');
+      for (let i = 0; i < Math.max(b.length, a.length); i++) lines.push([i + 1, csvCell(b[i]), csvCell(a[i])].join(','));
+    }
+  }
+  return lines.join('\n') + '\n';
+}

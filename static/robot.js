@@ -1,0 +1,119 @@
+// Step 1: pick a preset or saved robot, edit its DH table and tool, save it as a custom robot.
+
+import { api } from './api.js';
+import { esc } from './format.js';
+import { COLS, sameRobot } from './model.js';
+
+const DEFAULT_ROBOT = 'HP20D';
+
+export async function setupRobot({ state, $, normaliseRobot, applyModel, renderGrid }) {
+  const select = $('robot-select');
+  const msg = $('robot-msg');
+  const say = (text, bad = false) => { msg.textContent = text; msg.classList.toggle('bad', bad); };
+
+  function markEdited() {
+    const edited = !sameRobot(state.robot, state.pristine);
+    $('robot-card').classList.toggle('edited', edited);
+    say(edited ? 'Edited: jobs will send this DH table; save it to keep it.' : '');
+  }
+
+  function renderDh() {
+    const body = $('dh-table').querySelector('tbody');
+    body.innerHTML = state.robot.joints.map((row, i) => `<tr><th scope="row">${i + 1}</th>${COLS.map((c) =>
+      `<td><input type="number" step="any" data-joint="${i}" data-col="${c}" value="${row[c]}" aria-label="${c}${i + 1}"></td>`).join('')}</tr>`).join('');
+    for (const input of document.querySelectorAll('#tool-table input[data-tool]')) input.value = state.robot.tool[input.dataset.tool];
+  }
+
+  function afterShapeChange() {
+    renderDh();
+    renderGrid();
+    applyModel(state.modelKind || 'dh-');
+    markEdited();
+  }
+
+  async function load(name) {
+    say('');
+    try {
+      const data = await api.robot(name);
+      const { robot, models } = normaliseRobot(data);
+      if (!robot.name) robot.name = name;
+      state.robot = robot;
+      state.pristine = structuredClone(robot);
+      state.models = models;
+      $('calibrate-tool').checked = robot.name.toUpperCase() === 'HP20D';
+      $('robot-name').value = '';
+      $('robot-name').placeholder = `name, e.g. ${robot.name}-cell2`;
+      renderDh();
+      renderGrid();
+      applyModel('dh-');
+      markEdited();
+      $('robot-card').dataset.loaded = robot.name;
+    } catch (e) {
+      say(`Cannot load robot ${name}: ${e.message}`, true);
+    }
+  }
+
+  async function refreshList(selectName) {
+    let list = [];
+    try { list = await api.robots(); } catch (e) { say(`Cannot list robots: ${e.message}`, true); }
+    const items = list.map((r) => (typeof r === 'string' ? { name: r } : r)).filter((r) => r && r.name);
+    const saved = (r) => r.preset === false || r.builtin === false || /saved|custom/i.test(String(r.source || r.kind || ''));
+    const opt = (r) => `<option value="${esc(r.name)}">${esc(r.name)}</option>`;
+    const presets = items.filter((r) => !saved(r));
+    const custom = items.filter(saved);
+    select.innerHTML = `<optgroup label="Presets">${presets.map(opt).join('')}</optgroup>` +
+      (custom.length ? `<optgroup label="Saved">${custom.map(opt).join('')}</optgroup>` : '');
+    const names = items.map((r) => r.name);
+    const pick = names.includes(selectName) ? selectName : names.includes(DEFAULT_ROBOT) ? DEFAULT_ROBOT : names[0];
+    if (pick) {
+      select.value = pick;
+      await load(pick);
+    }
+  }
+
+  select.addEventListener('change', () => load(select.value));
+
+  $('dh-table').addEventListener('input', (e) => {
+    const t = e.target;
+    if (!t.dataset.col) return;
+    const v = Number(t.value);
+    t.classList.toggle('invalid', t.value === '' || !Number.isFinite(v));
+    if (Number.isFinite(v) && t.value !== '') state.robot.joints[Number(t.dataset.joint)][t.dataset.col] = v;
+    markEdited();
+  });
+  $('dh-table').addEventListener('change', () => applyModel(state.modelKind || 'dh-'));
+  $('tool-table').addEventListener('input', (e) => {
+    const t = e.target;
+    const v = Number(t.value);
+    t.classList.toggle('invalid', t.value === '' || !Number.isFinite(v));
+    if (Number.isFinite(v) && t.value !== '') state.robot.tool[t.dataset.tool] = v;
+    markEdited();
+  });
+  $('add-joint').addEventListener('click', () => {
+    state.robot.joints.push({ d: 0, a: 0, alpha: 0, theta: 0 });
+    if (state.robot.pulses_per_rev) delete state.robot.pulses_per_rev;
+    afterShapeChange();
+  });
+  $('remove-joint').addEventListener('click', () => {
+    if (state.robot.joints.length <= 1) return;
+    state.robot.joints.pop();
+    if (state.robot.pulses_per_rev) delete state.robot.pulses_per_rev;
+    afterShapeChange();
+  });
+  $('save-robot').addEventListener('click', async () => {
+    const name = $('robot-name').value.trim();
+    if (!name) return say('Give the robot a name first.', true);
+    if (document.querySelector('#robot-card input.invalid')) return say('Some DH values are not numbers.', true);
+    const robot = { name, joints: state.robot.joints, tool: state.robot.tool };
+    if (state.robot.pulses_per_rev) robot.pulses_per_rev = state.robot.pulses_per_rev;
+    try {
+      await api.saveRobot(robot);
+      await refreshList(name);
+      say(`Saved ${name}.`);
+    } catch (e) {
+      say(`Not saved: ${e.message}`, true);
+    }
+  });
+
+  await refreshList();
+}

@@ -1,0 +1,322 @@
+// End-to-end test of the GUI in a real headless Chromium (playwright-core driving /usr/bin/chromium).
+// Starts `kincal serve` itself (KINCAL_BIN, default target/debug/kincal) on a free port with a temp
+// database and --static-dir static, makes a simulated HP20D CSV (`kincal simulate`, or the JS
+// fallback in simulate.mjs), then drives the page: upload, DH(-) + tool, Stage 2 compared with
+// GET /api/jobs/{id}, Stage 1 with 14 parameters and "Freeze flagged". Screenshots go to
+// tests/browser/screenshots/. KINCAL_MOCK=1 runs against mock-api.mjs instead of the server.
+
+import { chromium } from 'playwright-core';
+import { spawn, spawnSync } from 'node:child_process';
+import fs from 'node:fs';
+import net from 'node:net';
+import os from 'node:os';
+import path from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { simulateCsv } from './simulate.mjs';
+
+const here = path.dirname(fileURLToPath(import.meta.url));
+const root = path.resolve(here, '../..');
+const shots = path.join(here, 'screenshots');
+const BIN = path.resolve(root, process.env.KINCAL_BIN || 'target/debug/kincal');
+const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
+const MOCK = process.env.KINCAL_MOCK === '1';
+const JOB_TIMEOUT = Number(process.env.KINCAL_JOB_TIMEOUT_MS || 180_000);
+const STAGE1_PARAMS = ['a1', 'a2', 'a3', 'd4', 'd6', 'theta1', 'theta2', 'theta3', 'theta4', 'theta5', 'theta6', 'tool_x', 'tool_y', 'tool_z'];
+const TABLE_3_2 = ['a1', 'a2', 'theta2', 'a3', 'theta3', 'd4', 'theta4', 'theta5', 'tool_x', 'tool_y', 'tool_z'];
+
+const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'kincal-e2e-'));
+const results = [];
+let server = null;
+let serverLog = '';
+let base = '';
+let context = null;
+
+function log(...a) { console.log('[e2e]', ...a); }
+
+function freePort() {
+  return new Promise((ok, fail) => {
+    const s = net.createServer();
+    s.unref();
+    s.on('error', fail);
+    s.listen(0, '127.0.0.1', () => { const { port } = s.address(); s.close(() => ok(port)); });
+  });
+}
+
+function help(sub) {
+  const r = spawnSync(BIN, [sub, '--help'], { encoding: 'utf8', timeout: 20_000 });
+  return r.status === 0 ? `${r.stdout}${r.stderr}` : null;
+}
+
+/** A simulated HP20D 3D CSV: the lead's simulator when the binary has it, else ours. */
+function makeCsv() {
+  if (!MOCK && help('simulate')) {
+    const out = path.join(tmp, 'sim');
+    const r = spawnSync(BIN, ['simulate', '--robot', 'HP20D', '--kind', '3d', '--points', '60', '--noise', '0.02', '--seed', '1', '--out', out], { encoding: 'utf8', timeout: 60_000 });
+    if (r.status === 0) {
+      const csvs = fs.readdirSync(out).filter((f) => f.endsWith('.csv')).sort();
+      const pick = csvs.find((f) => /calib/i.test(f)) || csvs.find((f) => !/valid/i.test(f)) || csvs[0];
+      if (pick) {
+        log(`simulated with kincal simulate: ${csvs.join(', ')} -> ${pick}`);
+        return path.join(out, pick);
+      }
+    }
+    log(`kincal simulate failed (${r.status}): ${r.stderr.trim().split('\n').pop()}; using the JS simulator`);
+  } else {
+    log('kincal simulate not available; using the JS simulator');
+  }
+  const file = path.join(tmp, 'hp20d-sim.csv');
+  fs.writeFileSync(file, simulateCsv({ points: 60, noise: 0.02, seed: 1 }));
+  return file;
+}
+
+async function startServer() {
+  const port = await freePort();
+  if (MOCK) {
+    const { startMock } = await import('./mock-api.mjs');
+    const s = await startMock(port);
+    server = { kill: () => s.close() };
+    return `http://127.0.0.1:${port}`;
+  }
+  if (!fs.existsSync(BIN)) throw new Error(`no kincal binary at ${BIN} (set KINCAL_BIN)`);
+  const h = help('serve') || '';
+  const args = ['serve', '--addr', `127.0.0.1:${port}`, '--db', path.join(tmp, 'e2e.db')];
+  if (/--static-dir/.test(h)) args.push('--static-dir', path.join(root, 'static'));
+  else if (/--static\b/.test(h)) args.push('--static', path.join(root, 'static'));
+  log(`starting ${BIN} ${args.join(' ')}`);
+  server = spawn(BIN, args, { cwd: root, stdio: ['ignore', 'pipe', 'pipe'], env: { ...process.env, RUST_LOG: process.env.RUST_LOG || 'info' } });
+  const keep = (b) => { serverLog = (serverLog + b.toString()).slice(-20_000); };
+  server.stdout.on('data', keep);
+  server.stderr.on('data', keep);
+  const url = `http://127.0.0.1:${port}`;
+  const t0 = Date.now();
+  while (Date.now() - t0 < 30_000) {
+    if (server.exitCode !== null) throw new Error(`server exited with ${server.exitCode}:\n${serverLog}`);
+    try {
+      const r = await fetch(`${url}/api/robots`);
+      if (r.ok) return url;
+    } catch { /* not up yet */ }
+    await new Promise((r) => setTimeout(r, 200));
+  }
+  throw new Error(`server did not answer within 30 s:\n${serverLog}`);
+}
+
+async function apiJson(p) {
+  const r = await fetch(`${base}${p}`);
+  if (!r.ok) throw new Error(`GET ${p}: ${r.status} ${await r.text()}`);
+  return r.json();
+}
+
+function assert(cond, msg) { if (!cond) throw new Error(msg); }
+
+/** The displayed text equals the API's value to the precision shown. */
+function matchesDisplayed(shown, value) {
+  const s = shown.trim();
+  if (s === '—') return value === null || value === undefined || !Number.isFinite(value);
+  if (typeof value !== 'number') return false;
+  const m = /^(-?\d+)(?:\.(\d+))?(?:e([+-]?\d+))?$/i.exec(s.replace(/\s.*$/, ''));
+  if (!m) return false;
+  const decimals = m[2] ? m[2].length : 0;
+  const exp = m[3] ? Number(m[3]) : 0;
+  const tol = 0.5 * 10 ** (exp - decimals) * (1 + 1e-9) + 1e-15;
+  return Math.abs(Number(s.replace(/\s.*$/, '')) - value) <= tol;
+}
+
+async function test(name, fn) {
+  const t0 = Date.now();
+  try {
+    await fn();
+    results.push({ name, ok: true });
+    log(`PASS ${name} (${((Date.now() - t0) / 1000).toFixed(1)} s)`);
+  } catch (e) {
+    results.push({ name, ok: false });
+    log(`FAIL ${name}: ${e.stack || e}`);
+  }
+}
+
+async function checkedParams(page) {
+  return page.$$eval('#param-grid input[data-param]', (xs) => xs.filter((x) => x.checked).map((x) => x.dataset.param).sort());
+}
+
+async function waitForJobResult(page, stage, previousId) {
+  await page.waitForFunction(([st, prev]) => {
+    const r = document.getElementById('results');
+    return r && r.dataset.jobId && r.dataset.jobId !== prev && (r.dataset.stage === st || r.querySelector('#job-error, #job-cancelled'));
+  }, [stage, previousId], { timeout: JOB_TIMEOUT, polling: 200 });
+  const id = await page.$eval('#results', (r) => r.dataset.jobId);
+  const err = await page.$('#job-error');
+  if (err) throw new Error(`job ${id} failed: ${await err.textContent()}`);
+  return id;
+}
+
+async function shoot(page, name, fullPage = true) {
+  const file = path.join(shots, name);
+  await page.screenshot({ path: file, fullPage });
+  log(`screenshot ${path.relative(root, file)}`);
+}
+
+async function main() {
+  fs.mkdirSync(shots, { recursive: true });
+  base = await startServer();
+  log(`server at ${base}`);
+  const csv = makeCsv();
+  context = await chromium.launchPersistentContext(path.join(tmp, 'profile'), {
+    executablePath: CHROMIUM,
+    headless: true,
+    viewport: { width: 1280, height: 800 },
+    acceptDownloads: true,
+    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync'],
+  });
+  const page = context.pages()[0] || (await context.newPage());
+  const pageErrors = [];
+  page.on('pageerror', (e) => pageErrors.push(String(e)));
+  // A refused upload logs "Failed to load resource ... 422": expected, the page shows it.
+  page.on('console', (m) => { if (m.type() === 'error' && !/status of 4\d\d/.test(m.text())) pageErrors.push(m.text()); });
+  await page.goto(base, { waitUntil: 'load' });
+  await page.waitForSelector('body[data-ready="true"]', { timeout: 20_000 });
+
+  let stage2Id = '';
+  let stage1Id = '';
+
+  await test('page loads, lists HP20D and shows its 30-parameter grid', async () => {
+    const robots = await page.$$eval('#robot-select option', (os) => os.map((o) => o.value));
+    assert(robots.includes('HP20D'), `robots listed: ${robots}`);
+    await page.selectOption('#robot-select', 'HP20D');
+    await page.waitForSelector('#robot-card[data-loaded="HP20D"]');
+    const n = await page.$$eval('#param-grid input[data-param]', (xs) => xs.length);
+    assert(n === 30, `grid has ${n} checkboxes, expected 30`);
+  });
+
+  await test('a malformed CSV is refused with its line number shown', async () => {
+    await page.setInputFiles('#csv-file', { name: 'bad.csv', mimeType: 'text/csv', buffer: Buffer.from('q1,q2,q3,q4,q5,q6,x,y,z\n1,2,3,4,5,6,7,8,9\n1,2,3,4,5,6,7,8\n') });
+    await page.waitForSelector('#dataset-error:not([hidden])', { timeout: 15_000 });
+    const msg = await page.textContent('#dataset-error');
+    assert(/line\s*3/i.test(msg), `error does not name line 3: ${msg}`);
+  });
+
+  await test('Stage 2 with DH(-) and the tool: the result table shows what the API returns', async () => {
+    await page.setInputFiles('#csv-file', csv);
+    await page.waitForSelector('#dataset-info [data-field="points"]', { timeout: 15_000 });
+    const points = await page.textContent('#dataset-info [data-field="points"]');
+    const kind = await page.textContent('#dataset-info [data-field="kind"]');
+    assert(Number(points) >= 22 && kind.trim() === '3D', `dataset shows kind ${kind}, points ${points}`);
+    if (!(await page.isChecked('#calibrate-tool'))) await page.check('#calibrate-tool');
+    await page.click('#model-dh-');
+    const chosen = await checkedParams(page);
+    assert(JSON.stringify(chosen) === JSON.stringify([...TABLE_3_2].sort()), `DH(-) with tool gave ${chosen}`);
+    const frozenTitle = await page.getAttribute('[data-cell="theta1"]', 'title');
+    assert(/frozen/i.test(frozenTitle || '') && frozenTitle.length > 20, `theta1 hover says: ${frozenTitle}`);
+    await page.click('#run-stage2');
+    stage2Id = await waitForJobResult(page, 'identify', '');
+    await page.waitForSelector('#result-table tbody tr[data-param]');
+    const job = await apiJson(`/api/jobs/${stage2Id}`);
+    assert(job.status === 'succeeded', `job ${stage2Id} is ${job.status}`);
+    const params = job.result.parameters;
+    assert(JSON.stringify(params.map((p) => p.name).sort()) === JSON.stringify(chosen), `API estimated ${params.map((p) => p.name)}`);
+    const rows = await page.$$eval('#result-table tbody tr[data-param]', (trs) => trs.map((tr) => ({
+      name: tr.dataset.param,
+      cells: Object.fromEntries([...tr.querySelectorAll('td[data-col]')].map((td) => [td.dataset.col, td.textContent.trim()])),
+    })));
+    assert(rows.length === params.length, `table has ${rows.length} rows, API ${params.length}`);
+    let compared = 0;
+    for (const p of params) {
+      const row = rows.find((r) => r.name === p.name);
+      assert(row, `no row for ${p.name}`);
+      for (const col of ['nominal', 'estimate', 'delta', 'std_error']) {
+        assert(matchesDisplayed(row.cells[col], p[col]), `${p.name}.${col}: shown ${row.cells[col]}, API ${p[col]}`);
+        compared++;
+      }
+      assert((row.cells.at_bound.includes('at bound')) === (p.at_bound === true), `${p.name}.at_bound: shown '${row.cells.at_bound}', API ${p.at_bound}`);
+    }
+    const stats = await page.$$eval('#residual-stats tr[data-stat]', (trs) => trs.map((tr) => [tr.dataset.stat, tr.querySelector('[data-col="before"]').textContent, tr.querySelector('[data-col="after"]').textContent]));
+    for (const [stat, before, after] of stats) {
+      assert(matchesDisplayed(before, job.result[`${stat}_before_mm`]), `${stat} before: shown ${before}, API ${job.result[`${stat}_before_mm`]}`);
+      assert(matchesDisplayed(after, job.result[`${stat}_after_mm`]), `${stat} after: shown ${after}, API ${job.result[`${stat}_after_mm`]}`);
+      compared += 2;
+    }
+    log(`stage 2 job ${stage2Id}: ${compared} displayed values match the API (rms ${job.result.rms_before_mm} -> ${job.result.rms_after_mm} mm, ${job.result.iterations} iterations)`);
+    await page.waitForSelector('#plot-cost svg');
+    await shoot(page, 'stage2-1280x800.png', false);
+    await shoot(page, 'stage2-1280-full.png');
+    const [dl] = await Promise.all([page.waitForEvent('download'), page.click('#download-csv')]);
+    const text = fs.readFileSync(await dl.path(), 'utf8');
+    assert(text.startsWith('name,unit,nominal,estimate,delta,std_error,at_bound'), `CSV download starts: ${text.slice(0, 60)}`);
+  });
+
+  await test('Stage 1 with 14 parameters, then "Freeze flagged" unchecks exactly the flagged ones', async () => {
+    await page.fill('#starts', process.env.KINCAL_E2E_STARTS || '8');
+    await page.$$eval('#param-grid input[data-param]', (xs, want) => {
+      for (const x of xs) { x.checked = want.includes(x.dataset.param); x.dispatchEvent(new Event('change', { bubbles: true })); }
+    }, STAGE1_PARAMS);
+    assert(JSON.stringify(await checkedParams(page)) === JSON.stringify([...STAGE1_PARAMS].sort()), 'grid is not the 14 parameters');
+    await page.click('#run-stage1');
+    stage1Id = await waitForJobResult(page, 'assess', stage2Id);
+    await page.waitForSelector('#assess-table tbody tr[data-param]');
+    const job = await apiJson(`/api/jobs/${stage1Id}`);
+    const flagged = job.result.parameters.filter((p) => p.flagged).map((p) => p.name).sort();
+    const shownFlagged = await page.$$eval('#assess-table tbody tr.flagged', (trs) => trs.map((t) => t.dataset.param).sort());
+    assert(JSON.stringify(shownFlagged) === JSON.stringify(flagged), `highlighted ${shownFlagged}, API flagged ${flagged}`);
+    for (const p of job.result.parameters) {
+      const v = await page.textContent(`#assess-table tr[data-param="${p.name}"] td[data-col="variance"]`);
+      assert(matchesDisplayed(v, p.variance), `${p.name} variance: shown ${v}, API ${p.variance}`);
+    }
+    await page.click('#freeze-flagged');
+    const after = await checkedParams(page);
+    const expected = STAGE1_PARAMS.filter((p) => !flagged.includes(p)).sort();
+    assert(JSON.stringify(after) === JSON.stringify(expected), `after freeze: ${after}, expected ${expected}`);
+    for (const f of flagged) {
+      const title = await page.getAttribute(`[data-cell="${f}"]`, 'title');
+      assert(/flagged/i.test(title || ''), `${f} hover: ${title}`);
+    }
+    log(`stage 1 job ${stage1Id}: flagged ${flagged.join(', ') || '(none)'}; grid now ${after.length} parameters`);
+    await page.waitForSelector('#plot-variance svg');
+    await shoot(page, 'stage1-1280x800.png', false);
+    await shoot(page, 'stage1-1280-full.png');
+  });
+
+  await test('a reload, and a phone-sized tab, find the earlier jobs', async () => {
+    await page.goto(`${base}/#job=${stage2Id}`, { waitUntil: 'load' });
+    await page.reload({ waitUntil: 'load' });
+    await page.waitForSelector('body[data-ready="true"]');
+    await page.waitForFunction((id) => document.getElementById('results').dataset.jobId === id && document.getElementById('result-table'), stage2Id, { timeout: 15_000 });
+    const ids = await page.$$eval('#jobs tbody tr[data-job-id]', (trs) => trs.map((t) => t.dataset.jobId));
+    assert(ids.includes(String(stage1Id)) && ids.includes(String(stage2Id)), `jobs list: ${ids}`);
+    const phone = await context.newPage();
+    await phone.setViewportSize({ width: 390, height: 844 });
+    await phone.goto(`${base}/#job=${stage1Id}`, { waitUntil: 'load' });
+    await phone.waitForSelector('body[data-ready="true"]');
+    await phone.click(`#jobs tbody tr[data-job-id="${stage1Id}"]`);
+    await phone.waitForSelector('#assess-table');
+    const overflow = await phone.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+    assert(overflow <= 1, `page is ${overflow}px wider than a 390px screen`);
+    await shoot(phone, 'stage1-390x844.png', false);
+    await shoot(phone, 'stage1-390-full.png');
+    await phone.click(`#jobs tbody tr[data-job-id="${stage2Id}"]`);
+    await phone.waitForSelector('#result-table');
+    await shoot(phone, 'stage2-390-full.png');
+    await phone.close();
+  });
+
+  if (pageErrors.length) {
+    results.push({ name: 'no errors in the page console', ok: false });
+    log(`FAIL page console errors:\n  ${pageErrors.join('\n  ')}`);
+  } else {
+    results.push({ name: 'no errors in the page console', ok: true });
+  }
+}
+
+let fatal = null;
+try {
+  await main();
+} catch (e) {
+  fatal = e;
+  log(`ERROR ${e.stack || e}`);
+} finally {
+  if (context) await context.close().catch(() => {});
+  if (server) server.kill('SIGTERM');
+  if (!results.every((r) => r.ok) && serverLog) log(`server log (tail):\n${serverLog.slice(-4000)}`);
+  fs.rmSync(tmp, { recursive: true, force: true });
+}
+const passed = results.filter((r) => r.ok).length;
+const failed = results.length - passed + (fatal ? 1 : 0);
+console.log(`browser: ${passed} passed, ${failed} failed`);
+process.exit(failed === 0 ? 0 : 1);
