@@ -17,7 +17,8 @@ const num = (v, dflt = 0) => (typeof v === 'number' && Number.isFinite(v) ? v : 
 
 /** Accepts {name,joints:[{d,a,alpha,theta}],tool} or the same under "robot", rows as arrays too. */
 export function normaliseRobot(data) {
-  const r = data && data.robot && typeof data.robot === 'object' ? { ...data.robot, models: data.models } : data || {};
+  const inner = data && ['spec', 'robot'].map((k) => data[k]).find((v) => v && typeof v === 'object' && !Array.isArray(v));
+  const r = inner ? { name: data.name, ...inner } : data || {};
   const rows = Array.isArray(r.joints) ? r.joints : Array.isArray(r.rows) ? r.rows : Array.isArray(r.dh) ? r.dh : [];
   const joints = rows.map((row) => Array.isArray(row)
     ? { d: num(row[0]), a: num(row[1]), alpha: num(row[2]), theta: num(row[3]) }
@@ -92,7 +93,7 @@ function frozenMap(frozen) {
   if (Array.isArray(frozen)) {
     for (const f of frozen) {
       if (typeof f === 'string') out[f] = 'frozen by the model';
-      else if (f && f.name) out[f.name] = f.reason || 'frozen by the model';
+      else if (f && (f.name || f.param)) out[f.name || f.param] = f.reason || 'frozen by the model';
     }
   } else if (frozen && typeof frozen === 'object') {
     for (const [k, v] of Object.entries(frozen)) out[k] = typeof v === 'string' ? v : 'frozen by the model';

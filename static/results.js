@@ -6,7 +6,7 @@ import { costPlot, residualPlot, variancePlot } from './plots.js';
 
 export function isAssess(job) {
   const r = job && job.result;
-  if (r && r.stage) return r.stage === 'assess';
+  if (r && typeof r.stage === 'string') return r.stage.toLowerCase() === 'assess';
   if (job && job.request && job.request.stage) return job.request.stage === 'assess';
   return !!(r && Array.isArray(r.parameters) && r.parameters.some((p) => p && 'variance' in p));
 }

@@ -57,7 +57,7 @@ export async function setupRobot({ state, $, normaliseRobot, applyModel, renderG
     let list = [];
     try { list = await api.robots(); } catch (e) { say(`Cannot list robots: ${e.message}`, true); }
     const items = list.map((r) => (typeof r === 'string' ? { name: r } : r)).filter((r) => r && r.name);
-    const saved = (r) => r.preset === false || r.builtin === false || /saved|custom/i.test(String(r.source || r.kind || ''));
+    const saved = (r) => r.preset === false || r.builtin === false || (r.source !== undefined && r.source !== 'preset');
     const opt = (r) => `<option value="${esc(r.name)}">${esc(r.name)}</option>`;
     const presets = items.filter((r) => !saved(r));
     const custom = items.filter(saved);

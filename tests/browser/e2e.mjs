@@ -18,6 +18,8 @@ const here = path.dirname(fileURLToPath(import.meta.url));
 const root = path.resolve(here, '../..');
 const shots = path.join(here, 'screenshots');
 const BIN = path.resolve(root, process.env.KINCAL_BIN || 'target/debug/kincal');
+// `simulate` may live in another build than `serve` while the branches are apart.
+const SIM_BIN = path.resolve(root, process.env.KINCAL_SIM_BIN || process.env.KINCAL_BIN || 'target/debug/kincal');
 const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
 const MOCK = process.env.KINCAL_MOCK === '1';
 const JOB_TIMEOUT = Number(process.env.KINCAL_JOB_TIMEOUT_MS || 180_000);
@@ -42,21 +44,21 @@ function freePort() {
   });
 }
 
-function help(sub) {
-  const r = spawnSync(BIN, [sub, '--help'], { encoding: 'utf8', timeout: 20_000 });
+function help(sub, bin = BIN) {
+  const r = spawnSync(bin, [sub, '--help'], { encoding: 'utf8', timeout: 20_000 });
   return r.status === 0 ? `${r.stdout}${r.stderr}` : null;
 }
 
 /** A simulated HP20D 3D CSV: the lead's simulator when the binary has it, else ours. */
 function makeCsv() {
-  if (!MOCK && help('simulate')) {
+  if (!MOCK && fs.existsSync(SIM_BIN) && help('simulate', SIM_BIN)) {
     const out = path.join(tmp, 'sim');
-    const r = spawnSync(BIN, ['simulate', '--robot', 'HP20D', '--kind', '3d', '--points', '60', '--noise', '0.02', '--seed', '1', '--out', out], { encoding: 'utf8', timeout: 60_000 });
+    const r = spawnSync(SIM_BIN, ['simulate', '--robot', 'HP20D', '--kind', '3d', '--points', '60', '--noise', '0.02', '--seed', '1', '--out', out], { encoding: 'utf8', timeout: 60_000 });
     if (r.status === 0) {
       const csvs = fs.readdirSync(out).filter((f) => f.endsWith('.csv')).sort();
       const pick = csvs.find((f) => /calib/i.test(f)) || csvs.find((f) => !/valid/i.test(f)) || csvs[0];
       if (pick) {
-        log(`simulated with kincal simulate: ${csvs.join(', ')} -> ${pick}`);
+        log(`simulated with ${path.relative(root, SIM_BIN) || SIM_BIN} simulate: ${csvs.join(', ')} -> ${pick}`);
         return path.join(out, pick);
       }
     }
@@ -210,7 +212,8 @@ async function main() {
     await page.waitForSelector('#result-table tbody tr[data-param]');
     const job = await apiJson(`/api/jobs/${stage2Id}`);
     assert(job.status === 'succeeded', `job ${stage2Id} is ${job.status}`);
-    const params = job.result.parameters;
+    const params = job.result && job.result.parameters;
+    assert(Array.isArray(params), `the API's result has no parameters: ${JSON.stringify(job.result).slice(0, 300)}`);
     assert(JSON.stringify(params.map((p) => p.name).sort()) === JSON.stringify(chosen), `API estimated ${params.map((p) => p.name)}`);
     const rows = await page.$$eval('#result-table tbody tr[data-param]', (trs) => trs.map((tr) => ({
       name: tr.dataset.param,
@@ -252,6 +255,7 @@ async function main() {
     stage1Id = await waitForJobResult(page, 'assess', stage2Id);
     await page.waitForSelector('#assess-table tbody tr[data-param]');
     const job = await apiJson(`/api/jobs/${stage1Id}`);
+    assert(job.result && Array.isArray(job.result.parameters), `the API's result has no parameters: ${JSON.stringify(job.result).slice(0, 300)}`);
     const flagged = job.result.parameters.filter((p) => p.flagged).map((p) => p.name).sort();
     const shownFlagged = await page.$$eval('#assess-table tbody tr.flagged', (trs) => trs.map((t) => t.dataset.param).sort());
     assert(JSON.stringify(shownFlagged) === JSON.stringify(flagged), `highlighted ${shownFlagged}, API flagged ${flagged}`);

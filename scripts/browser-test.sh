@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# End-to-end test of the browser GUI in headless Chromium (tests/browser/e2e.mjs).
+# Installs what it needs when missing (Debian chromium + chromium-driver, the npm packages),
+# then runs the test against KINCAL_BIN (default target/debug/kincal; build it first).
+#   scripts/browser-test.sh                     # uses target/debug/kincal
+#   KINCAL_BIN=target/release/kincal scripts/browser-test.sh
+# KINCAL_SIM_BIN picks another binary for `kincal simulate`; KINCAL_MOCK=1 runs against a mock API.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if [ ! -x /usr/bin/chromium ]; then
+  echo "browser-test: installing chromium and chromium-driver" >&2
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium chromium-driver >/dev/null
+fi
+
+if ! command -v node >/dev/null; then
+  echo "browser-test: node (>= 18) is needed" >&2
+  exit 1
+fi
+
+if [ ! -d tests/browser/node_modules/playwright-core ]; then
+  (cd tests/browser && npm ci --no-audit --no-fund)
+fi
+
+export KINCAL_BIN="${KINCAL_BIN:-target/debug/kincal}"
+exec node tests/browser/e2e.mjs
