@@ -129,7 +129,22 @@ async function refreshDatasets(select) {
   sel.innerHTML = '<option value="">— choose or upload —</option>' +
     list.map((d) => `<option value="${esc(d.id)}">${esc(datasetLabel(d))}</option>`).join('');
   sel._datasets = Object.fromEntries(list.map((d) => [String(d.id), d]));
-  if (keep !== null && keep !== undefined) sel.value = String(keep);
+  if (keep !== null && keep !== undefined && sel._datasets[String(keep)]) {
+    sel.value = String(keep);
+    state.datasetId = sel._datasets[String(keep)].id;
+    $('dataset-info').innerHTML = describeDataset(sel._datasets[String(keep)]);
+  }
+}
+
+function remember(key, value) {
+  try {
+    if (value === null || value === undefined) localStorage.removeItem(key);
+    else localStorage.setItem(key, String(value));
+  } catch { /* private mode: nothing to remember */ }
+}
+
+function recall(key) {
+  try { return localStorage.getItem(key); } catch { return null; }
 }
 
 async function upload(file, which) {
@@ -143,6 +158,7 @@ async function upload(file, which) {
     if (which === 'validation') state.validationId = d.id;
     else {
       state.datasetId = d.id;
+      remember('kincal.dataset', d.id);
       await refreshDatasets(d.id);
     }
   } catch (e) {
@@ -166,7 +182,8 @@ function setupData() {
   });
   $('dataset-select').addEventListener('change', (e) => {
     const d = e.target._datasets && e.target._datasets[e.target.value];
-    state.datasetId = e.target.value || null;
+    state.datasetId = d ? d.id : null;
+    remember('kincal.dataset', state.datasetId);
     show($('dataset-error'), '');
     $('dataset-info').innerHTML = d ? describeDataset(d) : '';
   });
@@ -378,7 +395,7 @@ async function main() {
     $('server-status').textContent = 'server not answering /healthz';
   }
   await setupRobot({ state, $, normaliseRobot, applyModel, renderGrid, fixed });
-  await refreshDatasets();
+  await refreshDatasets(recall('kincal.dataset'));
   const jobs = (await refreshJobs()) || [];
   const m = /^#job=(.+)$/.exec(location.hash);
   if (m) openJob(decodeURIComponent(m[1]));

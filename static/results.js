@@ -106,8 +106,8 @@ ${chip('TR iterations / start', sig(mean(its), 3))}${threshold !== null ? chip('
 <div class="row wrap actions"><button type="button" id="freeze-flagged" class="primary" data-flagged="${esc(flagged.map((p) => p.name).join(','))}">Freeze flagged (${flagged.length})</button>
 ${rec ? '<button type="button" id="use-recommended">Use recommended selection</button>' : ''}
 <span class="muted small">Flagged: ${names(flagged.map((p) => p.name))}</span></div>
-<div class="result-grid"><div class="main-col">${stage1Table(params)}</div><div class="side-col">${identifiability(r.identifiability)}</div></div>
-<div class="plots">${variancePlot(params, threshold)}</div>`;
+${stage1Table(params)}
+<div class="plots"><div class="panel">${identifiability(r.identifiability)}</div>${variancePlot(params, threshold)}</div>`;
 }
 
 function downloads() {

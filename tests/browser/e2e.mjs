@@ -141,9 +141,11 @@ async function checkedParams(page) {
 
 async function waitForJobResult(page, stage, previousId) {
   await page.waitForFunction(([st, prev]) => {
+    if (!document.getElementById('run-error').hidden) return true;
     const r = document.getElementById('results');
     return r && r.dataset.jobId && r.dataset.jobId !== prev && (r.dataset.stage === st || r.querySelector('#job-error, #job-cancelled'));
   }, [stage, previousId], { timeout: JOB_TIMEOUT, polling: 200 });
+  assert(await page.isHidden('#run-error'), `run refused: ${await page.textContent('#run-error')}`);
   const id = await page.$eval('#results', (r) => r.dataset.jobId);
   const err = await page.$('#job-error');
   if (err) throw new Error(`job ${id} failed: ${await err.textContent()}`);
@@ -201,6 +203,7 @@ async function main() {
     const points = await page.textContent('#dataset-info [data-field="points"]');
     const kind = await page.textContent('#dataset-info [data-field="kind"]');
     assert(Number(points) >= 22 && kind.trim() === '3D', `dataset shows kind ${kind}, points ${points}`);
+    await shoot(page, 'start-1280x800.png', false);
     if (!(await page.isChecked('#calibrate-tool'))) await page.check('#calibrate-tool');
     await page.click('#model-dh-');
     const chosen = await checkedParams(page);
@@ -298,6 +301,21 @@ async function main() {
     await phone.waitForSelector('#result-table');
     await shoot(phone, 'stage2-390-full.png');
     await phone.close();
+  });
+
+  await test('a long Stage 1 shows progress and can be cancelled', async () => {
+    await page.fill('#starts', process.env.KINCAL_E2E_LONG_STARTS || '2000');
+    await page.click('#run-stage1');
+    await page.waitForFunction(() => /running/.test(document.getElementById('job-status').textContent) || !document.getElementById('run-error').hidden, null, { timeout: JOB_TIMEOUT });
+    assert(await page.isHidden('#run-error'), `run refused: ${await page.textContent('#run-error')}`);
+    const id = await page.$eval('#job-label', (e) => (/job (\S+)/.exec(e.textContent) || [])[1]);
+    await page.waitForFunction(() => Number(document.getElementById('progress').getAttribute('aria-valuenow')) > 0, null, { timeout: 30_000 });
+    await page.click('#cancel-job');
+    await page.waitForFunction(() => document.getElementById('job-status').textContent === 'cancelled', null, { timeout: 15_000 });
+    const job = await apiJson(`/api/jobs/${id}`);
+    assert(job.status === 'cancelled', `job ${id} is ${job.status} after cancel`);
+    await page.waitForSelector('#job-cancelled');
+    await page.fill('#starts', '50');
   });
 
   if (pageErrors.length) {
