@@ -34,11 +34,11 @@ function stage2Table(params) {
 }
 
 function residualStats(r) {
-  const red = (b, a) => (isNum(b) && isNum(a) && b > 0 ? `${fixed(100 * (1 - a / b), 1)} %` : DASH);
+  const red = (b, a) => (isNum(b) && isNum(a) && b > 0 ? `${fixed(100 * (a / b - 1), 1)} %` : DASH);
   return `<table id="residual-stats" class="stats-table">
-<thead><tr><th>Residual, mm</th><th>Before</th><th>After</th><th>Reduction</th></tr></thead>
-<tbody><tr data-stat="rms"><th scope="row">RMS</th><td data-col="before">${sig(r.rms_before_mm, 4)}</td><td data-col="after">${sig(r.rms_after_mm, 4)}</td><td>${red(r.rms_before_mm, r.rms_after_mm)}</td></tr>
-<tr data-stat="max"><th scope="row">Max</th><td data-col="before">${sig(r.max_before_mm, 4)}</td><td data-col="after">${sig(r.max_after_mm, 4)}</td><td>${red(r.max_before_mm, r.max_after_mm)}</td></tr></tbody></table>`;
+<thead><tr><th>Residual</th><th>Before</th><th>After</th><th>Change</th></tr></thead>
+<tbody><tr data-stat="rms"><th scope="row">RMS, mm</th><td data-col="before">${sig(r.rms_before_mm, 4)}</td><td data-col="after">${sig(r.rms_after_mm, 4)}</td><td>${red(r.rms_before_mm, r.rms_after_mm)}</td></tr>
+<tr data-stat="max"><th scope="row">Max, mm</th><td data-col="before">${sig(r.max_before_mm, 4)}</td><td data-col="after">${sig(r.max_after_mm, 4)}</td><td>${red(r.max_before_mm, r.max_after_mm)}</td></tr></tbody></table>`;
 }
 
 function scalarList(obj) {

@@ -9,6 +9,7 @@ const DEFAULT_ROBOT = 'HP20D';
 export async function setupRobot({ state, $, normaliseRobot, applyModel, renderGrid }) {
   const select = $('robot-select');
   const msg = $('robot-msg');
+  const savedNames = new Set();
   const say = (text, bad = false) => { msg.textContent = text; msg.classList.toggle('bad', bad); };
 
   function markEdited() {
@@ -40,7 +41,8 @@ export async function setupRobot({ state, $, normaliseRobot, applyModel, renderG
       state.robot = robot;
       state.pristine = structuredClone(robot);
       state.models = models;
-      $('calibrate-tool').checked = robot.name.toUpperCase() === 'HP20D';
+      // The dissertation calibrates the HP20D's tool (Table 3.2) but not the MH5-Hi's or MH6's.
+      if (!savedNames.has(name)) $('calibrate-tool').checked = robot.name.toUpperCase() === 'HP20D';
       $('robot-name').value = '';
       $('robot-name').placeholder = `name, e.g. ${robot.name}-cell2`;
       renderDh();
@@ -57,10 +59,11 @@ export async function setupRobot({ state, $, normaliseRobot, applyModel, renderG
     let list = [];
     try { list = await api.robots(); } catch (e) { say(`Cannot list robots: ${e.message}`, true); }
     const items = list.map((r) => (typeof r === 'string' ? { name: r } : r)).filter((r) => r && r.name);
-    const saved = (r) => r.preset === false || r.builtin === false || (r.source !== undefined && r.source !== 'preset');
+    const isSaved = (r) => r.preset === false || r.builtin === false || (r.source !== undefined && r.source !== 'preset');
     const opt = (r) => `<option value="${esc(r.name)}">${esc(r.name)}</option>`;
-    const presets = items.filter((r) => !saved(r));
-    const custom = items.filter(saved);
+    const presets = items.filter((r) => !isSaved(r));
+    const custom = items.filter(isSaved);
+    custom.forEach((r) => savedNames.add(r.name));
     select.innerHTML = `<optgroup label="Presets">${presets.map(opt).join('')}</optgroup>` +
       (custom.length ? `<optgroup label="Saved">${custom.map(opt).join('')}</optgroup>` : '');
     const names = items.map((r) => r.name);

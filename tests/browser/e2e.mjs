@@ -50,6 +50,8 @@ function help(sub, bin = BIN) {
 }
 
 /** A simulated HP20D 3D CSV: the lead's simulator when the binary has it, else ours. */
+let validationCsv = null;
+
 function makeCsv() {
   if (!MOCK && fs.existsSync(SIM_BIN) && help('simulate', SIM_BIN)) {
     const out = path.join(tmp, 'sim');
@@ -57,6 +59,8 @@ function makeCsv() {
     if (r.status === 0) {
       const csvs = fs.readdirSync(out).filter((f) => f.endsWith('.csv')).sort();
       const pick = csvs.find((f) => /calib/i.test(f)) || csvs.find((f) => !/valid/i.test(f)) || csvs[0];
+      const val = csvs.find((f) => /valid/i.test(f));
+      if (val) validationCsv = path.join(out, val);
       if (pick) {
         log(`simulated with ${path.relative(root, SIM_BIN) || SIM_BIN} simulate: ${csvs.join(', ')} -> ${pick}`);
         return path.join(out, pick);
@@ -68,6 +72,8 @@ function makeCsv() {
   }
   const file = path.join(tmp, 'hp20d-sim.csv');
   fs.writeFileSync(file, simulateCsv({ points: 60, noise: 0.02, seed: 1 }));
+  validationCsv = path.join(tmp, 'hp20d-validation.csv');
+  fs.writeFileSync(validationCsv, simulateCsv({ points: 30, noise: 0.02, seed: 2 }));
   return file;
 }
 
@@ -203,6 +209,11 @@ async function main() {
     const points = await page.textContent('#dataset-info [data-field="points"]');
     const kind = await page.textContent('#dataset-info [data-field="kind"]');
     assert(Number(points) >= 22 && kind.trim() === '3D', `dataset shows kind ${kind}, points ${points}`);
+    if (validationCsv) {
+      await page.click('#validation-details summary');
+      await page.setInputFiles('#validation-file', validationCsv);
+      await page.waitForSelector('#validation-info [data-field="points"]', { timeout: 15_000 });
+    }
     await shoot(page, 'start-1280x800.png', false);
     if (!(await page.isChecked('#calibrate-tool'))) await page.check('#calibrate-tool');
     await page.click('#model-dh-');
@@ -215,6 +226,11 @@ async function main() {
     await page.waitForSelector('#result-table tbody tr[data-param]');
     const job = await apiJson(`/api/jobs/${stage2Id}`);
     assert(job.status === 'succeeded', `job ${stage2Id} is ${job.status}`);
+    if (validationCsv) {
+      const vid = await page.textContent('#validation-info [data-field="id"]');
+      const sent = job.request && job.request.validation_dataset_id;
+      log(`validation dataset ${vid}: the job's request ${sent === undefined ? 'has no validation_dataset_id' : `carries validation_dataset_id ${sent}`}`);
+    }
     const params = job.result && job.result.parameters;
     assert(Array.isArray(params), `the API's result has no parameters: ${JSON.stringify(job.result).slice(0, 300)}`);
     assert(JSON.stringify(params.map((p) => p.name).sort()) === JSON.stringify(chosen), `API estimated ${params.map((p) => p.name)}`);
@@ -316,6 +332,26 @@ async function main() {
     assert(job.status === 'cancelled', `job ${id} is ${job.status} after cancel`);
     await page.waitForSelector('#job-cancelled');
     await page.fill('#starts', '50');
+  });
+
+  await test('an edited DH table is saved as a custom robot', async () => {
+    await page.selectOption('#robot-select', 'HP20D');
+    await page.waitForSelector('#robot-card[data-loaded="HP20D"]');
+    if (!(await page.isVisible('#dh-table'))) await page.click('#dh-details summary');
+    await page.fill('#dh-table input[data-joint="1"][data-col="a"]', '761.5');
+    await page.fill('#tool-table input[data-tool="z"]', '71');
+    await page.waitForSelector('#robot-card.edited');
+    const name = `HP20D-e2e-${Date.now() % 100000}`;
+    await page.fill('#robot-name', name);
+    await page.click('#save-robot');
+    await page.waitForFunction((n) => document.getElementById('robot-card').dataset.loaded === n, name, { timeout: 15_000 });
+    const saved = await apiJson(`/api/robots/${encodeURIComponent(name)}`);
+    const spec = saved.spec || saved.robot || saved;
+    assert(spec.joints[1].a === 761.5 && spec.tool.z === 71, `saved robot: ${JSON.stringify(spec).slice(0, 200)}`);
+    const options = await page.$$eval('#robot-select option', (os) => os.map((o) => o.value));
+    assert(options.includes(name), `robot list lacks ${name}: ${options}`);
+    await shoot(page, 'robot-1280x800.png', false);
+    await page.selectOption('#robot-select', 'HP20D');
   });
 
   if (pageErrors.length) {
