@@ -48,6 +48,11 @@ function scalarList(obj) {
   return rows ? `<table class="stats-table kv">${rows}</table>` : '';
 }
 
+function modelLabel(m, tool) {
+  const l = { dh: 'DH', 'dh-': 'DH(-)', 'dh--': 'DH(-)(-)' }[m] || m;
+  return `${l}${tool ? ' + tool' : ''}`;
+}
+
 function stage2(job) {
   const r = job.result || {};
   const params = Array.isArray(r.parameters) ? r.parameters.filter(Boolean) : [];
@@ -57,7 +62,7 @@ function stage2(job) {
     ? `<p class="encoder" id="encoder">Encoder location: x ${fixed(r.encoder.x)}, y ${fixed(r.encoder.y)}, z ${fixed(r.encoder.z)} mm</p>` : '';
   const val = r.validation ? `<h3>Validation</h3>${scalarList(r.validation)}` : '';
   return `<div class="chips">${chip('stage', '2 · identify')}${chip('method', esc(String(text(r.method)).toUpperCase() + 'CAL'))}${chip('robot', esc(text(r.robot)))}
-${chip('solver', esc(text(r.solver).toUpperCase()))}${conv}${chip('termination', esc(text(r.termination)))}${chip('iterations', esc(text(r.iterations)))}
+${r.model ? chip('model', esc(modelLabel(r.model, r.calibrate_tool))) : ''}${chip('solver', esc(text(r.solver).toUpperCase()))}${chip('points', esc(text(r.points)))}${isNum(r.sigma_mm) ? chip('σ', `${sig(r.sigma_mm)} mm`) : ''}${conv}${chip('termination', esc(text(r.termination)))}${chip('iterations', esc(text(r.iterations)))}
 ${chip('evaluations', esc(text(r.evaluations)))}${chip('time', ms(r.elapsed_ms))}${nb ? chip('at bound', String(nb), 'warn') : ''}</div>
 <div class="result-grid"><div class="main-col">${stage2Table(params)}${enc}</div><div class="side-col">${residualStats(r)}${val}</div></div>
 <div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm)}</div>`;
@@ -78,16 +83,31 @@ function names(list) {
   return Array.isArray(list) && list.length ? list.map((n) => `<code>${esc(n)}</code>`).join(' ') : DASH;
 }
 
-function identifiability(idf) {
+function condition(idf) {
+  if (isNum(idf.condition_number)) return sig(idf.condition_number);
+  const sv = Array.isArray(idf.singular_values) ? idf.singular_values : [];
+  return sv.some((v) => v === 0) || (isNum(idf.rank) && sv.length > idf.rank) ? '∞ (rank-deficient)' : DASH;
+}
+
+function agreement(a) {
+  if (!a || typeof a !== 'object') return '';
+  const verdict = a.agrees === true ? 'The SA-TR variances and the Jacobian analysis agree.'
+    : a.agrees === false ? 'The SA-TR variances and the Jacobian analysis disagree.' : '';
+  const extra = [['Flagged yet independent in the Jacobian', a.flagged_not_in_jacobian], ['In a dependency yet not flagged', a.in_dependency_not_flagged]]
+    .filter(([, l]) => Array.isArray(l) && l.length).map(([k, l]) => `${esc(k)}: ${names(l)}`).join('; ');
+  return `<p class="small agreement${a.agrees === false ? ' warn' : ''}" id="agreement">${esc(verdict)}${extra ? ` ${extra}.` : ''}${a.note ? ` <span class="muted">(${esc(a.note)})</span>` : ''}</p>`;
+}
+
+function identifiability(idf, agree) {
   if (!idf || typeof idf !== 'object') return `<h3>Identifiability</h3><p>${DASH}</p>`;
   const groups = Array.isArray(idf.dependent_groups) && idf.dependent_groups.length
     ? `<ul class="groups">${idf.dependent_groups.map((g) => `<li>${names(g)}</li>`).join('')}</ul>` : `<p>${DASH}</p>`;
   return `<h3>Identifiability (Jacobian SVD)</h3>
 <table class="stats-table kv" id="identifiability"><tr><th scope="row">Rank</th><td>${esc(text(idf.rank))}</td></tr>
-<tr><th scope="row">Condition number</th><td>${sig(idf.condition_number)}</td></tr>
+<tr><th scope="row">Condition number</th><td>${condition(idf)}</td></tr>
 <tr><th scope="row">Unidentifiable</th><td data-list="unidentifiable">${names(idf.unidentifiable)}</td></tr>
 <tr><th scope="row">Recommended</th><td data-list="recommended">${names(idf.recommended)}</td></tr></table>
-<p class="small"><strong>Linearly dependent groups</strong> (keep one of each):</p><div id="dependent-groups">${groups}</div>`;
+<p class="small"><strong>Linearly dependent groups</strong> (keep one of each):</p><div id="dependent-groups">${groups}</div>${agreement(agree)}`;
 }
 
 function stage1(job) {
@@ -102,12 +122,12 @@ function stage1(job) {
   const rec = r.identifiability && Array.isArray(r.identifiability.recommended) && r.identifiability.recommended.length;
   return `<div class="chips">${chip('stage', '1 · assess')}${chip('method', esc(String(text(r.method)).toUpperCase() + 'CAL'))}${chip('robot', esc(text(r.robot)))}
 ${chip('starts', esc(text(r.starts)))}${chip('flagged', String(flagged.length), flagged.length ? 'warn' : 'ok')}${chip('best cost', sig(costs.length ? Math.min(...costs) : NaN))}
-${chip('TR iterations / start', sig(mean(its), 3))}${threshold !== null ? chip('threshold', sig(threshold)) : ''}${chip('time', ms(r.elapsed_ms))}</div>
+${chip('TR iterations / start', sig(isNum(r.mean_tr_iterations) ? r.mean_tr_iterations : mean(its), 3))}${r.starts_from ? chip('starts from', esc(r.starts_from)) : ''}${r.seed !== undefined ? chip('seed', esc(text(r.seed))) : ''}${threshold !== null ? chip('threshold', sig(threshold)) : ''}${chip('time', ms(r.elapsed_ms))}</div>
 <div class="row wrap actions"><button type="button" id="freeze-flagged" class="primary" data-flagged="${esc(flagged.map((p) => p.name).join(','))}">Freeze flagged (${flagged.length})</button>
 ${rec ? '<button type="button" id="use-recommended">Use recommended selection</button>' : ''}
 <span class="muted small">Flagged: ${names(flagged.map((p) => p.name))}</span></div>
 ${stage1Table(params)}
-<div class="plots"><div class="panel">${identifiability(r.identifiability)}</div>${variancePlot(params, threshold)}</div>`;
+<div class="plots"><div class="panel">${identifiability(r.identifiability, r.agreement)}</div>${variancePlot(params, threshold)}</div>`;
 }
 
 function downloads() {

@@ -3,7 +3,8 @@
 // database and --static-dir static, makes a simulated HP20D CSV (`kincal simulate`, or the JS
 // fallback in simulate.mjs), then drives the page: upload, DH(-) + tool, Stage 2 compared with
 // GET /api/jobs/{id}, Stage 1 with 14 parameters and "Freeze flagged". Screenshots go to
-// tests/browser/screenshots/. KINCAL_MOCK=1 runs against mock-api.mjs instead of the server.
+// tests/browser/screenshots/. KINCAL_MOCK=1 runs against mock-api.mjs instead of the server
+// (with KINCAL_CLI=path/to/kincal the mock runs `kincal calibrate --json` for real results).
 
 import { chromium } from 'playwright-core';
 import { spawn, spawnSync } from 'node:child_process';
@@ -53,7 +54,7 @@ function help(sub, bin = BIN) {
 let validationCsv = null;
 
 function makeCsv() {
-  if (!MOCK && fs.existsSync(SIM_BIN) && help('simulate', SIM_BIN)) {
+  if ((!MOCK || process.env.KINCAL_SIM_BIN) && fs.existsSync(SIM_BIN) && help('simulate', SIM_BIN)) {
     const out = path.join(tmp, 'sim');
     const r = spawnSync(SIM_BIN, ['simulate', '--robot', 'HP20D', '--kind', '3d', '--points', '60', '--noise', '0.02', '--seed', '1', '--out', out], { encoding: 'utf8', timeout: 60_000 });
     if (r.status === 0) {
@@ -80,6 +81,7 @@ function makeCsv() {
 async function startServer() {
   const port = await freePort();
   if (MOCK) {
+    if (process.env.KINCAL_CLI) log(`mock API running jobs with ${process.env.KINCAL_CLI} calibrate --json`);
     const { startMock } = await import('./mock-api.mjs');
     const s = await startMock(port);
     server = { kill: () => s.close() };

@@ -5,7 +5,53 @@ import http from 'node:http';
 import fs from 'node:fs';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
+import { spawn } from 'node:child_process';
+import os from 'node:os';
 import { buildModel } from '../../static/model.js';
+
+// With KINCAL_CLI=path/to/kincal, jobs run `kincal calibrate --json` for real results.
+const CLI = process.env.KINCAL_CLI;
+const csvDir = fs.mkdtempSync(path.join(os.tmpdir(), 'kincal-mock-'));
+
+function cliArgs(job) {
+  const q = job.request;
+  const args = ['calibrate', '--data', path.join(csvDir, `${q.dataset_id}.csv`), '--json', '--stage', q.stage || 'identify'];
+  if (typeof q.robot === 'string') args.push('--robot', q.robot);
+  else {
+    const f = path.join(csvDir, `robot-${job.id}.json`);
+    fs.writeFileSync(f, JSON.stringify(q.robot));
+    args.push('--robot-file', f);
+  }
+  if (q.params) args.push('--params', q.params.join(','));
+  if (q.model) args.push('--model', q.model);
+  if (q.calibrate_tool) args.push('--calibrate-tool');
+  for (const k of ['solver', 'bounds', 'tool_bound', 'starts', 'seed', 'threshold']) {
+    if (q[k] !== undefined && (q.stage === 'assess' || !['starts', 'seed', 'threshold'].includes(k))) args.push(`--${k.replace('_', '-')}`, String(q[k]));
+  }
+  return args;
+}
+
+function runCli(job) {
+  const child = spawn(CLI, cliArgs(job), { stdio: ['ignore', 'pipe', 'pipe'] });
+  job.child = child;
+  Object.assign(job, { status: 'running', started_at: new Date().toISOString(), progress: 0 });
+  let out = '';
+  let err = '';
+  child.stdout.on('data', (b) => { out += b; });
+  child.stderr.on('data', (b) => {
+    err += b;
+    const m = /(\d+)\/(\d+)/.exec(b.toString());
+    if (m) job.progress = Number(m[1]) / Number(m[2]);
+  });
+  const tick = setInterval(() => { if (job.status === 'running' && job.progress < 0.9) job.progress += 0.02; }, 100);
+  child.on('close', (code) => {
+    clearInterval(tick);
+    if (job.status === 'cancelled') return;
+    const done = { finished_at: new Date().toISOString() };
+    if (code === 0) Object.assign(job, done, { status: 'succeeded', progress: 1, result: JSON.parse(out) });
+    else Object.assign(job, done, { status: 'failed', error: err.trim().split('\n').pop() });
+  });
+}
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const STATIC = path.resolve(here, '../../static');
@@ -92,14 +138,19 @@ const server = http.createServer(async (req, res) => {
     if (parsed.error) return send(res, 422, { error: parsed.error });
     const nm = /name="name"\r\n\r\n([^\r\n]*)/.exec(raw);
     const d = { id: datasets.length + 1, name: nm ? nm[1] : 'data', ...parsed, created_at: new Date().toISOString() };
+    fs.writeFileSync(path.join(csvDir, `${d.id}.csv`), fm ? fm[1] : raw);
     datasets.unshift(d);
     return send(res, 201, d);
   }
-  if (p === '/api/jobs' && req.method === 'GET') return send(res, 200, jobs.map(({ result: _r, ...j }) => j));
+  if (p === '/api/jobs' && req.method === 'GET') return send(res, 200, jobs.map(({ result: _r, child: _c, ...j }) => j));
   if (p === '/api/jobs' && req.method === 'POST') {
     const body = JSON.parse(await readBody(req));
     const job = { id: jobs.length + 1, status: 'queued', progress: 0, created_at: new Date().toISOString(), started_at: null, finished_at: null, error: null, request: body, result: null };
     jobs.unshift(job);
+    if (CLI) {
+      runCli(job);
+      return send(res, 202, { id: job.id, status: 'queued' }, { Location: `/api/jobs/${job.id}` });
+    }
     const t0 = Date.now();
     const dur = body.stage === 'assess' ? 2500 : 800;
     const iv = setInterval(() => {
@@ -114,8 +165,13 @@ const server = http.createServer(async (req, res) => {
   if (m) {
     const job = jobs.find((j) => j.id === Number(m[1]));
     if (!job) return send(res, 404, { error: 'unknown job' });
-    if (m[2]) { if (!['succeeded', 'failed'].includes(job.status)) job.status = 'cancelled'; return send(res, 200, job); }
-    return send(res, 200, job);
+    if (m[2] && !['succeeded', 'failed'].includes(job.status)) {
+      job.status = 'cancelled';
+      job.finished_at = new Date().toISOString();
+      if (job.child) job.child.kill('SIGTERM');
+    }
+    const { child: _c, ...view } = job;
+    return send(res, 200, view);
   }
   const file = path.join(STATIC, p === '/' ? 'index.html' : p);
   if (!file.startsWith(STATIC) || !fs.existsSync(file)) return send(res, 404, { error: 'not found' });
