@@ -273,6 +273,8 @@ function track(id, initial) {
     if (TERMINAL.has(job.status)) {
       showJob(job);
       refreshJobs();
+      const card = $('results-card');
+      if (card.getBoundingClientRect().top > window.innerHeight * 0.6) card.scrollIntoView({ behavior: 'smooth', block: 'start' });
     } else {
       state.pollTimer = setTimeout(tick, POLL_MS);
     }
