@@ -126,3 +126,34 @@ export function variancePlot(params, threshold) {
   return `<figure class="plot" id="plot-variance"><figcaption>${esc(title)}</figcaption>
 <svg viewBox="0 0 ${W} ${h}" role="img" aria-label="${esc(title)}">${body}</svg>${legend}</figure>`;
 }
+
+/** Stage 2: correlation matrix of the estimates, blue (-1) to white (0) to red (+1). */
+export function correlationPlot(matrix, names) {
+  const title = 'Correlation of the estimates';
+  const n = Array.isArray(matrix) ? matrix.length : 0;
+  if (n === 0 || !matrix.every((r) => Array.isArray(r) && r.length === n)) return empty('plot-correlation', title, 'no correlation matrix in this result');
+  const left = 64;
+  const top = 8;
+  const size = Math.min(W - left - 14, H * 1.6);
+  const cell = size / n;
+  const colour = (v) => {
+    if (!isNum(v)) return '#eee';
+    const t = Math.min(1, Math.abs(v));
+    const [r, g, b] = v >= 0 ? [198, 40, 40] : [31, 111, 235];
+    const mix = (c) => Math.round(255 + (c - 255) * t);
+    return `rgb(${mix(r)},${mix(g)},${mix(b)})`;
+  };
+  const label = (i) => esc(String((names && names[i]) || i + 1));
+  let body = '';
+  for (let i = 0; i < n; i++) {
+    body += `<text x="${left - 4}" y="${(top + (i + 0.5) * cell + 3.5).toFixed(1)}" text-anchor="end" class="bar-label">${label(i)}</text>`;
+    for (let j = 0; j < n; j++) {
+      const v = matrix[i][j];
+      body += `<rect x="${(left + j * cell).toFixed(1)}" y="${(top + i * cell).toFixed(1)}" width="${cell.toFixed(1)}" height="${cell.toFixed(1)}" fill="${colour(v)}" stroke="#fff" stroke-width="0.5"><title>${label(i)} · ${label(j)}: ${isNum(v) ? v.toFixed(3) : '—'}</title></rect>`;
+    }
+  }
+  const h = top + size + 8;
+  const legend = '<div class="legend"><span class="key" style="background:rgb(31,111,235)"></span> −1 <span class="key" style="background:#fff;border:1px solid #ccc"></span> 0 <span class="key" style="background:rgb(198,40,40)"></span> +1 · hover a cell for its value</div>';
+  return `<figure class="plot" id="plot-correlation"><figcaption>${esc(title)}</figcaption>
+<svg viewBox="0 0 ${W} ${h}" role="img" aria-label="${esc(title)}">${body}</svg>${legend}</figure>`;
+}

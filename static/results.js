@@ -2,7 +2,7 @@
 // plots, and client-side JSON/CSV downloads. Every field may be missing: it shows as "—".
 
 import { DASH, esc, fixed, sig, text, ms, isNum, paramHtml, unitOf, unitLabel } from './format.js';
-import { costPlot, residualPlot, variancePlot } from './plots.js';
+import { correlationPlot, costPlot, residualPlot, variancePlot } from './plots.js';
 
 export function isAssess(job) {
   const r = job && job.result;
@@ -65,7 +65,7 @@ function stage2(job) {
 ${r.model ? chip('model', esc(modelLabel(r.model, r.calibrate_tool))) : ''}${chip('solver', esc(text(r.solver).toUpperCase()))}${chip('points', esc(text(r.points)))}${isNum(r.sigma_mm) ? chip('σ', `${sig(r.sigma_mm)} mm`) : ''}${conv}${chip('termination', esc(text(r.termination)))}${chip('iterations', esc(text(r.iterations)))}
 ${chip('evaluations', esc(text(r.evaluations)))}${chip('time', ms(r.elapsed_ms))}${nb ? chip('at bound', String(nb), 'warn') : ''}</div>
 <div class="result-grid"><div class="main-col">${stage2Table(params)}${enc}</div><div class="side-col">${residualStats(r)}${val}</div></div>
-<div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm)}</div>`;
+<div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm)}${correlationPlot(r.correlation, params.map((p) => p.name))}</div>`;
 }
 
 function stage1Table(params) {
