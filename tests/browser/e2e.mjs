@@ -198,8 +198,15 @@ async function main() {
     assert(n === 30, `grid has ${n} checkboxes, expected 30`);
   });
 
-  await test('a malformed CSV is refused with its line number shown', async () => {
-    await page.setInputFiles('#csv-file', { name: 'bad.csv', mimeType: 'text/csv', buffer: Buffer.from('q1,q2,q3,q4,q5,q6,x,y,z\n1,2,3,4,5,6,7,8,9\n1,2,3,4,5,6,7,8\n') });
+  await test('a malformed CSV dropped on the page is refused with its line number shown', async () => {
+    const bad = 'q1,q2,q3,q4,q5,q6,x,y,z\n1,2,3,4,5,6,7,8,9\n1,2,3,4,5,6,7,8\n';
+    const dt = await page.evaluateHandle((text) => {
+      const d = new DataTransfer();
+      d.items.add(new File([text], 'bad.csv', { type: 'text/csv' }));
+      return d;
+    }, bad);
+    await page.dispatchEvent('#drop-zone', 'dragover', { dataTransfer: dt });
+    await page.dispatchEvent('#drop-zone', 'drop', { dataTransfer: dt });
     await page.waitForSelector('#dataset-error:not([hidden])', { timeout: 15_000 });
     const msg = await page.textContent('#dataset-error');
     assert(/line\s*3/i.test(msg), `error does not name line 3: ${msg}`);

@@ -1,0 +1,83 @@
+// Step 3: the parameter grid of Table 3.1 (checked = estimated), filled by the model buttons,
+// and the changes Stage 1's results make to it (freeze flagged, use the recommended selection).
+
+import { COLS, TOOL_KEYS, allParams, buildModel, sameRobot, serverModel } from './model.js';
+import { state, $ } from './state.js';
+
+function gridCell(name, label) {
+  return `<label class="pcell" data-cell="${name}"><input type="checkbox" data-param="${name}"><span>${label}</span></label>`;
+}
+
+export function renderGrid() {
+  const n = state.robot ? state.robot.joints.length : 0;
+  const rows = [];
+  for (let i = 1; i <= n; i++) {
+    rows.push(`<tr><th scope="row">${i}</th>${COLS.map((c) => `<td>${gridCell(`${c}${i}`, '')}</td>`).join('')}</tr>`);
+  }
+  rows.push(`<tr class="tool-row"><th scope="row">Tool</th><td colspan="4"><div class="tool-cells">${TOOL_KEYS.map((k) => gridCell(`tool_${k}`, k)).join('')}</div></td></tr>`);
+  $('param-grid').querySelector('tbody').innerHTML = rows.join('');
+  syncGrid();
+}
+
+/** Puts state.checked and the reasons onto the checkboxes. */
+export function syncGrid() {
+  for (const box of document.querySelectorAll('#param-grid input[data-param]')) {
+    const name = box.dataset.param;
+    const on = state.checked.has(name);
+    box.checked = on;
+    const cell = box.closest('.pcell');
+    const why = on ? `${name}: estimated` : `${name} frozen: ${state.reasons[name] || 'frozen by you'}`;
+    cell.title = why;
+    box.title = why;
+    cell.classList.toggle('on', on);
+  }
+  const total = state.robot ? allParams(state.robot.joints.length).length : 0;
+  $('model-count').textContent = `${state.checked.size} of ${total} estimated`;
+  for (const b of document.querySelectorAll('.model-buttons button[data-model]')) {
+    b.setAttribute('aria-pressed', String(b.dataset.model === state.modelKind));
+  }
+}
+
+export function applyModel(kind) {
+  if (!state.robot) return;
+  const tool = $('calibrate-tool').checked;
+  const fromServer = sameRobot(state.robot, state.pristine) ? serverModel(state.models, kind, tool) : null;
+  const model = fromServer && kind !== 'dh' ? fromServer : buildModel(state.robot, kind, tool);
+  const valid = new Set(allParams(state.robot.joints.length));
+  state.checked = new Set(model.params.filter((p) => valid.has(p)));
+  const local = buildModel(state.robot, kind, tool).frozen;
+  state.reasons = { ...local, ...model.frozen };
+  state.modelKind = kind;
+  syncGrid();
+}
+
+export function onGridChange(e) {
+  const box = e.target.closest('input[data-param]');
+  if (!box) return;
+  const name = box.dataset.param;
+  if (box.checked) state.checked.add(name);
+  else {
+    state.checked.delete(name);
+    if (!state.reasons[name]) state.reasons[name] = 'frozen by you';
+  }
+  state.modelKind = null;
+  syncGrid();
+}
+
+export function freezeFlagged(names) {
+  for (const name of names) {
+    state.checked.delete(name);
+    state.reasons[name] = 'flagged by Stage 1: its variance across the starts exceeds the threshold';
+  }
+  state.modelKind = null;
+  syncGrid();
+}
+
+export function useRecommended(names) {
+  const valid = new Set(allParams(state.robot.joints.length));
+  const keep = new Set(names.filter((n) => valid.has(n)));
+  for (const n of state.checked) if (!keep.has(n)) state.reasons[n] = 'not in the identifiability analysis\'s recommended selection';
+  state.checked = keep;
+  state.modelKind = null;
+  syncGrid();
+}

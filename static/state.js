@@ -1,0 +1,22 @@
+// Shared page state and tiny DOM helpers.
+
+export const $ = (id) => document.getElementById(id);
+
+export const state = {
+  robot: null, // {name, joints, tool}
+  pristine: null, // the robot as the server sent it
+  models: null, // the server's model selections
+  checked: new Set(),
+  reasons: {}, // name -> why it is frozen
+  modelKind: null,
+  datasetId: null,
+  validationId: null,
+  trackedJob: null,
+  shownJob: null,
+  pollTimer: null,
+};
+
+export function show(el, msg) {
+  el.textContent = msg || '';
+  el.hidden = !msg;
+}
