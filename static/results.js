@@ -65,7 +65,7 @@ function stage2(job) {
 ${r.model ? chip('model', esc(modelLabel(r.model, r.calibrate_tool))) : ''}${chip('solver', esc(text(r.solver).toUpperCase()))}${chip('points', esc(text(r.points)))}${isNum(r.sigma_mm) ? chip('σ', `${sig(r.sigma_mm)} mm`) : ''}${conv}${chip('termination', esc(text(r.termination)))}${chip('iterations', esc(text(r.iterations)))}
 ${chip('evaluations', esc(text(r.evaluations)))}${chip('time', ms(r.elapsed_ms))}${nb ? chip('at bound', String(nb), 'warn') : ''}</div>
 <div class="result-grid"><div class="main-col">${stage2Table(params)}${enc}</div><div class="side-col">${residualStats(r)}${val}</div></div>
-<div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm)}${correlationPlot(r.correlation, params.map((p) => p.name))}</div>`;
+<div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm)}${correlationPlot(r.correlation, params.map((p) => p.name).concat(r.method === '1d' ? ['encoder_x', 'encoder_y', 'encoder_z'] : []))}</div>`;
 }
 
 function stage1Table(params) {

@@ -56,7 +56,8 @@ function runCli(job) {
 const here = path.dirname(fileURLToPath(import.meta.url));
 const STATIC = path.resolve(here, '../../static');
 const HP20D = { name: 'HP20D', joints: [[0, 150, 90, 0], [0, 760, 0, 90], [0, 140, 90, 0], [795, 0, -90, 0], [0, 0, 90, -90], [105, 0, 0, 0]].map(([d, a, alpha, theta]) => ({ d, a, alpha, theta })), tool: { x: 2.549, y: 0.342, z: 70.079, rx: 0, ry: 0, rz: 0 } };
-const robots = { HP20D };
+const MH6 = { name: 'MH6', joints: [[0, 150, 90, 0], [0, 614, 0, 90], [0, 155, 90, 0], [640, 0, -90, 0], [0, 0, 90, -90], [95, 0, 0, 0]].map(([d, a, alpha, theta]) => ({ d, a, alpha, theta })), tool: { x: 0.951, y: -149.92, z: 138.04, rx: 0, ry: 0, rz: 0 } };
+const robots = { HP20D, MH6 };
 const datasets = [];
 const jobs = [];
 
@@ -126,7 +127,7 @@ const server = http.createServer(async (req, res) => {
   const url = new URL(req.url, 'http://x');
   const p = url.pathname;
   if (p === '/healthz') return send(res, 200, { status: 'ok' });
-  if (p === '/api/robots' && req.method === 'GET') return send(res, 200, Object.values(robots).map((r) => ({ name: r.name, joints: r.joints.length, preset: r.name === 'HP20D' })));
+  if (p === '/api/robots' && req.method === 'GET') return send(res, 200, Object.values(robots).map((r) => ({ name: r.name, joints: r.joints.length, preset: ['HP20D', 'MH6'].includes(r.name) })));
   if (p === '/api/robots' && req.method === 'POST') { const r = JSON.parse(await readBody(req)); robots[r.name] = r; return send(res, 201, r); }
   let m = /^\/api\/robots\/(.+)$/.exec(p);
   if (m) { const r = robots[decodeURIComponent(m[1])]; return r ? send(res, 200, { ...r, models: models(r) }) : send(res, 404, { error: 'unknown robot' }); }
