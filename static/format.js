@@ -45,14 +45,14 @@ export function ms(v) {
 const TOOL_LABEL = { x: 'X', y: 'Y', z: 'Z', rx: 'RX', ry: 'RY', rz: 'RZ' };
 const GREEK = { alpha: 'α', theta: 'θ' };
 
-/** "a1" -> a<sub>1</sub>; "theta2" -> δθ<sub>2</sub>; "tool_x" -> X<sub>tool</sub> (as in the tables). */
+/** "a1" -> a<sub>1</sub>; "theta2" -> θ<sub>2</sub> offset (the API gives the joint offset, not δθ); "tool_x" -> X<sub>tool</sub>. */
 export function paramHtml(name) {
   const tool = /^tool_(x|y|z|rx|ry|rz)$/.exec(name);
   if (tool) return `${TOOL_LABEL[tool[1]]}<sub>tool</sub>`;
   const m = /^(d|a|alpha|theta)(\d+)$/.exec(name);
   if (!m) return esc(name);
   const sym = GREEK[m[1]] || m[1];
-  return `${m[1] === 'theta' ? 'δ' : ''}${sym}<sub>${m[2]}</sub>`;
+  return `${sym}<sub>${m[2]}</sub>${m[1] === 'theta' ? ' offset' : ''}`;
 }
 
 export function unitOf(name, given) {

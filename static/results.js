@@ -71,7 +71,7 @@ ${chip('evaluations', esc(text(r.evaluations)))}${chip('time', ms(r.elapsed_ms))
 function stage1Table(params) {
   const rows = params.map((p) => `<tr data-param="${esc(p.name ?? '')}" class="${p.flagged ? 'flagged' : ''}">${paramCell(p)}
 <td data-col="nominal">${fixed(p.nominal)}</td><td data-col="mean">${fixed(p.mean)}</td>
-<td data-col="variance">${p.flagged ? `<strong>${fixed(p.variance)}</strong>` : fixed(p.variance)}</td>
+<td data-col="variance" title="${esc(sig(p.variance, 4))}">${p.flagged ? `<strong>${fixed(p.variance)}</strong>` : fixed(p.variance)}</td>
 <td data-col="min">${fixed(p.min)}</td><td data-col="max">${fixed(p.max)}</td>
 <td data-col="flagged">${p.flagged ? '<span class="flag-mark">flagged</span>' : p.flagged === false ? '' : DASH}</td></tr>`).join('');
   return `<div class="table-wrap"><table id="assess-table" class="result-table">
