@@ -10,8 +10,8 @@ function datasetLabel(d) {
 }
 
 function describeDataset(d) {
-  return `<dl class="facts"><div><dt>Name</dt><dd>${esc(text(d.name))}</dd></div><div><dt>Kind</dt><dd data-field="kind">${esc(String(text(d.kind)).toUpperCase())}</dd></div>
-<div><dt>Points</dt><dd data-field="points">${esc(text(d.points))}</dd></div><div><dt>Joints</dt><dd>${esc(text(d.joints))}</dd></div><div><dt>Id</dt><dd data-field="id">${esc(text(d.id))}</dd></div></dl>`;
+  return `<dl class="facts"><div><dt>Name</dt><dd>${esc(text(d.name))} <span class="muted">#<span data-field="id">${esc(text(d.id))}</span></span></dd></div><div><dt>Kind</dt><dd data-field="kind">${esc(String(text(d.kind)).toUpperCase())}</dd></div>
+<div><dt>Points</dt><dd data-field="points">${esc(text(d.points))}</dd></div><div><dt>Joints</dt><dd>${esc(text(d.joints))}</dd></div></dl>`;
 }
 
 export async function refreshDatasets(select) {
