@@ -232,9 +232,10 @@ async function main() {
     assert(/frozen/i.test(frozenTitle || '') && frozenTitle.length > 20, `theta1 hover says: ${frozenTitle}`);
     await page.click('#run-stage2');
     stage2Id = await waitForJobResult(page, 'identify', '');
-    await page.waitForSelector('#result-table tbody tr[data-param]');
     const job = await apiJson(`/api/jobs/${stage2Id}`);
     assert(job.status === 'succeeded', `job ${stage2Id} is ${job.status}`);
+    assert(job.result && Array.isArray(job.result.parameters), `the API's result has no parameters: ${JSON.stringify(job.result).slice(0, 300)}`);
+    await page.waitForSelector('#result-table tbody tr[data-param]');
     if (validationCsv) {
       const vid = await page.textContent('#validation-info [data-field="id"]');
       const sent = job.request && job.request.validation_dataset_id;
@@ -281,9 +282,9 @@ async function main() {
     assert(JSON.stringify(await checkedParams(page)) === JSON.stringify([...STAGE1_PARAMS].sort()), 'grid is not the 14 parameters');
     await page.click('#run-stage1');
     stage1Id = await waitForJobResult(page, 'assess', stage2Id);
-    await page.waitForSelector('#assess-table tbody tr[data-param]');
     const job = await apiJson(`/api/jobs/${stage1Id}`);
     assert(job.result && Array.isArray(job.result.parameters), `the API's result has no parameters: ${JSON.stringify(job.result).slice(0, 300)}`);
+    await page.waitForSelector('#assess-table tbody tr[data-param]');
     const flagged = job.result.parameters.filter((p) => p.flagged).map((p) => p.name).sort();
     const shownFlagged = await page.$$eval('#assess-table tbody tr.flagged', (trs) => trs.map((t) => t.dataset.param).sort());
     assert(JSON.stringify(shownFlagged) === JSON.stringify(flagged), `highlighted ${shownFlagged}, API flagged ${flagged}`);
