@@ -133,7 +133,7 @@ async function refreshJobs() {
     body.innerHTML = '<tr><td colspan="6" class="muted">no jobs yet</td></tr>';
     return jobs;
   }
-  body.innerHTML = jobs.map((j) => {
+  body.innerHTML = jobs.slice(0, 100).map((j) => {
     const req = j.request || {};
     const stage = req.stage === 'assess' ? '1 assess' : req.stage === 'identify' || req.stage === undefined ? '2 identify' : text(req.stage);
     const sel = String(j.id) === String(state.shownJob) ? ' class="selected"' : '';
