@@ -88,8 +88,15 @@ async function startServer() {
     return `http://127.0.0.1:${port}`;
   }
   if (!fs.existsSync(BIN)) throw new Error(`no kincal binary at ${BIN} (set KINCAL_BIN)`);
-  const h = help('serve') || '';
-  const args = ['serve', '--addr', `127.0.0.1:${port}`, '--db', path.join(tmp, 'e2e.db')];
+  // `KINCAL_BIN serve ...`, or a stand-alone server binary whose own flags are serve's.
+  let h = help('serve');
+  let sub = ['serve'];
+  if (h === null) {
+    const r = spawnSync(BIN, ['--help'], { encoding: 'utf8', timeout: 20_000 });
+    if (r.status === 0 && /--db\b/.test(r.stdout)) { h = r.stdout; sub = []; }
+    else throw new Error(`${BIN} has no serve subcommand (and is not a server binary)`);
+  }
+  const args = [...sub, '--addr', `127.0.0.1:${port}`, '--db', path.join(tmp, 'e2e.db')];
   if (/--static-dir/.test(h)) args.push('--static-dir', path.join(root, 'static'));
   else if (/--static\b/.test(h)) args.push('--static', path.join(root, 'static'));
   log(`starting ${BIN} ${args.join(' ')}`);
