@@ -37,13 +37,15 @@ function jobBody(stage) {
       if (v !== undefined) body[k] = v;
     }
   }
-  if (state.validationId !== null) body.validation_dataset_id = state.validationId;
+  // The held-out set is scored after a Stage 2 fit; Stage 1 jobs do not take one.
+  if (state.validationId !== null && stage === 'identify') body.validation_dataset_id = state.validationId;
   return body;
 }
 
 async function run(stage) {
   const err = $('run-error');
   show(err, '');
+  show($('run-note'), '');
   if (!state.datasetId) return show(err, 'Upload or choose a calibration dataset first (step 2).');
   if (state.checked.size === 0) return show(err, 'Check at least one parameter to estimate (step 3).');
   let body = jobBody(stage);
@@ -54,7 +56,7 @@ async function run(stage) {
     if (body.validation_dataset_id !== undefined && /validation/i.test(e.message)) {
       delete body.validation_dataset_id;
       try { job = await api.submitJob(body); } catch (e2) { return show(err, e2.message); }
-      show(err, 'The server does not take a validation set on a job; it ran without it.');
+      show($('run-note'), 'The server did not take the validation set on this job; it ran without it.');
     } else {
       return show(err, e.message);
     }

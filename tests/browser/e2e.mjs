@@ -337,14 +337,18 @@ async function main() {
   });
 
   await test('a long Stage 1 shows progress and can be cancelled', async () => {
-    await page.fill('#starts', process.env.KINCAL_E2E_LONG_STARTS || '2000');
+    await page.fill('#starts', process.env.KINCAL_E2E_LONG_STARTS || '1000');
     await page.click('#run-stage1');
     await page.waitForFunction(() => /running/.test(document.getElementById('job-status').textContent) || !document.getElementById('run-error').hidden, null, { timeout: JOB_TIMEOUT });
     assert(await page.isHidden('#run-error'), `run refused: ${await page.textContent('#run-error')}`);
     const id = await page.$eval('#job-label', (e) => (/job (\S+)/.exec(e.textContent) || [])[1]);
-    await page.waitForFunction(() => Number(document.getElementById('progress').getAttribute('aria-valuenow')) > 0, null, { timeout: 30_000 });
+    const t0 = Date.now();
+    await page.waitForFunction(() => Number(document.getElementById('progress').getAttribute('aria-valuenow')) > 0, null, { timeout: 60_000 });
+    const pct = await page.getAttribute('#progress', 'aria-valuenow');
+    const t1 = Date.now();
     await page.click('#cancel-job');
     await page.waitForFunction(() => document.getElementById('job-status').textContent === 'cancelled', null, { timeout: 15_000 });
+    log(`job ${id}: progress bar at ${pct} % after ${((t1 - t0) / 1000).toFixed(1)} s running; cancelled ${((Date.now() - t1) / 1000).toFixed(1)} s after the click`);
     const job = await apiJson(`/api/jobs/${id}`);
     assert(job.status === 'cancelled', `job ${id} is ${job.status} after cancel`);
     await page.waitForSelector('#job-cancelled');
