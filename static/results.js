@@ -44,13 +44,43 @@ function residualStats(r) {
 function scalarList(obj) {
   if (!obj || typeof obj !== 'object') return '';
   const rows = Object.entries(obj).filter(([, v]) => v === null || typeof v !== 'object')
-    .map(([k, v]) => `<tr><th scope="row">${esc(k)}</th><td>${isNum(v) ? sig(v, 4) : esc(text(v))}</td></tr>`).join('');
+    .map(([k, v]) => `<tr><th scope="row">${esc(k)}</th><td>${isNum(v) ? (Number.isInteger(v) ? String(v) : sig(v, 4)) : esc(text(v))}</td></tr>`).join('');
   return rows ? `<table class="stats-table kv">${rows}</table>` : '';
+}
+
+function validationPlot(v) {
+  return residualPlot(v.nominal.errors, v.calibrated && v.calibrated.errors, v.nominal.rms, v.calibrated && v.calibrated.rms)
+    .replace('id="plot-residuals"', 'id="plot-validation"')
+    .replace(/Residual of each point, before and after \(log scale\)/g, 'Validation error of each held-out point (log scale)')
+    .replace('</span> before <', '</span> nominal <').replace('</span> after <', '</span> calibrated <');
 }
 
 function modelLabel(m, tool) {
   const l = { dh: 'DH', 'dh-': 'DH(-)', 'dh--': 'DH(-)(-)' }[m] || m;
   return `${l}${tool ? ' + tool' : ''}`;
+}
+
+/** The held-out set after the alignment fit, as Table 4.1's "Performance Analysis" rows. */
+function validationTable(v) {
+  if (!v || typeof v !== 'object') return '';
+  const nom = v.nominal || {};
+  const cal = v.calibrated || {};
+  const imp = v.improvement || {};
+  const axis = (o, i) => (Array.isArray(o.axis_rms) ? o.axis_rms[i] : undefined);
+  const st = (o, k) => (o.stats && typeof o.stats === 'object' ? o.stats[k] : undefined);
+  const rows = [
+    ...['X', 'Y', 'Z'].map((a, i) => [`Δ${a} (RMS)`, axis(nom, i), axis(cal, i), axis(imp, i)]),
+    ['RMS', nom.rms ?? st(nom, 'rms'), cal.rms ?? st(cal, 'rms'), imp.rms],
+    ['Mean', st(nom, 'mean'), st(cal, 'mean'), imp.mean],
+    ['Max', st(nom, 'max'), st(cal, 'max'), imp.max],
+    ['Std dev', st(nom, 'std_dev'), st(cal, 'std_dev'), imp.std_dev],
+  ].filter(([, a, b]) => isNum(a) || isNum(b));
+  const body = rows.map(([k, a, b, c]) => `<tr><th scope="row">${k}, mm</th><td>${fixed(a, 4)}</td><td>${fixed(b, 4)}</td><td>${isNum(c) ? `${fixed(c, 1)} %` : DASH}</td></tr>`).join('');
+  const n = v.points ?? st(cal, 'count');
+  const iso = v.iso9283 && typeof v.iso9283 === 'object' ? `<p class="small">ISO 9283:</p>${scalarList(v.iso9283)}` : '';
+  return `<h3>Validation: ${esc(text(n))} held-out points, after alignment</h3>
+<table id="validation-table" class="stats-table"><thead><tr><th></th><th>Nominal</th><th>Calibrated</th><th>Better by</th></tr></thead>
+<tbody>${body || `<tr><td colspan="4">${DASH}</td></tr>`}</tbody></table>${iso}`;
 }
 
 function stage2(job) {
@@ -60,12 +90,12 @@ function stage2(job) {
   const nb = params.filter((p) => p.at_bound === true).length;
   const enc = r.encoder && typeof r.encoder === 'object'
     ? `<p class="encoder" id="encoder">Encoder location: x ${fixed(r.encoder.x)}, y ${fixed(r.encoder.y)}, z ${fixed(r.encoder.z)} mm</p>` : '';
-  const val = r.validation ? `<h3>Validation</h3>${scalarList(r.validation)}` : '';
+  const val = r.validation ? validationTable(r.validation) : '';
   return `<div class="chips">${chip('stage', '2 · identify')}${chip('method', esc(String(text(r.method)).toUpperCase() + 'CAL'))}${chip('robot', esc(text(r.robot)))}
 ${r.model ? chip('model', esc(modelLabel(r.model, r.calibrate_tool))) : ''}${chip('solver', esc(text(r.solver).toUpperCase()))}${chip('points', esc(text(r.points)))}${isNum(r.sigma_mm) ? chip('σ', `${sig(r.sigma_mm)} mm`) : ''}${conv}${chip('termination', esc(text(r.termination)))}${chip('iterations', esc(text(r.iterations)))}
 ${chip('evaluations', esc(text(r.evaluations)))}${chip('time', ms(r.elapsed_ms))}${nb ? chip('at bound', String(nb), 'warn') : ''}</div>
 <div class="result-grid"><div class="main-col">${stage2Table(params)}${enc}</div><div class="side-col">${residualStats(r)}${val}</div></div>
-<div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm)}${correlationPlot(r.correlation, params.map((p) => p.name).concat(r.method === '1d' ? ['encoder_x', 'encoder_y', 'encoder_z'] : []))}</div>`;
+<div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm)}${r.validation && r.validation.nominal && Array.isArray(r.validation.nominal.errors) ? validationPlot(r.validation) : ''}${correlationPlot(r.correlation, params.map((p) => p.name).concat(r.method === '1d' ? ['encoder_x', 'encoder_y', 'encoder_z'] : []))}</div>`;
 }
 
 function stage1Table(params) {
