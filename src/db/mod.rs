@@ -2,6 +2,7 @@
 
 pub mod datasets;
 pub mod jobs;
+pub mod reports;
 pub mod robots;
 
 use sqlx::SqlitePool;

@@ -5,6 +5,7 @@ pub mod error;
 pub mod health;
 pub mod jobs;
 pub mod openapi;
+pub mod results;
 pub mod robots;
 
 use crate::config::ServeArgs;
@@ -38,6 +39,7 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
         .merge(robots::router())
         .merge(datasets::router())
         .merge(jobs::router())
+        .merge(results::router())
         .merge(health::router())
         .merge(openapi::router())
         .route("/api/{*rest}", axum::routing::any(api_not_found))

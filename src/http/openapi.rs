@@ -1,4 +1,4 @@
-use super::{AppState, datasets, health, jobs, robots};
+use super::{AppState, datasets, health, jobs, results, robots};
 use axum::Router;
 use axum::routing::get;
 use utoipa::OpenApi;
@@ -24,6 +24,10 @@ use utoipa::OpenApi;
         jobs::get_job,
         jobs::cancel_job,
         jobs::delete_job,
+        results::export_job,
+        results::correct_targets,
+        results::validate_job,
+        results::job_report,
         health::health,
     ),
     components(schemas(
@@ -34,6 +38,8 @@ use utoipa::OpenApi;
         datasets::DatasetView,
         jobs::JobView,
         jobs::Submitted,
+        results::CorrectRequest,
+        results::ValidateRequest,
         ErrorBody,
     ))
 )]

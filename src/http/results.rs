@@ -1,0 +1,170 @@
+//! After a job: `/api/jobs/{id}/export`, `/correct`, `/validate` and `/report`, computed from the
+//! stored Stage 2 result and the robot the job was submitted with (see `crate::post`).
+
+use super::AppState;
+use super::error::{ApiError, ApiJson, ApiResult, parse_id};
+use crate::calib::robots::{Robot, RobotSpec};
+use crate::dataset::parse_csv;
+use crate::db;
+use crate::post::{self, ExportFormat, TargetSpec};
+use crate::run::RunError;
+use axum::Router;
+use axum::extract::{Path, Query, State};
+use axum::http::header;
+use axum::response::{Html, IntoResponse, Response};
+use axum::routing::{get, post};
+use serde::Deserialize;
+use serde_json::Value;
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/api/jobs/{id}/export", get(export_job))
+        .route("/api/jobs/{id}/correct", post(correct_targets))
+        .route("/api/jobs/{id}/validate", post(validate_job))
+        .route("/api/jobs/{id}/report", get(job_report))
+}
+
+fn run_err(e: RunError) -> ApiError {
+    match e {
+        RunError::Invalid(m) => ApiError::Unprocessable(m),
+        RunError::Cancelled => ApiError::Conflict("the job was cancelled".into()),
+    }
+}
+
+/// The job's JSON view, its Stage 2 result and robot; 409 until a Stage 2 result exists.
+async fn finished(state: &AppState, raw: &str) -> ApiResult<(Value, Robot)> {
+    let id = parse_id("job", raw)?;
+    let row = db::jobs::get(&state.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
+    let result: Value = match (row.status.as_str(), row.result.as_deref()) {
+        ("succeeded", Some(r)) => serde_json::from_str(r).map_err(anyhow::Error::from)?,
+        (status, _) => {
+            return Err(ApiError::Conflict(format!(
+                "job {id} is {status}: this needs a succeeded Stage 2 job"
+            )));
+        }
+    };
+    if result["stage"] != "identify" {
+        return Err(ApiError::Conflict(format!(
+            "job {id} is a Stage 1 assessment: this needs a Stage 2 (identify) result"
+        )));
+    }
+    let robot_json = db::reports::job_robot(&state.pool, id)
+        .await?
+        .unwrap_or_default();
+    let spec: RobotSpec = serde_json::from_str(&robot_json).map_err(anyhow::Error::from)?;
+    let robot = spec
+        .to_robot()
+        .map_err(|e| anyhow::anyhow!("stored robot: {e}"))?;
+    Ok((result, robot))
+}
+
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+pub struct ExportQuery {
+    /// json (DH table), csv, urdf, or pulses (robots with axis resolutions)
+    pub format: Option<String>,
+}
+
+#[utoipa::path(get, path = "/api/jobs/{id}/export", tag = "results", params(ExportQuery),
+    responses((status = 200, description = "the calibrated robot in the asked format"), (status = 404), (status = 409), (status = 422)))]
+pub async fn export_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    q: Result<Query<ExportQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Response> {
+    let Query(q) = q?;
+    let name = q.format.unwrap_or_else(|| "json".into());
+    let format = ExportFormat::parse(&name).ok_or_else(|| {
+        ApiError::BadRequest(format!(
+            "unknown format '{name}': use json, csv, urdf or pulses"
+        ))
+    })?;
+    let (result, robot) = finished(&state, &id).await?;
+    let (mime, body) = post::export(&result, &robot, format).map_err(run_err)?;
+    let ext = match format {
+        ExportFormat::Csv => "csv",
+        ExportFormat::Urdf => "urdf",
+        _ => "json",
+    };
+    let disposition = format!("attachment; filename=\"kincal-job-{id}-{name}.{ext}\"");
+    Ok((
+        [
+            (header::CONTENT_TYPE, mime.to_string()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        body,
+    )
+        .into_response())
+}
+
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CorrectRequest {
+    /// Each `{"x","y","z"[,"rx","ry","rz"][,"seed":[q..]]}` (mm, degrees) or `{"q":[..]}`.
+    #[schema(value_type = Vec<Object>)]
+    pub targets: Vec<TargetSpec>,
+}
+
+#[utoipa::path(post, path = "/api/jobs/{id}/correct", tag = "results", request_body = CorrectRequest,
+    responses((status = 200, description = "joint values to command"), (status = 404), (status = 409), (status = 422)))]
+pub async fn correct_targets(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    ApiJson(body): ApiJson<CorrectRequest>,
+) -> ApiResult<ApiJson<Value>> {
+    let (result, robot) = finished(&state, &id).await?;
+    let out = tokio::task::spawn_blocking(move || post::correct(&result, &robot, &body.targets))
+        .await
+        .map_err(|e| anyhow::anyhow!("target correction failed: {e}"))?
+        .map_err(run_err)?;
+    Ok(ApiJson(out))
+}
+
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ValidateRequest {
+    pub dataset_id: i64,
+}
+
+#[utoipa::path(post, path = "/api/jobs/{id}/validate", tag = "results", request_body = ValidateRequest,
+    responses((status = 200, description = "nominal and calibrated models on the dataset"), (status = 404), (status = 409), (status = 422)))]
+pub async fn validate_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    ApiJson(body): ApiJson<ValidateRequest>,
+) -> ApiResult<ApiJson<Value>> {
+    let (result, robot) = finished(&state, &id).await?;
+    let csv = db::datasets::csv(&state.pool, body.dataset_id)
+        .await?
+        .ok_or_else(|| {
+            ApiError::unprocessable(format!("no dataset with id {}", body.dataset_id))
+        })?;
+    let out = tokio::task::spawn_blocking(move || -> Result<Value, ApiError> {
+        let data = parse_csv(&csv, usize::MAX).map_err(ApiError::Csv)?;
+        post::validate(&result, &robot, &data).map_err(run_err)
+    })
+    .await
+    .map_err(|e| anyhow::anyhow!("validation failed: {e}"))??;
+    Ok(ApiJson(out))
+}
+
+#[utoipa::path(get, path = "/api/jobs/{id}/report", tag = "results",
+    responses((status = 200, description = "a printable HTML report"), (status = 404)))]
+pub async fn job_report(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<Html<String>> {
+    let id = parse_id("job", &id)?;
+    let row = db::jobs::get(&state.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
+    let parse = |s: &str| serde_json::from_str::<Value>(s).unwrap_or(Value::Null);
+    let doc = serde_json::json!({
+        "id": row.id, "status": row.status, "created_at": row.created_at,
+        "finished_at": row.finished_at, "error": row.error,
+        "request": parse(&row.request),
+        "result": row.result.as_deref().map(parse).unwrap_or(Value::Null),
+    });
+    Ok(Html(crate::html_report::job_report(&doc)))
+}

@@ -1,0 +1,107 @@
+//! Export, target correction, validation and the report of a finished job.
+
+use crate::helpers::{TestApp, csv_3d, error_of, job, spawn_app};
+use serde_json::{Value, json};
+
+async fn finished_stage2(app: &TestApp) -> (i64, i64) {
+    let ds = app.dataset(&csv_3d(40)).await;
+    let id = app.submit(job(ds, json!({ "calibrate_tool": true }))).await;
+    let done = app.wait_finished(id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    (id, ds)
+}
+
+#[tokio::test]
+async fn export_gives_the_dh_table_csv_and_urdf_of_a_finished_job() {
+    let app = spawn_app().await;
+    let (id, _) = finished_stage2(&app).await;
+    let table = app
+        .get_json(&format!("/api/jobs/{id}/export?format=json"))
+        .await;
+    assert_eq!(table["robot"], "HP20D");
+    assert_eq!(table["joints"].as_array().unwrap().len(), 6);
+    let csv = app.get(&format!("/api/jobs/{id}/export?format=csv")).await;
+    assert_eq!(csv.status(), 200);
+    assert!(
+        csv.text()
+            .await
+            .unwrap()
+            .starts_with("parameter,unit,nominal,calibrated,delta")
+    );
+    let urdf = app.get(&format!("/api/jobs/{id}/export?format=urdf")).await;
+    assert_eq!(urdf.headers()["content-type"], "application/xml");
+    assert!(
+        urdf.text()
+            .await
+            .unwrap()
+            .contains("<robot name=\"HP20D_calibrated\">")
+    );
+    let pulses = app
+        .get(&format!("/api/jobs/{id}/export?format=pulses"))
+        .await;
+    assert_eq!(pulses.status(), 422, "HP20D has no axis resolutions");
+    assert!(error_of(pulses).await.contains("pulses_per_rev"));
+    let bad = app.get(&format!("/api/jobs/{id}/export?format=step")).await;
+    assert_eq!(bad.status(), 400);
+    assert_eq!(app.get("/api/jobs/999/export").await.status(), 404);
+}
+
+#[tokio::test]
+async fn correct_and_validate_use_the_stored_result() {
+    let app = spawn_app().await;
+    let (id, ds) = finished_stage2(&app).await;
+    let body = json!({ "targets": [ { "x": 900.0, "y": 100.0, "z": 700.0 }, { "q": [10, 20, -10, 5, 30, 0] } ] });
+    let resp = app
+        .post_json(&format!("/api/jobs/{id}/correct"), &body)
+        .await;
+    assert_eq!(resp.status(), 200);
+    let v: Value = resp.json().await.unwrap();
+    for c in v["corrections"].as_array().unwrap() {
+        assert!(c["position_error_mm"].as_f64().unwrap() < 0.05, "{c}");
+    }
+    let bad = app
+        .post_json(
+            &format!("/api/jobs/{id}/correct"),
+            &json!({ "targets": [ { "x": 1.0 } ] }),
+        )
+        .await;
+    assert_eq!(bad.status(), 422);
+    assert!(error_of(bad).await.contains("target 1"));
+    let resp = app
+        .post_json(
+            &format!("/api/jobs/{id}/validate"),
+            &json!({ "dataset_id": ds }),
+        )
+        .await;
+    assert_eq!(resp.status(), 200);
+    let v: Value = resp.json().await.unwrap();
+    assert_eq!(v["kind"], "3d");
+    assert!(v["calibrated"]["rms"].as_f64() < v["nominal"]["rms"].as_f64());
+    let missing = app
+        .post_json(
+            &format!("/api/jobs/{id}/validate"),
+            &json!({ "dataset_id": 77 }),
+        )
+        .await;
+    assert_eq!(missing.status(), 422);
+}
+
+#[tokio::test]
+async fn a_stage_one_job_has_a_report_but_no_export() {
+    let app = spawn_app().await;
+    let ds = app.dataset(&csv_3d(40)).await;
+    let id = app
+        .submit(job(
+            ds,
+            json!({ "stage": "assess", "starts": 4, "seed": 1 }),
+        ))
+        .await;
+    app.wait_finished(id).await;
+    let resp = app.get(&format!("/api/jobs/{id}/export")).await;
+    assert_eq!(resp.status(), 409);
+    assert!(error_of(resp).await.contains("Stage 1"));
+    let report = app.get(&format!("/api/jobs/{id}/report")).await;
+    assert_eq!(report.status(), 200);
+    let html = report.text().await.unwrap();
+    assert!(html.contains("Stage 1: relevance assessment") && html.contains("<svg"));
+}
