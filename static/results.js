@@ -160,8 +160,16 @@ ${stage1Table(params)}
 <div class="plots"><div class="panel">${identifiability(r.identifiability, r.agreement)}</div>${variancePlot(params, threshold)}</div>`;
 }
 
-function downloads() {
-  return `<div class="row wrap downloads"><button type="button" id="download-json">Download JSON</button><button type="button" id="download-csv">Download CSV</button></div>`;
+function downloads(job) {
+  const id = encodeURIComponent(String(job.id));
+  const report = `<a class="button" id="report-link" href="/api/jobs/${id}/report" target="_blank" rel="noopener">Report (HTML)</a>`;
+  const exports = isAssess(job)
+    ? ''
+    : `<span class="muted small">For the controller:</span>
+<a class="button" id="export-dh" href="/api/jobs/${id}/export?format=csv" download>DH table CSV</a>
+<a class="button" id="export-urdf" href="/api/jobs/${id}/export?format=urdf" download>URDF</a>
+${job.result && job.result.calibrated_robot && job.result.calibrated_robot.pulses_per_rev ? `<a class="button" id="export-pulses" href="/api/jobs/${id}/export?format=pulses" download>Home pulses</a>` : ''}`;
+  return `<div class="row wrap downloads"><button type="button" id="download-json">Download JSON</button><button type="button" id="download-csv">Download CSV</button>${report}${exports}</div>`;
 }
 
 /** HTML for a job's result (or its state while it has none). */
@@ -170,7 +178,7 @@ export function renderResult(job) {
   if (job.status === 'failed') return `<div class="error" id="job-error">Job ${esc(job.id)} failed: ${esc(text(job.error))}</div>`;
   if (job.status === 'cancelled') return `<p class="muted" id="job-cancelled">Job ${esc(job.id)} was cancelled.</p>`;
   if (!job.result) return `<p class="muted">Job ${esc(job.id)} is ${esc(text(job.status))}: the result appears here when it finishes.</p>`;
-  return (isAssess(job) ? stage1(job) : stage2(job)) + downloads();
+  return (isAssess(job) ? stage1(job) : stage2(job)) + downloads(job);
 }
 
 function csvCell(v) {

@@ -279,6 +279,12 @@ async function main() {
     const [dl] = await Promise.all([page.waitForEvent('download'), page.click('#download-csv')]);
     const text = fs.readFileSync(await dl.path(), 'utf8');
     assert(text.startsWith('name,unit,nominal,estimate,delta,std_error,at_bound'), `CSV download starts: ${text.slice(0, 60)}`);
+    const reportHref = await page.getAttribute('#report-link', 'href');
+    const report = await page.request.get(new URL(reportHref, page.url()).href);
+    assert(report.ok() && (await report.text()).includes('Calibration report'), `report link ${reportHref} does not serve the report`);
+    const [urdf] = await Promise.all([page.waitForEvent('download'), page.click('#export-urdf')]);
+    const urdfText = fs.readFileSync(await urdf.path(), 'utf8');
+    assert(urdfText.includes('<robot name="HP20D_calibrated">'), `URDF export starts: ${urdfText.slice(0, 80)}`);
   });
 
   await test('Stage 1 with 14 parameters, then "Freeze flagged" unchecks exactly the flagged ones', async () => {
