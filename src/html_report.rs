@@ -214,16 +214,47 @@ fn stage2_section(r: &Value, out: &mut String) {
         true,
     ));
     out.push_str(&svg_lines(
-        "Residual of each point (mm)",
+        "Residual of each point (mm, log scale)",
         &[
             ("before", "#c0392b", floats(&r["point_residuals_before_mm"])),
             ("after", "#27ae60", floats(&r["point_residuals_after_mm"])),
         ],
-        false,
+        true,
     ));
+    robot_section(&r["calibrated_robot"], out);
     if let Some(v) = r.get("validation") {
         validation_section(v, out);
     }
+}
+
+/// The calibrated DH table, as a controller would take it.
+fn robot_section(spec: &Value, out: &mut String) {
+    let Some(rows) = spec["joints"].as_array() else {
+        return;
+    };
+    out.push_str("<h2>Calibrated DH table</h2><table><tr><th>Link</th><th>d mm</th><th>a mm</th><th>α deg</th><th>θ offset deg</th></tr>");
+    for (i, j) in rows.iter().enumerate() {
+        let _ = write!(
+            out,
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            i + 1,
+            num(&j["d"], 3),
+            num(&j["a"], 3),
+            num(&j["alpha"], 3),
+            num(&j["theta"], 3)
+        );
+    }
+    let t = &spec["tool"];
+    let _ = write!(
+        out,
+        "</table><p>Tool x {} y {} z {} mm, rx {} ry {} rz {} deg.</p>",
+        num(&t["x"], 3),
+        num(&t["y"], 3),
+        num(&t["z"], 3),
+        num(&t["rx"], 3),
+        num(&t["ry"], 3),
+        num(&t["rz"], 3)
+    );
 }
 
 fn validation_section(v: &Value, out: &mut String) {
