@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DURATION=${DURATION:-10s}
-CONNS=${CONNS:-32}
+CONNS=${CONNS:-"8 32"}
 BURST=${BURST:-200}
 PORT=${PORT:-18181}
 work=$(mktemp -d)
@@ -21,22 +21,26 @@ server=$!
 base="http://127.0.0.1:$PORT"
 for _ in $(seq 100); do curl -sf "$base/healthz" >/dev/null && break; sleep 0.1; done
 
-"$bin" simulate --robot HP20D --kind 3d --points 60 --validation-points 0 --out "$work/cal.csv" >/dev/null
-csv="$work/cal.csv"
-[ -f "$csv" ] || csv=$(ls "$work"/*.csv | head -1)
-ds=$(curl -sf -H 'content-type: text/csv' --data-binary @"$csv" "$base/api/datasets" | jq .id)
+upload() { curl -sf -H 'content-type: text/csv' --data-binary @"$1" "$base/api/datasets" | jq .id; }
+# A large 1D dataset keeps Stage 1 (1000 starts) busy for the whole wrk run; a small 3D one for the burst.
+"$bin" simulate --robot HP20D --kind 1d --points 2000 --validation-points 0 --out "$work/big" >/dev/null
+"$bin" simulate --robot HP20D --kind 3d --points 60 --validation-points 0 --out "$work/small" >/dev/null
+big=$(upload "$work/big/calibration.csv")
+ds=$(upload "$work/small/calibration.csv")
 
 job=$(curl -sf -H 'content-type: application/json' \
-    -d "{\"dataset_id\":$ds,\"robot\":\"HP20D\",\"model\":\"dh-\",\"stage\":\"assess\",\"starts\":1000}" \
+    -d "{\"dataset_id\":$big,\"robot\":\"HP20D\",\"model\":\"dh-\",\"stage\":\"assess\",\"starts\":1000}" \
     "$base/api/jobs" | jq .id)
 until [ "$(curl -sf "$base/api/jobs/$job" | jq -r .status)" = running ]; do sleep 0.1; done
 
-echo "== wrk: GET /api/jobs/$job while a Stage 1 job runs ($CONNS connections, $DURATION)"
-wrk -t2 -c"$CONNS" -d"$DURATION" --latency "$base/api/jobs/$job" | tee "$work/wrk.txt"
-rps=$(awk '/Requests\/sec/ {print $2}' "$work/wrk.txt")
-p99=$(awk '$1 == "99%" {print $2}' "$work/wrk.txt")
-echo "RESULT get_job requests_per_s=$rps p99=$p99 status=$(curl -sf "$base/api/jobs/$job" | jq -r .status)"
-curl -sf -X POST "$base/api/jobs/$job/cancel" >/dev/null
+for c in $CONNS; do
+    echo "== wrk: GET /api/jobs/$job while a Stage 1 job runs ($c connections, $DURATION)"
+    wrk -t2 -c"$c" -d"$DURATION" --latency "$base/api/jobs/$job" | tee "$work/wrk.txt"
+    rps=$(awk '/Requests\/sec/ {print $2}' "$work/wrk.txt")
+    p99=$(awk '$1 == "99%" {print $2}' "$work/wrk.txt")
+    echo "RESULT get_job connections=$c requests_per_s=$rps p99=$p99 job_status_after=$(curl -sf "$base/api/jobs/$job" | jq -r .status)"
+done
+curl -s -X POST "$base/api/jobs/$job/cancel" >/dev/null || true
 
 echo "== burst: $BURST concurrent submissions"
 body="{\"dataset_id\":$ds,\"robot\":\"HP20D\",\"model\":\"dh-\"}"

@@ -37,7 +37,8 @@ fn binary_has_serve() -> bool {
         .is_ok_and(|s| s.success())
 }
 
-/// Starts a server on `db`; returns the process and its base URL (read from its first line).
+/// Starts a server on `db`; returns the process (the caller waits on it) and its base URL.
+#[allow(clippy::zombie_processes)]
 fn start_server(db: &Path, lease_secs: f64) -> (Child, String) {
     let mut cmd = if binary_has_serve() {
         let mut c = Command::new(env!("CARGO_BIN_EXE_kincal"));

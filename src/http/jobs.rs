@@ -18,6 +18,18 @@ use serde_json::Value;
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct JobView {
+    #[serde(flatten)]
+    pub meta: JobMeta,
+    /// The request as submitted, with `seed` filled in.
+    #[schema(value_type = Object)]
+    pub request: Value,
+    /// Exactly what `kincal calibrate --json` prints; null until the job succeeds (and in lists).
+    #[schema(value_type = Object)]
+    pub result: Option<Value>,
+}
+
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct JobMeta {
     pub id: i64,
     /// queued | running | succeeded | failed | cancelled
     pub status: String,
@@ -33,12 +45,6 @@ pub struct JobView {
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
     pub error: Option<String>,
-    /// The request as submitted, with `seed` filled in.
-    #[schema(value_type = Object)]
-    pub request: Value,
-    /// Exactly what `kincal calibrate --json` prints; null until the job succeeds (and in lists).
-    #[schema(value_type = Object)]
-    pub result: Option<Value>,
 }
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
@@ -64,24 +70,43 @@ pub fn router() -> Router<AppState> {
         .route("/api/jobs/{id}/cancel", post(cancel_job))
 }
 
-fn view(row: JobRow) -> JobView {
-    let parse = |s: &str| serde_json::from_str(s).unwrap_or(Value::String(s.to_owned()));
-    JobView {
+fn meta(row: &JobRow) -> JobMeta {
+    JobMeta {
         id: row.id,
-        status: row.status,
+        status: row.status.clone(),
         progress: row.progress,
         attempt: row.attempt,
         dataset_id: row.dataset_id,
         validation_dataset_id: row.validation_dataset_id,
         seed: row.seed as u64,
         cancel_requested: row.cancel_requested,
-        created_at: row.created_at,
-        started_at: row.started_at,
-        finished_at: row.finished_at,
-        error: row.error,
+        created_at: row.created_at.clone(),
+        started_at: row.started_at.clone(),
+        finished_at: row.finished_at.clone(),
+        error: row.error.clone(),
+    }
+}
+
+fn view(row: JobRow) -> JobView {
+    let parse = |s: &str| serde_json::from_str(s).unwrap_or(Value::String(s.to_owned()));
+    JobView {
+        meta: meta(&row),
         request: parse(&row.request),
         result: row.result.as_deref().map(parse),
     }
+}
+
+/// A `JobView` body with the stored request and result spliced in as they are (both were
+/// written by serde_json): polling a finished job does not re-parse a large result.
+fn raw_view(row: JobRow) -> ApiResult<Response> {
+    let mut body = serde_json::to_string(&meta(&row)).map_err(anyhow::Error::from)?;
+    body.pop(); // the closing brace
+    body.push_str(",\"request\":");
+    body.push_str(&row.request);
+    body.push_str(",\"result\":");
+    body.push_str(row.result.as_deref().unwrap_or("null"));
+    body.push('}');
+    Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
 }
 
 /// Largest seed chosen by the server: exact in JSON's doubles.
@@ -200,7 +225,7 @@ pub async fn get_job(
 pub async fn cancel_job(
     State(state): State<AppState>,
     Path(raw): Path<String>,
-) -> ApiResult<ApiJson<JobView>> {
+) -> ApiResult<Response> {
     let id = parse_id("job", &raw)?;
     match db::jobs::request_cancel(&state.pool, id).await? {
         db::jobs::Cancel::NotFound => {
@@ -212,7 +237,7 @@ pub async fn cancel_job(
         db::jobs::Cancel::Requested => state.queue.cancel_local(id),
         db::jobs::Cancel::Cancelled => {}
     }
-    Ok(ApiJson(view(find(&state, &raw).await?)))
+    raw_view(find(&state, &raw).await?)
 }
 
 #[utoipa::path(delete, path = "/api/jobs/{id}", tag = "jobs",

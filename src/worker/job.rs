@@ -71,6 +71,7 @@ async fn solve(
     progress: Arc<AtomicU64>,
 ) -> Ended {
     let task = tokio::task::spawn_blocking(move || -> Result<serde_json::Value, RunError> {
+        super::lower_compute_priority();
         let body: serde_json::Value =
             serde_json::from_str(&request).map_err(|e| RunError::Invalid(e.to_string()))?;
         let req = request::split(&body).map_err(RunError::Invalid)?;

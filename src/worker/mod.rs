@@ -69,6 +69,7 @@ impl Worker {
             lease: cfg.lease(),
             max_attempts: cfg.max_attempts.max(1),
         };
+        init_compute_pool();
         let n = db::jobs::recover(&ctx.pool, None, ctx.max_attempts).await?;
         if n > 0 {
             tracing::warn!(
@@ -143,6 +144,25 @@ async fn sweep_expired(ctx: &Ctx) {
         Ok(n) => tracing::warn!(jobs = n, "re-queued jobs whose lease expired"),
         Err(e) => tracing::error!(error = %e, "sweeping expired leases failed"),
     }
+}
+
+/// Solves run at the lowest CPU priority (nice 19) so that requests are answered promptly while
+/// they saturate the cores; a solve still gets every cycle the HTTP side leaves.
+fn lower_compute_priority() {
+    if let Err(e) =
+        thread_priority::set_current_thread_priority(thread_priority::ThreadPriority::Min)
+    {
+        tracing::debug!(error = ?e, "could not lower the priority of a solver thread");
+    }
+}
+
+/// The rayon pool the solvers share, its threads at low priority. Only the first call in a
+/// process builds it (later ones, e.g. in tests, keep that pool).
+fn init_compute_pool() {
+    let _ = rayon::ThreadPoolBuilder::new()
+        .thread_name(|i| format!("kincal-solve-{i}"))
+        .start_handler(|_| lower_compute_priority())
+        .build_global();
 }
 
 fn lease_until(lease: Duration) -> i64 {

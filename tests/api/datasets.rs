@@ -76,9 +76,7 @@ async fn assert_refused(csv: &str, status: u16, needle: &str) {
 
 #[tokio::test]
 async fn upload_returns_422_naming_line_and_column_of_a_malformed_number() {
-    let mut csv = csv_3d(10);
-    csv = csv.replacen("\n", "\n", 1);
-    let mut lines: Vec<String> = csv.lines().map(str::to_owned).collect();
+    let mut lines: Vec<String> = csv_3d(10).lines().map(str::to_owned).collect();
     let mut cells: Vec<&str> = lines[2].split(',').collect();
     cells[1] = "12.3.4";
     lines[2] = cells.join(",");

@@ -130,6 +130,14 @@ async fn submit_returns_422_for_an_unknown_robot() {
 }
 
 #[tokio::test]
+async fn submit_returns_422_without_a_robot() {
+    let app = spawn_app().await;
+    let id = app.dataset(&csv_3d(30)).await;
+    let body = json!({ "dataset_id": id, "model": "dh-" });
+    assert_job_refused(&app, body, 422, "robot").await;
+}
+
+#[tokio::test]
 async fn submit_returns_422_for_an_unknown_parameter() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_3d(30)).await;

@@ -4,4 +4,5 @@ mod helpers;
 mod jobs;
 mod misc;
 mod proptests;
+mod queue;
 mod robots;
