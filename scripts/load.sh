@@ -11,9 +11,9 @@ PORT=${PORT:-18181}
 work=$(mktemp -d)
 trap 'kill "$server" 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$work"' EXIT
 
-cargo build --release --quiet --bin kincal --example serve
+cargo build --release --quiet --bin kincal
 bin=target/release/kincal
-if "$bin" serve --help >/dev/null 2>&1; then serve=("$bin" serve); else serve=(target/release/examples/serve); fi
+serve=("$bin" serve)
 
 "${serve[@]}" --addr "127.0.0.1:$PORT" --db "$work/load.db" --max-queued 10000 \
     >"$work/server.out" 2>"$work/server.log" &
