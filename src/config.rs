@@ -41,7 +41,11 @@ pub struct ServeArgs {
     #[arg(long, env = "KINCAL_CORS_ORIGIN")]
     pub cors_origin: Option<String>,
     /// Seconds before a request (other than an upload) is answered with 408.
-    #[arg(long, env = "KINCAL_REQUEST_TIMEOUT", default_value_t = 30)]
+    #[arg(
+        long = "request-timeout",
+        env = "KINCAL_REQUEST_TIMEOUT",
+        default_value_t = 30
+    )]
     pub request_timeout_secs: u64,
 }
 

@@ -247,7 +247,10 @@ pub fn table(doc: &Value) -> String {
                 f(&p["nominal"]),
                 f(&p["estimate"]),
                 f(&p["delta"]),
-                p["std_error"].as_f64().map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into()),
+                p["std_error"]
+                    .as_f64()
+                    .map(|x| format!("{x:.4}"))
+                    .unwrap_or_else(|| "-".into()),
                 if p["at_bound"].as_bool() == Some(true) {
                     "  at bound"
                 } else {

@@ -1,75 +1,35 @@
 //! SIGKILL the server while a Stage 1 job runs, start it again on the same database: the job
 //! finishes exactly once, earlier datasets and results are intact, and the file is sound.
-//!
-//! The server is the `kincal serve` binary when it has that subcommand, else this test binary
-//! re-run as a server (`server_process` below), which calls the same `kincal::startup::serve`.
 
-use kincal::config::ServeArgs;
 use serde_json::{Value, json};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-const CHILD_DB: &str = "KINCAL_CRASH_TEST_DB";
-
-/// Not a test of its own: the server process the crash test starts (does nothing otherwise).
-#[test]
-fn server_process() {
-    let Ok(db) = std::env::var(CHILD_DB) else {
-        return;
-    };
-    let mut args = ServeArgs::defaults();
-    args.addr = "127.0.0.1:0".parse().unwrap();
-    args.db = db.into();
-    args.lease_secs = std::env::var("KINCAL_LEASE_SECS").unwrap().parse().unwrap();
-    args.workers = Some(1);
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    rt.block_on(kincal::startup::serve(args)).unwrap();
-}
-
-fn binary_has_serve() -> bool {
-    Command::new(env!("CARGO_BIN_EXE_kincal"))
-        .args(["serve", "--help"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success())
-}
-
-/// Starts a server on `db`; returns the process (the caller waits on it) and its base URL.
+/// Starts `kincal serve` on `db`; returns the process (the caller waits on it) and its base URL,
+/// read from the line it prints once listening.
 #[allow(clippy::zombie_processes)]
 fn start_server(db: &Path, lease_secs: f64) -> (Child, String) {
-    let mut cmd = if binary_has_serve() {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_kincal"));
-        c.args(["serve", "--addr", "127.0.0.1:0", "--workers", "1"]);
-        c.arg("--db").arg(db);
-        c
-    } else {
-        let mut c = Command::new(std::env::current_exe().unwrap());
-        c.args([
-            "server_process",
-            "--exact",
-            "--nocapture",
-            "--test-threads",
-            "1",
-        ]);
-        c.env(CHILD_DB, db);
-        c
-    };
-    cmd.env("KINCAL_LEASE_SECS", lease_secs.to_string())
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kincal"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "1"])
+        .arg("--db")
+        .arg(db)
+        .arg("--lease-secs")
+        .arg(lease_secs.to_string())
         .env_remove("KINCAL_TOKEN")
         .stdout(Stdio::piped())
-        .stderr(Stdio::null());
-    let mut child = cmd.spawn().expect("server starts");
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("server starts");
     let mut out = BufReader::new(child.stdout.take().unwrap());
     let mut line = String::new();
     loop {
         line.clear();
-        assert!(
-            out.read_line(&mut line).unwrap() > 0,
-            "server exited before listening"
-        );
+        if out.read_line(&mut line).unwrap() == 0 {
+            let status = child.wait().unwrap();
+            panic!("server exited before listening: {status}");
+        }
         if let Some(at) = line.find("listening on ") {
             let url = line[at + "listening on ".len()..].trim().to_owned();
             // Keep draining stdout so the server never blocks on a full pipe.
