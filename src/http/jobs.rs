@@ -3,9 +3,7 @@
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult, parse_id};
 use super::robots;
-use crate::dataset::parse_csv;
 use crate::db::{self, jobs::JobRow};
-use crate::run::prepare;
 use crate::worker::request;
 use axum::Router;
 use axum::extract::{Path, Query, State};
@@ -137,12 +135,19 @@ pub async fn create_job(
     let csv = db::datasets::csv(&state.pool, req.dataset_id)
         .await?
         .ok_or_else(|| ApiError::unprocessable(format!("no dataset with id {}", req.dataset_id)))?;
+    let validation_csv = match req.validation_dataset_id {
+        Some(v) => Some(
+            db::datasets::csv(&state.pool, v)
+                .await?
+                .ok_or_else(|| ApiError::unprocessable(format!("no dataset with id {v}")))?,
+        ),
+        None => None,
+    };
     let robot = robots::resolve(&state.pool, req.spec.robot.as_ref()).await?;
     let robot_json = serde_json::to_string(&robot.to_spec()).map_err(anyhow::Error::from)?;
     let spec = req.spec.clone();
     tokio::task::spawn_blocking(move || -> Result<(), String> {
-        let data = parse_csv(&csv, usize::MAX).map_err(|e| format!("dataset: {e}"))?;
-        prepare(&spec, robot, &data)
+        request::prepare_job(&spec, robot, &csv, validation_csv.as_deref())
             .map(|_| ())
             .map_err(|e| e.to_string())
     })

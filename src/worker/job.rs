@@ -3,9 +3,8 @@
 
 use super::{Ctx, lease_until, request};
 use crate::calib::robots::RobotSpec;
-use crate::dataset::parse_csv;
 use crate::db::{self, jobs::Outcome};
-use crate::run::{Progress, RunError, execute, prepare};
+use crate::run::{Progress, RunError, execute};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
@@ -35,7 +34,7 @@ pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphoreP
     ));
 
     let ended = match load_inputs(&ctx, &job).await {
-        Ok((csv, robot)) => solve(job.request.clone(), csv, robot, cancel, progress).await,
+        Ok(inputs) => solve(job.request.clone(), inputs, cancel, progress).await,
         Err(msg) => Ended::Failed(msg),
     };
     beat.abort();
@@ -53,20 +52,37 @@ pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphoreP
     }
 }
 
-async fn load_inputs(ctx: &Ctx, job: &db::jobs::Claimed) -> Result<(Vec<u8>, RobotSpec), String> {
-    let csv = db::datasets::csv(&ctx.pool, job.dataset_id)
+struct Inputs {
+    csv: Vec<u8>,
+    validation_csv: Option<Vec<u8>>,
+    robot: RobotSpec,
+}
+
+async fn load_csv(ctx: &Ctx, id: i64) -> Result<Vec<u8>, String> {
+    db::datasets::csv(&ctx.pool, id)
         .await
-        .map_err(|e| format!("reading dataset {}: {e}", job.dataset_id))?
-        .ok_or_else(|| format!("dataset {} no longer exists", job.dataset_id))?;
+        .map_err(|e| format!("reading dataset {id}: {e}"))?
+        .ok_or_else(|| format!("dataset {id} no longer exists"))
+}
+
+async fn load_inputs(ctx: &Ctx, job: &db::jobs::Claimed) -> Result<Inputs, String> {
+    let csv = load_csv(ctx, job.dataset_id).await?;
+    let validation_csv = match job.validation_dataset_id {
+        Some(id) => Some(load_csv(ctx, id).await?),
+        None => None,
+    };
     let robot: RobotSpec =
         serde_json::from_str(&job.robot).map_err(|e| format!("stored robot is unreadable: {e}"))?;
-    Ok((csv, robot))
+    Ok(Inputs {
+        csv,
+        validation_csv,
+        robot,
+    })
 }
 
 async fn solve(
     request: String,
-    csv: Vec<u8>,
-    robot: RobotSpec,
+    inputs: Inputs,
     cancel: Arc<AtomicBool>,
     progress: Arc<AtomicU64>,
 ) -> Ended {
@@ -75,9 +91,9 @@ async fn solve(
         let body: serde_json::Value =
             serde_json::from_str(&request).map_err(|e| RunError::Invalid(e.to_string()))?;
         let req = request::split(&body).map_err(RunError::Invalid)?;
-        let data = parse_csv(&csv, usize::MAX).map_err(|e| RunError::Invalid(e.to_string()))?;
-        let robot = robot.to_robot().map_err(RunError::Invalid)?;
-        let prepared = prepare(&req.spec, robot, &data)?;
+        let robot = inputs.robot.to_robot().map_err(RunError::Invalid)?;
+        let validation = inputs.validation_csv.as_deref();
+        let prepared = request::prepare_job(&req.spec, robot, &inputs.csv, validation)?;
         let report = |p: f64| progress.store(p.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
         execute(
             &prepared,

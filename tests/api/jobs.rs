@@ -273,3 +273,22 @@ async fn a_job_can_name_a_robot_object_instead_of_a_preset() {
         .await;
     assert_eq!(app.wait_finished(job_id).await["status"], "succeeded");
 }
+
+#[tokio::test]
+async fn a_validation_dataset_is_checked_at_submission_and_reported_in_the_result() {
+    let app = spawn_app().await;
+    let cal = app.dataset(&csv_3d(30)).await;
+    let val = app.dataset(&csv_3d(12)).await;
+    let one_d = app.dataset(&csv_1d(12)).await;
+    let body = job(cal, json!({ "validation_dataset_id": one_d }));
+    assert_job_refused(&app, body, 422, "validation").await;
+    let body = job(cal, json!({ "validation_dataset_id": 77 }));
+    assert_job_refused(&app, body, 422, "no dataset with id 77").await;
+    let id = app
+        .submit(job(cal, json!({ "validation_dataset_id": val })))
+        .await;
+    let done = app.wait_finished(id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["validation_dataset_id"], val);
+    assert!(done["result"]["validation"].is_object());
+}
