@@ -7,10 +7,20 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
+/// Kills the server if the test fails half-way, so no orphan keeps computing.
+struct Server(Child);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// Starts `kincal serve` on `db`; returns the process (the caller waits on it) and its base URL,
 /// read from the line it prints once listening.
 #[allow(clippy::zombie_processes)]
-fn start_server(db: &Path, lease_secs: f64) -> (Child, String) {
+fn start_server(db: &Path, lease_secs: f64) -> (Server, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_kincal"))
         .args(["serve", "--addr", "127.0.0.1:0", "--workers", "1"])
         .arg("--db")
@@ -19,7 +29,11 @@ fn start_server(db: &Path, lease_secs: f64) -> (Child, String) {
         .arg(lease_secs.to_string())
         .env_remove("KINCAL_TOKEN")
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(if std::env::var_os("CRASH_TEST_LOG").is_some() {
+            Stdio::inherit()
+        } else {
+            Stdio::null()
+        })
         .spawn()
         .expect("server starts");
     let mut out = BufReader::new(child.stdout.take().unwrap());
@@ -34,7 +48,7 @@ fn start_server(db: &Path, lease_secs: f64) -> (Child, String) {
             let url = line[at + "listening on ".len()..].trim().to_owned();
             // Keep draining stdout so the server never blocks on a full pipe.
             std::thread::spawn(move || std::io::copy(&mut out, &mut std::io::sink()));
-            return (child, url);
+            return (Server(child), url);
         }
     }
 }
@@ -79,7 +93,7 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     let db = dir.path().join("kincal.db");
     let c = reqwest::Client::new();
     // Enough points and starts that Stage 1 runs for seconds, so the kill lands mid-run.
-    let csv = csv_3d(150);
+    let csv = csv_3d(60);
 
     let (mut server, url) = start_server(&db, 30.0);
     let ds: Value = c
@@ -127,8 +141,8 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
         seen["status"], "running",
         "the job must still run when the server is killed"
     );
-    server.kill().unwrap(); // SIGKILL
-    server.wait().unwrap();
+    server.0.kill().unwrap(); // SIGKILL
+    server.0.wait().unwrap();
 
     let (mut server, url) = start_server(&db, 1.0);
     let job_url = format!("{url}/api/jobs/{long}");
@@ -160,10 +174,10 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     assert_eq!(bytes, csv, "dataset intact");
 
     // Graceful stop (SIGTERM), then check the file.
-    let pid = server.id().to_string();
+    let pid = server.0.id().to_string();
     Command::new("kill").args(["-TERM", &pid]).status().unwrap();
     assert!(
-        server.wait().unwrap().success(),
+        server.0.wait().unwrap().success(),
         "SIGTERM stops the server cleanly"
     );
     let pool = kincal::db::connect(&db).await.unwrap();

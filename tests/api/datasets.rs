@@ -1,4 +1,4 @@
-use crate::helpers::{csv_1d, csv_3d, error_of, job, spawn_app, spawn_app_with};
+use crate::helpers::{csv_1d, csv_3d, error_of, heavy_csv, heavy_job, spawn_app, spawn_app_with};
 use serde_json::{Value, json};
 
 #[tokio::test]
@@ -213,10 +213,8 @@ async fn datasets_are_listed_newest_first_and_can_be_deleted() {
 #[tokio::test]
 async fn a_dataset_used_by_a_running_job_cannot_be_deleted_until_it_ends() {
     let app = spawn_app().await;
-    let id = app.dataset(&csv_3d(30)).await;
-    let job_id = app
-        .submit(job(id, json!({ "stage": "assess", "starts": 1000 })))
-        .await;
+    let id = app.dataset(&heavy_csv()).await;
+    let job_id = app.submit(heavy_job(id)).await;
     let resp = app.delete(&format!("/api/datasets/{id}")).await;
     assert_eq!(resp.status(), 409);
     assert!(error_of(resp).await.contains("cancel"));

@@ -197,6 +197,17 @@ pub fn csv_1d(rows: usize) -> String {
     s
 }
 
+/// A dataset large enough that Stage 1 with 1000 starts runs for many seconds even in release
+/// builds, for tests that need a job to stay running.
+pub fn heavy_csv() -> String {
+    csv_1d(200)
+}
+
+/// A Stage 1 job that runs until cancelled (in any test's lifetime).
+pub fn heavy_job(dataset_id: i64) -> Value {
+    job(dataset_id, json!({ "stage": "assess", "starts": 1000 }))
+}
+
 pub fn job(dataset_id: i64, extra: Value) -> Value {
     let mut body = json!({ "dataset_id": dataset_id, "robot": "HP20D", "model": "dh-" });
     for (k, v) in extra.as_object().unwrap() {

@@ -1,4 +1,6 @@
-use crate::helpers::{TestApp, csv_1d, csv_3d, error_of, job, spawn_app, spawn_app_with};
+use crate::helpers::{
+    TestApp, csv_1d, csv_3d, error_of, heavy_csv, heavy_job, job, spawn_app, spawn_app_with,
+};
 use kincal::calib::robots::find_preset;
 use kincal::dataset::parse_csv;
 use kincal::run::{JobSpec, Progress, execute, prepare};
@@ -215,10 +217,8 @@ async fn unknown_job_ids_return_404() {
 #[tokio::test]
 async fn cancel_stops_a_running_stage_1_job() {
     let app = spawn_app().await;
-    let id = app.dataset(&csv_3d(30)).await;
-    let job_id = app
-        .submit(job(id, json!({ "stage": "assess", "starts": 1000 })))
-        .await;
+    let id = app.dataset(&heavy_csv()).await;
+    let job_id = app.submit(heavy_job(id)).await;
     app.wait_status(job_id, "running").await;
     let resp = app
         .post_json(&format!("/api/jobs/{job_id}/cancel"), &json!({}))
@@ -239,9 +239,8 @@ async fn jobs_are_listed_newest_first_and_filtered_by_status() {
     let id = app.dataset(&csv_3d(30)).await;
     let a = app.submit(job(id, json!({}))).await;
     app.wait_finished(a).await;
-    let b = app
-        .submit(job(id, json!({ "stage": "assess", "starts": 1000 })))
-        .await;
+    let heavy = app.dataset(&heavy_csv()).await;
+    let b = app.submit(heavy_job(heavy)).await;
     app.wait_status(b, "running").await;
     let all = app.get_json("/api/jobs").await;
     let ids: Vec<i64> = all
