@@ -1,79 +1,54 @@
 //! SIGKILL the server while a Stage 1 job runs, start it again on the same database: the job
 //! finishes exactly once, earlier datasets and results are intact, and the file is sound.
-//!
-//! The server is the `kincal serve` binary when it has that subcommand, else this test binary
-//! re-run as a server (`server_process` below), which calls the same `kincal::startup::serve`.
 
-use kincal::config::ServeArgs;
 use serde_json::{Value, json};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-const CHILD_DB: &str = "KINCAL_CRASH_TEST_DB";
+/// Kills the server if the test fails half-way, so no orphan keeps computing.
+struct Server(Child);
 
-/// Not a test of its own: the server process the crash test starts (does nothing otherwise).
-#[test]
-fn server_process() {
-    let Ok(db) = std::env::var(CHILD_DB) else {
-        return;
-    };
-    let mut args = ServeArgs::defaults();
-    args.addr = "127.0.0.1:0".parse().unwrap();
-    args.db = db.into();
-    args.lease_secs = std::env::var("KINCAL_LEASE_SECS").unwrap().parse().unwrap();
-    args.workers = Some(1);
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    rt.block_on(kincal::startup::serve(args)).unwrap();
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
 }
 
-fn binary_has_serve() -> bool {
-    Command::new(env!("CARGO_BIN_EXE_kincal"))
-        .args(["serve", "--help"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success())
-}
-
-/// Starts a server on `db`; returns the process and its base URL (read from its first line).
-fn start_server(db: &Path, lease_secs: f64) -> (Child, String) {
-    let mut cmd = if binary_has_serve() {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_kincal"));
-        c.args(["serve", "--addr", "127.0.0.1:0", "--workers", "1"]);
-        c.arg("--db").arg(db);
-        c
-    } else {
-        let mut c = Command::new(std::env::current_exe().unwrap());
-        c.args([
-            "server_process",
-            "--exact",
-            "--nocapture",
-            "--test-threads",
-            "1",
-        ]);
-        c.env(CHILD_DB, db);
-        c
-    };
-    cmd.env("KINCAL_LEASE_SECS", lease_secs.to_string())
+/// Starts `kincal serve` on `db`; returns the process (the caller waits on it) and its base URL,
+/// read from the line it prints once listening.
+#[allow(clippy::zombie_processes)]
+fn start_server(db: &Path, lease_secs: f64) -> (Server, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kincal"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "1"])
+        .arg("--db")
+        .arg(db)
+        .arg("--lease-secs")
+        .arg(lease_secs.to_string())
         .env_remove("KINCAL_TOKEN")
         .stdout(Stdio::piped())
-        .stderr(Stdio::null());
-    let mut child = cmd.spawn().expect("server starts");
+        .stderr(if std::env::var_os("CRASH_TEST_LOG").is_some() {
+            Stdio::inherit()
+        } else {
+            Stdio::null()
+        })
+        .spawn()
+        .expect("server starts");
     let mut out = BufReader::new(child.stdout.take().unwrap());
     let mut line = String::new();
     loop {
         line.clear();
-        assert!(
-            out.read_line(&mut line).unwrap() > 0,
-            "server exited before listening"
-        );
+        if out.read_line(&mut line).unwrap() == 0 {
+            let status = child.wait().unwrap();
+            panic!("server exited before listening: {status}");
+        }
         if let Some(at) = line.find("listening on ") {
             let url = line[at + "listening on ".len()..].trim().to_owned();
             // Keep draining stdout so the server never blocks on a full pipe.
             std::thread::spawn(move || std::io::copy(&mut out, &mut std::io::sink()));
-            return (child, url);
+            return (Server(child), url);
         }
     }
 }
@@ -118,7 +93,7 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     let db = dir.path().join("kincal.db");
     let c = reqwest::Client::new();
     // Enough points and starts that Stage 1 runs for seconds, so the kill lands mid-run.
-    let csv = csv_3d(150);
+    let csv = csv_3d(60);
 
     let (mut server, url) = start_server(&db, 30.0);
     let ds: Value = c
@@ -166,8 +141,8 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
         seen["status"], "running",
         "the job must still run when the server is killed"
     );
-    server.kill().unwrap(); // SIGKILL
-    server.wait().unwrap();
+    server.0.kill().unwrap(); // SIGKILL
+    server.0.wait().unwrap();
 
     let (mut server, url) = start_server(&db, 1.0);
     let job_url = format!("{url}/api/jobs/{long}");
@@ -199,10 +174,10 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     assert_eq!(bytes, csv, "dataset intact");
 
     // Graceful stop (SIGTERM), then check the file.
-    let pid = server.id().to_string();
+    let pid = server.0.id().to_string();
     Command::new("kill").args(["-TERM", &pid]).status().unwrap();
     assert!(
-        server.wait().unwrap().success(),
+        server.0.wait().unwrap().success(),
         "SIGTERM stops the server cleanly"
     );
     let pool = kincal::db::connect(&db).await.unwrap();

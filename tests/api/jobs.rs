@@ -1,4 +1,6 @@
-use crate::helpers::{TestApp, csv_1d, csv_3d, error_of, job, spawn_app, spawn_app_with};
+use crate::helpers::{
+    TestApp, csv_1d, csv_3d, error_of, heavy_csv, heavy_job, job, spawn_app, spawn_app_with,
+};
 use kincal::calib::robots::find_preset;
 use kincal::dataset::parse_csv;
 use kincal::run::{JobSpec, Progress, execute, prepare};
@@ -130,6 +132,14 @@ async fn submit_returns_422_for_an_unknown_robot() {
 }
 
 #[tokio::test]
+async fn submit_returns_422_without_a_robot() {
+    let app = spawn_app().await;
+    let id = app.dataset(&csv_3d(30)).await;
+    let body = json!({ "dataset_id": id, "model": "dh-" });
+    assert_job_refused(&app, body, 422, "robot").await;
+}
+
+#[tokio::test]
 async fn submit_returns_422_for_an_unknown_parameter() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_3d(30)).await;
@@ -207,10 +217,8 @@ async fn unknown_job_ids_return_404() {
 #[tokio::test]
 async fn cancel_stops_a_running_stage_1_job() {
     let app = spawn_app().await;
-    let id = app.dataset(&csv_3d(30)).await;
-    let job_id = app
-        .submit(job(id, json!({ "stage": "assess", "starts": 1000 })))
-        .await;
+    let id = app.dataset(&heavy_csv()).await;
+    let job_id = app.submit(heavy_job(id)).await;
     app.wait_status(job_id, "running").await;
     let resp = app
         .post_json(&format!("/api/jobs/{job_id}/cancel"), &json!({}))
@@ -231,9 +239,8 @@ async fn jobs_are_listed_newest_first_and_filtered_by_status() {
     let id = app.dataset(&csv_3d(30)).await;
     let a = app.submit(job(id, json!({}))).await;
     app.wait_finished(a).await;
-    let b = app
-        .submit(job(id, json!({ "stage": "assess", "starts": 1000 })))
-        .await;
+    let heavy = app.dataset(&heavy_csv()).await;
+    let b = app.submit(heavy_job(heavy)).await;
     app.wait_status(b, "running").await;
     let all = app.get_json("/api/jobs").await;
     let ids: Vec<i64> = all
@@ -264,4 +271,23 @@ async fn a_job_can_name_a_robot_object_instead_of_a_preset() {
         .submit(json!({ "dataset_id": id, "robot": spec, "model": "dh-" }))
         .await;
     assert_eq!(app.wait_finished(job_id).await["status"], "succeeded");
+}
+
+#[tokio::test]
+async fn a_validation_dataset_is_checked_at_submission_and_reported_in_the_result() {
+    let app = spawn_app().await;
+    let cal = app.dataset(&csv_3d(30)).await;
+    let val = app.dataset(&csv_3d(12)).await;
+    let one_d = app.dataset(&csv_1d(12)).await;
+    let body = job(cal, json!({ "validation_dataset_id": one_d }));
+    assert_job_refused(&app, body, 422, "validation").await;
+    let body = job(cal, json!({ "validation_dataset_id": 77 }));
+    assert_job_refused(&app, body, 422, "no dataset with id 77").await;
+    let id = app
+        .submit(job(cal, json!({ "validation_dataset_id": val })))
+        .await;
+    let done = app.wait_finished(id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["validation_dataset_id"], val);
+    assert!(done["result"]["validation"].is_object());
 }

@@ -4,5 +4,6 @@ mod helpers;
 mod jobs;
 mod misc;
 mod proptests;
+mod queue;
 mod results;
 mod robots;
