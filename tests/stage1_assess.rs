@@ -131,3 +131,27 @@ fn results_do_not_depend_on_the_thread_count() {
     assert_eq!(a.params, b.params);
     assert_eq!(a.solutions, b.solutions);
 }
+
+#[test]
+fn a_cancelled_assessment_stops_and_says_so() {
+    let r = robot("HP20D");
+    let s = sim(&r, Method::ThreeD, 87, 0.02, 1);
+    let meas = measurements(&r, &s, Method::ThreeD);
+    let sel = parse_selection(&HP20D_14, 6).unwrap();
+    let flag = std::sync::atomic::AtomicBool::new(true);
+    let ctl = AssessControl {
+        cancel: Some(&flag),
+        progress: None,
+    };
+    let res = assess(
+        &r,
+        &meas,
+        &sel,
+        &BoundSettings::default(),
+        &AssessSpec::default(),
+        ctl,
+    )
+    .unwrap();
+    assert!(res.cancelled);
+    assert!(res.solutions.is_empty(), "no start runs once cancelled");
+}

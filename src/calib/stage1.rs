@@ -172,7 +172,10 @@ pub fn assess(
         Problem::new(robot.geometry(), selection.indices.clone(), meas.clone()).single_threaded();
     let done = AtomicUsize::new(0);
     let cancel = control.cancel;
-    let run = |k: usize| -> (Vec<f64>, Solution) {
+    let run = |k: usize| -> Option<(Vec<f64>, Solution)> {
+        if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            return None;
+        }
         let mut problem = base.clone();
         let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
         rng.set_stream(k as u64);
@@ -195,10 +198,23 @@ pub fn assess(
             iterations: rep.iterations,
             evaluations: rep.evaluations,
         };
-        (rep.x, sol)
+        Some((rep.x, sol))
     };
-    let runs: Vec<(Vec<f64>, Solution)> = (0..spec.starts).into_par_iter().map(run).collect();
+    let runs: Vec<Option<(Vec<f64>, Solution)>> =
+        (0..spec.starts).into_par_iter().map(run).collect();
     let cancelled = cancel.is_some_and(|c| c.load(Ordering::Relaxed));
+    if cancelled {
+        return Ok(AssessResult {
+            method,
+            params: Vec::new(),
+            solutions: Vec::new(),
+            at_nominal: empty_identifiability(),
+            at_solution: empty_identifiability(),
+            cancelled,
+            elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
+        });
+    }
+    let runs: Vec<(Vec<f64>, Solution)> = runs.into_iter().flatten().collect();
     let geo = robot.geometry();
     let params = (0..m)
         .map(|k| {
@@ -230,6 +246,17 @@ pub fn assess(
         cancelled,
         elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
     })
+}
+
+fn empty_identifiability() -> Identifiability {
+    Identifiability {
+        rank: 0,
+        condition_number: f64::NAN,
+        singular_values: Vec::new(),
+        unidentifiable: Vec::new(),
+        dependent_groups: Vec::new(),
+        recommended: Vec::new(),
+    }
 }
 
 /// How far the encoder must be free to move to follow a base rotation (theta1) or lift (d1).
