@@ -79,7 +79,7 @@ impl Measurements {
 /// Rows handled per flush of the gathered Jacobian block.
 const BLOCK_ROWS: usize = 32;
 /// Residual rows per parallel work unit (fixed, so sums are thread-count independent).
-const ROWS_PER_TASK: usize = 1 << 16;
+const ROWS_PER_TASK: usize = 1 << 11;
 /// Fixed number of chunks for the parallel one-off passes (statistics, covariance).
 const PARALLEL_CHUNKS: usize = 8;
 /// Largest pair count whose measured distances are cached (32 MB).
@@ -549,8 +549,10 @@ impl Problem {
         let run = |&(lo, hi): &(usize, usize)| {
             let mut out = vec![0.0; m * 3 * n];
             let mut g = vec![0.0; m];
+            let mut acc = vec![0.0; 3 * m];
             for i in lo..hi {
                 let ji = &jac[i * 3 * m..(i + 1) * 3 * m];
+                acc.iter_mut().for_each(|v| *v = 0.0);
                 for j in i + 1..n {
                     let d = pts[i] - pts[j];
                     let l = d.norm();
@@ -560,15 +562,21 @@ impl Problem {
                     let dm = meas[i] - meas[j];
                     let lm = dm.norm();
                     let um = if lm > 0.0 { dm / lm } else { Vector3::zeros() };
-                    let (bi, bj) = (i * 3 * m, j * 3 * m);
-                    for c in 0..m {
-                        for k in 0..3 {
-                            let v = g[c] * um[k];
-                            out[bi + 3 * c + k] += v;
-                            out[bj + 3 * c + k] -= v;
-                        }
+                    let oj = &mut out[j * 3 * m..(j + 1) * 3 * m];
+                    for (c, &gc) in g.iter().enumerate() {
+                        let (vx, vy, vz) = (gc * um.x, gc * um.y, gc * um.z);
+                        acc[3 * c] += vx;
+                        acc[3 * c + 1] += vy;
+                        acc[3 * c + 2] += vz;
+                        oj[3 * c] -= vx;
+                        oj[3 * c + 1] -= vy;
+                        oj[3 * c + 2] -= vz;
                     }
                 }
+                out[i * 3 * m..(i + 1) * 3 * m]
+                    .iter_mut()
+                    .zip(&acc)
+                    .for_each(|(o, a)| *o += a);
             }
             out
         };

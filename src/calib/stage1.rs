@@ -185,7 +185,9 @@ pub fn assess(
             StartsFrom::Uniform => uniform_point(&vb, &mut rng),
         };
         let start_cost = problem.cost(&x0);
-        let settings = Settings::default().with_max_iterations(spec.tr_iterations);
+        let settings = Settings::default()
+            .with_max_iterations(spec.tr_iterations)
+            .with_linearised_trials(false);
         let rep = tr::minimize(&mut problem, &x0, &vb, &settings, ctl);
         let count = problem.residual_count().max(1) as f64;
         let n = done.fetch_add(1, Ordering::Relaxed) + 1;

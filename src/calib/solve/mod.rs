@@ -52,6 +52,9 @@ pub struct Settings {
     pub eta2: f64,
     pub gamma1: f64,
     pub gamma2: f64,
+    /// Build the normal equations at each trial point at once (saves a pass when steps are
+    /// mostly accepted, as in Stage 2; Stage 1's far starts reject more, so it turns this off).
+    pub linearise_trials: bool,
 }
 
 impl Default for Settings {
@@ -65,6 +68,7 @@ impl Default for Settings {
             eta2: 0.75,
             gamma1: 0.5,
             gamma2: 2.0,
+            linearise_trials: true,
         }
     }
 }
@@ -90,6 +94,11 @@ impl Settings {
             gamma2,
             ..Default::default()
         })
+    }
+
+    pub fn with_linearised_trials(mut self, on: bool) -> Self {
+        self.linearise_trials = on;
+        self
     }
 
     pub fn with_max_iterations(mut self, n: usize) -> Self {

@@ -25,6 +25,7 @@ pub fn minimize(
     // Start with the region spanning half of the box Omega in scaled units.
     let mut radius = (0.5 * state.scaled_norm(&width)).max(1e-8);
     let mut iterations = 0;
+    let (mut scratch_h, mut scratch_g) = (vec![0.0; state.dim * state.dim], vec![0.0; state.dim]);
     let termination = loop {
         if control.cancelled() {
             break Termination::Cancelled;
@@ -55,7 +56,13 @@ pub fn minimize(
             // Nothing left that the model can gain.
             break Termination::CostTolerance;
         }
-        let trial_cost = problem.cost(&xt);
+        // Linearise at the trial point straight away: steps are nearly always accepted, and
+        // the problem keeps this result, so accepting costs no second pass over the data.
+        let trial_cost = if settings.linearise_trials {
+            problem.normal(&xt, &mut scratch_h, &mut scratch_g)
+        } else {
+            problem.cost(&xt)
+        };
         evaluations += 1;
         let rho = (state.cost - trial_cost) / pred;
         let step_norm = state.scaled_norm(&dx);
