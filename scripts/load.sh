@@ -35,7 +35,7 @@ until [ "$(curl -sf "$base/api/jobs/$job" | jq -r .status)" = running ]; do slee
 
 for c in $CONNS; do
     echo "== wrk: GET /api/jobs/$job while a Stage 1 job runs ($c connections, $DURATION)"
-    wrk -t2 -c"$c" -d"$DURATION" --latency "$base/api/jobs/$job" | tee "$work/wrk.txt"
+    wrk -t1 -c"$c" -d"$DURATION" --latency "$base/api/jobs/$job" | tee "$work/wrk.txt"
     rps=$(awk '/Requests\/sec/ {print $2}' "$work/wrk.txt")
     p99=$(awk '$1 == "99%" {print $2}' "$work/wrk.txt")
     echo "RESULT get_job connections=$c requests_per_s=$rps p99=$p99 job_status_after=$(curl -sf "$base/api/jobs/$job" | jq -r .status)"

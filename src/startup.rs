@@ -49,7 +49,15 @@ impl Application {
     pub async fn run_until_stopped(self) -> anyhow::Result<()> {
         let addr = self.listener.local_addr()?;
         tracing::info!(%addr, "listening");
-        axum::serve(self.listener, self.router)
+        use axum::serve::ListenerExt;
+        // No Nagle: a response written in pieces (headers, then a file or a large body) must
+        // not wait for the client's delayed ACK (a 40 ms stall per such response otherwise).
+        let listener = self.listener.tap_io(|tcp| {
+            if let Err(e) = tcp.set_nodelay(true) {
+                tracing::debug!(error = %e, "could not set TCP_NODELAY");
+            }
+        });
+        axum::serve(listener, self.router)
             .with_graceful_shutdown(shutdown_signal())
             .await?;
         tracing::info!("shutting down");
