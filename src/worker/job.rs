@@ -86,8 +86,7 @@ async fn solve(
     cancel: Arc<AtomicBool>,
     progress: Arc<AtomicU64>,
 ) -> Ended {
-    let task = tokio::task::spawn_blocking(move || -> Result<serde_json::Value, RunError> {
-        super::lower_compute_priority();
+    let work = move || -> Result<serde_json::Value, RunError> {
         let body: serde_json::Value =
             serde_json::from_str(&request).map_err(|e| RunError::Invalid(e.to_string()))?;
         let req = request::split(&body).map_err(RunError::Invalid)?;
@@ -102,7 +101,11 @@ async fn solve(
                 on_progress: Some(&report),
             },
         )
-    });
+    };
+    // The solve runs on the low-priority compute pool; this blocking-pool thread only waits,
+    // so it goes back to tokio at normal priority. A panic is carried back and re-raised here,
+    // where the JoinError below turns it into a failed job.
+    let task = tokio::task::spawn_blocking(move || on_compute_pool(work));
     match task.await {
         Ok(Ok(value)) => match serde_json::to_string(&value) {
             Ok(s) => Ended::Done(s),
@@ -111,6 +114,19 @@ async fn solve(
         Ok(Err(RunError::Cancelled)) => Ended::Stopped,
         Ok(Err(e)) => Ended::Failed(e.to_string()),
         Err(e) => Ended::Failed(panic_message(e)),
+    }
+}
+
+/// Runs `work` on the compute pool and waits for it; a panic there is re-raised here.
+pub(crate) fn on_compute_pool<T: Send + 'static>(work: impl FnOnce() -> T + Send + 'static) -> T {
+    let (tx, rx) = std::sync::mpsc::channel();
+    rayon::spawn(move || {
+        let _ = tx.send(std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)));
+    });
+    match rx.recv() {
+        Ok(Ok(out)) => out,
+        Ok(Err(panic)) => std::panic::resume_unwind(panic),
+        Err(_) => panic!("the compute pool dropped a job"),
     }
 }
 
@@ -160,5 +176,23 @@ async fn heartbeat(
                 tracing::warn!(job = id, error = %e, "writing progress failed");
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{on_compute_pool, panic_message};
+
+    #[tokio::test]
+    async fn a_panic_on_the_compute_pool_becomes_a_failed_job_message() {
+        let ok = tokio::task::spawn_blocking(|| on_compute_pool(|| 41 + 1))
+            .await
+            .unwrap();
+        assert_eq!(ok, 42);
+        let err =
+            tokio::task::spawn_blocking(|| on_compute_pool(|| -> i32 { panic!("solver blew up") }))
+                .await
+                .unwrap_err();
+        assert!(panic_message(err).contains("solver blew up"));
     }
 }
