@@ -4,7 +4,7 @@
 
 use crate::calib::kinematics::ParamKind;
 use crate::calib::params::{
-    BoundSettings, Method, ModelKind, Scenario, Selection, build_model, parse_selection,
+    BoundSettings, ModelKind, Scenario, Selection, build_model, parse_selection,
 };
 use crate::calib::robots::{Robot, RobotSpec};
 use crate::calib::solve::{Control, Settings, SolverKind};
@@ -273,9 +273,4 @@ pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Val
         f(1.0);
     }
     Ok(out)
-}
-
-/// The method of a dataset as the JSON names it.
-pub fn method_name(m: Method) -> &'static str {
-    m.as_str()
 }

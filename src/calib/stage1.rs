@@ -123,22 +123,7 @@ pub fn check(
     selection: &Selection,
     spec: &AssessSpec,
 ) -> Result<(), CalibError> {
-    if meas.joints != robot.joints() {
-        return Err(CalibError::Refused(format!(
-            "the data has {} joint columns but robot {} has {} joints",
-            meas.joints,
-            robot.name,
-            robot.joints()
-        )));
-    }
-    let p = selection.len() + if meas.method() == Method::OneD { 3 } else { 0 };
-    if meas.points() < 2 * p {
-        return Err(CalibError::Refused(format!(
-            "too few points: {} configurations for {p} unknowns; at least {} are needed (twice the unknowns, §4.3)",
-            meas.points(),
-            2 * p
-        )));
-    }
+    stage2::check_points(robot, meas, selection)?;
     if spec.starts < 2 {
         return Err(CalibError::Refused(
             "Stage 1 needs at least 2 starts to measure a variance".into(),

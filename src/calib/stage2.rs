@@ -74,8 +74,9 @@ pub struct Stage2Result {
     pub elapsed_ms: f64,
 }
 
-/// Checks that a selection can be identified from this data at all (Stage 2's refusals).
-pub fn check_selection(
+/// Checks what both stages need: the data's joints match the robot, and there are at least
+/// twice as many configurations as unknowns (§4.3).
+pub fn check_points(
     robot: &Robot,
     meas: &Measurements,
     selection: &Selection,
@@ -87,14 +88,6 @@ pub fn check_selection(
             robot.name,
             robot.joints()
         )));
-    }
-    for k in &selection.kinds {
-        if let Some(why) = invisible_reason(*k) {
-            return Err(refuse(format!(
-                "{} cannot be identified: {why}. Remove it, or run Stage 1 (--stage assess) to examine it",
-                k.name()
-            )));
-        }
     }
     let extra = if meas.method() == Method::OneD { 3 } else { 0 };
     let p = selection.len() + extra;
@@ -109,6 +102,24 @@ pub fn check_selection(
             },
             2 * p
         )));
+    }
+    Ok(())
+}
+
+/// Checks that a selection can be identified from this data at all (Stage 2's refusals).
+pub fn check_selection(
+    robot: &Robot,
+    meas: &Measurements,
+    selection: &Selection,
+) -> Result<(), CalibError> {
+    check_points(robot, meas, selection)?;
+    for k in &selection.kinds {
+        if let Some(why) = invisible_reason(*k) {
+            return Err(refuse(format!(
+                "{} cannot be identified: {why}. Remove it, or run Stage 1 (--stage assess) to examine it",
+                k.name()
+            )));
+        }
     }
     Ok(())
 }
