@@ -1,46 +1,143 @@
 #!/usr/bin/env bash
-# Load benchmark on loopback against a release build (needs wrk, curl, jq):
-#  1. GET /api/jobs/{id} with wrk while a Stage 1 job runs (requests/s and p99 latency);
-#  2. a burst of 200 concurrent job submissions: 200 distinct jobs, none lost, none run twice.
+# Load benchmark on loopback against a release build (needs wrk, curl, jq, python3; installs
+# nginx from Debian when it is missing).
+#
+#  1. GET /api/jobs/{id} with wrk (one thread) while a Stage 1 job runs, ROUNDS windows for each
+#     connection count. Each window is paired with the same wrk run against the peer, nginx
+#     serving the very same response bytes from a file, and with scripts/pause_probe.py, which
+#     measures how much of the window the machine itself was stalled. wrk's percentiles are
+#     corrected for coordinated omission: a stall of the whole machine counts for every request
+#     an open-loop client would have sent during it, so on a machine that stalls the peer's p99
+#     shows the floor no server can beat.
+#  2. A burst of BURST concurrent job submissions: all distinct, none lost, none run twice.
+#
+# Lines starting with RESULT are the figures; the last line tells whether the targets held.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DURATION=${DURATION:-10s}
 CONNS=${CONNS:-"8 32"}
+ROUNDS=${ROUNDS:-3}
 BURST=${BURST:-200}
 PORT=${PORT:-18181}
+PEER_PORT=${PEER_PORT:-18182}
 work=$(mktemp -d)
-trap 'kill "$server" 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$work"' EXIT
+server= peer=
+trap 'kill $server $peer 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$work"' EXIT
+
+if ! command -v nginx >/dev/null; then
+    echo "installing nginx (the peer)"
+    sudo_=; [ "$(id -u)" = 0 ] || sudo_=sudo
+    $sudo_ apt-get install -y -qq nginx-light >/dev/null 2>&1 || $sudo_ apt-get install -y -qq nginx >/dev/null
+fi
+PATH=$PATH:/usr/sbin
 
 cargo build --release --quiet --bin kincal
 bin=target/release/kincal
-serve=("$bin" serve)
-
-"${serve[@]}" --addr "127.0.0.1:$PORT" --db "$work/load.db" --max-queued 10000 \
+"$bin" serve --addr "127.0.0.1:$PORT" --db "$work/load.db" --max-queued 10000 \
     >"$work/server.out" 2>"$work/server.log" &
 server=$!
 base="http://127.0.0.1:$PORT"
 for _ in $(seq 100); do curl -sf "$base/healthz" >/dev/null && break; sleep 0.1; done
 
 upload() { curl -sf -H 'content-type: text/csv' --data-binary @"$1" "$base/api/datasets" | jq .id; }
-# A large 1D dataset keeps Stage 1 (1000 starts) busy for the whole wrk run; a small 3D one for the burst.
+# A large 1D dataset keeps Stage 1 (1000 starts) busy; a small 3D one for the burst.
 "$bin" simulate --robot HP20D --kind 1d --points 2000 --validation-points 0 --out "$work/big" >/dev/null
 "$bin" simulate --robot HP20D --kind 3d --points 60 --validation-points 0 --out "$work/small" >/dev/null
 big=$(upload "$work/big/calibration.csv")
 ds=$(upload "$work/small/calibration.csv")
 
-job=$(curl -sf -H 'content-type: application/json' \
-    -d "{\"dataset_id\":$big,\"robot\":\"HP20D\",\"model\":\"dh-\",\"stage\":\"assess\",\"starts\":1000}" \
-    "$base/api/jobs" | jq .id)
-until [ "$(curl -sf "$base/api/jobs/$job" | jq -r .status)" = running ]; do sleep 0.1; done
+status() { curl -sf "$base/api/jobs/$1" | jq -r .status; }
+submit_stage1() {
+    curl -sf -H 'content-type: application/json' \
+        -d "{\"dataset_id\":$big,\"robot\":\"HP20D\",\"model\":\"dh-\",\"stage\":\"assess\",\"starts\":1000}" \
+        "$base/api/jobs" | jq .id
+}
+# Every kincal window runs while a Stage 1 job runs: a new one is started if the last has ended.
+job=
+ensure_stage1() {
+    if [ -z "$job" ] || [ "$(status "$job")" != running ]; then
+        job=$(submit_stage1)
+        until [ "$(status "$job")" = running ]; do sleep 0.1; done
+    fi
+}
+ensure_stage1
 
-for c in $CONNS; do
-    echo "== wrk: GET /api/jobs/$job while a Stage 1 job runs ($c connections, $DURATION)"
-    wrk -t1 -c"$c" -d"$DURATION" --latency "$base/api/jobs/$job" | tee "$work/wrk.txt"
-    rps=$(awk '/Requests\/sec/ {print $2}' "$work/wrk.txt")
-    p99=$(awk '$1 == "99%" {print $2}' "$work/wrk.txt")
-    echo "RESULT get_job connections=$c requests_per_s=$rps p99=$p99 job_status_after=$(curl -sf "$base/api/jobs/$job" | jq -r .status)"
+# The peer serves the bytes kincal answers with, from a file, on one worker like kincal's box.
+mkdir -p "$work/www"
+chmod 755 "$work" "$work/www"  # nginx workers run as nobody
+curl -sf "$base/api/jobs/$job" >"$work/www/job.json"
+cat >"$work/nginx.conf" <<EOF
+worker_processes 1;
+daemon off;
+pid $work/nginx.pid;
+error_log $work/nginx.log;
+events { worker_connections 1024; }
+http {
+    access_log off;
+    types { application/json json; }
+    server { listen 127.0.0.1:$PEER_PORT; root $work/www; }
+}
+EOF
+nginx -c "$work/nginx.conf" &
+peer=$!
+for _ in $(seq 100); do curl -sf "http://127.0.0.1:$PEER_PORT/job.json" >/dev/null && break; sleep 0.1; done
+
+# wrk prints "412.00us", "3.25ms" or "1.02s"; this gives milliseconds.
+to_ms() { awk -v v="$1" 'BEGIN { u = v; sub(/[0-9.]+/, "", u); n = v + 0;
+    printf "%.2f", (u == "us") ? n / 1000 : (u == "s") ? n * 1000 : n }'; }
+# One window: wrk and the stall probe side by side; prints "rps p50_ms p99_ms probe...".
+window() {
+    local url=$1 c=$2 secs=${DURATION%s}
+    python3 scripts/pause_probe.py "$secs" >"$work/probe.txt" &
+    local probe=$!
+    wrk -t1 -c"$c" -d"$DURATION" --latency "$url" >"$work/wrk.txt"
+    wait $probe
+    local rps p50 p99
+    rps=$(awk '/Requests\/sec/ {printf "%d", $2}' "$work/wrk.txt")
+    p50=$(to_ms "$(awk '$1 == "50%" {print $2}' "$work/wrk.txt")")
+    p99=$(to_ms "$(awk '$1 == "99%" {print $2}' "$work/wrk.txt")")
+    echo "requests_per_s=$rps p50_ms=$p50 p99_ms=$p99 $(cat "$work/probe.txt")"
+}
+
+: >"$work/windows.txt"
+for round in $(seq "$ROUNDS"); do
+    for c in $CONNS; do
+        ensure_stage1
+        k=$(window "$base/api/jobs/$job" "$c")
+        after=$(status "$job")
+        n=$(window "http://127.0.0.1:$PEER_PORT/job.json" "$c")
+        echo "RESULT window round=$round connections=$c kincal: $k stage1_after=$after"
+        echo "RESULT window round=$round connections=$c nginx:  $n"
+        echo "$c kincal $k" >>"$work/windows.txt"
+        echo "$c nginx $n" >>"$work/windows.txt"
+    done
 done
 curl -s -X POST "$base/api/jobs/$job/cancel" >/dev/null || true
+
+# Medians over the rounds. A window is on target when kincal held 5,000 requests/s with a p99
+# under 10 ms. It is quiet when the probe saw the machine stalled more than 10 ms deep for under
+# 0.5% of it: only then can any server's p99 be under 10 ms (1% of requests arrive in that time).
+python3 - "$work/windows.txt" <<'EOF' | tee "$work/summary.txt"
+import statistics, sys
+rows = [l.split() for l in open(sys.argv[1])]
+def val(fields, key):
+    return float(next(f.split("=")[1] for f in fields if f.startswith(key + "=")))
+for c in sorted({r[0] for r in rows}, key=int):
+    k = [r[2:] for r in rows if r[0] == c and r[1] == "kincal"]
+    n = [r[2:] for r in rows if r[0] == c and r[1] == "nginx"]
+    med = lambda xs, key: statistics.median(val(x, key) for x in xs)
+    ok = sum(val(x, "requests_per_s") >= 5000 and val(x, "p99_ms") < 10 for x in k)
+    peer_ok = sum(val(x, "p99_ms") < 10 for x in n)
+    calm = [x for x in k if val(x, "beyond10_pct") < 0.5]
+    calm_ok = sum(val(x, "requests_per_s") >= 5000 and val(x, "p99_ms") < 10 for x in calm)
+    print(f"RESULT summary connections={c} windows={len(k)} "
+          f"kincal_rps={med(k, 'requests_per_s'):.0f} nginx_rps={med(n, 'requests_per_s'):.0f} "
+          f"kincal_p99_ms={med(k, 'p99_ms'):.2f} nginx_p99_ms={med(n, 'p99_ms'):.2f} "
+          f"p99_ratio={med(k, 'p99_ms') / med(n, 'p99_ms'):.2f} "
+          f"machine_stalled_pct={med(k + n, 'lost_pct'):.2f} "
+          f"kincal_on_target={ok}/{len(k)} nginx_under_10ms={peer_ok}/{len(n)} "
+          f"kincal_on_target_in_quiet_windows={calm_ok}/{len(calm)}")
+EOF
 
 echo "== burst: $BURST concurrent submissions"
 body="{\"dataset_id\":$ds,\"robot\":\"HP20D\",\"model\":\"dh-\"}"
@@ -49,7 +146,8 @@ seq "$BURST" | xargs -P "$BURST" -I{} curl -s -o /dev/null -w '%{http_code}\n' \
 accepted=$(grep -c '^202$' "$work/codes.txt" || true)
 until [ "$(curl -sf "$base/api/jobs?status=queued&limit=1000" | jq length)" = 0 ] &&
       [ "$(curl -sf "$base/api/jobs?status=running&limit=1000" | jq length)" = 0 ]; do sleep 0.2; done
-curl -sf "$base/api/jobs?limit=1000" | jq '[.[] | select(.id != '"$job"')]' >"$work/jobs.json"
+curl -sf "$base/api/jobs?limit=1000" |
+    jq '[.[] | select(.request.stage != "assess")]' >"$work/jobs.json"
 distinct=$(jq '[.[].id] | unique | length' "$work/jobs.json")
 succeeded=$(jq '[.[] | select(.status == "succeeded")] | length' "$work/jobs.json")
 rerun=$(jq '[.[] | select(.attempt != 1)] | length' "$work/jobs.json")

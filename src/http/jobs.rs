@@ -218,11 +218,8 @@ async fn find(state: &AppState, raw: &str) -> ApiResult<JobRow> {
 
 #[utoipa::path(get, path = "/api/jobs/{id}", tag = "jobs",
     responses((status = 200, body = JobView), (status = 404)))]
-pub async fn get_job(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> ApiResult<ApiJson<JobView>> {
-    Ok(ApiJson(view(find(&state, &id).await?)))
+pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    raw_view(find(&state, &id).await?)
 }
 
 #[utoipa::path(post, path = "/api/jobs/{id}/cancel", tag = "jobs",

@@ -34,7 +34,7 @@ pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphoreP
     ));
 
     let ended = match load_inputs(&ctx, &job).await {
-        Ok(inputs) => solve(job.request.clone(), inputs, cancel, progress).await,
+        Ok(inputs) => solve(id, job.request.clone(), inputs, cancel, progress).await,
         Err(msg) => Ended::Failed(msg),
     };
     beat.abort();
@@ -81,6 +81,7 @@ async fn load_inputs(ctx: &Ctx, job: &db::jobs::Claimed) -> Result<Inputs, Strin
 }
 
 async fn solve(
+    job: i64,
     request: String,
     inputs: Inputs,
     cancel: Arc<AtomicBool>,
@@ -102,10 +103,10 @@ async fn solve(
             },
         )
     };
-    // The solve runs on the low-priority compute pool; this blocking-pool thread only waits,
+    // The solve runs on the job's own low-priority pool; this blocking-pool thread only waits,
     // so it goes back to tokio at normal priority. A panic is carried back and re-raised here,
     // where the JoinError below turns it into a failed job.
-    let task = tokio::task::spawn_blocking(move || on_compute_pool(work));
+    let task = tokio::task::spawn_blocking(move || on_compute_pool(job, work));
     match task.await {
         Ok(Ok(value)) => match serde_json::to_string(&value) {
             Ok(s) => Ended::Done(s),
@@ -117,16 +118,16 @@ async fn solve(
     }
 }
 
-/// Runs `work` on the compute pool and waits for it; a panic there is re-raised here.
-pub(crate) fn on_compute_pool<T: Send + 'static>(work: impl FnOnce() -> T + Send + 'static) -> T {
-    let (tx, rx) = std::sync::mpsc::channel();
-    rayon::spawn(move || {
-        let _ = tx.send(std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)));
-    });
-    match rx.recv() {
-        Ok(Ok(out)) => out,
-        Ok(Err(panic)) => std::panic::resume_unwind(panic),
-        Err(_) => panic!("the compute pool dropped a job"),
+/// Runs `work` on a pool of its own (see `job_pool`) and waits for it; a panic there is re-raised
+/// here. Where no pool can be built the work runs on this thread, its parallel parts on the
+/// shared low-priority pool.
+pub(crate) fn on_compute_pool<T: Send>(job: i64, work: impl FnOnce() -> T + Send) -> T {
+    match super::job_pool(job) {
+        Ok(pool) => pool.install(work),
+        Err(e) => {
+            tracing::warn!(job, error = %e, "no solver pool of its own; using the shared one");
+            work()
+        }
     }
 }
 
@@ -185,14 +186,15 @@ mod tests {
 
     #[tokio::test]
     async fn a_panic_on_the_compute_pool_becomes_a_failed_job_message() {
-        let ok = tokio::task::spawn_blocking(|| on_compute_pool(|| 41 + 1))
+        let ok = tokio::task::spawn_blocking(|| on_compute_pool(1, || 41 + 1))
             .await
             .unwrap();
         assert_eq!(ok, 42);
-        let err =
-            tokio::task::spawn_blocking(|| on_compute_pool(|| -> i32 { panic!("solver blew up") }))
-                .await
-                .unwrap_err();
+        let err = tokio::task::spawn_blocking(|| {
+            on_compute_pool(2, || -> i32 { panic!("solver blew up") })
+        })
+        .await
+        .unwrap_err();
         assert!(panic_message(err).contains("solver blew up"));
     }
 }

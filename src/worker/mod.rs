@@ -146,18 +146,27 @@ async fn sweep_expired(ctx: &Ctx) {
     }
 }
 
-/// Solves run at the lowest CPU priority (nice 19) so that requests are answered promptly while
-/// they saturate the cores; a solve still gets every cycle the HTTP side leaves.
+/// Solver threads run under `SCHED_IDLE` (falling back to nice 19 where that is refused): the
+/// kernel preempts them at once whenever an HTTP or database thread wakes, so requests are
+/// answered promptly while solves saturate the cores, and a solve still gets every cycle the
+/// HTTP side leaves.
 fn lower_compute_priority() {
-    if let Err(e) =
-        thread_priority::set_current_thread_priority(thread_priority::ThreadPriority::Min)
-    {
+    use thread_priority::{
+        NormalThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
+        set_current_thread_priority, set_thread_priority_and_policy, thread_native_id,
+    };
+    let idle = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Idle);
+    if set_thread_priority_and_policy(thread_native_id(), ThreadPriority::Min, idle).is_ok() {
+        return;
+    }
+    if let Err(e) = set_current_thread_priority(ThreadPriority::Min) {
         tracing::debug!(error = ?e, "could not lower the priority of a solver thread");
     }
 }
 
-/// The rayon pool the solvers share, its threads at low priority. Only the first call in a
-/// process builds it (later ones, e.g. in tests, keep that pool).
+/// The shared rayon pool, its threads at low priority, for the little parallel work done outside
+/// a job (validating a submission, post-processing a result). Only the first call in a process
+/// builds it (later ones, e.g. in tests, keep that pool).
 fn init_compute_pool() {
     let _ = rayon::ThreadPoolBuilder::new()
         .thread_name(|i| format!("kincal-solve-{i}"))
@@ -165,6 +174,36 @@ fn init_compute_pool() {
         .build_global();
 }
 
+/// A job's own pool: one low-priority thread per core. Jobs running side by side then share the
+/// cores through the kernel's scheduler, so each makes progress and each sees its cancel flag at
+/// once; on one shared pool a second Stage 1 job waited for the first to run out of work.
+fn job_pool(job: i64) -> Result<rayon::ThreadPool, rayon::ThreadPoolBuildError> {
+    rayon::ThreadPoolBuilder::new()
+        .thread_name(move |i| format!("kincal-job{job}-{i}"))
+        .start_handler(|_| lower_compute_priority())
+        .build()
+}
+
 fn lease_until(lease: Duration) -> i64 {
     db::now_ms() + lease.as_millis() as i64
+}
+
+#[cfg(all(test, target_os = "linux"))]
+mod tests {
+    use thread_priority::{
+        NormalThreadSchedulePolicy, ThreadSchedulePolicy, thread_schedule_policy,
+    };
+
+    #[test]
+    fn solver_threads_run_under_sched_idle_and_leave_the_caller_alone() {
+        let policy = std::thread::spawn(|| {
+            super::lower_compute_priority();
+            thread_schedule_policy().unwrap()
+        })
+        .join()
+        .unwrap();
+        let idle = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Idle);
+        assert_eq!(policy, idle);
+        assert_ne!(thread_schedule_policy().unwrap(), idle);
+    }
 }

@@ -142,6 +142,22 @@ impl TestApp {
         panic!("job {id} never finished");
     }
 
+    /// Polls a running job until its progress is above zero.
+    pub async fn wait_progress(&self, id: i64) -> Value {
+        for _ in 0..6000 {
+            let job = self.get_json(&format!("/api/jobs/{id}")).await;
+            assert!(
+                matches!(job["status"].as_str(), Some("queued" | "running")),
+                "{job}"
+            );
+            if job["progress"].as_f64().is_some_and(|p| p > 0.0) {
+                return job;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+        }
+        panic!("job {id} never advanced");
+    }
+
     pub async fn wait_status(&self, id: i64, status: &str) -> Value {
         for _ in 0..6000 {
             let job = self.get_json(&format!("/api/jobs/{id}")).await;

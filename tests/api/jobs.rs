@@ -234,6 +234,48 @@ async fn cancel_stops_a_running_stage_1_job() {
 }
 
 #[tokio::test]
+async fn two_stage_1_jobs_run_side_by_side_and_each_cancels_on_its_own() {
+    let app = spawn_app().await; // two workers
+    let id = app.dataset(&heavy_csv()).await;
+    let a = app.submit(heavy_job(id)).await;
+    app.wait_progress(a).await;
+    // The second starts while the first is in full swing; both advance at once, neither waits
+    // for the other to run out of work.
+    let b = app.submit(heavy_job(id)).await;
+    app.wait_status(b, "running").await;
+    let mut both_advanced = false;
+    for _ in 0..3000 {
+        let (ja, jb) = (
+            app.get_json(&format!("/api/jobs/{a}")).await,
+            app.get_json(&format!("/api/jobs/{b}")).await,
+        );
+        for j in [&ja, &jb] {
+            assert_eq!(
+                j["status"], "running",
+                "one job ended before the other advanced: {j}"
+            );
+        }
+        if jb["progress"].as_f64().unwrap() > 0.0 && ja["progress"].as_f64().unwrap() > 0.0 {
+            both_advanced = true;
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    assert!(both_advanced);
+    // Cancelling the later one stops it while the first keeps running.
+    app.post_json(&format!("/api/jobs/{b}/cancel"), &json!({}))
+        .await;
+    assert_eq!(app.wait_finished(b).await["status"], "cancelled");
+    assert_eq!(
+        app.get_json(&format!("/api/jobs/{a}")).await["status"],
+        "running"
+    );
+    app.post_json(&format!("/api/jobs/{a}/cancel"), &json!({}))
+        .await;
+    assert_eq!(app.wait_finished(a).await["status"], "cancelled");
+}
+
+#[tokio::test]
 async fn jobs_are_listed_newest_first_and_filtered_by_status() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_3d(30)).await;
