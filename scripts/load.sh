@@ -1,21 +1,25 @@
 #!/usr/bin/env bash
 # Load benchmark on loopback against a release build (needs wrk, curl, jq, python3; installs
-# nginx from Debian when it is missing).
+# nginx from Debian and oha from crates.io when they are missing).
 #
-#  1. GET /api/jobs/{id} with wrk (one thread) while a Stage 1 job runs, ROUNDS windows for each
-#     connection count. Each window is paired with the same wrk run against the peer, nginx
-#     serving the very same response bytes from a file, and with scripts/pause_probe.py, which
-#     measures how much of the window the machine itself was stalled. wrk's percentiles are
-#     corrected for coordinated omission: a stall of the whole machine counts for every request
-#     an open-loop client would have sent during it, so on a machine that stalls the peer's p99
-#     shows the floor no server can beat.
+#  1. GET /api/jobs/{id} while a Stage 1 job runs, ROUNDS windows of each kind:
+#       wrk -t1 -cC        closed loop; wrk corrects its percentiles for coordinated omission
+#       oha -cC            closed loop, each request's own latency (oha's default)
+#       oha -q RATE        open loop at RATE (5,000) requests/s, each request's own latency
+#       oha -q RATE --latency-correction   the same, timed from when each request was due
+#     Every window is paired with the same run against the peer, nginx serving the very same
+#     response bytes from a file, and runs beside scripts/pause_probe.py, which measures how much
+#     of the window the machine itself was stalled. A corrected percentile counts a stall of the
+#     whole machine for every request due during it, so where the machine stalls, the peer's
+#     corrected p99 is the floor no server can beat.
 #  2. A burst of BURST concurrent job submissions: all distinct, none lost, none run twice.
 #
-# Lines starting with RESULT are the figures; the last line tells whether the targets held.
+# Lines starting with RESULT are the figures; the script fails if the burst check fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DURATION=${DURATION:-10s}
 CONNS=${CONNS:-"8 32"}
+RATE=${RATE:-5000}
 ROUNDS=${ROUNDS:-3}
 BURST=${BURST:-200}
 PORT=${PORT:-18181}
@@ -24,12 +28,16 @@ work=$(mktemp -d)
 server= peer=
 trap 'kill $server $peer 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$work"' EXIT
 
+PATH=$PATH:/usr/sbin:$HOME/.cargo/bin
 if ! command -v nginx >/dev/null; then
     echo "installing nginx (the peer)"
     sudo_=; [ "$(id -u)" = 0 ] || sudo_=sudo
     $sudo_ apt-get install -y -qq nginx-light >/dev/null 2>&1 || $sudo_ apt-get install -y -qq nginx >/dev/null
 fi
-PATH=$PATH:/usr/sbin
+if ! command -v oha >/dev/null; then
+    echo "installing oha (cargo install, a few minutes)"
+    cargo install --quiet --locked oha
+fi
 
 cargo build --release --quiet --bin kincal
 bin=target/release/kincal
@@ -85,58 +93,75 @@ for _ in $(seq 100); do curl -sf "http://127.0.0.1:$PEER_PORT/job.json" >/dev/nu
 # wrk prints "412.00us", "3.25ms" or "1.02s"; this gives milliseconds.
 to_ms() { awk -v v="$1" 'BEGIN { u = v; sub(/[0-9.]+/, "", u); n = v + 0;
     printf "%.2f", (u == "us") ? n / 1000 : (u == "s") ? n * 1000 : n }'; }
-# One window: wrk and the stall probe side by side; prints "rps p50_ms p99_ms probe...".
+# One window of one load tool against one URL, beside the stall probe. Prints
+# "requests_per_s=.. p50_ms=.. p99_ms=.. stalls=.. lost_pct=.. beyond10_pct=.. max_ms=..".
 window() {
-    local url=$1 c=$2 secs=${DURATION%s}
+    local tool=$1 url=$2 c=$3 secs=${DURATION%s} rps p50 p99
     python3 scripts/pause_probe.py "$secs" >"$work/probe.txt" &
     local probe=$!
-    wrk -t1 -c"$c" -d"$DURATION" --latency "$url" >"$work/wrk.txt"
+    case $tool in
+        wrk)
+            wrk -t1 -c"$c" -d"$DURATION" --latency "$url" >"$work/out.txt"
+            rps=$(awk '/Requests\/sec/ {printf "%d", $2}' "$work/out.txt")
+            p50=$(to_ms "$(awk '$1 == "50%" {print $2}' "$work/out.txt")")
+            p99=$(to_ms "$(awk '$1 == "99%" {print $2}' "$work/out.txt")")
+            ;;
+        oha*)
+            local extra=()
+            case $tool in
+                oha-rate) extra=(-q "$RATE") ;;
+                oha-rate-corrected) extra=(-q "$RATE" --latency-correction) ;;
+            esac
+            oha --no-tui --output-format json -c "$c" -z "$DURATION" "${extra[@]}" "$url" >"$work/out.txt"
+            read -r rps p50 p99 < <(jq -r '[(.summary.requestsPerSec | floor),
+                (.latencyPercentiles.p50 * 100000 | round / 100),
+                (.latencyPercentiles.p99 * 100000 | round / 100)] | @tsv' "$work/out.txt")
+            ;;
+    esac
     wait $probe
-    local rps p50 p99
-    rps=$(awk '/Requests\/sec/ {printf "%d", $2}' "$work/wrk.txt")
-    p50=$(to_ms "$(awk '$1 == "50%" {print $2}' "$work/wrk.txt")")
-    p99=$(to_ms "$(awk '$1 == "99%" {print $2}' "$work/wrk.txt")")
     echo "requests_per_s=$rps p50_ms=$p50 p99_ms=$p99 $(cat "$work/probe.txt")"
 }
 
 : >"$work/windows.txt"
+runs=()
+for c in $CONNS; do runs+=("wrk:$c" "oha:$c"); done
+runs+=("oha-rate:32" "oha-rate-corrected:32")
 for round in $(seq "$ROUNDS"); do
-    for c in $CONNS; do
+    for run in "${runs[@]}"; do
+        tool=${run%%:*} c=${run##*:}
         ensure_stage1
-        k=$(window "$base/api/jobs/$job" "$c")
+        k=$(window "$tool" "$base/api/jobs/$job" "$c")
         after=$(status "$job")
-        n=$(window "http://127.0.0.1:$PEER_PORT/job.json" "$c")
-        echo "RESULT window round=$round connections=$c kincal: $k stage1_after=$after"
-        echo "RESULT window round=$round connections=$c nginx:  $n"
-        echo "$c kincal $k" >>"$work/windows.txt"
-        echo "$c nginx $n" >>"$work/windows.txt"
+        n=$(window "$tool" "http://127.0.0.1:$PEER_PORT/job.json" "$c")
+        echo "RESULT window round=$round $tool connections=$c kincal: $k stage1_after=$after"
+        echo "RESULT window round=$round $tool connections=$c nginx:  $n"
+        echo "$tool:$c kincal $k" >>"$work/windows.txt"
+        echo "$tool:$c nginx $n" >>"$work/windows.txt"
     done
 done
 curl -s -X POST "$base/api/jobs/$job/cancel" >/dev/null || true
 
-# Medians over the rounds. A window is on target when kincal held 5,000 requests/s with a p99
-# under 10 ms. It is quiet when the probe saw the machine stalled more than 10 ms deep for under
-# 0.5% of it: only then can any server's p99 be under 10 ms (1% of requests arrive in that time).
-python3 - "$work/windows.txt" <<'EOF' | tee "$work/summary.txt"
+# Medians over the rounds. A kincal window is on target when it held RATE requests/s (to 0.2%,
+# as an open-loop run delivers) with a p99 under 10 ms.
+python3 - "$work/windows.txt" "$RATE" <<'EOF'
 import statistics, sys
 rows = [l.split() for l in open(sys.argv[1])]
+rate = float(sys.argv[2])
 def val(fields, key):
     return float(next(f.split("=")[1] for f in fields if f.startswith(key + "=")))
-for c in sorted({r[0] for r in rows}, key=int):
-    k = [r[2:] for r in rows if r[0] == c and r[1] == "kincal"]
-    n = [r[2:] for r in rows if r[0] == c and r[1] == "nginx"]
+for run in dict.fromkeys(r[0] for r in rows):
+    k = [r[2:] for r in rows if r[0] == run and r[1] == "kincal"]
+    n = [r[2:] for r in rows if r[0] == run and r[1] == "nginx"]
     med = lambda xs, key: statistics.median(val(x, key) for x in xs)
-    ok = sum(val(x, "requests_per_s") >= 5000 and val(x, "p99_ms") < 10 for x in k)
+    ok = sum(val(x, "requests_per_s") >= 0.998 * rate and val(x, "p99_ms") < 10 for x in k)
     peer_ok = sum(val(x, "p99_ms") < 10 for x in n)
-    calm = [x for x in k if val(x, "beyond10_pct") < 0.5]
-    calm_ok = sum(val(x, "requests_per_s") >= 5000 and val(x, "p99_ms") < 10 for x in calm)
-    print(f"RESULT summary connections={c} windows={len(k)} "
+    tool, c = run.split(":")
+    print(f"RESULT summary {tool} connections={c} windows={len(k)} "
           f"kincal_rps={med(k, 'requests_per_s'):.0f} nginx_rps={med(n, 'requests_per_s'):.0f} "
           f"kincal_p99_ms={med(k, 'p99_ms'):.2f} nginx_p99_ms={med(n, 'p99_ms'):.2f} "
-          f"p99_ratio={med(k, 'p99_ms') / med(n, 'p99_ms'):.2f} "
+          f"p99_ratio={med(k, 'p99_ms') / max(med(n, 'p99_ms'), 0.01):.2f} "
           f"machine_stalled_pct={med(k + n, 'lost_pct'):.2f} "
-          f"kincal_on_target={ok}/{len(k)} nginx_under_10ms={peer_ok}/{len(n)} "
-          f"kincal_on_target_in_quiet_windows={calm_ok}/{len(calm)}")
+          f"kincal_on_target={ok}/{len(k)} nginx_p99_under_10ms={peer_ok}/{len(n)}")
 EOF
 
 echo "== burst: $BURST concurrent submissions"

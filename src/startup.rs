@@ -24,6 +24,7 @@ impl Application {
             pool,
             config: Arc::new(args),
             queue,
+            job_views: Default::default(),
         };
         let router = http::app(state.clone())?;
         let listener = TcpListener::bind(state.config.addr).await?;

@@ -2,6 +2,22 @@
 //! `(id, attempt)` and `status = 'running'`, so a worker that lost its lease changes nothing.
 
 use sqlx::SqlitePool;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Counts the writes to `jobs` this process has made. Each write bumps it once it has returned,
+/// committed or not, so a view read before a write is known to be stale after it (the job view
+/// cache in `http::jobs` keys its entries on this).
+static WRITES: AtomicU64 = AtomicU64::new(0);
+
+/// The number of job writes this process has finished so far.
+pub fn writes() -> u64 {
+    WRITES.load(Ordering::Acquire)
+}
+
+fn wrote<T>(outcome: T) -> T {
+    WRITES.fetch_add(1, Ordering::AcqRel);
+    outcome
+}
 
 const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
 
@@ -54,7 +70,7 @@ pub enum Submitted {
 
 /// Queues a job if its datasets still exist and fewer than `max_queued` jobs wait.
 pub async fn insert(pool: &SqlitePool, j: NewJob<'_>, max_queued: i64) -> sqlx::Result<Submitted> {
-    let id: Option<i64> = sqlx::query_scalar(
+    let id: sqlx::Result<Option<i64>> = sqlx::query_scalar(
         "INSERT INTO jobs (dataset_id, validation_dataset_id, request, robot, seed)
          SELECT ?1, ?2, ?3, ?4, ?5
          WHERE EXISTS (SELECT 1 FROM datasets WHERE id = ?1)
@@ -69,8 +85,8 @@ pub async fn insert(pool: &SqlitePool, j: NewJob<'_>, max_queued: i64) -> sqlx::
     .bind(j.seed)
     .bind(max_queued)
     .fetch_optional(pool)
-    .await?;
-    if let Some(id) = id {
+    .await;
+    if let Some(id) = wrote(id)? {
         return Ok(Submitted::Queued(id));
     }
     let full: bool =
@@ -121,7 +137,7 @@ pub enum Cancel {
 }
 
 pub async fn request_cancel(pool: &SqlitePool, id: i64) -> sqlx::Result<Cancel> {
-    let status: Option<String> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+    let status: sqlx::Result<Option<String>> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
         "UPDATE jobs SET cancel_requested = 1,
              status = CASE WHEN status = 'queued' THEN 'cancelled' ELSE status END,
              finished_at = CASE WHEN status = 'queued' THEN {NOW} ELSE finished_at END
@@ -129,7 +145,8 @@ pub async fn request_cancel(pool: &SqlitePool, id: i64) -> sqlx::Result<Cancel> 
     )))
     .bind(id)
     .fetch_optional(pool)
-    .await?;
+    .await;
+    let status = wrote(status)?;
     Ok(match status.as_deref() {
         Some("running") => Cancel::Requested,
         Some(_) => Cancel::Cancelled,
@@ -149,7 +166,8 @@ pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<Deleted> {
     let done = sqlx::query("DELETE FROM jobs WHERE id = ? AND status NOT IN ('queued', 'running')")
         .bind(id)
         .execute(pool)
-        .await?;
+        .await;
+    let done = wrote(done)?;
     if done.rows_affected() > 0 {
         return Ok(Deleted::Yes);
     }
@@ -165,7 +183,7 @@ pub async fn claim(
     owner: &str,
     lease_until: i64,
 ) -> sqlx::Result<Option<Claimed>> {
-    sqlx::query_as(sqlx::AssertSqlSafe(format!(
+    let claimed = sqlx::query_as(sqlx::AssertSqlSafe(format!(
         "UPDATE jobs SET status = 'running', attempt = attempt + 1, lease_owner = ?1,
              lease_expires_at = ?2, progress = 0, started_at = {NOW}
          WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1)
@@ -175,7 +193,8 @@ pub async fn claim(
     .bind(owner)
     .bind(lease_until)
     .fetch_optional(pool)
-    .await
+    .await;
+    wrote(claimed)
 }
 
 /// Extends the lease; `None` if this attempt no longer holds the job, else its cancel flag.
@@ -186,7 +205,7 @@ pub async fn heartbeat(
     lease_until: i64,
     progress: f64,
 ) -> sqlx::Result<Option<bool>> {
-    sqlx::query_scalar(
+    let beat = sqlx::query_scalar(
         "UPDATE jobs SET lease_expires_at = ?3, progress = ?4
          WHERE id = ?1 AND attempt = ?2 AND status = 'running' RETURNING cancel_requested",
     )
@@ -195,7 +214,8 @@ pub async fn heartbeat(
     .bind(lease_until)
     .bind(progress)
     .fetch_optional(pool)
-    .await
+    .await;
+    wrote(beat)
 }
 
 pub async fn set_progress(
@@ -211,8 +231,8 @@ pub async fn set_progress(
     .bind(attempt)
     .bind(progress)
     .execute(pool)
-    .await?;
-    Ok(done.rows_affected() == 1)
+    .await;
+    Ok(wrote(done)?.rows_affected() == 1)
 }
 
 /// How a run ended, as the worker saw it.
@@ -253,8 +273,8 @@ pub async fn finish(
         .bind(attempt)
         .bind(text)
         .execute(pool)
-        .await?;
-    Ok(done.rows_affected() == 1)
+        .await;
+    Ok(wrote(done)?.rows_affected() == 1)
 }
 
 /// Hands running jobs whose lease ended before `now_ms` (all of them with `None`, at startup)
@@ -278,6 +298,58 @@ pub async fn recover(
     .bind(now_ms)
     .bind(max_attempts)
     .execute(pool)
-    .await?;
-    Ok(done.rows_affected())
+    .await;
+    Ok(wrote(done)?.rows_affected())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::db::{self, datasets};
+
+    /// Runs `write` and says whether it moved the write counter (no other test here writes jobs).
+    async fn moves<T>(write: impl std::future::Future<Output = sqlx::Result<T>>) -> T {
+        let before = writes();
+        let out = write.await.expect("the write succeeds");
+        assert!(writes() > before, "a job write left the counter alone");
+        out
+    }
+
+    #[tokio::test]
+    async fn every_job_write_moves_the_write_counter() {
+        let dir = tempfile::tempdir().unwrap();
+        let pool = db::connect(&dir.path().join("t.db")).await.unwrap();
+        let csv = b"q1,q2,q3,q4,q5,q6,r\n";
+        let ds = datasets::NewDataset {
+            name: "d",
+            kind: "1d",
+            points: 0,
+            joints: 6,
+            csv,
+        };
+        let ds = datasets::insert(&pool, ds).await.unwrap().id;
+        let new = |seed| NewJob {
+            dataset_id: ds,
+            validation_dataset_id: None,
+            request: "{}",
+            robot: "{}",
+            seed,
+        };
+        let Submitted::Queued(a) = moves(insert(&pool, new(1), 10)).await else {
+            panic!("not queued")
+        };
+        let Submitted::Queued(b) = moves(insert(&pool, new(2), 10)).await else {
+            panic!("not queued")
+        };
+        let lease = db::now_ms() + 60_000;
+        let claimed = moves(claim(&pool, "me", lease)).await.unwrap();
+        assert_eq!(claimed.id, a);
+        moves(set_progress(&pool, a, claimed.attempt, 0.5)).await;
+        moves(heartbeat(&pool, a, claimed.attempt, lease, 0.6)).await;
+        moves(request_cancel(&pool, b)).await;
+        moves(recover(&pool, None, 3)).await;
+        let claimed = moves(claim(&pool, "me", lease)).await.unwrap();
+        moves(finish(&pool, a, claimed.attempt, Outcome::Failed("x"))).await;
+        moves(delete(&pool, a)).await;
+    }
 }

@@ -6,6 +6,7 @@ use super::robots;
 use crate::db::{self, jobs::JobRow};
 use crate::worker::request;
 use axum::Router;
+use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -96,15 +97,19 @@ fn view(row: JobRow) -> JobView {
 
 /// A `JobView` body with the stored request and result spliced in as they are (both were
 /// written by serde_json): polling a finished job does not re-parse a large result.
-fn raw_view(row: JobRow) -> ApiResult<Response> {
-    let mut body = serde_json::to_string(&meta(&row)).map_err(anyhow::Error::from)?;
+fn raw_body(row: &JobRow) -> ApiResult<Bytes> {
+    let mut body = serde_json::to_string(&meta(row)).map_err(anyhow::Error::from)?;
     body.pop(); // the closing brace
     body.push_str(",\"request\":");
     body.push_str(&row.request);
     body.push_str(",\"result\":");
     body.push_str(row.result.as_deref().unwrap_or("null"));
     body.push('}');
-    Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
+    Ok(body.into())
+}
+
+fn json_response(body: Bytes) -> Response {
+    ([(header::CONTENT_TYPE, "application/json")], body).into_response()
 }
 
 /// Largest seed chosen by the server: exact in JSON's doubles.
@@ -218,8 +223,20 @@ async fn find(state: &AppState, raw: &str) -> ApiResult<JobRow> {
 
 #[utoipa::path(get, path = "/api/jobs/{id}", tag = "jobs",
     responses((status = 200, body = JobView), (status = 404)))]
-pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
-    raw_view(find(&state, &id).await?)
+pub async fn get_job(
+    State(state): State<AppState>,
+    Path(raw): Path<String>,
+) -> ApiResult<Response> {
+    let id = parse_id("job", &raw)?;
+    // The write counter is read before the row (see `job_views`).
+    let writes = db::jobs::writes();
+    let now = std::time::Instant::now();
+    if let Some(body) = state.job_views.get(id, writes, now) {
+        return Ok(json_response(body));
+    }
+    let body = raw_body(&find(&state, &raw).await?)?;
+    state.job_views.put(id, writes, now, body.clone());
+    Ok(json_response(body))
 }
 
 #[utoipa::path(post, path = "/api/jobs/{id}/cancel", tag = "jobs",
@@ -239,7 +256,7 @@ pub async fn cancel_job(
         db::jobs::Cancel::Requested => state.queue.cancel_local(id),
         db::jobs::Cancel::Cancelled => {}
     }
-    raw_view(find(&state, &raw).await?)
+    Ok(json_response(raw_body(&find(&state, &raw).await?)?))
 }
 
 #[utoipa::path(delete, path = "/api/jobs/{id}", tag = "jobs",

@@ -3,6 +3,7 @@
 pub mod datasets;
 pub mod error;
 pub mod health;
+pub mod job_views;
 pub mod jobs;
 pub mod openapi;
 pub mod results;
@@ -30,6 +31,8 @@ pub struct AppState {
     pub pool: SqlitePool,
     pub config: Arc<ServeArgs>,
     pub queue: Arc<Queue>,
+    /// Rendered job views, so that polling costs no database round trip.
+    pub job_views: Arc<job_views::JobViews>,
 }
 
 pub fn app(state: AppState) -> anyhow::Result<Router> {

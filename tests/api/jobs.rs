@@ -224,6 +224,9 @@ async fn cancel_stops_a_running_stage_1_job() {
         .post_json(&format!("/api/jobs/{job_id}/cancel"), &json!({}))
         .await;
     assert_eq!(resp.status(), 200);
+    // A poll right after the cancel sees it (no view read before it is served).
+    let polled = app.get_json(&format!("/api/jobs/{job_id}")).await;
+    assert_eq!(polled["cancel_requested"], true, "{polled}");
     let done = app.wait_finished(job_id).await;
     assert_eq!(done["status"], "cancelled");
     assert!(done["result"].is_null());
