@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Counts the writes to `jobs` this process has made. Each write bumps it once it has returned,
 /// committed or not, so a view read before a write is known to be stale after it (the job view
-/// cache in `http::jobs` keys its entries on this).
+/// cache, `http::job_views`, keys its entries on this).
 static WRITES: AtomicU64 = AtomicU64::new(0);
 
 /// The number of job writes this process has finished so far.

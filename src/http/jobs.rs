@@ -214,11 +214,12 @@ pub async fn list_jobs(
     Ok(ApiJson(rows.into_iter().map(view).collect()))
 }
 
-async fn find(state: &AppState, raw: &str) -> ApiResult<JobRow> {
-    let id = parse_id("job", raw)?;
-    db::jobs::get(&state.pool, id)
+/// The stored job as a `JobView` body.
+async fn job_body(state: &AppState, id: i64) -> ApiResult<Bytes> {
+    let row = db::jobs::get(&state.pool, id)
         .await?
-        .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))
+        .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
+    raw_body(&row)
 }
 
 #[utoipa::path(get, path = "/api/jobs/{id}", tag = "jobs",
@@ -234,7 +235,7 @@ pub async fn get_job(
     if let Some(body) = state.job_views.get(id, writes, now) {
         return Ok(json_response(body));
     }
-    let body = raw_body(&find(&state, &raw).await?)?;
+    let body = job_body(&state, id).await?;
     state.job_views.put(id, writes, now, body.clone());
     Ok(json_response(body))
 }
@@ -256,7 +257,7 @@ pub async fn cancel_job(
         db::jobs::Cancel::Requested => state.queue.cancel_local(id),
         db::jobs::Cancel::Cancelled => {}
     }
-    Ok(json_response(raw_body(&find(&state, &raw).await?)?))
+    Ok(json_response(job_body(&state, id).await?))
 }
 
 #[utoipa::path(delete, path = "/api/jobs/{id}", tag = "jobs",

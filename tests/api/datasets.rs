@@ -1,4 +1,6 @@
-use crate::helpers::{csv_1d, csv_3d, error_of, heavy_csv, heavy_job, spawn_app, spawn_app_with};
+use crate::helpers::{
+    csv_1d, csv_3d, error_of, file_part, heavy_csv, heavy_job, spawn_app, spawn_app_with, with_cell,
+};
 use serde_json::{Value, json};
 
 #[tokio::test]
@@ -23,17 +25,8 @@ async fn upload_as_multipart_keeps_the_name_and_the_exact_bytes() {
     let csv = csv_1d(25);
     let form = reqwest::multipart::Form::new()
         .text("name", "cell 4 encoder")
-        .part(
-            "file",
-            reqwest::multipart::Part::bytes(csv.clone().into_bytes()).file_name("a.csv"),
-        );
-    let resp = app
-        .client
-        .post(app.url("/api/datasets"))
-        .multipart(form)
-        .send()
-        .await
-        .unwrap();
+        .part("file", file_part(&csv, "a.csv"));
+    let resp = app.upload_form(form).await;
     assert_eq!(resp.status(), 201);
     let body: Value = resp.json().await.unwrap();
     assert_eq!(body["name"], "cell 4 encoder");
@@ -50,17 +43,8 @@ async fn upload_as_multipart_keeps_the_name_and_the_exact_bytes() {
 #[tokio::test]
 async fn multipart_without_a_name_uses_the_file_name() {
     let app = spawn_app().await;
-    let form = reqwest::multipart::Form::new().part(
-        "file",
-        reqwest::multipart::Part::bytes(csv_3d(10).into_bytes()).file_name("cell7.csv"),
-    );
-    let resp = app
-        .client
-        .post(app.url("/api/datasets"))
-        .multipart(form)
-        .send()
-        .await
-        .unwrap();
+    let form = reqwest::multipart::Form::new().part("file", file_part(&csv_3d(10), "cell7.csv"));
+    let resp = app.upload_form(form).await;
     assert_eq!(resp.status(), 201);
     assert_eq!(resp.json::<Value>().await.unwrap()["name"], "cell7.csv");
 }
@@ -76,11 +60,8 @@ async fn assert_refused(csv: &str, status: u16, needle: &str) {
 
 #[tokio::test]
 async fn upload_returns_422_naming_line_and_column_of_a_malformed_number() {
-    let mut lines: Vec<String> = csv_3d(10).lines().map(str::to_owned).collect();
-    let mut cells: Vec<&str> = lines[2].split(',').collect();
-    cells[1] = "12.3.4";
-    lines[2] = cells.join(",");
-    assert_refused(&(lines.join("\n") + "\n"), 422, "line 3, column 2").await;
+    let csv = with_cell(&csv_3d(10), 2, 1, "12.3.4");
+    assert_refused(&csv, 422, "line 3, column 2").await;
 }
 
 #[tokio::test]
@@ -93,11 +74,8 @@ async fn upload_returns_422_for_a_row_with_a_missing_column() {
 
 #[tokio::test]
 async fn upload_returns_422_for_nan() {
-    let mut lines: Vec<String> = csv_3d(10).lines().map(str::to_owned).collect();
-    let mut cells: Vec<&str> = lines[3].split(',').collect();
-    cells[7] = "NaN";
-    lines[3] = cells.join(",");
-    assert_refused(&(lines.join("\n") + "\n"), 422, "line 4, column 8").await;
+    let csv = with_cell(&csv_3d(10), 3, 7, "NaN");
+    assert_refused(&csv, 422, "line 4, column 8").await;
 }
 
 #[tokio::test]
@@ -117,17 +95,8 @@ async fn upload_returns_413_beyond_the_limit() {
     let resp = app.upload_csv(&csv_3d(100)).await;
     assert_eq!(resp.status(), 413);
     assert!(error_of(resp).await.contains("limit"));
-    let form = reqwest::multipart::Form::new().part(
-        "file",
-        reqwest::multipart::Part::bytes(csv_3d(100).into_bytes()).file_name("a.csv"),
-    );
-    let resp = app
-        .client
-        .post(app.url("/api/datasets"))
-        .multipart(form)
-        .send()
-        .await
-        .unwrap();
+    let form = reqwest::multipart::Form::new().part("file", file_part(&csv_3d(100), "a.csv"));
+    let resp = app.upload_form(form).await;
     assert_eq!(resp.status(), 413);
     assert_eq!(app.dataset_count().await, 0);
 }
@@ -162,14 +131,9 @@ async fn upload_returns_415_for_json_or_no_content_type() {
 #[tokio::test]
 async fn multipart_without_a_file_field_returns_422() {
     let app = spawn_app().await;
-    let form = reqwest::multipart::Form::new().text("name", "x");
     let resp = app
-        .client
-        .post(app.url("/api/datasets"))
-        .multipart(form)
-        .send()
-        .await
-        .unwrap();
+        .upload_form(reqwest::multipart::Form::new().text("name", "x"))
+        .await;
     assert_eq!(resp.status(), 422);
     assert!(error_of(resp).await.contains("'file'"));
     assert_eq!(app.dataset_count().await, 0);

@@ -100,6 +100,12 @@ impl TestApp {
         .await
     }
 
+    /// Posts a multipart form to `/api/datasets`.
+    pub async fn upload_form(&self, form: reqwest::multipart::Form) -> Response {
+        let rb = self.client.post(self.url("/api/datasets")).multipart(form);
+        self.auth(rb).send().await.expect("request")
+    }
+
     /// Uploads a CSV that must be accepted; returns its id.
     pub async fn dataset(&self, csv: &str) -> i64 {
         let resp = self.upload_csv(csv).await;
@@ -173,6 +179,20 @@ impl TestApp {
 pub async fn error_of(resp: Response) -> String {
     let body: Value = resp.json().await.expect("error body is JSON");
     body["error"].as_str().expect("error field").to_owned()
+}
+
+/// A multipart `file` part holding `csv`, sent as `file_name`.
+pub fn file_part(csv: &str, file_name: &str) -> reqwest::multipart::Part {
+    reqwest::multipart::Part::bytes(csv.as_bytes().to_vec()).file_name(file_name.to_owned())
+}
+
+/// `csv` with the cell at 0-based `line` and `column` replaced by `value`.
+pub fn with_cell(csv: &str, line: usize, column: usize, value: &str) -> String {
+    let mut lines: Vec<String> = csv.lines().map(str::to_owned).collect();
+    let mut cells: Vec<&str> = lines[line].split(',').collect();
+    cells[column] = value;
+    lines[line] = cells.join(",");
+    lines.join("\n") + "\n"
 }
 
 /// Joint readings (degrees) for `rows` configurations, uniform in +-60 degrees.

@@ -30,6 +30,13 @@ async fn pool_with_job() -> (tempfile::TempDir, sqlx::SqlitePool, i64) {
     (dir, pool, id)
 }
 
+/// Claims the oldest queued job for `owner`, its lease ending `lease_ms` from now.
+async fn claim(pool: &sqlx::SqlitePool, owner: &str, lease_ms: i64) -> Option<db::jobs::Claimed> {
+    db::jobs::claim(pool, owner, db::now_ms() + lease_ms)
+        .await
+        .unwrap()
+}
+
 async fn status(pool: &sqlx::SqlitePool, id: i64) -> (String, i64) {
     let j = db::jobs::get(pool, id).await.unwrap().unwrap();
     (j.status, j.attempt)
@@ -38,26 +45,15 @@ async fn status(pool: &sqlx::SqlitePool, id: i64) -> (String, i64) {
 #[tokio::test]
 async fn a_claim_takes_the_job_once() {
     let (_d, pool, id) = pool_with_job().await;
-    let c = db::jobs::claim(&pool, "a", db::now_ms() + 10_000)
-        .await
-        .unwrap()
-        .unwrap();
+    let c = claim(&pool, "a", 10_000).await.unwrap();
     assert_eq!((c.id, c.attempt), (id, 1));
-    assert!(
-        db::jobs::claim(&pool, "b", db::now_ms() + 10_000)
-            .await
-            .unwrap()
-            .is_none()
-    );
+    assert!(claim(&pool, "b", 10_000).await.is_none());
 }
 
 #[tokio::test]
 async fn a_stale_attempt_can_write_nothing_after_its_lease_was_recovered() {
     let (_d, pool, id) = pool_with_job().await;
-    db::jobs::claim(&pool, "a", db::now_ms() - 1)
-        .await
-        .unwrap()
-        .unwrap();
+    claim(&pool, "a", -1).await.unwrap();
     assert_eq!(
         db::jobs::recover(&pool, Some(db::now_ms()), 3)
             .await
@@ -65,10 +61,7 @@ async fn a_stale_attempt_can_write_nothing_after_its_lease_was_recovered() {
         1
     );
     assert_eq!(status(&pool, id).await, ("queued".into(), 1));
-    let second = db::jobs::claim(&pool, "b", db::now_ms() + 10_000)
-        .await
-        .unwrap()
-        .unwrap();
+    let second = claim(&pool, "b", 10_000).await.unwrap();
     assert_eq!(second.attempt, 2);
     // The first worker wakes up: every write of attempt 1 is refused.
     assert!(
@@ -103,10 +96,7 @@ async fn a_stale_attempt_can_write_nothing_after_its_lease_was_recovered() {
 #[tokio::test]
 async fn a_live_lease_is_not_recovered_but_restart_recovery_takes_it() {
     let (_d, pool, id) = pool_with_job().await;
-    db::jobs::claim(&pool, "a", db::now_ms() + 60_000)
-        .await
-        .unwrap()
-        .unwrap();
+    claim(&pool, "a", 60_000).await.unwrap();
     assert_eq!(
         db::jobs::recover(&pool, Some(db::now_ms()), 3)
             .await
@@ -121,10 +111,7 @@ async fn a_live_lease_is_not_recovered_but_restart_recovery_takes_it() {
 async fn a_job_whose_worker_keeps_dying_fails_after_max_attempts() {
     let (_d, pool, id) = pool_with_job().await;
     for attempt in 1..=3 {
-        let c = db::jobs::claim(&pool, "a", db::now_ms() - 1)
-            .await
-            .unwrap()
-            .unwrap();
+        let c = claim(&pool, "a", -1).await.unwrap();
         assert_eq!(c.attempt, attempt);
         db::jobs::recover(&pool, Some(db::now_ms()), 3)
             .await
@@ -133,31 +120,20 @@ async fn a_job_whose_worker_keeps_dying_fails_after_max_attempts() {
     let j = db::jobs::get(&pool, id).await.unwrap().unwrap();
     assert_eq!(j.status, "failed");
     assert!(j.error.unwrap().contains("3 times"));
-    assert!(
-        db::jobs::claim(&pool, "a", db::now_ms())
-            .await
-            .unwrap()
-            .is_none()
-    );
+    assert!(claim(&pool, "a", 0).await.is_none());
 }
 
 #[tokio::test]
 async fn a_stopped_run_is_requeued_unless_a_user_cancelled_it() {
     let (_d, pool, id) = pool_with_job().await;
-    db::jobs::claim(&pool, "a", db::now_ms() + 10_000)
-        .await
-        .unwrap()
-        .unwrap();
+    claim(&pool, "a", 10_000).await.unwrap();
     assert!(
         db::jobs::finish(&pool, id, 1, Outcome::Stopped)
             .await
             .unwrap()
     );
     assert_eq!(status(&pool, id).await, ("queued".into(), 1));
-    db::jobs::claim(&pool, "a", db::now_ms() + 10_000)
-        .await
-        .unwrap()
-        .unwrap();
+    claim(&pool, "a", 10_000).await.unwrap();
     assert!(matches!(
         db::jobs::request_cancel(&pool, id).await.unwrap(),
         db::jobs::Cancel::Requested
