@@ -37,6 +37,8 @@ fn stage2(c: &mut Criterion) {
                 bounds: &bounds,
                 solver,
                 settings: Settings::default(),
+                objective: kincal::calib::objective::Objective::Distances,
+                relax_points_rule: false,
             };
             c.bench_function(
                 &format!(

@@ -131,9 +131,12 @@ pub struct CalibrateArgs {
         required_unless_present = "model"
     )]
     pub params: Option<Vec<String>>,
-    /// dh- or dh-- (or dh)
+    /// auto (chosen by cross-validation), dh- or dh-- (or dh)
     #[arg(long)]
     pub model: Option<String>,
+    /// 3D data: distances (eq. 3.9, default) or positions (device frame estimated; auto's default)
+    #[arg(long)]
+    pub objective: Option<String>,
     #[arg(long)]
     pub calibrate_tool: bool,
     /// tr (trust region, default) or lm (Levenberg-Marquardt)
@@ -380,6 +383,7 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         seed: a.seed,
         threshold: a.threshold,
         starts_from: a.starts_from.clone(),
+        objective: a.objective.clone(),
     };
     let mut job = run::prepare(&spec, robot, &data)?;
     if let Some(path) = &a.validate {

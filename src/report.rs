@@ -1,8 +1,10 @@
 //! Rendering results: the `--json` documents (also the service's job results) and the tables
 //! printed without `--json`, in the manner of Tables 3.6 and 4.1. Units: mm and degrees.
 
+use crate::calib::auto::AutoChoice;
 use crate::calib::identify::Identifiability;
 use crate::calib::kinematics::ParamKind;
+use crate::calib::objective::FRAME_NAMES;
 use crate::calib::stage1::AssessResult;
 use crate::calib::stage2::Stage2Result;
 use crate::run::Prepared;
@@ -49,6 +51,7 @@ pub fn stage2_json(job: &Prepared, r: &Stage2Result) -> Value {
         "calibrate_tool": job.calibrate_tool,
         "solver": job.solver.as_str(),
         "bounds": job.bounds.scenario.as_str(),
+        "objective": r.objective.as_str(),
         "points": job.dataset.points(),
         "residuals": r.residual_count,
         "parameters": params,
@@ -68,6 +71,18 @@ pub fn stage2_json(job: &Prepared, r: &Stage2Result) -> Value {
         "point_residuals_after_mm": r.point_residuals_after,
         "elapsed_ms": r.elapsed_ms,
     });
+    if let Some((v, se)) = &r.frame {
+        let shown = |k: usize, x: f64| if k < 3 { x } else { x.to_degrees() };
+        out["frame"] = json!({
+            "note": "the measuring device's frame in the robot base frame: base point = R m + t, R = Rz(rz) Ry(ry) Rx(rx); mm and degrees",
+            "values": FRAME_NAMES.iter().enumerate().map(|(k, n)| json!({
+                "name": n,
+                "unit": if k < 3 { "mm" } else { "deg" },
+                "value": shown(k, v[k]),
+                "std_error": num(shown(k, se[k])),
+            })).collect::<Vec<_>>(),
+        });
+    }
     if let Some((e, s, at_bound)) = &r.encoder {
         out["encoder"] = json!({
             "x": e.x, "y": e.y, "z": e.z,
@@ -81,8 +96,52 @@ pub fn stage2_json(job: &Prepared, r: &Stage2Result) -> Value {
 fn var_name(job: &Prepared, k: usize) -> String {
     match job.selection.kinds.get(k) {
         Some(kind) => kind.name(),
-        None => ["encoder_x", "encoder_y", "encoder_z"][k - job.selection.len()].to_string(),
+        None if job.dataset.kind == crate::calib::params::Method::OneD => {
+            ["encoder_x", "encoder_y", "encoder_z"][k - job.selection.len()].to_string()
+        }
+        None => FRAME_NAMES[k - job.selection.len()].to_string(),
     }
+}
+
+/// What `model: auto` tried and why it chose what it chose.
+pub fn auto_json(c: &AutoChoice) -> Value {
+    let chosen = &c.candidates[c.chosen];
+    json!({
+        "chosen": chosen.name,
+        "parameters": chosen.selection.names(),
+        "reason": c.reason,
+        "folds": c.folds,
+        "poses": c.poses,
+        "cv_rms_mm": num(c.cv_rms),
+        "rule": format!(
+            "{}-fold cross-validation over poses (repeated readings kept together); the smallest candidate within {:.0}% of the best held-out RMS wins, and none that predicts worse than the nominal robot; a bound that holds a parameter is doubled (at most {} times) while cross-validation improves by more than {:.0}%",
+            c.folds,
+            crate::calib::auto::PARSIMONY * 100.0,
+            crate::calib::auto::WIDEN_STEPS,
+            crate::calib::auto::PARSIMONY * 100.0
+        ),
+        "candidates": c.candidates.iter().map(|k| json!({
+            "name": k.name,
+            "parameters": k.selection.names(),
+            "unknowns": k.unknowns,
+            "cv_rms_mm": k.cv_rms.map(num),
+            "fold_rms_mm": k.fold_rms,
+            "note": k.note,
+        })).collect::<Vec<_>>(),
+        "widened_bounds": c.widened.iter().map(|w| json!({
+            "name": w.kind.name(),
+            "unit": unit(w.kind),
+            "from": w.from,
+            "to": w.to,
+        })).collect::<Vec<_>>(),
+        "below_points_rule": c.below_rule.map(|(unknowns, needed)| json!({
+            "unknowns": unknowns,
+            "poses": c.poses,
+            "poses_the_rule_needs": needed,
+            "short_by": needed.saturating_sub(c.poses),
+            "note": "fewer poses than twice the unknowns (§4.3): accepted because the set has full rank in every fold and cross-validation supports it",
+        })),
+    })
 }
 
 fn identifiability_json(job: &Prepared, id: &Identifiability) -> Value {
@@ -257,6 +316,56 @@ pub fn table(doc: &Value) -> String {
                     ""
                 }
             );
+        }
+        if let Some(fr) = doc.get("frame") {
+            let vals: Vec<String> = fr["values"]
+                .as_array()
+                .unwrap_or(&empty)
+                .iter()
+                .map(|v| format!("{} {}", v["name"].as_str().unwrap_or(""), f(&v["value"])))
+                .collect();
+            let _ = writeln!(s, "device frame: {} (mm, deg)", vals.join(", "));
+        }
+        if let Some(a) = doc.get("auto") {
+            let _ = writeln!(s, "model auto: {}", a["reason"].as_str().unwrap_or(""));
+            let _ = writeln!(
+                s,
+                "  {:<14} {:>8} {:>12}",
+                "candidate", "unknowns", "cv RMS mm"
+            );
+            for c in a["candidates"].as_array().unwrap_or(&empty) {
+                let _ = writeln!(
+                    s,
+                    "  {:<14} {:>8} {:>12}{}",
+                    c["name"].as_str().unwrap_or(""),
+                    c["unknowns"],
+                    c["cv_rms_mm"]
+                        .as_f64()
+                        .map(|x| format!("{x:.4}"))
+                        .unwrap_or_else(|| "-".into()),
+                    c["note"]
+                        .as_str()
+                        .map(|n| format!("  ({n})"))
+                        .unwrap_or_default()
+                );
+            }
+            for w in a["widened_bounds"].as_array().unwrap_or(&empty) {
+                let _ = writeln!(
+                    s,
+                    "  widened the bound of {}: +-{} -> +-{} {}",
+                    w["name"].as_str().unwrap_or(""),
+                    f(&w["from"]),
+                    f(&w["to"]),
+                    w["unit"].as_str().unwrap_or("")
+                );
+            }
+            if let Some(b) = a.get("below_points_rule").filter(|b| !b.is_null()) {
+                let _ = writeln!(
+                    s,
+                    "  {} poses for {} unknowns: {} short of the twice-the-unknowns rule, accepted by cross-validation",
+                    b["poses"], b["unknowns"], b["short_by"]
+                );
+            }
         }
         if doc.get("encoder").is_some() {
             let e = &doc["encoder"];

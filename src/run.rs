@@ -2,7 +2,9 @@
 //! worker so both give the same answer: `prepare` checks everything a person could get wrong
 //! (before anything is queued), `execute` runs Stage 1 or Stage 2 and renders the result.
 
+use crate::calib::auto::{self, AutoChoice, AutoSpec};
 use crate::calib::kinematics::ParamKind;
+use crate::calib::objective::Objective;
 use crate::calib::params::{
     BoundSettings, ModelKind, Scenario, Selection, build_model, parse_selection,
 };
@@ -52,6 +54,9 @@ pub struct JobSpec {
     pub seed: Option<u64>,
     pub threshold: Option<f64>,
     pub starts_from: Option<String>,
+    /// 3D data: `distances` (eq. 3.9, the default) or `positions` (device frame estimated;
+    /// the default with `model: auto`).
+    pub objective: Option<String>,
 }
 
 /// A validated job, ready to run.
@@ -62,6 +67,9 @@ pub struct Prepared {
     pub dataset: Dataset,
     pub selection: Selection,
     pub model: Option<ModelKind>,
+    /// `model: auto`: the selection is chosen by cross-validation when the job runs.
+    pub auto: bool,
+    pub objective: Objective,
     pub calibrate_tool: bool,
     pub bounds: BoundSettings,
     pub solver: SolverKind,
@@ -133,20 +141,26 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
             robot.joints()
         )));
     }
+    let auto = spec
+        .model
+        .as_deref()
+        .is_some_and(|m| m.trim().eq_ignore_ascii_case("auto"));
     let (selection, model) = match (&spec.params, &spec.model) {
         (Some(_), Some(_)) => return Err(invalid("give either params or model, not both")),
         (None, None) => {
             return Err(invalid(
-                "give params (a list of parameter names) or model (dh, dh- or dh--)",
+                "give params (a list of parameter names) or model (auto, dh, dh- or dh--)",
             ));
         }
+        (None, Some(_)) if auto => (Selection::new(Vec::new(), robot.joints()), None),
         (Some(p), None) => (
             parse_selection(p, robot.joints()).map_err(|e| invalid(e.to_string()))?,
             None,
         ),
         (None, Some(m)) => {
-            let kind = ModelKind::parse(m)
-                .ok_or_else(|| invalid(format!("unknown model '{m}': use dh, dh- or dh--")))?;
+            let kind = ModelKind::parse(m).ok_or_else(|| {
+                invalid(format!("unknown model '{m}': use auto, dh, dh- or dh--"))
+            })?;
             (
                 build_model(&robot, kind, spec.calibrate_tool).selection,
                 Some(kind),
@@ -171,11 +185,33 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
     }
     let bounds = BoundSettings::new(scenario, spec.tool_bound.unwrap_or(10.0), overrides)
         .map_err(invalid)?;
+    let objective = match &spec.objective {
+        None if auto => Objective::Positions,
+        None => Objective::Distances,
+        Some(o) => Objective::parse(o).ok_or_else(|| {
+            invalid(format!(
+                "unknown objective '{o}': use distances or positions"
+            ))
+        })?,
+    };
+    if objective == Objective::Positions && data.kind == crate::calib::params::Method::OneD {
+        return Err(invalid(
+            "objective positions needs 3D data (x,y,z); 1D data always fits radial distances",
+        ));
+    }
     let assess = assess_spec(spec)?;
     let meas = data.measurements();
-    match spec.stage {
-        Stage::Identify => stage2::check_selection(&robot, &meas, &selection)?,
-        Stage::Assess => stage1::check(&robot, &meas, &selection, &assess)?,
+    match (spec.stage, auto) {
+        (Stage::Assess, true) => {
+            return Err(invalid(
+                "model auto runs Stage 2 (identify): it chooses the parameters itself; Stage 1 (assess) takes params or a model dh, dh- or dh--",
+            ));
+        }
+        (Stage::Identify, true) => {
+            stage2::check_minimum(&robot, &meas, &selection, Objective::Positions)?
+        }
+        (Stage::Identify, false) => stage2::check_selection(&robot, &meas, &selection)?,
+        (Stage::Assess, false) => stage1::check(&robot, &meas, &selection, &assess)?,
     }
     Ok(Prepared {
         stage: spec.stage,
@@ -183,7 +219,9 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
         dataset: data.clone(),
         selection,
         model,
-        calibrate_tool: spec.calibrate_tool,
+        auto,
+        objective,
+        calibrate_tool: spec.calibrate_tool || auto,
         bounds,
         solver,
         assess,
@@ -227,19 +265,45 @@ pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Val
     };
     let out = match job.stage {
         Stage::Identify => {
+            let choice: Option<AutoChoice> = if job.auto {
+                let spec = AutoSpec {
+                    seed: job.assess.seed,
+                    solver: job.solver,
+                    ..AutoSpec::default()
+                };
+                let c = auto::choose(&job.robot, &meas, &job.bounds, &spec)?;
+                if progress
+                    .cancel
+                    .is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed))
+                {
+                    return Err(RunError::Cancelled);
+                }
+                if let Some(f) = progress.on_progress {
+                    f(0.9);
+                }
+                Some(c)
+            } else {
+                None
+            };
             let input = Stage2Input {
                 robot: &job.robot,
                 meas: &meas,
-                selection: &job.selection,
-                bounds: &job.bounds,
+                selection: choice.as_ref().map_or(&job.selection, |c| c.selection()),
+                bounds: choice.as_ref().map_or(&job.bounds, |c| &c.bounds),
                 solver: job.solver,
                 settings: Settings::default(),
+                objective: job.objective,
+                relax_points_rule: job.auto,
             };
             let res = stage2::calibrate(&input, control)?;
             if res.report.termination == crate::calib::solve::Termination::Cancelled {
                 return Err(RunError::Cancelled);
             }
             let mut doc = report::stage2_json(job, &res);
+            if let Some(c) = &choice {
+                doc["model"] = serde_json::json!("auto");
+                doc["auto"] = report::auto_json(c);
+            }
             if let Some(v) = &job.validation {
                 doc["validation"] = crate::post::validate(&doc, &job.robot, v)?;
             }

@@ -157,6 +157,8 @@ fn a_parameter_held_by_a_tight_bound_is_reported_at_the_bound() {
         bounds: &bounds,
         solver: SolverKind::TrustRegion,
         settings: Settings::default(),
+        objective: kincal::calib::objective::Objective::Distances,
+        relax_points_rule: false,
     };
     let res = calibrate(&input, Control::default()).unwrap();
     let t3 = res
@@ -200,6 +202,8 @@ fn repeated_configurations_are_refused_as_rank_deficient() {
         bounds: &bounds,
         solver: SolverKind::TrustRegion,
         settings: Settings::default(),
+        objective: kincal::calib::objective::Objective::Distances,
+        relax_points_rule: false,
     };
     let err = calibrate(&input, Control::default())
         .unwrap_err()

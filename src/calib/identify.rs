@@ -97,6 +97,82 @@ pub fn analyze(jtj: &[f64], dim: usize, protect: &[bool], prefer_keep: &[bool]) 
     }
 }
 
+/// The pivot order of a column-pivoted QR of the column-scaled Jacobian over `cols`, pivoting on
+/// what each column explains of the residual: `forced` columns (the encoder or device frame)
+/// are taken first; then, at each step, the column whose part orthogonal to those taken reduces
+/// the linearised cost most (`g_b'^2 / |J_b'|^2`, computed from a pivoted Cholesky factor of
+/// the scaled normal matrix). A column adding less than the rank tolerance is never taken, so
+/// every prefix of the order has full rank. Returns the order of `cols` (without `forced`).
+pub fn pivot_order(
+    jtj: &[f64],
+    jtr: &[f64],
+    dim: usize,
+    forced: &[usize],
+    cols: &[usize],
+) -> Vec<usize> {
+    let all: Vec<usize> = forced.iter().chain(cols).copied().collect();
+    let k = all.len();
+    let diag: Vec<f64> = all
+        .iter()
+        .map(|&i| jtj[i * dim + i].max(0.0).sqrt())
+        .collect();
+    let h = |a: usize, c: usize| jtj[all[a] * dim + all[c]] / (diag[a] * diag[c]);
+    let g = |a: usize| jtr[all[a]] / diag[a];
+    let mut rest: Vec<f64> = (0..k)
+        .map(|a| if diag[a] > 0.0 { 1.0 } else { 0.0 })
+        .collect();
+    let mut gres: Vec<f64> = (0..k)
+        .map(|a| if diag[a] > 0.0 { g(a) } else { 0.0 })
+        .collect();
+    let mut factor: Vec<Vec<f64>> = Vec::new();
+    let mut taken = vec![false; k];
+    let mut order = Vec::new();
+    let tol = 1e2 * RANK_TOL * RANK_TOL;
+    for step in 0..k {
+        let pick = if step < forced.len() {
+            Some(step).filter(|&a| rest[a] > tol)
+        } else {
+            (forced.len()..k)
+                .filter(|&b| !taken[b] && rest[b] > tol)
+                .max_by(|&a, &b| {
+                    (gres[a] * gres[a] / rest[a]).total_cmp(&(gres[b] * gres[b] / rest[b]))
+                })
+        };
+        let Some(best) = pick else {
+            if step < forced.len() {
+                continue;
+            }
+            break;
+        };
+        let piv = rest[best].sqrt();
+        let mut col = vec![0.0; k];
+        for b in 0..k {
+            if taken[b] || b == best || diag[b] == 0.0 {
+                continue;
+            }
+            let mut v = h(b, best);
+            for f in &factor {
+                v -= f[b] * f[best];
+            }
+            col[b] = v / piv;
+        }
+        col[best] = piv;
+        let z = gres[best] / piv;
+        for b in 0..k {
+            if !taken[b] && b != best {
+                rest[b] -= col[b] * col[b];
+                gres[b] -= col[b] * z;
+            }
+        }
+        taken[best] = true;
+        factor.push(col);
+        if step >= forced.len() {
+            order.push(all[best]);
+        }
+    }
+    order
+}
+
 /// A cheap first test: the scaled submatrix has a Cholesky factor whose pivots all exceed
 /// the rank tolerance (squared, as pivots are on the normal matrix's scale).
 fn full_rank(jtj: &[f64], dim: usize, keep: &[usize], diag: &[f64]) -> bool {
@@ -160,5 +236,16 @@ mod tests {
         assert_eq!(r.recommended, vec![1, 2]);
         assert_eq!(r.rank, 2);
         assert!(r.condition_number.is_infinite());
+        // Pivoting takes the largest scaled column first; the duplicate adds nothing.
+        // A residual along c2 only: c2 explains it all and comes first; the duplicate of c0
+        // adds no rank and the zero column nothing.
+        let r = [0.0, 1.0, -1.0];
+        let jtr: Vec<f64> = (0..4)
+            .map(|a| (0..3).map(|i| cols[a][i] * r[i]).sum())
+            .collect();
+        let order = pivot_order(&jtj, &jtr, 4, &[], &[0, 1, 2, 3]);
+        assert_eq!(order.len(), 2);
+        assert_eq!(order[0], 2);
+        assert!(order.contains(&0) ^ order.contains(&1));
     }
 }

@@ -2,6 +2,7 @@
 // Index loops over small fixed dimensions read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 
+pub mod auto;
 pub mod correct;
 pub mod export;
 pub mod identify;

@@ -6,13 +6,21 @@
 //! 1DCAL (eq. 3.11): residuals `|p_e - p_i| - r_i` over the variables `(e, p_e)`; row
 //! `[-u_i^T J_i, u_i^T]` with `u_i = (p_e - p_i)/|p_e - p_i|`.
 //!
+//! Positions (`Objective::Positions`): residuals `p_i - (R m_i + t)` over the `N` points, with
+//! the measuring device's rigid frame `(R, t)` estimated as six extra variables. `R` is written as
+//! a small rotation `Rz(rz) Ry(ry) Rx(rx)` on top of a reference found by a closed-form rigid fit
+//! (so the angles stay far from gimbal lock), and the cost is O(N) per evaluation instead of
+//! O(N^2). Repeated readings of one pose (equal joint rows) are one pose: their pairs, whose
+//! lengths are zero on both sides, are never residuals.
+//!
 //! The solver never sees the Jacobian itself: `normal` accumulates `J^T J` and `J^T r` in blocks
 //! (a 12.5 M x p Jacobian is never stored), in parallel over fixed blocks of rows so the sums
 //! do not depend on the thread count. Costs are `0.5 * sum r^2`; eq. 3.9's `y` is `2 cost / M`.
 
-use super::kinematics::{Frames, Geometry, frames_into, point_jacobian};
+use super::kinematics::{Frames, Geometry, frames_into, point_jacobian, rot_x, rot_y, rot_z};
+use super::metrics::align::fit_rigid;
 use super::params::Method;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
 /// Measured data in core units: joint angles in radians (without DH offsets), mm.
@@ -22,7 +30,60 @@ pub struct Measurements {
     /// Row-major `points x joints`.
     pub q: Vec<f64>,
     pub values: MeasuredValues,
+    /// Each row's pose: rows with equal joint readings share one (repeated readings).
+    pub pose: Vec<usize>,
 }
+
+/// Pose index of every row: rows whose joint readings are equal (to 1e-9 rad) share one, numbered
+/// in order of first appearance.
+pub fn pose_ids(joints: usize, q: &[f64]) -> Vec<usize> {
+    let n = q.len() / joints.max(1);
+    let key = |i: usize| -> Vec<i64> {
+        q[i * joints..(i + 1) * joints]
+            .iter()
+            .map(|v| (v * 1e9).round() as i64)
+            .collect()
+    };
+    let mut seen: std::collections::HashMap<Vec<i64>, usize> = std::collections::HashMap::new();
+    (0..n)
+        .map(|i| {
+            let next = seen.len();
+            *seen.entry(key(i)).or_insert(next)
+        })
+        .collect()
+}
+
+/// What a 3D fit compares: the paper's pair distances, or the points with the device frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Objective {
+    /// Eq. (3.9): all pair distances, no frame (the dissertation's 3DCAL).
+    #[default]
+    Distances,
+    /// The points themselves, with the measuring device's rigid frame estimated.
+    Positions,
+}
+
+impl Objective {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "distances" => Some(Objective::Distances),
+            "positions" => Some(Objective::Positions),
+            _ => None,
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Objective::Distances => "distances",
+            Objective::Positions => "positions",
+        }
+    }
+}
+
+/// Names of the six frame variables (positions objective), in their order.
+pub const FRAME_NAMES: [&str; 6] = [
+    "frame_x", "frame_y", "frame_z", "frame_rx", "frame_ry", "frame_rz",
+];
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum MeasuredValues {
@@ -36,18 +97,22 @@ impl Measurements {
             .chunks_exact(3)
             .map(|c| Vector3::new(c[0], c[1], c[2]))
             .collect();
+        let pose = pose_ids(joints, &q);
         Measurements {
             joints,
             q,
             values: MeasuredValues::Points(pts),
+            pose,
         }
     }
 
     pub fn one_d(joints: usize, q: Vec<f64>, r: Vec<f64>) -> Self {
+        let pose = pose_ids(joints, &q);
         Measurements {
             joints,
             q,
             values: MeasuredValues::Radii(r),
+            pose,
         }
     }
 
@@ -66,14 +131,68 @@ impl Measurements {
         &self.q[i * self.joints..(i + 1) * self.joints]
     }
 
-    /// Number of residuals the objective has: pairs (3D) or points (1D).
+    /// Number of distinct poses (repeated readings counted once).
+    pub fn distinct_poses(&self) -> usize {
+        self.pose.iter().copied().max().map_or(0, |m| m + 1)
+    }
+
+    /// Pairs of rows that are readings of one pose (never residuals).
+    pub fn same_pose_pairs(&self) -> usize {
+        let mut count = vec![0usize; self.distinct_poses()];
+        for &p in &self.pose {
+            count[p] += 1;
+        }
+        count.iter().map(|c| c * c.saturating_sub(1) / 2).sum()
+    }
+
+    /// Number of pair-distance residuals (3D) or radial residuals (1D).
     pub fn residual_count(&self) -> usize {
         let n = self.points();
         match self.values {
-            MeasuredValues::Points(_) => n * (n - 1) / 2,
+            MeasuredValues::Points(_) => n * n.saturating_sub(1) / 2 - self.same_pose_pairs(),
             MeasuredValues::Radii(_) => n,
         }
     }
+
+    /// The rows `rows` (in that order) as a dataset of their own.
+    pub fn subset(&self, rows: &[usize]) -> Measurements {
+        let j = self.joints;
+        let q: Vec<f64> = rows
+            .iter()
+            .flat_map(|&i| self.q[i * j..(i + 1) * j].iter().copied())
+            .collect();
+        match &self.values {
+            MeasuredValues::Points(p) => {
+                let xyz = rows
+                    .iter()
+                    .flat_map(|&i| [p[i].x, p[i].y, p[i].z])
+                    .collect();
+                Measurements::three_d(j, q, xyz)
+            }
+            MeasuredValues::Radii(r) => {
+                Measurements::one_d(j, q, rows.iter().map(|&i| r[i]).collect())
+            }
+        }
+    }
+}
+
+/// The reference frame of the positions objective: `R0`, `t0`, and `w_i = R0 m_i`.
+#[derive(Debug, Clone)]
+struct FrameRef {
+    r0: Matrix3<f64>,
+    t0: Vector3<f64>,
+    w: Vec<Vector3<f64>>,
+}
+
+/// `Rz(rz) Ry(ry) Rx(rx)`.
+fn small_rotation(a: &[f64]) -> Matrix3<f64> {
+    rot_z(a[2]) * rot_y(a[1]) * rot_x(a[0])
+}
+
+/// Angles `(rx, ry, rz)` with `R = Rz(rz) Ry(ry) Rx(rx)`.
+pub fn rotation_angles(r: &Matrix3<f64>) -> [f64; 3] {
+    let ry = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
+    [r[(2, 1)].atan2(r[(2, 2)]), ry, r[(1, 0)].atan2(r[(0, 0)])]
 }
 
 /// Rows handled per flush of the gathered Jacobian block.
@@ -100,6 +219,12 @@ pub struct Problem {
     measured_dist: Option<Vec<f64>>,
     /// The last `normal` call: point, cost, `J^T J`, `J^T r`.
     last_normal: Option<Cached>,
+    objective: Objective,
+    /// Positions objective: the reference device frame the six frame variables correct.
+    frame: Option<FrameRef>,
+    /// Positions objective: `cost` uses the best rigid frame for the errors given, whatever
+    /// the frame variables say (for global searches over the errors alone).
+    profile_frame: bool,
 }
 
 /// A memoised `normal` result: point, cost, `J^T J`, `J^T r`.
@@ -203,6 +328,7 @@ impl Problem {
                         d.push((p[i] - p[j]).norm());
                     }
                 }
+                d.shrink_to_fit();
                 Some(d)
             }
             _ => None,
@@ -218,7 +344,87 @@ impl Problem {
             measured_dist,
             last_normal: None,
             meas,
+            objective: Objective::Distances,
+            frame: None,
+            profile_frame: false,
         }
+    }
+
+    /// Switches a 3D problem to the positions objective, its frame referenced by a rigid fit of
+    /// the measured points onto the nominal robot's (1D problems keep their radial objective).
+    pub fn with_objective(mut self, objective: Objective) -> Self {
+        if self.method() == Method::OneD || objective == self.objective {
+            return self;
+        }
+        self.objective = objective;
+        self.last_normal = None;
+        match objective {
+            Objective::Positions => {
+                self.measured_dist = None;
+                let x = vec![0.0; self.dim_for(Objective::Positions)];
+                self.reframe(&x);
+            }
+            Objective::Distances => {
+                self.frame = None;
+                self.profile_frame = false;
+                let fresh = Problem::new(
+                    self.nominal.clone(),
+                    self.selection.clone(),
+                    self.meas.clone(),
+                );
+                self.measured_dist = fresh.measured_dist;
+            }
+        }
+        self
+    }
+
+    pub fn objective(&self) -> Objective {
+        if self.method() == Method::OneD {
+            Objective::Distances
+        } else {
+            self.objective
+        }
+    }
+
+    /// Positions objective: let `cost` take the best rigid frame for the given errors.
+    pub fn set_profile_frame(&mut self, on: bool) {
+        self.profile_frame = on && self.frame.is_some();
+    }
+
+    /// Positions objective: re-references the frame at the best rigid fit for the errors in `x`
+    /// (with the frame variables of `x` applied first) and returns `x` with them zeroed.
+    pub fn reframe(&mut self, x: &[f64]) -> Vec<f64> {
+        let mut out = x.to_vec();
+        let MeasuredValues::Points(meas) = &self.meas.values else {
+            return out;
+        };
+        let meas = meas.clone();
+        let m = self.selection.len();
+        self.forward(x, false);
+        let fit = fit_rigid(&meas, &self.pts).ok();
+        let (r0, t0) = match fit {
+            Some(t) => (t.rotation_matrix(), t.translation_vector()),
+            None => match self.frame_at(x) {
+                Some(f) => f,
+                None => (Matrix3::identity(), Vector3::zeros()),
+            },
+        };
+        let w = meas.iter().map(|v| r0 * v).collect();
+        self.frame = Some(FrameRef { r0, t0, w });
+        self.last_normal = None;
+        for v in out.iter_mut().skip(m) {
+            *v = 0.0;
+        }
+        out
+    }
+
+    /// Positions objective: the device frame `(R, t)` at `x`, mapping measured points to the
+    /// robot's base frame.
+    pub fn frame_at(&self, x: &[f64]) -> Option<(Matrix3<f64>, Vector3<f64>)> {
+        let f = self.frame.as_ref()?;
+        let m = self.selection.len();
+        let rd = small_rotation(&x[m + 3..m + 6]);
+        Some((rd * f.r0, f.t0 + Vector3::new(x[m], x[m + 1], x[m + 2])))
     }
 
     /// Runs the residual sums on one thread (for callers that parallelise across problems).
@@ -243,13 +449,35 @@ impl Problem {
         &self.selection
     }
 
-    /// Number of variables: selected errors, plus the encoder for 1DCAL.
+    /// Number of variables: selected errors, plus the encoder for 1DCAL or the device frame for
+    /// the positions objective.
     pub fn dim(&self) -> usize {
-        self.selection.len() + if self.method() == Method::OneD { 3 } else { 0 }
+        self.dim_for(self.objective())
+    }
+
+    fn dim_for(&self, objective: Objective) -> usize {
+        self.selection.len()
+            + match (self.method(), objective) {
+                (Method::OneD, _) => 3,
+                (Method::ThreeD, Objective::Positions) => 6,
+                (Method::ThreeD, Objective::Distances) => 0,
+            }
+    }
+
+    /// Variables after the selected errors: encoder (1D), frame (positions), or none.
+    pub fn extra_names(&self) -> Vec<&'static str> {
+        match (self.method(), self.objective()) {
+            (Method::OneD, _) => vec!["encoder_x", "encoder_y", "encoder_z"],
+            (Method::ThreeD, Objective::Positions) => FRAME_NAMES.to_vec(),
+            (Method::ThreeD, Objective::Distances) => Vec::new(),
+        }
     }
 
     pub fn residual_count(&self) -> usize {
-        self.meas.residual_count()
+        match self.objective() {
+            Objective::Positions => 3 * self.meas.points(),
+            Objective::Distances => self.meas.residual_count(),
+        }
     }
 
     /// The geometry at error vector `x` (only the first `selection.len()` entries are read).
@@ -291,7 +519,28 @@ impl Problem {
     /// `0.5 * sum r^2` at `x`.
     pub fn cost(&mut self, x: &[f64]) -> f64 {
         self.forward(x, false);
+        if self.profile_frame {
+            return self.profiled_cost();
+        }
         self.sum(x, None)
+    }
+
+    /// Positions cost with the best rigid frame for the current points.
+    fn profiled_cost(&self) -> f64 {
+        let MeasuredValues::Points(meas) = &self.meas.values else {
+            return f64::NAN;
+        };
+        match fit_rigid(meas, &self.pts) {
+            Ok(t) => {
+                let (r, tv) = (t.rotation_matrix(), t.translation_vector());
+                0.5 * meas
+                    .iter()
+                    .zip(&self.pts)
+                    .map(|(m, p)| (p - (r * m + tv)).norm_squared())
+                    .sum::<f64>()
+            }
+            Err(_) => f64::NAN,
+        }
     }
 
     /// Cost at `x`, and `J^T J` (row-major, dim x dim, full) and `J^T r` written into the buffers.
@@ -327,10 +576,26 @@ impl Problem {
         self.forward(x, false);
         let n = self.meas.points();
         let mut out = Vec::with_capacity(self.residual_count());
+        if let Some((r, t)) = self.frame_at(x)
+            && self.objective() == Objective::Positions
+        {
+            let MeasuredValues::Points(p) = &self.meas.values else {
+                unreachable!("positions need points")
+            };
+            for i in 0..n {
+                let d = self.pts[i] - (r * p[i] + t);
+                out.extend_from_slice(&[d.x, d.y, d.z]);
+            }
+            return out;
+        }
+        let pose = &self.meas.pose;
         match &self.meas.values {
             MeasuredValues::Points(p) => {
                 for i in 0..n {
                     for j in i + 1..n {
+                        if pose[i] == pose[j] {
+                            continue;
+                        }
                         out.push((self.pts[i] - self.pts[j]).norm() - (p[i] - p[j]).norm());
                     }
                 }
@@ -350,6 +615,19 @@ impl Problem {
     pub fn summary(&mut self, x: &[f64]) -> ResidualSummary {
         let n = self.meas.points();
         let count = self.residual_count().max(1) as f64;
+        if self.objective() == Objective::Positions {
+            let r = self.residuals(x);
+            let per_point: Vec<f64> = r
+                .chunks_exact(3)
+                .map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt())
+                .collect();
+            let ss: f64 = per_point.iter().map(|v| v * v).sum();
+            return ResidualSummary {
+                rms: (ss / n.max(1) as f64).sqrt(),
+                max_abs: per_point.iter().fold(0.0, |m, v| m.max(*v)),
+                per_point,
+            };
+        }
         if self.method() == Method::OneD {
             let r = self.residuals(x);
             let ss: f64 = r.iter().map(|v| v * v).sum();
@@ -364,10 +642,14 @@ impl Problem {
             unreachable!("3D data holds points")
         };
         let pts = &self.pts;
+        let pose = &self.meas.pose;
         let run = |&(lo, hi): &(usize, usize)| {
             let (mut sq, mut max) = (vec![0.0; n], 0.0f64);
             for i in lo..hi {
                 for j in i + 1..n {
+                    if pose[i] == pose[j] {
+                        continue;
+                    }
                     let r = (pts[i] - pts[j]).norm() - (p[i] - p[j]).norm();
                     sq[i] += r * r;
                     sq[j] += r * r;
@@ -390,10 +672,18 @@ impl Problem {
             max_abs = max_abs.max(m);
         }
         let total: f64 = sq.iter().sum::<f64>() / 2.0;
+        let mut repeats = vec![0usize; self.meas.distinct_poses()];
+        for &q in pose {
+            repeats[q] += 1;
+        }
         ResidualSummary {
             rms: (total / count).sqrt(),
             max_abs,
-            per_point: sq.iter().map(|s| (s / (n - 1) as f64).sqrt()).collect(),
+            per_point: sq
+                .iter()
+                .enumerate()
+                .map(|(i, s)| (s / (n - repeats[pose[i]]).max(1) as f64).sqrt())
+                .collect(),
         }
     }
 
@@ -456,9 +746,17 @@ impl Problem {
     /// Splits the rows into fixed tasks of about `ROWS_PER_TASK` pairs.
     fn tasks(&self) -> Vec<(usize, usize)> {
         let n = self.meas.points();
-        match self.meas.values {
-            MeasuredValues::Radii(_) => vec![(0, n)],
-            MeasuredValues::Points(_) => self.chunks(self.residual_count().div_ceil(ROWS_PER_TASK)),
+        match (&self.meas.values, self.objective()) {
+            (MeasuredValues::Radii(_), _) => vec![(0, n)],
+            (MeasuredValues::Points(_), Objective::Positions) => {
+                let per = (ROWS_PER_TASK / 3).max(1);
+                (0..n.div_ceil(per))
+                    .map(|k| (k * per, ((k + 1) * per).min(n)))
+                    .collect()
+            }
+            (MeasuredValues::Points(_), Objective::Distances) => {
+                self.chunks(self.residual_count().div_ceil(ROWS_PER_TASK))
+            }
         }
     }
 
@@ -472,12 +770,57 @@ impl Problem {
             None
         };
         let mut cost = 0.0;
+        let pose = &self.meas.pose;
         match &self.meas.values {
+            MeasuredValues::Points(_) if self.objective() == Objective::Positions => {
+                let f = self
+                    .frame
+                    .as_ref()
+                    .expect("positions objective has a frame");
+                let a = &x[m + 3..m + 6];
+                let (rx, ry, rz) = (rot_x(a[0]), rot_y(a[1]), rot_z(a[2]));
+                let rzy = rz * ry;
+                let t = f.t0 + Vector3::new(x[m], x[m + 1], x[m + 2]);
+                for i in lo..hi {
+                    let w1 = rx * f.w[i];
+                    let w2 = ry * w1;
+                    let w3 = rz * w2;
+                    let r = self.pts[i] - w3 - t;
+                    cost += r.norm_squared();
+                    if let Some(g) = gather.as_mut() {
+                        // d(R w)/d(rx, ry, rz), columns.
+                        let dr = [
+                            rzy * Vector3::x().cross(&w1),
+                            rz * Vector3::y().cross(&w2),
+                            Vector3::z().cross(&w3),
+                        ];
+                        let ji = &self.jac[i * 3 * m..(i + 1) * 3 * m];
+                        for k in 0..3 {
+                            let row = g.rows;
+                            for c in 0..m {
+                                g.g[c * BLOCK_ROWS + row] = ji[k * m + c];
+                            }
+                            for c in 0..3 {
+                                g.g[(m + c) * BLOCK_ROWS + row] = if c == k { -1.0 } else { 0.0 };
+                                g.g[(m + 3 + c) * BLOCK_ROWS + row] = -dr[c][k];
+                            }
+                            g.r[row] = r[k];
+                            g.rows += 1;
+                            if g.rows == BLOCK_ROWS {
+                                g.flush(out);
+                            }
+                        }
+                    }
+                }
+            }
             MeasuredValues::Points(meas) => {
                 for i in lo..hi {
                     let base = i * n - i * (i + 1) / 2;
                     let ji = &self.jac[i * 3 * m..(i + 1) * 3 * m];
                     for j in i + 1..n {
+                        if pose[i] == pose[j] {
+                            continue;
+                        }
                         let d = self.pts[i] - self.pts[j];
                         let l = d.norm();
                         let target = match &self.measured_dist {
@@ -539,10 +882,14 @@ impl Problem {
     /// For 3DCAL: `J^T B`, where `B = d(measured distances)/d(measured points)`, dim x 3N
     /// (row-major). Used for the sandwich covariance, since pair residuals share point noise.
     pub fn jt_b(&mut self, x: &[f64]) -> Option<Vec<f64>> {
+        if self.objective() == Objective::Positions {
+            return None;
+        }
         self.forward(x, true);
         let MeasuredValues::Points(meas) = &self.meas.values else {
             return None;
         };
+        let pose = &self.meas.pose;
         let n = self.meas.points();
         let m = self.selection.len();
         let (pts, jac) = (&self.pts, &self.jac);
@@ -554,6 +901,9 @@ impl Problem {
                 let ji = &jac[i * 3 * m..(i + 1) * 3 * m];
                 acc.iter_mut().for_each(|v| *v = 0.0);
                 for j in i + 1..n {
+                    if pose[i] == pose[j] {
+                        continue;
+                    }
                     let d = pts[i] - pts[j];
                     let l = d.norm();
                     let u = if l > 0.0 { d / l } else { Vector3::zeros() };
@@ -681,5 +1031,66 @@ mod tests {
         let mut x = vec![0.0; 10];
         x[7..].copy_from_slice(&[880.0, -460.0, 95.0]);
         check_normal_equations(sample(Method::OneD), x);
+    }
+
+    #[test]
+    fn positions_gradient_matches_finite_differences() {
+        let p = sample(Method::ThreeD).with_objective(Objective::Positions);
+        assert_eq!(p.dim(), 13);
+        let mut x = vec![0.003; 13];
+        x[7..10].copy_from_slice(&[0.4, -0.2, 0.7]);
+        x[10..].copy_from_slice(&[0.01, -0.02, 0.015]);
+        check_normal_equations(p, x);
+    }
+
+    #[test]
+    fn positions_recover_a_known_frame_exactly() {
+        // Points measured in a device frame rotated and shifted from the base: the fit at the
+        // true errors leaves nothing, and the frame found maps measured points onto the model.
+        let mut p = sample(Method::ThreeD);
+        let n = p.measurements().points();
+        let mut truth = vec![0.0; 7];
+        for (k, v) in truth.iter_mut().enumerate() {
+            *v = 0.01 * (k as f64 + 1.0);
+        }
+        let base_pts = p.points_at(&truth);
+        let r = rot_z(0.7) * rot_y(-0.3) * rot_x(0.2);
+        let t = Vector3::new(1200.0, -300.0, 50.0);
+        // measured m = R^T (p - t)  =>  p = R m + t
+        let xyz: Vec<f64> = base_pts
+            .iter()
+            .flat_map(|q| {
+                let m = r.transpose() * (q - t);
+                [m.x, m.y, m.z]
+            })
+            .collect();
+        let meas = Measurements::three_d(6, p.measurements().q.clone(), xyz);
+        let mut pp = Problem::new(p.nominal().clone(), p.selection().to_vec(), meas)
+            .with_objective(Objective::Positions);
+        let mut x = truth.clone();
+        x.extend_from_slice(&[0.0; 6]);
+        let x = pp.reframe(&x);
+        assert!(pp.cost(&x) < 1e-18 * n as f64, "cost {}", pp.cost(&x));
+        let (rf, tf) = pp.frame_at(&x).unwrap();
+        assert!((rf - r).norm() < 1e-9 && (tf - t).norm() < 1e-6);
+        pp.set_profile_frame(true);
+        assert!(
+            pp.cost(
+                &truth
+                    .iter()
+                    .copied()
+                    .chain([5.0, 0., 0., 0.1, 0., 0.])
+                    .collect::<Vec<_>>()
+            ) < 1e-18 * n as f64
+        );
+    }
+
+    #[test]
+    fn repeated_readings_are_one_pose() {
+        let q = vec![0.1, 0.2, 0.1, 0.2, 0.3, 0.4];
+        let m = Measurements::three_d(2, q, vec![0.0; 9]);
+        assert_eq!(m.pose, vec![0, 0, 1]);
+        assert_eq!(m.distinct_poses(), 2);
+        assert_eq!(m.residual_count(), 2);
     }
 }

@@ -9,7 +9,7 @@
 
 use super::identify::{self, Identifiability};
 use super::kinematics::{Geometry, ParamKind};
-use super::objective::{Measurements, Problem};
+use super::objective::{Measurements, Objective, Problem, rotation_angles};
 use super::params::{BoundSettings, Method, Selection, invisible_reason};
 use super::robots::Robot;
 use super::solve::{self, Bounds, Control, Report, Settings, SolverKind};
@@ -39,7 +39,16 @@ pub struct Stage2Input<'a> {
     pub bounds: &'a BoundSettings,
     pub solver: SolverKind,
     pub settings: Settings,
+    /// What 3D data is fitted by (1D data always fits radii).
+    pub objective: Objective,
+    /// Replace §4.3's "twice the unknowns" rule by the bare minimum (more residuals than
+    /// unknowns); for automatic selections that cross-validation has vetted.
+    pub relax_points_rule: bool,
 }
+
+/// Half-widths of the frame box (positions objective), around the rigid fit at nominal.
+pub const FRAME_BOUND_MM: f64 = 1000.0;
+pub const FRAME_BOUND_RAD: f64 = 0.5;
 
 /// One estimated parameter in core units.
 #[derive(Debug, Clone, PartialEq)]
@@ -58,6 +67,10 @@ pub struct Stage2Result {
     pub estimates: Vec<Estimate>,
     /// Encoder location and its standard errors (1DCAL).
     pub encoder: Option<(Vector3<f64>, Vector3<f64>, bool)>,
+    /// Positions objective: the device frame (x, y, z in mm, rx, ry, rz in radians with
+    /// `R = Rz Ry Rx`, mapping measured points into the base frame) and standard errors.
+    pub frame: Option<([f64; 6], [f64; 6])>,
+    pub objective: Objective,
     pub calibrated: Geometry,
     pub report: Report,
     /// Full correlation matrix over the variables (errors, then encoder).
@@ -91,7 +104,7 @@ pub fn check_points(
     }
     let extra = if meas.method() == Method::OneD { 3 } else { 0 };
     let p = selection.len() + extra;
-    let n = meas.points();
+    let n = meas.distinct_poses();
     if n < 2 * p {
         return Err(refuse(format!(
             "too few points: {n} configurations for {p} unknowns{}; at least {} are needed (twice the unknowns, §4.3)",
@@ -106,6 +119,31 @@ pub fn check_points(
     Ok(())
 }
 
+/// The least any fit needs: matching joints, three distinct poses, and more residuals than
+/// unknowns (the frame's six included for the positions objective).
+pub fn check_minimum(
+    robot: &Robot,
+    meas: &Measurements,
+    selection: &Selection,
+    objective: Objective,
+) -> Result<(), CalibError> {
+    if meas.joints != robot.joints() {
+        return check_points(robot, meas, selection);
+    }
+    let n = meas.distinct_poses();
+    let (residuals, unknowns) = match (meas.method(), objective) {
+        (Method::OneD, _) => (n, selection.len() + 3),
+        (Method::ThreeD, Objective::Positions) => (3 * n, selection.len() + 6),
+        (Method::ThreeD, Objective::Distances) => (n * n.saturating_sub(1) / 2, selection.len()),
+    };
+    if n < 3 || residuals <= unknowns {
+        return Err(refuse(format!(
+            "too few points: {n} distinct configurations give {residuals} residuals for {unknowns} unknowns"
+        )));
+    }
+    Ok(())
+}
+
 /// Checks that a selection can be identified from this data at all (Stage 2's refusals).
 pub fn check_selection(
     robot: &Robot,
@@ -113,6 +151,11 @@ pub fn check_selection(
     selection: &Selection,
 ) -> Result<(), CalibError> {
     check_points(robot, meas, selection)?;
+    check_visible(selection)
+}
+
+/// Refuses parameters no distance can see.
+pub fn check_visible(selection: &Selection) -> Result<(), CalibError> {
     for k in &selection.kinds {
         if let Some(why) = invisible_reason(*k) {
             return Err(refuse(format!(
@@ -140,11 +183,12 @@ pub fn identifiability(problem: &mut Problem, x: &[f64], kinds: &[ParamKind]) ->
 /// Refuses a rank-deficient selection, naming the dependent parameters.
 fn check_rank(problem: &mut Problem, x: &[f64], sel: &Selection) -> Result<(), CalibError> {
     let id = identifiability(problem, x, &sel.kinds);
+    let extras = problem.extra_names();
     let name = |k: usize| {
         if k < sel.len() {
             sel.kinds[k].name()
         } else {
-            ["encoder_x", "encoder_y", "encoder_z"][k - sel.len()].to_string()
+            extras[k - sel.len()].to_string()
         }
     };
     if !id.unidentifiable.is_empty() {
@@ -156,7 +200,7 @@ fn check_rank(problem: &mut Problem, x: &[f64], sel: &Selection) -> Result<(), C
     }
     if let Some(group) = id.dependent_groups.first() {
         let names: Vec<String> = group.iter().map(|&k| name(k)).collect();
-        let distinct = distinct_configurations(problem.measurements());
+        let distinct = problem.measurements().distinct_poses();
         return Err(refuse(format!(
             "the problem is rank-deficient: {} are linearly dependent with this data ({} distinct configurations). Freeze one of them (Stage 1, --stage assess, shows which) or measure more varied configurations",
             names.join(", "),
@@ -164,20 +208,6 @@ fn check_rank(problem: &mut Problem, x: &[f64], sel: &Selection) -> Result<(), C
         )));
     }
     Ok(())
-}
-
-fn distinct_configurations(meas: &Measurements) -> usize {
-    let mut rows: Vec<Vec<i64>> = (0..meas.points())
-        .map(|i| {
-            meas.q_row(i)
-                .iter()
-                .map(|v| (v * 1e7).round() as i64)
-                .collect()
-        })
-        .collect();
-    rows.sort();
-    rows.dedup();
-    rows.len()
 }
 
 /// Box bounds for the error variables (and the encoder box around `pe0`).
@@ -199,6 +229,77 @@ pub fn variable_bounds(
         }
     }
     Bounds { lower, upper }
+}
+
+/// The box for `problem`'s variables: Omega, then the encoder's sphere V or the frame's box.
+pub fn problem_bounds(
+    problem: &Problem,
+    selection: &Selection,
+    settings: &BoundSettings,
+    encoder: Option<(Vector3<f64>, f64)>,
+) -> Bounds {
+    let mut b = variable_bounds(selection, settings, encoder);
+    if problem.objective() == Objective::Positions {
+        for k in 0..6 {
+            let w = if k < 3 {
+                FRAME_BOUND_MM
+            } else {
+                FRAME_BOUND_RAD
+            };
+            b.lower.push(-w);
+            b.upper.push(w);
+        }
+    }
+    b
+}
+
+/// A solved problem: the problem (for summaries), its start, solution and box.
+pub struct Fitted {
+    pub problem: Problem,
+    pub x0: Vec<f64>,
+    pub report: Report,
+    pub bounds: Bounds,
+}
+
+/// Checks, sets up and solves one Stage 2 problem (no summaries or covariance).
+pub fn fit(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Fitted, CalibError> {
+    let sel = input.selection;
+    if input.relax_points_rule {
+        check_minimum(input.robot, input.meas, sel, input.objective)?;
+        check_visible(sel)?;
+    } else {
+        check_selection(input.robot, input.meas, sel)?;
+    }
+    let encoder0 = match input.meas.method() {
+        Method::OneD => Some(locate_encoder(input.robot, input.meas)?),
+        Method::ThreeD => None,
+    };
+    let mut problem = Problem::new(
+        input.robot.geometry(),
+        sel.indices.clone(),
+        input.meas.clone(),
+    )
+    .with_objective(input.objective);
+    let bounds = problem_bounds(&problem, sel, input.bounds, encoder0);
+    let mut x0 = vec![0.0; problem.dim()];
+    if let Some((c, _)) = encoder0 {
+        x0[sel.len()..].copy_from_slice(c.as_slice());
+    }
+    check_rank(&mut problem, &x0, sel)?;
+    let report = solve::solve(
+        input.solver,
+        &mut problem,
+        &x0,
+        &bounds,
+        &input.settings,
+        control,
+    );
+    Ok(Fitted {
+        problem,
+        x0,
+        report,
+        bounds,
+    })
 }
 
 /// Locates the encoder for the nominal robot (eqs. 3.14-3.15) and the sphere V around it.
@@ -250,31 +351,13 @@ pub fn calibrate(
 ) -> Result<Stage2Result, CalibError> {
     let start = Instant::now();
     let sel = input.selection;
-    check_selection(input.robot, input.meas, sel)?;
     let method = input.meas.method();
-    let encoder0 = match method {
-        Method::OneD => Some(locate_encoder(input.robot, input.meas)?),
-        Method::ThreeD => None,
-    };
-    let bounds = variable_bounds(sel, input.bounds, encoder0);
-    let mut problem = Problem::new(
-        input.robot.geometry(),
-        sel.indices.clone(),
-        input.meas.clone(),
-    );
-    let mut x0 = vec![0.0; problem.dim()];
-    if let Some((c, _)) = encoder0 {
-        x0[sel.len()..].copy_from_slice(c.as_slice());
-    }
-    check_rank(&mut problem, &x0, sel)?;
-    let report = solve::solve(
-        input.solver,
-        &mut problem,
-        &x0,
-        &bounds,
-        &input.settings,
-        control,
-    );
+    let Fitted {
+        mut problem,
+        x0,
+        report,
+        bounds,
+    } = fit(input, control)?;
     let before = problem.summary(&x0);
     let after = problem.summary(&report.x);
     let (cov, sigma) = covariance(&mut problem, &report.x, report.cost);
@@ -290,10 +373,18 @@ pub fn calibrate(
             at_bound: at_bound[k],
         })
         .collect();
-    let encoder = encoder0.map(|_| {
+    let encoder = (method == Method::OneD).then(|| {
         let e = Vector3::new(report.x[m], report.x[m + 1], report.x[m + 2]);
         let s = Vector3::from_fn(|k, _| cov[(m + k, m + k)].max(0.0).sqrt());
         (e, s, at_bound[m..].iter().any(|b| *b))
+    });
+    let frame = problem.frame_at(&report.x).map(|(r, t)| {
+        let a = rotation_angles(&r);
+        let se = |k: usize| cov[(m + k, m + k)].max(0.0).sqrt();
+        (
+            [t.x, t.y, t.z, a[0], a[1], a[2]],
+            [se(0), se(1), se(2), se(3), se(4), se(5)],
+        )
     });
     let dim = problem.dim();
     let correlation = (0..dim)
@@ -310,6 +401,8 @@ pub fn calibrate(
         method,
         estimates,
         encoder,
+        frame,
+        objective: problem.objective(),
         calibrated: problem.geometry_at(&report.x),
         rms_before: before.rms,
         max_before: before.max_abs,

@@ -46,6 +46,8 @@ pub fn solve(
         bounds: &bounds,
         solver,
         settings: Settings::default(),
+        objective: kincal::calib::objective::Objective::Distances,
+        relax_points_rule: false,
     };
     calibrate(&input, Control::default()).unwrap()
 }

@@ -1,0 +1,458 @@
+//! `--model auto`: choose the error parameters from the calibration data alone, by K-fold
+//! cross-validation over poses.
+//!
+//! Candidates: DH(-)(-) and DH(-) with the tool, the identifiable set of the full DH model (the
+//! rank analysis' recommendation), the nested sets along its pivot order (largest share of the
+//! residual first, so every prefix has full rank), and the nominal robot itself. Each candidate
+//! is fitted on K-1 folds and scored on the held-out fold: 3D data by the distance of each
+//! held-out point from its prediction through the device frame fitted on the training folds
+//! (the positions objective, O(N) per evaluation), 1D data by the radial residual to the encoder
+//! located on the training folds. Repeated readings of one pose stay in one fold. The
+//! cross-validated error is the RMS over every held-out point.
+//!
+//! The rule: the smallest candidate whose error is within `PARSIMONY` of the best; the nominal
+//! robot if no candidate beats it. A parameter that ends on its bound is a finding: its bound
+//! is doubled (up to `WIDEN_STEPS` times) for as long as cross-validation improves by more than
+//! `PARSIMONY`. Below §4.3's "twice the unknowns" rule a candidate is kept only if it has full
+//! rank in every fold, and the result says by how much the rule was missed.
+
+use super::identify;
+use super::kinematics::{Frames, ParamKind, frames_into};
+use super::objective::{MeasuredValues, Measurements, Objective, Problem};
+use super::params::{BoundSettings, Method, ModelKind, Selection, build_model, invisible_reason};
+use super::robots::Robot;
+use super::solve::{Control, Settings, SolverKind, Termination};
+use super::stage2::{self, CalibError, Stage2Input};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+/// Folds of the cross-validation (fewer when there are fewer poses).
+pub const DEFAULT_FOLDS: usize = 5;
+/// A smaller candidate wins when its error is within this fraction of the best.
+pub const PARSIMONY: f64 = 0.01;
+/// How many times a bound that holds a parameter may be doubled.
+pub const WIDEN_STEPS: usize = 3;
+
+/// Settings of the automatic choice.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AutoSpec {
+    pub folds: usize,
+    /// Seed of the pose-to-fold assignment.
+    pub seed: u64,
+    pub solver: SolverKind,
+}
+
+impl Default for AutoSpec {
+    fn default() -> Self {
+        AutoSpec {
+            folds: DEFAULT_FOLDS,
+            seed: 1,
+            solver: SolverKind::TrustRegion,
+        }
+    }
+}
+
+/// One candidate and how it cross-validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// `dh--`, `dh-`, `identifiable`, `pivot-K` (the first K along the pivot order), `nominal`.
+    pub name: String,
+    pub selection: Selection,
+    /// Unknowns including the encoder (1D); the positions frame is not counted.
+    pub unknowns: usize,
+    /// Cross-validated RMS, mm (`None` when the candidate could not be fitted in some fold).
+    pub cv_rms: Option<f64>,
+    pub fold_rms: Vec<f64>,
+    /// Why it was not scored, if it was not.
+    pub note: Option<String>,
+}
+
+/// A bound widened by the choice (user units: mm or degrees).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Widened {
+    pub kind: ParamKind,
+    pub from: f64,
+    pub to: f64,
+}
+
+/// The choice and everything behind it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AutoChoice {
+    pub candidates: Vec<Candidate>,
+    /// Index into `candidates`.
+    pub chosen: usize,
+    pub reason: String,
+    pub folds: usize,
+    pub poses: usize,
+    /// Bounds after widening.
+    pub bounds: BoundSettings,
+    pub widened: Vec<Widened>,
+    /// Cross-validated RMS of the chosen set after widening, mm.
+    pub cv_rms: f64,
+    /// When the chosen set has fewer poses than twice its unknowns: (unknowns, poses needed).
+    pub below_rule: Option<(usize, usize)>,
+}
+
+impl AutoChoice {
+    pub fn selection(&self) -> &Selection {
+        &self.candidates[self.chosen].selection
+    }
+}
+
+/// Pose-to-fold assignment: the distinct poses shuffled with `seed`, dealt round-robin.
+pub fn fold_of_rows(meas: &Measurements, folds: usize, seed: u64) -> (usize, Vec<usize>) {
+    let poses = meas.distinct_poses();
+    let k = folds.clamp(2, poses.max(2));
+    let mut order: Vec<usize> = (0..poses).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let mut fold_of_pose = vec![0; poses];
+    for (rank, &p) in order.iter().enumerate() {
+        fold_of_pose[p] = rank % k;
+    }
+    (k, meas.pose.iter().map(|&p| fold_of_pose[p]).collect())
+}
+
+/// Everything the cross-validation needs, fixed across candidates.
+struct Cv<'a> {
+    robot: &'a Robot,
+    meas: &'a Measurements,
+    folds: usize,
+    train: Vec<Measurements>,
+    test: Vec<Vec<usize>>,
+    solver: SolverKind,
+}
+
+impl Cv<'_> {
+    fn objective(&self) -> Objective {
+        match self.meas.method() {
+            Method::ThreeD => Objective::Positions,
+            Method::OneD => Objective::Distances,
+        }
+    }
+
+    /// Held-out RMS of `selection` under `bounds`, per fold and pooled.
+    fn score(
+        &self,
+        selection: &Selection,
+        bounds: &BoundSettings,
+    ) -> Result<(f64, Vec<f64>), String> {
+        let parts: Vec<Result<(f64, usize), String>> = (0..self.folds)
+            .into_par_iter()
+            .map(|f| self.fold(f, selection, bounds))
+            .collect();
+        let mut fold_rms = Vec::with_capacity(self.folds);
+        let (mut ss, mut count) = (0.0, 0usize);
+        for p in parts {
+            let (s, c) = p?;
+            fold_rms.push((s / c.max(1) as f64).sqrt());
+            ss += s;
+            count += c;
+        }
+        Ok(((ss / count.max(1) as f64).sqrt(), fold_rms))
+    }
+
+    /// Sum of squared held-out errors of fold `f`, and their count.
+    fn fold(
+        &self,
+        f: usize,
+        selection: &Selection,
+        bounds: &BoundSettings,
+    ) -> Result<(f64, usize), String> {
+        let input = Stage2Input {
+            robot: self.robot,
+            meas: &self.train[f],
+            selection,
+            bounds,
+            solver: self.solver,
+            settings: Settings::default().with_max_iterations(100),
+            objective: self.objective(),
+            relax_points_rule: true,
+        };
+        let fitted =
+            stage2::fit(&input, Control::default()).map_err(|e| format!("fold {}: {e}", f + 1))?;
+        if matches!(fitted.report.termination, Termination::NonFinite) {
+            return Err(format!("fold {}: the fit diverged", f + 1));
+        }
+        let x = &fitted.report.x;
+        let geo = fitted.problem.geometry_at(x);
+        let m = selection.len();
+        let mut frames = Frames::with_joints(geo.joints);
+        let mut ss = 0.0;
+        for &i in &self.test[f] {
+            frames_into(&geo, self.meas.q_row(i), &mut frames);
+            let p = frames.point;
+            let e = match &self.meas.values {
+                MeasuredValues::Points(pts) => {
+                    let (r, t) = fitted
+                        .problem
+                        .frame_at(x)
+                        .ok_or("positions fit without a frame")?;
+                    (p - (r * pts[i] + t)).norm()
+                }
+                MeasuredValues::Radii(radii) => {
+                    let pe = super::objective::encoder(x, m);
+                    (pe - p).norm() - radii[i]
+                }
+            };
+            ss += e * e;
+        }
+        Ok((ss, self.test[f].len()))
+    }
+}
+
+/// The candidate parameter sets, deduplicated, largest share of the residual first.
+fn candidates(robot: &Robot, meas: &Measurements) -> Result<Vec<(String, Selection)>, CalibError> {
+    let n = robot.joints();
+    let mut out: Vec<(String, Selection)> = Vec::new();
+    let push = |name: String, sel: Selection, out: &mut Vec<(String, Selection)>| {
+        let mut key = sel.indices.clone();
+        key.sort_unstable();
+        if !out.iter().any(|(_, s)| {
+            let mut k = s.indices.clone();
+            k.sort_unstable();
+            k == key
+        }) {
+            out.push((name, sel));
+        }
+    };
+    for (name, kind) in [
+        ("dh--", ModelKind::DhMinusMinus),
+        ("dh-", ModelKind::DhMinus),
+    ] {
+        push(
+            name.into(),
+            build_model(robot, kind, true).selection,
+            &mut out,
+        );
+    }
+    // The full continuous model, less what no distance can see, through the rank analysis.
+    let full: Vec<ParamKind> = build_model(robot, ModelKind::Dh, true)
+        .selection
+        .kinds
+        .into_iter()
+        .filter(|k| invisible_reason(*k).is_none())
+        .collect();
+    let full = Selection::new(full, n);
+    let objective = match meas.method() {
+        Method::ThreeD => Objective::Positions,
+        Method::OneD => Objective::Distances,
+    };
+    let mut problem = Problem::new(robot.geometry(), full.indices.clone(), meas.clone())
+        .with_objective(objective);
+    let mut x0 = vec![0.0; problem.dim()];
+    if meas.method() == Method::OneD {
+        let (c, _) = stage2::locate_encoder(robot, meas)?;
+        x0[full.len()..].copy_from_slice(c.as_slice());
+    }
+    let id = stage2::identifiability(&mut problem, &x0, &full.kinds);
+    let recommended: Vec<usize> = id
+        .recommended
+        .iter()
+        .copied()
+        .filter(|&k| k < full.len())
+        .collect();
+    let dim = problem.dim();
+    let (mut h, mut g) = (vec![0.0; dim * dim], vec![0.0; dim]);
+    problem.normal(&x0, &mut h, &mut g);
+    let forced: Vec<usize> = (full.len()..dim).collect();
+    let order = identify::pivot_order(&h, &g, dim, &forced, &recommended);
+    let kinds_of = |idx: &[usize]| Selection::new(idx.iter().map(|&k| full.kinds[k]).collect(), n);
+    let mut ident: Vec<usize> = recommended.clone();
+    ident.sort_unstable();
+    push("identifiable".into(), kinds_of(&ident), &mut out);
+    for k in 1..order.len() {
+        let mut prefix = order[..k].to_vec();
+        prefix.sort_unstable();
+        push(format!("pivot-{k}"), kinds_of(&prefix), &mut out);
+    }
+    out.push(("nominal".into(), Selection::new(Vec::new(), n)));
+    Ok(out)
+}
+
+/// Chooses the parameter set by cross-validation (and widens bounds that hold parameters).
+pub fn choose(
+    robot: &Robot,
+    meas: &Measurements,
+    bounds: &BoundSettings,
+    spec: &AutoSpec,
+) -> Result<AutoChoice, CalibError> {
+    stage2::check_minimum(
+        robot,
+        meas,
+        &Selection::new(Vec::new(), robot.joints()),
+        Objective::Positions,
+    )?;
+    let poses = meas.distinct_poses();
+    if poses < 6 {
+        return Err(CalibError::Refused(format!(
+            "model auto needs at least 6 distinct poses to cross-validate, got {poses}"
+        )));
+    }
+    let (folds, fold_of) = fold_of_rows(meas, spec.folds, spec.seed);
+    let rows = meas.points();
+    let train = (0..folds)
+        .map(|f| meas.subset(&(0..rows).filter(|&i| fold_of[i] != f).collect::<Vec<_>>()))
+        .collect();
+    let test = (0..folds)
+        .map(|f| (0..rows).filter(|&i| fold_of[i] == f).collect())
+        .collect();
+    let cv = Cv {
+        robot,
+        meas,
+        folds,
+        train,
+        test,
+        solver: spec.solver,
+    };
+    let extra = if meas.method() == Method::OneD { 3 } else { 0 };
+    let scored: Vec<Candidate> = candidates(robot, meas)?
+        .into_iter()
+        .map(|(name, selection)| {
+            let unknowns = selection.len() + extra;
+            match cv.score(&selection, bounds) {
+                Ok((rms, fold_rms)) => Candidate {
+                    name,
+                    selection,
+                    unknowns,
+                    cv_rms: Some(rms),
+                    fold_rms,
+                    note: None,
+                },
+                Err(e) => Candidate {
+                    name,
+                    selection,
+                    unknowns,
+                    cv_rms: None,
+                    fold_rms: Vec::new(),
+                    note: Some(e),
+                },
+            }
+        })
+        .collect();
+    let nominal = scored.len() - 1;
+    let nominal_rms = scored[nominal].cv_rms.unwrap_or(f64::INFINITY);
+    let best = scored
+        .iter()
+        .filter_map(|c| c.cv_rms)
+        .fold(f64::INFINITY, f64::min);
+    let (chosen, reason) = if !(best < nominal_rms) {
+        (
+            nominal,
+            format!(
+                "no parameter set predicts held-out poses better than the nominal robot ({}-fold cross-validated RMS {:.4} mm), so nothing is changed",
+                folds, nominal_rms
+            ),
+        )
+    } else {
+        let pick = (0..scored.len())
+            .filter(|&i| {
+                scored[i]
+                    .cv_rms
+                    .is_some_and(|r| r <= best * (1.0 + PARSIMONY))
+            })
+            .min_by(|&a, &b| {
+                scored[a].unknowns.cmp(&scored[b].unknowns).then(
+                    scored[a]
+                        .cv_rms
+                        .unwrap_or(f64::INFINITY)
+                        .total_cmp(&scored[b].cv_rms.unwrap_or(f64::INFINITY)),
+                )
+            })
+            .expect("the best candidate qualifies");
+        let c = &scored[pick];
+        (
+            pick,
+            format!(
+                "{} ({} parameters) is the smallest set within {:.0}% of the best {}-fold cross-validated RMS ({:.4} mm against the best {:.4} mm; nominal {:.4} mm)",
+                c.name,
+                c.selection.len(),
+                PARSIMONY * 100.0,
+                folds,
+                c.cv_rms.unwrap_or(f64::NAN),
+                best,
+                nominal_rms
+            ),
+        )
+    };
+    let selection = scored[chosen].selection.clone();
+    let mut final_bounds = bounds.clone();
+    let mut widened: Vec<Widened> = Vec::new();
+    let mut cv_rms = scored[chosen].cv_rms.unwrap_or(f64::NAN);
+    if !selection.is_empty() {
+        for _ in 0..WIDEN_STEPS {
+            let held = held_at_bound(robot, meas, &selection, &final_bounds, &cv)?;
+            if held.is_empty() {
+                break;
+            }
+            let mut trial = final_bounds.clone();
+            let mut step = Vec::new();
+            for k in held {
+                let from = user_width(&final_bounds, k);
+                let to = 2.0 * from;
+                trial.overrides.retain(|(o, _)| *o != k);
+                trial.overrides.push((k, to));
+                step.push(Widened { kind: k, from, to });
+            }
+            match cv.score(&selection, &trial) {
+                Ok((rms, _)) if rms < cv_rms * (1.0 - PARSIMONY) => {
+                    cv_rms = rms;
+                    final_bounds = trial;
+                    for w in step {
+                        match widened.iter_mut().find(|v| v.kind == w.kind) {
+                            Some(v) => v.to = w.to,
+                            None => widened.push(w),
+                        }
+                    }
+                }
+                _ => break,
+            }
+        }
+    }
+    let unknowns = scored[chosen].unknowns;
+    let below_rule = (poses < 2 * unknowns).then_some((unknowns, 2 * unknowns));
+    Ok(AutoChoice {
+        candidates: scored,
+        chosen,
+        reason,
+        folds,
+        poses,
+        bounds: final_bounds,
+        widened,
+        cv_rms,
+        below_rule,
+    })
+}
+
+/// A half-width of Omega in user units (mm or degrees).
+fn user_width(b: &BoundSettings, k: ParamKind) -> f64 {
+    let w = b.half_width(k);
+    if k.is_angle() { w.to_degrees() } else { w }
+}
+
+/// Parameters that a fit on all the data leaves on their bounds.
+fn held_at_bound(
+    robot: &Robot,
+    meas: &Measurements,
+    selection: &Selection,
+    bounds: &BoundSettings,
+    cv: &Cv<'_>,
+) -> Result<Vec<ParamKind>, CalibError> {
+    let input = Stage2Input {
+        robot,
+        meas,
+        selection,
+        bounds,
+        solver: cv.solver,
+        settings: Settings::default(),
+        objective: cv.objective(),
+        relax_points_rule: true,
+    };
+    let fitted = stage2::fit(&input, Control::default())?;
+    let at = fitted.bounds.at_bound(&fitted.report.x);
+    Ok((0..selection.len())
+        .filter(|&k| at[k])
+        .map(|k| selection.kinds[k])
+        .collect())
+}
