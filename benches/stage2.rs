@@ -2,7 +2,7 @@
 //! 14-parameter HP20D search of Table 3.6. `scripts/bench.sh` runs these beside scipy.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use kincal::calib::objective::Measurements;
+use kincal::calib::objective::{Measurements, Objective};
 use kincal::calib::params::{BoundSettings, Method, ModelKind, build_model, parse_selection};
 use kincal::calib::robots::{Robot, find_preset};
 use kincal::calib::solve::{Control, Settings, SolverKind};
@@ -54,6 +54,37 @@ fn stage2(c: &mut Criterion) {
     }
 }
 
+/// Stage 2 on both 3D objectives as N grows: distances are O(N^2) per evaluation, positions O(N).
+fn objectives(c: &mut Criterion) {
+    let robot = find_preset("HP20D").unwrap();
+    let sel = build_model(&robot, ModelKind::DhMinus, true).selection;
+    let bounds = BoundSettings::default();
+    let mut g = c.benchmark_group("objectives");
+    g.sample_size(10);
+    for points in [50, 500, 2000, 5000] {
+        let meas = data(&robot, Method::ThreeD, points);
+        for objective in [Objective::Distances, Objective::Positions] {
+            let input = Stage2Input {
+                robot: &robot,
+                meas: &meas,
+                selection: &sel,
+                bounds: &bounds,
+                solver: SolverKind::TrustRegion,
+                settings: Settings::default(),
+                objective,
+                relax_points_rule: false,
+            };
+            g.bench_function(
+                format!("stage2 HP20D dh- {points} points {}", objective.as_str()),
+                |b| {
+                    b.iter(|| black_box(calibrate(&input, Control::default()).unwrap().report.cost))
+                },
+            );
+        }
+    }
+    g.finish();
+}
+
 fn stage1(c: &mut Criterion) {
     let robot = find_preset("HP20D").unwrap();
     let meas = data(&robot, Method::ThreeD, 87);
@@ -86,5 +117,5 @@ fn stage1(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, stage2, stage1);
+criterion_group!(benches, stage2, objectives, stage1);
 criterion_main!(benches);

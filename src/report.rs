@@ -205,6 +205,7 @@ pub fn stage1_json(job: &Prepared, r: &AssessResult) -> Value {
     json!({
         "stage": "assess",
         "method": r.method.as_str(),
+        "objective": r.objective.as_str(),
         "robot": job.robot.name,
         "starts": r.solutions.len(),
         "starts_from": job.assess.starts_from.as_str(),

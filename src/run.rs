@@ -84,13 +84,14 @@ impl Prepared {
         if self.stage != Stage::Identify {
             return Err(invalid("validation needs a Stage 2 (identify) job"));
         }
-        if data.joints != self.robot.joints() || data.kind != self.dataset.kind {
+        // Either kind validates either: the calibrated geometry is what is judged (a 1D
+        // calibration on held-out 3D points, or 3D on radii with the encoder located anew).
+        if data.joints != self.robot.joints() {
             return Err(invalid(format!(
-                "the validation data ({}, {} joints) does not match the calibration data ({}, {} joints)",
-                data.kind.as_str(),
+                "the validation data has {} joint columns but robot {} has {} joints",
                 data.joints,
-                self.dataset.kind.as_str(),
-                self.dataset.joints
+                self.robot.name,
+                self.robot.joints()
             )));
         }
         self.validation = Some(data);
@@ -186,7 +187,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
     let bounds = BoundSettings::new(scenario, spec.tool_bound.unwrap_or(10.0), overrides)
         .map_err(invalid)?;
     let objective = match &spec.objective {
-        None if auto => Objective::Positions,
+        None if auto && data.kind == crate::calib::params::Method::ThreeD => Objective::Positions,
         None => Objective::Distances,
         Some(o) => Objective::parse(o).ok_or_else(|| {
             invalid(format!(
@@ -199,8 +200,12 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
             "objective positions needs 3D data (x,y,z); 1D data always fits radial distances",
         ));
     }
-    let assess = assess_spec(spec)?;
+    let mut assess = assess_spec(spec)?;
     let meas = data.measurements();
+    assess.objective = match &spec.objective {
+        Some(_) => objective,
+        None => stage1::default_objective(&meas),
+    };
     match (spec.stage, auto) {
         (Stage::Assess, true) => {
             return Err(invalid(

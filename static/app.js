@@ -29,6 +29,11 @@ function jobBody(stage) {
     solver: $('solver').value,
     bounds: $('bounds').value,
   };
+  if (state.modelKind === 'auto' && stage === 'identify') {
+    delete body.params;
+    body.model = 'auto';
+  }
+  if ($('objective').value) body.objective = $('objective').value;
   const tb = numberOr('tool-bound');
   if (tb !== undefined) body.tool_bound = tb;
   if (stage === 'assess') {
@@ -47,7 +52,8 @@ async function run(stage) {
   show(err, '');
   show($('run-note'), '');
   if (!state.datasetId) return show(err, 'Upload or choose a calibration dataset first (step 2).');
-  if (state.checked.size === 0) return show(err, 'Check at least one parameter to estimate (step 3).');
+  if (state.modelKind === 'auto' && stage === 'assess') return show(err, 'Stage 1 assesses a set you choose: pick a model or parameters first (step 3).');
+  if (state.checked.size === 0 && state.modelKind !== 'auto') return show(err, 'Check at least one parameter to estimate, or press Auto (step 3).');
   let body = jobBody(stage);
   let job;
   try {
@@ -123,6 +129,7 @@ function jobRobot(req) {
 function jobParams(req) {
   if (!req) return DASH;
   if (Array.isArray(req.params)) return `${req.params.length}`;
+  if (req.model === 'auto') return 'auto';
   if (req.model) return `${req.model}${req.calibrate_tool ? ' + tool' : ''}`;
   return DASH;
 }

@@ -36,10 +36,28 @@ export function syncGrid() {
   for (const b of document.querySelectorAll('.model-buttons button[data-model]')) {
     b.setAttribute('aria-pressed', String(b.dataset.model === state.modelKind));
   }
+  const auto = state.modelKind === 'auto';
+  $('auto-note').hidden = !auto;
+  $('param-grid').classList.toggle('auto', auto);
+  if (auto) $('model-count').textContent = 'chosen by cross-validation when Stage 2 runs';
+  $('run-stage1').disabled = auto;
+  $('run-stage1').title = auto ? 'Stage 1 assesses a set you choose: pick DH, DH(-), DH(-)(-) or parameters first' : '';
 }
 
 export function applyModel(kind) {
   if (!state.robot) return;
+  if (kind === 'auto') {
+    // The server picks the set; show the full model greyed as what it chooses from.
+    const full = buildModel(state.robot, 'dh', true);
+    state.checked = new Set();
+    state.reasons = {};
+    for (const p of allParams(state.robot.joints.length)) {
+      state.reasons[p] = full.params.includes(p) ? 'a candidate: auto decides by cross-validation' : (full.frozen[p] || 'not a candidate');
+    }
+    state.modelKind = 'auto';
+    syncGrid();
+    return;
+  }
   const tool = $('calibrate-tool').checked;
   const fromServer = sameRobot(state.robot, state.pristine) ? serverModel(state.models, kind, tool) : null;
   const model = fromServer && kind !== 'dh' ? fromServer : buildModel(state.robot, kind, tool);

@@ -56,7 +56,7 @@ function validationPlot(v) {
 }
 
 function modelLabel(m, tool) {
-  const l = { dh: 'DH', 'dh-': 'DH(-)', 'dh--': 'DH(-)(-)' }[m] || m;
+  const l = { auto: 'Auto', dh: 'DH', 'dh-': 'DH(-)', 'dh--': 'DH(-)(-)' }[m] || m;
   return `${l}${tool ? ' + tool' : ''}`;
 }
 
@@ -83,6 +83,24 @@ function validationTable(v) {
 <tbody>${body || `<tr><td colspan="4">${DASH}</td></tr>`}</tbody></table>${iso}`;
 }
 
+/** What model auto tried: each candidate's cross-validated error, the choice and why. */
+function autoTable(a) {
+  if (!a || typeof a !== 'object') return '';
+  const list = Array.isArray(a.candidates) ? a.candidates.filter(Boolean) : [];
+  const rows = list.map((c) => {
+    const chosen = c.name === a.chosen;
+    const ps = Array.isArray(c.parameters) ? c.parameters.join(', ') : '';
+    return `<tr data-candidate="${esc(c.name ?? '')}"${chosen ? ' class="chosen"' : ''}><th scope="row" title="${esc(ps)}">${esc(text(c.name))}${chosen ? ' <span class="chip ok">chosen</span>' : ''}</th>
+<td>${esc(text(c.unknowns))}</td><td data-col="cv">${isNum(c.cv_rms_mm) ? fixed(c.cv_rms_mm, 4) : DASH}</td><td class="small muted">${esc(c.note ?? '')}</td></tr>`;
+  }).join('');
+  const widened = Array.isArray(a.widened_bounds) && a.widened_bounds.length
+    ? `<p class="small" id="auto-widened">Widened bounds: ${a.widened_bounds.map((w) => `${esc(w.name)} ±${fixed(w.from)} → ±${fixed(w.to)} ${esc(w.unit ?? '')}`).join('; ')}.</p>` : '';
+  const below = a.below_points_rule && typeof a.below_points_rule === 'object'
+    ? `<p class="small warn" id="auto-below-rule">${esc(text(a.below_points_rule.poses))} poses for ${esc(text(a.below_points_rule.unknowns))} unknowns: ${esc(text(a.below_points_rule.short_by))} short of the twice-the-unknowns rule, accepted by cross-validation.</p>` : '';
+  return `<section class="auto-choice" id="auto-choice"><h3>Model auto</h3><p class="small" id="auto-reason">${esc(text(a.reason))}</p>${widened}${below}
+<div class="table-wrap"><table class="stats-table" id="auto-table"><thead><tr><th>Candidate</th><th>Unknowns</th><th>CV RMS, mm</th><th></th></tr></thead><tbody>${rows}</tbody></table></div></section>`;
+}
+
 function stage2(job) {
   const r = job.result || {};
   const params = Array.isArray(r.parameters) ? r.parameters.filter(Boolean) : [];
@@ -92,10 +110,10 @@ function stage2(job) {
     ? `<p class="encoder" id="encoder">Encoder location: x ${fixed(r.encoder.x)}, y ${fixed(r.encoder.y)}, z ${fixed(r.encoder.z)} mm</p>` : '';
   const val = r.validation ? validationTable(r.validation) : '';
   return `<div class="chips">${chip('stage', '2 · identify')}${chip('method', esc(String(text(r.method)).toUpperCase() + 'CAL'))}${chip('robot', esc(text(r.robot)))}
-${r.model ? chip('model', esc(modelLabel(r.model, r.calibrate_tool))) : ''}${chip('solver', esc(text(r.solver).toUpperCase()))}${chip('points', esc(text(r.points)))}${isNum(r.sigma_mm) ? chip('σ', `${sig(r.sigma_mm)} mm`) : ''}${conv}${chip('termination', esc(text(r.termination)))}${chip('iterations', esc(text(r.iterations)))}
+${r.model ? chip('model', esc(modelLabel(r.model, r.calibrate_tool))) : ''}${r.objective ? chip('objective', esc(text(r.objective))) : ''}${chip('solver', esc(text(r.solver).toUpperCase()))}${chip('points', esc(text(r.points)))}${isNum(r.sigma_mm) ? chip('σ', `${sig(r.sigma_mm)} mm`) : ''}${conv}${chip('termination', esc(text(r.termination)))}${chip('iterations', esc(text(r.iterations)))}
 ${chip('evaluations', esc(text(r.evaluations)))}${chip('time', ms(r.elapsed_ms))}${nb ? chip('at bound', String(nb), 'warn') : ''}</div>
-<div class="result-grid"><div class="main-col">${stage2Table(params)}${enc}</div><div class="side-col">${residualStats(r)}${val}</div></div>
-<div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm)}${r.validation && r.validation.nominal && Array.isArray(r.validation.nominal.errors) ? validationPlot(r.validation) : ''}${correlationPlot(r.correlation, params.map((p) => p.name).concat(r.method === '1d' ? ['encoder_x', 'encoder_y', 'encoder_z'] : []))}</div>`;
+<div class="result-grid"><div class="main-col">${stage2Table(params)}${enc}${autoTable(r.auto)}</div><div class="side-col">${residualStats(r)}${val}</div></div>
+<div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm)}${r.validation && r.validation.nominal && Array.isArray(r.validation.nominal.errors) ? validationPlot(r.validation) : ''}${correlationPlot(r.correlation, params.map((p) => p.name).concat(r.method === '1d' ? ['encoder_x', 'encoder_y', 'encoder_z'] : r.objective === 'positions' ? ['frame_x', 'frame_y', 'frame_z', 'frame_rx', 'frame_ry', 'frame_rz'] : []))}</div>`;
 }
 
 function stage1Table(params) {

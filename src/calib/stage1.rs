@@ -12,7 +12,7 @@
 
 use super::identify::Identifiability;
 use super::kinematics::ParamKind;
-use super::objective::{Measurements, Problem};
+use super::objective::{Measurements, Objective, Problem};
 use super::params::{BoundSettings, Method, Selection};
 use super::robots::Robot;
 use super::solve::anneal::{SaSettings, anneal, uniform_point};
@@ -60,6 +60,22 @@ pub struct AssessSpec {
     pub starts_from: StartsFrom,
     pub sa: SaSettings,
     pub tr_iterations: usize,
+    /// 3D data: pair distances, or positions with the device frame (the annealing then
+    /// compares each proposal's points after their best rigid fit; the trust region estimates
+    /// the frame with the errors).
+    pub objective: Objective,
+}
+
+/// Stage 1 on 3D data fits distances while the pairs are few, positions beyond.
+pub const STAGE1_POSITIONS_ABOVE_PAIRS: usize = 20_000;
+
+/// The objective Stage 1 uses when none is asked for.
+pub fn default_objective(meas: &Measurements) -> Objective {
+    if meas.method() == Method::ThreeD && meas.residual_count() > STAGE1_POSITIONS_ABOVE_PAIRS {
+        Objective::Positions
+    } else {
+        Objective::Distances
+    }
 }
 
 impl Default for AssessSpec {
@@ -71,6 +87,7 @@ impl Default for AssessSpec {
             starts_from: StartsFrom::Sa,
             sa: SaSettings::default(),
             tr_iterations: 100,
+            objective: Objective::Distances,
         }
     }
 }
@@ -108,6 +125,7 @@ pub struct Solution {
 #[derive(Debug, Clone)]
 pub struct AssessResult {
     pub method: Method,
+    pub objective: Objective,
     pub params: Vec<ParamSpread>,
     pub solutions: Vec<Solution>,
     pub at_nominal: Identifiability,
@@ -152,9 +170,19 @@ pub fn assess(
         }
         Method::ThreeD => None,
     };
-    let vb = stage2::variable_bounds(selection, bounds, encoder);
-    let base =
-        Problem::new(robot.geometry(), selection.indices.clone(), meas.clone()).single_threaded();
+    let base = Problem::new(robot.geometry(), selection.indices.clone(), meas.clone())
+        .single_threaded()
+        .with_objective(spec.objective);
+    let vb = stage2::problem_bounds(&base, selection, bounds, encoder);
+    let positions = base.objective() == Objective::Positions;
+    // The annealing searches the errors only; the frame follows by a rigid fit.
+    let mut vb_search = vb.clone();
+    if positions {
+        for k in m..vb.lower.len() {
+            vb_search.lower[k] = 0.0;
+            vb_search.upper[k] = 0.0;
+        }
+    }
     let done = AtomicUsize::new(0);
     let cancel = control.cancel;
     let run = |k: usize| -> Option<(Vec<f64>, Solution)> {
@@ -165,10 +193,13 @@ pub fn assess(
         let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
         rng.set_stream(k as u64);
         let ctl = Control { cancel };
+        problem.set_profile_frame(positions);
         let x0 = match spec.starts_from {
-            StartsFrom::Sa => anneal(&mut problem, &vb, &spec.sa, &mut rng, ctl).0,
-            StartsFrom::Uniform => uniform_point(&vb, &mut rng),
+            StartsFrom::Sa => anneal(&mut problem, &vb_search, &spec.sa, &mut rng, ctl).0,
+            StartsFrom::Uniform => uniform_point(&vb_search, &mut rng),
         };
+        problem.set_profile_frame(false);
+        let x0 = if positions { problem.reframe(&x0) } else { x0 };
         let start_cost = problem.cost(&x0);
         let settings = Settings::default()
             .with_max_iterations(spec.tr_iterations)
@@ -193,6 +224,7 @@ pub fn assess(
     if cancelled {
         return Ok(AssessResult {
             method,
+            objective: base.objective(),
             params: Vec::new(),
             solutions: Vec::new(),
             at_nominal: empty_identifiability(),
@@ -223,9 +255,16 @@ pub fn assess(
         .min_by(|a, b| a.1.objective.total_cmp(&b.1.objective))
         .map(|r| r.0.clone())
         .unwrap_or(x_nom);
+    // Each start's frame variables are relative to its own reference: re-reference here.
+    let best = if positions {
+        problem.reframe(&best)
+    } else {
+        best
+    };
     let at_solution = stage2::identifiability(&mut problem, &best, &selection.kinds);
     Ok(AssessResult {
         method,
+        objective: base.objective(),
         params,
         solutions: runs.into_iter().map(|r| r.1).collect(),
         at_nominal,

@@ -1,4 +1,5 @@
 mod auth;
+mod auto;
 mod datasets;
 mod helpers;
 mod jobs;
