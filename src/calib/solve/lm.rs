@@ -1,103 +1,71 @@
 //! Levenberg-Marquardt (eq. 3.17) for comparison: `(H + lambda D^2) dx = -g` with Marquardt's
 //! diagonal `D^2 = diag H`, lambda divided by 10 after a success and multiplied by 10 after a
-//! failure; bounds are handled by the same active set and projection as the trust region.
+//! failure; bounds are handled by the same active set and feasible steps as the trust region.
 
-use super::{Bounds, Control, Linearised, Report, Settings, Termination, converged_after_step};
-use crate::calib::objective::Problem;
-use nalgebra::Cholesky;
+use super::driver::{self, Method};
+use super::step::{Step, feasible_step};
+use super::{Bounds, Control, LeastSquares, Linearised, Report, Settings, Termination};
+use nalgebra::{Cholesky, DMatrix, DVector};
 
 /// Minimises `problem` from `x0` inside `bounds`.
-pub fn minimize(
-    problem: &mut Problem,
+pub fn minimize<P: LeastSquares + ?Sized>(
+    problem: &mut P,
     x0: &[f64],
     bounds: &Bounds,
     settings: &Settings,
     control: Control<'_>,
 ) -> Report {
-    let mut state = Linearised::new(problem, x0, bounds);
-    let mut evaluations = 1;
-    let mut history = vec![state.cost];
-    let mut lambda = 1e-3;
-    let mut iterations = 0;
-    let mut failures = 0;
-    let termination = loop {
-        if control.cancelled() {
-            break Termination::Cancelled;
+    driver::run::<Marquardt, P>(problem, x0, bounds, settings, control)
+}
+
+/// Failed steps in a row after which lambda has grown by 1e40 and the solve stops.
+const MAX_FAILURES: usize = 40;
+
+/// Levenberg-Marquardt's own state: the damping and the failures since the last success.
+pub(crate) struct Marquardt {
+    lambda: f64,
+    failures: usize,
+}
+
+impl Method for Marquardt {
+    fn start(_: &Linearised, _: &Bounds, _: &Settings) -> Self {
+        Marquardt {
+            lambda: 1e-3,
+            failures: 0,
         }
-        if !state.cost.is_finite() {
-            break Termination::NonFinite;
-        }
-        if (2.0 * state.cost / problem.residual_count().max(1) as f64).sqrt() < 1e-11 {
-            break Termination::ZeroResidual;
-        }
-        if iterations >= settings.max_iterations {
-            break Termination::MaxIterations;
-        }
-        let free = state.free(bounds);
-        if free.is_empty() || state.projected_gradient(bounds) == 0.0 {
-            break Termination::GradientTolerance;
-        }
-        let (mut hs, gs) = state.scaled_free(&free);
-        for a in 0..free.len() {
-            hs[(a, a)] += lambda;
-        }
-        let Some(chol) = Cholesky::new(hs) else {
-            lambda *= 10.0;
-            failures += 1;
-            if failures > 40 {
-                break Termination::StepTolerance;
+    }
+
+    fn propose(&mut self, state: &Linearised, free: &[usize], bounds: &Bounds) -> Option<Step> {
+        let lambda = self.lambda;
+        let mut damped = |mut h: DMatrix<f64>, g: &DVector<f64>, _: f64| {
+            for a in 0..g.len() {
+                h[(a, a)] += lambda;
             }
-            continue;
+            Cholesky::new(h).map(|c| c.solve(&(-g)))
         };
-        let s = chol.solve(&(-gs));
-        let step: Vec<f64> = free
-            .iter()
-            .enumerate()
-            .map(|(a, &k)| s[a] / state.scale[k])
-            .collect();
-        let (xt, dx) = state.trial(&free, &step, bounds);
-        let pred = state.predicted(&dx);
-        if pred.is_nan() || pred <= 0.0 || pred <= settings.ftol * state.cost * 1e-3 {
-            break Termination::CostTolerance;
+        feasible_step(state, free, bounds, &mut damped)
+    }
+
+    fn accept(&mut self, actual: f64, _: &Step) -> bool {
+        if !(actual > 0.0) {
+            return false;
         }
-        let trial_cost = problem.cost(&xt);
-        evaluations += 1;
-        if trial_cost.is_nan() || trial_cost >= state.cost {
-            lambda *= 10.0;
-            failures += 1;
-            if failures > 40
-                || state.scaled_norm(&dx)
-                    <= settings.xtol * (settings.xtol + state.scaled_norm(&state.x))
-            {
-                break Termination::StepTolerance;
-            }
-            continue;
-        }
-        failures = 0;
-        lambda = (lambda / 10.0).max(1e-12);
-        let prev = state.cost;
-        state.x = xt;
-        state.relinearise(problem);
-        evaluations += 1;
-        iterations += 1;
-        history.push(state.cost);
-        if let Some(t) = converged_after_step(
-            &state,
-            prev,
-            &dx,
-            bounds,
-            problem.residual_count(),
-            settings,
-        ) {
-            break t;
-        }
-    };
-    Report {
-        x: state.x,
-        cost: state.cost,
-        iterations,
-        evaluations,
-        termination,
-        cost_history: history,
+        self.failures = 0;
+        self.lambda = (self.lambda / 10.0).max(1e-12);
+        true
+    }
+
+    fn restrict(
+        &mut self,
+        rejected: Option<&Step>,
+        state: &Linearised,
+        settings: &Settings,
+    ) -> Option<Termination> {
+        self.lambda *= 10.0;
+        self.failures += 1;
+        let floor = settings.xtol * (settings.xtol + state.scaled_norm(&state.x));
+        // A step cut short by the box says nothing about the step length the model wants.
+        let tiny = rejected.is_some_and(|s| !s.cut && s.scaled_norm <= floor);
+        (self.failures > MAX_FAILURES || tiny).then_some(Termination::StepTolerance)
     }
 }
