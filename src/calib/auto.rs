@@ -11,13 +11,18 @@
 //! cross-validated error is the RMS over every held-out point.
 //!
 //! The rule: the smallest candidate whose error is within `PARSIMONY` of the best; the nominal
-//! robot if no candidate beats it. A parameter that ends on its bound is a finding: its bound
+//! robot if no candidate beats it. Radial (1D) data see one direction of each point only, so a
+//! 1D candidate must also show that the data saw its correction: the non-rigid part of the
+//! motion it gives the calibration points may be at most `UNSEEN_RATIO` times its radial gain
+//! `sqrt(cv_nominal^2 - cv^2)` (for errors in random directions the ratio is `sqrt(3)`); a
+//! correction moving the points mostly where the encoder cannot see is refused. A parameter that ends on its bound is a finding: its bound
 //! is doubled (up to `WIDEN_STEPS` times) for as long as cross-validation improves by more than
 //! `PARSIMONY`. Below §4.3's "twice the unknowns" rule a candidate is kept only if it has full
 //! rank in every fold, and the result says by how much the rule was missed.
 
 use super::identify;
 use super::kinematics::{Frames, ParamKind, frames_into};
+use super::metrics::align::fit_rigid;
 use super::objective::{MeasuredValues, Measurements, Objective, Problem};
 use super::params::{BoundSettings, Method, ModelKind, Selection, build_model, invisible_reason};
 use super::robots::Robot;
@@ -34,6 +39,9 @@ pub const DEFAULT_FOLDS: usize = 5;
 pub const PARSIMONY: f64 = 0.01;
 /// How many times a bound that holds a parameter may be doubled.
 pub const WIDEN_STEPS: usize = 3;
+/// 1D data: the largest ratio of a correction's non-rigid point motion to its radial gain
+/// (twice the isotropic `sqrt(3)`) before the correction counts as unseen by the data.
+pub const UNSEEN_RATIO: f64 = 2.0 * 1.732_050_807_568_877_2;
 
 /// Settings of the automatic choice.
 #[derive(Debug, Clone, PartialEq)]
@@ -333,6 +341,24 @@ pub fn choose(
         .collect();
     let nominal = scored.len() - 1;
     let nominal_rms = scored[nominal].cv_rms.unwrap_or(f64::INFINITY);
+    let mut scored = scored;
+    if meas.method() == Method::OneD {
+        for c in scored.iter_mut().filter(|c| !c.selection.is_empty()) {
+            let Some(rms) = c.cv_rms.filter(|r| *r < nominal_rms) else {
+                continue;
+            };
+            let gain = (nominal_rms * nominal_rms - rms * rms).sqrt();
+            if let Ok(shape) = shape_change(robot, meas, &c.selection, bounds, &cv)
+                && shape > UNSEEN_RATIO * gain
+            {
+                c.note = Some(format!(
+                    "moves the points {shape:.3} mm (non-rigid RMS) for a radial gain of {gain:.3} mm: {:.1} times, more than {UNSEEN_RATIO:.2}, so mostly where the encoder cannot see",
+                    shape / gain
+                ));
+                c.cv_rms = None;
+            }
+        }
+    }
     let best = scored
         .iter()
         .filter_map(|c| c.cv_rms)
@@ -423,6 +449,36 @@ pub fn choose(
         cv_rms,
         below_rule,
     })
+}
+
+/// RMS of the non-rigid part of the motion a fit on all the data gives the calibration points.
+fn shape_change(
+    robot: &Robot,
+    meas: &Measurements,
+    selection: &Selection,
+    bounds: &BoundSettings,
+    cv: &Cv<'_>,
+) -> Result<f64, CalibError> {
+    let input = Stage2Input {
+        robot,
+        meas,
+        selection,
+        bounds,
+        solver: cv.solver,
+        settings: Settings::default(),
+        objective: cv.objective(),
+        relax_points_rule: true,
+    };
+    let mut fitted = stage2::fit(&input, Control::default())?;
+    let moved = fitted.problem.points_at(&fitted.report.x);
+    let before = fitted.problem.points_at(&vec![0.0; fitted.report.x.len()]);
+    let t = fit_rigid(&before, &moved).map_err(|e| CalibError::Refused(e.to_string()))?;
+    let ss: f64 = before
+        .iter()
+        .zip(&moved)
+        .map(|(b, m)| (m - t.apply(b)).norm_squared())
+        .sum();
+    Ok((ss / before.len().max(1) as f64).sqrt())
 }
 
 /// A half-width of Omega in user units (mm or degrees).

@@ -6,11 +6,14 @@
 //! 1DCAL (eq. 3.11): residuals `|p_e - p_i| - r_i` over the variables `(e, p_e)`; row
 //! `[-u_i^T J_i, u_i^T]` with `u_i = (p_e - p_i)/|p_e - p_i|`.
 //!
-//! Positions (`Objective::Positions`): residuals `p_i - (R m_i + t)` over the `N` points, with
-//! the measuring device's rigid frame `(R, t)` estimated as six extra variables. `R` is written as
-//! a small rotation `Rz(rz) Ry(ry) Rx(rx)` on top of a reference found by a closed-form rigid fit
-//! (so the angles stay far from gimbal lock), and the cost is O(N) per evaluation instead of
-//! O(N^2). Repeated readings of one pose (equal joint rows) are one pose: their pairs, whose
+//! Positions (`Objective::Positions`): residuals over the `N` points with the measuring device's
+//! rigid frame estimated as six extra variables. A closed-form rigid fit gives a reference frame,
+//! `v_i = R0 m_i + t0` in base coordinates; the variables move the model points by a small rigid
+//! motion, `r_i = Rd p_i + dt - v_i` with `Rd = Rz(rz) Ry(ry) Rx(rx)` (far from gimbal lock). The
+//! motion acts on the model, so a rotation of the whole robot (theta1) or a lift (d1) is exactly
+//! one of the frame's and the rank analysis sees the dependency. The frame reported maps measured
+//! points into the base, `p = R m + t` with `R = Rd^T R0`, `t = Rd^T (t0 - dt)`. The cost is O(N)
+//! per evaluation instead of O(N^2). Repeated readings of one pose (equal joint rows) are one pose: their pairs, whose
 //! lengths are zero on both sides, are never residuals.
 //!
 //! The solver never sees the Jacobian itself: `normal` accumulates `J^T J` and `J^T r` in blocks
@@ -176,12 +179,12 @@ impl Measurements {
     }
 }
 
-/// The reference frame of the positions objective: `R0`, `t0`, and `w_i = R0 m_i`.
+/// The reference frame of the positions objective: `R0`, `t0`, and `v_i = R0 m_i + t0`.
 #[derive(Debug, Clone)]
 struct FrameRef {
     r0: Matrix3<f64>,
     t0: Vector3<f64>,
-    w: Vec<Vector3<f64>>,
+    v: Vec<Vector3<f64>>,
 }
 
 /// `Rz(rz) Ry(ry) Rx(rx)`.
@@ -409,8 +412,8 @@ impl Problem {
                 None => (Matrix3::identity(), Vector3::zeros()),
             },
         };
-        let w = meas.iter().map(|v| r0 * v).collect();
-        self.frame = Some(FrameRef { r0, t0, w });
+        let v = meas.iter().map(|m| r0 * m + t0).collect();
+        self.frame = Some(FrameRef { r0, t0, v });
         self.last_normal = None;
         for v in out.iter_mut().skip(m) {
             *v = 0.0;
@@ -423,8 +426,9 @@ impl Problem {
     pub fn frame_at(&self, x: &[f64]) -> Option<(Matrix3<f64>, Vector3<f64>)> {
         let f = self.frame.as_ref()?;
         let m = self.selection.len();
-        let rd = small_rotation(&x[m + 3..m + 6]);
-        Some((rd * f.r0, f.t0 + Vector3::new(x[m], x[m + 1], x[m + 2])))
+        let rdt = small_rotation(&x[m + 3..m + 6]).transpose();
+        let dt = Vector3::new(x[m], x[m + 1], x[m + 2]);
+        Some((rdt * f.r0, rdt * (f.t0 - dt)))
     }
 
     /// Runs the residual sums on one thread (for callers that parallelise across problems).
@@ -576,14 +580,14 @@ impl Problem {
         self.forward(x, false);
         let n = self.meas.points();
         let mut out = Vec::with_capacity(self.residual_count());
-        if let Some((r, t)) = self.frame_at(x)
+        if let Some(f) = self.frame.as_ref()
             && self.objective() == Objective::Positions
         {
-            let MeasuredValues::Points(p) = &self.meas.values else {
-                unreachable!("positions need points")
-            };
+            let m = self.selection.len();
+            let rd = small_rotation(&x[m + 3..m + 6]);
+            let dt = Vector3::new(x[m], x[m + 1], x[m + 2]);
             for i in 0..n {
-                let d = self.pts[i] - (r * p[i] + t);
+                let d = rd * self.pts[i] + dt - f.v[i];
                 out.extend_from_slice(&[d.x, d.y, d.z]);
             }
             return out;
@@ -779,36 +783,40 @@ impl Problem {
                     .expect("positions objective has a frame");
                 let a = &x[m + 3..m + 6];
                 let (rx, ry, rz) = (rot_x(a[0]), rot_y(a[1]), rot_z(a[2]));
-                let rzy = rz * ry;
-                let t = f.t0 + Vector3::new(x[m], x[m + 1], x[m + 2]);
+                let (rzy, rd) = (rz * ry, rz * ry * rx);
+                let dt = Vector3::new(x[m], x[m + 1], x[m + 2]);
                 for i in lo..hi {
-                    let w1 = rx * f.w[i];
-                    let w2 = ry * w1;
-                    let w3 = rz * w2;
-                    let r = self.pts[i] - w3 - t;
+                    let p1 = rx * self.pts[i];
+                    let p2 = ry * p1;
+                    let p3 = rz * p2;
+                    let r = p3 + dt - f.v[i];
                     cost += r.norm_squared();
                     if let Some(g) = gather.as_mut() {
-                        // d(R w)/d(rx, ry, rz), columns.
+                        // d(Rd p)/d(rx, ry, rz), and Rd times each error column of dp/de.
                         let dr = [
-                            rzy * Vector3::x().cross(&w1),
-                            rz * Vector3::y().cross(&w2),
-                            Vector3::z().cross(&w3),
+                            rzy * Vector3::x().cross(&p1),
+                            rz * Vector3::y().cross(&p2),
+                            Vector3::z().cross(&p3),
                         ];
                         let ji = &self.jac[i * 3 * m..(i + 1) * 3 * m];
-                        for k in 0..3 {
-                            let row = g.rows;
-                            for c in 0..m {
-                                g.g[c * BLOCK_ROWS + row] = ji[k * m + c];
+                        let row0 = g.rows;
+                        for c in 0..m {
+                            let col = rd * Vector3::new(ji[c], ji[m + c], ji[2 * m + c]);
+                            for k in 0..3 {
+                                g.g[c * BLOCK_ROWS + row0 + k] = col[k];
                             }
+                        }
+                        for k in 0..3 {
+                            let row = row0 + k;
                             for c in 0..3 {
-                                g.g[(m + c) * BLOCK_ROWS + row] = if c == k { -1.0 } else { 0.0 };
-                                g.g[(m + 3 + c) * BLOCK_ROWS + row] = -dr[c][k];
+                                g.g[(m + c) * BLOCK_ROWS + row] = if c == k { 1.0 } else { 0.0 };
+                                g.g[(m + 3 + c) * BLOCK_ROWS + row] = dr[c][k];
                             }
                             g.r[row] = r[k];
-                            g.rows += 1;
-                            if g.rows == BLOCK_ROWS {
-                                g.flush(out);
-                            }
+                        }
+                        g.rows += 3;
+                        if g.rows + 3 > BLOCK_ROWS {
+                            g.flush(out);
                         }
                     }
                 }
@@ -1040,7 +1048,23 @@ mod tests {
         let mut x = vec![0.003; 13];
         x[7..10].copy_from_slice(&[0.4, -0.2, 0.7]);
         x[10..].copy_from_slice(&[0.01, -0.02, 0.015]);
-        check_normal_equations(p, x);
+        check_normal_equations(p.clone(), x.clone());
+        // The frame reported maps every measured point onto its model point up to the residual.
+        let mut p = p;
+        let (r, t) = p.frame_at(&x).unwrap();
+        let pts = p.points_at(&x);
+        let res = p.residuals(&x);
+        let MeasuredValues::Points(m) = &p.measurements().values else {
+            unreachable!()
+        };
+        for i in 0..pts.len() {
+            let via_frame = (pts[i] - (r * m[i] + t)).norm();
+            let direct = Vector3::new(res[3 * i], res[3 * i + 1], res[3 * i + 2]).norm();
+            assert!(
+                (via_frame - direct).abs() < 1e-9,
+                "{i}: {via_frame} vs {direct}"
+            );
+        }
     }
 
     #[test]

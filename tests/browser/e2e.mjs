@@ -287,6 +287,37 @@ async function main() {
     assert(urdfText.includes('<robot name="HP20D_calibrated">'), `URDF export starts: ${urdfText.slice(0, 80)}`);
   });
 
+  await test('Auto: Stage 2 chooses the parameters by cross-validation and lists every candidate', async () => {
+    await page.click('#model-auto');
+    assert((await checkedParams(page)).length === 0, 'Auto leaves the choice to the server');
+    assert(await page.isVisible('#auto-note'), 'the Auto note is shown');
+    assert(await page.isDisabled('#run-stage1'), 'Stage 1 is disabled under Auto');
+    const before = await page.textContent('#results').catch(() => '');
+    await page.click('#run-stage2');
+    const id = await waitForJobResult(page, 'identify', stage2Id);
+    assert(id && id !== stage2Id, `no new job (${id}); page said: ${before.slice(0, 80)}`);
+    const job = await apiJson(`/api/jobs/${id}`);
+    assert(job.status === 'succeeded', `auto job ${id} is ${job.status}: ${job.error}`);
+    assert(job.request.model === 'auto' && job.request.params === undefined, `request sent ${JSON.stringify(job.request)}`);
+    const a = job.result.auto;
+    assert(a && Array.isArray(a.candidates) && a.candidates.length >= 4, `no auto section: ${JSON.stringify(job.result).slice(0, 200)}`);
+    await page.waitForSelector('#auto-table tbody tr[data-candidate]');
+    const shown = await page.$$eval('#auto-table tbody tr[data-candidate]', (trs) => trs.map((tr) => ({ name: tr.dataset.candidate, chosen: tr.classList.contains('chosen'), cv: tr.querySelector('[data-col="cv"]').textContent.trim() })));
+    assert(shown.length === a.candidates.length, `table shows ${shown.length} candidates, API ${a.candidates.length}`);
+    assert(shown.filter((r) => r.chosen).map((r) => r.name).join() === a.chosen, `chosen row ${JSON.stringify(shown.filter((r) => r.chosen))}, API ${a.chosen}`);
+    for (const c of a.candidates) {
+      const row = shown.find((r) => r.name === c.name);
+      assert(row && (c.cv_rms_mm === null ? row.cv === '—' : matchesDisplayed(row.cv, c.cv_rms_mm)), `${c.name}: shown ${row && row.cv}, API ${c.cv_rms_mm}`);
+    }
+    const rows = await page.$$eval('#result-table tbody tr[data-param]', (trs) => trs.map((tr) => tr.dataset.param));
+    assert(JSON.stringify(rows) === JSON.stringify(job.result.parameters.map((p) => p.name)), `result rows ${rows}, API ${job.result.parameters.map((p) => p.name)}`);
+    assert((await page.textContent('#auto-reason')).includes('cross-validated'), 'the reason is shown');
+    log(`auto job ${id}: chose ${a.chosen} (${a.parameters.length} parameters) of ${a.candidates.length} candidates, cv ${a.cv_rms_mm} mm`);
+    await shoot(page, 'auto-1280-full.png');
+    await page.click('#model-dh-');
+    assert(!(await page.isDisabled('#run-stage1')), 'Stage 1 is enabled again after leaving Auto');
+  });
+
   await test('Stage 1 with 14 parameters, then "Freeze flagged" unchecks exactly the flagged ones', async () => {
     await page.fill('#starts', process.env.KINCAL_E2E_STARTS || '8');
     await page.$$eval('#param-grid input[data-param]', (xs, want) => {
