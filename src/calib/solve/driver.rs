@@ -53,10 +53,12 @@ pub(crate) fn run<M: Method, P: LeastSquares + ?Sized>(
             break Termination::GradientTolerance;
         }
         let step = method.propose(&state, &free, bounds);
-        let pred = step.as_ref().map_or(f64::NAN, |s| s.pred);
-        if !(pred > settings.ftol * state.cost * 1e-3)
-            && nothing_to_gain(&state, &free, bounds, settings)
-        {
+        // A step that promises (next to) nothing ends the solve only if the model agrees that
+        // nothing is left anywhere in the box; otherwise the step was too restricted.
+        let promising = step
+            .as_ref()
+            .is_some_and(|s| s.pred > settings.ftol * state.cost * 1e-3);
+        if !promising && nothing_to_gain(&state, &free, bounds, settings) {
             break Termination::CostTolerance;
         }
         let Some(step) = step.filter(|s| s.pred > 0.0) else {

@@ -47,7 +47,8 @@ impl Method for Marquardt {
     }
 
     fn accept(&mut self, actual: f64, _: &Step) -> bool {
-        if !(actual > 0.0) {
+        let gained = actual > 0.0;
+        if !gained {
             return false;
         }
         self.failures = 0;

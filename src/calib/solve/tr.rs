@@ -53,7 +53,8 @@ impl Method for TrustRegion {
 
     fn accept(&mut self, actual: f64, step: &Step) -> bool {
         let rho = actual / step.pred;
-        if !(rho >= self.settings.eta1) {
+        let good = rho >= self.settings.eta1;
+        if !good {
             return false;
         }
         if rho > self.settings.eta2 {

@@ -4,11 +4,14 @@
 use super::assert_honest;
 use crate::calib::solve::{Bounds, Control, LeastSquares, Report, Settings, SolverKind, solve};
 
-/// Residuals and their row-major Jacobian from a function of `x`.
+/// Residuals and their row-major Jacobian at `x`.
+type Eval = fn(&[f64]) -> (Vec<f64>, Vec<f64>);
+
+/// A problem given by its `Eval`.
 struct Classic {
     dim: usize,
     residuals: usize,
-    eval: fn(&[f64]) -> (Vec<f64>, Vec<f64>),
+    eval: Eval,
 }
 
 impl LeastSquares for Classic {
