@@ -71,22 +71,24 @@ pub(crate) fn feasible_step(
             }
             return None;
         };
-        let t = fraction_inside(&xt, &leg, &moving, bounds);
+        let (t, limiting) = fraction_inside(&xt, &leg, &moving, bounds);
         for &k in &moving {
             xt[k] += t * leg[k];
         }
-        if t >= 1.0 {
+        if limiting.is_none() {
             break;
         }
         cut = true;
-        // Hold every variable the leg has brought to a bound it was heading for.
+        // Hold every variable the leg has brought to a bound it was heading for (at least the
+        // one that limited it, so each leg holds one more).
         moving.retain(|&k| {
             let room = if leg[k] > 0.0 {
                 bounds.upper[k] - xt[k]
             } else {
                 xt[k] - bounds.lower[k]
             };
-            let stop = leg[k] != 0.0 && room <= 1e-12 * (bounds.upper[k] - bounds.lower[k]);
+            let reached = room <= 1e-12 * (bounds.upper[k] - bounds.lower[k]);
+            let stop = limiting == Some(k) || (leg[k] != 0.0 && reached);
             if stop {
                 xt[k] = if leg[k] > 0.0 {
                     bounds.upper[k]
@@ -124,7 +126,7 @@ fn cauchy_step(state: &Linearised, free: &[usize], bounds: &Bounds) -> Option<St
         return None;
     };
     let dir = unscale(state, free, &(-gs * length))?;
-    let t = fraction_inside(&state.x, &dir, free, bounds);
+    let (t, _) = fraction_inside(&state.x, &dir, free, bounds);
     let xt = (0..state.dim).map(|k| state.x[k] + t * dir[k]).collect();
     Some(Step::new(state, xt, bounds, t < 1.0))
 }
@@ -138,9 +140,15 @@ fn unscale(state: &Linearised, free: &[usize], s: &DVector<f64>) -> Option<Vec<f
     out.iter().all(|v| v.is_finite()).then_some(out)
 }
 
-/// The largest `t` in `[0, 1]` with `x + t dx` in the box (over `moving`).
-fn fraction_inside(x: &[f64], dx: &[f64], moving: &[usize], bounds: &Bounds) -> f64 {
-    let mut t: f64 = 1.0;
+/// The largest `t` in `[0, 1]` with `x + t dx` in the box (over `moving`), and the variable
+/// that limits it (`None` if the whole step fits).
+fn fraction_inside(
+    x: &[f64],
+    dx: &[f64],
+    moving: &[usize],
+    bounds: &Bounds,
+) -> (f64, Option<usize>) {
+    let (mut t, mut limiting) = (1.0, None);
     for &k in moving {
         let d = dx[k];
         let room = if d > 0.0 {
@@ -150,9 +158,12 @@ fn fraction_inside(x: &[f64], dx: &[f64], moving: &[usize], bounds: &Bounds) -> 
         } else {
             continue;
         };
-        t = t.min((room / d).max(0.0));
+        let tk = (room / d).max(0.0);
+        if tk < t {
+            (t, limiting) = (tk, Some(k));
+        }
     }
-    t
+    (t, limiting)
 }
 
 /// Exact solution of the scaled trust-region subproblem `min g.s + s.H.s/2, |s| <= radius`

@@ -24,7 +24,7 @@ const KINDS: [ParamKind; 10] = [
 ];
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
     #[test]
     fn trust_region_ends_no_higher_than_levenberg_marquardt_and_neither_claims_false_convergence(
