@@ -60,9 +60,11 @@ impl SolverKind {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
     pub max_iterations: usize,
-    /// Stop when the (predicted or actual) relative cost decrease falls below this.
+    /// Stop when the (predicted or actual) relative cost decrease falls below this and the
+    /// model can gain no more than this fraction of the cost anywhere in the box.
     pub ftol: f64,
-    /// Stop when the scaled step is this small relative to the scaled point.
+    /// Stop when the scaled step (or the trust radius) is this small relative to the scaled
+    /// point; after an accepted step only if the model, too, has nothing left to gain.
     pub xtol: f64,
     /// Stop when the scaled projected gradient is this small relative to the cost.
     pub gtol: f64,
@@ -70,8 +72,9 @@ pub struct Settings {
     pub eta2: f64,
     pub gamma1: f64,
     pub gamma2: f64,
-    /// Build the normal equations at each trial point at once (saves a pass when steps are
-    /// mostly accepted, as in Stage 2; Stage 1's far starts reject more, so it turns this off).
+    /// Build the normal equations at each trial point at once, in both methods (saves a pass
+    /// when steps are mostly accepted, as in Stage 2; Stage 1's far starts reject more, so it
+    /// turns this off).
     pub linearise_trials: bool,
 }
 
