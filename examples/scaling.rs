@@ -1,8 +1,9 @@
 //! Stage 2 time and peak memory as the number of 3DCAL points grows (HP20D DH(-)):
-//! `cargo run --release --example scaling -- 50 500 1000 2000 5000`. Peak memory is the
+//! `cargo run --release --example scaling -- 50 500 1000 2000 5000 [positions]` (eq. 3.9's
+//! distances unless `positions` is given). Peak memory is the
 //! process's high-water mark (VmHWM), so run one size per process for a clean figure.
 
-use kincal::calib::objective::Measurements;
+use kincal::calib::objective::{Measurements, Objective};
 use kincal::calib::params::{BoundSettings, Method, ModelKind, build_model};
 use kincal::calib::robots::find_preset;
 use kincal::calib::solve::{Control, Settings, SolverKind};
@@ -35,7 +36,11 @@ fn main() {
         .skip(1)
         .filter_map(|a| a.parse().ok())
         .collect();
-    println!("points,distances,iterations,solve_s,peak_rss_mb,rms_after_mm");
+    let objective = std::env::args()
+        .skip(1)
+        .find_map(|a| Objective::parse(&a))
+        .unwrap_or_default();
+    println!("objective,points,residuals,iterations,solve_s,peak_rss_mb,rms_after_mm");
     for n in if sizes.is_empty() {
         vec![50, 500, 1000, 2000, 5000]
     } else {
@@ -52,12 +57,15 @@ fn main() {
             bounds: &bounds,
             solver: SolverKind::TrustRegion,
             settings: Settings::default(),
+            objective,
+            relax_points_rule: false,
         };
         let t = Instant::now();
         let res = calibrate(&input, Control::default()).unwrap();
         let secs = t.elapsed().as_secs_f64();
         println!(
-            "{n},{},{},{secs:.3},{:.1},{:.4}",
+            "{},{n},{},{},{secs:.4},{:.1},{:.4}",
+            objective.as_str(),
             n * (n - 1) / 2,
             res.report.iterations,
             peak_rss_mb(),

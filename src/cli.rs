@@ -235,7 +235,13 @@ pub fn model_cmd(
 ) -> Result<()> {
     let robot = robot.load()?;
     let kind = ModelKind::parse(model)
-        .with_context(|| format!("unknown model '{model}': use dh, dh- or dh--"))?;
+        .with_context(|| {
+            if model.trim().eq_ignore_ascii_case("auto") {
+                "model auto depends on the data: `kincal calibrate --model auto` chooses it by cross-validation and lists every candidate".to_string()
+            } else {
+                format!("unknown model '{model}': use dh, dh- or dh--")
+            }
+        })?;
     let m = build_model(&robot, kind, calibrate_tool);
     let doc = json!({
         "robot": robot.name,
