@@ -1,12 +1,29 @@
-//! Calibration CSV files: `q1..qn,x,y,z` (3D) or `q1..qn,r` (1D), degrees and millimetres, one row
-//! per configuration, with optional `group` and `pose` columns for validation sets.
-//! A UTF-8 BOM and CRLF line ends are accepted. Every error names the line and column.
+//! Calibration files: one row per configuration, joint readings `q1..qn` and either positions
+//! `x,y,z` (3D) or radial distances `r` (1D), with optional `group`, `pose` and `test` labels.
+//!
+//! kincal's own format has a header and commas, in degrees and millimetres. Other layouts are
+//! read with `ParseOptions`: a length unit (mm, m, in) and an angle unit (deg, rad) converted
+//! while parsing, a delimiter (comma, semicolon, tab, whitespace; detected from the first
+//! non-blank line unless given), and column names for a file without a header (`-` skips a
+//! column). `parse_paired` reads a file of joints beside a file of positions, row by row.
+//! A UTF-8 BOM and CRLF line ends are accepted. Every error names the file, line and column.
+
+mod options;
+mod paired;
+mod rows;
+
+pub use options::{
+    AngleUnit, ConvertedFrom, Delimiter, LABEL_COLUMNS, LengthUnit, ParseOptions, SKIP,
+    VALUE_COLUMNS, parse_columns,
+};
+pub use paired::parse_paired;
 
 use crate::calib::objective::Measurements;
 use crate::calib::params::Method;
+use rows::{Row, check_width, char_name, foreign_char, read_rows};
 use std::fmt;
 
-/// A parsed calibration or validation dataset, in the units of the file (degrees, mm).
+/// A parsed calibration or validation dataset, in degrees and mm whatever the file's units.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
     pub kind: Method,
@@ -19,6 +36,10 @@ pub struct Dataset {
     pub group: Option<Vec<String>>,
     /// Optional `pose` column: rows sharing a commanded pose (ISO 9283).
     pub pose: Option<Vec<String>>,
+    /// Optional `test` column: validation rows of one test (step, cube, roll of Table 4.3).
+    pub test: Option<Vec<String>>,
+    /// The line each row came from (in the joints file of a pair).
+    pub lines: Vec<u64>,
 }
 
 impl Dataset {
@@ -38,11 +59,74 @@ impl Dataset {
             Method::OneD => Measurements::one_d(self.joints, q, self.values.clone()),
         }
     }
+
+    /// The pose of each row: rows with identical joint readings (exact equality after parsing)
+    /// are repeated readings of one pose. Poses are numbered 0.. in order of first appearance.
+    pub fn pose_ids(&self) -> Vec<usize> {
+        let mut seen = std::collections::HashMap::new();
+        (0..self.points())
+            .map(|i| {
+                // 0.0 and -0.0 are the same reading.
+                let key: Vec<u64> = self.q_row(i).iter().map(|v| (v + 0.0).to_bits()).collect();
+                let next = seen.len();
+                *seen.entry(key).or_insert(next)
+            })
+            .collect()
+    }
+
+    /// Pose labels for ISO 9283: the `pose` column if there is one, else the repeated readings
+    /// of `pose_ids`, each named by the line of its first row (`line 2`).
+    pub fn pose_labels(&self) -> Vec<String> {
+        if let Some(p) = &self.pose {
+            return p.clone();
+        }
+        let ids = self.pose_ids();
+        let mut first = Vec::new();
+        for (i, &id) in ids.iter().enumerate() {
+            if id == first.len() {
+                first.push(self.lines.get(i).copied().unwrap_or(i as u64 + 1));
+            }
+        }
+        ids.iter().map(|&id| format!("line {}", first[id])).collect()
+    }
+
+    /// The dataset in kincal's own format (header, commas, degrees, mm); numbers are written
+    /// as the shortest text that reads back to the same value.
+    pub fn to_csv(&self) -> String {
+        let mut head: Vec<String> = (1..=self.joints).map(|i| format!("q{i}")).collect();
+        let vals: &[&str] = if self.kind == Method::ThreeD {
+            &["x", "y", "z"]
+        } else {
+            &["r"]
+        };
+        head.extend(vals.iter().map(|s| s.to_string()));
+        let labels: Vec<(&str, &Vec<String>)> = [
+            ("group", &self.group),
+            ("pose", &self.pose),
+            ("test", &self.test),
+        ]
+        .into_iter()
+        .filter_map(|(n, v)| v.as_ref().map(|v| (n, v)))
+        .collect();
+        head.extend(labels.iter().map(|(n, _)| n.to_string()));
+        let mut w = csv::Writer::from_writer(Vec::new());
+        let _ = w.write_record(&head);
+        for i in 0..self.points() {
+            let mut rec: Vec<String> = self.q_row(i).iter().map(|v| v.to_string()).collect();
+            let k = vals.len();
+            rec.extend(self.values[i * k..(i + 1) * k].iter().map(|v| v.to_string()));
+            rec.extend(labels.iter().map(|(_, v)| v[i].clone()));
+            let _ = w.write_record(&rec);
+        }
+        String::from_utf8(w.into_inner().unwrap_or_default()).unwrap_or_default()
+    }
 }
 
-/// A refusal of a CSV file, with its place.
+/// A refusal of a file, with its place.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct DatasetError {
+    /// Which file, when there are two (a pair of joints and positions).
+    pub file: Option<String>,
     pub line: Option<u64>,
     pub column: Option<usize>,
     pub message: String,
@@ -50,6 +134,9 @@ pub struct DatasetError {
 
 impl fmt::Display for DatasetError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if let Some(file) = &self.file {
+            write!(f, "{file}: ")?;
+        }
         match (self.line, self.column) {
             (Some(l), Some(c)) => write!(f, "line {l}, column {c}: {}", self.message),
             (Some(l), None) => write!(f, "line {l}: {}", self.message),
@@ -61,7 +148,17 @@ impl fmt::Display for DatasetError {
 impl std::error::Error for DatasetError {}
 
 fn err(line: Option<u64>, column: Option<usize>, message: impl Into<String>) -> DatasetError {
+    err_in(None, line, column, message)
+}
+
+pub(crate) fn err_in(
+    file: Option<&str>,
+    line: Option<u64>,
+    column: Option<usize>,
+    message: impl Into<String>,
+) -> DatasetError {
     DatasetError {
+        file: file.map(str::to_owned),
         line,
         column,
         message: message.into(),
@@ -71,197 +168,257 @@ fn err(line: Option<u64>, column: Option<usize>, message: impl Into<String>) -> 
 /// Fewest rows a dataset may have at all; the solver asks for more (twice the parameters).
 pub const MIN_ROWS: usize = 3;
 
+/// Which column holds what, by index into the row's column names.
 struct Layout {
     kind: Method,
     joints: usize,
+    q_cols: Vec<usize>,
     value_cols: Vec<usize>,
-    group_col: Option<usize>,
-    pose_col: Option<usize>,
+    label_cols: [Option<usize>; 3],
 }
 
-fn layout(header: &[String]) -> Result<Layout, DatasetError> {
-    let line = Some(1);
-    let mut joints = 0;
-    while joints < header.len() && header[joints] == format!("q{}", joints + 1) {
-        joints += 1;
+/// A layout refusal: a message and the column it is about (an index into the names).
+struct LayoutError(Option<usize>, String);
+
+fn layout(names: &[String]) -> Result<Layout, LayoutError> {
+    let find = |name: &str| names.iter().position(|h| h == name);
+    let mut q_cols = Vec::new();
+    while let Some(c) = find(&format!("q{}", q_cols.len() + 1)) {
+        q_cols.push(c);
     }
+    let joints = q_cols.len();
     if joints == 0 {
-        return Err(err(
-            line,
-            Some(1),
+        let first = names.first().map(String::as_str).unwrap_or("");
+        return Err(LayoutError(
+            Some(0),
             format!(
-                "header must start with q1,q2,...: found '{}'; expected q1,...,qn,x,y,z (3D) or q1,...,qn,r (1D)",
-                header.first().map(String::as_str).unwrap_or("")
+                "no joint columns: found '{first}' where q1 was expected; expected q1,...,qn,x,y,z (3D) or q1,...,qn,r (1D)"
             ),
         ));
     }
-    let find = |name: &str| header.iter().position(|h| h == name);
-    let rest: Vec<&str> = header[joints..].iter().map(String::as_str).collect();
-    let known = ["x", "y", "z", "r", "group", "pose"];
-    if let Some((i, h)) = rest.iter().enumerate().find(|(_, h)| !known.contains(h)) {
-        return Err(err(
-            line,
-            Some(joints + i + 1),
+    let is_q = |h: &str| h.strip_prefix('q').is_some_and(|d| d.parse::<usize>().is_ok());
+    for (i, h) in names.iter().enumerate() {
+        let known = VALUE_COLUMNS.contains(&h.as_str()) || LABEL_COLUMNS.contains(&h.as_str());
+        if h == SKIP || known || (is_q(h) && q_cols.contains(&i)) {
+            continue;
+        }
+        let msg = if is_q(h) {
+            format!("column '{h}' without the joints before it (q1..q{joints} were found)")
+        } else {
             format!(
-                "unknown column '{h}' after q1..q{joints}; allowed are x,y,z (3D), r (1D), group, pose"
-            ),
-        ));
+                "unknown column '{h}'; allowed are q1..qn, x,y,z (3D), r (1D), group, pose, test, and '-' to skip a column"
+            )
+        };
+        return Err(LayoutError(Some(i), msg));
     }
-    for name in known {
-        if rest.iter().filter(|h| **h == name).count() > 1 {
-            return Err(err(line, None, format!("column '{name}' appears twice")));
+    for (i, h) in names.iter().enumerate() {
+        if h != SKIP && names[..i].contains(h) {
+            return Err(LayoutError(Some(i), format!("column '{h}' appears twice")));
         }
     }
     let (kind, value_cols) = match (find("x"), find("y"), find("z"), find("r")) {
         (Some(x), Some(y), Some(z), None) => (Method::ThreeD, vec![x, y, z]),
         (None, None, None, Some(r)) => (Method::OneD, vec![r]),
-        (_, _, _, Some(_)) => {
-            return Err(err(
-                line,
-                None,
-                "a file has either x,y,z (3D) or r (1D) columns, not both",
+        (_, _, _, Some(r)) => {
+            return Err(LayoutError(
+                Some(r),
+                "a file has either x,y,z (3D) or r (1D) columns, not both".into(),
             ));
         }
-        _ => {
-            return Err(err(
-                line,
-                None,
+        (x, y, z, None) => {
+            let missing: Vec<&str> = [("x", x), ("y", y), ("z", z)]
+                .iter()
+                .filter(|(_, c)| c.is_none())
+                .map(|(n, _)| *n)
+                .collect();
+            let msg = if missing.len() == 3 {
                 format!(
-                    "after q1..q{joints} the header needs x,y,z (3D positions) or r (1D radial distances)"
-                ),
-            ));
+                    "after q1..q{joints} the columns need x,y,z (3D positions) or r (1D radial distances)"
+                )
+            } else {
+                format!("missing column {}: 3D positions need x, y and z", missing.join(", "))
+            };
+            return Err(LayoutError(None, msg));
         }
     };
     Ok(Layout {
         kind,
         joints,
+        q_cols,
         value_cols,
-        group_col: find("group"),
-        pose_col: find("pose"),
+        label_cols: LABEL_COLUMNS.map(find),
     })
 }
 
-fn number(field: &str, line: u64, col: usize, name: &str) -> Result<f64, DatasetError> {
-    let t = field.trim();
-    if t.is_empty() {
-        return Err(err(Some(line), Some(col), format!("'{name}' is empty")));
+/// One field and where it came from.
+struct Cell<'a> {
+    text: &'a str,
+    file: Option<&'a str>,
+    line: u64,
+    col: usize,
+    delimiter: Delimiter,
+}
+
+impl Cell<'_> {
+    fn error(&self, message: impl Into<String>) -> DatasetError {
+        err_in(self.file, Some(self.line), Some(self.col), message)
     }
-    let v: f64 = t.parse().map_err(|_| {
-        err(
-            Some(line),
-            Some(col),
-            format!("'{name}' value '{}' is not a number", truncate(t)),
-        )
-    })?;
-    if !v.is_finite() {
-        return Err(err(
-            Some(line),
-            Some(col),
-            format!("'{name}' value '{}' is not finite", truncate(t)),
-        ));
+
+    fn number(&self, name: &str, scale: f64, hint: &str) -> Result<f64, DatasetError> {
+        let t = self.text.trim();
+        if t.is_empty() {
+            return Err(self.error(format!("'{name}' is empty")));
+        }
+        let v: f64 = match t.parse() {
+            Ok(v) => v,
+            Err(_) => {
+                return Err(self.error(match foreign_char(t, self.delimiter) {
+                    Some(c) => format!(
+                        "mixed delimiters: '{name}' value '{}' contains {} though the file is {}-separated",
+                        truncate(t),
+                        char_name(c),
+                        self.delimiter
+                    ),
+                    None => format!("'{name}' value '{}' is not a number{hint}", truncate(t)),
+                }));
+            }
+        };
+        if !v.is_finite() {
+            return Err(self.error(format!("'{name}' value '{}' is not finite", truncate(t))));
+        }
+        Ok(v * scale)
     }
-    Ok(v)
 }
 
 fn truncate(s: &str) -> String {
     s.chars().take(40).collect()
 }
 
-/// Parses and checks a calibration CSV. `max_rows` bounds the number of data rows.
-pub fn parse_csv(bytes: &[u8], max_rows: usize) -> Result<Dataset, DatasetError> {
-    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
-    if std::str::from_utf8(bytes).is_err() {
-        return Err(err(None, None, "the file is not UTF-8 text"));
-    }
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .from_reader(bytes);
-    let mut records = rdr.records();
-    let header: Vec<String> = match records.next() {
-        None => return Err(err(None, None, "the file is empty: expected a header line")),
-        Some(Err(e)) => return Err(csv_err(e)),
-        Some(Ok(r)) => r.iter().map(|h| h.to_ascii_lowercase()).collect(),
-    };
-    let lay = layout(&header)?;
-    let width = header.len();
+/// Builds a dataset from `n` rows whose cells `cell(row, column)` gives; `line(row)` is the
+/// row's line as `Dataset::lines` records it.
+fn build<'a>(
+    names: &[String],
+    lay: &Layout,
+    n: usize,
+    opts: &ParseOptions,
+    hint: &str,
+    cell: impl Fn(usize, usize) -> Cell<'a>,
+    line: impl Fn(usize) -> u64,
+) -> Result<Dataset, DatasetError> {
     let mut data = Dataset {
         kind: lay.kind,
         joints: lay.joints,
-        q_deg: Vec::new(),
-        values: Vec::new(),
-        group: lay.group_col.map(|_| Vec::new()),
-        pose: lay.pose_col.map(|_| Vec::new()),
+        q_deg: Vec::with_capacity(n * lay.joints),
+        values: Vec::with_capacity(n * lay.value_cols.len()),
+        group: None,
+        pose: None,
+        test: None,
+        lines: Vec::with_capacity(n),
     };
-    for rec in records {
-        let rec = rec.map_err(csv_err)?;
-        let line = rec.position().map(|p| p.line()).unwrap_or(0);
-        if rec.len() == 1 && rec[0].is_empty() {
-            continue;
-        }
-        if rec.len() != width {
-            return Err(err(
-                Some(line),
-                None,
-                format!(
-                    "row has {} columns but the header has {width} ({})",
-                    rec.len(),
-                    header.join(",")
-                ),
-            ));
-        }
-        if data.points() >= max_rows {
-            return Err(err(
-                Some(line),
-                None,
-                format!("too many rows: at most {max_rows} configurations are accepted"),
-            ));
-        }
-        for j in 0..lay.joints {
-            data.q_deg.push(number(&rec[j], line, j + 1, &header[j])?);
+    let mut labels: [Option<Vec<String>>; 3] = lay.label_cols.map(|c| c.map(|_| Vec::new()));
+    let mm = opts.length_unit.mm_per_unit();
+    for i in 0..n {
+        for &c in &lay.q_cols {
+            let at = cell(i, c);
+            let v = opts.angle_unit.to_deg(at.number(&names[c], 1.0, hint)?);
+            if v.abs() > 720.0 {
+                return Err(at.error(format!(
+                    "joint reading {v} deg is beyond +-720 deg: is the angle unit right (deg or rad)?"
+                )));
+            }
+            data.q_deg.push(v);
         }
         for &c in &lay.value_cols {
-            let v = number(&rec[c], line, c + 1, &header[c])?;
+            let at = cell(i, c);
+            let v = at.number(&names[c], mm, hint)?;
             if lay.kind == Method::OneD && v <= 0.0 {
-                return Err(err(
-                    Some(line),
-                    Some(c + 1),
-                    format!("radial distance 'r' must be positive, got {v}"),
-                ));
+                return Err(at.error(format!("radial distance 'r' must be positive, got {v}")));
             }
             data.values.push(v);
         }
-        for (col, out) in [
-            (lay.group_col, &mut data.group),
-            (lay.pose_col, &mut data.pose),
-        ] {
+        for (col, out) in lay.label_cols.iter().zip(labels.iter_mut()) {
             if let (Some(c), Some(v)) = (col, out.as_mut()) {
-                if rec[c].is_empty() {
-                    return Err(err(
-                        Some(line),
-                        Some(c + 1),
-                        format!("'{}' is empty", header[c]),
-                    ));
+                let at = cell(i, *c);
+                if at.text.is_empty() {
+                    return Err(at.error(format!("'{}' is empty", names[*c])));
                 }
-                v.push(rec[c].to_string());
+                v.push(at.text.to_string());
             }
         }
+        data.lines.push(line(i));
     }
-    check_whole(&data)?;
+    let [group, pose, test] = labels;
+    (data.group, data.pose, data.test) = (group, pose, test);
+    check_whole(&data, opts)?;
     Ok(data)
 }
 
-fn csv_err(e: csv::Error) -> DatasetError {
-    let line = e.position().map(|p| p.line());
-    let message = match e.kind() {
-        csv::ErrorKind::Utf8 { .. } => "the row is not valid UTF-8 text".to_string(),
-        _ => format!("malformed CSV: {e}"),
-    };
-    err(line, None, message)
+/// Parses a calibration CSV in kincal's own format. `max_rows` bounds the number of data rows.
+pub fn parse_csv(bytes: &[u8], max_rows: usize) -> Result<Dataset, DatasetError> {
+    parse(bytes, &ParseOptions::default(), max_rows)
 }
 
-fn check_whole(data: &Dataset) -> Result<(), DatasetError> {
+/// Parses one file read as `opts` says. `max_rows` bounds the number of data rows.
+pub fn parse(bytes: &[u8], opts: &ParseOptions, max_rows: usize) -> Result<Dataset, DatasetError> {
+    let file = read_rows(bytes, opts.delimiter, None)?;
+    let d = file.delimiter;
+    let (names, body, hint): (Vec<String>, &[Row], &str) = match &opts.columns {
+        Some(cols) => (
+            cols.clone(),
+            &file.rows[..],
+            " (with columns given, the file must not have a header line)",
+        ),
+        None => match file.rows.split_first() {
+            None => return Err(err(None, None, "the file is empty: expected a header line")),
+            Some((h, rest)) => (
+                h.fields.iter().map(|f| f.to_ascii_lowercase()).collect(),
+                rest,
+                "",
+            ),
+        },
+    };
+    let header_line = (opts.columns.is_none()).then(|| file.rows[0].line);
+    let lay = layout(&names).map_err(|LayoutError(col, mut m)| match header_line {
+        Some(l) => {
+            if let (1, Some(c)) = (names.len(), foreign_char(&names[0], d)) {
+                m += &format!(
+                    " (the header line contains {} but is read as {d}-separated: is the delimiter right?)",
+                    char_name(c)
+                );
+            }
+            err(Some(l), col.map(|c| c + 1), m)
+        }
+        None => err(None, None, format!("columns '{}': {m}", names.join(","))),
+    })?;
+    if body.len() > max_rows {
+        return Err(err(
+            Some(body[max_rows].line),
+            None,
+            format!("too many rows: at most {max_rows} configurations are accepted"),
+        ));
+    }
+    let expected = names.join(",");
+    for row in body {
+        check_width(row, names.len(), d, None, &expected)?;
+    }
+    build(
+        &names,
+        &lay,
+        body.len(),
+        opts,
+        hint,
+        |i, c| Cell {
+            text: &body[i].fields[c],
+            file: None,
+            line: body[i].line,
+            col: c + 1,
+            delimiter: d,
+        },
+        |i| body[i].line,
+    )
+}
+
+fn check_whole(data: &Dataset, opts: &ParseOptions) -> Result<(), DatasetError> {
     let n = data.points();
     if n < MIN_ROWS {
         return Err(err(
@@ -273,27 +430,17 @@ fn check_whole(data: &Dataset) -> Result<(), DatasetError> {
         ));
     }
     let max_q = data.q_deg.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    if let Some(i) = data.q_deg.iter().position(|v| v.abs() > 720.0) {
-        return Err(err(
-            Some(i as u64 / data.joints as u64 + 2),
-            Some(i % data.joints + 1),
-            format!(
-                "joint reading {} deg is beyond +-720 deg: joint values must be in degrees",
-                data.q_deg[i]
-            ),
-        ));
-    }
-    if n >= 5 && max_q <= std::f64::consts::TAU + 1e-9 {
+    if opts.angle_unit == AngleUnit::Deg && n >= 5 && max_q <= std::f64::consts::TAU + 1e-9 {
         return Err(err(
             None,
             None,
             format!(
-                "every joint reading lies within +-{max_q:.3}: these look like radians, but kincal expects degrees"
+                "every joint reading lies within +-{max_q:.3}: these look like radians, but degrees are expected (give the angle unit rad: --angle-unit rad, API angle_unit=rad)"
             ),
         ));
     }
     let max_v = data.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    if max_v < 5.0 {
+    if opts.length_unit == LengthUnit::Mm && max_v < 5.0 {
         let cols = if data.kind == Method::ThreeD {
             "x,y,z"
         } else {
@@ -303,55 +450,35 @@ fn check_whole(data: &Dataset) -> Result<(), DatasetError> {
             None,
             None,
             format!(
-                "every {cols} value is below 5 (largest {max_v}): these look like metres, but kincal expects millimetres"
+                "every {cols} value is below 5 (largest {max_v}): these look like metres, but millimetres are expected (give the length unit m: --length-unit m, API length_unit=m)"
             ),
         ));
     }
     Ok(())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+/// A stored dataset as it was sent: one file, or a pair of joints and positions, and how to
+/// read it. Parsing it again gives the same dataset, with the lines of the file that was sent.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Source {
+    pub data: Vec<u8>,
+    pub positions: Option<Vec<u8>>,
+    pub options: ParseOptions,
+}
 
-    fn rows3(n: usize) -> String {
-        let mut s = String::from("q1,q2,q3,x,y,z\n");
-        for i in 0..n {
-            s += &format!("{},{},{},{},{},{}\n", i * 10, 20, -30, 100 + i, 200, 300);
+impl Source {
+    pub fn parse(&self, max_rows: usize) -> Result<Dataset, DatasetError> {
+        match &self.positions {
+            None => parse(&self.data, &self.options, max_rows),
+            Some(p) => parse_paired(
+                ("joints", &self.data),
+                ("positions", p),
+                &self.options,
+                max_rows,
+            ),
         }
-        s
-    }
-
-    #[test]
-    fn reads_3d_with_bom_and_crlf() {
-        let text = format!("\u{feff}{}", rows3(6).replace('\n', "\r\n"));
-        let d = parse_csv(text.as_bytes(), 100).unwrap();
-        assert_eq!((d.kind, d.joints, d.points()), (Method::ThreeD, 3, 6));
-        assert_eq!(d.values[3], 101.0);
-    }
-
-    #[test]
-    fn names_line_and_column_of_a_bad_number() {
-        let text = rows3(6).replace("103,200", "103,abc");
-        let e = parse_csv(text.as_bytes(), 100).unwrap_err();
-        assert_eq!((e.line, e.column), (Some(5), Some(5)));
-        assert!(e.to_string().contains("line 5, column 5"), "{e}");
-    }
-
-    #[test]
-    fn refuses_nan_missing_columns_and_units() {
-        let e = parse_csv(rows3(6).replace("102,200", "NaN,200").as_bytes(), 100).unwrap_err();
-        assert_eq!(e.line, Some(4));
-        let e = parse_csv(rows3(6).replace("102,200,300", "102,200").as_bytes(), 100).unwrap_err();
-        assert!(e.message.contains("columns"), "{e}");
-        let e = parse_csv(b"q1,q2,r\n1,2,0.5\n2,3,0.5\n3,4,0.6\n", 100).unwrap_err();
-        assert!(
-            e.message.contains("radians") || e.message.contains("metres"),
-            "{e}"
-        );
-        let e = parse_csv(rows3(2).as_bytes(), 100).unwrap_err();
-        assert!(e.message.contains("too few"), "{e}");
-        let e = parse_csv(rows3(8).as_bytes(), 5).unwrap_err();
-        assert!(e.message.contains("too many rows"), "{e}");
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,159 @@
+//! A file of joint readings and a file of positions (or radial distances), paired row by row,
+//! as laser-tracker software often exports them. Each file may have a header (`q1..qn` and
+//! labels; `x,y,z` or `r`) or not: then the joints file is `q1..qn` and the positions file is
+//! `x,y,z` (three fields) or `r` (one).
+
+use super::options::ParseOptions;
+use super::rows::{Row, Rows, check_width, read_rows};
+use super::{Cell, Dataset, DatasetError, LayoutError, build, err_in, layout};
+
+/// One file of the pair, read, with its names and data rows.
+struct Part<'a> {
+    file: &'a str,
+    rows: Rows,
+    names: Vec<String>,
+    header_line: Option<u64>,
+    skip: usize,
+}
+
+impl Part<'_> {
+    fn body(&self) -> &[Row] {
+        &self.rows.rows[self.skip..]
+    }
+}
+
+fn has_header(rows: &Rows) -> bool {
+    rows.rows
+        .first()
+        .and_then(|r| r.fields.first())
+        .is_some_and(|f| f.trim().parse::<f64>().is_err())
+}
+
+fn part<'a>(
+    file: &'a str,
+    bytes: &[u8],
+    opts: &ParseOptions,
+    names: impl Fn(usize) -> Result<Vec<String>, String>,
+) -> Result<Part<'a>, DatasetError> {
+    let rows = read_rows(bytes, opts.delimiter, Some(file))?;
+    let Some(first) = rows.rows.first() else {
+        return Err(err_in(Some(file), None, None, "the file is empty"));
+    };
+    let (names, header_line, skip) = if has_header(&rows) {
+        let n = first.fields.iter().map(|f| f.to_ascii_lowercase()).collect();
+        (n, Some(first.line), 1)
+    } else {
+        let n = names(first.fields.len())
+            .map_err(|m| err_in(Some(file), Some(first.line), None, m))?;
+        (n, None, 0)
+    };
+    Ok(Part {
+        file,
+        rows,
+        names,
+        header_line,
+        skip,
+    })
+}
+
+/// Parses a joints file and a positions file paired row by row; `(name, bytes)` each, the
+/// names used in errors. `opts.columns` does not apply (each file has a header or none).
+pub fn parse_paired(
+    joints: (&str, &[u8]),
+    positions: (&str, &[u8]),
+    opts: &ParseOptions,
+    max_rows: usize,
+) -> Result<Dataset, DatasetError> {
+    if opts.columns.is_some() {
+        return Err(err_in(
+            None,
+            None,
+            None,
+            "columns apply to a single file; a joints file and a positions file each have a header line or none (then q1..qn, and x,y,z or r)",
+        ));
+    }
+    let j = part(joints.0, joints.1, opts, |w| {
+        Ok((1..=w).map(|i| format!("q{i}")).collect())
+    })?;
+    let p = part(positions.0, positions.1, opts, |w| match w {
+        3 => Ok(vec!["x".into(), "y".into(), "z".into()]),
+        1 => Ok(vec!["r".into()]),
+        _ => Err(format!(
+            "a positions file without a header needs 3 fields per row (x,y,z) or 1 (r), this row has {w}; or give it a header line"
+        )),
+    })?;
+    let (jb, pb) = (j.body(), p.body());
+    if jb.len() != pb.len() {
+        let (long, short) = if jb.len() > pb.len() { (&j, &p) } else { (&p, &j) };
+        let extra = &long.body()[short.body().len()];
+        return Err(err_in(
+            Some(long.file),
+            Some(extra.line),
+            None,
+            format!(
+                "this row has no partner: {} has {} data rows but {} has {} (rows are paired in order)",
+                long.file,
+                long.body().len(),
+                short.file,
+                short.body().len()
+            ),
+        ));
+    }
+    let jw = j.names.len();
+    let names: Vec<String> = j.names.iter().chain(&p.names).cloned().collect();
+    let lay = layout(&names).map_err(|LayoutError(col, m)| {
+        let (pt, c) = match col {
+            Some(c) if c >= jw => (&p, Some(c - jw + 1)),
+            Some(c) => (&j, Some(c + 1)),
+            None => (&j, None),
+        };
+        let m = match pt.header_line {
+            Some(_) => m,
+            None => format!("{m} (the file has no header; its columns are {})", pt.names.join(",")),
+        };
+        err_in(Some(pt.file), pt.header_line, c.filter(|_| pt.header_line.is_some()), m)
+    })?;
+    if jb.len() > max_rows {
+        return Err(err_in(
+            Some(j.file),
+            Some(jb[max_rows].line),
+            None,
+            format!("too many rows: at most {max_rows} configurations are accepted"),
+        ));
+    }
+    for pt in [&j, &p] {
+        let expected = pt.names.join(",");
+        for row in pt.body() {
+            check_width(row, pt.names.len(), pt.rows.delimiter, Some(pt.file), &expected)?;
+        }
+    }
+    build(
+        &names,
+        &lay,
+        jb.len(),
+        opts,
+        "",
+        |i, c| {
+            let (pt, row, c) = if c < jw {
+                (&j, &jb[i], c)
+            } else {
+                (&p, &pb[i], c - jw)
+            };
+            Cell {
+                text: &row.fields[c],
+                file: Some(pt.file),
+                line: row.line,
+                col: c + 1,
+                delimiter: pt.rows.delimiter,
+            }
+        },
+        |i| jb[i].line,
+    )
+    .map_err(|mut e| {
+        // Whole-file checks have no place; say they are about the pair.
+        if e.file.is_none() {
+            e.message = format!("{} + {}: {}", j.file, p.file, e.message);
+        }
+        e
+    })
+}
