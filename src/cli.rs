@@ -3,13 +3,16 @@
 use crate::calib::params::{Method, ModelKind, build_model};
 use crate::calib::robots::{Robot, RobotSpec, find_preset, presets};
 use crate::calib::synth::{SimRows, SimSpec, simulate};
-use crate::dataset::parse_csv;
+use crate::dataset::{AngleUnit, LengthUnit};
 use crate::report;
 use crate::run::{self, JobSpec, Progress, RobotRef, Stage};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use serde_json::json;
 use std::path::{Path, PathBuf};
+
+mod files;
+pub use files::FileArgs;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -115,14 +118,33 @@ pub struct SimulateArgs {
     pub joint_range: f64,
     #[arg(long)]
     pub out: PathBuf,
+    /// Unit of x, y, z or r in the written files: mm, m or in (truth.json stays in mm).
+    #[arg(long, default_value = "mm", value_name = "mm|m|in")]
+    pub length_unit: LengthUnit,
+    /// Unit of the joint values in the written files: deg or rad (truth.json stays in deg).
+    #[arg(long, default_value = "deg", value_name = "deg|rad")]
+    pub angle_unit: AngleUnit,
 }
 
 #[derive(Args, Debug)]
 pub struct CalibrateArgs {
     #[command(flatten)]
     pub robot: RobotArg,
-    #[arg(long)]
-    pub data: PathBuf,
+    /// The calibration data: one file of q1..qn with x,y,z (3D) or r (1D).
+    #[arg(
+        long,
+        required_unless_present = "joints",
+        conflicts_with_all = ["joints", "positions"]
+    )]
+    pub data: Option<PathBuf>,
+    /// Instead of --data: a file of joint readings, paired row by row with --positions.
+    #[arg(long, requires = "positions")]
+    pub joints: Option<PathBuf>,
+    /// The positions (x,y,z) or radial distances (r) measured at the rows of --joints.
+    #[arg(long, requires = "joints")]
+    pub positions: Option<PathBuf>,
+    #[command(flatten)]
+    pub files: FileArgs,
     /// Comma-separated parameters to estimate, e.g. a1,a2,theta2.
     #[arg(
         long,
@@ -162,8 +184,14 @@ pub struct CalibrateArgs {
     #[arg(long)]
     pub threshold: Option<f64>,
     /// A held-out dataset (same format) to validate the calibration on.
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["validate_joints", "validate_positions"])]
     pub validate: Option<PathBuf>,
+    /// Instead of --validate: held-out joint readings, paired with --validate-positions.
+    #[arg(long, requires = "validate_positions")]
+    pub validate_joints: Option<PathBuf>,
+    /// The positions or radial distances measured at the rows of --validate-joints.
+    #[arg(long, requires = "validate_joints")]
+    pub validate_positions: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
 }
@@ -190,6 +218,12 @@ pub struct CorrectArgs {
     /// CSV of targets: x,y,z[,rx,ry,rz][,q1..qn as seed] (mm, degrees) or q1..qn (joint targets).
     #[arg(long)]
     pub targets: PathBuf,
+    /// Unit of x, y, z in the targets: mm, m or in (the corrections are printed in mm).
+    #[arg(long, default_value = "mm", value_name = "mm|m|in")]
+    pub length_unit: LengthUnit,
+    /// Unit of rx, ry, rz and q1..qn in the targets: deg or rad (printed in degrees).
+    #[arg(long, default_value = "deg", value_name = "deg|rad")]
+    pub angle_unit: AngleUnit,
 }
 
 /// Largest dataset the CLI reads, in rows.
@@ -258,7 +292,13 @@ pub fn model_cmd(
     Ok(())
 }
 
-fn write_rows(path: &Path, rows: &SimRows, joints: usize, method: Method) -> Result<()> {
+fn write_rows(
+    path: &Path,
+    rows: &SimRows,
+    joints: usize,
+    method: Method,
+    units: (LengthUnit, AngleUnit),
+) -> Result<()> {
     let mut out = String::new();
     let qs: Vec<String> = (1..=joints).map(|i| format!("q{i}")).collect();
     out += &qs.join(",");
@@ -269,11 +309,15 @@ fn write_rows(path: &Path, rows: &SimRows, joints: usize, method: Method) -> Res
     };
     let width = if method == Method::ThreeD { 3 } else { 1 };
     for (i, q) in rows.q.chunks(joints).enumerate() {
-        let mut cells: Vec<String> = q.iter().map(|v| format!("{}", v.to_degrees())).collect();
+        let angle = |v: f64| match units.1 {
+            AngleUnit::Deg => v.to_degrees(),
+            AngleUnit::Rad => v,
+        };
+        let mut cells: Vec<String> = q.iter().map(|v| format!("{}", angle(*v))).collect();
         cells.extend(
             rows.values[i * width..(i + 1) * width]
                 .iter()
-                .map(|v| format!("{v}")),
+                .map(|v| format!("{}", v / units.0.mm_per_unit())),
         );
         out += &cells.join(",");
         out.push('\n');
@@ -298,8 +342,9 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
     let n = robot.joints();
-    write_rows(&a.out.join("calibration.csv"), &sim.calibration, n, method)?;
-    write_rows(&a.out.join("validation.csv"), &sim.validation, n, method)?;
+    let units = (a.length_unit, a.angle_unit);
+    write_rows(&a.out.join("calibration.csv"), &sim.calibration, n, method, units)?;
+    write_rows(&a.out.join("validation.csv"), &sim.validation, n, method, units)?;
     let nominal = robot.geometry();
     let errors: Vec<_> = sim
         .errors
@@ -314,6 +359,7 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         "robot": robot.name, "kind": method.as_str(), "points": a.points,
         "validation_points": a.validation_points, "noise_mm": a.noise, "seed": a.seed,
         "errors": errors,
+        "file_units": {"length_unit": a.length_unit.as_str(), "angle_unit": a.angle_unit.as_str()},
     });
     if let Some((r, t)) = sim.frame {
         truth["measuring_frame"] = json!({
@@ -357,10 +403,9 @@ fn parse_overrides(items: &[String]) -> Result<Option<std::collections::BTreeMap
 
 pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
     let robot = a.robot.load()?;
-    let bytes =
-        std::fs::read(&a.data).with_context(|| format!("cannot read {}", a.data.display()))?;
-    let data = parse_csv(&bytes, CLI_MAX_ROWS)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", a.data.display()))?;
+    let pair = (a.joints.as_ref(), a.positions.as_ref());
+    let data = files::read_dataset(a.data.as_ref(), pair, &a.files.options(false)?, CLI_MAX_ROWS)?
+        .context("give --data FILE, or --joints FILE --positions FILE")?;
     let stage = match a.stage.as_str() {
         "identify" => Stage::Identify,
         "assess" => Stage::Assess,
@@ -382,11 +427,9 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         starts_from: a.starts_from.clone(),
     };
     let mut job = run::prepare(&spec, robot, &data)?;
-    if let Some(path) = &a.validate {
-        let bytes =
-            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-        let v = parse_csv(&bytes, CLI_MAX_ROWS)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let pair = (a.validate_joints.as_ref(), a.validate_positions.as_ref());
+    let opts = a.files.options(true)?;
+    if let Some(v) = files::read_dataset(a.validate.as_ref(), pair, &opts, CLI_MAX_ROWS)? {
         job = job.with_validation(v)?;
     }
     let bar = progress_bar(stage == Stage::Assess);
@@ -403,6 +446,9 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         println!("{}", serde_json::to_string(&doc)?);
     } else {
         print!("{}", report::table(&doc));
+        if let Some(v) = doc.get("validation") {
+            print!("{}", crate::report_validation::summary(v));
+        }
     }
     Ok(())
 }
@@ -473,7 +519,19 @@ pub fn correct_cmd(a: &CorrectArgs) -> Result<()> {
     let robot = a.robot.load()?;
     let text = std::fs::read_to_string(&a.targets)
         .with_context(|| format!("cannot read {}", a.targets.display()))?;
-    let targets = crate::post::targets_from_csv(&text, robot.joints())?;
+    let mut targets = crate::post::targets_from_csv(&text, robot.joints())?;
+    let (mm, deg) = (a.length_unit.mm_per_unit(), a.angle_unit);
+    for t in &mut targets {
+        for v in [&mut t.x, &mut t.y, &mut t.z].into_iter().flatten() {
+            *v *= mm;
+        }
+        for v in [&mut t.rx, &mut t.ry, &mut t.rz].into_iter().flatten() {
+            *v = deg.to_deg(*v);
+        }
+        for v in [&mut t.seed, &mut t.q].into_iter().flatten().flatten() {
+            *v = deg.to_deg(*v);
+        }
+    }
     let doc = crate::post::correct(&read_result(&a.result)?, &robot, &targets)?;
     println!("{}", serde_json::to_string_pretty(&doc)?);
     Ok(())

@@ -10,6 +10,7 @@ pub mod html_report;
 pub mod http;
 pub mod post;
 pub mod report;
+pub mod report_validation;
 pub mod run;
 pub mod startup;
 pub mod worker;

@@ -5,7 +5,7 @@
 use crate::calib::correct::{IkSettings, Target, correct_cartesian, correct_joints};
 use crate::calib::export::{PULSE_CONVENTION, dh_table, home_pulses, to_urdf};
 use crate::calib::kinematics::Geometry;
-use crate::calib::metrics::{validate_1d, validate_3d};
+use crate::calib::metrics::{per_test, validate_1d, validate_3d};
 use crate::calib::params::Method;
 use crate::calib::robots::{Robot, RobotSpec};
 use crate::dataset::Dataset;
@@ -48,7 +48,9 @@ pub fn calibrated_robot_spec(nominal: &Robot, calibrated: &Geometry) -> Value {
     }
 }
 
-/// Nominal and calibrated models side by side on a held-out dataset.
+/// Nominal and calibrated models side by side on a held-out dataset. ISO 9283 groups rows by
+/// the `pose` column, else by repeated joint readings (`Dataset::pose_labels`); a `test`
+/// column gives the statistics of each test (`per_test`, Table 4.3).
 pub fn validate(result: &Value, nominal: &Robot, data: &Dataset) -> Result<Value, RunError> {
     let cal = calibrated_geometry(result, nominal)?;
     if data.joints != nominal.joints() {
@@ -67,9 +69,23 @@ pub fn validate(result: &Value, nominal: &Robot, data: &Dataset) -> Result<Value
                 .chunks(3)
                 .map(|c| Vector3::new(c[0], c[1], c[2]))
                 .collect();
-            let v = validate_3d(&nom, &cal, &q, &pts, data.pose.as_deref())
+            let poses = data.pose_labels();
+            let v = validate_3d(&nom, &cal, &q, &pts, Some(&poses))
                 .map_err(|e| invalid(e.to_string()))?;
-            serde_json::to_value(v)
+            let tests = match &data.test {
+                Some(t) => per_test(&v.nominal.errors, &v.calibrated.errors, t)
+                    .map_err(|e| invalid(e.to_string()))?,
+                None => Vec::new(),
+            };
+            serde_json::to_value(v).map(|mut d| {
+                d["per_test"] = serde_json::to_value(tests).unwrap_or(Value::Null);
+                d["iso9283_poses_from"] = json!(if data.pose.is_some() {
+                    "the pose column"
+                } else {
+                    "repeated joint readings (identical q1..qn)"
+                });
+                d
+            })
         }
         Method::OneD => {
             let e = &result["encoder"];
@@ -79,7 +95,15 @@ pub fn validate(result: &Value, nominal: &Robot, data: &Dataset) -> Result<Value
             };
             let v = validate_1d(&nom, &cal, &q, &data.values, data.group.as_deref(), seed)
                 .map_err(|e| invalid(e.to_string()))?;
-            serde_json::to_value(v)
+            let tests = match &data.test {
+                Some(t) => per_test(&v.nominal.residuals, &v.calibrated.residuals, t)
+                    .map_err(|e| invalid(e.to_string()))?,
+                None => Vec::new(),
+            };
+            serde_json::to_value(v).map(|mut d| {
+                d["per_test"] = serde_json::to_value(tests).unwrap_or(Value::Null);
+                d
+            })
         }
     }
     .map_err(|e| invalid(e.to_string()))?;

@@ -5,12 +5,14 @@
 //!   statistics of Table 4.3 (mean, min, max, spread, standard deviation).
 //! - `radial`: the 1D "deviation" metric of §4.2 (Table 4.6) and radial residual statistics.
 //! - `iso`: ISO 9283 position accuracy `AP_p` and repeatability `RP_l` over repeated poses.
+//! - `per_test`: the statistics of each validation test (step, cube, roll of Table 4.3).
 //!
 //! Every comparison gives the improvement percent `(before - after) / before * 100` as Table 4.5
 //! computes it (the formula printed in §4.1 divides by "after", a typo the table values refute).
 
 pub mod align;
 pub mod iso;
+pub mod per_test;
 pub mod radial;
 
 pub use align::{
@@ -18,6 +20,7 @@ pub use align::{
     validate_3d,
 };
 pub use iso::{IsoPose, IsoReport, iso9283};
+pub use per_test::{TestImprovement, TestStats, per_test};
 pub use radial::{Improvement1d, Radial1d, Validation1d, fit_encoder, radial_metrics, validate_1d};
 
 use serde::Serialize;

@@ -1,3 +1,4 @@
+use crate::dataset::{ParseOptions, Source};
 use sqlx::SqlitePool;
 
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -8,6 +9,20 @@ pub struct DatasetRow {
     pub points: i64,
     pub joints: i64,
     pub created_at: String,
+    pub length_unit: String,
+    pub angle_unit: String,
+    pub delimiter: Option<String>,
+    pub columns: Option<String>,
+    /// True when the dataset is a joints file paired with a positions file.
+    pub paired: bool,
+}
+
+/// The columns of a `DatasetRow`, as a literal so queries stay `&'static str`.
+macro_rules! row_columns {
+    () => {
+        "id, name, kind, points, joints, created_at, length_unit, angle_unit, delimiter, \
+         columns, positions_csv IS NOT NULL AS paired"
+    };
 }
 
 pub struct NewDataset<'a> {
@@ -18,40 +33,106 @@ pub struct NewDataset<'a> {
     pub csv: &'a [u8],
 }
 
+/// Stores a dataset in kincal's own format (a header, commas, mm and degrees).
 pub async fn insert(pool: &SqlitePool, d: NewDataset<'_>) -> sqlx::Result<DatasetRow> {
-    sqlx::query_as(
-        "INSERT INTO datasets (name, kind, points, joints, csv) VALUES (?, ?, ?, ?, ?)
-         RETURNING id, name, kind, points, joints, created_at",
-    )
+    insert_with(pool, d, None, &ParseOptions::default()).await
+}
+
+/// Stores a dataset with the positions file of a pair and how to read the files.
+pub async fn insert_with(
+    pool: &SqlitePool,
+    d: NewDataset<'_>,
+    positions: Option<&[u8]>,
+    opts: &ParseOptions,
+) -> sqlx::Result<DatasetRow> {
+    sqlx::query_as(concat!(
+        "INSERT INTO datasets (name, kind, points, joints, csv, positions_csv, length_unit,
+             angle_unit, delimiter, columns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)
+         RETURNING ",
+        row_columns!()
+    ))
     .bind(d.name)
     .bind(d.kind)
     .bind(d.points)
     .bind(d.joints)
     .bind(d.csv)
+    .bind(positions)
+    .bind(opts.length_unit.as_str())
+    .bind(opts.angle_unit.as_str())
+    .bind(opts.delimiter.map(|d| d.as_str()))
+    .bind(opts.columns.as_ref().map(|c| c.join(",")))
     .fetch_one(pool)
     .await
 }
 
 pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<DatasetRow>> {
-    sqlx::query_as(
-        "SELECT id, name, kind, points, joints, created_at FROM datasets ORDER BY id DESC",
-    )
+    sqlx::query_as(concat!(
+        "SELECT ",
+        row_columns!(),
+        " FROM datasets ORDER BY id DESC"
+    ))
     .fetch_all(pool)
     .await
 }
 
 pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<DatasetRow>> {
-    sqlx::query_as("SELECT id, name, kind, points, joints, created_at FROM datasets WHERE id = ?")
+    sqlx::query_as(concat!(
+        "SELECT ",
+        row_columns!(),
+        " FROM datasets WHERE id = ?"
+    ))
         .bind(id)
         .fetch_optional(pool)
         .await
 }
 
+/// The bytes that were sent (the joints file of a pair).
 pub async fn csv(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<Vec<u8>>> {
     sqlx::query_scalar("SELECT csv FROM datasets WHERE id = ?")
         .bind(id)
         .fetch_optional(pool)
         .await
+}
+
+#[derive(sqlx::FromRow)]
+struct SourceRow {
+    csv: Vec<u8>,
+    positions_csv: Option<Vec<u8>>,
+    length_unit: String,
+    angle_unit: String,
+    delimiter: Option<String>,
+    columns: Option<String>,
+}
+
+fn decode(e: String) -> sqlx::Error {
+    sqlx::Error::Decode(e.into())
+}
+
+/// The file(s) of a dataset and how to read them.
+pub async fn source(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<Source>> {
+    let row: Option<SourceRow> = sqlx::query_as(
+        "SELECT csv, positions_csv, length_unit, angle_unit, delimiter, columns
+         FROM datasets WHERE id = ?",
+    )
+    .bind(id)
+    .fetch_optional(pool)
+    .await?;
+    let Some(r) = row else { return Ok(None) };
+    let options = ParseOptions {
+        length_unit: r.length_unit.parse().map_err(decode)?,
+        angle_unit: r.angle_unit.parse().map_err(decode)?,
+        delimiter: r.delimiter.map(|d| d.parse()).transpose().map_err(decode)?,
+        columns: r
+            .columns
+            .map(|c| crate::dataset::parse_columns(&c))
+            .transpose()
+            .map_err(decode)?,
+    };
+    Ok(Some(Source {
+        data: r.csv,
+        positions: r.positions_csv,
+        options,
+    }))
 }
 
 pub enum Deleted {

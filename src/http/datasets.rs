@@ -1,8 +1,9 @@
-//! `/api/datasets`: upload (multipart field `file` or a `text/csv` body), list, fetch, delete.
+//! `/api/datasets`: upload (multipart field `file`, or parts `joints` and `positions`, or a
+//! `text/csv` body; query parameters say how to read the file), list, fetch, delete.
 
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult, parse_id};
-use crate::dataset::parse_csv;
+use crate::dataset::{ConvertedFrom, ParseOptions, Source, parse_columns};
 use crate::db;
 use axum::Router;
 use axum::body::Bytes;
@@ -21,10 +22,25 @@ pub struct DatasetView {
     pub points: i64,
     pub joints: i64,
     pub created_at: String,
+    /// The units the file was in before it was converted to mm and degrees; null when it was
+    /// in mm and degrees.
+    pub converted_from: Option<ConvertedFrom>,
+    /// The delimiter given at upload (null: detected from the first non-blank line).
+    pub delimiter: Option<String>,
+    /// The column names given for a file without a header (null: the file has a header).
+    pub columns: Option<Vec<String>>,
+    /// True for a joints file paired with a positions file.
+    pub paired: bool,
 }
 
 impl From<db::datasets::DatasetRow> for DatasetView {
     fn from(r: db::datasets::DatasetRow) -> Self {
+        let converted_from = ParseOptions {
+            length_unit: r.length_unit.parse().unwrap_or_default(),
+            angle_unit: r.angle_unit.parse().unwrap_or_default(),
+            ..ParseOptions::default()
+        }
+        .converted_from();
         DatasetView {
             id: r.id,
             name: r.name,
@@ -32,6 +48,10 @@ impl From<db::datasets::DatasetRow> for DatasetView {
             points: r.points,
             joints: r.joints,
             created_at: r.created_at,
+            converted_from,
+            delimiter: r.delimiter,
+            columns: r.columns.map(|c| c.split(',').map(str::to_owned).collect()),
+            paired: r.paired,
         }
     }
 }
@@ -40,6 +60,35 @@ impl From<db::datasets::DatasetRow> for DatasetView {
 pub struct UploadQuery {
     /// A name for the dataset (default: the file name, else "dataset").
     pub name: Option<String>,
+    /// Unit of x, y, z or r in the file: mm (default), m or in; converted to mm.
+    pub length_unit: Option<String>,
+    /// Unit of the joint readings: deg (default) or rad; converted to degrees.
+    pub angle_unit: Option<String>,
+    /// comma, semicolon, tab or whitespace (default: detected from the first non-blank line).
+    pub delimiter: Option<String>,
+    /// Column names of a file without a header, e.g. `q1,q2,q3,q4,q5,q6,x,y,z,-,-,-`
+    /// (`-` skips a column).
+    pub columns: Option<String>,
+}
+
+impl UploadQuery {
+    fn options(&self) -> ApiResult<ParseOptions> {
+        let bad = |what: &str, e: String| ApiError::Unprocessable(format!("{what}: {e}"));
+        let mut o = ParseOptions::default();
+        if let Some(u) = &self.length_unit {
+            o.length_unit = u.parse().map_err(|e| bad("length_unit", e))?;
+        }
+        if let Some(u) = &self.angle_unit {
+            o.angle_unit = u.parse().map_err(|e| bad("angle_unit", e))?;
+        }
+        if let Some(d) = self.delimiter.as_deref().filter(|d| !d.trim().is_empty()) {
+            o.delimiter = Some(d.parse().map_err(|e| bad("delimiter", e))?);
+        }
+        if let Some(c) = self.columns.as_deref().filter(|c| !c.trim().is_empty()) {
+            o.columns = Some(parse_columns(c).map_err(|e| bad("columns", e))?);
+        }
+        Ok(o)
+    }
 }
 
 /// Every route but the upload; these get the request timeout.
@@ -61,12 +110,20 @@ pub fn upload_router(limit: usize) -> Router<AppState> {
     )
 }
 
-const MEDIA_HELP: &str = "send the CSV as a multipart/form-data field 'file' or as a body with \
-     'Content-Type: text/csv'";
+const MEDIA_HELP: &str = "send the CSV as a multipart/form-data field 'file' (or two fields \
+     'joints' and 'positions' for a pair of files) or as a body with 'Content-Type: text/csv'";
+
+/// What an upload carried: one file, or a joints file and a positions file.
+struct Upload {
+    data: Bytes,
+    positions: Option<Bytes>,
+    name: Option<String>,
+}
 
 #[utoipa::path(post, path = "/api/datasets", tag = "datasets", params(UploadQuery),
     request_body(content_type = "text/csv", content = String,
-        description = "the CSV; or multipart/form-data with fields `file` and optional `name`"),
+        description = "the CSV; or multipart/form-data with a field `file` (or fields `joints` \
+            and `positions`, paired row by row) and optional `name`"),
     responses((status = 201, body = DatasetView), (status = 413), (status = 415), (status = 422)))]
 pub async fn create_dataset(
     State(state): State<AppState>,
@@ -74,12 +131,13 @@ pub async fn create_dataset(
     headers: HeaderMap,
     req: Request,
 ) -> ApiResult<Response> {
+    let opts = q.options()?;
     let ctype = headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .unwrap_or("")
         .to_ascii_lowercase();
-    let (bytes, name) = if ctype.starts_with("multipart/form-data") {
+    let up = if ctype.starts_with("multipart/form-data") {
         let mp = Multipart::from_request(req, &state)
             .await
             .map_err(|r| ApiError::BadRequest(r.body_text()))?;
@@ -92,28 +150,38 @@ pub async fn create_dataset(
                 ApiError::BadRequest(r.body_text())
             }
         })?;
-        (bytes, q.name)
+        Upload {
+            data: bytes,
+            positions: None,
+            name: q.name,
+        }
     } else {
         return Err(ApiError::UnsupportedMediaType(format!(
             "unsupported content type '{ctype}': {MEDIA_HELP}"
         )));
     };
-    let name = clean_name(name)?;
+    let name = clean_name(up.name)?;
     let max_rows = state.config.max_rows;
-    let parse_bytes = bytes.clone();
-    let data = tokio::task::spawn_blocking(move || parse_csv(&parse_bytes, max_rows))
+    let source = Source {
+        data: up.data.to_vec(),
+        positions: up.positions.as_ref().map(|p| p.to_vec()),
+        options: opts.clone(),
+    };
+    let data = tokio::task::spawn_blocking(move || source.parse(max_rows))
         .await
         .map_err(|e| anyhow::anyhow!("CSV parser task failed: {e}"))?
         .map_err(ApiError::Csv)?;
-    let row = db::datasets::insert(
+    let row = db::datasets::insert_with(
         &state.pool,
         db::datasets::NewDataset {
             name: &name,
             kind: data.kind.as_str(),
             points: data.points() as i64,
             joints: data.joints as i64,
-            csv: &bytes,
+            csv: &up.data,
         },
+        up.positions.as_deref(),
+        &opts,
     )
     .await?;
     let location = format!("/api/datasets/{}", row.id);
@@ -143,29 +211,58 @@ async fn read_multipart(
     mut mp: Multipart,
     mut name: Option<String>,
     limit: usize,
-) -> ApiResult<(Bytes, Option<String>)> {
-    let mut file = None;
+) -> ApiResult<Upload> {
+    let (mut file, mut joints, mut positions) = (None, None, None);
     let mut file_name = None;
     while let Some(field) = mp
         .next_field()
         .await
         .map_err(|e| multipart_error(e, limit))?
     {
-        match field.name() {
-            Some("file") => {
-                file_name = field.file_name().map(str::to_owned);
-                file = Some(field.bytes().await.map_err(|e| multipart_error(e, limit))?);
+        let slot = match field.name() {
+            Some("file") => &mut file,
+            Some("joints") => &mut joints,
+            Some("positions") => &mut positions,
+            Some("name") => {
+                name = Some(field.text().await.map_err(|e| multipart_error(e, limit))?);
+                continue;
             }
-            Some("name") => name = Some(field.text().await.map_err(|e| multipart_error(e, limit))?),
-            _ => {}
+            _ => continue,
+        };
+        if file_name.is_none() || field.name() == Some("joints") {
+            file_name = field.file_name().map(str::to_owned);
         }
+        *slot = Some(field.bytes().await.map_err(|e| multipart_error(e, limit))?);
     }
-    let file = file.ok_or_else(|| {
-        ApiError::unprocessable(format!(
-            "the multipart body has no field 'file': {MEDIA_HELP}"
-        ))
-    })?;
-    Ok((file, name.or(file_name)))
+    let (data, positions) = match (file, joints, positions) {
+        (Some(f), None, None) => (f, None),
+        (None, Some(j), Some(p)) => (j, Some(p)),
+        (Some(_), _, _) => {
+            return Err(ApiError::unprocessable(
+                "give either a field 'file' or the two fields 'joints' and 'positions', not both",
+            ));
+        }
+        (None, Some(_), None) => {
+            return Err(ApiError::unprocessable(
+                "the field 'joints' needs a field 'positions' with the measured positions, row by row",
+            ));
+        }
+        (None, None, Some(_)) => {
+            return Err(ApiError::unprocessable(
+                "the field 'positions' needs a field 'joints' with the joint readings, row by row",
+            ));
+        }
+        (None, None, None) => {
+            return Err(ApiError::unprocessable(format!(
+                "the multipart body has no field 'file': {MEDIA_HELP}"
+            )));
+        }
+    };
+    Ok(Upload {
+        data,
+        positions,
+        name: name.or(file_name),
+    })
 }
 
 fn clean_name(name: Option<String>) -> ApiResult<String> {
@@ -202,6 +299,8 @@ pub async fn get_dataset(
     Ok(ApiJson(row.into()))
 }
 
+/// The dataset in kincal's own format: the bytes that were sent when they were in it, else
+/// the converted rows (mm, degrees, a header, commas).
 #[utoipa::path(get, path = "/api/datasets/{id}/csv", tag = "datasets",
     responses((status = 200, content_type = "text/csv", body = String), (status = 404)))]
 pub async fn get_dataset_csv(
@@ -209,9 +308,18 @@ pub async fn get_dataset_csv(
     Path(id): Path<String>,
 ) -> ApiResult<Response> {
     let id = parse_id("dataset", &id)?;
-    let csv = db::datasets::csv(&state.pool, id)
+    let source = db::datasets::source(&state.pool, id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no dataset with id {id}")))?;
+    let csv = if source.positions.is_none() && source.options.is_default() {
+        source.data
+    } else {
+        tokio::task::spawn_blocking(move || source.parse(usize::MAX).map(|d| d.to_csv()))
+            .await
+            .map_err(|e| anyhow::anyhow!("CSV conversion task failed: {e}"))?
+            .map_err(ApiError::Csv)?
+            .into_bytes()
+    };
     Ok(([(header::CONTENT_TYPE, "text/csv")], csv).into_response())
 }
 

@@ -72,7 +72,7 @@ impl IntoResponse for ApiError {
                 json!({ "error": self.to_string() })
             }
             ApiError::Csv(e) => {
-                json!({ "error": self.to_string(), "line": e.line, "column": e.column })
+                json!({ "error": self.to_string(), "file": e.file, "line": e.line, "column": e.column })
             }
             _ => json!({ "error": self.to_string() }),
         };

@@ -137,12 +137,12 @@ pub async fn create_job(
             return Err(ApiError::unprocessable(format!("no dataset with id {id}")));
         }
     }
-    let csv = db::datasets::csv(&state.pool, req.dataset_id)
+    let csv = db::datasets::source(&state.pool, req.dataset_id)
         .await?
         .ok_or_else(|| ApiError::unprocessable(format!("no dataset with id {}", req.dataset_id)))?;
     let validation_csv = match req.validation_dataset_id {
         Some(v) => Some(
-            db::datasets::csv(&state.pool, v)
+            db::datasets::source(&state.pool, v)
                 .await?
                 .ok_or_else(|| ApiError::unprocessable(format!("no dataset with id {v}")))?,
         ),
@@ -152,7 +152,7 @@ pub async fn create_job(
     let robot_json = serde_json::to_string(&robot.to_spec()).map_err(anyhow::Error::from)?;
     let spec = req.spec.clone();
     tokio::task::spawn_blocking(move || -> Result<(), String> {
-        request::prepare_job(&spec, robot, &csv, validation_csv.as_deref())
+        request::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
             .map(|_| ())
             .map_err(|e| e.to_string())
     })

@@ -36,6 +36,7 @@ use utoipa::OpenApi;
         robots::ModelView,
         robots::FrozenParam,
         datasets::DatasetView,
+        crate::dataset::ConvertedFrom,
         jobs::JobView,
         jobs::Submitted,
         results::CorrectRequest,
@@ -45,7 +46,7 @@ use utoipa::OpenApi;
 )]
 pub struct ApiDoc;
 
-/// Every error response has this body (CSV errors add `line` and `column`).
+/// Every error response has this body (CSV errors add `file`, `line` and `column`).
 #[derive(serde::Serialize, utoipa::ToSchema)]
 pub struct ErrorBody {
     pub error: String,

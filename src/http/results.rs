@@ -4,7 +4,6 @@
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult, parse_id};
 use crate::calib::robots::{Robot, RobotSpec};
-use crate::dataset::parse_csv;
 use crate::db;
 use crate::post::{self, ExportFormat, TargetSpec};
 use crate::run::RunError;
@@ -135,13 +134,13 @@ pub async fn validate_job(
     ApiJson(body): ApiJson<ValidateRequest>,
 ) -> ApiResult<ApiJson<Value>> {
     let (result, robot) = finished(&state, &id).await?;
-    let csv = db::datasets::csv(&state.pool, body.dataset_id)
+    let csv = db::datasets::source(&state.pool, body.dataset_id)
         .await?
         .ok_or_else(|| {
             ApiError::unprocessable(format!("no dataset with id {}", body.dataset_id))
         })?;
     let out = tokio::task::spawn_blocking(move || -> Result<Value, ApiError> {
-        let data = parse_csv(&csv, usize::MAX).map_err(ApiError::Csv)?;
+        let data = csv.parse(usize::MAX).map_err(ApiError::Csv)?;
         post::validate(&result, &robot, &data).map_err(run_err)
     })
     .await

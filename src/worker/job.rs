@@ -3,6 +3,7 @@
 
 use super::{Ctx, lease_until, request};
 use crate::calib::robots::RobotSpec;
+use crate::dataset::Source;
 use crate::db::{self, jobs::Outcome};
 use crate::run::{Progress, RunError, execute};
 use std::sync::Arc;
@@ -53,13 +54,13 @@ pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphoreP
 }
 
 struct Inputs {
-    csv: Vec<u8>,
-    validation_csv: Option<Vec<u8>>,
+    csv: Source,
+    validation_csv: Option<Source>,
     robot: RobotSpec,
 }
 
-async fn load_csv(ctx: &Ctx, id: i64) -> Result<Vec<u8>, String> {
-    db::datasets::csv(&ctx.pool, id)
+async fn load_csv(ctx: &Ctx, id: i64) -> Result<Source, String> {
+    db::datasets::source(&ctx.pool, id)
         .await
         .map_err(|e| format!("reading dataset {id}: {e}"))?
         .ok_or_else(|| format!("dataset {id} no longer exists"))
@@ -92,7 +93,7 @@ async fn solve(
             serde_json::from_str(&request).map_err(|e| RunError::Invalid(e.to_string()))?;
         let req = request::split(&body).map_err(RunError::Invalid)?;
         let robot = inputs.robot.to_robot().map_err(RunError::Invalid)?;
-        let validation = inputs.validation_csv.as_deref();
+        let validation = inputs.validation_csv.as_ref();
         let prepared = request::prepare_job(&req.spec, robot, &inputs.csv, validation)?;
         let report = |p: f64| progress.store(p.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
         execute(

@@ -1,7 +1,7 @@
 //! A job request as stored: the `JobSpec` fields plus the dataset references.
 
 use crate::calib::robots::Robot;
-use crate::dataset::parse_csv;
+use crate::dataset::Source;
 use crate::run::{JobSpec, Prepared, RunError, prepare};
 use serde_json::{Map, Value};
 
@@ -42,19 +42,21 @@ fn id_field(name: &str, v: &Value) -> Result<i64, String> {
         .ok_or_else(|| format!("`{name}` must be a dataset id (an integer), found {v}"))
 }
 
-/// Parses the stored CSVs and runs `prepare` (plus the validation set, if any): the same checks
-/// at submission and in the worker.
+/// Parses the stored datasets and runs `prepare` (plus the validation set, if any): the same
+/// checks at submission and in the worker.
 pub fn prepare_job(
     spec: &JobSpec,
     robot: Robot,
-    csv: &[u8],
-    validation_csv: Option<&[u8]>,
+    data: &Source,
+    validation: Option<&Source>,
 ) -> Result<Prepared, RunError> {
-    let data =
-        parse_csv(csv, usize::MAX).map_err(|e| RunError::Invalid(format!("dataset: {e}")))?;
+    let data = data
+        .parse(usize::MAX)
+        .map_err(|e| RunError::Invalid(format!("dataset: {e}")))?;
     let mut prepared = prepare(spec, robot, &data)?;
-    if let Some(v) = validation_csv {
-        let v = parse_csv(v, usize::MAX)
+    if let Some(v) = validation {
+        let v = v
+            .parse(usize::MAX)
             .map_err(|e| RunError::Invalid(format!("validation dataset: {e}")))?;
         prepared = prepared.with_validation(v)?;
     }

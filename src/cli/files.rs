@@ -1,0 +1,77 @@
+//! Reading data files on the command line: units, delimiter, columns, and pairs of files.
+
+use crate::dataset::{
+    AngleUnit, Dataset, Delimiter, LengthUnit, ParseOptions, parse, parse_columns, parse_paired,
+};
+use anyhow::{Context, Result};
+use clap::Args;
+use std::path::{Path, PathBuf};
+
+/// How the data files are written (all of them: --data or --joints/--positions, and
+/// --validate or --validate-joints/--validate-positions).
+#[derive(Args, Debug, Clone)]
+pub struct FileArgs {
+    /// Unit of x, y, z or r in the files: mm, m or in (converted to mm).
+    #[arg(long, default_value = "mm", value_name = "mm|m|in")]
+    pub length_unit: LengthUnit,
+    /// Unit of the joint readings in the files: deg or rad (converted to degrees).
+    #[arg(long, default_value = "deg", value_name = "deg|rad")]
+    pub angle_unit: AngleUnit,
+    /// Field separator: comma, semicolon, tab or whitespace (default: detected from the first
+    /// non-blank line).
+    #[arg(long, value_name = "comma|semicolon|tab|whitespace")]
+    pub delimiter: Option<Delimiter>,
+    /// Column names of a --data file without a header, e.g. q1,q2,q3,q4,q5,q6,x,y,z,-,-,-
+    /// ('-' skips a column); also for --validate unless --validate-columns is given.
+    #[arg(long, value_name = "NAMES")]
+    pub columns: Option<String>,
+    /// Column names of a --validate file without a header.
+    #[arg(long, value_name = "NAMES")]
+    pub validate_columns: Option<String>,
+}
+
+impl FileArgs {
+    /// The options for the calibration file (`validation` false) or the validation file.
+    pub fn options(&self, validation: bool) -> Result<ParseOptions> {
+        let cols = match (validation, &self.validate_columns) {
+            (true, Some(c)) => Some(c),
+            _ => self.columns.as_ref(),
+        };
+        Ok(ParseOptions {
+            length_unit: self.length_unit,
+            angle_unit: self.angle_unit,
+            delimiter: self.delimiter,
+            columns: cols
+                .map(|c| parse_columns(c))
+                .transpose()
+                .map_err(anyhow::Error::msg)?,
+        })
+    }
+}
+
+fn read(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))
+}
+
+/// Reads one file, or a joints file and a positions file paired row by row.
+pub fn read_dataset(
+    file: Option<&PathBuf>,
+    pair: (Option<&PathBuf>, Option<&PathBuf>),
+    opts: &ParseOptions,
+    max_rows: usize,
+) -> Result<Option<Dataset>> {
+    match (file, pair) {
+        (Some(f), _) => parse(&read(f)?, opts, max_rows)
+            .map(Some)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", f.display())),
+        (None, (Some(j), Some(p))) => {
+            let (jn, pn) = (j.display().to_string(), p.display().to_string());
+            parse_paired((&jn, &read(j)?), (&pn, &read(p)?), opts, max_rows)
+                .map(Some)
+                .map_err(anyhow::Error::from)
+        }
+        (None, (Some(_), None)) => anyhow::bail!("a joints file needs its positions file"),
+        (None, (None, Some(_))) => anyhow::bail!("a positions file needs its joints file"),
+        (None, (None, None)) => Ok(None),
+    }
+}
