@@ -380,7 +380,10 @@ pub fn parse(bytes: &[u8], opts: &ParseOptions, max_rows: usize) -> Result<Datas
     let header_line = (opts.columns.is_none()).then(|| file.rows[0].line);
     let lay = layout(&names).map_err(|LayoutError(col, mut m)| match header_line {
         Some(l) => {
-            if let (1, Some(c)) = (names.len(), foreign_char(&names[0], d)) {
+            if names[0].trim().parse::<f64>().is_ok() {
+                m += " (the first line holds numbers: name the columns of a file without a \
+                    header with --columns, API columns=, e.g. q1,q2,q3,q4,q5,q6,x,y,z)";
+            } else if let (1, Some(c)) = (names.len(), foreign_char(&names[0], d)) {
                 m += &format!(
                     " (the header line contains {} but is read as {d}-separated: is the delimiter right?)",
                     char_name(c)

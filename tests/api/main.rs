@@ -2,6 +2,7 @@ mod auth;
 mod datasets;
 mod helpers;
 mod jobs;
+mod layouts;
 mod misc;
 mod proptests;
 mod queue;

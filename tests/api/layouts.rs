@@ -1,0 +1,156 @@
+//! Uploads of files in other layouts: units, delimiters, headerless columns, pairs of files.
+
+use crate::helpers::{TestApp, error_of, file_part, job, spawn_app};
+use serde_json::{Value, json};
+
+const REAL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/real");
+const MECA_COLUMNS: &str = "q1,q2,q3,q4,q5,q6,x,y,z,-,-,-";
+
+fn real(rel: &str) -> String {
+    let p = std::path::Path::new(REAL).join(rel);
+    std::fs::read_to_string(&p).unwrap_or_else(|e| {
+        panic!(
+            "{}: {e}; these tests need the real data sets in ../shared/data/real",
+            p.display()
+        )
+    })
+}
+
+fn meca_large() -> String {
+    real("meca500-faro-2023-06/raw/data_calibration__CAL00004_Right_Large160_Output.csv")
+}
+
+async fn upload(app: &TestApp, query: &str, body: &str) -> reqwest::Response {
+    app.post_raw(
+        &format!("/api/datasets?{query}"),
+        "text/csv",
+        body.as_bytes().to_vec(),
+    )
+    .await
+}
+
+async fn robot_job(app: &TestApp, dataset: i64) -> Value {
+    let robot: Value = serde_json::from_str(&real("meca500-faro-2023-06/robot.json")).unwrap();
+    let id = app
+        .submit(job(dataset, json!({"robot": robot, "model": "dh-"})))
+        .await;
+    let done = app.wait_finished(id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    done
+}
+
+#[tokio::test]
+async fn a_raw_file_in_metres_without_a_header_is_stored_with_what_it_was_converted_from() {
+    let app = spawn_app().await;
+    let q = format!("name=raw&length_unit=m&columns={MECA_COLUMNS}");
+    let resp = upload(&app, &q, &meca_large()).await;
+    assert_eq!(resp.status(), 201);
+    let d: Value = resp.json().await.unwrap();
+    assert_eq!(d["points"], 276);
+    assert_eq!(
+        d["converted_from"],
+        json!({"length_unit": "m", "angle_unit": "deg"})
+    );
+    assert_eq!(d["columns"].as_array().unwrap().len(), 12);
+    assert_eq!(d["paired"], false);
+    // The stored file reads back converted, in kincal's own format.
+    let csv = app
+        .get(&format!("/api/datasets/{}/csv", d["id"]))
+        .await
+        .text()
+        .await
+        .unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("q1,q2,q3,q4,q5,q6,x,y,z"));
+    let x: f64 = lines.next().unwrap().split(',').nth(6).unwrap().parse().unwrap();
+    assert!((x + 522.87).abs() < 1e-9, "{x}");
+    // A job on the raw upload equals one on its conversion.
+    let back = app.dataset(&csv).await;
+    let plain = app.get_json(&format!("/api/datasets/{back}")).await;
+    assert_eq!(plain["converted_from"], Value::Null);
+    let (a, b) = (
+        robot_job(&app, d["id"].as_i64().unwrap()).await,
+        robot_job(&app, back).await,
+    );
+    assert_eq!(a["result"]["parameters"], b["result"]["parameters"]);
+    assert_eq!(a["result"]["points"], 276);
+}
+
+#[tokio::test]
+async fn a_joints_file_and_a_positions_file_upload_as_one_dataset() {
+    let app = spawn_app().await;
+    let form = reqwest::multipart::Form::new()
+        .part(
+            "joints",
+            file_part(
+                &real("abb-irb120-faro/raw/4-DataProcess__Input__measured_joints.txt"),
+                "joints.txt",
+            ),
+        )
+        .part(
+            "positions",
+            file_part(
+                &real("abb-irb120-faro/raw/4-DataProcess__Input__measured_SMR_1.txt"),
+                "smr1.txt",
+            ),
+        );
+    let resp = app.upload_form(form).await;
+    assert_eq!(resp.status(), 201);
+    let d: Value = resp.json().await.unwrap();
+    assert_eq!((d["points"].as_i64(), d["paired"].as_bool()), (Some(1000), Some(true)));
+    assert_eq!(d["name"], "joints.txt");
+    let csv = app
+        .get(&format!("/api/datasets/{}/csv", d["id"]))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert_eq!(csv.lines().count(), 1001);
+    assert!(csv.lines().nth(1).unwrap().ends_with(",2641.549557,162.2137892,-7.852214157"));
+}
+
+async fn assert_refused(app: &TestApp, resp: reqwest::Response, needles: &[&str]) -> Value {
+    assert_eq!(resp.status(), 422);
+    let body: Value = resp.json().await.unwrap();
+    let msg = body["error"].as_str().unwrap();
+    for n in needles {
+        assert!(msg.contains(n), "'{msg}' should contain '{n}'");
+    }
+    assert_eq!(app.dataset_count().await, 0, "nothing is stored");
+    body
+}
+
+fn pair(joints: &str, positions: &str) -> reqwest::multipart::Form {
+    reqwest::multipart::Form::new()
+        .part("joints", file_part(joints, "j.txt"))
+        .part("positions", file_part(positions, "p.txt"))
+}
+
+#[tokio::test]
+async fn inconsistent_layouts_return_422_naming_file_line_and_column_and_store_nothing() {
+    let app = spawn_app().await;
+    let joints: String = (0..20).map(|i| format!("{} 20 -30 {i} 40 5\n", i * 7)).collect();
+    let pos: String = (0..20).map(|i| format!("{} 200 300\n", 1000 + i)).collect();
+    let short: String = pos.lines().take(19).map(|l| format!("{l}\n")).collect();
+    let b = assert_refused(&app, app.upload_form(pair(&joints, &short)).await, &["no partner"]).await;
+    assert_eq!((b["file"].as_str(), b["line"].as_u64()), (Some("joints"), Some(20)));
+    let mixed = pos.replacen("1003 200 300", "1003;200;300", 1);
+    let b = assert_refused(&app, app.upload_form(pair(&joints, &mixed)).await, &["mixed delimiters"]).await;
+    assert_eq!(
+        (b["file"].as_str(), b["line"].as_u64(), b["column"].as_u64()),
+        (Some("positions"), Some(4), Some(1))
+    );
+    let q = "length_unit=m&columns=q1,q2,q3,q4,q5,q6,x,y,-,-,-,-";
+    assert_refused(&app, upload(&app, q, &meca_large()).await, &["missing column z"]).await;
+    let q = format!("length_unit=m&columns={MECA_COLUMNS}");
+    let bad = meca_large().replacen(", 0, 0, 0", "; 0; 0; 0", 1);
+    let b = assert_refused(&app, upload(&app, &q, &bad).await, &["line 1, column 9", "mixed delimiters"]).await;
+    assert_eq!(b["column"], 9);
+    assert_refused(&app, upload(&app, "length_unit=ft", &meca_large()).await, &["length_unit", "'ft'"]).await;
+    assert_refused(&app, upload(&app, "angle_unit=grad", &meca_large()).await, &["'grad'"]).await;
+    assert_refused(&app, upload(&app, "delimiter=pipe", &meca_large()).await, &["'pipe'"]).await;
+    let form = reqwest::multipart::Form::new().part("joints", file_part(&joints, "j.txt"));
+    assert_refused(&app, app.upload_form(form).await, &["'positions'"]).await;
+    let msg = error_of(upload(&app, "", &meca_large()).await).await;
+    assert!(msg.contains("columns"), "a headerless file without columns says how: {msg}");
+}
