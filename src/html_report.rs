@@ -314,6 +314,45 @@ fn validation_section(v: &Value, out: &mut String) {
         "</table><p class=\"note\">{}</p>",
         text(&imp["formula"])
     );
+    per_test_section(v, out);
+}
+
+/// Table 4.3's "Performance Analysis": one block of rows per validation test.
+fn per_test_section(v: &Value, out: &mut String) {
+    let Some(tests) = v["per_test"].as_array().filter(|t| !t.is_empty()) else {
+        return;
+    };
+    out.push_str(
+        "<h3>Validation per test</h3><table><tr><th>Test</th><th>Nominal</th><th>Calibrated</th><th>Improvement</th></tr>",
+    );
+    for t in tests {
+        let _ = write!(
+            out,
+            "<tr><th colspan=\"4\">{} ({} points)</th></tr>",
+            text(&t["test"]),
+            text(&t["points"])
+        );
+        for (key, label) in [
+            ("mean", "Mean error"),
+            ("min", "Minimum error"),
+            ("max", "Maximum error"),
+            ("spread", "Spread"),
+            ("std_dev", "Standard deviation"),
+        ] {
+            let imp = t["improvement"]
+                .get(key)
+                .filter(|x| !x.is_null())
+                .map(|x| format!("{} %", num(x, 2)))
+                .unwrap_or_default();
+            let _ = write!(
+                out,
+                "<tr><td>{label} mm</td><td>{}</td><td>{}</td><td>{imp}</td></tr>",
+                num(&t["nominal"][key], 3),
+                num(&t["calibrated"][key], 3),
+            );
+        }
+    }
+    out.push_str("</table>");
 }
 
 fn stage1_section(r: &Value, out: &mut String) {
@@ -411,5 +450,17 @@ mod tests {
         assert!(html.contains("j&lt;1&gt;"));
         assert_eq!(html.matches("<svg").count(), 2);
         assert!(html.contains("149.900"));
+    }
+
+    #[test]
+    fn the_report_gives_each_validation_test_its_rows() {
+        let st = |m: f64| json!({"mean": m, "min": 0.01, "max": 0.5, "spread": 0.49, "std_dev": 0.1});
+        let v = json!({"kind": "3d", "points": 49, "nominal": {}, "calibrated": {}, "improvement": {},
+            "per_test": [{"test": "<step>", "points": 40, "nominal": st(0.237), "calibrated": st(0.043),
+                          "improvement": {"mean": 81.86}}]});
+        let mut out = String::new();
+        validation_section(&v, &mut out);
+        assert!(out.contains("&lt;step&gt; (40 points)"), "{out}");
+        assert!(out.contains("<td>Mean error mm</td><td>0.237</td><td>0.043</td><td>81.86 %</td>"), "{out}");
     }
 }

@@ -47,16 +47,37 @@ export function asList(data, key) {
   return [];
 }
 
+/** The query string of an upload's file format; only what differs from kincal's own format. */
+export function formatQuery(format) {
+  const q = new URLSearchParams();
+  const f = format || {};
+  if (f.length_unit && f.length_unit !== 'mm') q.set('length_unit', f.length_unit);
+  if (f.angle_unit && f.angle_unit !== 'deg') q.set('angle_unit', f.angle_unit);
+  if (f.delimiter) q.set('delimiter', f.delimiter);
+  if (f.columns && f.columns.trim()) q.set('columns', f.columns.trim());
+  const s = q.toString();
+  return s ? `?${s}` : '';
+}
+
 export const api = {
   robots: () => request('GET', '/api/robots').then((d) => asList(d, 'robots')),
   robot: (name) => request('GET', `/api/robots/${encodeURIComponent(name)}`),
   saveRobot: (robot) => request('POST', '/api/robots', robot),
   datasets: () => request('GET', '/api/datasets').then((d) => asList(d, 'datasets')),
-  uploadDataset(file, name) {
+  /** One file; `format` {length_unit, angle_unit, delimiter, columns} goes in the query. */
+  uploadDataset(file, name, format) {
     const form = new FormData();
     form.append('file', file, file.name || 'data.csv');
     if (name) form.append('name', name);
-    return request('POST', '/api/datasets', form);
+    return request('POST', `/api/datasets${formatQuery(format)}`, form);
+  },
+  /** A joints file and a positions file, paired row by row. */
+  uploadPair(joints, positions, name, format) {
+    const form = new FormData();
+    form.append('joints', joints, joints.name || 'joints.txt');
+    form.append('positions', positions, positions.name || 'positions.txt');
+    if (name) form.append('name', name);
+    return request('POST', `/api/datasets${formatQuery(format)}`, form);
   },
   jobs: () => request('GET', '/api/jobs').then((d) => asList(d, 'jobs')),
   job: (id) => request('GET', `/api/jobs/${encodeURIComponent(id)}`),

@@ -1,5 +1,6 @@
-// Step 2: upload a calibration CSV (file picker or drag-and-drop) and an optional validation CSV,
-// or pick an earlier dataset; the choice is remembered across reloads.
+// Step 2: upload a calibration CSV (file picker or drag-and-drop, or a joints file and a positions
+// file paired row by row) in the file format chosen (units, delimiter, columns) and an optional
+// validation CSV, or pick an earlier dataset; the choice is remembered across reloads.
 
 import { api } from './api.js';
 import { esc, text } from './format.js';
@@ -9,9 +10,24 @@ function datasetLabel(d) {
   return `${d.name || `dataset ${d.id}`} · ${String(d.kind || '?').toUpperCase()}, ${text(d.points)} points`;
 }
 
+function describeFormat(d) {
+  const parts = [];
+  if (d.converted_from && typeof d.converted_from === 'object') parts.push(`converted from ${d.converted_from.length_unit} and ${d.converted_from.angle_unit}`);
+  if (d.delimiter) parts.push(`${d.delimiter}-separated`);
+  if (Array.isArray(d.columns)) parts.push(`columns ${d.columns.join(',')}`);
+  if (d.paired) parts.push('joints and positions files paired');
+  return parts.length ? `<div><dt>File</dt><dd data-field="format">${esc(parts.join('; '))}</dd></div>` : '';
+}
+
 function describeDataset(d) {
   return `<dl class="facts"><div><dt>Name</dt><dd>${esc(text(d.name))} <span class="muted">#<span data-field="id">${esc(text(d.id))}</span></span></dd></div><div><dt>Kind</dt><dd data-field="kind">${esc(String(text(d.kind)).toUpperCase())}</dd></div>
-<div><dt>Points</dt><dd data-field="points">${esc(text(d.points))}</dd></div><div><dt>Joints</dt><dd>${esc(text(d.joints))}</dd></div></dl>`;
+<div><dt>Points</dt><dd data-field="points">${esc(text(d.points))}</dd></div><div><dt>Joints</dt><dd>${esc(text(d.joints))}</dd></div>${describeFormat(d)}</dl>`;
+}
+
+/** The upload box's file format: units, delimiter and columns (see POST /api/datasets). */
+function fileFormat() {
+  const v = (id) => { const el = $(id); return el ? el.value : ''; };
+  return { length_unit: v('length-unit'), angle_unit: v('angle-unit'), delimiter: v('delimiter'), columns: v('columns') };
 }
 
 export async function refreshDatasets(select) {
@@ -40,13 +56,16 @@ export function recall(key) {
   try { return localStorage.getItem(key); } catch { return null; }
 }
 
-async function upload(file, which) {
+async function upload(file, which, positions) {
   const info = $(which === 'validation' ? 'validation-info' : 'dataset-info');
   const err = $(which === 'validation' ? 'validation-error' : 'dataset-error');
   show(err, '');
   info.innerHTML = `<span class="muted">uploading ${esc(file.name)}…</span>`;
   try {
-    const d = await api.uploadDataset(file, file.name.replace(/\.[^.]*$/, ''));
+    const name = file.name.replace(/\.[^.]*$/, '');
+    const d = positions
+      ? await api.uploadPair(file, positions, name, fileFormat())
+      : await api.uploadDataset(file, name, fileFormat());
     info.innerHTML = describeDataset(d);
     if (which === 'validation') state.validationId = d.id;
     else {
@@ -65,6 +84,14 @@ async function upload(file, which) {
 export function setupData() {
   $('csv-file').addEventListener('change', (e) => e.target.files[0] && upload(e.target.files[0], 'data'));
   $('validation-file').addEventListener('change', (e) => e.target.files[0] && upload(e.target.files[0], 'validation'));
+  const pairReady = () => { $('upload-pair').disabled = !($('joints-file').files[0] && $('positions-file').files[0]); };
+  $('joints-file').addEventListener('change', pairReady);
+  $('positions-file').addEventListener('change', pairReady);
+  $('upload-pair').addEventListener('click', () => {
+    const j = $('joints-file').files[0];
+    const p = $('positions-file').files[0];
+    if (j && p) upload(j, 'data', p);
+  });
   const zone = $('drop-zone');
   for (const ev of ['dragenter', 'dragover']) zone.addEventListener(ev, (e) => { e.preventDefault(); zone.classList.add('over'); });
   for (const ev of ['dragleave', 'drop']) zone.addEventListener(ev, () => zone.classList.remove('over'));

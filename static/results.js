@@ -77,10 +77,25 @@ function validationTable(v) {
   ].filter(([, a, b]) => isNum(a) || isNum(b));
   const body = rows.map(([k, a, b, c]) => `<tr><th scope="row">${k}, mm</th><td>${fixed(a, 4)}</td><td>${fixed(b, 4)}</td><td>${isNum(c) ? `${fixed(c, 1)} %` : DASH}</td></tr>`).join('');
   const n = v.points ?? st(cal, 'count');
-  const iso = v.iso9283 && typeof v.iso9283 === 'object' ? `<p class="small">ISO 9283:</p>${scalarList(v.iso9283)}` : '';
+  const iso = v.iso9283 && typeof v.iso9283 === 'object' ? `<p class="small">ISO 9283${v.iso9283_poses_from ? ` (poses from ${esc(text(v.iso9283_poses_from))})` : ''}:</p>${scalarList(v.iso9283)}` : '';
   return `<h3>Validation: ${esc(text(n))} held-out points, after alignment</h3>
 <table id="validation-table" class="stats-table"><thead><tr><th></th><th>Nominal</th><th>Calibrated</th><th>Better by</th></tr></thead>
-<tbody>${body || `<tr><td colspan="4">${DASH}</td></tr>`}</tbody></table>${iso}`;
+<tbody>${body || `<tr><td colspan="4">${DASH}</td></tr>`}</tbody></table>${iso}${perTestTable(v.per_test)}`;
+}
+
+/** One block of rows per validation test (Table 4.3's Step, Cube, Roll), in one common frame. */
+function perTestTable(tests) {
+  if (!Array.isArray(tests) || !tests.length) return '';
+  const stats = [['mean', 'Mean error'], ['min', 'Minimum error'], ['max', 'Maximum error'], ['spread', 'Spread'], ['std_dev', 'Standard deviation']];
+  const blocks = tests.filter((t) => t && typeof t === 'object').map((t) => {
+    const nom = t.nominal || {};
+    const cal = t.calibrated || {};
+    const imp = t.improvement || {};
+    const rows = stats.map(([k, label]) => `<tr data-stat="${k}"><th scope="row">${label}, mm</th><td>${fixed(nom[k], 3)}</td><td>${fixed(cal[k], 3)}</td><td>${isNum(imp[k]) ? `${fixed(imp[k], 1)} %` : DASH}</td></tr>`).join('');
+    return `<tbody data-test="${esc(text(t.test))}"><tr class="test-head"><th scope="rowgroup" colspan="4">${esc(text(t.test))} <span class="muted">(${esc(text(t.points))} points)</span></th></tr>${rows}</tbody>`;
+  }).join('');
+  return `<h3>Validation per test</h3>
+<table id="per-test-table" class="stats-table"><thead><tr><th></th><th>Nominal</th><th>Calibrated</th><th>Better by</th></tr></thead>${blocks}</table>`;
 }
 
 function stage2(job) {
