@@ -47,7 +47,7 @@ pub enum Command {
     /// Write a synthetic calibration dataset with known errors.
     Simulate(SimulateArgs),
     /// Calibrate a robot from a dataset (Stage 2), or assess parameters (Stage 1).
-    Calibrate(CalibrateArgs),
+    Calibrate(Box<CalibrateArgs>),
     /// Export a Stage 2 result: DH table (json, csv), URDF, or home-position pulses.
     Export(ExportArgs),
     /// Joint values to command so the calibrated robot reaches targets (from a Stage 2 result).
@@ -343,8 +343,20 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         .with_context(|| format!("cannot create {}", a.out.display()))?;
     let n = robot.joints();
     let units = (a.length_unit, a.angle_unit);
-    write_rows(&a.out.join("calibration.csv"), &sim.calibration, n, method, units)?;
-    write_rows(&a.out.join("validation.csv"), &sim.validation, n, method, units)?;
+    write_rows(
+        &a.out.join("calibration.csv"),
+        &sim.calibration,
+        n,
+        method,
+        units,
+    )?;
+    write_rows(
+        &a.out.join("validation.csv"),
+        &sim.validation,
+        n,
+        method,
+        units,
+    )?;
     let nominal = robot.geometry();
     let errors: Vec<_> = sim
         .errors
@@ -404,8 +416,13 @@ fn parse_overrides(items: &[String]) -> Result<Option<std::collections::BTreeMap
 pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
     let robot = a.robot.load()?;
     let pair = (a.joints.as_ref(), a.positions.as_ref());
-    let data = files::read_dataset(a.data.as_ref(), pair, &a.files.options(false)?, CLI_MAX_ROWS)?
-        .context("give --data FILE, or --joints FILE --positions FILE")?;
+    let data = files::read_dataset(
+        a.data.as_ref(),
+        pair,
+        &a.files.options(false)?,
+        CLI_MAX_ROWS,
+    )?
+    .context("give --data FILE, or --joints FILE --positions FILE")?;
     let stage = match a.stage.as_str() {
         "identify" => Stage::Identify,
         "assess" => Stage::Assess,

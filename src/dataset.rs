@@ -20,7 +20,7 @@ pub use paired::parse_paired;
 
 use crate::calib::objective::Measurements;
 use crate::calib::params::Method;
-use rows::{Row, check_width, char_name, foreign_char, read_rows};
+use rows::{Row, char_name, check_width, foreign_char, read_rows};
 use std::fmt;
 
 /// A parsed calibration or validation dataset, in degrees and mm whatever the file's units.
@@ -87,7 +87,9 @@ impl Dataset {
                 first.push(self.lines.get(i).copied().unwrap_or(i as u64 + 1));
             }
         }
-        ids.iter().map(|&id| format!("line {}", first[id])).collect()
+        ids.iter()
+            .map(|&id| format!("line {}", first[id]))
+            .collect()
     }
 
     /// The dataset in kincal's own format (header, commas, degrees, mm); numbers are written
@@ -114,7 +116,11 @@ impl Dataset {
         for i in 0..self.points() {
             let mut rec: Vec<String> = self.q_row(i).iter().map(|v| v.to_string()).collect();
             let k = vals.len();
-            rec.extend(self.values[i * k..(i + 1) * k].iter().map(|v| v.to_string()));
+            rec.extend(
+                self.values[i * k..(i + 1) * k]
+                    .iter()
+                    .map(|v| v.to_string()),
+            );
             rec.extend(labels.iter().map(|(_, v)| v[i].clone()));
             let _ = w.write_record(&rec);
         }
@@ -196,7 +202,10 @@ fn layout(names: &[String]) -> Result<Layout, LayoutError> {
             ),
         ));
     }
-    let is_q = |h: &str| h.strip_prefix('q').is_some_and(|d| d.parse::<usize>().is_ok());
+    let is_q = |h: &str| {
+        h.strip_prefix('q')
+            .is_some_and(|d| d.parse::<usize>().is_ok())
+    };
     for (i, h) in names.iter().enumerate() {
         let known = VALUE_COLUMNS.contains(&h.as_str()) || LABEL_COLUMNS.contains(&h.as_str());
         if h == SKIP || known || (is_q(h) && q_cols.contains(&i)) {
@@ -236,7 +245,10 @@ fn layout(names: &[String]) -> Result<Layout, LayoutError> {
                     "after q1..q{joints} the columns need x,y,z (3D positions) or r (1D radial distances)"
                 )
             } else {
-                format!("missing column {}: 3D positions need x, y and z", missing.join(", "))
+                format!(
+                    "missing column {}: 3D positions need x, y and z",
+                    missing.join(", ")
+                )
             };
             return Err(LayoutError(None, msg));
         }

@@ -454,13 +454,17 @@ mod tests {
 
     #[test]
     fn the_report_gives_each_validation_test_its_rows() {
-        let st = |m: f64| json!({"mean": m, "min": 0.01, "max": 0.5, "spread": 0.49, "std_dev": 0.1});
+        let st =
+            |m: f64| json!({"mean": m, "min": 0.01, "max": 0.5, "spread": 0.49, "std_dev": 0.1});
         let v = json!({"kind": "3d", "points": 49, "nominal": {}, "calibrated": {}, "improvement": {},
             "per_test": [{"test": "<step>", "points": 40, "nominal": st(0.237), "calibrated": st(0.043),
                           "improvement": {"mean": 81.86}}]});
         let mut out = String::new();
         validation_section(&v, &mut out);
         assert!(out.contains("&lt;step&gt; (40 points)"), "{out}");
-        assert!(out.contains("<td>Mean error mm</td><td>0.237</td><td>0.043</td><td>81.86 %</td>"), "{out}");
+        assert!(
+            out.contains("<td>Mean error mm</td><td>0.237</td><td>0.043</td><td>81.86 %</td>"),
+            "{out}"
+        );
     }
 }

@@ -40,8 +40,18 @@ pub fn summary(v: &Value) -> String {
     let rows: Vec<(&str, &Value, &Value, &Value)> = if three_d {
         vec![
             ("RMS mm", &n["rms"], &c["rms"], &imp["rms"]),
-            ("mean mm", &n["stats"]["mean"], &c["stats"]["mean"], &imp["mean"]),
-            ("max mm", &n["stats"]["max"], &c["stats"]["max"], &imp["max"]),
+            (
+                "mean mm",
+                &n["stats"]["mean"],
+                &c["stats"]["mean"],
+                &imp["mean"],
+            ),
+            (
+                "max mm",
+                &n["stats"]["max"],
+                &c["stats"]["max"],
+                &imp["max"],
+            ),
             (
                 "std dev mm",
                 &n["stats"]["std_dev"],
@@ -52,9 +62,24 @@ pub fn summary(v: &Value) -> String {
     } else {
         vec![
             ("RMS mm", &n["rms"], &c["rms"], &imp["rms"]),
-            ("mean |res| mm", &n["mean_abs"], &c["mean_abs"], &Value::Null),
-            ("max |res| mm", &n["max_abs"], &c["max_abs"], &imp["max_abs"]),
-            ("deviation mm", &n["deviation"], &c["deviation"], &imp["deviation"]),
+            (
+                "mean |res| mm",
+                &n["mean_abs"],
+                &c["mean_abs"],
+                &Value::Null,
+            ),
+            (
+                "max |res| mm",
+                &n["max_abs"],
+                &c["max_abs"],
+                &imp["max_abs"],
+            ),
+            (
+                "deviation mm",
+                &n["deviation"],
+                &c["deviation"],
+                &imp["deviation"],
+            ),
         ]
     };
     for (label, a, b, p) in rows {
@@ -74,7 +99,9 @@ pub fn summary(v: &Value) -> String {
             s,
             "ISO 9283 over {} repeated poses ({}): AP mean {} -> {} mm ({}), RP max {} mm",
             iso["calibrated"]["poses"].as_array().map_or(0, Vec::len),
-            v["iso9283_poses_from"].as_str().unwrap_or("the pose column"),
+            v["iso9283_poses_from"]
+                .as_str()
+                .unwrap_or("the pose column"),
             num(&iso["nominal"]["ap_mean"], 4),
             num(&iso["calibrated"]["ap_mean"], 4),
             pct(&iso["ap_mean_improvement"]),
@@ -118,7 +145,8 @@ mod tests {
 
     #[test]
     fn the_summary_shows_both_models_and_one_row_per_test() {
-        let stats = |m: f64| json!({"mean": m, "min": 0.1, "max": 2.0 * m, "spread": 1.0, "std_dev": 0.2});
+        let stats =
+            |m: f64| json!({"mean": m, "min": 0.1, "max": 2.0 * m, "spread": 1.0, "std_dev": 0.2});
         let v = json!({
             "kind": "3d", "points": 40,
             "nominal": {"rms": 0.9, "stats": stats(0.8)},
@@ -129,8 +157,14 @@ mod tests {
         });
         let s = summary(&v);
         assert!(s.contains("validation on 40 held-out points"), "{s}");
-        assert!(s.contains("RMS mm") && s.contains("0.9000") && s.contains("77.8 %"), "{s}");
+        assert!(
+            s.contains("RMS mm") && s.contains("0.9000") && s.contains("77.8 %"),
+            "{s}"
+        );
         let cube = s.lines().find(|l| l.starts_with("cube")).expect(&s);
-        assert!(cube.contains("0.819") && cube.contains("0.185") && cube.contains("77.4 %"), "{cube}");
+        assert!(
+            cube.contains("0.819") && cube.contains("0.185") && cube.contains("77.4 %"),
+            "{cube}"
+        );
     }
 }

@@ -4,10 +4,10 @@ use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Output};
 
-#[path = "cli/real.rs"]
-mod real;
 #[path = "cli/layouts.rs"]
 mod layouts;
+#[path = "cli/real.rs"]
+mod real;
 
 fn kincal(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_kincal"))

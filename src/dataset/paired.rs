@@ -40,11 +40,15 @@ fn part<'a>(
         return Err(err_in(Some(file), None, None, "the file is empty"));
     };
     let (names, header_line, skip) = if has_header(&rows) {
-        let n = first.fields.iter().map(|f| f.to_ascii_lowercase()).collect();
+        let n = first
+            .fields
+            .iter()
+            .map(|f| f.to_ascii_lowercase())
+            .collect();
         (n, Some(first.line), 1)
     } else {
-        let n = names(first.fields.len())
-            .map_err(|m| err_in(Some(file), Some(first.line), None, m))?;
+        let n =
+            names(first.fields.len()).map_err(|m| err_in(Some(file), Some(first.line), None, m))?;
         (n, None, 0)
     };
     Ok(Part {
@@ -84,7 +88,11 @@ pub fn parse_paired(
     })?;
     let (jb, pb) = (j.body(), p.body());
     if jb.len() != pb.len() {
-        let (long, short) = if jb.len() > pb.len() { (&j, &p) } else { (&p, &j) };
+        let (long, short) = if jb.len() > pb.len() {
+            (&j, &p)
+        } else {
+            (&p, &j)
+        };
         let extra = &long.body()[short.body().len()];
         return Err(err_in(
             Some(long.file),
@@ -109,9 +117,17 @@ pub fn parse_paired(
         };
         let m = match pt.header_line {
             Some(_) => m,
-            None => format!("{m} (the file has no header; its columns are {})", pt.names.join(",")),
+            None => format!(
+                "{m} (the file has no header; its columns are {})",
+                pt.names.join(",")
+            ),
         };
-        err_in(Some(pt.file), pt.header_line, c.filter(|_| pt.header_line.is_some()), m)
+        err_in(
+            Some(pt.file),
+            pt.header_line,
+            c.filter(|_| pt.header_line.is_some()),
+            m,
+        )
     })?;
     if jb.len() > max_rows {
         return Err(err_in(
@@ -124,7 +140,13 @@ pub fn parse_paired(
     for pt in [&j, &p] {
         let expected = pt.names.join(",");
         for row in pt.body() {
-            check_width(row, pt.names.len(), pt.rows.delimiter, Some(pt.file), &expected)?;
+            check_width(
+                row,
+                pt.names.len(),
+                pt.rows.delimiter,
+                Some(pt.file),
+                &expected,
+            )?;
         }
     }
     build(

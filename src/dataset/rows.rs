@@ -165,7 +165,10 @@ mod tests {
         let r = read_rows(b"1  2\t3\n\n  4 5 6  \r\n", None, None).unwrap();
         assert_eq!(r.delimiter, Delimiter::Whitespace);
         assert_eq!(r.rows.len(), 2);
-        assert_eq!((r.rows[1].line, r.rows[1].fields.clone()), (3, vec!["4".into(), "5".into(), "6".into()]));
+        assert_eq!(
+            (r.rows[1].line, r.rows[1].fields.clone()),
+            (3, vec!["4".into(), "5".into(), "6".into()])
+        );
     }
 
     #[test]
@@ -180,6 +183,10 @@ mod tests {
         let r = read_rows(b"1,2,3\n4;5;6\n", None, Some("a.csv")).unwrap();
         let e = check_width(&r.rows[1], 3, r.delimiter, Some("a.csv"), "q1,q2,q3").unwrap_err();
         assert_eq!((e.line, e.column), (Some(2), Some(1)));
-        assert!(e.to_string().starts_with("a.csv: line 2, column 1: mixed delimiters"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("a.csv: line 2, column 1: mixed delimiters"),
+            "{e}"
+        );
     }
 }

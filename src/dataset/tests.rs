@@ -50,7 +50,8 @@ fn refuses_nan_missing_columns_and_units() {
 
 #[test]
 fn a_headerless_file_in_metres_with_skipped_columns_is_read_in_mm() {
-    let text = "10, 20, 30, 0.5, -1.25, 0.001, 0, 0\n11, 21, 31, 0.6, 1, 2, 0, 0\n\n12,22,32,1,1,1,0,0\n";
+    let text =
+        "10, 20, 30, 0.5, -1.25, 0.001, 0, 0\n11, 21, 31, 0.6, 1, 2, 0, 0\n\n12,22,32,1,1,1,0,0\n";
     let o = opts(|o| {
         o.length_unit = LengthUnit::M;
         o.columns = Some(parse_columns("q1,q2,q3,x,y,z,-,-").unwrap());
@@ -75,7 +76,11 @@ fn radians_and_inches_are_converted_to_degrees_and_mm() {
     });
     let d = parse(text.as_bytes(), &o, 100).unwrap();
     assert_eq!(d.q_deg[0], 0.5f64.to_degrees());
-    assert!((d.values[2] - 76.2).abs() < 1e-12 && d.values[1] == 50.8, "{:?}", d.values);
+    assert!(
+        (d.values[2] - 76.2).abs() < 1e-12 && d.values[1] == 50.8,
+        "{:?}",
+        d.values
+    );
 }
 
 #[test]
@@ -97,15 +102,25 @@ fn mixed_delimiters_and_missing_columns_name_line_and_column() {
     let text = rows3(6).replace("20,-30,103", "20;-30;103");
     let e = parse_csv(text.as_bytes(), 100).unwrap_err();
     assert_eq!(e.line, Some(5));
-    assert!(e.column.is_some() && e.message.contains("mixed delimiters"), "{e}");
+    assert!(
+        e.column.is_some() && e.message.contains("mixed delimiters"),
+        "{e}"
+    );
     let text = rows3(6).replace("30,20,-30,103", "30 20,-30,103");
     let e = parse_csv(text.as_bytes(), 100).unwrap_err();
-    assert!(e.message.contains("mixed delimiters") && e.column.is_some(), "{e}");
+    assert!(
+        e.message.contains("mixed delimiters") && e.column.is_some(),
+        "{e}"
+    );
     let e = parse_csv(rows3(6).replace(",z\n", "\n").as_bytes(), 100).unwrap_err();
     assert!(e.message.contains("missing column z"), "{e}");
     let o = opts(|o| o.columns = Some(parse_columns("q1,q2,q3,x,y").unwrap()));
     let e = parse(b"1,2,3,4,5\n", &o, 100).unwrap_err();
-    assert!(e.to_string().contains("columns 'q1,q2,q3,x,y': missing column z"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("columns 'q1,q2,q3,x,y': missing column z"),
+        "{e}"
+    );
     let o = opts(|o| o.columns = Some(parse_columns("q1,q2,q3,x,y,z,w").unwrap()));
     let e = parse(b"1,2,3,4,5,6,7\n", &o, 100).unwrap_err();
     assert!(e.message.contains("unknown column 'w'"), "{e}");
@@ -142,7 +157,10 @@ fn a_pair_of_files_is_read_row_by_row_and_a_row_count_mismatch_is_refused() {
     )
     .unwrap_err();
     assert_eq!((e.file.as_deref(), e.line), (Some("p.txt"), Some(2)));
-    assert!(e.to_string().starts_with("p.txt: line 2, column 2: mixed"), "{e}");
+    assert!(
+        e.to_string().starts_with("p.txt: line 2, column 2: mixed"),
+        "{e}"
+    );
     let e = parse_paired(
         ("j.txt", joints.as_bytes()),
         ("p.txt", b"1 2\n3 4\n5 6\n"),
@@ -167,7 +185,14 @@ fn a_pair_with_headers_may_carry_labels_in_the_joints_file() {
     assert_eq!(d.test.unwrap(), ["step", "step", "cube"]);
     let e = parse_paired(
         ("j", joints.as_bytes()),
-        ("p", pos.replace(",z", "").replace(",300", "").replace(",301", "").replace(",302", "").as_bytes()),
+        (
+            "p",
+            pos.replace(",z", "")
+                .replace(",300", "")
+                .replace(",301", "")
+                .replace(",302", "")
+                .as_bytes(),
+        ),
         &ParseOptions::default(),
         100,
     )
@@ -180,7 +205,10 @@ fn repeated_readings_share_a_pose_and_labels_name_their_first_line() {
     let text = "q1,q2,x,y,z\n10,20,100,0,0\n10,20,100.001,0,0\n-0,30,50,0,0\n10,20.0000001,100,0,0\n0,30,50,1,0\n";
     let d = parse_csv(text.as_bytes(), 100).unwrap();
     assert_eq!(d.pose_ids(), [0, 0, 1, 2, 1]);
-    assert_eq!(d.pose_labels(), ["line 2", "line 2", "line 4", "line 5", "line 4"]);
+    assert_eq!(
+        d.pose_labels(),
+        ["line 2", "line 2", "line 4", "line 5", "line 4"]
+    );
 }
 
 #[test]
@@ -192,5 +220,8 @@ fn to_csv_reads_back_to_the_same_dataset() {
     });
     let d = parse(text.as_bytes(), &o, 100).unwrap();
     let back = parse_csv(d.to_csv().as_bytes(), 100).unwrap();
-    assert_eq!((back.q_deg.clone(), back.values.clone(), back.test.clone()), (d.q_deg, d.values, d.test));
+    assert_eq!(
+        (back.q_deg.clone(), back.values.clone(), back.test.clone()),
+        (d.q_deg, d.values, d.test)
+    );
 }

@@ -81,9 +81,9 @@ pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<DatasetRow>>
         row_columns!(),
         " FROM datasets WHERE id = ?"
     ))
-        .bind(id)
-        .fetch_optional(pool)
-        .await
+    .bind(id)
+    .fetch_optional(pool)
+    .await
 }
 
 /// The bytes that were sent (the joints file of a pair).

@@ -62,7 +62,14 @@ async fn a_raw_file_in_metres_without_a_header_is_stored_with_what_it_was_conver
         .unwrap();
     let mut lines = csv.lines();
     assert_eq!(lines.next(), Some("q1,q2,q3,q4,q5,q6,x,y,z"));
-    let x: f64 = lines.next().unwrap().split(',').nth(6).unwrap().parse().unwrap();
+    let x: f64 = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .nth(6)
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!((x + 522.87).abs() < 1e-9, "{x}");
     // A job on the raw upload equals one on its conversion.
     let back = app.dataset(&csv).await;
@@ -97,7 +104,10 @@ async fn a_joints_file_and_a_positions_file_upload_as_one_dataset() {
     let resp = app.upload_form(form).await;
     assert_eq!(resp.status(), 201);
     let d: Value = resp.json().await.unwrap();
-    assert_eq!((d["points"].as_i64(), d["paired"].as_bool()), (Some(1000), Some(true)));
+    assert_eq!(
+        (d["points"].as_i64(), d["paired"].as_bool()),
+        (Some(1000), Some(true))
+    );
     assert_eq!(d["name"], "joints.txt");
     let csv = app
         .get(&format!("/api/datasets/{}/csv", d["id"]))
@@ -106,7 +116,12 @@ async fn a_joints_file_and_a_positions_file_upload_as_one_dataset() {
         .await
         .unwrap();
     assert_eq!(csv.lines().count(), 1001);
-    assert!(csv.lines().nth(1).unwrap().ends_with(",2641.549557,162.2137892,-7.852214157"));
+    assert!(
+        csv.lines()
+            .nth(1)
+            .unwrap()
+            .ends_with(",2641.549557,162.2137892,-7.852214157")
+    );
 }
 
 async fn assert_refused(app: &TestApp, resp: reqwest::Response, needles: &[&str]) -> Value {
@@ -129,28 +144,71 @@ fn pair(joints: &str, positions: &str) -> reqwest::multipart::Form {
 #[tokio::test]
 async fn inconsistent_layouts_return_422_naming_file_line_and_column_and_store_nothing() {
     let app = spawn_app().await;
-    let joints: String = (0..20).map(|i| format!("{} 20 -30 {i} 40 5\n", i * 7)).collect();
+    let joints: String = (0..20)
+        .map(|i| format!("{} 20 -30 {i} 40 5\n", i * 7))
+        .collect();
     let pos: String = (0..20).map(|i| format!("{} 200 300\n", 1000 + i)).collect();
     let short: String = pos.lines().take(19).map(|l| format!("{l}\n")).collect();
-    let b = assert_refused(&app, app.upload_form(pair(&joints, &short)).await, &["no partner"]).await;
-    assert_eq!((b["file"].as_str(), b["line"].as_u64()), (Some("joints"), Some(20)));
+    let b = assert_refused(
+        &app,
+        app.upload_form(pair(&joints, &short)).await,
+        &["no partner"],
+    )
+    .await;
+    assert_eq!(
+        (b["file"].as_str(), b["line"].as_u64()),
+        (Some("joints"), Some(20))
+    );
     let mixed = pos.replacen("1003 200 300", "1003;200;300", 1);
-    let b = assert_refused(&app, app.upload_form(pair(&joints, &mixed)).await, &["mixed delimiters"]).await;
+    let b = assert_refused(
+        &app,
+        app.upload_form(pair(&joints, &mixed)).await,
+        &["mixed delimiters"],
+    )
+    .await;
     assert_eq!(
         (b["file"].as_str(), b["line"].as_u64(), b["column"].as_u64()),
         (Some("positions"), Some(4), Some(1))
     );
     let q = "length_unit=m&columns=q1,q2,q3,q4,q5,q6,x,y,-,-,-,-";
-    assert_refused(&app, upload(&app, q, &meca_large()).await, &["missing column z"]).await;
+    assert_refused(
+        &app,
+        upload(&app, q, &meca_large()).await,
+        &["missing column z"],
+    )
+    .await;
     let q = format!("length_unit=m&columns={MECA_COLUMNS}");
     let bad = meca_large().replacen(", 0, 0, 0", "; 0; 0; 0", 1);
-    let b = assert_refused(&app, upload(&app, &q, &bad).await, &["line 1, column 9", "mixed delimiters"]).await;
+    let b = assert_refused(
+        &app,
+        upload(&app, &q, &bad).await,
+        &["line 1, column 9", "mixed delimiters"],
+    )
+    .await;
     assert_eq!(b["column"], 9);
-    assert_refused(&app, upload(&app, "length_unit=ft", &meca_large()).await, &["length_unit", "'ft'"]).await;
-    assert_refused(&app, upload(&app, "angle_unit=grad", &meca_large()).await, &["'grad'"]).await;
-    assert_refused(&app, upload(&app, "delimiter=pipe", &meca_large()).await, &["'pipe'"]).await;
+    assert_refused(
+        &app,
+        upload(&app, "length_unit=ft", &meca_large()).await,
+        &["length_unit", "'ft'"],
+    )
+    .await;
+    assert_refused(
+        &app,
+        upload(&app, "angle_unit=grad", &meca_large()).await,
+        &["'grad'"],
+    )
+    .await;
+    assert_refused(
+        &app,
+        upload(&app, "delimiter=pipe", &meca_large()).await,
+        &["'pipe'"],
+    )
+    .await;
     let form = reqwest::multipart::Form::new().part("joints", file_part(&joints, "j.txt"));
     assert_refused(&app, app.upload_form(form).await, &["'positions'"]).await;
     let msg = error_of(upload(&app, "", &meca_large()).await).await;
-    assert!(msg.contains("columns"), "a headerless file without columns says how: {msg}");
+    assert!(
+        msg.contains("columns"),
+        "a headerless file without columns says how: {msg}"
+    );
 }

@@ -2,7 +2,9 @@
 //! the flags the README shows, against the converted CSVs beside them.
 
 use super::{kincal, ok_json};
-use kincal::dataset::{Dataset, LengthUnit, ParseOptions, parse, parse_columns, parse_csv, parse_paired};
+use kincal::dataset::{
+    Dataset, LengthUnit, ParseOptions, parse, parse_columns, parse_csv, parse_paired,
+};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -55,8 +57,14 @@ fn assert_same_row(a: &Dataset, i: usize, b: &Dataset, j: usize, tol_mm: f64, to
 #[test]
 fn meca500_raw_files_in_metres_without_a_header_give_the_points_of_the_converted_csvs() {
     for (files, csv) in [
-        (["CAL00004_Right_Large160", "CAL00005_Left_Large160"], "data.csv"),
-        (["CAL00004_Right_Small80", "CAL00005_Left_Small80"], "validate.csv"),
+        (
+            ["CAL00004_Right_Large160", "CAL00005_Left_Large160"],
+            "data.csv",
+        ),
+        (
+            ["CAL00004_Right_Small80", "CAL00005_Left_Small80"],
+            "validate.csv",
+        ),
     ] {
         let conv = parse_csv(&read(&format!("meca500-faro-2023-06/{csv}")), usize::MAX).unwrap();
         let mut row = 0;
@@ -72,7 +80,11 @@ fn meca500_raw_files_in_metres_without_a_header_give_the_points_of_the_converted
                 row += 1;
             }
         }
-        assert_eq!(row, conv.points(), "{csv} is the concatenation of {files:?}");
+        assert_eq!(
+            row,
+            conv.points(),
+            "{csv} is the concatenation of {files:?}"
+        );
     }
 }
 
@@ -86,12 +98,18 @@ fn concat(dir: &Path, name: &str, parts: &[String]) -> PathBuf {
 
 /// Asserts two Stage 2 results agree: estimates, residual RMS and validation statistics.
 fn assert_same_calibration(a: &Value, b: &Value, tol: f64) {
-    let (pa, pb) = (a["parameters"].as_array().unwrap(), b["parameters"].as_array().unwrap());
+    let (pa, pb) = (
+        a["parameters"].as_array().unwrap(),
+        b["parameters"].as_array().unwrap(),
+    );
     assert_eq!(pa.len(), pb.len());
     assert!(!pa.is_empty());
     for (x, y) in pa.iter().zip(pb) {
         assert_eq!(x["name"], y["name"]);
-        let (ex, ey) = (x["estimate"].as_f64().unwrap(), y["estimate"].as_f64().unwrap());
+        let (ex, ey) = (
+            x["estimate"].as_f64().unwrap(),
+            y["estimate"].as_f64().unwrap(),
+        );
         assert!((ex - ey).abs() < tol, "{}: {ex} vs {ey}", x["name"]);
     }
     let f = |v: &Value, p: &[&str]| p.iter().fold(v, |v, k| &v[*k]).as_f64().unwrap();
@@ -112,15 +130,28 @@ fn meca500_calibration_on_the_raw_files_equals_the_one_on_the_converted_csvs() {
     let data = concat(
         dir.path(),
         "large160.csv",
-        &[meca_raw("CAL00004_Right_Large160"), meca_raw("CAL00005_Left_Large160")],
+        &[
+            meca_raw("CAL00004_Right_Large160"),
+            meca_raw("CAL00005_Left_Large160"),
+        ],
     );
     let val = concat(
         dir.path(),
         "small80.csv",
-        &[meca_raw("CAL00004_Right_Small80"), meca_raw("CAL00005_Left_Small80")],
+        &[
+            meca_raw("CAL00004_Right_Small80"),
+            meca_raw("CAL00005_Left_Small80"),
+        ],
     );
     let robot = real("meca500-faro-2023-06/robot.json");
-    let base = ["calibrate", "--robot-file", s(&robot), "--model", "dh-", "--json"];
+    let base = [
+        "calibrate",
+        "--robot-file",
+        s(&robot),
+        "--model",
+        "dh-",
+        "--json",
+    ];
     let raw = ok_json(
         &[
             &base[..],
@@ -131,20 +162,40 @@ fn meca500_calibration_on_the_raw_files_equals_the_one_on_the_converted_csvs() {
     );
     let conv_data = real("meca500-faro-2023-06/data.csv");
     let conv_val = real("meca500-faro-2023-06/validate_pose.csv");
-    let conv = ok_json(&[&base[..], &["--data", s(&conv_data), "--validate", s(&conv_val)]].concat());
+    let conv = ok_json(
+        &[
+            &base[..],
+            &["--data", s(&conv_data), "--validate", s(&conv_val)],
+        ]
+        .concat(),
+    );
     assert_eq!(raw["points"], 564);
     assert_same_calibration(&raw, &conv, 1e-5);
     // ISO 9283 from the repeated readings alone equals the one from the pose column.
-    let (ri, ci) = (&raw["validation"]["iso9283"], &conv["validation"]["iso9283"]);
+    let (ri, ci) = (
+        &raw["validation"]["iso9283"],
+        &conv["validation"]["iso9283"],
+    );
     assert_eq!(ri["calibrated"]["poses"].as_array().unwrap().len(), 190);
     assert_eq!(ci["calibrated"]["poses"].as_array().unwrap().len(), 190);
     for m in ["nominal", "calibrated"] {
-        let (x, y) = (ri[m]["ap_mean"].as_f64().unwrap(), ci[m]["ap_mean"].as_f64().unwrap());
+        let (x, y) = (
+            ri[m]["ap_mean"].as_f64().unwrap(),
+            ci[m]["ap_mean"].as_f64().unwrap(),
+        );
         assert!((x - y).abs() < 1e-5, "{m} AP mean {x} vs {y}");
-        let (x, y) = (ri[m]["rp_max"].as_f64().unwrap(), ci[m]["rp_max"].as_f64().unwrap());
+        let (x, y) = (
+            ri[m]["rp_max"].as_f64().unwrap(),
+            ci[m]["rp_max"].as_f64().unwrap(),
+        );
         assert!((x - y).abs() < 1e-6 && x > 0.0, "{m} RP max {x} vs {y}");
     }
-    assert!(raw["validation"]["iso9283_poses_from"].as_str().unwrap().contains("repeated"));
+    assert!(
+        raw["validation"]["iso9283_poses_from"]
+            .as_str()
+            .unwrap()
+            .contains("repeated")
+    );
 }
 
 const IRB_JOINTS: &str = "abb-irb120-faro/raw/4-DataProcess__Input__measured_joints.txt";
@@ -161,7 +212,12 @@ fn matching_rows(raw: &Dataset, conv: &Dataset) -> Vec<usize> {
     let mut out = Vec::new();
     let mut r = 0;
     for i in 0..conv.points() {
-        let near = |r: usize| raw.q_row(r).iter().zip(conv.q_row(i)).all(|(a, b)| (a - b).abs() < 1e-6);
+        let near = |r: usize| {
+            raw.q_row(r)
+                .iter()
+                .zip(conv.q_row(i))
+                .all(|(a, b)| (a - b).abs() < 1e-6)
+        };
         while r < raw.points() && !near(r) {
             r += 1;
         }
@@ -185,8 +241,16 @@ fn irb120_raw_joints_and_reflector_files_paired_give_the_points_of_the_converted
         )
         .unwrap();
         assert_eq!(raw.points(), 1000);
-        let mut conv = parse_csv(&read(&format!("abb-irb120-faro/smr{k}_data.csv")), usize::MAX).unwrap();
-        let val = parse_csv(&read(&format!("abb-irb120-faro/smr{k}_validate.csv")), usize::MAX).unwrap();
+        let mut conv = parse_csv(
+            &read(&format!("abb-irb120-faro/smr{k}_data.csv")),
+            usize::MAX,
+        )
+        .unwrap();
+        let val = parse_csv(
+            &read(&format!("abb-irb120-faro/smr{k}_validate.csv")),
+            usize::MAX,
+        )
+        .unwrap();
         assert_eq!((conv.points(), val.points()), (200, 782));
         conv.q_deg.extend(&val.q_deg);
         conv.values.extend(&val.values);
@@ -211,19 +275,48 @@ fn lines_of(rel: &str, rows: &[usize]) -> String {
 fn irb120_calibration_on_the_paired_raw_files_equals_the_one_on_the_converted_csvs() {
     let dir = tempfile::tempdir().unwrap();
     let joints = read(IRB_JOINTS);
-    let raw = parse_paired((IRB_JOINTS, &joints), ("smr1", &read(&irb_smr(1))), &ParseOptions::default(), usize::MAX).unwrap();
+    let raw = parse_paired(
+        (IRB_JOINTS, &joints),
+        ("smr1", &read(&irb_smr(1))),
+        &ParseOptions::default(),
+        usize::MAX,
+    )
+    .unwrap();
     let write = |name: &str, rel: &str, csv: &str| {
         let conv = parse_csv(&read(csv), usize::MAX).unwrap();
         let path = dir.path().join(name);
         std::fs::write(&path, lines_of(rel, &matching_rows(&raw, &conv))).unwrap();
         path
     };
-    let dj = write("data_joints.txt", IRB_JOINTS, "abb-irb120-faro/smr1_data.csv");
-    let dp = write("data_smr1.txt", &irb_smr(1), "abb-irb120-faro/smr1_data.csv");
-    let vj = write("val_joints.txt", IRB_JOINTS, "abb-irb120-faro/smr1_validate.csv");
-    let vp = write("val_smr1.txt", &irb_smr(1), "abb-irb120-faro/smr1_validate.csv");
+    let dj = write(
+        "data_joints.txt",
+        IRB_JOINTS,
+        "abb-irb120-faro/smr1_data.csv",
+    );
+    let dp = write(
+        "data_smr1.txt",
+        &irb_smr(1),
+        "abb-irb120-faro/smr1_data.csv",
+    );
+    let vj = write(
+        "val_joints.txt",
+        IRB_JOINTS,
+        "abb-irb120-faro/smr1_validate.csv",
+    );
+    let vp = write(
+        "val_smr1.txt",
+        &irb_smr(1),
+        "abb-irb120-faro/smr1_validate.csv",
+    );
     let robot = real("abb-irb120-faro/robot_smr1.json");
-    let base = ["calibrate", "--robot-file", s(&robot), "--model", "dh-", "--json"];
+    let base = [
+        "calibrate",
+        "--robot-file",
+        s(&robot),
+        "--model",
+        "dh-",
+        "--json",
+    ];
     let from_raw = ok_json(
         &[
             &base[..],
@@ -232,7 +325,10 @@ fn irb120_calibration_on_the_paired_raw_files_equals_the_one_on_the_converted_cs
         ]
         .concat(),
     );
-    let (cd, cv) = (real("abb-irb120-faro/smr1_data.csv"), real("abb-irb120-faro/smr1_validate.csv"));
+    let (cd, cv) = (
+        real("abb-irb120-faro/smr1_data.csv"),
+        real("abb-irb120-faro/smr1_validate.csv"),
+    );
     let conv = ok_json(&[&base[..], &["--data", s(&cd), "--validate", s(&cv)]].concat());
     assert_eq!(from_raw["points"], 200);
     assert_same_calibration(&from_raw, &conv, 1e-4);
@@ -244,7 +340,9 @@ fn simulated_files_in_metres_and_radians_calibrate_as_the_ones_in_mm_and_degrees
     let run = |sub: &str, units: &[&str]| -> (Value, String) {
         let out = dir.path().join(sub);
         let sim = [
-            &["simulate", "--robot", "HP20D", "--kind", "3d", "--points", "60"][..],
+            &[
+                "simulate", "--robot", "HP20D", "--kind", "3d", "--points", "60",
+            ][..],
             &["--seed", "3", "--out", s(&out)],
             units,
         ]
@@ -252,7 +350,15 @@ fn simulated_files_in_metres_and_radians_calibrate_as_the_ones_in_mm_and_degrees
         assert!(kincal(&sim).status.success());
         let (cal, val) = (out.join("calibration.csv"), out.join("validation.csv"));
         let args = [
-            &["calibrate", "--robot", "HP20D", "--model", "dh-", "--calibrate-tool", "--json"][..],
+            &[
+                "calibrate",
+                "--robot",
+                "HP20D",
+                "--model",
+                "dh-",
+                "--calibrate-tool",
+                "--json",
+            ][..],
             &["--data", s(&cal), "--validate", s(&val)],
             units,
         ]
@@ -262,7 +368,16 @@ fn simulated_files_in_metres_and_radians_calibrate_as_the_ones_in_mm_and_degrees
     let (mm, mm_file) = run("mm", &[]);
     let (m, m_file) = run("m", &["--length-unit", "m", "--angle-unit", "rad"]);
     // The files really are in other units: the second row's first joint and x.
-    let cell = |f: &str, c: usize| -> f64 { f.lines().nth(1).unwrap().split(',').nth(c).unwrap().parse().unwrap() };
+    let cell = |f: &str, c: usize| -> f64 {
+        f.lines()
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .nth(c)
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
     assert!((cell(&m_file, 0).to_degrees() - cell(&mm_file, 0)).abs() < 1e-9);
     assert!((cell(&m_file, 6) * 1000.0 - cell(&mm_file, 6)).abs() < 1e-9);
     assert!(cell(&mm_file, 6).abs() > 10.0);

@@ -4,8 +4,8 @@
 //! `ErrorStats` for the nominal and the calibrated model. For 1D data the errors are the
 //! radial residuals `|r_hat_i - r_i|`.
 
-use super::{ErrorStats, IMPROVEMENT_FORMULA, MetricsError, error_stats, group_rows};
 use super::improvement_percent;
+use super::{ErrorStats, IMPROVEMENT_FORMULA, MetricsError, error_stats, group_rows};
 use serde::Serialize;
 
 /// Improvement percents of one test, calibrated over nominal.
