@@ -3,6 +3,7 @@ mod auto;
 mod datasets;
 mod helpers;
 mod jobs;
+mod layouts;
 mod misc;
 mod proptests;
 mod queue;
