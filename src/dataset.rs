@@ -60,18 +60,10 @@ impl Dataset {
         }
     }
 
-    /// The pose of each row: rows with identical joint readings (exact equality after parsing)
-    /// are repeated readings of one pose. Poses are numbered 0.. in order of first appearance.
+    /// The pose of each row: rows with identical joint readings (to 1e-9 degrees) are repeated
+    /// readings of one pose (the core's rule, `calib::objective::pose_ids`). Poses are numbered 0.. in order of first appearance.
     pub fn pose_ids(&self) -> Vec<usize> {
-        let mut seen = std::collections::HashMap::new();
-        (0..self.points())
-            .map(|i| {
-                // 0.0 and -0.0 are the same reading.
-                let key: Vec<u64> = self.q_row(i).iter().map(|v| (v + 0.0).to_bits()).collect();
-                let next = seen.len();
-                *seen.entry(key).or_insert(next)
-            })
-            .collect()
+        crate::calib::objective::pose_ids(self.joints, &self.q_deg)
     }
 
     /// Pose labels for ISO 9283: the `pose` column if there is one, else the repeated readings
