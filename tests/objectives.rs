@@ -100,3 +100,61 @@ fn positions_give_the_calibration_distances_give() {
         }
     }
 }
+
+/// A simulated HP20D file (Table 4.1's errors as the truth) as kincal reads uploads.
+fn hp20d_dataset(points: usize, seed: u64) -> kincal::dataset::Dataset {
+    let r = robot("HP20D");
+    let s = sim(&r, Method::ThreeD, points, 0.02, seed);
+    let mut csv = String::from("q1,q2,q3,q4,q5,q6,x,y,z\n");
+    for (q, v) in s
+        .calibration
+        .q
+        .chunks(6)
+        .zip(s.calibration.values.chunks(3))
+    {
+        let deg: Vec<String> = q.iter().map(|a| format!("{}", a.to_degrees())).collect();
+        csv += &format!("{},{},{},{}\n", deg.join(","), v[0], v[1], v[2]);
+    }
+    kincal::dataset::parse_csv(csv.as_bytes(), usize::MAX).unwrap()
+}
+
+#[test]
+fn auto_widens_a_bound_that_holds_a_parameter_and_says_so() {
+    // The truth moves a2 by 0.971 mm; a bound of +-0.4 mm pins it. Auto doubles that bound while
+    // cross-validation improves, and reports it; the estimate then ends inside the box.
+    let data = hp20d_dataset(87, 1);
+    let spec: kincal::run::JobSpec = serde_json::from_value(serde_json::json!({
+        "model": "auto", "bound_overrides": {"a2": 0.4}
+    }))
+    .unwrap();
+    let job = kincal::run::prepare(&spec, robot("HP20D"), &data).unwrap();
+    let doc = kincal::run::execute(&job, kincal::run::Progress::default()).unwrap();
+    let widened = doc["auto"]["widened_bounds"].as_array().unwrap();
+    let a2 = widened
+        .iter()
+        .find(|w| w["name"] == "a2")
+        .unwrap_or_else(|| panic!("a2 not widened: {}", doc["auto"]));
+    assert_eq!(a2["from"], 0.4);
+    assert!(a2["to"].as_f64().unwrap() >= 1.6 - 1e-12, "{a2}");
+    let est = doc["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "a2")
+        .expect("a2 estimated");
+    assert_eq!(est["at_bound"], false, "{est}");
+    assert!(
+        (est["delta"].as_f64().unwrap() - 0.971).abs() < 0.05,
+        "{est}"
+    );
+    // Without the tight bound nothing needs widening.
+    let spec: kincal::run::JobSpec =
+        serde_json::from_value(serde_json::json!({"model": "auto"})).unwrap();
+    let job = kincal::run::prepare(&spec, robot("HP20D"), &data).unwrap();
+    let doc = kincal::run::execute(&job, kincal::run::Progress::default()).unwrap();
+    assert!(
+        doc["auto"]["widened_bounds"].as_array().unwrap().is_empty(),
+        "{}",
+        doc["auto"]
+    );
+}

@@ -161,6 +161,27 @@ impl Cv<'_> {
         Ok(((ss / count.max(1) as f64).sqrt(), fold_rms))
     }
 
+    /// One fit of `selection` on `meas` (all or part of the data) with the CV's objective.
+    fn fit_on(
+        &self,
+        meas: &Measurements,
+        selection: &Selection,
+        bounds: &BoundSettings,
+        settings: Settings,
+    ) -> Result<stage2::Fitted, CalibError> {
+        let input = Stage2Input {
+            robot: self.robot,
+            meas,
+            selection,
+            bounds,
+            solver: self.solver,
+            settings,
+            objective: self.objective(),
+            relax_points_rule: true,
+        };
+        stage2::fit(&input, Control::default())
+    }
+
     /// Sum of squared held-out errors of fold `f`, and their count.
     fn fold(
         &self,
@@ -348,7 +369,7 @@ pub fn choose(
                 continue;
             };
             let gain = (nominal_rms * nominal_rms - rms * rms).sqrt();
-            if let Ok(shape) = shape_change(robot, meas, &c.selection, bounds, &cv)
+            if let Ok(shape) = shape_change(&c.selection, bounds, &cv)
                 && shape > UNSEEN_RATIO * gain
             {
                 c.note = Some(format!(
@@ -408,7 +429,7 @@ pub fn choose(
     let mut cv_rms = scored[chosen].cv_rms.unwrap_or(f64::NAN);
     if !selection.is_empty() {
         for _ in 0..WIDEN_STEPS {
-            let held = held_at_bound(robot, meas, &selection, &final_bounds, &cv)?;
+            let held = held_at_bound(&selection, &final_bounds, &cv)?;
             if held.is_empty() {
                 break;
             }
@@ -453,23 +474,11 @@ pub fn choose(
 
 /// RMS of the non-rigid part of the motion a fit on all the data gives the calibration points.
 fn shape_change(
-    robot: &Robot,
-    meas: &Measurements,
     selection: &Selection,
     bounds: &BoundSettings,
     cv: &Cv<'_>,
 ) -> Result<f64, CalibError> {
-    let input = Stage2Input {
-        robot,
-        meas,
-        selection,
-        bounds,
-        solver: cv.solver,
-        settings: Settings::default(),
-        objective: cv.objective(),
-        relax_points_rule: true,
-    };
-    let mut fitted = stage2::fit(&input, Control::default())?;
+    let mut fitted = cv.fit_on(cv.meas, selection, bounds, Settings::default())?;
     let moved = fitted.problem.points_at(&fitted.report.x);
     let before = fitted.problem.points_at(&vec![0.0; fitted.report.x.len()]);
     let t = fit_rigid(&before, &moved).map_err(|e| CalibError::Refused(e.to_string()))?;
@@ -489,23 +498,11 @@ fn user_width(b: &BoundSettings, k: ParamKind) -> f64 {
 
 /// Parameters that a fit on all the data leaves on their bounds.
 fn held_at_bound(
-    robot: &Robot,
-    meas: &Measurements,
     selection: &Selection,
     bounds: &BoundSettings,
     cv: &Cv<'_>,
 ) -> Result<Vec<ParamKind>, CalibError> {
-    let input = Stage2Input {
-        robot,
-        meas,
-        selection,
-        bounds,
-        solver: cv.solver,
-        settings: Settings::default(),
-        objective: cv.objective(),
-        relax_points_rule: true,
-    };
-    let fitted = stage2::fit(&input, Control::default())?;
+    let fitted = cv.fit_on(cv.meas, selection, bounds, Settings::default())?;
     let at = fitted.bounds.at_bound(&fitted.report.x);
     Ok((0..selection.len())
         .filter(|&k| at[k])

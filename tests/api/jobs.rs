@@ -324,7 +324,18 @@ async fn a_validation_dataset_is_checked_at_submission_and_reported_in_the_resul
     let cal = app.dataset(&csv_3d(30)).await;
     let val = app.dataset(&csv_3d(12)).await;
     let one_d = app.dataset(&csv_1d(12)).await;
-    let body = job(cal, json!({ "validation_dataset_id": one_d }));
+    // A validation set of the other kind is judged too: the calibrated geometry is what is
+    // validated (radii with the encoder located anew). A Stage 1 job takes none at all.
+    let id = app
+        .submit(job(cal, json!({ "validation_dataset_id": one_d })))
+        .await;
+    let done = app.wait_finished(id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["result"]["validation"]["kind"], "1d");
+    let body = job(
+        cal,
+        json!({ "validation_dataset_id": val, "stage": "assess", "starts": 4 }),
+    );
     assert_job_refused(&app, body, 422, "validation").await;
     let body = job(cal, json!({ "validation_dataset_id": 77 }));
     assert_job_refused(&app, body, 422, "no dataset with id 77").await;
