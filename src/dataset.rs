@@ -455,6 +455,16 @@ fn check_whole(data: &Dataset, opts: &ParseOptions) -> Result<(), DatasetError> 
         ));
     }
     let max_v = data.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if opts.length_unit == LengthUnit::M && max_v > 100_000.0 {
+        return Err(err(
+            None,
+            None,
+            format!(
+                "read as metres, the largest x,y,z or r value is {:.0} m: is the file in millimetres? (give the length unit mm)",
+                max_v / 1000.0
+            ),
+        ));
+    }
     if opts.length_unit == LengthUnit::Mm && max_v < 5.0 {
         let cols = if data.kind == Method::ThreeD {
             "x,y,z"

@@ -25,24 +25,38 @@ pub struct FileArgs {
     /// ('-' skips a column); also for --validate unless --validate-columns is given.
     #[arg(long, value_name = "NAMES")]
     pub columns: Option<String>,
-    /// Column names of a --validate file without a header.
-    #[arg(long, value_name = "NAMES")]
+    /// Unit of lengths in the --validate file(s), if not --length-unit's.
+    #[arg(long, value_name = "mm|m|in")]
+    pub validate_length_unit: Option<LengthUnit>,
+    /// Unit of joint readings in the --validate file(s), if not --angle-unit's.
+    #[arg(long, value_name = "deg|rad")]
+    pub validate_angle_unit: Option<AngleUnit>,
+    /// Column names of a --validate file without a header ('header': it has one, whatever
+    /// --columns says).
+    #[arg(long, value_name = "NAMES|header")]
     pub validate_columns: Option<String>,
 }
 
 impl FileArgs {
     /// The options for the calibration file (`validation` false) or the validation file.
     pub fn options(&self, validation: bool) -> Result<ParseOptions> {
-        let cols = match (validation, &self.validate_columns) {
+        let cols = match (validation, self.validate_columns.as_deref()) {
+            (true, Some(c)) if c.trim().eq_ignore_ascii_case("header") => None,
             (true, Some(c)) => Some(c),
-            _ => self.columns.as_ref(),
+            _ => self.columns.as_deref(),
         };
         Ok(ParseOptions {
-            length_unit: self.length_unit,
-            angle_unit: self.angle_unit,
+            length_unit: match self.validate_length_unit {
+                Some(u) if validation => u,
+                _ => self.length_unit,
+            },
+            angle_unit: match self.validate_angle_unit {
+                Some(u) if validation => u,
+                _ => self.angle_unit,
+            },
             delimiter: self.delimiter,
             columns: cols
-                .map(|c| parse_columns(c))
+                .map(parse_columns)
                 .transpose()
                 .map_err(anyhow::Error::msg)?,
         })

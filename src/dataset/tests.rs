@@ -68,6 +68,16 @@ fn a_headerless_file_in_metres_with_skipped_columns_is_read_in_mm() {
 }
 
 #[test]
+fn a_file_in_mm_read_as_metres_or_degrees_read_as_radians_is_refused() {
+    let o = opts(|o| o.length_unit = LengthUnit::M);
+    let e = parse(rows3(6).as_bytes(), &o, 100).unwrap_err();
+    assert!(e.message.contains("is the file in millimetres"), "{e}");
+    let o = opts(|o| o.angle_unit = AngleUnit::Rad);
+    let e = parse(rows3(6).as_bytes(), &o, 100).unwrap_err();
+    assert!(e.message.contains("beyond +-720 deg"), "{e}");
+}
+
+#[test]
 fn radians_and_inches_are_converted_to_degrees_and_mm() {
     let text = "q1,q2,x,y,z\n0.5,-1,1,2,3\n1,1,1,1,1\n-1,0.25,2,2,2\n";
     let o = opts(|o| {

@@ -212,3 +212,38 @@ async fn inconsistent_layouts_return_422_naming_file_line_and_column_and_store_n
         "a headerless file without columns says how: {msg}"
     );
 }
+
+#[tokio::test]
+async fn a_job_validated_on_a_file_with_a_test_column_reports_each_test() {
+    let app = spawn_app().await;
+    let data = app.dataset(&crate::helpers::csv_3d(40)).await;
+    let val = crate::helpers::csv_3d(24);
+    let mut lines = val.lines();
+    let mut tagged = format!("{},test\n", lines.next().unwrap());
+    for (i, l) in lines.enumerate() {
+        tagged += &format!("{l},{}\n", ["step", "cube", "roll"][i % 3]);
+    }
+    let val = app.dataset(&tagged).await;
+    let id = app
+        .submit(job(data, json!({"validation_dataset_id": val})))
+        .await;
+    let done = app.wait_finished(id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let t = done["result"]["validation"]["per_test"]
+        .as_array()
+        .unwrap()
+        .clone();
+    let names: Vec<&str> = t.iter().map(|t| t["test"].as_str().unwrap()).collect();
+    assert_eq!(names, ["step", "cube", "roll"]);
+    assert!(
+        t.iter()
+            .all(|t| t["points"] == 8 && t["nominal"]["mean"].as_f64().unwrap() > 0.0)
+    );
+    let html = app
+        .get(&format!("/api/jobs/{id}/report"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(html.contains("Validation per test") && html.contains("roll (8 points)"));
+}

@@ -383,3 +383,38 @@ fn simulated_files_in_metres_and_radians_calibrate_as_the_ones_in_mm_and_degrees
     assert!(cell(&mm_file, 6).abs() > 10.0);
     assert_same_calibration(&m, &mm, 1e-9);
 }
+
+#[test]
+fn a_validation_file_in_other_units_than_the_data_has_its_own_flags() {
+    let data = real(&meca_raw("CAL00004_Right_Large160"));
+    let val = real("meca500-faro-2023-06/validate_pose.csv");
+    let robot = real("meca500-faro-2023-06/robot.json");
+    let args = [
+        "calibrate",
+        "--robot-file",
+        s(&robot),
+        "--model",
+        "dh-",
+        "--data",
+        s(&data),
+        "--length-unit",
+        "m",
+        "--columns",
+        MECA_COLUMNS,
+        "--validate",
+        s(&val),
+        "--validate-columns",
+        "header",
+    ];
+    let out = kincal(&args);
+    assert_eq!(out.status.code(), Some(2));
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        msg.contains("validate_pose.csv") && msg.contains("millimetres"),
+        "{msg}"
+    );
+    let more = ["--validate-length-unit", "mm", "--json"];
+    let v = ok_json(&[&args[..], &more].concat());
+    let rms = v["validation"]["calibrated"]["rms"].as_f64().unwrap();
+    assert!(rms < 0.2, "{rms}");
+}
