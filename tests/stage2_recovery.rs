@@ -183,7 +183,7 @@ fn a_parameter_held_by_a_tight_bound_is_reported_at_the_bound() {
 }
 
 #[test]
-fn repeated_configurations_are_refused_as_rank_deficient() {
+fn repeated_configurations_count_once() {
     use kincal::calib::params::BoundSettings;
     use kincal::calib::solve::{Control, Settings};
     use kincal::calib::stage2::{Stage2Input, calibrate};
@@ -208,8 +208,9 @@ fn repeated_configurations_are_refused_as_rank_deficient() {
     let err = calibrate(&input, Control::default())
         .unwrap_err()
         .to_string();
+    // Repeated readings are one pose each: three poses are too few for four unknowns.
     assert!(
-        err.contains("rank-deficient") && err.contains("3 distinct configurations"),
+        err.contains("too few points") && err.contains("3 distinct configurations"),
         "{err}"
     );
 }

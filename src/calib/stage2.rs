@@ -107,7 +107,7 @@ pub fn check_points(
     let n = meas.distinct_poses();
     if n < 2 * p {
         return Err(refuse(format!(
-            "too few points: {n} configurations for {p} unknowns{}; at least {} are needed (twice the unknowns, §4.3)",
+            "too few points: {n} distinct configurations for {p} unknowns{}; at least {} are needed (twice the unknowns, §4.3; repeated readings of one pose count once)",
             if extra > 0 {
                 " (including the 3 encoder coordinates)"
             } else {
