@@ -139,6 +139,9 @@ pub struct CalibrateArgs {
     pub objective: Option<String>,
     #[arg(long)]
     pub calibrate_tool: bool,
+    /// Stage 2: refit without the rows the outlier screen suspects (median + 6 robust sigmas)
+    #[arg(long)]
+    pub drop_outliers: bool,
     /// tr (trust region, default) or lm (Levenberg-Marquardt)
     #[arg(long, default_value = "tr")]
     pub solver: String,
@@ -384,6 +387,7 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         threshold: a.threshold,
         starts_from: a.starts_from.clone(),
         objective: a.objective.clone(),
+        drop_outliers: a.drop_outliers,
     };
     let mut job = run::prepare(&spec, robot, &data)?;
     if let Some(path) = &a.validate {

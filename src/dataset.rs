@@ -19,6 +19,8 @@ pub struct Dataset {
     pub group: Option<Vec<String>>,
     /// Optional `pose` column: rows sharing a commanded pose (ISO 9283).
     pub pose: Option<Vec<String>>,
+    /// The file line of each data row (the header is line 1), for messages about rows.
+    pub lines: Vec<u64>,
 }
 
 impl Dataset {
@@ -193,6 +195,7 @@ pub fn parse_csv(bytes: &[u8], max_rows: usize) -> Result<Dataset, DatasetError>
         values: Vec::new(),
         group: lay.group_col.map(|_| Vec::new()),
         pose: lay.pose_col.map(|_| Vec::new()),
+        lines: Vec::new(),
     };
     for rec in records {
         let rec = rec.map_err(csv_err)?;
@@ -247,6 +250,7 @@ pub fn parse_csv(bytes: &[u8], max_rows: usize) -> Result<Dataset, DatasetError>
                 v.push(rec[c].to_string());
             }
         }
+        data.lines.push(line);
     }
     check_whole(&data)?;
     Ok(data)

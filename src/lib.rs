@@ -11,5 +11,6 @@ pub mod http;
 pub mod post;
 pub mod report;
 pub mod run;
+pub mod screen;
 pub mod startup;
 pub mod worker;

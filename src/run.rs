@@ -5,6 +5,7 @@
 use crate::calib::auto::{self, AutoChoice, AutoSpec};
 use crate::calib::kinematics::ParamKind;
 use crate::calib::objective::Objective;
+use crate::calib::outliers;
 use crate::calib::params::{
     BoundSettings, ModelKind, Scenario, Selection, build_model, parse_selection,
 };
@@ -14,6 +15,7 @@ use crate::calib::stage1::{self, AssessSpec, StartsFrom};
 use crate::calib::stage2::{self, CalibError, Stage2Input};
 use crate::dataset::Dataset;
 use crate::report;
+use crate::screen;
 use serde::Deserialize;
 use std::sync::atomic::AtomicBool;
 
@@ -57,6 +59,9 @@ pub struct JobSpec {
     /// 3D data: `distances` (eq. 3.9, the default) or `positions` (device frame estimated;
     /// the default with `model: auto`).
     pub objective: Option<String>,
+    /// Stage 2: refit without the rows the outlier screen suspects.
+    #[serde(default)]
+    pub drop_outliers: bool,
 }
 
 /// A validated job, ready to run.
@@ -76,6 +81,8 @@ pub struct Prepared {
     pub assess: AssessSpec,
     /// Held-out data to validate a Stage 2 result on.
     pub validation: Option<Dataset>,
+    /// Refit without the outlier screen's suspects.
+    pub drop_outliers: bool,
 }
 
 impl Prepared {
@@ -218,6 +225,11 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
         (Stage::Identify, false) => stage2::check_selection(&robot, &meas, &selection)?,
         (Stage::Assess, false) => stage1::check(&robot, &meas, &selection, &assess)?,
     }
+    if spec.drop_outliers && spec.stage == Stage::Assess {
+        return Err(invalid(
+            "drop_outliers needs a Stage 2 (identify) job: Stage 1 (assess) screens no residuals",
+        ));
+    }
     Ok(Prepared {
         stage: spec.stage,
         robot,
@@ -231,6 +243,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
         solver,
         assess,
         validation: None,
+        drop_outliers: spec.drop_outliers,
     })
 }
 
@@ -262,6 +275,66 @@ fn assess_spec(spec: &JobSpec) -> Result<AssessSpec, RunError> {
     Ok(a)
 }
 
+/// One Stage 2 fit (or two, with `drop_outliers`): the document with the outlier screen and
+/// the validation.
+fn identify(
+    job: &Prepared,
+    input: &Stage2Input<'_>,
+    control: Control<'_>,
+) -> Result<serde_json::Value, RunError> {
+    let res = stage2::calibrate(input, control)?;
+    if res.report.termination == crate::calib::solve::Termination::Cancelled {
+        return Err(RunError::Cancelled);
+    }
+    let mut doc = report::stage2_json(job, &res);
+    let scr = screen::screen_fit(&job.dataset, &res);
+    let suspects = scr.as_ref().map_or(&[][..], |s| &s.suspects[..]);
+    let validate = |doc: &mut serde_json::Value| -> Result<(), RunError> {
+        if let Some(v) = &job.validation {
+            doc["validation"] = crate::post::validate(doc, &job.robot, v)?;
+        }
+        Ok(())
+    };
+    if job.drop_outliers && !suspects.is_empty() {
+        let keep = outliers::kept_rows(input.meas.points(), suspects);
+        let sub = input.meas.subset(&keep);
+        let res2 = stage2::calibrate(
+            &Stage2Input {
+                meas: &sub,
+                ..input.clone()
+            },
+            control,
+        )
+        .map_err(|e| {
+            invalid(format!(
+                "after dropping {} suspected outliers: {e}",
+                suspects.len()
+            ))
+        })?;
+        if res2.report.termination == crate::calib::solve::Termination::Cancelled {
+            return Err(RunError::Cancelled);
+        }
+        let mut refit = report::stage2_json(job, &res2);
+        refit["points"] = serde_json::json!(keep.len());
+        validate(&mut doc)?;
+        validate(&mut refit)?;
+        let mut info = screen::screen_json(scr.as_ref());
+        info["first_fit"] = screen::first_fit_json(&doc, &refit);
+        refit["outlier_screen"] = info;
+        refit["outliers"] = screen::outliers_json(&job.dataset, scr.as_ref());
+        refit["dropped_lines"] =
+            serde_json::json!(scr.as_ref().map(|s| screen::lines(&job.dataset, s)));
+        refit["drop_outliers"] = serde_json::json!(true);
+        return Ok(refit);
+    }
+    validate(&mut doc)?;
+    doc["outlier_screen"] = screen::screen_json(scr.as_ref());
+    doc["outliers"] = screen::outliers_json(&job.dataset, scr.as_ref());
+    doc["dropped_lines"] = serde_json::json!([]);
+    doc["drop_outliers"] = serde_json::json!(job.drop_outliers);
+    Ok(doc)
+}
+
 /// Runs a prepared job and renders its result as the CLI's `--json` output.
 pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Value, RunError> {
     let meas = job.dataset.measurements();
@@ -290,27 +363,22 @@ pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Val
             } else {
                 None
             };
+            let selection = choice.as_ref().map_or(&job.selection, |c| c.selection());
+            let bounds = choice.as_ref().map_or(&job.bounds, |c| &c.bounds);
             let input = Stage2Input {
                 robot: &job.robot,
                 meas: &meas,
-                selection: choice.as_ref().map_or(&job.selection, |c| c.selection()),
-                bounds: choice.as_ref().map_or(&job.bounds, |c| &c.bounds),
+                selection,
+                bounds,
                 solver: job.solver,
                 settings: Settings::default(),
                 objective: job.objective,
                 relax_points_rule: job.auto,
             };
-            let res = stage2::calibrate(&input, control)?;
-            if res.report.termination == crate::calib::solve::Termination::Cancelled {
-                return Err(RunError::Cancelled);
-            }
-            let mut doc = report::stage2_json(job, &res);
+            let mut doc = identify(job, &input, control)?;
             if let Some(c) = &choice {
                 doc["model"] = serde_json::json!("auto");
                 doc["auto"] = report::auto_json(c);
-            }
-            if let Some(v) = &job.validation {
-                doc["validation"] = crate::post::validate(&doc, &job.robot, v)?;
             }
             doc
         }

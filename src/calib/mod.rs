@@ -9,6 +9,7 @@ pub mod identify;
 pub mod kinematics;
 pub mod metrics;
 pub mod objective;
+pub mod outliers;
 pub mod params;
 pub mod robots;
 pub mod solve;
