@@ -221,9 +221,71 @@ fn stage2_section(r: &Value, out: &mut String) {
         ],
         true,
     ));
+    outlier_section(r, out);
     robot_section(&r["calibrated_robot"], out);
     if let Some(v) = r.get("validation") {
         validation_section(v, out);
+    }
+}
+
+/// The outlier screen's suspects, and what dropping them changed.
+fn outlier_section(r: &Value, out: &mut String) {
+    let Some(list) = r["outliers"].as_array() else {
+        return;
+    };
+    let scr = &r["outlier_screen"];
+    let _ = write!(
+        out,
+        "<h2>Outliers</h2><p>{}. Threshold {} mm.</p>",
+        text(&scr["rule"]),
+        num(&scr["threshold_mm"], 4)
+    );
+    if list.is_empty() {
+        out.push_str("<p>No row is suspect.</p>");
+        return;
+    }
+    out.push_str("<table id=\"outliers\"><tr><th>Line</th><th>Residual, mm</th><th></th></tr>");
+    for o in list {
+        let _ = write!(
+            out,
+            "<tr><td>{}</td><td>{}</td><td>{}</td></tr>",
+            text(&o["line"]),
+            num(&o["residual_mm"], 4),
+            if o["whole_pose"] == true {
+                "every reading of its pose"
+            } else {
+                ""
+            }
+        );
+    }
+    out.push_str("</table>");
+    let first = &scr["first_fit"];
+    if !first.is_null() {
+        let _ = write!(
+            out,
+            "<p>Dropped lines {}: residual RMS {} mm on {} points before, {} mm on {} after; validation RMS {} → {} mm.</p>",
+            text(&r["dropped_lines"]),
+            num(&first["rms_after_mm"], 4),
+            text(&first["points"]),
+            num(&r["rms_after_mm"], 4),
+            text(&r["points"]),
+            num(&first["validation_rms_mm"], 4),
+            num(&r["validation"]["calibrated"]["rms"], 4)
+        );
+        out.push_str("<table><tr><th>Parameter</th><th>First fit</th><th>Refit</th><th>Change</th><th>In std. errors</th></tr>");
+        for c in first["changes"].as_array().into_iter().flatten() {
+            let _ = write!(
+                out,
+                "<tr><td>{} in {}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                text(&c["name"]),
+                text(&c["unit"]),
+                num(&c["first_fit"], 4),
+                num(&c["refit"], 4),
+                num(&c["change"], 4),
+                num(&c["change_in_std_errors"], 2)
+            );
+        }
+        out.push_str("</table>");
     }
 }
 
@@ -411,5 +473,22 @@ mod tests {
         assert!(html.contains("j&lt;1&gt;"));
         assert_eq!(html.matches("<svg").count(), 2);
         assert!(html.contains("149.900"));
+    }
+
+    #[test]
+    fn the_report_lists_the_outliers_and_the_refit() {
+        let job = json!({"id": 1, "status": "succeeded", "request": {},
+            "result": {"stage": "identify", "parameters": [], "rms_after_mm": 0.08, "points": 559,
+            "outliers": [{"line": 74, "residual_mm": 2.5, "whole_pose": false}], "dropped_lines": [74],
+            "outlier_screen": {"rule": "median + 6 robust sigmas", "threshold_mm": 0.43,
+                "first_fit": {"rms_after_mm": 0.19, "points": 564, "changes": [{"name": "a2", "unit": "mm", "first_fit": 1.0, "refit": 1.1, "change": 0.1, "change_in_std_errors": 2.0}]}}}});
+        let html = job_report(&job);
+        assert!(
+            html.contains("<table id=\"outliers\"><tr><th>Line</th>"),
+            "{html}"
+        );
+        assert!(html.contains("<td>74</td><td>2.5000</td>"));
+        assert!(html.contains("Dropped lines [74]: residual RMS 0.1900 mm on 564 points before, 0.0800 mm on 559 after"));
+        assert!(html.contains("<td>a2 in mm</td><td>1.0000</td><td>1.1000</td>"));
     }
 }

@@ -378,6 +378,7 @@ pub fn table(doc: &Value) -> String {
                 f(&e["z"])
             );
         }
+        outlier_lines(doc, &mut s);
         let _ = writeln!(
             s,
             "residual RMS {} -> {} mm, max {} -> {} mm; {} iterations, {} ({})",
@@ -396,4 +397,88 @@ pub fn table(doc: &Value) -> String {
     }
     let _ = writeln!(s, "elapsed {} ms", f(&doc["elapsed_ms"]));
     s
+}
+
+/// The outlier screen's suspects and, after `--drop-outliers`, the fit before and after.
+fn outlier_lines(doc: &Value, s: &mut String) {
+    let Some(list) = doc["outliers"].as_array() else {
+        return;
+    };
+    let scr = &doc["outlier_screen"];
+    if list.is_empty() {
+        let _ = writeln!(
+            s,
+            "outliers: none (threshold {} mm)",
+            f(&scr["threshold_mm"])
+        );
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "outliers: {} suspected rows, residual above {} mm (median {} + {} x robust sigma {}):",
+        list.len(),
+        f(&scr["threshold_mm"]),
+        f(&scr["median_mm"]),
+        scr["k"],
+        f(&scr["scale_mm"])
+    );
+    for o in list {
+        let _ = writeln!(
+            s,
+            "  line {:>6}  residual {} mm{}",
+            o["line"].to_string(),
+            f(&o["residual_mm"]),
+            if o["whole_pose"] == true {
+                "  (every reading of this pose)"
+            } else {
+                ""
+            }
+        );
+    }
+    let first = &scr["first_fit"];
+    if first.is_null() {
+        let _ = writeln!(s, "  (--drop-outliers refits without them)");
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "dropped lines {}: residual RMS {} mm on {} points -> {} mm on {}",
+        doc["dropped_lines"],
+        f(&first["rms_after_mm"]),
+        first["points"],
+        f(&doc["rms_after_mm"]),
+        doc["points"]
+    );
+    if let (Some(a), Some(b)) = (
+        first["validation_rms_mm"].as_f64(),
+        doc["validation"]["calibrated"]["rms"].as_f64(),
+    ) {
+        let _ = writeln!(s, "validation RMS {a:.4} -> {b:.4} mm");
+    }
+    let _ = writeln!(
+        s,
+        "  {:<14} {:>11} {:>11} {:>9} {:>8}",
+        "parameter", "first fit", "refit", "change", "in SE"
+    );
+    for c in first["changes"].as_array().into_iter().flatten() {
+        let _ = writeln!(
+            s,
+            "  {:<14} {:>11} {:>11} {:>9} {:>8}",
+            format!(
+                "{} {}",
+                c["name"].as_str().unwrap_or(""),
+                c["unit"].as_str().unwrap_or("")
+            ),
+            f(&c["first_fit"]),
+            f(&c["refit"]),
+            c["change"]
+                .as_f64()
+                .map(|x| format!("{x:.4}"))
+                .unwrap_or_else(|| "-".into()),
+            c["change_in_std_errors"]
+                .as_f64()
+                .map(|x| format!("{x:.2}"))
+                .unwrap_or_else(|| "-".into()),
+        );
+    }
 }

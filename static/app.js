@@ -44,6 +44,7 @@ function jobBody(stage) {
   }
   // The held-out set is scored after a Stage 2 fit; Stage 1 jobs do not take one.
   if (state.validationId !== null && stage === 'identify') body.validation_dataset_id = state.validationId;
+  if (stage === 'identify' && $('drop-outliers').checked) body.drop_outliers = true;
   return body;
 }
 

@@ -75,13 +75,16 @@ export function costPlot(history) {
   return frame('plot-cost', title, `${axes(yt, xIntTicks(n, xOf), 'iteration', 'cost (mm²)')}<polyline class="series-a" points="${pts}"/><g class="series-a-dots">${dots}</g>`);
 }
 
-/** Each point's residual before and after calibration: dots on a log scale, dashed RMS lines. */
-export function residualPlot(before, after, rmsBefore, rmsAfter) {
+/** Each point's residual before and after calibration: dots on a log scale, dashed RMS lines.
+ * `flagged` (indices into the arrays) are ringed as suspected outliers; `threshold` draws the
+ * outlier screen's limit. */
+export function residualPlot(before, after, rmsBefore, rmsAfter, flagged = [], threshold = null) {
   const title = 'Residual of each point, before and after (log scale)';
   const b = Array.isArray(before) ? before : [];
   const a = Array.isArray(after) ? after : [];
+  const out = new Set((Array.isArray(flagged) ? flagged : []).filter((i) => Number.isInteger(i) && i >= 0 && i < Math.max(b.length, a.length)));
   const n = Math.max(b.length, a.length);
-  const all = b.concat(a).filter(isNum).map(Math.abs).filter((v) => v > 0);
+  const all = b.concat(a, isNum(threshold) ? [threshold] : []).filter(isNum).map(Math.abs).filter((v) => v > 0);
   if (n === 0 || all.length === 0) return empty('plot-residuals', title, 'no per-point residuals in this result');
   const { a: lo, b: hi, ticks } = logTicks(Math.min(...all), Math.max(...all));
   const xOf = (i) => M.l + (n === 1 ? PW / 2 : (i / (n - 1)) * PW);
@@ -89,11 +92,14 @@ export function residualPlot(before, after, rmsBefore, rmsAfter) {
   const yt = ticks.map((e) => `<line class="grid" x1="${M.l}" y1="${yOf(10 ** e)}" x2="${M.l + PW}" y2="${yOf(10 ** e)}"/><text x="${M.l - 6}" y="${yOf(10 ** e) + 4}" text-anchor="end">${powLabel(e)}</text>`).join('');
   const dots = (arr, cls) => arr.map((v, i) => (isNum(v)
     ? `<circle class="${cls}" cx="${xOf(i).toFixed(1)}" cy="${yOf(v).toFixed(1)}" r="2.8"><title>point ${i + 1}: ${sig(v, 4)} mm</title></circle>` : '')).join('');
+  const rings = [...out].filter((i) => isNum(a[i])).map((i) =>
+    `<circle class="dot-outlier" data-row="${i}" cx="${xOf(i).toFixed(1)}" cy="${yOf(a[i]).toFixed(1)}" r="5.5"><title>point ${i + 1}: ${sig(a[i], 4)} mm, suspected outlier</title></circle>`).join('');
   const rms = (v, cls) => (isNum(v) && v > 0 ? `<line class="${cls}" x1="${M.l}" y1="${yOf(v).toFixed(1)}" x2="${M.l + PW}" y2="${yOf(v).toFixed(1)}"><title>RMS ${sig(v, 4)} mm</title></line>` : '');
+  const th = isNum(threshold) && threshold > 0 ? `<line class="threshold" x1="${M.l}" y1="${yOf(threshold).toFixed(1)}" x2="${M.l + PW}" y2="${yOf(threshold).toFixed(1)}"><title>outlier threshold ${sig(threshold, 4)} mm</title></line>` : '';
   const xt = niceTicks(1, n, Math.min(8, n)).ticks.filter((t) => Number.isInteger(t) && t >= 1 && t <= n)
     .map((t) => `<text x="${xOf(t - 1).toFixed(1)}" y="${M.t + PH + 16}" text-anchor="middle">${t}</text>`).join('');
-  const legend = '<div class="legend"><span class="key key-b"></span> before <span class="key key-a"></span> after <span class="key key-th"></span> RMS</div>';
-  return frame('plot-residuals', title, `${axes(yt, xt, 'point', 'residual (mm)')}${rms(rmsBefore, 'rms-before')}${rms(rmsAfter, 'rms-after')}<g>${dots(b, 'dot-before')}${dots(a, 'dot-after')}</g>`, legend);
+  const legend = `<div class="legend"><span class="key key-b"></span> before <span class="key key-a"></span> after <span class="key key-th"></span> RMS${th ? ' / threshold' : ''}${out.size ? ' <span class="key key-out"></span> suspected outlier' : ''}</div>`;
+  return frame('plot-residuals', title, `${axes(yt, xt, 'point', 'residual (mm)')}${rms(rmsBefore, 'rms-before')}${rms(rmsAfter, 'rms-after')}${th}<g>${dots(b, 'dot-before')}${dots(a, 'dot-after')}</g><g class="outliers">${rings}</g>`, legend);
 }
 
 /** Stage 1: variance of each parameter across the starts (log scale), flagged in red. */

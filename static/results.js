@@ -101,6 +101,30 @@ function autoTable(a) {
 <div class="table-wrap"><table class="stats-table" id="auto-table"><thead><tr><th>Candidate</th><th>Unknowns</th><th>CV RMS, mm</th><th></th></tr></thead><tbody>${rows}</tbody></table></div></section>`;
 }
 
+/** The outlier screen's suspects (file lines), and the refit's before/after when dropped. */
+function outlierTable(r) {
+  const list = Array.isArray(r.outliers) ? r.outliers.filter(Boolean) : null;
+  if (!list) return '';
+  const scr = r.outlier_screen && typeof r.outlier_screen === 'object' ? r.outlier_screen : {};
+  const dropped = Array.isArray(r.dropped_lines) && r.dropped_lines.length > 0;
+  const rows = list.map((o) => `<tr data-line="${esc(text(o.line))}"><th scope="row">${esc(text(o.line))}</th><td data-col="residual">${fixed(o.residual_mm, 4)}</td><td class="small muted">${o.whole_pose ? 'every reading of its pose' : ''}${dropped ? ' dropped' : ''}</td></tr>`).join('');
+  const first = scr.first_fit && typeof scr.first_fit === 'object' ? scr.first_fit : null;
+  const vr = r.validation && r.validation.calibrated ? r.validation.calibrated.rms : undefined;
+  const refit = first ? `<p class="small" id="outlier-refit">Dropped ${list.length} rows: residual RMS ${sig(first.rms_after_mm, 4)} mm on ${esc(text(first.points))} points → ${sig(r.rms_after_mm, 4)} mm on ${esc(text(r.points))}${isNum(first.validation_rms_mm) && isNum(vr) ? `; validation RMS ${sig(first.validation_rms_mm, 4)} → ${sig(vr, 4)} mm` : ''}. Largest change of an estimate: ${sig(Math.max(0, ...(Array.isArray(first.changes) ? first.changes : []).map((c) => Math.abs(c.change_in_std_errors)).filter(isNum)), 3)} standard errors.</p>` : '';
+  const head = `<h3>Outliers</h3><p class="small" id="outlier-rule" title="${esc(text(scr.rule))}">${list.length ? `${list.length} suspected` : 'No suspected rows'}: residual beyond ${sig(scr.threshold_mm, 4)} mm (median ${sig(scr.median_mm, 4)} + ${esc(text(scr.k))} × robust σ ${sig(scr.scale_mm, 4)} mm).${list.length && !dropped ? ' Refit without them with “drop outliers”.' : ''}</p>`;
+  return `<section id="outliers">${head}${list.length ? `<table class="stats-table" id="outlier-table"><thead><tr><th>Line</th><th>Residual, mm</th><th></th></tr></thead><tbody>${rows}</tbody></table>` : ''}${refit}</section>`;
+}
+
+/** The first fit's screen residuals (all rows), when the main result is the refit. */
+function screenPlot(r) {
+  const scr = r.outlier_screen || {};
+  if (!(Array.isArray(r.dropped_lines) && r.dropped_lines.length && Array.isArray(scr.residuals_mm))) return '';
+  const rows = (r.outliers || []).map((o) => o && o.row);
+  return residualPlot([], scr.residuals_mm, null, null, rows, scr.threshold_mm)
+    .replace('id="plot-residuals"', 'id="plot-outliers"')
+    .replace(/Residual of each point, before and after \(log scale\)/g, 'Outlier screen: each row of the first fit (log scale)');
+}
+
 function stage2(job) {
   const r = job.result || {};
   const params = Array.isArray(r.parameters) ? r.parameters.filter(Boolean) : [];
@@ -112,8 +136,8 @@ function stage2(job) {
   return `<div class="chips">${chip('stage', '2 · identify')}${chip('method', esc(String(text(r.method)).toUpperCase() + 'CAL'))}${chip('robot', esc(text(r.robot)))}
 ${r.model ? chip('model', esc(modelLabel(r.model, r.calibrate_tool))) : ''}${r.objective ? chip('objective', esc(text(r.objective))) : ''}${chip('solver', esc(text(r.solver).toUpperCase()))}${chip('points', esc(text(r.points)))}${isNum(r.sigma_mm) ? chip('σ', `${sig(r.sigma_mm)} mm`) : ''}${conv}${chip('termination', esc(text(r.termination)))}${chip('iterations', esc(text(r.iterations)))}
 ${chip('evaluations', esc(text(r.evaluations)))}${chip('time', ms(r.elapsed_ms))}${nb ? chip('at bound', String(nb), 'warn') : ''}</div>
-<div class="result-grid"><div class="main-col">${stage2Table(params)}${enc}${autoTable(r.auto)}</div><div class="side-col">${residualStats(r)}${val}</div></div>
-<div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm)}${r.validation && r.validation.nominal && Array.isArray(r.validation.nominal.errors) ? validationPlot(r.validation) : ''}${correlationPlot(r.correlation, params.map((p) => p.name).concat(r.method === '1d' ? ['encoder_x', 'encoder_y', 'encoder_z'] : r.objective === 'positions' ? ['frame_x', 'frame_y', 'frame_z', 'frame_rx', 'frame_ry', 'frame_rz'] : []))}</div>`;
+<div class="result-grid"><div class="main-col">${stage2Table(params)}${enc}${autoTable(r.auto)}</div><div class="side-col">${residualStats(r)}${outlierTable(r)}${val}</div></div>
+<div class="plots">${costPlot(r.cost_history)}${residualPlot(r.point_residuals_before_mm, r.point_residuals_after_mm, r.rms_before_mm, r.rms_after_mm, r.dropped_lines && r.dropped_lines.length ? [] : (r.outliers || []).map((o) => o && o.row))}${screenPlot(r)}${r.validation && r.validation.nominal && Array.isArray(r.validation.nominal.errors) ? validationPlot(r.validation) : ''}${correlationPlot(r.correlation, params.map((p) => p.name).concat(r.method === '1d' ? ['encoder_x', 'encoder_y', 'encoder_z'] : r.objective === 'positions' ? ['frame_x', 'frame_y', 'frame_z', 'frame_rx', 'frame_ry', 'frame_rz'] : []))}</div>`;
 }
 
 function stage1Table(params) {

@@ -29,7 +29,14 @@ pub fn split(body: &Value) -> Result<JobRequest, String> {
         None | Some(Value::Null) => None,
         Some(v) => Some(id_field("validation_dataset_id", &v)?),
     };
-    let spec: JobSpec = serde_json::from_value(Value::Object(rest)).map_err(|e| e.to_string())?;
+    let spec: JobSpec = serde_path_to_error::deserialize(Value::Object(rest)).map_err(|e| {
+        let path = e.path().to_string();
+        if path == "." {
+            e.into_inner().to_string()
+        } else {
+            format!("{path}: {}", e.into_inner())
+        }
+    })?;
     Ok(JobRequest {
         dataset_id,
         validation_dataset_id,

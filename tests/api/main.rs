@@ -4,6 +4,7 @@ mod datasets;
 mod helpers;
 mod jobs;
 mod misc;
+mod outliers;
 mod proptests;
 mod queue;
 mod results;
