@@ -31,6 +31,8 @@ fn main() {
         bounds: &bounds,
         solver: SolverKind::TrustRegion,
         settings: Settings::default(),
+        objective: kincal::calib::objective::Objective::Distances,
+        relax_points_rule: false,
     };
     let mut p = Problem::new(robot.geometry(), sel.indices.clone(), meas.clone());
     let x = vec![0.0; 11];

@@ -2,7 +2,7 @@
 //! `cargo run --release --example scaling -- 50 500 1000 2000 5000`. Peak memory is the
 //! process's high-water mark (VmHWM), so run one size per process for a clean figure.
 
-use kincal::calib::objective::Measurements;
+use kincal::calib::objective::{Measurements, Objective};
 use kincal::calib::params::{BoundSettings, Method, ModelKind, build_model};
 use kincal::calib::robots::find_preset;
 use kincal::calib::solve::{Control, Settings, SolverKind};
@@ -52,6 +52,8 @@ fn main() {
             bounds: &bounds,
             solver: SolverKind::TrustRegion,
             settings: Settings::default(),
+            objective: Objective::Distances,
+            relax_points_rule: false,
         };
         let t = Instant::now();
         let res = calibrate(&input, Control::default()).unwrap();

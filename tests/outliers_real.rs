@@ -37,7 +37,7 @@ fn run(robot: &Robot, cal: &Dataset, val: Option<&Dataset>, request: Value) -> V
 }
 
 fn lines(doc: &Value, key: &str) -> Vec<u64> {
-    let v = if key == "outliers" {
+    if key == "outliers" {
         doc[key]
             .as_array()
             .unwrap()
@@ -51,8 +51,7 @@ fn lines(doc: &Value, key: &str) -> Vec<u64> {
             .iter()
             .map(|l| l.as_u64().unwrap())
             .collect()
-    };
-    v
+    }
 }
 
 /// Largest clean residual in robust sigmas from the median.

@@ -175,6 +175,7 @@ fn auto_on_few_real_poses_may_go_below_the_points_rule_and_says_so() {
 }
 
 /// Radial distances from the measured points to a virtual encoder 540 mm from their centroid.
+#[allow(clippy::needless_range_loop)]
 fn virtual_1d(cal: &Dataset) -> Dataset {
     let n = cal.points();
     let mut c = [0.0; 3];

@@ -363,7 +363,7 @@ pub fn choose(
         .iter()
         .filter_map(|c| c.cv_rms)
         .fold(f64::INFINITY, f64::min);
-    let (chosen, reason) = if !(best < nominal_rms) {
+    let (chosen, reason) = if best.partial_cmp(&nominal_rms) != Some(std::cmp::Ordering::Less) {
         (
             nominal,
             format!(
