@@ -3,17 +3,19 @@
 //! Residual of row `i`: for 3D data, `|R m_i + t - p_i|`, the distance of the measured point
 //! from the calibrated model's point after the least-squares rigid fit of the device frame
 //! (for the positions objective this is the fit's own residual; for eq. 3.9's distances it is
-//! computed the same way afterwards, because a pair residual shares a bad point's error with
-//! every pair it is in, so a point's RMS over its pairs dilutes the error by about `1/sqrt(2)`
-//! and raises every clean point's). For 1D data, the signed radial residual `|p_e - p_i| - r_i`.
+//! computed the same way afterwards, because a pair residual sees a bad point's error only
+//! along the pair's direction and shares it with every pair the point is in, so a point's RMS
+//! over its pairs shrinks the error to about `1/sqrt(3)` and spreads it over the clean points).
+//! For 1D data, the signed radial residual `|p_e - p_i| - r_i`.
 //!
 //! Scale: `s = 1.4826 MAD`, the median absolute deviation from the median scaled to a normal
 //! sigma, floored at `MIN_SCALE_MM` so noise-free data flags nothing. A row is suspect when
 //! `|r_i - median| > K s`. MAD ignores up to half of the rows being bad, so a few outliers
-//! cannot raise the threshold that should catch them. `K = 5`: on the two real tracker sets
-//! the largest clean row lies below 4 robust sigmas (their residuals are mostly systematic,
-//! with heavier tails than a normal law), and 3.5, the usual choice for normal data, flags
-//! clean rows there; a 1 mm glitch on the Meca500 (0.08 mm RMS) lies beyond 15.
+//! cannot raise the threshold that should catch them. `K = 6`, not the usual 3.5: the norm of
+//! 3D normal noise follows a chi law with 3 degrees of freedom, for which 3.5 flags one clean
+//! row in about 700 and 6 one in 1.7 million; real residuals are partly systematic, with
+//! heavier tails still (the largest clean Meca500 row lies 4.5 robust sigmas out), while a 1 mm
+//! glitch there lies beyond 15.
 //!
 //! Repeated readings of one pose are screened row by row; when every reading of a pose is
 //! suspect, the whole pose is.

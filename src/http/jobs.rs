@@ -116,7 +116,7 @@ fn json_response(body: Bytes) -> Response {
 const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
 
 #[utoipa::path(post, path = "/api/jobs", tag = "jobs",
-    request_body(content = Object, description = "dataset_id, robot (a name or a robot object), stage, params or model, calibrate_tool, solver, bounds, tool_bound, starts, seed, threshold"),
+    request_body(content = Object, description = "dataset_id, robot (a name or a robot object), stage, params or model, calibrate_tool, solver, bounds, tool_bound, starts, seed, threshold, objective, drop_outliers (Stage 2: refit without the outlier screen's suspects)"),
     responses((status = 202, body = Submitted), (status = 422), (status = 429)))]
 pub async fn create_job(
     State(state): State<AppState>,
