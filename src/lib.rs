@@ -12,5 +12,6 @@ pub mod post;
 pub mod report;
 pub mod report_validation;
 pub mod run;
+pub mod screen;
 pub mod startup;
 pub mod worker;

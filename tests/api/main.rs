@@ -5,6 +5,7 @@ mod helpers;
 mod jobs;
 mod layouts;
 mod misc;
+mod outliers;
 mod proptests;
 mod queue;
 mod results;
