@@ -349,13 +349,21 @@ pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Val
                     solver: job.solver,
                     ..AutoSpec::default()
                 };
-                let c = auto::choose(&job.robot, &meas, &job.bounds, &spec)?;
+                // The choice takes most of an auto job: its share of the progress is 0.9.
+                let share = |p: f64| {
+                    if let Some(f) = progress.on_progress {
+                        f(0.9 * p);
+                    }
+                };
+                let chosen =
+                    auto::choose(&job.robot, &meas, &job.bounds, &spec, control, Some(&share));
                 if progress
                     .cancel
                     .is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed))
                 {
                     return Err(RunError::Cancelled);
                 }
+                let c = chosen?;
                 if let Some(f) = progress.on_progress {
                     f(0.9);
                 }

@@ -158,3 +158,47 @@ fn auto_widens_a_bound_that_holds_a_parameter_and_says_so() {
         doc["auto"]
     );
 }
+
+#[test]
+fn a_cancelled_auto_job_stops_as_cancelled_and_reports_progress_on_the_way() {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let data = hp20d_dataset(40, 2);
+    let spec: kincal::run::JobSpec =
+        serde_json::from_value(serde_json::json!({"model": "auto"})).unwrap();
+    let job = kincal::run::prepare(&spec, robot("HP20D"), &data).unwrap();
+    // Cancel as soon as the choice reports its first progress past zero.
+    let cancel = AtomicBool::new(false);
+    let seen = Mutex::new(Vec::new());
+    let on = |p: f64| {
+        seen.lock().unwrap().push(p);
+        if p > 0.0 {
+            cancel.store(true, Ordering::Relaxed);
+        }
+    };
+    let out = kincal::run::execute(
+        &job,
+        kincal::run::Progress {
+            cancel: Some(&cancel),
+            on_progress: Some(&on),
+        },
+    );
+    assert_eq!(out.unwrap_err(), kincal::run::RunError::Cancelled);
+    let seen = seen.into_inner().unwrap();
+    assert!(
+        seen.len() >= 2 && seen.iter().all(|p| (0.0..0.9).contains(p)),
+        "{seen:?}"
+    );
+    // Uncancelled, the same job runs to its end with progress rising to 1.
+    let last = Mutex::new(0.0);
+    let on = |p: f64| *last.lock().unwrap() = p;
+    kincal::run::execute(
+        &job,
+        kincal::run::Progress {
+            cancel: None,
+            on_progress: Some(&on),
+        },
+    )
+    .unwrap();
+    assert_eq!(*last.lock().unwrap(), 1.0);
+}

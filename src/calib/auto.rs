@@ -130,6 +130,7 @@ struct Cv<'a> {
     train: Vec<Measurements>,
     test: Vec<Vec<usize>>,
     solver: SolverKind,
+    control: Control<'a>,
 }
 
 impl Cv<'_> {
@@ -179,7 +180,7 @@ impl Cv<'_> {
             objective: self.objective(),
             relax_points_rule: true,
         };
-        stage2::fit(&input, Control::default())
+        stage2::fit(&input, self.control)
     }
 
     /// Sum of squared held-out errors of fold `f`, and their count.
@@ -189,18 +190,10 @@ impl Cv<'_> {
         selection: &Selection,
         bounds: &BoundSettings,
     ) -> Result<(f64, usize), String> {
-        let input = Stage2Input {
-            robot: self.robot,
-            meas: &self.train[f],
-            selection,
-            bounds,
-            solver: self.solver,
-            settings: Settings::default().with_max_iterations(100),
-            objective: self.objective(),
-            relax_points_rule: true,
-        };
-        let fitted =
-            stage2::fit(&input, Control::default()).map_err(|e| format!("fold {}: {e}", f + 1))?;
+        let settings = Settings::default().with_max_iterations(100);
+        let fitted = self
+            .fit_on(&self.train[f], selection, bounds, settings)
+            .map_err(|e| format!("fold {}: {e}", f + 1))?;
         if matches!(fitted.report.termination, Termination::NonFinite) {
             return Err(format!("fold {}: the fit diverged", f + 1));
         }
@@ -301,11 +294,16 @@ fn candidates(robot: &Robot, meas: &Measurements) -> Result<Vec<(String, Selecti
 }
 
 /// Chooses the parameter set by cross-validation (and widens bounds that hold parameters).
+/// Cancellation is checked before each candidate (and inside every fit); a cancelled choice
+/// returns `CalibError::Refused("cancelled")` and the caller reads its own flag. `progress` gets
+/// the share of candidates scored.
 pub fn choose(
     robot: &Robot,
     meas: &Measurements,
     bounds: &BoundSettings,
     spec: &AutoSpec,
+    control: Control<'_>,
+    progress: Option<&(dyn Fn(f64) + Sync)>,
 ) -> Result<AutoChoice, CalibError> {
     stage2::check_minimum(
         robot,
@@ -334,35 +332,41 @@ pub fn choose(
         train,
         test,
         solver: spec.solver,
+        control,
     };
     let extra = if meas.method() == Method::OneD { 3 } else { 0 };
-    let scored: Vec<Candidate> = candidates(robot, meas)?
-        .into_iter()
-        .map(|(name, selection)| {
-            let unknowns = selection.len() + extra;
-            match cv.score(&selection, bounds) {
-                Ok((rms, fold_rms)) => Candidate {
-                    name,
-                    selection,
-                    unknowns,
-                    cv_rms: Some(rms),
-                    fold_rms,
-                    note: None,
-                },
-                Err(e) => Candidate {
-                    name,
-                    selection,
-                    unknowns,
-                    cv_rms: None,
-                    fold_rms: Vec::new(),
-                    note: Some(e),
-                },
-            }
-        })
-        .collect();
+    let list = candidates(robot, meas)?;
+    let total = list.len();
+    let mut scored: Vec<Candidate> = Vec::with_capacity(total);
+    for (done, (name, selection)) in list.into_iter().enumerate() {
+        if control.cancelled() {
+            return Err(CalibError::Refused("cancelled".into()));
+        }
+        if let Some(p) = progress {
+            p(done as f64 / total as f64);
+        }
+        let unknowns = selection.len() + extra;
+        scored.push(match cv.score(&selection, bounds) {
+            Ok((rms, fold_rms)) => Candidate {
+                name,
+                selection,
+                unknowns,
+                cv_rms: Some(rms),
+                fold_rms,
+                note: None,
+            },
+            Err(e) => Candidate {
+                name,
+                selection,
+                unknowns,
+                cv_rms: None,
+                fold_rms: Vec::new(),
+                note: Some(e),
+            },
+        });
+    }
     let nominal = scored.len() - 1;
     let nominal_rms = scored[nominal].cv_rms.unwrap_or(f64::INFINITY);
-    let mut scored = scored;
     if meas.method() == Method::OneD {
         for c in scored.iter_mut().filter(|c| !c.selection.is_empty()) {
             let Some(rms) = c.cv_rms.filter(|r| *r < nominal_rms) else {
