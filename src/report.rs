@@ -339,7 +339,10 @@ pub fn table(doc: &Value) -> String {
                     s,
                     "  {:<14} {:>8} {:>12}{}",
                     c["name"].as_str().unwrap_or(""),
-                    c["unknowns"],
+                    c["unknowns"]
+                        .as_u64()
+                        .map(|v| v.to_string())
+                        .unwrap_or_default(),
                     c["cv_rms_mm"]
                         .as_f64()
                         .map(|x| format!("{x:.4}"))
