@@ -167,6 +167,54 @@ fn floats(v: &Value) -> Vec<f64> {
         .unwrap_or_default()
 }
 
+/// What `model: auto` tried: each candidate's cross-validated RMS, the choice and why.
+fn auto_section(a: &Value, out: &mut String) {
+    if !a.is_object() {
+        return;
+    }
+    let _ = write!(
+        out,
+        "<h3>Model auto</h3><p>{}</p><table id=\"auto\"><tr><th>Candidate</th><th>Unknowns</th><th>CV RMS mm</th><th></th></tr>",
+        text(&a["reason"])
+    );
+    for c in a["candidates"].as_array().into_iter().flatten() {
+        let chosen = c["name"] == a["chosen"];
+        let _ = write!(
+            out,
+            "<tr><td>{}{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            text(&c["name"]),
+            if chosen { " (chosen)" } else { "" },
+            text(&c["unknowns"]),
+            num(&c["cv_rms_mm"], 4),
+            if c["note"].is_null() {
+                String::new()
+            } else {
+                text(&c["note"])
+            }
+        );
+    }
+    out.push_str("</table>");
+    for w in a["widened_bounds"].as_array().into_iter().flatten() {
+        let _ = write!(
+            out,
+            "<p>Widened the bound of {}: ±{} → ±{} {}.</p>",
+            text(&w["name"]),
+            num(&w["from"], 3),
+            num(&w["to"], 3),
+            text(&w["unit"])
+        );
+    }
+    if let Some(b) = a.get("below_points_rule").filter(|b| b.is_object()) {
+        let _ = write!(
+            out,
+            "<p>{} poses for {} unknowns: {} short of the twice-the-unknowns rule (§4.3), accepted by cross-validation.</p>",
+            text(&b["poses"]),
+            text(&b["unknowns"]),
+            text(&b["short_by"])
+        );
+    }
+}
+
 fn stage2_section(r: &Value, out: &mut String) {
     out.push_str("<h2>Stage 2: identified parameters</h2><table><tr><th>Parameter</th><th>Nominal</th><th>Estimate</th><th>Delta</th><th>Std. error</th><th></th></tr>");
     for p in r["parameters"].as_array().into_iter().flatten() {
@@ -187,6 +235,7 @@ fn stage2_section(r: &Value, out: &mut String) {
         );
     }
     out.push_str("</table>");
+    auto_section(&r["auto"], out);
     let _ = write!(
         out,
         "<p>Residual RMS {} → {} mm, largest {} → {} mm. {} iterations, {} evaluations, termination: {}.</p>",
@@ -502,6 +551,26 @@ pub fn job_report(job: &Value) -> String {
 mod tests {
     use super::*;
     use serde_json::json;
+
+    #[test]
+    fn the_report_lists_auto_candidates_and_the_choice() {
+        let job = json!({"id": 2, "status": "succeeded", "request": {"model": "auto"},
+            "result": {"stage": "identify", "parameters": [], "auto": {
+                "chosen": "dh-", "reason": "dh- <is> the smallest",
+                "candidates": [{"name": "dh-", "unknowns": 10, "cv_rms_mm": 0.1126, "note": null},
+                               {"name": "pivot-3", "unknowns": 3, "cv_rms_mm": null, "note": "fold 2: rank"}],
+                "widened_bounds": [{"name": "a2", "unit": "mm", "from": 0.4, "to": 0.8}],
+                "below_points_rule": {"poses": 24, "unknowns": 19, "short_by": 14}}}});
+        let html = job_report(&job);
+        assert!(html.contains("dh- &lt;is&gt; the smallest"), "{html}");
+        assert!(
+            html.contains("<td>dh- (chosen)</td><td>10</td><td>0.1126</td>"),
+            "{html}"
+        );
+        assert!(html.contains("<td>pivot-3</td><td>3</td><td>—</td><td>fold 2: rank</td>"));
+        assert!(html.contains("Widened the bound of a2: ±0.400 → ±0.800 mm."));
+        assert!(html.contains("24 poses for 19 unknowns: 14 short"));
+    }
 
     #[test]
     fn the_report_escapes_text_and_draws_the_plots() {
