@@ -287,7 +287,7 @@ fn identify(
         return Err(RunError::Cancelled);
     }
     let mut doc = report::stage2_json(job, &res);
-    let scr = screen::screen_fit(&job.dataset, &res);
+    let scr = screen::screen_fit(input.meas, &res);
     let suspects = scr.as_ref().map_or(&[][..], |s| &s.suspects[..]);
     let validate = |doc: &mut serde_json::Value| -> Result<(), RunError> {
         if let Some(v) = &job.validation {
@@ -357,10 +357,7 @@ pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Val
                 };
                 let chosen =
                     auto::choose(&job.robot, &meas, &job.bounds, &spec, control, Some(&share));
-                if progress
-                    .cancel
-                    .is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed))
-                {
+                if control.cancelled() {
                     return Err(RunError::Cancelled);
                 }
                 let c = chosen?;

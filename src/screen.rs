@@ -1,15 +1,15 @@
 //! The outlier screen of a Stage 2 job and its refit without the suspects (`drop_outliers`),
 //! rendered into the result document: `outliers`, `dropped_lines`, `outlier_screen`.
 
+use crate::calib::objective::Measurements;
 use crate::calib::outliers::{self, K, MAD_TO_SIGMA, MIN_ROWS, MIN_SCALE_MM, Screen};
 use crate::calib::stage2::Stage2Result;
 use crate::dataset::Dataset;
 use serde_json::{Value, json};
 
 /// Screens the rows of a fit; `None` when there are too few rows or no rigid fit.
-pub fn screen_fit(data: &Dataset, res: &Stage2Result) -> Option<Screen> {
-    let meas = data.measurements();
-    let (basis, r) = outliers::row_residuals(&res.calibrated, &meas, &res.point_residuals_after)?;
+pub fn screen_fit(meas: &Measurements, res: &Stage2Result) -> Option<Screen> {
+    let (basis, r) = outliers::row_residuals(&res.calibrated, meas, &res.point_residuals_after)?;
     outliers::screen(basis, r, &meas.pose, K)
 }
 

@@ -201,16 +201,14 @@ impl Cv<'_> {
         let geo = fitted.problem.geometry_at(x);
         let m = selection.len();
         let mut frames = Frames::with_joints(geo.joints);
+        let frame = fitted.problem.frame_at(x);
         let mut ss = 0.0;
         for &i in &self.test[f] {
             frames_into(&geo, self.meas.q_row(i), &mut frames);
             let p = frames.point;
             let e = match &self.meas.values {
                 MeasuredValues::Points(pts) => {
-                    let (r, t) = fitted
-                        .problem
-                        .frame_at(x)
-                        .ok_or("positions fit without a frame")?;
+                    let (r, t) = frame.ok_or("positions fit without a frame")?;
                     (p - (r * pts[i] + t)).norm()
                 }
                 MeasuredValues::Radii(radii) => {

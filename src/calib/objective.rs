@@ -179,6 +179,24 @@ impl Measurements {
     }
 }
 
+/// The measured pair distances, cached while there are at most `CACHE_PAIRS` of them (3D only).
+fn measured_distances(values: &MeasuredValues) -> Option<Vec<f64>> {
+    let MeasuredValues::Points(p) = values else {
+        return None;
+    };
+    let n = p.len();
+    if n * n.saturating_sub(1) / 2 > CACHE_PAIRS {
+        return None;
+    }
+    let mut d = Vec::with_capacity(n * n.saturating_sub(1) / 2);
+    for i in 0..n {
+        for j in i + 1..n {
+            d.push((p[i] - p[j]).norm());
+        }
+    }
+    Some(d)
+}
+
 /// The reference frame of the positions objective: `R0`, `t0`, and `v_i = R0 m_i + t0`.
 #[derive(Debug, Clone)]
 struct FrameRef {
@@ -323,19 +341,7 @@ impl Problem {
     pub fn new(nominal: Geometry, selection: Vec<usize>, meas: Measurements) -> Self {
         let n = meas.points();
         let m = selection.len();
-        let measured_dist = match &meas.values {
-            MeasuredValues::Points(p) if n * (n - 1) / 2 <= CACHE_PAIRS => {
-                let mut d = Vec::with_capacity(n * (n - 1) / 2);
-                for i in 0..n {
-                    for j in i + 1..n {
-                        d.push((p[i] - p[j]).norm());
-                    }
-                }
-                d.shrink_to_fit();
-                Some(d)
-            }
-            _ => None,
-        };
+        let measured_dist = measured_distances(&meas.values);
         Problem {
             work: nominal.clone(),
             frames: Frames::with_joints(nominal.joints),
@@ -370,12 +376,7 @@ impl Problem {
             Objective::Distances => {
                 self.frame = None;
                 self.profile_frame = false;
-                let fresh = Problem::new(
-                    self.nominal.clone(),
-                    self.selection.clone(),
-                    self.meas.clone(),
-                );
-                self.measured_dist = fresh.measured_dist;
+                self.measured_dist = measured_distances(&self.meas.values);
             }
         }
         self
@@ -398,13 +399,15 @@ impl Problem {
     /// (with the frame variables of `x` applied first) and returns `x` with them zeroed.
     pub fn reframe(&mut self, x: &[f64]) -> Vec<f64> {
         let mut out = x.to_vec();
+        if self.method() != Method::ThreeD {
+            return out;
+        }
+        let m = self.selection.len();
+        self.forward(x, false);
         let MeasuredValues::Points(meas) = &self.meas.values else {
             return out;
         };
-        let meas = meas.clone();
-        let m = self.selection.len();
-        self.forward(x, false);
-        let fit = fit_rigid(&meas, &self.pts).ok();
+        let fit = fit_rigid(meas, &self.pts).ok();
         let (r0, t0) = match fit {
             Some(t) => (t.rotation_matrix(), t.translation_vector()),
             None => match self.frame_at(x) {

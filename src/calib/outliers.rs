@@ -120,12 +120,18 @@ pub fn screen(basis: Basis, residuals: Vec<f64>, pose: &[usize], k: f64) -> Opti
     let suspects: Vec<usize> = (0..residuals.len())
         .filter(|&i| (residuals[i] - median).abs() > k * scale)
         .collect();
+    // Rows per pose, and suspect rows per pose: a pose is wholly suspect when they are equal.
+    let poses = pose.iter().copied().max().map_or(0, |m| m + 1);
+    let (mut rows, mut flagged) = (vec![0usize; poses], vec![0usize; poses]);
+    for &p in pose {
+        rows[p] += 1;
+    }
+    for &i in &suspects {
+        flagged[pose[i]] += 1;
+    }
     let whole_pose = suspects
         .iter()
-        .map(|&i| {
-            let same: Vec<usize> = (0..pose.len()).filter(|&j| pose[j] == pose[i]).collect();
-            same.len() > 1 && same.iter().all(|j| suspects.contains(j))
-        })
+        .map(|&i| rows[pose[i]] > 1 && flagged[pose[i]] == rows[pose[i]])
         .collect();
     Some(Screen {
         basis,
@@ -140,7 +146,11 @@ pub fn screen(basis: Basis, residuals: Vec<f64>, pose: &[usize], k: f64) -> Opti
 
 /// The rows of `n` that are not in `dropped` (ascending).
 pub fn kept_rows(n: usize, dropped: &[usize]) -> Vec<usize> {
-    (0..n).filter(|i| !dropped.contains(i)).collect()
+    let mut out = vec![true; n];
+    for &i in dropped.iter().filter(|&&i| i < n) {
+        out[i] = false;
+    }
+    (0..n).filter(|&i| out[i]).collect()
 }
 
 #[cfg(test)]
