@@ -140,9 +140,11 @@ pub struct CalibrateArgs {
     /// Instead of --data: a file of joint readings, paired row by row with --positions.
     #[arg(long, requires = "positions")]
     pub joints: Option<PathBuf>,
-    /// The positions (x,y,z) or radial distances (r) measured at the rows of --joints.
-    #[arg(long, requires = "joints")]
-    pub positions: Option<PathBuf>,
+    /// The positions (x,y,z) or radial distances (r) measured at the rows of --joints. Give it
+    /// once per target when several reflectors were measured at every pose (targets 1, 2, ..
+    /// in the order given; target k's offset is tool{k}_x, tool{k}_y, tool{k}_z).
+    #[arg(long, requires = "joints", action = clap::ArgAction::Append)]
+    pub positions: Vec<PathBuf>,
     #[command(flatten)]
     pub files: FileArgs,
     /// Comma-separated parameters to estimate, e.g. a1,a2,theta2.
@@ -195,9 +197,10 @@ pub struct CalibrateArgs {
     /// Instead of --validate: held-out joint readings, paired with --validate-positions.
     #[arg(long, requires = "validate_positions")]
     pub validate_joints: Option<PathBuf>,
-    /// The positions or radial distances measured at the rows of --validate-joints.
-    #[arg(long, requires = "validate_joints")]
-    pub validate_positions: Option<PathBuf>,
+    /// The positions or radial distances measured at the rows of --validate-joints (once per
+    /// target, in the calibration's order).
+    #[arg(long, requires = "validate_joints", action = clap::ArgAction::Append)]
+    pub validate_positions: Vec<PathBuf>,
     #[arg(long)]
     pub json: bool,
 }
@@ -427,7 +430,7 @@ fn parse_overrides(items: &[String]) -> Result<Option<std::collections::BTreeMap
 
 pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
     let robot = a.robot.load()?;
-    let pair = (a.joints.as_ref(), a.positions.as_ref());
+    let pair = (a.joints.as_ref(), &a.positions[..]);
     let data = files::read_dataset(
         a.data.as_ref(),
         pair,
@@ -458,7 +461,7 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         drop_outliers: a.drop_outliers,
     };
     let mut job = run::prepare(&spec, robot, &data)?;
-    let pair = (a.validate_joints.as_ref(), a.validate_positions.as_ref());
+    let pair = (a.validate_joints.as_ref(), &a.validate_positions[..]);
     let opts = a.files.options(true)?;
     if let Some(v) = files::read_dataset(a.validate.as_ref(), pair, &opts, CLI_MAX_ROWS)? {
         job = job.with_validation(v)?;

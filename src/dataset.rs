@@ -1,5 +1,6 @@
 //! Calibration files: one row per configuration, joint readings `q1..qn` and either positions
-//! `x,y,z` (3D) or radial distances `r` (1D), with optional `group`, `pose` and `test` labels.
+//! `x,y,z` (3D) or radial distances `r` (1D), with optional `group`, `pose`, `test` and `target`
+//! labels (`target`: which reflector of several on the tool a 3D row measured).
 //!
 //! kincal's own format has a header and commas, in degrees and millimetres. Other layouts are
 //! read with `ParseOptions`: a length unit (mm, m, in) and an angle unit (deg, rad) converted
@@ -16,7 +17,7 @@ pub use options::{
     AngleUnit, ConvertedFrom, Delimiter, LABEL_COLUMNS, LengthUnit, ParseOptions, SKIP,
     VALUE_COLUMNS, parse_columns,
 };
-pub use paired::parse_paired;
+pub use paired::{parse_paired, parse_paired_targets};
 
 use crate::calib::objective::Measurements;
 use crate::calib::params::Method;
@@ -38,6 +39,10 @@ pub struct Dataset {
     pub pose: Option<Vec<String>>,
     /// Optional `test` column: validation rows of one test (step, cube, roll of Table 4.3).
     pub test: Option<Vec<String>>,
+    /// Optional `target` column: which of several reflectors on the tool the row measured.
+    /// Targets are numbered in order of first appearance: the first is the tool point
+    /// (`tool_x..`), the k-th has the offset `tool{k}_x, tool{k}_y, tool{k}_z`.
+    pub target: Option<Vec<String>>,
     /// The line each row came from (in the joints file of a pair).
     pub lines: Vec<u64>,
 }
@@ -51,13 +56,52 @@ impl Dataset {
         &self.q_deg[i * self.joints..(i + 1) * self.joints]
     }
 
-    /// The measurements in core units (radians).
+    /// The measurements in core units (radians), each row on its target (`target_ids`).
     pub fn measurements(&self) -> Measurements {
         let q: Vec<f64> = self.q_deg.iter().map(|v| v.to_radians()).collect();
-        match self.kind {
+        let m = match self.kind {
             Method::ThreeD => Measurements::three_d(self.joints, q, self.values.clone()),
             Method::OneD => Measurements::one_d(self.joints, q, self.values.clone()),
+        };
+        m.with_targets(self.target_ids(&self.target_labels()).unwrap_or_default())
+    }
+
+    /// The target labels in order of first appearance (`["1"]` without a `target` column).
+    pub fn target_labels(&self) -> Vec<String> {
+        let Some(t) = &self.target else {
+            return vec!["1".to_string()];
+        };
+        let mut out: Vec<String> = Vec::new();
+        for l in t {
+            if !out.contains(l) {
+                out.push(l.clone());
+            }
         }
+        out
+    }
+
+    /// Each row's target as an index into `labels` (the calibration data's targets, for a
+    /// validation file); the error names the first row whose label is not among them.
+    pub fn target_ids(&self, labels: &[String]) -> Result<Vec<usize>, DatasetError> {
+        let Some(t) = &self.target else {
+            return Ok(vec![0; self.points()]);
+        };
+        t.iter()
+            .enumerate()
+            .map(|(i, l)| {
+                labels.iter().position(|x| x == l).ok_or_else(|| {
+                    err(
+                        self.lines.get(i).copied(),
+                        None,
+                        format!(
+                            "target '{}' is not one of the calibration data's targets ({})",
+                            truncate(l),
+                            labels.join(", ")
+                        ),
+                    )
+                })
+            })
+            .collect()
     }
 
     /// The pose of each row: rows with identical joint readings (to 1e-9 degrees) are repeated
@@ -98,6 +142,7 @@ impl Dataset {
             ("group", &self.group),
             ("pose", &self.pose),
             ("test", &self.test),
+            ("target", &self.target),
         ]
         .into_iter()
         .filter_map(|(n, v)| v.as_ref().map(|v| (n, v)))
@@ -172,7 +217,7 @@ struct Layout {
     joints: usize,
     q_cols: Vec<usize>,
     value_cols: Vec<usize>,
-    label_cols: [Option<usize>; 3],
+    label_cols: [Option<usize>; 4],
 }
 
 /// A layout refusal: a message and the column it is about (an index into the names).
@@ -207,7 +252,7 @@ fn layout(names: &[String]) -> Result<Layout, LayoutError> {
             format!("column '{h}' without the joints before it (q1..q{joints} were found)")
         } else {
             format!(
-                "unknown column '{h}'; allowed are q1..qn, x,y,z (3D), r (1D), group, pose, test, and '-' to skip a column"
+                "unknown column '{h}'; allowed are q1..qn, x,y,z (3D), r (1D), group, pose, test, target, and '-' to skip a column"
             )
         };
         return Err(LayoutError(Some(i), msg));
@@ -317,9 +362,10 @@ fn build<'a>(
         group: None,
         pose: None,
         test: None,
+        target: None,
         lines: Vec::with_capacity(n),
     };
-    let mut labels: [Option<Vec<String>>; 3] = lay.label_cols.map(|c| c.map(|_| Vec::new()));
+    let mut labels: [Option<Vec<String>>; 4] = lay.label_cols.map(|c| c.map(|_| Vec::new()));
     let mm = opts.length_unit.mm_per_unit();
     for i in 0..n {
         for &c in &lay.q_cols {
@@ -351,8 +397,8 @@ fn build<'a>(
         }
         data.lines.push(line(i));
     }
-    let [group, pose, test] = labels;
-    (data.group, data.pose, data.test) = (group, pose, test);
+    let [group, pose, test, target] = labels;
+    (data.group, data.pose, data.test, data.target) = (group, pose, test, target);
     check_whole(&data, opts)?;
     Ok(data)
 }
@@ -433,6 +479,26 @@ fn check_whole(data: &Dataset, opts: &ParseOptions) -> Result<(), DatasetError> 
             None,
             format!(
                 "too few points: {n} data rows, at least {MIN_ROWS} are needed (and twice the number of parameters to calibrate)"
+            ),
+        ));
+    }
+    let targets = data.target_labels().len();
+    if data.target.is_some() && data.kind == Method::OneD && targets > 1 {
+        return Err(err(
+            None,
+            None,
+            format!(
+                "the target column names {targets} targets, but radial (1D) data measures one point, the cable's end: several targets need 3D data (x,y,z)"
+            ),
+        ));
+    }
+    if targets > crate::calib::kinematics::MAX_TARGETS {
+        return Err(err(
+            None,
+            None,
+            format!(
+                "the target column names {targets} targets; at most {} are accepted",
+                crate::calib::kinematics::MAX_TARGETS
             ),
         ));
     }

@@ -39,6 +39,37 @@ pub fn calibrated_geometry(result: &Value, nominal: &Robot) -> Result<Geometry, 
     Ok(robot.geometry())
 }
 
+/// The nominal robot of a result: `nominal` with the starting offsets of the extra targets
+/// its data had (the result's `targets`), so nominal and calibrated geometries match.
+pub fn nominal_robot(result: &Value, nominal: &Robot) -> Robot {
+    let mut robot = nominal.clone();
+    if let Some(ts) = result["targets"].as_array() {
+        let starts: Vec<[f64; 3]> = ts
+            .iter()
+            .skip(1)
+            .map(|t| {
+                let s = &t["start"];
+                [s["x"].as_f64(), s["y"].as_f64(), s["z"].as_f64()].map(|v| v.unwrap_or(0.0))
+            })
+            .collect();
+        if starts.len() >= robot.targets.len() {
+            robot.targets = starts;
+        }
+    }
+    robot
+}
+
+/// The target labels of a result's data, in order (`["1"]` for one target).
+pub fn target_labels(result: &Value) -> Vec<String> {
+    match result["targets"].as_array() {
+        Some(ts) if !ts.is_empty() => ts
+            .iter()
+            .map(|t| t["target"].as_str().unwrap_or("").to_string())
+            .collect(),
+        _ => vec!["1".to_string()],
+    }
+}
+
 /// The calibrated robot as a robot file, for the result document.
 pub fn calibrated_robot_spec(nominal: &Robot, calibrated: &Geometry) -> Value {
     match dh_table(&nominal.name, &nominal.geometry(), calibrated) {
@@ -61,7 +92,14 @@ pub fn validate(result: &Value, nominal: &Robot, data: &Dataset) -> Result<Value
         )));
     }
     let q: Vec<f64> = data.q_deg.iter().map(|v| v.to_radians()).collect();
-    let nom = nominal.geometry();
+    let nom = nominal_robot(result, nominal).geometry();
+    let labels = target_labels(result);
+    let target = if labels.len() == 1 && data.target_labels().len() == 1 {
+        vec![0; data.points()]
+    } else {
+        data.target_ids(&labels)
+            .map_err(|e| invalid(format!("validation data: {e}")))?
+    };
     let doc = match data.kind {
         Method::ThreeD => {
             let pts: Vec<Vector3<f64>> = data
@@ -69,8 +107,14 @@ pub fn validate(result: &Value, nominal: &Robot, data: &Dataset) -> Result<Value
                 .chunks(3)
                 .map(|c| Vector3::new(c[0], c[1], c[2]))
                 .collect();
-            let poses = data.pose_labels();
-            let v = validate_3d(&nom, &cal, &q, &pts, Some(&poses))
+            let mut poses = data.pose_labels();
+            if labels.len() > 1 {
+                // Repeatability is of one point: a pose on one target.
+                for (p, &t) in poses.iter_mut().zip(&target) {
+                    *p = format!("{p} @ {}", labels[t]);
+                }
+            }
+            let v = validate_3d(&nom, &cal, &q, &pts, &target, Some(&poses))
                 .map_err(|e| invalid(e.to_string()))?;
             let tests = match &data.test {
                 Some(t) => per_test(&v.nominal.errors, &v.calibrated.errors, t)
@@ -140,7 +184,7 @@ pub fn export(
     format: ExportFormat,
 ) -> Result<(&'static str, String), RunError> {
     let cal = calibrated_geometry(result, nominal)?;
-    let nom = nominal.geometry();
+    let nom = nominal_robot(result, nominal).geometry();
     let table = dh_table(&nominal.name, &nom, &cal).map_err(|e| invalid(e.to_string()))?;
     let json_text = |v: Value| serde_json::to_string_pretty(&v).unwrap_or_default();
     Ok(match format {
@@ -189,7 +233,7 @@ pub const MAX_TARGETS: usize = 10_000;
 /// Joint values to command to the nominal controller so the real robot reaches each target.
 pub fn correct(result: &Value, nominal: &Robot, targets: &[TargetSpec]) -> Result<Value, RunError> {
     let cal = calibrated_geometry(result, nominal)?;
-    let nom = nominal.geometry();
+    let nom = nominal_robot(result, nominal).geometry();
     if targets.is_empty() || targets.len() > MAX_TARGETS {
         return Err(invalid(format!(
             "give 1 to {MAX_TARGETS} targets, got {}",

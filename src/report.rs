@@ -71,6 +71,7 @@ pub fn stage2_json(job: &Prepared, r: &Stage2Result) -> Value {
         "point_residuals_after_mm": r.point_residuals_after,
         "elapsed_ms": r.elapsed_ms,
     });
+    out["targets"] = targets_json(job, Some(&r.calibrated));
     if let Some((v, se)) = &r.frame {
         let shown = |k: usize, x: f64| if k < 3 { x } else { x.to_degrees() };
         out["frame"] = json!({
@@ -91,6 +92,43 @@ pub fn stage2_json(job: &Prepared, r: &Stage2Result) -> Value {
         });
     }
     out
+}
+
+/// The data's targets: label, parameter names, the starting offset and where it came from, and
+/// the calibrated offset (Stage 2).
+pub fn targets_json(
+    job: &Prepared,
+    calibrated: Option<&crate::calib::kinematics::Geometry>,
+) -> Value {
+    let xyz = |v: [f64; 3]| json!({"x": v[0], "y": v[1], "z": v[2]});
+    Value::Array(
+        job.targets
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                let names: Vec<String> = if k == 0 {
+                    vec!["tool_x".into(), "tool_y".into(), "tool_z".into()]
+                } else {
+                    (0..3).map(|a| ParamKind::Target(k, a).name()).collect()
+                };
+                let mut v = json!({
+                    "target": t.label,
+                    "parameters": names,
+                    "start": xyz(t.offset),
+                    "start_from": match t.from {
+                        "data" => "placed from the data through the nominal model (the robot file gives no offset for it)",
+                        _ if k == 0 => "the robot file's tool",
+                        _ => "the robot file's targets",
+                    },
+                });
+                if let Some(g) = calibrated.filter(|g| k < g.targets()) {
+                    let o = g.target_offset(k);
+                    v["calibrated"] = xyz([o.x, o.y, o.z]);
+                }
+                v
+            })
+            .collect(),
+    )
 }
 
 fn var_name(job: &Prepared, k: usize) -> String {

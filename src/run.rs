@@ -83,6 +83,78 @@ pub struct Prepared {
     pub validation: Option<Dataset>,
     /// Refit without the outlier screen's suspects.
     pub drop_outliers: bool,
+    /// The data's targets (reflectors), in order: label and where the start offset came from.
+    pub targets: Vec<TargetStart>,
+}
+
+/// One target of the data: its label and its starting offset (mm in the last link frame).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetStart {
+    pub label: String,
+    pub offset: [f64; 3],
+    /// `robot`: the robot file's tool or `targets`; `data`: placed from the data
+    /// (`calib::targets::starting_offsets`).
+    pub from: &'static str,
+}
+
+/// Gives `robot` one extra target per extra target of `data`: the robot file's `targets`
+/// where given, else an offset placed from the data through the nominal model.
+fn fit_targets(mut robot: Robot, data: &Dataset) -> Result<(Robot, Vec<TargetStart>), RunError> {
+    let labels = data.target_labels();
+    let extra = labels.len() - 1;
+    if robot.targets.len() > extra {
+        robot.targets.truncate(extra);
+    }
+    let declared = robot.targets.len();
+    if extra > declared {
+        let known: Vec<Option<[f64; 3]>> = robot.targets.iter().copied().map(Some).collect();
+        let mut base = robot.clone();
+        base.targets.clear();
+        let offsets =
+            crate::calib::targets::starting_offsets(&base.geometry(), &data.measurements(), &known)
+                .ok_or_else(|| {
+                    invalid(format!(
+                        "the data's {} targets could not be placed on the tool (each needs rows of its own beside the first target's)",
+                        labels.len()
+                    ))
+                })?;
+        robot.targets = offsets;
+    }
+    let t = &robot.tool;
+    let starts = labels
+        .into_iter()
+        .enumerate()
+        .map(|(k, label)| TargetStart {
+            label,
+            offset: if k == 0 {
+                [t.x, t.y, t.z]
+            } else {
+                robot.targets[k - 1]
+            },
+            from: if k <= declared { "robot" } else { "data" },
+        })
+        .collect();
+    Ok((robot, starts))
+}
+
+/// Refuses parameters of targets the data does not have.
+fn check_targets<'a>(
+    kinds: impl IntoIterator<Item = &'a ParamKind>,
+    targets: usize,
+) -> Result<(), RunError> {
+    for k in kinds {
+        if let ParamKind::Target(t, _) = k
+            && *t >= targets
+        {
+            return Err(invalid(format!(
+                "parameter '{}' is the offset of target {}, but the data has {targets} target{} (a target column names them)",
+                k.name(),
+                t + 1,
+                if targets == 1 { "" } else { "s" }
+            )));
+        }
+    }
+    Ok(())
 }
 
 impl Prepared {
@@ -149,6 +221,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
             robot.joints()
         )));
     }
+    let (robot, targets) = fit_targets(robot, data)?;
     let auto = spec
         .model
         .as_deref()
@@ -169,10 +242,18 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
             let kind = ModelKind::parse(m).ok_or_else(|| {
                 invalid(format!("unknown model '{m}': use auto, dh, dh- or dh--"))
             })?;
-            (
-                build_model(&robot, kind, spec.calibrate_tool).selection,
-                Some(kind),
-            )
+            let mut sel = build_model(&robot, kind, spec.calibrate_tool).selection;
+            // Offsets placed from the data are estimates, never known: fitted even when the
+            // tool is taken as known.
+            for (k, t) in targets.iter().enumerate().skip(1) {
+                for axis in 0..3 {
+                    let kind = ParamKind::Target(k, axis);
+                    if t.from == "data" && !sel.kinds.contains(&kind) {
+                        sel.kinds.push(kind);
+                    }
+                }
+            }
+            (Selection::new(sel.kinds, robot.joints()), Some(kind))
         }
     };
     let solver = match &spec.solver {
@@ -191,6 +272,13 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
             .ok_or_else(|| invalid(format!("bound_overrides: unknown parameter '{name}'")))?;
         overrides.push((k, *v));
     }
+    check_targets(
+        selection
+            .kinds
+            .iter()
+            .chain(overrides.iter().map(|(k, _)| k)),
+        targets.len(),
+    )?;
     let bounds = BoundSettings::new(scenario, spec.tool_bound.unwrap_or(10.0), overrides)
         .map_err(invalid)?;
     let objective = match &spec.objective {
@@ -244,6 +332,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
         assess,
         validation: None,
         drop_outliers: spec.drop_outliers,
+        targets,
     })
 }
 

@@ -10,7 +10,7 @@ use serde_json::{Value, json};
 /// Screens the rows of a fit; `None` when there are too few rows or no rigid fit.
 pub fn screen_fit(meas: &Measurements, res: &Stage2Result) -> Option<Screen> {
     let (basis, r) = outliers::row_residuals(&res.calibrated, meas, &res.point_residuals_after)?;
-    outliers::screen(basis, r, &meas.pose, K)
+    outliers::screen(basis, r, &meas.point_ids(), K)
 }
 
 /// The file line of data row `i` (the header is line 1).

@@ -78,7 +78,7 @@ fn dh_minus_calibration_cuts_the_held_out_position_error_tenfold() {
         .iter()
         .map(|p| frame * p + Vector3::new(1800.0, -600.0, 250.0))
         .collect();
-    let v = validate_3d(&nominal, &calibrated, &q_val, &measured, None).unwrap();
+    let v = validate_3d(&nominal, &calibrated, &q_val, &measured, &[], None).unwrap();
     let (before, after) = (v.nominal.stats.mean, v.calibrated.stats.mean);
     assert!(after <= 0.1 * before, "mean error {before} -> {after} mm");
     assert!(v.calibrated.stats.max <= 0.1 * v.nominal.stats.max);

@@ -21,7 +21,7 @@
 //! rank in every fold, and the result says by how much the rule was missed.
 
 use super::identify;
-use super::kinematics::{Frames, ParamKind, frames_into};
+use super::kinematics::{Frames, ParamKind, frames_into_target};
 use super::metrics::align::fit_rigid;
 use super::objective::{MeasuredValues, Measurements, Objective, Problem};
 use super::params::{BoundSettings, Method, ModelKind, Selection, build_model, invisible_reason};
@@ -204,7 +204,7 @@ impl Cv<'_> {
         let frame = fitted.problem.frame_at(x);
         let mut ss = 0.0;
         for &i in &self.test[f] {
-            frames_into(&geo, self.meas.q_row(i), &mut frames);
+            frames_into_target(&geo, self.meas.q_row(i), self.meas.target[i], &mut frames);
             let p = frames.point;
             let e = match &self.meas.values {
                 MeasuredValues::Points(pts) => {

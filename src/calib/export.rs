@@ -18,7 +18,7 @@ pub mod urdf;
 pub use urdf::to_urdf;
 
 use super::kinematics::{Geometry, ParamKind};
-use super::robots::{DhRowSpec, RobotSpec, ToolSpec};
+use super::robots::{DhRowSpec, RobotSpec, TargetSpec, ToolSpec};
 use serde::{Deserialize, Serialize};
 
 /// A refusal of export input.
@@ -66,6 +66,9 @@ pub struct DhTable {
     pub joints: Vec<DhTableRow>,
     /// The calibrated tool (mm, degrees).
     pub tool: ToolSpec,
+    /// The calibrated offsets of extra targets (mm), when the data had several.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub targets: Vec<TargetSpec>,
     pub parameters: Vec<ParamRow>,
 }
 
@@ -108,6 +111,14 @@ pub fn dh_table(
         })
         .collect();
     let t: Vec<f64> = parameters[4 * n..].iter().map(|p| p.calibrated).collect();
+    let targets = t[6..]
+        .chunks_exact(3)
+        .map(|c| TargetSpec {
+            x: c[0],
+            y: c[1],
+            z: c[2],
+        })
+        .collect();
     let tool = ToolSpec {
         x: t[0],
         y: t[1],
@@ -120,6 +131,7 @@ pub fn dh_table(
         robot: robot.to_string(),
         joints,
         tool,
+        targets,
         parameters,
     })
 }
@@ -162,6 +174,7 @@ impl DhTable {
                 })
                 .collect(),
             tool: self.tool.clone(),
+            targets: self.targets.clone(),
             pulses_per_rev,
         }
     }

@@ -8,7 +8,11 @@
 //! has origin `o_i` and axis `x_i`):
 //! `dp/dtheta_i = z_{i-1} x (p - o_{i-1})`, `dp/dd_i = z_{i-1}`, `dp/da_i = x_i`,
 //! `dp/dalpha_i = x_i x (p - o_i)`, `dp/dtool_{x,y,z} = R_n e_{x,y,z}`; tool angles give zero.
-//! Everything here is in millimetres and radians.
+//!
+//! Several targets (reflectors) on one tool: target 1 is the tool frame's origin; target
+//! `k >= 2` is the point `o_n + R_n [x_k y_k z_k]^T`, its offset `tool{k}_x, tool{k}_y, tool{k}_z`
+//! stored after the tool in the geometry vector. A row measured on target `k` sees only its own
+//! offset. Everything here is in millimetres and radians.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -35,7 +39,8 @@ pub struct Tool {
 /// Number of tool parameters appended after the `4 n` joint parameters.
 pub const TOOL_PARAMS: usize = 6;
 
-/// The flat geometry vector: `[d_1, a_1, alpha_1, theta_1, ..., d_n, ..., theta_n, x, y, z, rx, ry, rz]`.
+/// The flat geometry vector: `[d_1, a_1, alpha_1, theta_1, ..., d_n, ..., theta_n, x, y, z, rx, ry, rz]`,
+/// then `x_k, y_k, z_k` for each extra target `k = 2..` (see `ParamKind::Target`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Geometry {
     pub values: Vec<f64>,
@@ -55,8 +60,45 @@ impl Geometry {
         }
     }
 
+    /// The geometry with extra targets' offsets (mm, in the last link frame) appended.
+    pub fn with_targets(rows: &[DhRow], tool: &Tool, targets: &[[f64; 3]]) -> Self {
+        let mut g = Geometry::new(rows, tool);
+        g.values.extend(targets.iter().flatten());
+        g
+    }
+
     pub fn len(&self) -> usize {
         self.values.len()
+    }
+
+    /// Number of targets: 1 (the tool point) plus the extra ones.
+    pub fn targets(&self) -> usize {
+        1 + (self
+            .values
+            .len()
+            .saturating_sub(4 * self.joints + TOOL_PARAMS))
+            / 3
+    }
+
+    /// The offset of target `t` (0-based: 0 is the tool point) in the last link frame.
+    pub fn target_offset(&self, t: usize) -> Vector3<f64> {
+        let base = if t == 0 {
+            4 * self.joints
+        } else {
+            4 * self.joints + TOOL_PARAMS + 3 * (t - 1)
+        };
+        let v = &self.values[base..base + 3];
+        Vector3::new(v[0], v[1], v[2])
+    }
+
+    /// The extra targets' offsets (targets 2..), mm.
+    pub fn extra_targets(&self) -> Vec<[f64; 3]> {
+        (1..self.targets())
+            .map(|t| {
+                let v = self.target_offset(t);
+                [v.x, v.y, v.z]
+            })
+            .collect()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -99,7 +141,13 @@ pub enum ParamKind {
     ToolRx,
     ToolRy,
     ToolRz,
+    /// Offset of an extra target: `Target(t, axis)` with `t >= 1` the 0-based target (so
+    /// `Target(1, 0)` is `tool2_x`) and `axis` 0, 1, 2 for x, y, z.
+    Target(usize, usize),
 }
+
+/// Most targets one dataset may carry.
+pub const MAX_TARGETS: usize = 16;
 
 impl ParamKind {
     /// Index of this entry in the flat geometry vector of a robot with `joints` joints.
@@ -115,6 +163,7 @@ impl ParamKind {
             ParamKind::ToolRx => 4 * joints + 3,
             ParamKind::ToolRy => 4 * joints + 4,
             ParamKind::ToolRz => 4 * joints + 5,
+            ParamKind::Target(t, axis) => 4 * joints + TOOL_PARAMS + 3 * (t - 1) + axis,
         }
     }
 
@@ -127,6 +176,9 @@ impl ParamKind {
                 2 => ParamKind::Alpha(i),
                 _ => ParamKind::Theta(i),
             }
+        } else if index >= 4 * joints + TOOL_PARAMS {
+            let k = index - 4 * joints - TOOL_PARAMS;
+            ParamKind::Target(k / 3 + 1, k % 3)
         } else {
             match index - 4 * joints {
                 0 => ParamKind::ToolX,
@@ -160,7 +212,17 @@ impl ParamKind {
                 | ParamKind::ToolRx
                 | ParamKind::ToolRy
                 | ParamKind::ToolRz
+                | ParamKind::Target(..)
         )
+    }
+
+    /// The target whose offset this is (0 for the tool's x, y, z), or `None`.
+    pub fn target(self) -> Option<usize> {
+        match self {
+            ParamKind::ToolX | ParamKind::ToolY | ParamKind::ToolZ => Some(0),
+            ParamKind::Target(t, _) => Some(t),
+            _ => None,
+        }
     }
 
     /// The user-facing name: `d1..dn`, `a1..an`, `alpha1..alphan`, `theta1..thetan`, `tool_*`.
@@ -176,6 +238,7 @@ impl ParamKind {
             ParamKind::ToolRx => "tool_rx".into(),
             ParamKind::ToolRy => "tool_ry".into(),
             ParamKind::ToolRz => "tool_rz".into(),
+            ParamKind::Target(t, axis) => format!("tool{}_{}", t + 1, ["x", "y", "z"][axis.min(2)]),
         }
     }
 
@@ -192,6 +255,18 @@ impl ParamKind {
         };
         if tool.is_some() {
             return tool;
+        }
+        if let Some(rest) = name.strip_prefix("tool") {
+            // tool2_x .. tool16_z: the offsets of extra targets.
+            let (k, axis) = rest.split_once('_')?;
+            let axis = ["x", "y", "z"].iter().position(|a| *a == axis)?;
+            if k.is_empty() || !k.bytes().all(|b| b.is_ascii_digit()) || k.starts_with('0') {
+                return None;
+            }
+            let k: usize = k.parse().ok()?;
+            return (2..=MAX_TARGETS)
+                .contains(&k)
+                .then_some(ParamKind::Target(k - 1, axis));
         }
         let (ctor, digits): (fn(usize) -> ParamKind, &str) =
             if let Some(rest) = name.strip_prefix("alpha") {
@@ -216,12 +291,15 @@ impl ParamKind {
     }
 }
 
-/// Frames of one configuration: origins `o_0..o_n` and rotations `R_0..R_n`, plus the tool point.
+/// Frames of one configuration: origins `o_0..o_n` and rotations `R_0..R_n`, plus the measured
+/// point: the tool point, or the point of extra target `target` (see `frames_into_target`).
 #[derive(Debug, Clone)]
 pub struct Frames {
     pub origins: Vec<Vector3<f64>>,
     pub rots: Vec<Matrix3<f64>>,
     pub point: Vector3<f64>,
+    /// Which target `point` is (0: the tool point).
+    pub target: usize,
 }
 
 impl Frames {
@@ -230,6 +308,7 @@ impl Frames {
             origins: vec![Vector3::zeros(); n + 1],
             rots: vec![Matrix3::identity(); n + 1],
             point: Vector3::zeros(),
+            target: 0,
         }
     }
 }
@@ -256,6 +335,17 @@ pub fn frames_into(geo: &Geometry, q: &[f64], out: &mut Frames) {
     }
     let t = &v[4 * n..4 * n + 3];
     out.point = org + rot * Vector3::new(t[0], t[1], t[2]);
+    out.target = 0;
+}
+
+/// As `frames_into`, with `out.point` the point of target `target` (0: the tool point).
+pub fn frames_into_target(geo: &Geometry, q: &[f64], target: usize, out: &mut Frames) {
+    frames_into(geo, q, out);
+    if target > 0 {
+        let n = geo.joints;
+        out.point = out.origins[n] + out.rots[n] * geo.target_offset(target);
+        out.target = target;
+    }
 }
 
 /// Position of the tool point for joint angles `q` (radians, without DH offsets).
@@ -283,9 +373,21 @@ pub fn point_jacobian(frames: &Frames, joints: usize, selection: &[usize], jac: 
                 let x = frames.rots[i + 1].column(0).into_owned();
                 x.cross(&(p - frames.origins[i + 1]))
             }
-            ParamKind::ToolX => frames.rots[joints].column(0).into_owned(),
-            ParamKind::ToolY => frames.rots[joints].column(1).into_owned(),
-            ParamKind::ToolZ => frames.rots[joints].column(2).into_owned(),
+            k
+            @ (ParamKind::ToolX | ParamKind::ToolY | ParamKind::ToolZ | ParamKind::Target(..)) => {
+                let axis = match k {
+                    ParamKind::ToolX => 0,
+                    ParamKind::ToolY => 1,
+                    ParamKind::ToolZ => 2,
+                    ParamKind::Target(_, a) => a,
+                    _ => unreachable!(),
+                };
+                if k.target() == Some(frames.target) {
+                    frames.rots[joints].column(axis).into_owned()
+                } else {
+                    Vector3::zeros()
+                }
+            }
             ParamKind::ToolRx | ParamKind::ToolRy | ParamKind::ToolRz => Vector3::zeros(),
         };
         jac[c] = col.x;
@@ -329,8 +431,73 @@ mod tests {
             assert_eq!(ParamKind::parse(&k.name(), 6), Some(k));
             assert_eq!(k.index(6), idx);
         }
-        for bad in ["d0", "d7", "theta", "a01", "beta2", "tool_q", "D1", ""] {
+        for bad in [
+            "d0", "d7", "theta", "a01", "beta2", "tool_q", "D1", "", "tool1_x", "tool2_w",
+            "tool02_x", "tool17_x", "tool2_rx",
+        ] {
             assert_eq!(ParamKind::parse(bad, 6), None, "{bad}");
+        }
+        for (name, k) in [
+            ("tool2_x", ParamKind::Target(1, 0)),
+            ("tool3_z", ParamKind::Target(2, 2)),
+        ] {
+            assert_eq!(ParamKind::parse(name, 6), Some(k));
+            assert_eq!(k.name(), name);
+            assert_eq!(ParamKind::from_index(k.index(6), 6), k);
+        }
+        assert_eq!(ParamKind::Target(2, 2).index(6), 4 * 6 + 6 + 3 + 2);
+    }
+
+    #[test]
+    fn an_extra_target_sees_only_its_own_offset() {
+        let rows = [
+            DhRow {
+                d: 300.0,
+                a: 50.0,
+                alpha: 1.2,
+                theta: 0.3,
+            },
+            DhRow {
+                d: 0.0,
+                a: 250.0,
+                alpha: 0.0,
+                theta: -0.5,
+            },
+        ];
+        let tool = Tool {
+            x: 10.0,
+            y: -5.0,
+            z: 80.0,
+            ..Default::default()
+        };
+        let geo = Geometry::with_targets(&rows, &tool, &[[40.0, 70.0, 120.0], [-30.0, 0.0, 60.0]]);
+        assert_eq!(geo.targets(), 3);
+        let q = [0.4, -1.1];
+        let sel: Vec<usize> = (0..geo.len()).collect();
+        let m = sel.len();
+        for t in 0..3 {
+            let mut f = Frames::with_joints(2);
+            frames_into_target(&geo, &q, t, &mut f);
+            let mut jac = vec![0.0; 3 * m];
+            point_jacobian(&f, 2, &sel, &mut jac);
+            for (c, &idx) in sel.iter().enumerate() {
+                let h = 1e-6;
+                let (mut gp, mut gm) = (geo.clone(), geo.clone());
+                gp.values[idx] += h;
+                gm.values[idx] -= h;
+                let (mut fp, mut fm) = (Frames::with_joints(2), Frames::with_joints(2));
+                frames_into_target(&gp, &q, t, &mut fp);
+                frames_into_target(&gm, &q, t, &mut fm);
+                let fd = (fp.point - fm.point) / (2.0 * h);
+                for r in 0..3 {
+                    assert!(
+                        (jac[r * m + c] - fd[r]).abs() < 1e-6,
+                        "target {t} column {c}: {} vs {}",
+                        jac[r * m + c],
+                        fd[r]
+                    );
+                }
+            }
         }
     }
 }

@@ -16,3 +16,4 @@ pub mod solve;
 pub mod stage1;
 pub mod stage2;
 pub mod synth;
+pub mod targets;

@@ -20,7 +20,9 @@
 //! (a 12.5 M x p Jacobian is never stored), in parallel over fixed blocks of rows so the sums
 //! do not depend on the thread count. Costs are `0.5 * sum r^2`; eq. 3.9's `y` is `2 cost / M`.
 
-use super::kinematics::{Frames, Geometry, frames_into, point_jacobian, rot_x, rot_y, rot_z};
+use super::kinematics::{
+    Frames, Geometry, frames_into_target, point_jacobian, rot_x, rot_y, rot_z,
+};
 use super::metrics::align::fit_rigid;
 use super::params::Method;
 use nalgebra::{Matrix3, Vector3};
@@ -35,6 +37,9 @@ pub struct Measurements {
     pub values: MeasuredValues,
     /// Each row's pose: rows with equal joint readings share one (repeated readings).
     pub pose: Vec<usize>,
+    /// Each row's target (0-based: 0 is the tool point, `k` the extra target `k + 1`). Rows of
+    /// one pose on different targets are different points.
+    pub target: Vec<usize>,
 }
 
 /// Pose index of every row: rows whose joint readings are equal (to 1e-9 rad) share one, numbered
@@ -101,21 +106,52 @@ impl Measurements {
             .map(|c| Vector3::new(c[0], c[1], c[2]))
             .collect();
         let pose = pose_ids(joints, &q);
+        let target = vec![0; pose.len()];
         Measurements {
             joints,
             q,
             values: MeasuredValues::Points(pts),
             pose,
+            target,
         }
+    }
+
+    /// Sets each row's target (see `target`); `target.len()` must equal the rows.
+    pub fn with_targets(mut self, target: Vec<usize>) -> Self {
+        debug_assert_eq!(target.len(), self.points());
+        self.target = target;
+        self
+    }
+
+    /// Number of targets the rows use (1 + the largest target index).
+    pub fn targets(&self) -> usize {
+        self.target.iter().copied().max().map_or(1, |t| t + 1)
+    }
+
+    /// The point of every row: rows of one pose on one target share one (repeated readings),
+    /// numbered in order of first appearance.
+    pub fn point_ids(&self) -> Vec<usize> {
+        let mut seen: std::collections::HashMap<(usize, usize), usize> =
+            std::collections::HashMap::new();
+        self.pose
+            .iter()
+            .zip(&self.target)
+            .map(|(&p, &t)| {
+                let next = seen.len();
+                *seen.entry((p, t)).or_insert(next)
+            })
+            .collect()
     }
 
     pub fn one_d(joints: usize, q: Vec<f64>, r: Vec<f64>) -> Self {
         let pose = pose_ids(joints, &q);
+        let target = vec![0; pose.len()];
         Measurements {
             joints,
             q,
             values: MeasuredValues::Radii(r),
             pose,
+            target,
         }
     }
 
@@ -139,10 +175,11 @@ impl Measurements {
         self.pose.iter().copied().max().map_or(0, |m| m + 1)
     }
 
-    /// Pairs of rows that are readings of one pose (never residuals).
+    /// Pairs of rows that are readings of one point, one pose on one target (never residuals).
     pub fn same_pose_pairs(&self) -> usize {
-        let mut count = vec![0usize; self.distinct_poses()];
-        for &p in &self.pose {
+        let ids = self.point_ids();
+        let mut count = vec![0usize; ids.iter().copied().max().map_or(0, |m| m + 1)];
+        for &p in &ids {
             count[p] += 1;
         }
         count.iter().map(|c| c * c.saturating_sub(1) / 2).sum()
@@ -164,6 +201,7 @@ impl Measurements {
             .iter()
             .flat_map(|&i| self.q[i * j..(i + 1) * j].iter().copied())
             .collect();
+        let target = rows.iter().map(|&i| self.target[i]).collect();
         match &self.values {
             MeasuredValues::Points(p) => {
                 let xyz = rows
@@ -176,6 +214,7 @@ impl Measurements {
                 Measurements::one_d(j, q, rows.iter().map(|&i| r[i]).collect())
             }
         }
+        .with_targets(target)
     }
 }
 
@@ -238,6 +277,8 @@ pub struct Problem {
     pts: Vec<Vector3<f64>>,
     jac: Vec<f64>,
     measured_dist: Option<Vec<f64>>,
+    /// Each row's point (pose and target): pairs of one point are never residuals.
+    point: Vec<usize>,
     /// The last `normal` call: point, cost, `J^T J`, `J^T r`.
     last_normal: Option<Cached>,
     objective: Objective,
@@ -342,7 +383,9 @@ impl Problem {
         let n = meas.points();
         let m = selection.len();
         let measured_dist = measured_distances(&meas.values);
+        let point = meas.point_ids();
         Problem {
+            point,
             work: nominal.clone(),
             frames: Frames::with_joints(nominal.joints),
             nominal,
@@ -508,7 +551,8 @@ impl Problem {
         self.set_geometry(x);
         let m = self.selection.len();
         for i in 0..self.meas.points() {
-            frames_into(&self.work, self.meas.q_row(i), &mut self.frames);
+            let t = self.meas.target[i];
+            frames_into_target(&self.work, self.meas.q_row(i), t, &mut self.frames);
             self.pts[i] = self.frames.point;
             if with_jac {
                 let jac = &mut self.jac[i * 3 * m..(i + 1) * 3 * m];
@@ -595,7 +639,7 @@ impl Problem {
             }
             return out;
         }
-        let pose = &self.meas.pose;
+        let pose = &self.point;
         match &self.meas.values {
             MeasuredValues::Points(p) => {
                 for i in 0..n {
@@ -649,7 +693,7 @@ impl Problem {
             unreachable!("3D data holds points")
         };
         let pts = &self.pts;
-        let pose = &self.meas.pose;
+        let pose = &self.point;
         let run = |&(lo, hi): &(usize, usize)| {
             let (mut sq, mut max) = (vec![0.0; n], 0.0f64);
             for i in lo..hi {
@@ -679,7 +723,7 @@ impl Problem {
             max_abs = max_abs.max(m);
         }
         let total: f64 = sq.iter().sum::<f64>() / 2.0;
-        let mut repeats = vec![0usize; self.meas.distinct_poses()];
+        let mut repeats = vec![0usize; pose.iter().copied().max().map_or(0, |m| m + 1)];
         for &q in pose {
             repeats[q] += 1;
         }
@@ -777,7 +821,7 @@ impl Problem {
             None
         };
         let mut cost = 0.0;
-        let pose = &self.meas.pose;
+        let pose = &self.point;
         match &self.meas.values {
             MeasuredValues::Points(_) if self.objective() == Objective::Positions => {
                 let f = self
@@ -900,7 +944,7 @@ impl Problem {
         let MeasuredValues::Points(meas) = &self.meas.values else {
             return None;
         };
-        let pose = &self.meas.pose;
+        let pose = &self.point;
         let n = self.meas.points();
         let m = self.selection.len();
         let (pts, jac) = (&self.pts, &self.jac);

@@ -21,7 +21,7 @@
 //! suspect, the whole pose is.
 
 use super::kinematics::Geometry;
-use super::metrics::align::{align, model_points};
+use super::metrics::align::{align, model_points_on};
 use super::objective::{MeasuredValues, Measurements};
 
 /// Scales a median absolute deviation to a normal standard deviation (1 / Phi^-1(3/4)).
@@ -104,7 +104,7 @@ pub fn row_residuals(
 ) -> Option<(Basis, Vec<f64>)> {
     match &meas.values {
         MeasuredValues::Points(p) => {
-            let model = model_points(calibrated, &meas.q);
+            let model = model_points_on(calibrated, &meas.q, &meas.target);
             let a = align(&model, p).ok()?;
             Some((Basis::Positions, a.errors))
         }

@@ -76,7 +76,7 @@ impl Selection {
 /// A refusal of a parameter list.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParamError {
-    #[error("unknown parameter '{name}': use d1..d{n}, a1..a{n}, alpha1..alpha{n}, theta1..theta{n}, tool_x, tool_y, tool_z, tool_rx, tool_ry, tool_rz", n = .joints)]
+    #[error("unknown parameter '{name}': use d1..d{n}, a1..a{n}, alpha1..alpha{n}, theta1..theta{n}, tool_x, tool_y, tool_z, tool_rx, tool_ry, tool_rz, and tool2_x..tool2_z (and so on) for the extra targets of data with a target column", n = .joints)]
     Unknown { name: String, joints: usize },
     #[error("parameter '{0}' is listed twice")]
     Duplicate(String),
@@ -182,7 +182,9 @@ impl BoundSettings {
             Scenario::OutOfBox => (1.0, 1.0),
         };
         match kind {
-            ParamKind::ToolX | ParamKind::ToolY | ParamKind::ToolZ => self.tool_mm,
+            ParamKind::ToolX | ParamKind::ToolY | ParamKind::ToolZ | ParamKind::Target(..) => {
+                self.tool_mm
+            }
             k if k.is_angle() => f64::to_radians(deg),
             _ => mm,
         }
@@ -300,7 +302,17 @@ pub fn build_model(robot: &Robot, kind: ModelKind, calibrate_tool: bool) -> Mode
         };
         decide(k, reason);
     }
-    debug_assert_eq!(keep.len() + frozen.len(), 4 * n + TOOL_PARAMS);
+    for t in 1..=robot.targets.len() {
+        for axis in 0..3 {
+            let reason = (!calibrate_tool)
+                .then(|| "tool not calibrated: its definition is taken as known".to_string());
+            decide(ParamKind::Target(t, axis), reason);
+        }
+    }
+    debug_assert_eq!(
+        keep.len() + frozen.len(),
+        4 * n + TOOL_PARAMS + 3 * robot.targets.len()
+    );
     Model {
         kind,
         calibrate_tool,

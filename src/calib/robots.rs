@@ -4,7 +4,7 @@
 //! The reference errors are the dissertation's Stage 2 estimates (Tables 4.1, 4.3, 4.6), used as
 //! the default "true robot" of the simulator.
 
-use super::kinematics::{DhRow, Geometry, Tool};
+use super::kinematics::{DhRow, Geometry, MAX_TARGETS, Tool};
 use serde::{Deserialize, Serialize};
 
 /// A robot in the core's units (mm, radians).
@@ -13,6 +13,8 @@ pub struct Robot {
     pub name: String,
     pub rows: Vec<DhRow>,
     pub tool: Tool,
+    /// Offsets of extra targets (reflectors 2.. on the tool, mm in the last link frame).
+    pub targets: Vec<[f64; 3]>,
     pub pulses_per_rev: Option<Vec<f64>>,
 }
 
@@ -22,7 +24,7 @@ impl Robot {
     }
 
     pub fn geometry(&self) -> Geometry {
-        Geometry::new(&self.rows, &self.tool)
+        Geometry::with_targets(&self.rows, &self.tool, &self.targets)
     }
 
     pub fn to_spec(&self) -> RobotSpec {
@@ -46,6 +48,15 @@ impl Robot {
                 ry: self.tool.ry.to_degrees(),
                 rz: self.tool.rz.to_degrees(),
             },
+            targets: self
+                .targets
+                .iter()
+                .map(|t| TargetSpec {
+                    x: t[0],
+                    y: t[1],
+                    z: t[2],
+                })
+                .collect(),
             pulses_per_rev: self.pulses_per_rev.clone(),
         }
     }
@@ -80,7 +91,21 @@ pub struct ToolSpec {
     pub rz: f64,
 }
 
-/// A robot file (JSON): DH rows, tool, optional pulses per revolution per axis.
+/// The offset of an extra target (reflector) on the tool, mm in the last link frame: the
+/// point whose parameters are `tool{k}_x, tool{k}_y, tool{k}_z` (`k = 2..`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetSpec {
+    #[serde(default)]
+    pub x: f64,
+    #[serde(default)]
+    pub y: f64,
+    #[serde(default)]
+    pub z: f64,
+}
+
+/// A robot file (JSON): DH rows, tool, optional extra targets (`targets`: the offsets of
+/// targets 2.., for data measured on several reflectors), optional pulses per revolution.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotSpec {
@@ -88,6 +113,8 @@ pub struct RobotSpec {
     pub joints: Vec<DhRowSpec>,
     #[serde(default)]
     pub tool: ToolSpec,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub targets: Vec<TargetSpec>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pulses_per_rev: Option<Vec<f64>>,
 }
@@ -140,6 +167,23 @@ impl RobotSpec {
                 return Err(format!("tool {field} is not a finite number"));
             }
         }
+        if self.targets.len() >= MAX_TARGETS {
+            return Err(format!(
+                "targets lists {} extra targets; at most {} are allowed",
+                self.targets.len(),
+                MAX_TARGETS - 1
+            ));
+        }
+        for (k, t) in self.targets.iter().enumerate() {
+            for (field, v) in [("x", t.x), ("y", t.y), ("z", t.z)] {
+                if !v.is_finite() {
+                    return Err(format!(
+                        "targets[{k}] (target {}) {field} is not a finite number",
+                        k + 2
+                    ));
+                }
+            }
+        }
         if let Some(p) = &self.pulses_per_rev {
             if p.len() != rows.len() {
                 return Err(format!(
@@ -163,6 +207,7 @@ impl RobotSpec {
                 ry: t.ry.to_radians(),
                 rz: t.rz.to_radians(),
             },
+            targets: self.targets.iter().map(|t| [t.x, t.y, t.z]).collect(),
             pulses_per_rev: self.pulses_per_rev.clone(),
         })
     }
@@ -186,6 +231,7 @@ fn preset(name: &str, rows: [[f64; 4]; 6], tool: [f64; 3], pulses: Option<[f64; 
             z: tool[2],
             ..Default::default()
         },
+        targets: Vec::new(),
         pulses_per_rev: pulses.map(|p| p.to_vec()),
     }
     .to_robot()

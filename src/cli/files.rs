@@ -1,7 +1,8 @@
 //! Reading data files on the command line: units, delimiter, columns, and pairs of files.
 
 use crate::dataset::{
-    AngleUnit, Dataset, Delimiter, LengthUnit, ParseOptions, parse, parse_columns, parse_paired,
+    AngleUnit, Dataset, Delimiter, LengthUnit, ParseOptions, parse, parse_columns,
+    parse_paired_targets,
 };
 use anyhow::{Context, Result};
 use clap::Args;
@@ -67,10 +68,10 @@ fn read(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))
 }
 
-/// Reads one file, or a joints file and a positions file paired row by row.
+/// Reads one file, or a joints file and positions files (one per target) paired row by row.
 pub fn read_dataset(
     file: Option<&PathBuf>,
-    pair: (Option<&PathBuf>, Option<&PathBuf>),
+    pair: (Option<&PathBuf>, &[PathBuf]),
     opts: &ParseOptions,
     max_rows: usize,
 ) -> Result<Option<Dataset>> {
@@ -78,14 +79,23 @@ pub fn read_dataset(
         (Some(f), _) => parse(&read(f)?, opts, max_rows)
             .map(Some)
             .map_err(|e| anyhow::anyhow!("{}: {e}", f.display())),
-        (None, (Some(j), Some(p))) => {
-            let (jn, pn) = (j.display().to_string(), p.display().to_string());
-            parse_paired((&jn, &read(j)?), (&pn, &read(p)?), opts, max_rows)
+        (None, (Some(j), ps)) if !ps.is_empty() => {
+            let jn = j.display().to_string();
+            let names: Vec<String> = ps.iter().map(|p| p.display().to_string()).collect();
+            let bytes = ps.iter().map(|p| read(p)).collect::<Result<Vec<_>>>()?;
+            let parts: Vec<(&str, &[u8])> = names
+                .iter()
+                .zip(&bytes)
+                .map(|(n, b)| (n.as_str(), b.as_slice()))
+                .collect();
+            parse_paired_targets((&jn, &read(j)?), &parts, opts, max_rows)
                 .map(Some)
                 .map_err(anyhow::Error::from)
         }
-        (None, (Some(_), None)) => anyhow::bail!("a joints file needs its positions file"),
-        (None, (None, Some(_))) => anyhow::bail!("a positions file needs its joints file"),
-        (None, (None, None)) => Ok(None),
+        (None, (Some(_), _)) => anyhow::bail!("a joints file needs its positions file"),
+        (None, (None, ps)) if !ps.is_empty() => {
+            anyhow::bail!("a positions file needs its joints file")
+        }
+        (None, (None, _)) => Ok(None),
     }
 }

@@ -178,7 +178,7 @@ impl FromStr for Delimiter {
 /// Column names the files may use, besides `q1..qn`.
 pub const VALUE_COLUMNS: [&str; 4] = ["x", "y", "z", "r"];
 /// Label columns: rows sharing a commanded position, pose, or test.
-pub const LABEL_COLUMNS: [&str; 3] = ["group", "pose", "test"];
+pub const LABEL_COLUMNS: [&str; 4] = ["group", "pose", "test", "target"];
 /// The name of a skipped column in `columns`.
 pub const SKIP: &str = "-";
 

@@ -6,6 +6,7 @@
 use super::options::ParseOptions;
 use super::rows::{Row, Rows, check_width, read_rows};
 use super::{Cell, Dataset, DatasetError, LayoutError, build, err_in, layout};
+use crate::calib::kinematics::MAX_TARGETS;
 
 /// One file of the pair, read, with its names and data rows.
 struct Part<'a> {
@@ -178,4 +179,106 @@ pub fn parse_paired(
         }
         e
     })
+}
+
+/// Parses a joints file with one positions file per target (several reflectors measured at
+/// every pose), each paired with the joints row by row. Rows come pose by pose, the targets of
+/// a pose in the order of the files, labelled `1, 2, ..`; each row keeps its joints-file line.
+/// One positions file is `parse_paired`.
+pub fn parse_paired_targets(
+    joints: (&str, &[u8]),
+    positions: &[(&str, &[u8])],
+    opts: &ParseOptions,
+    max_rows: usize,
+) -> Result<Dataset, DatasetError> {
+    let parts = positions
+        .iter()
+        .map(|&p| parse_paired(joints, p, opts, max_rows))
+        .collect::<Result<Vec<Dataset>, _>>()?;
+    let Some(first) = parts.first() else {
+        return Err(err_in(None, None, None, "give at least one positions file"));
+    };
+    if parts.len() == 1 {
+        return Ok(parts.into_iter().next().expect("one part"));
+    }
+    if parts.len() > MAX_TARGETS {
+        return Err(err_in(
+            None,
+            None,
+            None,
+            format!(
+                "{} positions files: at most {MAX_TARGETS} targets are accepted",
+                parts.len()
+            ),
+        ));
+    }
+    if let Some((p, d)) = positions
+        .iter()
+        .zip(&parts)
+        .find(|(_, d)| d.kind != first.kind)
+    {
+        return Err(err_in(
+            Some(p.0),
+            None,
+            None,
+            format!(
+                "this file holds {} data but {} holds {}: every target's file must measure the same kind",
+                d.kind.as_str(),
+                positions[0].0,
+                first.kind.as_str()
+            ),
+        ));
+    }
+    if first.kind == crate::calib::params::Method::OneD {
+        return Err(err_in(
+            None,
+            None,
+            None,
+            "several positions files are several targets, but radial (1D) data measures one point, the cable's end: several targets need 3D data (x,y,z)",
+        ));
+    }
+    let (n, t) = (first.points(), parts.len());
+    if n * t > max_rows {
+        return Err(err_in(
+            None,
+            None,
+            None,
+            format!(
+                "too many rows: {n} poses x {t} targets = {} rows, at most {max_rows} are accepted",
+                n * t
+            ),
+        ));
+    }
+    let labels = |v: &Option<Vec<String>>, i: usize| v.as_ref().map(|l| l[i].clone());
+    let mut out = Dataset {
+        kind: first.kind,
+        joints: first.joints,
+        q_deg: Vec::with_capacity(n * t * first.joints),
+        values: Vec::with_capacity(n * t * 3),
+        group: first.group.as_ref().map(|_| Vec::new()),
+        pose: first.pose.as_ref().map(|_| Vec::new()),
+        test: first.test.as_ref().map(|_| Vec::new()),
+        target: Some(Vec::with_capacity(n * t)),
+        lines: Vec::with_capacity(n * t),
+    };
+    for i in 0..n {
+        for (k, d) in parts.iter().enumerate() {
+            out.q_deg.extend_from_slice(d.q_row(i));
+            out.values.extend_from_slice(&d.values[3 * i..3 * i + 3]);
+            for (dst, src) in [
+                (&mut out.group, &first.group),
+                (&mut out.pose, &first.pose),
+                (&mut out.test, &first.test),
+            ] {
+                if let (Some(dst), Some(l)) = (dst.as_mut(), labels(src, i)) {
+                    dst.push(l);
+                }
+            }
+            if let Some(tg) = out.target.as_mut() {
+                tg.push((k + 1).to_string());
+            }
+            out.lines.push(d.lines[i]);
+        }
+    }
+    Ok(out)
 }

@@ -11,7 +11,7 @@
 
 use super::iso::{IsoComparison, iso_comparison};
 use super::{ErrorStats, IMPROVEMENT_FORMULA, MetricsError, error_stats, improvement_percent, rms};
-use crate::calib::kinematics::{Frames, Geometry, frames_into};
+use crate::calib::kinematics::{Frames, Geometry, frames_into_target};
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
@@ -166,10 +166,17 @@ pub struct Validation3d {
 
 /// Tool points of every configuration; `q` is row-major `points x joints`, radians.
 pub fn model_points(geo: &Geometry, q: &[f64]) -> Vec<Vector3<f64>> {
+    model_points_on(geo, q, &[])
+}
+
+/// Points of every configuration on each row's target (`target[i]`, 0 the tool point; an empty
+/// `target` means every row is on the tool point).
+pub fn model_points_on(geo: &Geometry, q: &[f64], target: &[usize]) -> Vec<Vector3<f64>> {
     let mut f = Frames::with_joints(geo.joints);
     q.chunks_exact(geo.joints)
-        .map(|row| {
-            frames_into(geo, row, &mut f);
+        .enumerate()
+        .map(|(i, row)| {
+            frames_into_target(geo, row, target.get(i).copied().unwrap_or(0), &mut f);
             f.point
         })
         .collect()
@@ -197,9 +204,20 @@ pub fn validate_3d(
     calibrated: &Geometry,
     q: &[f64],
     measured: &[Vector3<f64>],
+    target: &[usize],
     poses: Option<&[String]>,
 ) -> Result<Validation3d, MetricsError> {
     check_q(q, nominal.joints, measured.len())?;
+    if let Some(&t) = target
+        .iter()
+        .find(|&&t| t >= nominal.targets().min(calibrated.targets()))
+    {
+        return Err(MetricsError::Length {
+            what: "the targets of the geometry (a row's target)",
+            got: nominal.targets().min(calibrated.targets()),
+            expected: t + 1,
+        });
+    }
     if calibrated.joints != nominal.joints {
         return Err(MetricsError::Length {
             what: "the calibrated geometry's joints",
@@ -207,7 +225,10 @@ pub fn validate_3d(
             expected: nominal.joints,
         });
     }
-    let (pn, pc) = (model_points(nominal, q), model_points(calibrated, q));
+    let (pn, pc) = (
+        model_points_on(nominal, q, target),
+        model_points_on(calibrated, q, target),
+    );
     let (an, ac) = (align(&pn, measured)?, align(&pc, measured)?);
     let iso9283 = match poses {
         Some(labels) => iso_comparison((&pn, &an), (&pc, &ac), measured, labels)?,
@@ -314,10 +335,10 @@ mod tests {
             .iter()
             .map(|p| r * p + Vector3::new(2000.0, 100.0, -300.0))
             .collect();
-        let v = validate_3d(&nominal, &truth, &q, &measured, None).unwrap();
+        let v = validate_3d(&nominal, &truth, &q, &measured, &[], None).unwrap();
         assert!(v.calibrated.stats.max < 1e-9, "{:?}", v.calibrated.stats);
         assert!(v.nominal.stats.mean > 1.0, "{:?}", v.nominal.stats);
         assert!(v.improvement.mean.unwrap() > 99.99);
-        assert!(validate_3d(&nominal, &truth, &q[1..], &measured, None).is_err());
+        assert!(validate_3d(&nominal, &truth, &q[1..], &measured, &[], None).is_err());
     }
 }
