@@ -540,26 +540,32 @@ fn check_whole(data: &Dataset, opts: &ParseOptions) -> Result<(), DatasetError> 
     Ok(())
 }
 
-/// A stored dataset as it was sent: one file, or a pair of joints and positions, and how to
-/// read it. Parsing it again gives the same dataset, with the lines of the file that was sent.
+/// A stored dataset as it was sent: one file, or a joints file with one positions file per
+/// target, and how to read them. Parsing it again gives the same dataset, with the lines of the
+/// files that were sent.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Source {
     pub data: Vec<u8>,
-    pub positions: Option<Vec<u8>>,
+    /// The positions files of a pair (empty: `data` is one file), target 1 first.
+    pub positions: Vec<Vec<u8>>,
     pub options: ParseOptions,
 }
 
 impl Source {
     pub fn parse(&self, max_rows: usize) -> Result<Dataset, DatasetError> {
-        match &self.positions {
-            None => parse(&self.data, &self.options, max_rows),
-            Some(p) => parse_paired(
-                ("joints", &self.data),
-                ("positions", p),
-                &self.options,
-                max_rows,
-            ),
+        if self.positions.is_empty() {
+            return parse(&self.data, &self.options, max_rows);
         }
+        let names: Vec<String> = match self.positions.len() {
+            1 => vec!["positions".to_string()],
+            n => (1..=n).map(|k| format!("positions {k}")).collect(),
+        };
+        let parts: Vec<(&str, &[u8])> = names
+            .iter()
+            .zip(&self.positions)
+            .map(|(n, p)| (n.as_str(), p.as_slice()))
+            .collect();
+        parse_paired_targets(("joints", &self.data), &parts, &self.options, max_rows)
     }
 }
 

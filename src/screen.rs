@@ -10,7 +10,7 @@ use serde_json::{Value, json};
 /// Screens the rows of a fit; `None` when there are too few rows or no rigid fit.
 pub fn screen_fit(meas: &Measurements, res: &Stage2Result) -> Option<Screen> {
     let (basis, r) = outliers::row_residuals(&res.calibrated, meas, &res.point_residuals_after)?;
-    outliers::screen(basis, r, &meas.point_ids(), K)
+    outliers::screen(basis, r, &meas.pose, K)
 }
 
 /// The file line of data row `i` (the header is line 1).
@@ -25,12 +25,16 @@ pub fn outliers_json(data: &Dataset, s: Option<&Screen>) -> Value {
         .iter()
         .zip(&s.whole_pose)
         .map(|(&i, &whole)| {
-            json!({
+            let mut v = json!({
                 "line": line_of(data, i),
                 "row": i,
                 "residual_mm": s.residuals[i],
                 "whole_pose": whole,
-            })
+            });
+            if let Some(t) = &data.target {
+                v["target"] = json!(t[i]);
+            }
+            v
         })
         .collect()
 }

@@ -72,10 +72,11 @@ export const api = {
     return request('POST', `/api/datasets${formatQuery(format)}`, form);
   },
   /** A joints file and a positions file, paired row by row. */
+  /** A joints file and its positions files: one per target (reflector), in order. */
   uploadPair(joints, positions, name, format) {
     const form = new FormData();
     form.append('joints', joints, joints.name || 'joints.txt');
-    form.append('positions', positions, positions.name || 'positions.txt');
+    for (const p of [].concat(positions)) form.append('positions', p, p.name || 'positions.txt');
     if (name) form.append('name', name);
     return request('POST', `/api/datasets${formatQuery(format)}`, form);
   },

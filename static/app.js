@@ -25,7 +25,7 @@ function jobBody(stage) {
     dataset_id: state.datasetId,
     robot: sameRobot(state.robot, state.pristine) ? state.robot.name : { ...state.robot, name: state.robot.name || 'edited' },
     stage,
-    params: allParams(state.robot.joints.length).filter((p) => state.checked.has(p)),
+    params: allParams(state.robot.joints.length, state.targets.length).filter((p) => state.checked.has(p)),
     solver: $('solver').value,
     bounds: $('bounds').value,
   };

@@ -5,6 +5,7 @@
 import { api } from './api.js';
 import { esc, text } from './format.js';
 import { state, $, show } from './state.js';
+import { setTargets } from './grid.js';
 
 function datasetLabel(d) {
   return `${d.name || `dataset ${d.id}`} · ${String(d.kind || '?').toUpperCase()}, ${text(d.points)} points`;
@@ -21,7 +22,18 @@ function describeFormat(d) {
 
 function describeDataset(d) {
   return `<dl class="facts"><div><dt>Name</dt><dd>${esc(text(d.name))} <span class="muted">#<span data-field="id">${esc(text(d.id))}</span></span></dd></div><div><dt>Kind</dt><dd data-field="kind">${esc(String(text(d.kind)).toUpperCase())}</dd></div>
-<div><dt>Points</dt><dd data-field="points">${esc(text(d.points))}</dd></div><div><dt>Joints</dt><dd>${esc(text(d.joints))}</dd></div>${describeFormat(d)}</dl>`;
+<div><dt>Points</dt><dd data-field="points">${esc(text(d.points))}</dd></div><div><dt>Joints</dt><dd>${esc(text(d.joints))}</dd></div>${describeTargets(d)}${describeFormat(d)}</dl>`;
+}
+
+function describeTargets(d) {
+  const t = Array.isArray(d.targets) ? d.targets : [];
+  if (t.length < 2) return '';
+  return `<div><dt>Targets</dt><dd data-field="targets">${t.length}: ${t.map((l) => esc(text(l))).join(', ')}</dd></div>`;
+}
+
+/** The tool row of the grid follows the selected dataset's targets. */
+function useTargets(d) {
+  setTargets(d && Array.isArray(d.targets) && d.targets.length ? d.targets : ['1']);
 }
 
 /** The upload box's file format: units, delimiter and columns (see POST /api/datasets). */
@@ -42,6 +54,7 @@ export async function refreshDatasets(select) {
     sel.value = String(keep);
     state.datasetId = sel._datasets[String(keep)].id;
     $('dataset-info').innerHTML = describeDataset(sel._datasets[String(keep)]);
+    useTargets(sel._datasets[String(keep)]);
   }
 }
 
@@ -84,13 +97,13 @@ async function upload(file, which, positions) {
 export function setupData() {
   $('csv-file').addEventListener('change', (e) => e.target.files[0] && upload(e.target.files[0], 'data'));
   $('validation-file').addEventListener('change', (e) => e.target.files[0] && upload(e.target.files[0], 'validation'));
-  const pairReady = () => { $('upload-pair').disabled = !($('joints-file').files[0] && $('positions-file').files[0]); };
+  const pairReady = () => { $('upload-pair').disabled = !($('joints-file').files[0] && $('positions-file').files.length); };
   $('joints-file').addEventListener('change', pairReady);
   $('positions-file').addEventListener('change', pairReady);
   $('upload-pair').addEventListener('click', () => {
     const j = $('joints-file').files[0];
-    const p = $('positions-file').files[0];
-    if (j && p) upload(j, 'data', p);
+    const p = [...$('positions-file').files];
+    if (j && p.length) upload(j, 'data', p);
   });
   const zone = $('drop-zone');
   for (const ev of ['dragenter', 'dragover']) zone.addEventListener(ev, (e) => { e.preventDefault(); zone.classList.add('over'); });
@@ -106,5 +119,6 @@ export function setupData() {
     remember('kincal.dataset', state.datasetId);
     show($('dataset-error'), '');
     $('dataset-info').innerHTML = d ? describeDataset(d) : '';
+    useTargets(d);
   });
 }

@@ -49,6 +49,8 @@ const GREEK = { alpha: 'α', theta: 'θ' };
 export function paramHtml(name) {
   const tool = /^tool_(x|y|z|rx|ry|rz)$/.exec(name);
   if (tool) return `${TOOL_LABEL[tool[1]]}<sub>tool</sub>`;
+  const target = /^tool(\d+)_(x|y|z)$/.exec(name);
+  if (target) return `${TOOL_LABEL[target[2]]}<sub>tool ${target[1]}</sub>`;
   const m = /^(d|a|alpha|theta)(\d+)$/.exec(name);
   if (!m) return esc(name);
   const sym = GREEK[m[1]] || m[1];

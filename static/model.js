@@ -7,10 +7,20 @@ export const TOOL_KEYS = ['x', 'y', 'z', 'rx', 'ry', 'rz'];
 export const COLS = ['d', 'a', 'alpha', 'theta'];
 const ZERO = 1e-9;
 
-export function allParams(n) {
+export const TARGET_KEYS = ['x', 'y', 'z'];
+
+/** The offsets of target k >= 2 (an extra reflector): tool{k}_x, tool{k}_y, tool{k}_z. */
+export function targetParams(k) {
+  return TARGET_KEYS.map((a) => `tool${k}_${a}`);
+}
+
+/** Every parameter of an n-joint robot whose data has `targets` targets (reflectors). */
+export function allParams(n, targets = 1) {
   const out = [];
   for (let i = 1; i <= n; i++) for (const c of COLS) out.push(`${c}${i}`);
-  return out.concat(TOOL_KEYS.map((k) => `tool_${k}`));
+  out.push(...TOOL_KEYS.map((k) => `tool_${k}`));
+  for (let k = 2; k <= targets; k++) out.push(...targetParams(k));
+  return out;
 }
 
 const num = (v, dflt = 0) => (typeof v === 'number' && Number.isFinite(v) ? v : Number.isFinite(Number(v)) && v !== '' && v !== null ? Number(v) : dflt);
@@ -26,6 +36,7 @@ export function normaliseRobot(data) {
   const t = r.tool || {};
   const tool = Object.fromEntries(TOOL_KEYS.map((k) => [k, num(t[k])]));
   const robot = { name: r.name || '', joints, tool };
+  if (Array.isArray(r.targets)) robot.targets = r.targets.map((t) => ({ x: num(t && t.x), y: num(t && t.y), z: num(t && t.z) }));
   if (Array.isArray(r.pulses_per_rev)) robot.pulses_per_rev = r.pulses_per_rev;
   return { robot, models: data && (data.models || r.models) };
 }
@@ -48,8 +59,10 @@ function dhMinusReason(col, i, row, last, parallelPrev, tool, onAxis) {
   return null;
 }
 
-/** Chapter 3.1's builder: {params:[names], frozen:{name: reason}}. */
-export function buildModel(robot, kind, calibrateTool) {
+/** Chapter 3.1's builder: {params:[names], frozen:{name: reason}}. Extra targets' offsets are
+ * calibrated with the tool, and always when the robot gives no offset for them (the server
+ * places those from the data: they are estimates, never known). */
+export function buildModel(robot, kind, calibrateTool, targets = 1) {
   const n = robot.joints.length;
   const onAxis = Math.abs(robot.tool.x) < ZERO && Math.abs(robot.tool.y) < ZERO;
   const params = [];
@@ -80,6 +93,13 @@ export function buildModel(robot, kind, calibrateTool) {
     if (!calibrateTool) reason = 'tool not calibrated: its definition is taken as known';
     else if (k.startsWith('r') && kind !== 'dh') reason = 'the measured point is the tool frame\'s origin, so the tool orientation never moves it';
     if (reason) frozen[name] = reason; else params.push(name);
+  }
+  const declared = Array.isArray(robot.targets) ? robot.targets.length : 0;
+  for (let k = 2; k <= targets; k++) {
+    for (const name of targetParams(k)) {
+      if (calibrateTool || k - 1 > declared) params.push(name);
+      else frozen[name] = 'tool not calibrated: its definition is taken as known';
+    }
   }
   return { params, frozen };
 }

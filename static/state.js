@@ -10,6 +10,7 @@ export const state = {
   reasons: {}, // name -> why it is frozen
   modelKind: null,
   datasetId: null,
+  targets: ['1'], // the selected dataset's targets (reflectors), in order
   validationId: null,
   trackedJob: null,
   shownJob: null,

@@ -15,13 +15,15 @@ pub struct DatasetRow {
     pub columns: Option<String>,
     /// True when the dataset is a joints file paired with a positions file.
     pub paired: bool,
+    /// The targets' labels as a JSON array (NULL: one target).
+    pub targets: Option<String>,
 }
 
 /// The columns of a `DatasetRow`, as a literal so queries stay `&'static str`.
 macro_rules! row_columns {
     () => {
         "id, name, kind, points, joints, created_at, length_unit, angle_unit, delimiter, \
-         columns, positions_csv IS NOT NULL AS paired"
+         columns, positions_csv IS NOT NULL AS paired, targets"
     };
 }
 
@@ -35,19 +37,22 @@ pub struct NewDataset<'a> {
 
 /// Stores a dataset in kincal's own format (a header, commas, mm and degrees).
 pub async fn insert(pool: &SqlitePool, d: NewDataset<'_>) -> sqlx::Result<DatasetRow> {
-    insert_with(pool, d, None, &ParseOptions::default()).await
+    insert_with(pool, d, &[], &ParseOptions::default(), &[]).await
 }
 
-/// Stores a dataset with the positions file of a pair and how to read the files.
+/// Stores a dataset with the positions files of a pair (one per target; none for one file)
+/// and how to read the files, in one transaction.
 pub async fn insert_with(
     pool: &SqlitePool,
     d: NewDataset<'_>,
-    positions: Option<&[u8]>,
+    positions: &[Vec<u8>],
     opts: &ParseOptions,
+    targets: &[String],
 ) -> sqlx::Result<DatasetRow> {
-    sqlx::query_as(concat!(
+    let mut tx = pool.begin().await?;
+    let row: DatasetRow = sqlx::query_as(concat!(
         "INSERT INTO datasets (name, kind, points, joints, csv, positions_csv, length_unit,
-             angle_unit, delimiter, columns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)
+             angle_unit, delimiter, columns, targets) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)
          RETURNING ",
         row_columns!()
     ))
@@ -56,13 +61,24 @@ pub async fn insert_with(
     .bind(d.points)
     .bind(d.joints)
     .bind(d.csv)
-    .bind(positions)
+    .bind(positions.first())
     .bind(opts.length_unit.as_str())
     .bind(opts.angle_unit.as_str())
     .bind(opts.delimiter.map(|d| d.as_str()))
     .bind(opts.columns.as_ref().map(|c| c.join(",")))
-    .fetch_one(pool)
-    .await
+    .bind((targets.len() > 1).then(|| serde_json::to_string(targets).unwrap_or_default()))
+    .fetch_one(&mut *tx)
+    .await?;
+    for (k, p) in positions.iter().enumerate().skip(1) {
+        sqlx::query("INSERT INTO dataset_positions (dataset_id, target, csv) VALUES (?, ?, ?)")
+            .bind(row.id)
+            .bind(k as i64 + 1)
+            .bind(p)
+            .execute(&mut *tx)
+            .await?;
+    }
+    tx.commit().await?;
+    Ok(row)
 }
 
 pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<DatasetRow>> {
@@ -128,9 +144,19 @@ pub async fn source(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<Source>> 
             .transpose()
             .map_err(decode)?,
     };
+    let mut positions: Vec<Vec<u8>> = r.positions_csv.into_iter().collect();
+    if !positions.is_empty() {
+        let more: Vec<Vec<u8>> = sqlx::query_scalar(
+            "SELECT csv FROM dataset_positions WHERE dataset_id = ? ORDER BY target",
+        )
+        .bind(id)
+        .fetch_all(pool)
+        .await?;
+        positions.extend(more);
+    }
     Ok(Some(Source {
         data: r.csv,
-        positions: r.positions_csv,
+        positions,
         options,
     }))
 }

@@ -31,6 +31,9 @@ pub struct DatasetView {
     pub columns: Option<Vec<String>>,
     /// True for a joints file paired with a positions file.
     pub paired: bool,
+    /// The targets (reflectors) the rows measured, in order: one label for a single target;
+    /// with several, target k's offset is `tool{k}_x, tool{k}_y, tool{k}_z` (k >= 2).
+    pub targets: Vec<String>,
 }
 
 impl From<db::datasets::DatasetRow> for DatasetView {
@@ -52,6 +55,10 @@ impl From<db::datasets::DatasetRow> for DatasetView {
             delimiter: r.delimiter,
             columns: r.columns.map(|c| c.split(',').map(str::to_owned).collect()),
             paired: r.paired,
+            targets: r
+                .targets
+                .and_then(|t| serde_json::from_str(&t).ok())
+                .unwrap_or_else(|| vec!["1".to_string()]),
         }
     }
 }
@@ -111,19 +118,21 @@ pub fn upload_router(limit: usize) -> Router<AppState> {
 }
 
 const MEDIA_HELP: &str = "send the CSV as a multipart/form-data field 'file' (or two fields \
-     'joints' and 'positions' for a pair of files) or as a body with 'Content-Type: text/csv'";
+     'joints' and 'positions' for a pair of files; one 'positions' field per target when several \
+     reflectors were measured at every pose) or as a body with 'Content-Type: text/csv'";
 
-/// What an upload carried: one file, or a joints file and a positions file.
+/// What an upload carried: one file, or a joints file and positions files (one per target).
 struct Upload {
     data: Bytes,
-    positions: Option<Bytes>,
+    positions: Vec<Bytes>,
     name: Option<String>,
 }
 
 #[utoipa::path(post, path = "/api/datasets", tag = "datasets", params(UploadQuery),
     request_body(content_type = "text/csv", content = String,
         description = "the CSV; or multipart/form-data with a field `file` (or fields `joints` \
-            and `positions`, paired row by row) and optional `name`"),
+            and `positions`, paired row by row; one `positions` field per target, in order, \
+            for several reflectors) and optional `name`"),
     responses((status = 201, body = DatasetView), (status = 413), (status = 415), (status = 422)))]
 pub async fn create_dataset(
     State(state): State<AppState>,
@@ -152,7 +161,7 @@ pub async fn create_dataset(
         })?;
         Upload {
             data: bytes,
-            positions: None,
+            positions: Vec::new(),
             name: q.name,
         }
     } else {
@@ -164,9 +173,10 @@ pub async fn create_dataset(
     let max_rows = state.config.max_rows;
     let source = Source {
         data: up.data.to_vec(),
-        positions: up.positions.as_ref().map(|p| p.to_vec()),
+        positions: up.positions.iter().map(|p| p.to_vec()).collect(),
         options: opts.clone(),
     };
+    let positions = source.positions.clone();
     let data = tokio::task::spawn_blocking(move || source.parse(max_rows))
         .await
         .map_err(|e| anyhow::anyhow!("CSV parser task failed: {e}"))?
@@ -180,8 +190,9 @@ pub async fn create_dataset(
             joints: data.joints as i64,
             csv: &up.data,
         },
-        up.positions.as_deref(),
+        &positions,
         &opts,
+        &data.target_labels(),
     )
     .await?;
     let location = format!("/api/datasets/{}", row.id);
@@ -212,7 +223,8 @@ async fn read_multipart(
     mut name: Option<String>,
     limit: usize,
 ) -> ApiResult<Upload> {
-    let (mut file, mut joints, mut positions) = (None, None, None);
+    let (mut file, mut joints) = (None, None);
+    let mut positions: Vec<Bytes> = Vec::new();
     let mut file_name = None;
     while let Some(field) = mp
         .next_field()
@@ -222,7 +234,17 @@ async fn read_multipart(
         let slot = match field.name() {
             Some("file") => &mut file,
             Some("joints") => &mut joints,
-            Some("positions") => &mut positions,
+            Some("positions") => {
+                if positions.len() >= crate::calib::kinematics::MAX_TARGETS {
+                    return Err(ApiError::unprocessable(format!(
+                        "more than {} 'positions' fields: at most {} targets are accepted",
+                        crate::calib::kinematics::MAX_TARGETS,
+                        crate::calib::kinematics::MAX_TARGETS
+                    )));
+                }
+                positions.push(field.bytes().await.map_err(|e| multipart_error(e, limit))?);
+                continue;
+            }
             Some("name") => {
                 name = Some(field.text().await.map_err(|e| multipart_error(e, limit))?);
                 continue;
@@ -234,25 +256,25 @@ async fn read_multipart(
         }
         *slot = Some(field.bytes().await.map_err(|e| multipart_error(e, limit))?);
     }
-    let (data, positions) = match (file, joints, positions) {
-        (Some(f), None, None) => (f, None),
-        (None, Some(j), Some(p)) => (j, Some(p)),
+    let (data, positions) = match (file, joints, positions.is_empty()) {
+        (Some(f), None, true) => (f, Vec::new()),
+        (None, Some(j), false) => (j, positions),
         (Some(_), _, _) => {
             return Err(ApiError::unprocessable(
                 "give either a field 'file' or the two fields 'joints' and 'positions', not both",
             ));
         }
-        (None, Some(_), None) => {
+        (None, Some(_), true) => {
             return Err(ApiError::unprocessable(
                 "the field 'joints' needs a field 'positions' with the measured positions, row by row",
             ));
         }
-        (None, None, Some(_)) => {
+        (None, None, false) => {
             return Err(ApiError::unprocessable(
                 "the field 'positions' needs a field 'joints' with the joint readings, row by row",
             ));
         }
-        (None, None, None) => {
+        (None, None, true) => {
             return Err(ApiError::unprocessable(format!(
                 "the multipart body has no field 'file': {MEDIA_HELP}"
             )));
@@ -311,7 +333,7 @@ pub async fn get_dataset_csv(
     let source = db::datasets::source(&state.pool, id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no dataset with id {id}")))?;
-    let csv = if source.positions.is_none() && source.options.is_default() {
+    let csv = if source.positions.is_empty() && source.options.is_default() {
         source.data
     } else {
         tokio::task::spawn_blocking(move || source.parse(usize::MAX).map(|d| d.to_csv()))

@@ -247,3 +247,81 @@ async fn a_job_validated_on_a_file_with_a_test_column_reports_each_test() {
         .unwrap();
     assert!(html.contains("Validation per test") && html.contains("roll (8 points)"));
 }
+
+#[tokio::test]
+async fn a_joints_file_with_one_positions_file_per_reflector_calibrates_every_target() {
+    let app = spawn_app().await;
+    let raw = |f: &str| real(&format!("abb-irb120-faro/raw/4-DataProcess__Input__{f}.txt"));
+    let mut form = reqwest::multipart::Form::new()
+        .part("joints", file_part(&raw("measured_joints"), "joints.txt"));
+    for k in 1..=3 {
+        form = form.part(
+            "positions",
+            file_part(&raw(&format!("measured_SMR_{k}")), &format!("smr{k}.txt")),
+        );
+    }
+    let resp = app.upload_form(form).await;
+    assert_eq!(resp.status(), 201);
+    let d: Value = resp.json().await.unwrap();
+    assert_eq!(d["points"], 3000);
+    let id = d["id"].as_i64().unwrap();
+    // Stored as sent; read back in kincal's format, pose by pose with a target column.
+    let csv = app
+        .get(&format!("/api/datasets/{id}/csv"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 3001);
+    assert!(lines[0].ends_with(",target"), "{}", lines[0]);
+    assert!(lines[2].ends_with(",2"), "{}", lines[2]);
+
+    let robot: Value =
+        serde_json::from_str(&real("abb-irb120-faro/robot_smr1.json")).unwrap();
+    let jid = app
+        .submit(job(
+            id,
+            json!({"robot": robot, "model": "dh-", "calibrate_tool": true, "objective": "positions"}),
+        ))
+        .await;
+    let done = app.wait_finished(jid).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let r = &done["result"];
+    let names: Vec<&str> = r["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    for n in ["tool_z", "tool2_x", "tool2_y", "tool2_z", "tool3_z"] {
+        assert!(names.contains(&n), "{n} in {names:?}");
+    }
+    assert_eq!(r["targets"].as_array().unwrap().len(), 3);
+    assert_eq!(r["calibrated_robot"]["targets"].as_array().unwrap().len(), 2);
+    // The 18 poses with a glitched base reflector are the only suspects the screen may name,
+    // and a suspect names its target and its line of the joints file.
+    for o in r["outliers"].as_array().unwrap() {
+        assert!(o["line"].as_u64().unwrap() <= 1000, "{o}");
+    }
+    // Exports carry the extra targets' offsets.
+    let export = app
+        .get(&format!("/api/jobs/{jid}/export?format=csv"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(export.contains("\ntool3_z,mm,"), "{export}");
+
+    // A parameter of a fourth target is refused by name.
+    let resp = app
+        .post_json(
+            "/api/jobs",
+            &job(id, json!({"robot": robot, "model": null, "params": ["a2", "tool4_x"]})),
+        )
+        .await;
+    let status = resp.status();
+    let e = error_of(resp).await;
+    assert_eq!(status, 422, "{e}");
+    assert!(e.contains("tool4_x") && e.contains("3 targets"), "{e}");
+}

@@ -287,18 +287,64 @@ async function main() {
     assert(urdfText.includes('<robot name="HP20D_calibrated">'), `URDF export starts: ${urdfText.slice(0, 80)}`);
   });
 
+  await test('a joints file with three positions files (three reflectors) gives one tool line per target, calibrated together', async () => {
+    // The simulated CSV split into a joints file and one positions file per reflector (the
+    // same points for each: plumbing, not physics).
+    const lines = fs.readFileSync(csv, 'utf8').trim().split(/\r?\n/).slice(1).map((l) => l.split(','));
+    const jfile = path.join(tmp, 'joints.txt');
+    fs.writeFileSync(jfile, lines.map((c) => c.slice(0, 6).join(' ')).join('\n') + '\n');
+    const pfiles = [1, 2, 3].map((k) => {
+      const f = path.join(tmp, `smr${k}.txt`);
+      fs.writeFileSync(f, lines.map((c) => c.slice(6, 9).join(' ')).join('\n') + '\n');
+      return f;
+    });
+    const before = await page.$eval('#dataset-select', (s) => s.value);
+    await page.selectOption('#robot-select', 'HP20D');
+    await page.waitForSelector('#robot-card[data-loaded="HP20D"]');
+    if (!(await page.isVisible('#joints-file'))) await page.click('#format-details summary');
+    await page.setInputFiles('#joints-file', jfile);
+    await page.setInputFiles('#positions-file', pfiles);
+    await page.click('#upload-pair');
+    await page.waitForSelector('#dataset-info [data-field="targets"]', { timeout: 15_000 });
+    const targets = await page.textContent('#dataset-info [data-field="targets"]');
+    assert(/^3:/.test(targets.trim()), `dataset shows targets '${targets}'`);
+    const toolRows = await page.$$eval('#param-grid tr.tool-row', (trs) => trs.map((tr) => [...tr.querySelectorAll('input[data-param]')].map((i) => i.dataset.param)));
+    assert(toolRows.length === 3, `the grid has ${toolRows.length} tool lines, expected one per target`);
+    assert(JSON.stringify(toolRows[2]) === JSON.stringify(['tool3_x', 'tool3_y', 'tool3_z']), `third tool line: ${toolRows[2]}`);
+    if (!(await page.isChecked('#calibrate-tool'))) await page.check('#calibrate-tool');
+    await page.click('#model-dh-');
+    const chosen = await checkedParams(page);
+    for (const p of ['tool_x', 'tool2_x', 'tool2_z', 'tool3_y']) assert(chosen.includes(p), `DH(-) with the tool lacks ${p}: ${chosen}`);
+    await page.click('#run-stage2');
+    const id = await waitForJobResult(page, 'identify', stage2Id);
+    const job = await apiJson(`/api/jobs/${id}`);
+    assert(job.status === 'succeeded', `job ${id} is ${job.status}: ${job.error || ''}`);
+    const names = job.result.parameters.map((p) => p.name).sort();
+    assert(JSON.stringify(names) === JSON.stringify(chosen), `API estimated ${names}, the grid checked ${chosen}`);
+    await page.waitForSelector('#result-table tbody tr[data-param="tool3_z"]');
+    log(`three-target job ${id}: ${names.length} parameters, rms ${job.result.rms_before_mm} -> ${job.result.rms_after_mm} mm`);
+    await shoot(page, 'targets-1280x800.png', false);
+    // Back to the one-target dataset: one tool line again.
+    await page.selectOption('#dataset-select', before);
+    const back = await page.$$eval('#param-grid tr.tool-row', (trs) => trs.length);
+    assert(back === 1, `after choosing the one-target dataset the grid has ${back} tool lines`);
+    await page.click('#format-details summary');
+  });
+
   await test('Auto: Stage 2 chooses the parameters by cross-validation and lists every candidate', async () => {
     await page.click('#model-auto');
     assert((await checkedParams(page)).length === 0, 'Auto leaves the choice to the server');
     assert(await page.isVisible('#auto-note'), 'the Auto note is shown');
     assert(await page.isDisabled('#run-stage1'), 'Stage 1 is disabled under Auto');
     const before = await page.textContent('#results').catch(() => '');
+    const shownId = await page.$eval('#results', (r) => r.dataset.jobId || '');
     await page.click('#run-stage2');
-    const id = await waitForJobResult(page, 'identify', stage2Id);
-    assert(id && id !== stage2Id, `no new job (${id}); page said: ${before.slice(0, 80)}`);
+    const id = await waitForJobResult(page, 'identify', shownId);
+    assert(id && id !== shownId, `no new job (${id}); page said: ${before.slice(0, 80)}`);
     const job = await apiJson(`/api/jobs/${id}`);
     assert(job.status === 'succeeded', `auto job ${id} is ${job.status}: ${job.error}`);
     assert(job.request.model === 'auto' && job.request.params === undefined, `request sent ${JSON.stringify(job.request)}`);
+    assert(job.result.targets.length === 1, `the one-target dataset is chosen again: ${JSON.stringify(job.result.targets)}`);
     const a = job.result.auto;
     assert(a && Array.isArray(a.candidates) && a.candidates.length >= 4, `no auto section: ${JSON.stringify(job.result).slice(0, 200)}`);
     await page.waitForSelector('#auto-table tbody tr[data-candidate]');
