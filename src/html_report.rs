@@ -366,6 +366,21 @@ fn robot_section(spec: &Value, out: &mut String) {
         num(&t["ry"], 3),
         num(&t["rz"], 3)
     );
+    if let Some(ts) = spec["targets"].as_array() {
+        for (k, t) in ts.iter().enumerate() {
+            let _ = write!(
+                out,
+                "<p>Target {} (tool{}_x, tool{}_y, tool{}_z): x {} y {} z {} mm.</p>",
+                k + 2,
+                k + 2,
+                k + 2,
+                k + 2,
+                num(&t["x"], 3),
+                num(&t["y"], 3),
+                num(&t["z"], 3)
+            );
+        }
+    }
 }
 
 fn validation_section(v: &Value, out: &mut String) {

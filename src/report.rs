@@ -464,9 +464,13 @@ fn outlier_lines(doc: &Value, s: &mut String) {
         f(&scr["scale_mm"])
     );
     for o in list {
+        let target = match o["target"].as_str() {
+            Some(t) => format!("  target {t}"),
+            None => String::new(),
+        };
         let _ = writeln!(
             s,
-            "  line {:>6}  residual {} mm{}",
+            "  line {:>6}{target}  residual {} mm{}",
             o["line"].to_string(),
             f(&o["residual_mm"]),
             if o["whole_pose"] == true {

@@ -4,21 +4,18 @@
 //! The tool point (target 1) is the robot's tool. The measuring device's frame is fitted to the
 //! tool point's rows through the nominal model; in that frame each extra target's rows give its
 //! offset in the last link frame in closed form, `t_k = mean_i R_n,i^T (v_i - o_n,i)`, with
-//! `v_i` the measured point mapped into the base. Then the frame is refitted to every row and
-//! the offsets again, a few rounds. The result is a start for the fit, which estimates the
-//! offsets with the robot's errors.
+//! `v_i` the measured point mapped into the base. The result is a start for the fit, which
+//! estimates the offsets with the robot's errors.
 
 use super::kinematics::{Frames, Geometry, frames_into};
 use super::metrics::align::fit_rigid;
 use super::objective::{MeasuredValues, Measurements};
-use nalgebra::{Matrix3, Vector3};
-
-/// Rounds of frame fit and offset update.
-const ROUNDS: usize = 8;
+use nalgebra::Vector3;
 
 /// Starting offsets of the targets `1..meas.targets()` (0-based) on the nominal `geo` (whose
 /// tool point is target 0). `known[k]` holds the offset of target `k + 1` when the robot gives
-/// it; those stay as given. `None` when the data cannot place them (1D data, or too few rows).
+/// it; those stay as given. `None` when the data cannot place them (1D data, too few rows of the
+/// tool point for a frame, or a target without rows).
 pub fn starting_offsets(
     geo: &Geometry,
     meas: &Measurements,
@@ -27,63 +24,44 @@ pub fn starting_offsets(
     let MeasuredValues::Points(measured) = &meas.values else {
         return None;
     };
-    let targets = meas.targets();
     let n = geo.joints;
     let mut f = Frames::with_joints(n);
-    let links: Vec<(Vector3<f64>, Matrix3<f64>)> = (0..meas.points())
-        .map(|i| {
+    let tool_rows: Vec<usize> = (0..meas.points())
+        .filter(|&i| meas.target[i] == 0)
+        .collect();
+    let model: Vec<Vector3<f64>> = tool_rows
+        .iter()
+        .map(|&i| {
             frames_into(geo, meas.q_row(i), &mut f);
-            (f.origins[n], f.rots[n])
+            f.point
         })
         .collect();
-    let tool = geo.target_offset(0);
-    let mut offsets: Vec<Vector3<f64>> = (0..targets)
-        .map(|t| {
-            match t
-                .checked_sub(1)
-                .and_then(|k| known.get(k).copied().flatten())
-            {
-                Some(v) => Vector3::new(v[0], v[1], v[2]),
-                None => tool,
-            }
-        })
-        .collect();
-    let given = |t: usize| {
-        t == 0
-            || t.checked_sub(1)
-                .and_then(|k| known.get(k).copied().flatten())
-                .is_some()
-    };
-    for round in 0..ROUNDS {
-        // The frame from the rows whose point is known (round 0) or from every row.
-        let rows: Vec<usize> = (0..meas.points())
-            .filter(|&i| round > 0 || given(meas.target[i]))
-            .collect();
-        let model: Vec<Vector3<f64>> = rows
-            .iter()
-            .map(|&i| links[i].0 + links[i].1 * offsets[meas.target[i]])
-            .collect();
-        let from: Vec<Vector3<f64>> = rows.iter().map(|&i| measured[i]).collect();
-        let fit = fit_rigid(&from, &model).ok()?;
-        let (r, t) = (fit.rotation_matrix(), fit.translation_vector());
-        let mut sum = vec![Vector3::zeros(); targets];
-        let mut count = vec![0usize; targets];
-        for i in 0..meas.points() {
-            let k = meas.target[i];
-            let v = r * measured[i] + t;
-            sum[k] += links[i].1.transpose() * (v - links[i].0);
-            count[k] += 1;
+    let from: Vec<Vector3<f64>> = tool_rows.iter().map(|&i| measured[i]).collect();
+    let fit = fit_rigid(&from, &model).ok()?;
+    let (r, t) = (fit.rotation_matrix(), fit.translation_vector());
+    let targets = meas.targets();
+    let mut sum = vec![Vector3::zeros(); targets];
+    let mut count = vec![0usize; targets];
+    for i in 0..meas.points() {
+        let k = meas.target[i];
+        if k == 0 {
+            continue;
         }
-        for k in 1..targets {
-            if !given(k) {
-                if count[k] == 0 {
-                    return None;
-                }
-                offsets[k] = sum[k] / count[k] as f64;
-            }
-        }
+        frames_into(geo, meas.q_row(i), &mut f);
+        let v = r * measured[i] + t;
+        sum[k] += f.rots[n].transpose() * (v - f.origins[n]);
+        count[k] += 1;
     }
-    Some(offsets[1..].iter().map(|v| [v.x, v.y, v.z]).collect())
+    (1..targets)
+        .map(|k| match known.get(k - 1).copied().flatten() {
+            Some(v) => Some(v),
+            None if count[k] > 0 => {
+                let v = sum[k] / count[k] as f64;
+                Some([v.x, v.y, v.z])
+            }
+            None => None,
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -124,6 +102,6 @@ mod tests {
         // A given offset stays as given.
         let got = starting_offsets(&robot.geometry(), &meas, &[Some([1.0, 2.0, 3.0])]).unwrap();
         assert_eq!(got[0], [1.0, 2.0, 3.0]);
-        assert!((got[1][2] - truth[1][2]).abs() < 1e-3);
+        assert!((got[1][2] - truth[1][2]).abs() < 1e-6);
     }
 }

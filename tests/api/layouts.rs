@@ -251,7 +251,11 @@ async fn a_job_validated_on_a_file_with_a_test_column_reports_each_test() {
 #[tokio::test]
 async fn a_joints_file_with_one_positions_file_per_reflector_calibrates_every_target() {
     let app = spawn_app().await;
-    let raw = |f: &str| real(&format!("abb-irb120-faro/raw/4-DataProcess__Input__{f}.txt"));
+    let raw = |f: &str| {
+        real(&format!(
+            "abb-irb120-faro/raw/4-DataProcess__Input__{f}.txt"
+        ))
+    };
     let mut form = reqwest::multipart::Form::new()
         .part("joints", file_part(&raw("measured_joints"), "joints.txt"));
     for k in 1..=3 {
@@ -277,8 +281,7 @@ async fn a_joints_file_with_one_positions_file_per_reflector_calibrates_every_ta
     assert!(lines[0].ends_with(",target"), "{}", lines[0]);
     assert!(lines[2].ends_with(",2"), "{}", lines[2]);
 
-    let robot: Value =
-        serde_json::from_str(&real("abb-irb120-faro/robot_smr1.json")).unwrap();
+    let robot: Value = serde_json::from_str(&real("abb-irb120-faro/robot_smr1.json")).unwrap();
     let jid = app
         .submit(job(
             id,
@@ -298,7 +301,10 @@ async fn a_joints_file_with_one_positions_file_per_reflector_calibrates_every_ta
         assert!(names.contains(&n), "{n} in {names:?}");
     }
     assert_eq!(r["targets"].as_array().unwrap().len(), 3);
-    assert_eq!(r["calibrated_robot"]["targets"].as_array().unwrap().len(), 2);
+    assert_eq!(
+        r["calibrated_robot"]["targets"].as_array().unwrap().len(),
+        2
+    );
     // The 18 poses with a glitched base reflector are the only suspects the screen may name,
     // and a suspect names its target and its line of the joints file.
     for o in r["outliers"].as_array().unwrap() {
@@ -317,7 +323,10 @@ async fn a_joints_file_with_one_positions_file_per_reflector_calibrates_every_ta
     let resp = app
         .post_json(
             "/api/jobs",
-            &job(id, json!({"robot": robot, "model": null, "params": ["a2", "tool4_x"]})),
+            &job(
+                id,
+                json!({"robot": robot, "model": null, "params": ["a2", "tool4_x"]}),
+            ),
         )
         .await;
     let status = resp.status();

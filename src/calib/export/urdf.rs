@@ -10,7 +10,8 @@
 //!   `rpy = (alpha_i, 0, 0)`, since `Tz(d) Tx(a) Rx(alpha) = T(a, 0, d) Rx(alpha)`.
 //!
 //! So `base_link` and `frame_1..frame_n` are exactly the DH frames (`frame_n` is the flange), and
-//! every rpy is a single-axis rotation (no gimbal-lock conversions). The tool
+//! every rpy is a single-axis rotation (no gimbal-lock conversions). Extra targets
+//! (reflectors 2..) are fixed links `target2, target3, ..` on the last frame. The tool
 //! `Tx Ty Tz Rz(rz) Ry(ry) Rx(rx)` is the fixed joint `tool0_fixed` to `tool0` with
 //! `xyz = (x, y, z)`, `rpy = (rx, ry, rz)`, which is URDF's own `Rz(yaw) Ry(pitch) Rx(roll)`.
 //! URDF lengths are metres (kincal's mm / 1000); numbers are written at full precision.
@@ -76,6 +77,20 @@ pub fn to_urdf(name: &str, geo: &Geometry) -> String {
         [t.rx, t.ry, t.rz],
         false,
     );
+    // Extra targets (reflectors 2..): fixed points on the flange, `target{k}`.
+    for k in 1..geo.targets() {
+        let o = geo.target_offset(k);
+        let _ = writeln!(s, "  <link name=\"target{}\"/>", k + 1);
+        joint(
+            &mut s,
+            &format!("target{}_fixed", k + 1),
+            &flange,
+            &format!("target{}", k + 1),
+            [o.x / 1000.0, o.y / 1000.0, o.z / 1000.0],
+            [0.0; 3],
+            false,
+        );
+    }
     s.push_str("</robot>\n");
     s
 }
@@ -192,6 +207,23 @@ mod tests {
                     "{name}: orientation differs"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn extra_targets_are_fixed_links_at_their_points() {
+        let mut robot = find_preset("HP20D").unwrap();
+        robot.targets = vec![[60.0, -40.0, 150.0], [10.0, 90.0, 30.0]];
+        let geo = robot.geometry();
+        let urdf = urdf_rs::read_from_string(&to_urdf("three", &geo)).unwrap();
+        let q = [0.3, -0.2, 0.5, 1.0, -0.7, 0.4];
+        let names = (0..6).map(|i| (format!("joint_{}", i + 1), q[i])).collect();
+        let mut f = crate::calib::kinematics::Frames::with_joints(6);
+        for k in 1..3 {
+            let (_, p_u) = urdf_fk(&urdf, &format!("target{}", k + 1), &names);
+            crate::calib::kinematics::frames_into_target(&geo, &q, k, &mut f);
+            let dp = (p_u * 1000.0 - f.point).norm();
+            assert!(dp < 1e-9, "target {}: {dp} mm", k + 1);
         }
     }
 
