@@ -6,7 +6,8 @@ import { esc } from './format.js';
 import { state, $ } from './state.js';
 
 function gridCell(name, label) {
-  return `<label class="pcell" data-cell="${name}"><input type="checkbox" data-param="${name}"><span>${label}</span></label>`;
+  // The visible text is the column or axis; the accessible name says which parameter it is.
+  return `<label class="pcell" data-cell="${name}"><input type="checkbox" data-param="${name}"><span aria-hidden="true">${label}</span><span class="sr-only">estimate ${name}</span></label>`;
 }
 
 export function renderGrid() {

@@ -79,7 +79,7 @@ function validationTable(v) {
   const n = v.points ?? st(cal, 'count');
   const iso = v.iso9283 && typeof v.iso9283 === 'object' ? `<p class="small">ISO 9283${v.iso9283_poses_from ? ` (poses from ${esc(text(v.iso9283_poses_from))})` : ''}:</p>${scalarList(v.iso9283)}` : '';
   return `<h3>Validation: ${esc(text(n))} held-out points, after alignment</h3>
-<table id="validation-table" class="stats-table"><thead><tr><th></th><th>Nominal</th><th>Calibrated</th><th>Better by</th></tr></thead>
+<table id="validation-table" class="stats-table"><thead><tr><th>Statistic</th><th>Nominal</th><th>Calibrated</th><th>Better by</th></tr></thead>
 <tbody>${body || `<tr><td colspan="4">${DASH}</td></tr>`}</tbody></table>${iso}${perTestTable(v.per_test)}`;
 }
 
@@ -95,7 +95,7 @@ function perTestTable(tests) {
     return `<tbody data-test="${esc(text(t.test))}"><tr class="test-head"><th scope="rowgroup" colspan="4">${esc(text(t.test))} <span class="muted">(${esc(text(t.points))} points)</span></th></tr>${rows}</tbody>`;
   }).join('');
   return `<h3>Validation per test</h3>
-<table id="per-test-table" class="stats-table"><thead><tr><th></th><th>Nominal</th><th>Calibrated</th><th>Better by</th></tr></thead>${blocks}</table>`;
+<table id="per-test-table" class="stats-table"><thead><tr><th>Statistic</th><th>Nominal</th><th>Calibrated</th><th>Better by</th></tr></thead>${blocks}</table>`;
 }
 
 /** What model auto tried: each candidate's cross-validated error, the choice and why. */
@@ -113,7 +113,7 @@ function autoTable(a) {
   const below = a.below_points_rule && typeof a.below_points_rule === 'object'
     ? `<p class="small warn" id="auto-below-rule">${esc(text(a.below_points_rule.poses))} poses for ${esc(text(a.below_points_rule.unknowns))} unknowns: ${esc(text(a.below_points_rule.short_by))} short of the twice-the-unknowns rule, accepted by cross-validation.</p>` : '';
   return `<section class="auto-choice" id="auto-choice"><h3>Model auto</h3><p class="small" id="auto-reason">${esc(text(a.reason))}</p>${widened}${below}
-<div class="table-wrap"><table class="stats-table" id="auto-table"><thead><tr><th>Candidate</th><th>Unknowns</th><th>CV RMS, mm</th><th></th></tr></thead><tbody>${rows}</tbody></table></div></section>`;
+<div class="table-wrap"><table class="stats-table" id="auto-table"><thead><tr><th>Candidate</th><th>Unknowns</th><th>CV RMS, mm</th><th>Note</th></tr></thead><tbody>${rows}</tbody></table></div></section>`;
 }
 
 /** The outlier screen's suspects (file lines), and the refit's before/after when dropped. */
@@ -127,7 +127,7 @@ function outlierTable(r) {
   const vr = r.validation && r.validation.calibrated ? r.validation.calibrated.rms : undefined;
   const refit = first ? `<p class="small" id="outlier-refit">Dropped ${list.length} rows: residual RMS ${sig(first.rms_after_mm, 4)} mm on ${esc(text(first.points))} points → ${sig(r.rms_after_mm, 4)} mm on ${esc(text(r.points))}${isNum(first.validation_rms_mm) && isNum(vr) ? `; validation RMS ${sig(first.validation_rms_mm, 4)} → ${sig(vr, 4)} mm` : ''}. Largest change of an estimate: ${sig(Math.max(0, ...(Array.isArray(first.changes) ? first.changes : []).map((c) => Math.abs(c.change_in_std_errors)).filter(isNum)), 3)} standard errors.</p>` : '';
   const head = `<h3>Outliers</h3><p class="small" id="outlier-rule" title="${esc(text(scr.rule))}">${list.length ? `${list.length} suspected` : 'No suspected rows'}: residual beyond ${sig(scr.threshold_mm, 4)} mm (median ${sig(scr.median_mm, 4)} + ${esc(text(scr.k))} × robust σ ${sig(scr.scale_mm, 4)} mm).${list.length && !dropped ? ' Refit without them with “drop outliers”.' : ''}</p>`;
-  return `<section id="outliers">${head}${list.length ? `<table class="stats-table" id="outlier-table"><thead><tr><th>Line</th><th>Residual, mm</th><th></th></tr></thead><tbody>${rows}</tbody></table>` : ''}${refit}</section>`;
+  return `<section id="outliers">${head}${list.length ? `<table class="stats-table" id="outlier-table"><thead><tr><th>Line</th><th>Residual, mm</th><th>Extent</th></tr></thead><tbody>${rows}</tbody></table>` : ''}${refit}</section>`;
 }
 
 /** The first fit's screen residuals (all rows), when the main result is the refit. */
@@ -162,7 +162,7 @@ function stage1Table(params) {
 <td data-col="min">${fixed(p.min)}</td><td data-col="max">${fixed(p.max)}</td>
 <td data-col="flagged">${p.flagged ? '<span class="flag-mark">flagged</span>' : p.flagged === false ? '' : DASH}</td></tr>`).join('');
   return `<div class="table-wrap"><table id="assess-table" class="result-table">
-<thead><tr><th>Selected parameter</th><th>Nominal</th><th>Mean</th><th>Variance</th><th>Min</th><th>Max</th><th></th></tr></thead>
+<thead><tr><th>Selected parameter</th><th>Nominal</th><th>Mean</th><th>Variance</th><th>Min</th><th>Max</th><th>Flag</th></tr></thead>
 <tbody>${rows || `<tr><td colspan="7">${DASH}</td></tr>`}</tbody></table></div>`;
 }
 

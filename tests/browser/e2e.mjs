@@ -167,6 +167,19 @@ async function waitForJobResult(page, stage, previousId) {
   return id;
 }
 
+const AXE = path.join(here, 'node_modules/axe-core/axe.min.js');
+
+/** axe-core's serious and critical violations on the page, as 'rule: target' lines. */
+async function axeViolations(page) {
+  await page.addScriptTag({ path: AXE });
+  const v = await page.evaluate(async () => {
+    const r = await window.axe.run(document, { resultTypes: ['violations'] });
+    return r.violations.filter((x) => x.impact === 'serious' || x.impact === 'critical')
+      .map((x) => ({ id: x.id, impact: x.impact, help: x.help, nodes: x.nodes.map((n) => n.target.join(' ')).slice(0, 5), count: x.nodes.length }));
+  });
+  return v.map((x) => `${x.id} (${x.impact}, ${x.count} nodes: ${x.help}): ${x.nodes.join(' | ')}`);
+}
+
 async function shoot(page, name, fullPage = true) {
   const file = path.join(shots, name);
   await page.screenshot({ path: file, fullPage });
@@ -459,6 +472,19 @@ async function main() {
     assert(options.includes(name), `robot list lacks ${name}: ${options}`);
     await shoot(page, 'robot-1280x800.png', false);
     await page.selectOption('#robot-select', 'HP20D');
+  });
+
+  await test('axe-core finds no serious or critical violations on the GUI and the HTML report', async () => {
+    if (!fs.existsSync(AXE)) throw new Error(`axe-core is missing (${AXE}): run npm ci in tests/browser`);
+    await page.selectOption('#robot-select', 'HP20D');
+    await page.waitForSelector('#robot-card[data-loaded="HP20D"]');
+    const gui = await axeViolations(page);
+    const report = await context.newPage();
+    await report.goto(`${base}/api/jobs/${stage2Id}/report`, { waitUntil: 'load' });
+    const rep = await axeViolations(report);
+    await report.close();
+    log(`axe: GUI ${gui.length} serious/critical rules, report ${rep.length}`);
+    assert(gui.length === 0 && rep.length === 0, `GUI:\n  ${gui.join('\n  ')}\nreport:\n  ${rep.join('\n  ')}`);
   });
 
   if (pageErrors.length) {
