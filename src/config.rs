@@ -34,9 +34,22 @@ pub struct ServeArgs {
     /// Seconds a claimed job's lease lasts without a heartbeat.
     #[arg(long, env = "KINCAL_LEASE_SECS", default_value_t = 30.0)]
     pub lease_secs: f64,
-    /// Attempts before a job whose worker keeps dying is failed.
+    /// Crashes before a job is failed: lease expiries (its process died or hung) while it was
+    /// the only job its process ran. A job that dies beside others is not charged; it runs
+    /// alone next time. Graceful restarts never count.
     #[arg(long, env = "KINCAL_MAX_ATTEMPTS", default_value_t = 3)]
     pub max_attempts: i64,
+    /// Most datasets stored at once (507 beyond it).
+    #[arg(long, env = "KINCAL_MAX_DATASETS", default_value_t = 10_000)]
+    pub max_datasets: i64,
+    /// Largest database, in MB (10^6 bytes), new datasets and jobs may grow it to (507
+    /// beyond it; 0: no limit). Results of accepted jobs are always written.
+    #[arg(long, env = "KINCAL_MAX_DB_MB", default_value_t = 4096)]
+    pub max_db_mb: u64,
+    /// Days a finished job (and its result) is kept; older ones are deleted by a periodic
+    /// sweep. Off by default (kept forever).
+    #[arg(long, env = "KINCAL_KEEP_DAYS")]
+    pub keep_days: Option<f64>,
     /// Origin allowed by CORS (none by default).
     #[arg(long, env = "KINCAL_CORS_ORIGIN")]
     pub cors_origin: Option<String>,
@@ -65,6 +78,18 @@ impl ServeArgs {
         self.workers
             .filter(|&n| n > 0)
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }
+
+    /// `--max-db-mb` in bytes; `None` for no limit.
+    pub fn max_db_bytes(&self) -> Option<u64> {
+        (self.max_db_mb > 0).then(|| self.max_db_mb.saturating_mul(1_000_000))
+    }
+
+    /// `--keep-days` as an age; `None` when retention is off (or not a positive number).
+    pub fn keep(&self) -> Option<Duration> {
+        self.keep_days
+            .filter(|d| d.is_finite() && *d > 0.0)
+            .map(|d| Duration::from_secs_f64((d * 86_400.0).min(1e12)))
     }
 
     pub fn lease(&self) -> Duration {

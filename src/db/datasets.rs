@@ -65,6 +65,37 @@ pub async fn insert_with(
     .await
 }
 
+/// Like `insert_with`, unless `max_datasets` are stored already (`None` then, nothing stored):
+/// the count and the insert are one statement, so two uploads cannot both take the last slot.
+pub async fn insert_within(
+    pool: &SqlitePool,
+    d: NewDataset<'_>,
+    positions: Option<&[u8]>,
+    opts: &ParseOptions,
+    max_datasets: i64,
+) -> sqlx::Result<Option<DatasetRow>> {
+    sqlx::query_as(concat!(
+        "INSERT INTO datasets (name, kind, points, joints, csv, positions_csv, length_unit,
+             angle_unit, delimiter, columns)
+         SELECT ?, ?, ?, ?, ?, ?, ?, ?, ?, ? WHERE (SELECT COUNT(*) FROM datasets) < ?
+         RETURNING ",
+        row_columns!()
+    ))
+    .bind(d.name)
+    .bind(d.kind)
+    .bind(d.points)
+    .bind(d.joints)
+    .bind(d.csv)
+    .bind(positions)
+    .bind(opts.length_unit.as_str())
+    .bind(opts.angle_unit.as_str())
+    .bind(opts.delimiter.map(|d| d.as_str()))
+    .bind(opts.columns.as_ref().map(|c| c.join(",")))
+    .bind(max_datasets)
+    .fetch_optional(pool)
+    .await
+}
+
 pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<DatasetRow>> {
     sqlx::query_as(concat!(
         "SELECT ",

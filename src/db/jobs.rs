@@ -1,5 +1,14 @@
 //! The job queue's SQL. A claim is one `UPDATE ... RETURNING`; every write after it is fenced on
-//! `(id, attempt)` and `status = 'running'`, so a worker that lost its lease changes nothing.
+//! `(id, claims)` and `status = 'running'`, so a worker that lost its lease changes nothing.
+//!
+//! Counting (migration 0003): `claims` is bumped by every claim and is the fence; `attempt`
+//! counts the runs that did not end in a graceful hand-back (a shutdown gives its attempt back);
+//! `crashes` counts the expired leases charged to the job, and it fails once they reach
+//! `--max-attempts`. A lease that expires is charged only if the job was the only one its
+//! process was running; a job that died beside others is not charged but marked `solo`, and a
+//! solo job runs alone in its process (see `claim`). So when a process dies with K jobs, none of
+//! them pays; each is retried alone, the innocent ones finish, and the one that kills its process
+//! dies alone and is charged each time, until it fails.
 
 use sqlx::SqlitePool;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -14,7 +23,7 @@ pub fn writes() -> u64 {
     WRITES.load(Ordering::Acquire)
 }
 
-fn wrote<T>(outcome: T) -> T {
+pub(crate) fn wrote<T>(outcome: T) -> T {
     WRITES.fetch_add(1, Ordering::AcqRel);
     outcome
 }
@@ -46,7 +55,11 @@ const COLUMNS: &str = "id, dataset_id, validation_dataset_id, status, request, s
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct Claimed {
     pub id: i64,
+    /// This claim's fencing token (the `claims` counter): every later write passes it.
+    pub claim: i64,
     pub attempt: i64,
+    /// The job must run alone in its process (it died beside other jobs before).
+    pub solo: bool,
     pub dataset_id: i64,
     pub validation_dataset_id: Option<i64>,
     pub request: String,
@@ -177,40 +190,45 @@ pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<Deleted> {
     })
 }
 
-/// Claims the oldest queued job for `owner` until `lease_until` (ms).
+/// Claims the oldest queued job for `owner` until `lease_until` (ms). `alone` says the caller
+/// runs no other job: a `solo` job at the head of the queue is claimed only then (it waits,
+/// first in line, until its process is idle), and the caller must claim nothing beside it.
 pub async fn claim(
     pool: &SqlitePool,
     owner: &str,
     lease_until: i64,
+    alone: bool,
 ) -> sqlx::Result<Option<Claimed>> {
     let claimed = sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "UPDATE jobs SET status = 'running', attempt = attempt + 1, lease_owner = ?1,
-             lease_expires_at = ?2, progress = 0, started_at = {NOW}
+        "UPDATE jobs SET status = 'running', attempt = attempt + 1, claims = claims + 1,
+             lease_owner = ?1, lease_expires_at = ?2, progress = 0, started_at = {NOW}
          WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1)
-           AND status = 'queued'
-         RETURNING id, attempt, dataset_id, validation_dataset_id, request, robot, cancel_requested"
+           AND status = 'queued' AND (solo = 0 OR ?3)
+         RETURNING id, claims AS claim, attempt, solo, dataset_id, validation_dataset_id,
+                   request, robot, cancel_requested"
     )))
     .bind(owner)
     .bind(lease_until)
+    .bind(alone)
     .fetch_optional(pool)
     .await;
     wrote(claimed)
 }
 
-/// Extends the lease; `None` if this attempt no longer holds the job, else its cancel flag.
+/// Extends the lease; `None` if this claim no longer holds the job, else its cancel flag.
 pub async fn heartbeat(
     pool: &SqlitePool,
     id: i64,
-    attempt: i64,
+    claim: i64,
     lease_until: i64,
     progress: f64,
 ) -> sqlx::Result<Option<bool>> {
     let beat = sqlx::query_scalar(
         "UPDATE jobs SET lease_expires_at = ?3, progress = ?4
-         WHERE id = ?1 AND attempt = ?2 AND status = 'running' RETURNING cancel_requested",
+         WHERE id = ?1 AND claims = ?2 AND status = 'running' RETURNING cancel_requested",
     )
     .bind(id)
-    .bind(attempt)
+    .bind(claim)
     .bind(lease_until)
     .bind(progress)
     .fetch_optional(pool)
@@ -221,14 +239,14 @@ pub async fn heartbeat(
 pub async fn set_progress(
     pool: &SqlitePool,
     id: i64,
-    attempt: i64,
+    claim: i64,
     progress: f64,
 ) -> sqlx::Result<bool> {
     let done = sqlx::query(
-        "UPDATE jobs SET progress = ?3 WHERE id = ?1 AND attempt = ?2 AND status = 'running'",
+        "UPDATE jobs SET progress = ?3 WHERE id = ?1 AND claims = ?2 AND status = 'running'",
     )
     .bind(id)
-    .bind(attempt)
+    .bind(claim)
     .bind(progress)
     .execute(pool)
     .await;
@@ -236,6 +254,7 @@ pub async fn set_progress(
 }
 
 /// How a run ended, as the worker saw it.
+#[derive(Debug, Clone, Copy)]
 pub enum Outcome<'a> {
     Succeeded(&'a str),
     Failed(&'a str),
@@ -245,22 +264,24 @@ pub enum Outcome<'a> {
 
 const FINISH_SUCCEEDED: &str = "UPDATE jobs SET status = 'succeeded', result = ?3, progress = 1,
          error = NULL, lease_owner = NULL, lease_expires_at = NULL, finished_at = {NOW}
-     WHERE id = ?1 AND attempt = ?2 AND status = 'running'";
+     WHERE id = ?1 AND claims = ?2 AND status = 'running'";
 const FINISH_FAILED: &str = "UPDATE jobs SET status = 'failed', error = ?3,
          lease_owner = NULL, lease_expires_at = NULL, finished_at = {NOW}
-     WHERE id = ?1 AND attempt = ?2 AND status = 'running'";
-// ?3 is NULL here; every variant binds the same three values.
+     WHERE id = ?1 AND claims = ?2 AND status = 'running'";
+// ?3 is NULL here; every variant binds the same three values. A hand-back gives the attempt
+// back: a graceful stop is not a try.
 const FINISH_STOPPED: &str = "UPDATE jobs SET
          status = CASE WHEN cancel_requested = 1 THEN 'cancelled' ELSE 'queued' END,
+         attempt = CASE WHEN cancel_requested = 1 THEN attempt ELSE MAX(attempt - 1, 0) END,
          finished_at = CASE WHEN cancel_requested = 1 THEN {NOW} ELSE NULL END,
          error = COALESCE(?3, error), lease_owner = NULL, lease_expires_at = NULL
-     WHERE id = ?1 AND attempt = ?2 AND status = 'running'";
+     WHERE id = ?1 AND claims = ?2 AND status = 'running'";
 
-/// Records the end of an attempt; `false` if the attempt had lost the job (nothing written).
+/// Records the end of a run; `false` if the claim had lost the job (nothing written).
 pub async fn finish(
     pool: &SqlitePool,
     id: i64,
-    attempt: i64,
+    claim: i64,
     outcome: Outcome<'_>,
 ) -> sqlx::Result<bool> {
     let (sql, text) = match outcome {
@@ -270,36 +291,106 @@ pub async fn finish(
     };
     let done = sqlx::query(sqlx::AssertSqlSafe(sql.replace("{NOW}", NOW)))
         .bind(id)
-        .bind(attempt)
+        .bind(claim)
         .bind(text)
         .execute(pool)
         .await;
     Ok(wrote(done)?.rows_affected() == 1)
 }
 
-/// Hands running jobs whose lease ended before `now_ms` (all of them with `None`, at startup)
-/// back to the queue, or fails them once they used `max_attempts`; returns how many.
-pub async fn recover(
+/// Extends the lease of a run that still holds the job (used while its final write is retried).
+pub async fn extend_lease(
     pool: &SqlitePool,
-    now_ms: Option<i64>,
-    max_attempts: i64,
-) -> sqlx::Result<u64> {
-    let done = sqlx::query(sqlx::AssertSqlSafe(format!(
-        "UPDATE jobs SET
-             status = CASE WHEN cancel_requested = 1 THEN 'cancelled'
-                           WHEN attempt >= ?2 THEN 'failed' ELSE 'queued' END,
-             error = CASE WHEN cancel_requested = 0 AND attempt >= ?2
-                          THEN 'the worker running this job stopped ' || attempt ||
-                               ' times (crash or lost lease); giving up' ELSE error END,
-             finished_at = CASE WHEN cancel_requested = 1 OR attempt >= ?2 THEN {NOW} ELSE NULL END,
-             lease_owner = NULL, lease_expires_at = NULL
-         WHERE status = 'running' AND (?1 IS NULL OR lease_expires_at < ?1)"
-    )))
-    .bind(now_ms)
-    .bind(max_attempts)
+    id: i64,
+    claim: i64,
+    lease_until: i64,
+) -> sqlx::Result<bool> {
+    let done = sqlx::query(
+        "UPDATE jobs SET lease_expires_at = ?3 WHERE id = ?1 AND claims = ?2 AND status = 'running'",
+    )
+    .bind(id)
+    .bind(claim)
+    .bind(lease_until)
     .execute(pool)
     .await;
-    Ok(wrote(done)?.rows_affected())
+    Ok(wrote(done)?.rows_affected() == 1)
+}
+
+#[derive(sqlx::FromRow)]
+struct Expired {
+    id: i64,
+    claims: i64,
+    /// Other jobs of the same process were running too.
+    shared: bool,
+}
+
+/// What a sweep of expired leases did.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct Recovered {
+    /// Back in the queue (or cancelled, if a user had asked).
+    pub requeued: u64,
+    /// Failed: their crashes reached `max_attempts`.
+    pub failed: u64,
+}
+
+/// Recovers running jobs whose lease ended before `now_ms`, except the ids in `held` (this
+/// process's own live runs, e.g. one retrying its final write on a full disk). A live lease of
+/// another process is never touched, at startup too.
+///
+/// Charging: a job is charged a crash only if no other job of the same lease owner was running;
+/// otherwise it is marked `solo` and runs alone next time (see the module comment). A job whose
+/// crashes reach `max_attempts` is failed; one a user asked to cancel is cancelled.
+pub async fn recover(
+    pool: &SqlitePool,
+    now_ms: i64,
+    max_attempts: i64,
+    held: &[i64],
+) -> sqlx::Result<Recovered> {
+    let held = serde_json::to_string(held).unwrap_or_else(|_| "[]".into());
+    let expired: Vec<Expired> = sqlx::query_as(
+        "SELECT id, claims, (SELECT COUNT(*) FROM jobs o WHERE o.status = 'running'
+                             AND o.lease_owner IS j.lease_owner) > 1 AS shared
+         FROM jobs j WHERE status = 'running' AND lease_expires_at < ?1
+           AND id NOT IN (SELECT value FROM json_each(?2))",
+    )
+    .bind(now_ms)
+    .bind(&held)
+    .fetch_all(pool)
+    .await?;
+    let mut out = Recovered::default();
+    for e in expired {
+        // Each row on its own, fenced on its claim: a sweep racing another process's sweep (or
+        // the job's own late write) changes a row at most once.
+        let charge = i64::from(!e.shared);
+        let status: sqlx::Result<Option<String>> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+            "UPDATE jobs SET
+                 crashes = crashes + ?3,
+                 solo = MAX(solo, ?4),
+                 status = CASE WHEN cancel_requested = 1 THEN 'cancelled'
+                               WHEN crashes + ?3 >= ?5 THEN 'failed' ELSE 'queued' END,
+                 error = CASE WHEN cancel_requested = 0 AND crashes + ?3 >= ?5
+                              THEN 'the process running this job died (or lost its lease) ' ||
+                                   (crashes + ?3) || ' times while it ran alone; giving up ' ||
+                                   '(--max-attempts ' || ?5 || ')' ELSE error END,
+                 finished_at = CASE WHEN cancel_requested = 1 OR crashes + ?3 >= ?5
+                                    THEN {NOW} ELSE NULL END,
+                 lease_owner = NULL, lease_expires_at = NULL
+             WHERE id = ?1 AND claims = ?2 AND status = 'running' RETURNING status"
+        )))
+        .bind(e.id)
+        .bind(e.claims)
+        .bind(charge)
+        .bind(e.shared)
+        .bind(max_attempts)
+        .fetch_optional(pool)
+        .await;
+        match wrote(status)?.as_deref() {
+            Some("failed") => out.failed += 1,
+            Some(_) => out.requeued += 1,
+            None => {}
+        }
+    }
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -342,14 +433,15 @@ mod tests {
             panic!("not queued")
         };
         let lease = db::now_ms() + 60_000;
-        let claimed = moves(claim(&pool, "me", lease)).await.unwrap();
+        let claimed = moves(claim(&pool, "me", lease, true)).await.unwrap();
         assert_eq!(claimed.id, a);
-        moves(set_progress(&pool, a, claimed.attempt, 0.5)).await;
-        moves(heartbeat(&pool, a, claimed.attempt, lease, 0.6)).await;
+        moves(set_progress(&pool, a, claimed.claim, 0.5)).await;
+        moves(heartbeat(&pool, a, claimed.claim, lease, 0.6)).await;
+        moves(extend_lease(&pool, a, claimed.claim, 0)).await;
         moves(request_cancel(&pool, b)).await;
-        moves(recover(&pool, None, 3)).await;
-        let claimed = moves(claim(&pool, "me", lease)).await.unwrap();
-        moves(finish(&pool, a, claimed.attempt, Outcome::Failed("x"))).await;
+        moves(recover(&pool, db::now_ms(), 3, &[])).await;
+        let claimed = moves(claim(&pool, "me", lease, true)).await.unwrap();
+        moves(finish(&pool, a, claimed.claim, Outcome::Failed("x"))).await;
         moves(delete(&pool, a)).await;
     }
 }

@@ -4,11 +4,56 @@ pub mod datasets;
 pub mod jobs;
 pub mod reports;
 pub mod robots;
+pub mod storage;
 
 use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use std::path::Path;
+use std::sync::atomic::{AtomicI64, Ordering};
 use std::time::Duration;
+
+/// When (ms) a write was last refused because the database was read-only.
+static READONLY_SEEN_MS: AtomicI64 = AtomicI64::new(i64::MIN);
+
+/// What a database error means for a client or a worker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// The disk (or the database's page limit) is full: `SQLITE_FULL`. Answered with 507.
+    Full,
+    /// Read-only, locked past the busy timeout, or no connection free in time:
+    /// `SQLITE_READONLY`, `SQLITE_BUSY`, `SQLITE_LOCKED`, a pool timeout. Answered with 503
+    /// and `Retry-After`; it passes by itself.
+    Unavailable,
+    /// Anything else (a bug, corruption): 500.
+    Other,
+}
+
+// Primary SQLite result codes (the low byte of an extended code).
+const SQLITE_BUSY: i64 = 5;
+const SQLITE_LOCKED: i64 = 6;
+const SQLITE_READONLY: i64 = 8;
+const SQLITE_FULL: i64 = 13;
+
+/// Classifies a database error by its SQLite result code. A read-only refusal is remembered,
+/// so the pool replaces its connections (see `connect`).
+pub fn fault(e: &sqlx::Error) -> Fault {
+    match e {
+        sqlx::Error::PoolTimedOut => Fault::Unavailable,
+        sqlx::Error::Database(db) => {
+            let code = db.code().and_then(|c| c.parse::<i64>().ok()).unwrap_or(-1);
+            match code & 0xff {
+                SQLITE_FULL => Fault::Full,
+                SQLITE_READONLY => {
+                    READONLY_SEEN_MS.fetch_max(now_ms(), Ordering::AcqRel);
+                    Fault::Unavailable
+                }
+                SQLITE_BUSY | SQLITE_LOCKED => Fault::Unavailable,
+                _ => Fault::Other,
+            }
+        }
+        _ => Fault::Other,
+    }
+}
 
 /// Opens (creating if missing) and migrates the database.
 ///
@@ -25,6 +70,15 @@ pub async fn connect(path: &Path) -> anyhow::Result<SqlitePool> {
     let pool = SqlitePoolOptions::new()
         .max_connections(8)
         .min_connections(1)
+        // A connection opened while the file was read-only stays read-only; once a write was
+        // refused as read-only, every connection older than that refusal is replaced, so the
+        // service writes again by itself when the file or its disk is writable again.
+        .before_acquire(|_conn, meta| {
+            Box::pin(async move {
+                let opened = now_ms() - meta.age.as_millis() as i64;
+                Ok(opened > READONLY_SEEN_MS.load(Ordering::Acquire))
+            })
+        })
         .connect_with(opts)
         .await?;
     sqlx::migrate!("./migrations").run(&pool).await?;

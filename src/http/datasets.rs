@@ -124,7 +124,8 @@ struct Upload {
     request_body(content_type = "text/csv", content = String,
         description = "the CSV; or multipart/form-data with a field `file` (or fields `joints` \
             and `positions`, paired row by row) and optional `name`"),
-    responses((status = 201, body = DatasetView), (status = 413), (status = 415), (status = 422)))]
+    responses((status = 201, body = DatasetView), (status = 413), (status = 415), (status = 422),
+        (status = 507)))]
 pub async fn create_dataset(
     State(state): State<AppState>,
     Query(q): Query<UploadQuery>,
@@ -171,7 +172,14 @@ pub async fn create_dataset(
         .await
         .map_err(|e| anyhow::anyhow!("CSV parser task failed: {e}"))?
         .map_err(ApiError::Csv)?;
-    let row = db::datasets::insert_with(
+    let size = (up.data.len() + up.positions.as_ref().map_or(0, |p| p.len())) as u64;
+    if let Some(msg) =
+        db::storage::over_quota(&state.pool, size, state.config.max_db_bytes()).await?
+    {
+        return Err(ApiError::InsufficientStorage(msg));
+    }
+    let max_datasets = state.config.max_datasets;
+    let row = db::datasets::insert_within(
         &state.pool,
         db::datasets::NewDataset {
             name: &name,
@@ -182,8 +190,15 @@ pub async fn create_dataset(
         },
         up.positions.as_deref(),
         &opts,
+        max_datasets,
     )
-    .await?;
+    .await?
+    .ok_or_else(|| {
+        ApiError::InsufficientStorage(format!(
+            "this server already holds {max_datasets} datasets, its limit (--max-datasets); \
+             nothing was stored. Delete datasets you no longer need to make room"
+        ))
+    })?;
     let location = format!("/api/datasets/{}", row.id);
     Ok((
         StatusCode::CREATED,

@@ -29,6 +29,9 @@ pub enum ApiError {
         "this server needs 'Authorization: Bearer <token>' on writes; the token is missing or wrong"
     )]
     Unauthorized,
+    /// A storage quota (`--max-datasets`, `--max-db-mb`) refuses new data: 507.
+    #[error("{0}")]
+    InsufficientStorage(String),
     #[error("database error")]
     Db(#[from] sqlx::Error),
     #[error("internal error")]
@@ -46,7 +49,13 @@ impl ApiError {
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::TooManyRequests(_) => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
-            ApiError::Db(_) | ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            ApiError::InsufficientStorage(_) => StatusCode::INSUFFICIENT_STORAGE,
+            ApiError::Db(e) => match crate::db::fault(e) {
+                crate::db::Fault::Full => StatusCode::INSUFFICIENT_STORAGE,
+                crate::db::Fault::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
+                crate::db::Fault::Other => StatusCode::INTERNAL_SERVER_ERROR,
+            },
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
 
@@ -65,7 +74,18 @@ impl IntoResponse for ApiError {
         let body = match &self {
             ApiError::Db(e) => {
                 tracing::error!(error = %e, "database error");
-                json!({ "error": self.to_string() })
+                let msg = match status {
+                    StatusCode::INSUFFICIENT_STORAGE => {
+                        "the server's disk is full: nothing was stored. Try again once space \
+                         is freed (deleting datasets or finished jobs helps)"
+                    }
+                    StatusCode::SERVICE_UNAVAILABLE => {
+                        "the database is read-only or busy right now: nothing was stored. \
+                         Try again after the Retry-After delay"
+                    }
+                    _ => "database error",
+                };
+                json!({ "error": msg })
             }
             ApiError::Internal(e) => {
                 tracing::error!(error = ?e, "internal error");
@@ -77,6 +97,10 @@ impl IntoResponse for ApiError {
             _ => json!({ "error": self.to_string() }),
         };
         let mut resp = (status, axum::Json(body)).into_response();
+        if status == StatusCode::SERVICE_UNAVAILABLE && matches!(self, ApiError::Db(_)) {
+            resp.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from_static("5"));
+        }
         if status == StatusCode::UNAUTHORIZED {
             resp.headers_mut()
                 .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));

@@ -13,5 +13,9 @@ pub fn router() -> Router<AppState> {
 #[utoipa::path(get, path = "/healthz", tag = "health", responses((status = 200)))]
 pub async fn health(State(state): State<AppState>) -> ApiResult<ApiJson<Value>> {
     db::ping(&state.pool).await.map_err(ApiError::Db)?;
-    Ok(ApiJson(json!({ "status": "ok" })))
+    // `unsaved_results`: finished runs whose outcome waits to be written (e.g. disk full).
+    Ok(ApiJson(json!({
+        "status": "ok",
+        "unsaved_results": crate::worker::unsaved(),
+    })))
 }

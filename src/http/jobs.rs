@@ -168,6 +168,12 @@ pub async fn create_job(
         robot: &robot_json,
         seed: seed as i64,
     };
+    let size = (request_json.len() + robot_json.len()) as u64;
+    if let Some(msg) =
+        db::storage::over_quota(&state.pool, size, state.config.max_db_bytes()).await?
+    {
+        return Err(ApiError::InsufficientStorage(msg));
+    }
     let id = match db::jobs::insert(&state.pool, new, state.config.max_queued).await? {
         db::jobs::Submitted::Queued(id) => id,
         db::jobs::Submitted::QueueFull => {

@@ -1,5 +1,5 @@
 //! One attempt at one job: load inputs, run `prepare` + `execute` on the blocking pool, keep the
-//! lease alive, write progress (throttled) and the outcome, all fenced on (id, attempt).
+//! lease alive, write progress (throttled) and the outcome, all fenced on (id, claim).
 
 use super::{Ctx, lease_until, request};
 use crate::calib::robots::RobotSpec;
@@ -21,7 +21,8 @@ enum Ended {
 }
 
 pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphorePermit) {
-    let (id, attempt) = (job.id, job.attempt);
+    // `attempt` below is this claim's fencing token (`claims`), not the job's attempt count.
+    let (id, attempt) = (job.id, job.claim);
     tracing::info!(job = id, attempt, "job started");
     let cancel = Arc::new(AtomicBool::new(job.cancel_requested));
     ctx.queue.lock().insert(id, cancel.clone());
@@ -46,11 +47,7 @@ pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphoreP
         Ended::Failed(msg) => (Outcome::Failed(msg), "failed"),
         Ended::Stopped => (Outcome::Stopped, "stopped"),
     };
-    match db::jobs::finish(&ctx.pool, id, attempt, outcome).await {
-        Ok(true) => tracing::info!(job = id, attempt, outcome = label, "job ended"),
-        Ok(false) => tracing::warn!(job = id, attempt, "lease lost; outcome discarded"),
-        Err(e) => tracing::error!(job = id, attempt, error = %e, "recording the outcome failed"),
-    }
+    super::persist(&ctx, id, attempt, outcome, label).await;
 }
 
 struct Inputs {

@@ -7,8 +7,8 @@ use crate::config::ServeArgs;
 use crate::db;
 use rand::Rng;
 use sqlx::SqlitePool;
-use std::collections::HashMap;
-use std::sync::atomic::AtomicBool;
+use std::collections::{HashMap, HashSet};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{Notify, Semaphore, watch};
@@ -20,6 +20,18 @@ use tokio::task::JoinSet;
 pub struct Queue {
     pub notify: Notify,
     running: Mutex<HashMap<i64, Arc<AtomicBool>>>,
+    /// Jobs this process holds, from claim until their outcome is written (or given up): the
+    /// sweep never recovers them, even when a full disk kept their heartbeats from landing.
+    held: Mutex<HashSet<i64>>,
+}
+
+/// Results (and other outcomes) computed but not yet written: their final write is being
+/// retried, e.g. while the disk is full. `/healthz` reports it.
+static UNSAVED: AtomicUsize = AtomicUsize::new(0);
+
+/// How many finished runs of this process wait for their outcome to be written.
+pub fn unsaved() -> usize {
+    UNSAVED.load(Ordering::Acquire)
 }
 
 impl Queue {
@@ -33,6 +45,10 @@ impl Queue {
     fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<i64, Arc<AtomicBool>>> {
         self.running.lock().unwrap_or_else(|e| e.into_inner())
     }
+
+    fn held(&self) -> std::sync::MutexGuard<'_, HashSet<i64>> {
+        self.held.lock().unwrap_or_else(|e| e.into_inner())
+    }
 }
 
 #[derive(Clone)]
@@ -42,6 +58,9 @@ struct Ctx {
     owner: Arc<str>,
     lease: Duration,
     max_attempts: i64,
+    /// `--keep-days`: finished jobs older than this are deleted.
+    keep: Option<Duration>,
+    stop: watch::Receiver<bool>,
 }
 
 /// A running worker; `stop` ends it after in-flight jobs stop (they go back to the queue).
@@ -51,7 +70,9 @@ pub struct Worker {
 }
 
 impl Worker {
-    /// Re-queues jobs a dead process left running, then starts claiming.
+    /// Recovers jobs whose lease expired (a dead process's), then starts claiming. Live leases
+    /// of another process on the same database are left alone; a dead process's jobs come back
+    /// once their lease ends (within `--lease-secs`).
     pub async fn start(
         pool: SqlitePool,
         queue: Arc<Queue>,
@@ -62,22 +83,19 @@ impl Worker {
             std::process::id(),
             rand::thread_rng().r#gen::<u32>()
         );
+        let (stop, stop_rx) = watch::channel(false);
         let ctx = Ctx {
             pool,
             queue,
             owner: owner.into(),
             lease: cfg.lease(),
             max_attempts: cfg.max_attempts.max(1),
+            keep: cfg.keep(),
+            stop: stop_rx.clone(),
         };
         init_compute_pool();
-        let n = db::jobs::recover(&ctx.pool, None, ctx.max_attempts).await?;
-        if n > 0 {
-            tracing::warn!(
-                jobs = n,
-                "recovered jobs left running by a previous process"
-            );
-        }
-        let (stop, stop_rx) = watch::channel(false);
+        // A failure here (a read-only or full database) is not fatal: the sweep tries again.
+        sweep_expired(&ctx).await;
         let workers = cfg.worker_count();
         tracing::info!(workers, lease_s = ctx.lease.as_secs_f64(), "worker started");
         let task = tokio::spawn(dispatch(ctx, workers, stop_rx));
@@ -90,19 +108,49 @@ impl Worker {
     }
 }
 
+/// Claims jobs while slots are free. A `solo` job (one that died beside others) is claimed only
+/// when nothing else runs here, and nothing is claimed beside it until it ends.
 async fn dispatch(ctx: Ctx, workers: usize, mut stop: watch::Receiver<bool>) {
     let slots = Arc::new(Semaphore::new(workers));
-    let mut jobs = JoinSet::new();
+    // Each task ends with whether its job ran solo.
+    let mut jobs: JoinSet<bool> = JoinSet::new();
+    let mut solo_running = false;
     let sweeper = tokio::spawn(sweep_loop(ctx.clone(), stop.clone()));
     loop {
-        while jobs.try_join_next().is_some() {}
+        while let Some(done) = jobs.try_join_next() {
+            if done.unwrap_or(false) {
+                solo_running = false;
+            }
+        }
+        if solo_running {
+            tokio::select! {
+                done = jobs.join_next() => {
+                    if done.is_none_or(|d| d.unwrap_or(false)) {
+                        solo_running = false;
+                    }
+                }
+                _ = stop.changed() => break,
+            }
+            continue;
+        }
         let permit = tokio::select! {
             p = slots.clone().acquire_owned() => p.expect("semaphore never closed"),
             _ = stop.changed() => break,
         };
-        match db::jobs::claim(&ctx.pool, &ctx.owner, lease_until(ctx.lease)).await {
+        let alone = jobs.is_empty();
+        match db::jobs::claim(&ctx.pool, &ctx.owner, lease_until(ctx.lease), alone).await {
             Ok(Some(job)) => {
-                jobs.spawn(job::run(ctx.clone(), job, permit));
+                let (ctx2, id, solo) = (ctx.clone(), job.id, job.solo);
+                if solo {
+                    tracing::info!(job = id, "job died beside others before; running it alone");
+                }
+                solo_running = solo;
+                ctx.queue.held().insert(id);
+                jobs.spawn(async move {
+                    job::run(ctx2.clone(), job, permit).await;
+                    ctx2.queue.held().remove(&id);
+                    solo
+                });
                 continue;
             }
             Ok(None) => drop(permit),
@@ -111,9 +159,16 @@ async fn dispatch(ctx: Ctx, workers: usize, mut stop: watch::Receiver<bool>) {
                 tracing::error!(error = %e, "claiming a job failed");
             }
         }
+        // Idle, or the head of the queue waits to run alone: wake on a new job, a poll, or
+        // one of ours ending.
         tokio::select! {
             _ = ctx.queue.notify.notified() => {}
             _ = tokio::time::sleep(IDLE_POLL) => {}
+            Some(done) = jobs.join_next(), if !jobs.is_empty() => {
+                if done.unwrap_or(false) {
+                    solo_running = false;
+                }
+            }
             _ = stop.changed() => break,
         }
     }
@@ -130,19 +185,91 @@ const IDLE_POLL: Duration = Duration::from_millis(500);
 
 async fn sweep_loop(ctx: Ctx, mut stop: watch::Receiver<bool>) {
     let mut tick = tokio::time::interval((ctx.lease / 2).max(Duration::from_millis(100)));
+    let mut retention = ctx.keep.map(|keep| {
+        // Often enough that a job outlives its retention by at most a twentieth of it.
+        tokio::time::interval((keep / 20).clamp(Duration::from_millis(200), RETENTION_EVERY))
+    });
     loop {
         tokio::select! {
             _ = tick.tick() => sweep_expired(&ctx).await,
+            _ = async { retention.as_mut().expect("guarded").tick().await },
+                if retention.is_some() => sweep_retention(&ctx).await,
             _ = stop.changed() => break,
         }
     }
 }
 
+/// The longest pause between two retention sweeps.
+const RETENTION_EVERY: Duration = Duration::from_secs(600);
+
 async fn sweep_expired(ctx: &Ctx) {
-    match db::jobs::recover(&ctx.pool, Some(db::now_ms()), ctx.max_attempts).await {
-        Ok(0) => {}
-        Ok(n) => tracing::warn!(jobs = n, "re-queued jobs whose lease expired"),
+    let held: Vec<i64> = ctx.queue.held().iter().copied().collect();
+    match db::jobs::recover(&ctx.pool, db::now_ms(), ctx.max_attempts, &held).await {
+        Ok(r) if r == db::jobs::Recovered::default() => {}
+        Ok(r) => {
+            tracing::warn!(requeued = r.requeued, failed = r.failed, "recovered expired leases");
+            ctx.queue.notify.notify_one();
+        }
         Err(e) => tracing::error!(error = %e, "sweeping expired leases failed"),
+    }
+}
+
+async fn sweep_retention(ctx: &Ctx) {
+    let Some(keep) = ctx.keep else { return };
+    match db::storage::delete_finished_before(&ctx.pool, keep).await {
+        Ok(0) => {}
+        Ok(n) => tracing::info!(jobs = n, "deleted finished jobs past --keep-days"),
+        Err(e) => tracing::error!(error = %e, "the retention sweep failed"),
+    }
+}
+
+/// Writes a run's outcome, retrying with backoff (100 ms doubling to 5 s) while the write fails,
+/// e.g. on a full or read-only disk: the outcome stays in memory and the run keeps its lease
+/// (extended between tries; the own sweep skips held jobs). It stops when the write lands, when
+/// the claim turns out to have lost the job, or at shutdown after one last try; then the job is
+/// still `running` under this lease and is recovered (and run again) once the lease expires.
+async fn persist(ctx: &Ctx, id: i64, claim: i64, outcome: db::jobs::Outcome<'_>, label: &str) {
+    let mut wait = Duration::from_millis(100);
+    let mut counted = false;
+    let mut stop = ctx.stop.clone();
+    loop {
+        let last = *stop.borrow();
+        match db::jobs::finish(&ctx.pool, id, claim, outcome.clone()).await {
+            Ok(true) => {
+                tracing::info!(job = id, claim, outcome = label, "job ended");
+                break;
+            }
+            Ok(false) => {
+                tracing::warn!(job = id, claim, "lease lost; outcome discarded");
+                break;
+            }
+            Err(e) if last => {
+                tracing::error!(job = id, claim, error = %e,
+                    "recording the outcome failed at shutdown; the job runs again after its lease");
+                break;
+            }
+            Err(e) => {
+                if !counted {
+                    counted = true;
+                    UNSAVED.fetch_add(1, Ordering::AcqRel);
+                }
+                tracing::warn!(job = id, claim, error = %e, retry_ms = wait.as_millis() as u64,
+                    "recording the outcome failed; keeping it and retrying");
+            }
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(wait) => {}
+            _ = stop.changed() => {}
+        }
+        wait = (wait * 2).min(Duration::from_secs(5));
+        if let Ok(false) = db::jobs::extend_lease(&ctx.pool, id, claim, lease_until(ctx.lease)).await
+        {
+            tracing::warn!(job = id, claim, "lease lost while retrying; outcome discarded");
+            break;
+        }
+    }
+    if counted {
+        UNSAVED.fetch_sub(1, Ordering::AcqRel);
     }
 }
 

@@ -1,8 +1,10 @@
-//! The queue's SQL on its own: claims, fencing on (id, attempt), lease recovery.
+//! The queue's SQL on its own: claims, fencing on (id, claims), lease recovery and crash
+//! charging, graceful hand-backs, retention, quotas and the mapping of storage faults.
 
 use kincal::db::{self, jobs::Outcome};
+use std::time::Duration;
 
-async fn pool_with_job() -> (tempfile::TempDir, sqlx::SqlitePool, i64) {
+async fn pool_with_jobs(n: usize) -> (tempfile::TempDir, sqlx::SqlitePool, Vec<i64>) {
     let dir = tempfile::tempdir().unwrap();
     let pool = db::connect(&dir.path().join("q.db")).await.unwrap();
     let ds = db::datasets::insert(
@@ -17,24 +19,39 @@ async fn pool_with_job() -> (tempfile::TempDir, sqlx::SqlitePool, i64) {
     )
     .await
     .unwrap();
-    let new = db::jobs::NewJob {
-        dataset_id: ds.id,
-        validation_dataset_id: None,
-        request: "{}",
-        robot: "{}",
-        seed: 1,
-    };
-    let db::jobs::Submitted::Queued(id) = db::jobs::insert(&pool, new, 10).await.unwrap() else {
-        panic!("not queued");
-    };
-    (dir, pool, id)
+    let mut ids = Vec::new();
+    for seed in 0..n {
+        let new = db::jobs::NewJob {
+            dataset_id: ds.id,
+            validation_dataset_id: None,
+            request: "{}",
+            robot: "{}",
+            seed: seed as i64,
+        };
+        let db::jobs::Submitted::Queued(id) = db::jobs::insert(&pool, new, 10).await.unwrap()
+        else {
+            panic!("not queued");
+        };
+        ids.push(id);
+    }
+    (dir, pool, ids)
 }
 
-/// Claims the oldest queued job for `owner`, its lease ending `lease_ms` from now.
+async fn pool_with_job() -> (tempfile::TempDir, sqlx::SqlitePool, i64) {
+    let (d, p, ids) = pool_with_jobs(1).await;
+    (d, p, ids[0])
+}
+
+/// Claims the oldest queued job for `owner` (running nothing else), its lease ending
+/// `lease_ms` from now.
 async fn claim(pool: &sqlx::SqlitePool, owner: &str, lease_ms: i64) -> Option<db::jobs::Claimed> {
-    db::jobs::claim(pool, owner, db::now_ms() + lease_ms)
+    db::jobs::claim(pool, owner, db::now_ms() + lease_ms, true)
         .await
         .unwrap()
+}
+
+async fn recover(pool: &sqlx::SqlitePool) -> db::jobs::Recovered {
+    db::jobs::recover(pool, db::now_ms(), 3, &[]).await.unwrap()
 }
 
 async fn status(pool: &sqlx::SqlitePool, id: i64) -> (String, i64) {
@@ -42,28 +59,33 @@ async fn status(pool: &sqlx::SqlitePool, id: i64) -> (String, i64) {
     (j.status, j.attempt)
 }
 
+/// (crashes, solo) of a job.
+async fn charged(pool: &sqlx::SqlitePool, id: i64) -> (i64, bool) {
+    sqlx::query_as("SELECT crashes, solo FROM jobs WHERE id = ?")
+        .bind(id)
+        .fetch_one(pool)
+        .await
+        .unwrap()
+}
+
 #[tokio::test]
 async fn a_claim_takes_the_job_once() {
     let (_d, pool, id) = pool_with_job().await;
     let c = claim(&pool, "a", 10_000).await.unwrap();
-    assert_eq!((c.id, c.attempt), (id, 1));
+    assert_eq!((c.id, c.attempt, c.claim), (id, 1, 1));
     assert!(claim(&pool, "b", 10_000).await.is_none());
 }
 
 #[tokio::test]
-async fn a_stale_attempt_can_write_nothing_after_its_lease_was_recovered() {
+async fn a_stale_claim_can_write_nothing_after_its_lease_was_recovered() {
     let (_d, pool, id) = pool_with_job().await;
     claim(&pool, "a", -1).await.unwrap();
-    assert_eq!(
-        db::jobs::recover(&pool, Some(db::now_ms()), 3)
-            .await
-            .unwrap(),
-        1
-    );
+    let r = recover(&pool).await;
+    assert_eq!((r.requeued, r.failed), (1, 0));
     assert_eq!(status(&pool, id).await, ("queued".into(), 1));
     let second = claim(&pool, "b", 10_000).await.unwrap();
-    assert_eq!(second.attempt, 2);
-    // The first worker wakes up: every write of attempt 1 is refused.
+    assert_eq!((second.attempt, second.claim), (2, 2));
+    // The first worker wakes up: every write of claim 1 is refused.
     assert!(
         db::jobs::heartbeat(&pool, id, 1, db::now_ms() + 10_000, 0.5)
             .await
@@ -71,6 +93,11 @@ async fn a_stale_attempt_can_write_nothing_after_its_lease_was_recovered() {
             .is_none()
     );
     assert!(!db::jobs::set_progress(&pool, id, 1, 0.9).await.unwrap());
+    assert!(
+        !db::jobs::extend_lease(&pool, id, 1, db::now_ms() + 10_000)
+            .await
+            .unwrap()
+    );
     assert!(
         !db::jobs::finish(&pool, id, 1, Outcome::Succeeded("{\"old\":1}"))
             .await
@@ -94,33 +121,118 @@ async fn a_stale_attempt_can_write_nothing_after_its_lease_was_recovered() {
 }
 
 #[tokio::test]
-async fn a_live_lease_is_not_recovered_but_restart_recovery_takes_it() {
+async fn a_live_lease_is_never_recovered_only_an_expired_one() {
     let (_d, pool, id) = pool_with_job().await;
     claim(&pool, "a", 60_000).await.unwrap();
-    assert_eq!(
-        db::jobs::recover(&pool, Some(db::now_ms()), 3)
-            .await
-            .unwrap(),
-        0
-    );
-    assert_eq!(db::jobs::recover(&pool, None, 3).await.unwrap(), 1);
+    // What a second process starting on the same database does: it must leave the job alone.
+    assert_eq!(recover(&pool).await, db::jobs::Recovered::default());
+    assert_eq!(status(&pool, id).await, ("running".into(), 1));
+    // Once that lease has ended (a minute later), it is recovered.
+    let later = db::now_ms() + 61_000;
+    let r = db::jobs::recover(&pool, later, 3, &[]).await.unwrap();
+    assert_eq!(r.requeued, 1);
     assert_eq!(status(&pool, id).await, ("queued".into(), 1));
 }
 
 #[tokio::test]
-async fn a_job_whose_worker_keeps_dying_fails_after_max_attempts() {
+async fn a_held_job_is_not_recovered_by_its_own_process() {
+    let (_d, pool, id) = pool_with_job().await;
+    claim(&pool, "a", -1).await.unwrap();
+    let r = db::jobs::recover(&pool, db::now_ms(), 3, &[id])
+        .await
+        .unwrap();
+    assert_eq!(r, db::jobs::Recovered::default());
+    assert_eq!(status(&pool, id).await, ("running".into(), 1));
+}
+
+#[tokio::test]
+async fn a_job_whose_process_keeps_dying_fails_after_max_attempts() {
     let (_d, pool, id) = pool_with_job().await;
     for attempt in 1..=3 {
         let c = claim(&pool, "a", -1).await.unwrap();
         assert_eq!(c.attempt, attempt);
-        db::jobs::recover(&pool, Some(db::now_ms()), 3)
-            .await
-            .unwrap();
+        recover(&pool).await;
+        assert_eq!(charged(&pool, id).await.0, attempt);
     }
     let j = db::jobs::get(&pool, id).await.unwrap().unwrap();
     assert_eq!(j.status, "failed");
-    assert!(j.error.unwrap().contains("3 times"));
+    let err = j.error.unwrap();
+    assert!(err.contains("3 times while it ran alone"), "{err}");
     assert!(claim(&pool, "a", 0).await.is_none());
+}
+
+#[tokio::test]
+async fn graceful_hand_backs_do_not_count_only_the_crash_does() {
+    let (_d, pool, id) = pool_with_job().await;
+    // Two graceful restarts: the job is handed back each time, its attempt given back.
+    for claim_no in 1..=2 {
+        let c = claim(&pool, "a", 10_000).await.unwrap();
+        assert_eq!((c.attempt, c.claim), (1, claim_no));
+        assert!(
+            db::jobs::finish(&pool, id, c.claim, Outcome::Stopped)
+                .await
+                .unwrap()
+        );
+        assert_eq!(status(&pool, id).await, ("queued".into(), 0));
+    }
+    // Then a crash: one expired lease, charged.
+    let c = claim(&pool, "a", -1).await.unwrap();
+    assert_eq!(c.attempt, 1);
+    assert_eq!(recover(&pool).await.requeued, 1);
+    assert_eq!(charged(&pool, id).await, (1, false));
+    // With --max-attempts 3 the job is not failed ("stopped 3 times" before); it finishes.
+    let c = claim(&pool, "b", 10_000).await.unwrap();
+    assert_eq!((c.attempt, c.claim), (2, 4));
+    assert!(
+        db::jobs::finish(&pool, id, c.claim, Outcome::Succeeded("{}"))
+            .await
+            .unwrap()
+    );
+    assert_eq!(status(&pool, id).await, ("succeeded".into(), 2));
+}
+
+#[tokio::test]
+async fn a_crash_beside_other_jobs_charges_none_and_isolates_the_culprit() {
+    let (_d, pool, ids) = pool_with_jobs(2).await;
+    let (culprit, neighbour) = (ids[0], ids[1]);
+    // One process runs both and dies: neither is charged, both will run alone.
+    let a = db::jobs::claim(&pool, "p1", db::now_ms() - 1, true)
+        .await
+        .unwrap()
+        .unwrap();
+    let b = db::jobs::claim(&pool, "p1", db::now_ms() - 1, false)
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!((a.id, b.id), (culprit, neighbour));
+    assert_eq!(recover(&pool).await.requeued, 2);
+    assert_eq!(charged(&pool, culprit).await, (0, true));
+    assert_eq!(charged(&pool, neighbour).await, (0, true));
+    // A solo job is not claimed beside another run...
+    assert!(
+        db::jobs::claim(&pool, "p2", db::now_ms() + 10_000, false)
+            .await
+            .unwrap()
+            .is_none()
+    );
+    // ...only by an idle process. Alone, the culprit dies again and again: charged each time.
+    for crashes in 1..=3 {
+        let c = claim(&pool, "p2", -1).await.unwrap();
+        assert_eq!((c.id, c.solo), (culprit, true));
+        recover(&pool).await;
+        assert_eq!(charged(&pool, culprit).await.0, crashes);
+    }
+    assert_eq!(status(&pool, culprit).await.0, "failed");
+    // The neighbour was never charged and runs to the end.
+    let c = claim(&pool, "p3", 10_000).await.unwrap();
+    assert_eq!(c.id, neighbour);
+    assert!(
+        db::jobs::finish(&pool, neighbour, c.claim, Outcome::Succeeded("{}"))
+            .await
+            .unwrap()
+    );
+    assert_eq!(status(&pool, neighbour).await, ("succeeded".into(), 2));
+    assert_eq!(charged(&pool, neighbour).await.0, 0);
 }
 
 #[tokio::test]
@@ -132,7 +244,7 @@ async fn a_stopped_run_is_requeued_unless_a_user_cancelled_it() {
             .await
             .unwrap()
     );
-    assert_eq!(status(&pool, id).await, ("queued".into(), 1));
+    assert_eq!(status(&pool, id).await, ("queued".into(), 0));
     claim(&pool, "a", 10_000).await.unwrap();
     assert!(matches!(
         db::jobs::request_cancel(&pool, id).await.unwrap(),
@@ -143,5 +255,140 @@ async fn a_stopped_run_is_requeued_unless_a_user_cancelled_it() {
             .await
             .unwrap()
     );
-    assert_eq!(status(&pool, id).await, ("cancelled".into(), 2));
+    assert_eq!(status(&pool, id).await, ("cancelled".into(), 1));
+}
+
+#[tokio::test]
+async fn retention_deletes_only_finished_jobs_past_their_age_with_their_results() {
+    let (_d, pool, ids) = pool_with_jobs(3).await;
+    for _ in 0..2 {
+        let c = claim(&pool, "a", 10_000).await.unwrap();
+        db::jobs::finish(&pool, c.id, c.claim, Outcome::Succeeded("{\"r\":1}"))
+            .await
+            .unwrap();
+    }
+    // The first finished two days ago; the second just now; the third is still queued.
+    sqlx::query("UPDATE jobs SET finished_at = '2000-01-01T00:00:00.000Z', created_at = '2000-01-01T00:00:00.000Z' WHERE id = ?")
+        .bind(ids[0])
+        .execute(&pool)
+        .await
+        .unwrap();
+    let day = Duration::from_secs(86_400);
+    assert_eq!(
+        db::storage::delete_finished_before(&pool, day)
+            .await
+            .unwrap(),
+        1
+    );
+    assert!(db::jobs::get(&pool, ids[0]).await.unwrap().is_none());
+    let kept = db::jobs::get(&pool, ids[1]).await.unwrap().unwrap();
+    assert_eq!(kept.result.as_deref(), Some("{\"r\":1}"));
+    assert_eq!(status(&pool, ids[2]).await.0, "queued");
+    // A queued job, however old, is never swept.
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    sqlx::query("UPDATE jobs SET created_at = '2000-01-01T00:00:00.000Z' WHERE id = ?")
+        .bind(ids[2])
+        .execute(&pool)
+        .await
+        .unwrap();
+    assert_eq!(
+        db::storage::delete_finished_before(&pool, Duration::from_millis(1))
+            .await
+            .unwrap(),
+        1,
+        "only the second finished job goes"
+    );
+    assert_eq!(status(&pool, ids[2]).await.0, "queued");
+}
+
+#[tokio::test]
+async fn quotas_refuse_new_data_and_store_nothing() {
+    let (_d, pool, _) = pool_with_jobs(0).await;
+    let new = || db::datasets::NewDataset {
+        name: "e",
+        kind: "3d",
+        points: 3,
+        joints: 6,
+        csv: b"y",
+    };
+    let opts = kincal::dataset::ParseOptions::default();
+    // One dataset is stored already: a limit of 2 takes one more, then refuses.
+    let second = db::datasets::insert_within(&pool, new(), None, &opts, 2)
+        .await
+        .unwrap();
+    assert!(second.is_some());
+    let third = db::datasets::insert_within(&pool, new(), None, &opts, 2)
+        .await
+        .unwrap();
+    assert!(third.is_none());
+    assert_eq!(db::datasets::list(&pool).await.unwrap().len(), 2);
+
+    let used = db::storage::used_bytes(&pool).await.unwrap();
+    assert!(used > 0);
+    assert!(
+        db::storage::over_quota(&pool, 1, None)
+            .await
+            .unwrap()
+            .is_none()
+    );
+    assert!(
+        db::storage::over_quota(&pool, 1_000, Some(used + 1_000))
+            .await
+            .unwrap()
+            .is_none()
+    );
+    let msg = db::storage::over_quota(&pool, 1_001, Some(used + 1_000))
+        .await
+        .unwrap()
+        .expect("refused");
+    assert!(msg.contains("--max-db-mb"), "{msg}");
+}
+
+/// A real SQLITE_FULL (a page limit on the connection) and a real SQLITE_READONLY (a read-only
+/// connection) map to 507 and 503 with Retry-After; other errors stay 500.
+#[tokio::test]
+async fn storage_faults_map_to_507_and_503() {
+    use axum::response::IntoResponse;
+    use kincal::http::error::ApiError;
+    let (d, pool, _) = pool_with_jobs(0).await;
+    let mut conn = pool.acquire().await.unwrap();
+    let pages: i64 = sqlx::query_scalar("PRAGMA page_count")
+        .fetch_one(&mut *conn)
+        .await
+        .unwrap();
+    sqlx::query(sqlx::AssertSqlSafe(format!(
+        "PRAGMA max_page_count = {pages}"
+    )))
+    .execute(&mut *conn)
+    .await
+    .unwrap();
+    let full = sqlx::query("INSERT INTO robots (name, spec) VALUES ('big', ?)")
+        .bind("x".repeat(200_000))
+        .execute(&mut *conn)
+        .await
+        .unwrap_err();
+    assert_eq!(db::fault(&full), db::Fault::Full, "{full}");
+    let resp = ApiError::Db(full).into_response();
+    assert_eq!(resp.status(), 507);
+    drop(conn);
+
+    let ro = sqlx::sqlite::SqliteConnectOptions::new()
+        .filename(d.path().join("q.db"))
+        .read_only(true);
+    let ro = sqlx::SqlitePool::connect_with(ro).await.unwrap();
+    let refused = sqlx::query("INSERT INTO robots (name, spec) VALUES ('r', '{}')")
+        .execute(&ro)
+        .await
+        .unwrap_err();
+    assert_eq!(db::fault(&refused), db::Fault::Unavailable, "{refused}");
+    let resp = ApiError::Db(refused).into_response();
+    assert_eq!(resp.status(), 503);
+    assert_eq!(resp.headers()["retry-after"], "5");
+
+    let other = sqlx::query("SELECT * FROM no_such_table")
+        .execute(&pool)
+        .await
+        .unwrap_err();
+    assert_eq!(db::fault(&other), db::Fault::Other);
+    assert_eq!(ApiError::Db(other).into_response().status(), 500);
 }
