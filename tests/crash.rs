@@ -1,5 +1,6 @@
 //! SIGKILL the server while a Stage 1 job runs, start it again on the same database: the job
-//! finishes exactly once, earlier datasets and results are intact, and the file is sound.
+//! finishes exactly once, earlier datasets and results are intact, and the file is sound. The
+//! killed run's lease must expire first (startup recovers only expired leases), so it is short.
 
 use serde_json::{Value, json};
 use std::io::{BufRead, BufReader};
@@ -95,7 +96,7 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     // Enough points and starts that Stage 1 runs for seconds, so the kill lands mid-run.
     let csv = csv_3d(60);
 
-    let (mut server, url) = start_server(&db, 30.0);
+    let (mut server, url) = start_server(&db, 2.0);
     let ds: Value = c
         .post(format!("{url}/api/datasets?name=cell"))
         .header("content-type", "text/csv")

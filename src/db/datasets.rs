@@ -61,8 +61,10 @@ pub async fn insert_with(
     .bind(opts.angle_unit.as_str())
     .bind(opts.delimiter.map(|d| d.as_str()))
     .bind(opts.columns.as_ref().map(|c| c.join(",")))
-    .fetch_one(pool)
+    .fetch_all(pool)
     .await
+    .map(super::jobs::first)?
+    .ok_or(sqlx::Error::RowNotFound)
 }
 
 /// Like `insert_with`, unless `max_datasets` are stored already (`None` then, nothing stored):
@@ -92,8 +94,10 @@ pub async fn insert_within(
     .bind(opts.delimiter.map(|d| d.as_str()))
     .bind(opts.columns.as_ref().map(|c| c.join(",")))
     .bind(max_datasets)
-    .fetch_optional(pool)
+    // `fetch_all`: see `db::jobs::first` (a commit error must not be lost).
+    .fetch_all(pool)
     .await
+    .map(super::jobs::first)
 }
 
 pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<DatasetRow>> {

@@ -28,6 +28,14 @@ pub(crate) fn wrote<T>(outcome: T) -> T {
     outcome
 }
 
+/// The first row of a `RETURNING` statement. Such statements are read with `fetch_all`, never
+/// `fetch_one`/`fetch_optional`: SQLite commits an autocommit statement only when it steps to
+/// its end, and a statement dropped after its first row loses the commit's error. Seen on a
+/// full disk: `INSERT ... RETURNING` answered a new id while the row was rolled back.
+pub(crate) fn first<T>(rows: Vec<T>) -> Option<T> {
+    rows.into_iter().next()
+}
+
 const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
 
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -97,8 +105,9 @@ pub async fn insert(pool: &SqlitePool, j: NewJob<'_>, max_queued: i64) -> sqlx::
     .bind(j.robot)
     .bind(j.seed)
     .bind(max_queued)
-    .fetch_optional(pool)
-    .await;
+    .fetch_all(pool)
+    .await
+    .map(first);
     if let Some(id) = wrote(id)? {
         return Ok(Submitted::Queued(id));
     }
@@ -157,8 +166,9 @@ pub async fn request_cancel(pool: &SqlitePool, id: i64) -> sqlx::Result<Cancel> 
          WHERE id = ? AND status IN ('queued', 'running') RETURNING status"
     )))
     .bind(id)
-    .fetch_optional(pool)
-    .await;
+    .fetch_all(pool)
+    .await
+    .map(first);
     let status = wrote(status)?;
     Ok(match status.as_deref() {
         Some("running") => Cancel::Requested,
@@ -210,8 +220,9 @@ pub async fn claim(
     .bind(owner)
     .bind(lease_until)
     .bind(alone)
-    .fetch_optional(pool)
-    .await;
+    .fetch_all(pool)
+    .await
+    .map(first);
     wrote(claimed)
 }
 
@@ -231,8 +242,9 @@ pub async fn heartbeat(
     .bind(claim)
     .bind(lease_until)
     .bind(progress)
-    .fetch_optional(pool)
-    .await;
+    .fetch_all(pool)
+    .await
+    .map(first);
     wrote(beat)
 }
 
@@ -362,8 +374,9 @@ pub async fn recover(
         // Each row on its own, fenced on its claim: a sweep racing another process's sweep (or
         // the job's own late write) changes a row at most once.
         let charge = i64::from(!e.shared);
-        let status: sqlx::Result<Option<String>> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
-            "UPDATE jobs SET
+        let status: sqlx::Result<Option<String>> =
+            sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+                "UPDATE jobs SET
                  crashes = crashes + ?3,
                  solo = MAX(solo, ?4),
                  status = CASE WHEN cancel_requested = 1 THEN 'cancelled'
@@ -376,14 +389,15 @@ pub async fn recover(
                                     THEN {NOW} ELSE NULL END,
                  lease_owner = NULL, lease_expires_at = NULL
              WHERE id = ?1 AND claims = ?2 AND status = 'running' RETURNING status"
-        )))
-        .bind(e.id)
-        .bind(e.claims)
-        .bind(charge)
-        .bind(e.shared)
-        .bind(max_attempts)
-        .fetch_optional(pool)
-        .await;
+            )))
+            .bind(e.id)
+            .bind(e.claims)
+            .bind(charge)
+            .bind(e.shared)
+            .bind(max_attempts)
+            .fetch_all(pool)
+            .await
+            .map(first);
         match wrote(status)?.as_deref() {
             Some("failed") => out.failed += 1,
             Some(_) => out.requeued += 1,

@@ -13,7 +13,10 @@ use std::sync::atomic::{AtomicI64, Ordering};
 use std::time::Duration;
 
 /// When (ms) a write was last refused because the database was read-only.
-static READONLY_SEEN_MS: AtomicI64 = AtomicI64::new(i64::MIN);
+static READONLY_SEEN_MS: AtomicI64 = AtomicI64::new(i64::MIN / 2);
+
+/// For this long after a read-only refusal, released connections are closed, not pooled.
+const READONLY_SETTLE_MS: i64 = 2_000;
 
 /// What a database error means for a client or a worker.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -21,8 +24,9 @@ pub enum Fault {
     /// The disk (or the database's page limit) is full: `SQLITE_FULL`. Answered with 507.
     Full,
     /// Read-only, locked past the busy timeout, or no connection free in time:
-    /// `SQLITE_READONLY`, `SQLITE_BUSY`, `SQLITE_LOCKED`, a pool timeout. Answered with 503
-    /// and `Retry-After`; it passes by itself.
+    /// `SQLITE_READONLY`, `SQLITE_BUSY`, `SQLITE_LOCKED`, a pool timeout; also an I/O error or
+    /// a file that cannot be opened (`SQLITE_IOERR`, `SQLITE_CANTOPEN`: a disk remounted
+    /// read-only, a vanished mount). Answered with 503 and `Retry-After`; it passes by itself.
     Unavailable,
     /// Anything else (a bug, corruption): 500.
     Other,
@@ -32,7 +36,9 @@ pub enum Fault {
 const SQLITE_BUSY: i64 = 5;
 const SQLITE_LOCKED: i64 = 6;
 const SQLITE_READONLY: i64 = 8;
+const SQLITE_IOERR: i64 = 10;
 const SQLITE_FULL: i64 = 13;
+const SQLITE_CANTOPEN: i64 = 14;
 
 /// Classifies a database error by its SQLite result code. A read-only refusal is remembered,
 /// so the pool replaces its connections (see `connect`).
@@ -43,7 +49,7 @@ pub fn fault(e: &sqlx::Error) -> Fault {
             let code = db.code().and_then(|c| c.parse::<i64>().ok()).unwrap_or(-1);
             match code & 0xff {
                 SQLITE_FULL => Fault::Full,
-                SQLITE_READONLY => {
+                SQLITE_READONLY | SQLITE_IOERR | SQLITE_CANTOPEN => {
                     READONLY_SEEN_MS.fetch_max(now_ms(), Ordering::AcqRel);
                     Fault::Unavailable
                 }
@@ -69,14 +75,23 @@ pub async fn connect(path: &Path) -> anyhow::Result<SqlitePool> {
         .foreign_keys(true);
     let pool = SqlitePoolOptions::new()
         .max_connections(8)
-        .min_connections(1)
-        // A connection opened while the file was read-only stays read-only; once a write was
-        // refused as read-only, every connection older than that refusal is replaced, so the
-        // service writes again by itself when the file or its disk is writable again.
+        // A connection opened while the file was read-only stays read-only, and so does every
+        // connection this process opens while another one is still open (SQLite shares its
+        // lock and shared-memory state per file). So once a write was refused as read-only,
+        // connections older than that refusal are not reused, and while refusals keep coming
+        // none goes back to the pool: at the first moment none is open, the next one opens
+        // the file afresh, and the service writes again by itself once the file or its disk
+        // is writable again.
+        .min_connections(0)
         .before_acquire(|_conn, meta| {
             Box::pin(async move {
                 let opened = now_ms() - meta.age.as_millis() as i64;
                 Ok(opened > READONLY_SEEN_MS.load(Ordering::Acquire))
+            })
+        })
+        .after_release(|_conn, _meta| {
+            Box::pin(async move {
+                Ok(now_ms() - READONLY_SEEN_MS.load(Ordering::Acquire) > READONLY_SETTLE_MS)
             })
         })
         .connect_with(opts)

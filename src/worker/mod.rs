@@ -156,7 +156,8 @@ async fn dispatch(ctx: Ctx, workers: usize, mut stop: watch::Receiver<bool>) {
             Ok(None) => drop(permit),
             Err(e) => {
                 drop(permit);
-                tracing::error!(error = %e, "claiming a job failed");
+                let fault = db::fault(&e);
+                tracing::error!(error = %e, ?fault, "claiming a job failed");
             }
         }
         // Idle, or the head of the queue waits to run alone: wake on a new job, a poll, or
@@ -207,10 +208,17 @@ async fn sweep_expired(ctx: &Ctx) {
     match db::jobs::recover(&ctx.pool, db::now_ms(), ctx.max_attempts, &held).await {
         Ok(r) if r == db::jobs::Recovered::default() => {}
         Ok(r) => {
-            tracing::warn!(requeued = r.requeued, failed = r.failed, "recovered expired leases");
+            tracing::warn!(
+                requeued = r.requeued,
+                failed = r.failed,
+                "recovered expired leases"
+            );
             ctx.queue.notify.notify_one();
         }
-        Err(e) => tracing::error!(error = %e, "sweeping expired leases failed"),
+        Err(e) => {
+            let fault = db::fault(&e);
+            tracing::error!(error = %e, ?fault, "sweeping expired leases failed");
+        }
     }
 }
 
@@ -219,7 +227,10 @@ async fn sweep_retention(ctx: &Ctx) {
     match db::storage::delete_finished_before(&ctx.pool, keep).await {
         Ok(0) => {}
         Ok(n) => tracing::info!(jobs = n, "deleted finished jobs past --keep-days"),
-        Err(e) => tracing::error!(error = %e, "the retention sweep failed"),
+        Err(e) => {
+            let fault = db::fault(&e);
+            tracing::error!(error = %e, ?fault, "the retention sweep failed");
+        }
     }
 }
 
@@ -249,6 +260,7 @@ async fn persist(ctx: &Ctx, id: i64, claim: i64, outcome: db::jobs::Outcome<'_>,
                 break;
             }
             Err(e) => {
+                db::fault(&e);
                 if !counted {
                     counted = true;
                     UNSAVED.fetch_add(1, Ordering::AcqRel);
@@ -262,9 +274,14 @@ async fn persist(ctx: &Ctx, id: i64, claim: i64, outcome: db::jobs::Outcome<'_>,
             _ = stop.changed() => {}
         }
         wait = (wait * 2).min(Duration::from_secs(5));
-        if let Ok(false) = db::jobs::extend_lease(&ctx.pool, id, claim, lease_until(ctx.lease)).await
+        if let Ok(false) =
+            db::jobs::extend_lease(&ctx.pool, id, claim, lease_until(ctx.lease)).await
         {
-            tracing::warn!(job = id, claim, "lease lost while retrying; outcome discarded");
+            tracing::warn!(
+                job = id,
+                claim,
+                "lease lost while retrying; outcome discarded"
+            );
             break;
         }
     }
