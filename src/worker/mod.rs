@@ -245,7 +245,7 @@ async fn persist(ctx: &Ctx, id: i64, claim: i64, outcome: db::jobs::Outcome<'_>,
     let mut stop = ctx.stop.clone();
     loop {
         let last = *stop.borrow();
-        match db::jobs::finish(&ctx.pool, id, claim, outcome.clone()).await {
+        match db::jobs::finish(&ctx.pool, id, claim, outcome).await {
             Ok(true) => {
                 tracing::info!(job = id, claim, outcome = label, "job ended");
                 break;
