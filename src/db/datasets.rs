@@ -37,22 +37,28 @@ pub struct NewDataset<'a> {
 
 /// Stores a dataset in kincal's own format (a header, commas, mm and degrees).
 pub async fn insert(pool: &SqlitePool, d: NewDataset<'_>) -> sqlx::Result<DatasetRow> {
-    insert_with(pool, d, &[], &ParseOptions::default(), &[]).await
+    insert_with(pool, d, &[], &ParseOptions::default(), &[], i64::MAX)
+        .await?
+        .ok_or(sqlx::Error::RowNotFound)
 }
 
-/// Stores a dataset with the positions files of a pair (one per target; none for one file)
-/// and how to read the files, in one transaction.
+/// Stores a dataset with the positions files of a pair (one per target; none for one file),
+/// how to read the files and its targets' labels, in one transaction, unless `max_datasets`
+/// are stored already (`None` then, nothing stored): the count and the insert are one
+/// statement, so two uploads cannot both take the last slot.
 pub async fn insert_with(
     pool: &SqlitePool,
     d: NewDataset<'_>,
     positions: &[Vec<u8>],
     opts: &ParseOptions,
     targets: &[String],
-) -> sqlx::Result<DatasetRow> {
+    max_datasets: i64,
+) -> sqlx::Result<Option<DatasetRow>> {
     let mut tx = pool.begin().await?;
-    let row: DatasetRow = sqlx::query_as(concat!(
+    let row: Option<DatasetRow> = sqlx::query_as(concat!(
         "INSERT INTO datasets (name, kind, points, joints, csv, positions_csv, length_unit,
-             angle_unit, delimiter, columns, targets) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)
+             angle_unit, delimiter, columns, targets)
+         SELECT ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ? WHERE (SELECT COUNT(*) FROM datasets) < ?
          RETURNING ",
         row_columns!()
     ))
@@ -67,8 +73,15 @@ pub async fn insert_with(
     .bind(opts.delimiter.map(|d| d.as_str()))
     .bind(opts.columns.as_ref().map(|c| c.join(",")))
     .bind((targets.len() > 1).then(|| serde_json::to_string(targets).unwrap_or_default()))
-    .fetch_one(&mut *tx)
-    .await?;
+    .bind(max_datasets)
+    // `fetch_all`: see `db::jobs::first` (a commit error must not be lost).
+    .fetch_all(&mut *tx)
+    .await
+    .map(super::jobs::first)?;
+    let Some(row) = row else {
+        tx.rollback().await?;
+        return Ok(None);
+    };
     for (k, p) in positions.iter().enumerate().skip(1) {
         sqlx::query("INSERT INTO dataset_positions (dataset_id, target, csv) VALUES (?, ?, ?)")
             .bind(row.id)
@@ -78,7 +91,7 @@ pub async fn insert_with(
             .await?;
     }
     tx.commit().await?;
-    Ok(row)
+    Ok(Some(row))
 }
 
 pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<DatasetRow>> {
