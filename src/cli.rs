@@ -198,6 +198,13 @@ pub struct CalibrateArgs {
     /// The positions or radial distances measured at the rows of --validate-joints.
     #[arg(long, requires = "validate_joints")]
     pub validate_positions: Option<PathBuf>,
+    /// Refuse a job whose estimated cost is above this many Gop (1e9 operations), naming the
+    /// cheaper ways to run it; the service's default.
+    #[arg(long, default_value_t = crate::calib::cost::DEFAULT_MAX_JOB_GOP)]
+    pub max_job_cost: f64,
+    /// Stop the job after this many seconds ("time limit"); none by default.
+    #[arg(long)]
+    pub max_job_secs: Option<f64>,
     #[arg(long)]
     pub json: bool,
 }
@@ -463,6 +470,12 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
     if let Some(v) = files::read_dataset(a.validate.as_ref(), pair, &opts, CLI_MAX_ROWS)? {
         job = job.with_validation(v)?;
     }
+    job.check_cost(a.max_job_cost)?;
+    let limit = a
+        .max_job_secs
+        .filter(|s| *s > 0.0 && s.is_finite())
+        .map(|s| std::time::Duration::from_secs_f64(s.min(1e9)));
+    let job = job.with_time_limit(limit);
     let bar = progress_bar(stage == Stage::Assess);
     let cb = |p: f64| bar.tick(p);
     let doc = run::execute(

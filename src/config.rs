@@ -47,6 +47,13 @@ pub struct ServeArgs {
         default_value_t = 30
     )]
     pub request_timeout_secs: u64,
+    /// Largest estimated cost of a job, in Gop (1e9 operations; see `calib::cost`): a job
+    /// above it is refused with 422 naming the cheaper ways to run it.
+    #[arg(long, env = "KINCAL_MAX_JOB_COST", default_value_t = crate::calib::cost::DEFAULT_MAX_JOB_GOP)]
+    pub max_job_cost: f64,
+    /// Seconds a job may run; past them it fails with "time limit" and frees its worker.
+    #[arg(long, env = "KINCAL_MAX_JOB_SECS", default_value_t = 3600.0)]
+    pub max_job_secs: f64,
 }
 
 impl ServeArgs {
@@ -65,6 +72,12 @@ impl ServeArgs {
         self.workers
             .filter(|&n| n > 0)
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }
+
+    /// The time limit of one job (`--max-job-secs`; 0 or less means none).
+    pub fn job_time_limit(&self) -> Option<Duration> {
+        (self.max_job_secs > 0.0 && self.max_job_secs.is_finite())
+            .then(|| Duration::from_secs_f64(self.max_job_secs.min(1e9)))
     }
 
     pub fn lease(&self) -> Duration {

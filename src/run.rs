@@ -17,7 +17,9 @@ use crate::dataset::Dataset;
 use crate::report;
 use crate::screen;
 use serde::Deserialize;
+use crate::calib::cost::{self, CostSpec, CostStage, JobCost};
 use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
 
 /// Stage 2 (`identify`, the default) or Stage 1 (`assess`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
@@ -83,9 +85,60 @@ pub struct Prepared {
     pub validation: Option<Dataset>,
     /// Refit without the outlier screen's suspects.
     pub drop_outliers: bool,
+    /// Past this much time the job stops and fails with "time limit" (`--max-job-secs`).
+    pub time_limit: Option<Duration>,
 }
 
 impl Prepared {
+    /// Stops the job once it has run for `limit` (see `execute`).
+    pub fn with_time_limit(mut self, limit: Option<Duration>) -> Self {
+        self.time_limit = limit;
+        self
+    }
+
+    /// What the job is expected to cost (`calib::cost`), from its points, parameters, starts
+    /// and options.
+    pub fn cost_spec(&self) -> CostSpec {
+        let meas_rows = self.dataset.points();
+        let (distinct, pairs) = {
+            let meas = self.dataset.measurements();
+            (meas.distinct_poses(), meas.residual_count())
+        };
+        let full_model = if self.auto {
+            Some(build_model(&self.robot, ModelKind::Dh, true).selection.len())
+        } else {
+            None
+        };
+        CostSpec {
+            method: self.dataset.kind,
+            rows: meas_rows,
+            poses: distinct,
+            pairs,
+            params: self.selection.len(),
+            objective: self.objective,
+            stage: match self.stage {
+                Stage::Identify => CostStage::Identify,
+                Stage::Assess => CostStage::Assess {
+                    starts: self.assess.starts,
+                    objective: self.assess.objective,
+                    annealing: match self.assess.starts_from {
+                        StartsFrom::Sa => self.assess.sa.iterations,
+                        StartsFrom::Uniform => 0,
+                    },
+                    tr_iterations: self.assess.tr_iterations,
+                },
+            },
+            auto: full_model,
+            drop_outliers: self.drop_outliers,
+            validation_rows: self.validation.as_ref().map_or(0, |v| v.points()),
+        }
+    }
+
+    /// Refuses a job whose estimated cost is above `limit` (work units, see `calib::cost`),
+    /// naming the cheaper ways to run it.
+    pub fn check_cost(&self, limit: f64) -> Result<JobCost, RunError> {
+        cost::check(&self.cost_spec(), limit).map_err(RunError::Invalid)
+    }
     /// Adds a held-out validation dataset (same robot, same kind of measurement).
     pub fn with_validation(mut self, data: Dataset) -> Result<Self, RunError> {
         if self.stage != Stage::Identify {
@@ -114,14 +167,24 @@ pub enum RunError {
     Invalid(String),
     #[error("cancelled")]
     Cancelled,
+    /// The job ran past its time limit (`--max-job-secs`) and was stopped.
+    #[error("{0}")]
+    TimeLimit(String),
 }
 
 impl From<CalibError> for RunError {
     fn from(e: CalibError) -> Self {
         match e {
             CalibError::Refused(m) => RunError::Invalid(m),
+            CalibError::Cancelled => RunError::Cancelled,
+            CalibError::TimeLimit => RunError::TimeLimit(e.to_string()),
         }
     }
+}
+
+/// `Err` once the job is cancelled or past its deadline.
+fn checkpoint(control: Control<'_>) -> Result<(), RunError> {
+    Ok(stage2::checkpoint(control)?)
 }
 
 /// Hooks for a running job: a cancel flag and a progress callback (0..1).
@@ -244,6 +307,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
         assess,
         validation: None,
         drop_outliers: spec.drop_outliers,
+        time_limit: None,
     })
 }
 
@@ -283,15 +347,16 @@ fn identify(
     control: Control<'_>,
 ) -> Result<serde_json::Value, RunError> {
     let res = stage2::calibrate(input, control)?;
-    if res.report.termination == crate::calib::solve::Termination::Cancelled {
-        return Err(RunError::Cancelled);
-    }
+    checkpoint(control)?;
     let mut doc = report::stage2_json(job, &res);
     let scr = screen::screen_fit(input.meas, &res);
+    checkpoint(control)?;
     let suspects = scr.as_ref().map_or(&[][..], |s| &s.suspects[..]);
     let validate = |doc: &mut serde_json::Value| -> Result<(), RunError> {
         if let Some(v) = &job.validation {
+            checkpoint(control)?;
             doc["validation"] = crate::post::validate(doc, &job.robot, v)?;
+            checkpoint(control)?;
         }
         Ok(())
     };
@@ -305,15 +370,14 @@ fn identify(
             },
             control,
         )
-        .map_err(|e| {
-            invalid(format!(
+        .map_err(|e| match e {
+            CalibError::Refused(_) => invalid(format!(
                 "after dropping {} suspected outliers: {e}",
                 suspects.len()
-            ))
+            )),
+            e => e.into(),
         })?;
-        if res2.report.termination == crate::calib::solve::Termination::Cancelled {
-            return Err(RunError::Cancelled);
-        }
+        checkpoint(control)?;
         let mut refit = report::stage2_json(job, &res2);
         refit["points"] = serde_json::json!(keep.len());
         validate(&mut doc)?;
@@ -335,12 +399,27 @@ fn identify(
     Ok(doc)
 }
 
-/// Runs a prepared job and renders its result as the CLI's `--json` output.
+/// Runs a prepared job and renders its result as the CLI's `--json` output. A job with a time
+/// limit stops once it is spent, wherever it is, and fails with "time limit".
 pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Value, RunError> {
+    let deadline = job.time_limit.map(|d| Instant::now() + d);
+    execute_until(job, progress, deadline).map_err(|e| match e {
+        RunError::TimeLimit(_) => RunError::TimeLimit(format!(
+            "time limit: the job ran longer than {} s (--max-job-secs) and was stopped; estimated cost {}",
+            job.time_limit.map_or(0.0, |d| d.as_secs_f64()),
+            cost::estimate(&job.cost_spec()).describe()
+        )),
+        e => e,
+    })
+}
+
+fn execute_until(
+    job: &Prepared,
+    progress: Progress<'_>,
+    deadline: Option<Instant>,
+) -> Result<serde_json::Value, RunError> {
     let meas = job.dataset.measurements();
-    let control = Control {
-        cancel: progress.cancel,
-    };
+    let control = Control::new(progress.cancel, deadline);
     let out = match job.stage {
         Stage::Identify => {
             let choice: Option<AutoChoice> = if job.auto {
@@ -357,9 +436,7 @@ pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Val
                 };
                 let chosen =
                     auto::choose(&job.robot, &meas, &job.bounds, &spec, control, Some(&share));
-                if control.cancelled() {
-                    return Err(RunError::Cancelled);
-                }
+                checkpoint(control)?;
                 let c = chosen?;
                 if let Some(f) = progress.on_progress {
                     f(0.9);
@@ -397,13 +474,14 @@ pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Val
                 cancel: progress.cancel,
                 progress: Some(&cb),
             };
-            let res = stage1::assess(
+            let res = stage1::assess_until(
                 &job.robot,
                 &meas,
                 &job.selection,
                 &job.bounds,
                 &job.assess,
                 ctl,
+                deadline,
             )?;
             if res.cancelled {
                 return Err(RunError::Cancelled);

@@ -223,7 +223,11 @@ impl Cv<'_> {
 }
 
 /// The candidate parameter sets, deduplicated, largest share of the residual first.
-fn candidates(robot: &Robot, meas: &Measurements) -> Result<Vec<(String, Selection)>, CalibError> {
+fn candidates(
+    robot: &Robot,
+    meas: &Measurements,
+    control: Control<'_>,
+) -> Result<Vec<(String, Selection)>, CalibError> {
     let n = robot.joints();
     let mut out: Vec<(String, Selection)> = Vec::new();
     let push = |name: String, sel: Selection, out: &mut Vec<(String, Selection)>| {
@@ -266,7 +270,9 @@ fn candidates(robot: &Robot, meas: &Measurements) -> Result<Vec<(String, Selecti
         let (c, _) = stage2::locate_encoder(robot, meas)?;
         x0[full.len()..].copy_from_slice(c.as_slice());
     }
+    stage2::checkpoint(control)?;
     let id = stage2::identifiability(&mut problem, &x0, &full.kinds);
+    stage2::checkpoint(control)?;
     let recommended: Vec<usize> = id
         .recommended
         .iter()
@@ -292,9 +298,9 @@ fn candidates(robot: &Robot, meas: &Measurements) -> Result<Vec<(String, Selecti
 }
 
 /// Chooses the parameter set by cross-validation (and widens bounds that hold parameters).
-/// Cancellation is checked before each candidate (and inside every fit); a cancelled choice
-/// returns `CalibError::Refused("cancelled")` and the caller reads its own flag. `progress` gets
-/// the share of candidates scored.
+/// Cancellation and the deadline are checked before each candidate, fold fit and widening
+/// step (and inside every fit): a stopped choice returns `CalibError::Cancelled` or
+/// `CalibError::TimeLimit`. `progress` gets the share of candidates scored.
 pub fn choose(
     robot: &Robot,
     meas: &Measurements,
@@ -333,13 +339,11 @@ pub fn choose(
         control,
     };
     let extra = if meas.method() == Method::OneD { 3 } else { 0 };
-    let list = candidates(robot, meas)?;
+    let list = candidates(robot, meas, control)?;
     let total = list.len();
     let mut scored: Vec<Candidate> = Vec::with_capacity(total);
     for (done, (name, selection)) in list.into_iter().enumerate() {
-        if control.cancelled() {
-            return Err(CalibError::Refused("cancelled".into()));
-        }
+        stage2::checkpoint(control)?;
         if let Some(p) = progress {
             p(done as f64 / total as f64);
         }
@@ -363,6 +367,7 @@ pub fn choose(
             },
         });
     }
+    stage2::checkpoint(control)?;
     let nominal = scored.len() - 1;
     let nominal_rms = scored[nominal].cv_rms.unwrap_or(f64::INFINITY);
     if meas.method() == Method::OneD {
@@ -371,7 +376,11 @@ pub fn choose(
                 continue;
             };
             let gain = (nominal_rms * nominal_rms - rms * rms).sqrt();
-            if let Ok(shape) = shape_change(&c.selection, bounds, &cv)
+            let shape = shape_change(&c.selection, bounds, &cv);
+            if let Err(e @ (CalibError::Cancelled | CalibError::TimeLimit)) = shape {
+                return Err(e);
+            }
+            if let Ok(shape) = shape
                 && shape > UNSEEN_RATIO * gain
             {
                 c.note = Some(format!(
@@ -431,6 +440,7 @@ pub fn choose(
     let mut cv_rms = scored[chosen].cv_rms.unwrap_or(f64::NAN);
     if !selection.is_empty() {
         for _ in 0..WIDEN_STEPS {
+            stage2::checkpoint(control)?;
             let held = held_at_bound(&selection, &final_bounds, &cv)?;
             if held.is_empty() {
                 break;
@@ -459,6 +469,7 @@ pub fn choose(
             }
         }
     }
+    stage2::checkpoint(control)?;
     let unknowns = scored[chosen].unknowns;
     let below_rule = (poses < 2 * unknowns).then_some((unknowns, 2 * unknowns));
     Ok(AutoChoice {

@@ -4,6 +4,7 @@
 
 pub mod auto;
 pub mod correct;
+pub mod cost;
 pub mod export;
 pub mod identify;
 pub mod kinematics;

@@ -25,6 +25,7 @@ use super::metrics::align::fit_rigid;
 use super::params::Method;
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// Measured data in core units: joint angles in radians (without DH offsets), mm.
 #[derive(Debug, Clone, PartialEq)]
@@ -180,7 +181,7 @@ impl Measurements {
 }
 
 /// The measured pair distances, cached while there are at most `CACHE_PAIRS` of them (3D only).
-fn measured_distances(values: &MeasuredValues) -> Option<Vec<f64>> {
+fn measured_distances(values: &MeasuredValues) -> Option<Arc<Vec<f64>>> {
     let MeasuredValues::Points(p) = values else {
         return None;
     };
@@ -194,7 +195,7 @@ fn measured_distances(values: &MeasuredValues) -> Option<Vec<f64>> {
             d.push((p[i] - p[j]).norm());
         }
     }
-    Some(d)
+    Some(Arc::new(d))
 }
 
 /// The reference frame of the positions objective: `R0`, `t0`, and `v_i = R0 m_i + t0`.
@@ -224,6 +225,8 @@ const ROWS_PER_TASK: usize = 1 << 11;
 const PARALLEL_CHUNKS: usize = 8;
 /// Largest pair count whose measured distances are cached (32 MB).
 const CACHE_PAIRS: usize = 1 << 22;
+/// Tasks whose partial sums are held at once (see `Problem::sum`).
+const TASK_BATCH: usize = 64;
 
 /// A least-squares calibration problem over the selected error parameters (and, for 1DCAL, the
 /// encoder location appended as the last three variables, in absolute mm).
@@ -231,13 +234,14 @@ const CACHE_PAIRS: usize = 1 << 22;
 pub struct Problem {
     nominal: Geometry,
     selection: Vec<usize>,
-    meas: Measurements,
+    /// Read-only data, shared by clones (Stage 1's starts): only the scratch below is per copy.
+    meas: Arc<Measurements>,
     parallel: bool,
     work: Geometry,
     frames: Frames,
     pts: Vec<Vector3<f64>>,
     jac: Vec<f64>,
-    measured_dist: Option<Vec<f64>>,
+    measured_dist: Option<Arc<Vec<f64>>>,
     /// The last `normal` call: point, cost, `J^T J`, `J^T r`.
     last_normal: Option<Cached>,
     objective: Objective,
@@ -352,7 +356,7 @@ impl Problem {
             jac: vec![0.0; n * 3 * m],
             measured_dist,
             last_normal: None,
-            meas,
+            meas: Arc::new(meas),
             objective: Objective::Distances,
             frame: None,
             profile_frame: false,
@@ -726,16 +730,20 @@ impl Problem {
             self.sum_rows(x, t.0, t.1, with_jac, &mut part);
             part
         };
-        let parts: Vec<Partial> = if self.parallel && tasks.len() > 1 {
-            tasks.par_iter().map(run).collect()
-        } else {
-            tasks.iter().map(run).collect()
-        };
+        // Tasks run a batch at a time and their partial sums are added in task order: the
+        // result does not depend on the thread count, and at most `TASK_BATCH` partials
+        // (dim x dim each) are held at once, however many rows there are.
         let mut cost = 0.0;
-        match acc {
-            Some(acc) => {
-                for p in &parts {
-                    cost += p.cost;
+        let mut acc = acc;
+        for batch in tasks.chunks(TASK_BATCH) {
+            let parts: Vec<Partial> = if self.parallel && batch.len() > 1 {
+                batch.par_iter().map(run).collect()
+            } else {
+                batch.iter().map(run).collect()
+            };
+            for p in &parts {
+                cost += p.cost;
+                if let Some(acc) = acc.as_deref_mut() {
                     for (a, b) in acc.jtj.iter_mut().zip(&p.jtj) {
                         *a += b;
                     }
@@ -743,9 +751,10 @@ impl Problem {
                         *a += b;
                     }
                 }
-                acc.cost = cost;
             }
-            None => cost = parts.iter().map(|p| p.cost).sum(),
+        }
+        if let Some(acc) = acc {
+            acc.cost = cost;
         }
         cost
     }
@@ -956,6 +965,79 @@ impl Problem {
                         total[c * 3 * n + 3 * i + k] += p[i * 3 * m + 3 * c + k];
                     }
                 }
+            }
+        }
+        Some(total)
+    }
+
+    /// For 3DCAL: `(J^T B)(J^T B)^T` (dim x dim, row-major) without forming `J^T B`: point
+    /// `i`'s block of columns, `sum_j (u_ij^T (J_i - J_j)) um_ij^T` (`um` the measured unit
+    /// vector), is built and folded in one point at a time, so the memory is O(dim^2) per
+    /// chunk of points instead of O(dim N). Each pair is visited from both ends (twice the
+    /// work of `jt_b`, none of its dim x 3N buffers).
+    pub fn jtb_gram(&mut self, x: &[f64]) -> Option<Vec<f64>> {
+        if self.objective() == Objective::Positions {
+            return None;
+        }
+        self.forward(x, true);
+        let MeasuredValues::Points(meas) = &self.meas.values else {
+            return None;
+        };
+        let pose = &self.meas.pose;
+        let n = self.meas.points();
+        let m = self.selection.len();
+        let (pts, jac) = (&self.pts, &self.jac);
+        let run = |&(lo, hi): &(usize, usize)| {
+            let mut c = vec![0.0; m * m];
+            let mut g = vec![0.0; m];
+            let mut b = vec![0.0; 3 * m];
+            for i in lo..hi {
+                let ji = &jac[i * 3 * m..(i + 1) * 3 * m];
+                b.iter_mut().for_each(|v| *v = 0.0);
+                for j in 0..n {
+                    if pose[i] == pose[j] {
+                        continue;
+                    }
+                    let d = pts[i] - pts[j];
+                    let l = d.norm();
+                    let u = if l > 0.0 { d / l } else { Vector3::zeros() };
+                    let jj = &jac[j * 3 * m..(j + 1) * 3 * m];
+                    diff_row(ji, jj, &u, &mut g);
+                    let dm = meas[i] - meas[j];
+                    let lm = dm.norm();
+                    let um = if lm > 0.0 { dm / lm } else { Vector3::zeros() };
+                    for (k, &gk) in g.iter().enumerate() {
+                        b[3 * k] += gk * um.x;
+                        b[3 * k + 1] += gk * um.y;
+                        b[3 * k + 2] += gk * um.z;
+                    }
+                }
+                for a in 0..m {
+                    let ba = &b[3 * a..3 * a + 3];
+                    for e in a..m {
+                        let be = &b[3 * e..3 * e + 3];
+                        c[a * m + e] += ba[0] * be[0] + ba[1] * be[1] + ba[2] * be[2];
+                    }
+                }
+            }
+            c
+        };
+        let per = n.div_ceil(PARALLEL_CHUNKS).max(1);
+        let chunks: Vec<(usize, usize)> = (0..n.div_ceil(per))
+            .map(|k| (k * per, ((k + 1) * per).min(n)))
+            .collect();
+        let parts: Vec<Vec<f64>> = if self.parallel && self.residual_count() > ROWS_PER_TASK {
+            chunks.par_iter().map(run).collect()
+        } else {
+            chunks.iter().map(run).collect()
+        };
+        let mut total = vec![0.0; m * m];
+        for p in parts {
+            total.iter_mut().zip(p).for_each(|(t, v)| *t += v);
+        }
+        for a in 0..m {
+            for e in 0..a {
+                total[a * m + e] = total[e * m + a];
             }
         }
         Some(total)

@@ -9,6 +9,10 @@
 //!
 //! Starts run in parallel (rayon), each on its own single-threaded problem with its own
 //! ChaCha stream, and results are kept in start order, so they do not depend on the thread count.
+//! A start's problem is a clone of one base problem that shares the read-only data (the
+//! measurements and the measured-distance cache, behind `Arc`s): each start owns only its
+//! scratch (tool points, their Jacobian, the last normal equations), so the memory of a run
+//! does not grow with the data times the starts running at once.
 
 use super::identify::Identifiability;
 use super::kinematics::ParamKind;
@@ -16,7 +20,7 @@ use super::objective::{Measurements, Objective, Problem};
 use super::params::{BoundSettings, Method, Selection};
 use super::robots::Robot;
 use super::solve::anneal::{SaSettings, anneal, uniform_point};
-use super::solve::{Control, Settings, tr};
+use super::solve::{Control, Settings, Stop, tr};
 use super::stage2::{self, CalibError};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -159,7 +163,22 @@ pub fn assess(
     spec: &AssessSpec,
     control: AssessControl<'_>,
 ) -> Result<AssessResult, CalibError> {
+    assess_until(robot, meas, selection, bounds, spec, control, None)
+}
+
+/// `assess` with a deadline: past it every start stops and the result is
+/// `CalibError::TimeLimit` (a cancel still gives a result with `cancelled` set).
+pub fn assess_until(
+    robot: &Robot,
+    meas: &Measurements,
+    selection: &Selection,
+    bounds: &BoundSettings,
+    spec: &AssessSpec,
+    control: AssessControl<'_>,
+    deadline: Option<Instant>,
+) -> Result<AssessResult, CalibError> {
     let start = Instant::now();
+    let ctl = Control::new(control.cancel, deadline);
     check(robot, meas, selection, spec)?;
     let method = meas.method();
     let m = selection.len();
@@ -184,15 +203,14 @@ pub fn assess(
         }
     }
     let done = AtomicUsize::new(0);
-    let cancel = control.cancel;
     let run = |k: usize| -> Option<(Vec<f64>, Solution)> {
-        if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+        if ctl.cancelled() {
             return None;
         }
+        // Shares `base`'s measurements and distance cache; only the scratch is copied.
         let mut problem = base.clone();
         let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
         rng.set_stream(k as u64);
-        let ctl = Control { cancel };
         problem.set_profile_frame(positions);
         let x0 = match spec.starts_from {
             StartsFrom::Sa => anneal(&mut problem, &vb_search, &spec.sa, &mut rng, ctl).0,
@@ -200,11 +218,17 @@ pub fn assess(
         };
         problem.set_profile_frame(false);
         let x0 = if positions { problem.reframe(&x0) } else { x0 };
+        if ctl.cancelled() {
+            return None;
+        }
         let start_cost = problem.cost(&x0);
         let settings = Settings::default()
             .with_max_iterations(spec.tr_iterations)
             .with_linearised_trials(false);
         let rep = tr::minimize(&mut problem, &x0, &vb, &settings, ctl);
+        if ctl.cancelled() {
+            return None;
+        }
         let count = problem.residual_count().max(1) as f64;
         let n = done.fetch_add(1, Ordering::Relaxed) + 1;
         if let Some(p) = control.progress {
@@ -220,18 +244,24 @@ pub fn assess(
     };
     let runs: Vec<Option<(Vec<f64>, Solution)>> =
         (0..spec.starts).into_par_iter().map(run).collect();
-    let cancelled = cancel.is_some_and(|c| c.load(Ordering::Relaxed));
-    if cancelled {
-        return Ok(AssessResult {
-            method,
-            objective: base.objective(),
-            params: Vec::new(),
-            solutions: Vec::new(),
-            at_nominal: empty_identifiability(),
-            at_solution: empty_identifiability(),
-            cancelled,
-            elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
-        });
+    let stopped = || -> Result<Option<AssessResult>, CalibError> {
+        match ctl.stopped() {
+            None => Ok(None),
+            Some(Stop::TimeLimit) => Err(CalibError::TimeLimit),
+            Some(Stop::Cancelled) => Ok(Some(AssessResult {
+                method,
+                objective: base.objective(),
+                params: Vec::new(),
+                solutions: Vec::new(),
+                at_nominal: empty_identifiability(),
+                at_solution: empty_identifiability(),
+                cancelled: true,
+                elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
+            })),
+        }
+    };
+    if let Some(r) = stopped()? {
+        return Ok(r);
     }
     let runs: Vec<(Vec<f64>, Solution)> = runs.into_iter().flatten().collect();
     let geo = robot.geometry();
@@ -250,6 +280,9 @@ pub fn assess(
         x_nom[m..].copy_from_slice(c.as_slice());
     }
     let at_nominal = stage2::identifiability(&mut problem, &x_nom, &selection.kinds);
+    if let Some(r) = stopped()? {
+        return Ok(r);
+    }
     let best = runs
         .iter()
         .min_by(|a, b| a.1.objective.total_cmp(&b.1.objective))
@@ -262,6 +295,9 @@ pub fn assess(
         best
     };
     let at_solution = stage2::identifiability(&mut problem, &best, &selection.kinds);
+    if let Some(r) = stopped()? {
+        return Ok(r);
+    }
     Ok(AssessResult {
         method,
         objective: base.objective(),
@@ -269,7 +305,7 @@ pub fn assess(
         solutions: runs.into_iter().map(|r| r.1).collect(),
         at_nominal,
         at_solution,
-        cancelled,
+        cancelled: false,
         elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
     })
 }

@@ -12,7 +12,7 @@ use super::kinematics::{Geometry, ParamKind};
 use super::objective::{Measurements, Objective, Problem, rotation_angles};
 use super::params::{BoundSettings, Method, Selection, invisible_reason};
 use super::robots::Robot;
-use super::solve::{self, Bounds, Control, Report, Settings, SolverKind};
+use super::solve::{self, Bounds, Control, Report, Settings, SolverKind, Stop, Termination};
 use nalgebra::{DMatrix, Matrix4, Vector3, Vector4};
 use std::time::Instant;
 
@@ -24,6 +24,30 @@ pub const MIN_V_RADIUS: f64 = 10.0;
 pub enum CalibError {
     #[error("{0}")]
     Refused(String),
+    /// The caller's cancel flag was set.
+    #[error("cancelled")]
+    Cancelled,
+    /// The caller's deadline passed.
+    #[error("time limit: the work ran past its deadline")]
+    TimeLimit,
+}
+
+impl From<Stop> for CalibError {
+    fn from(s: Stop) -> Self {
+        match s {
+            Stop::Cancelled => CalibError::Cancelled,
+            Stop::TimeLimit => CalibError::TimeLimit,
+        }
+    }
+}
+
+/// `Err` once `control` says stop (cancelled or past its deadline): called between the passes
+/// over the data, so a stop is seen within about one pass wherever the work is.
+pub fn checkpoint(control: Control<'_>) -> Result<(), CalibError> {
+    match control.stopped() {
+        Some(s) => Err(s.into()),
+        None => Ok(()),
+    }
 }
 
 fn refuse(msg: impl Into<String>) -> CalibError {
@@ -285,7 +309,9 @@ pub fn fit(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Fitted, Cali
     if let Some((c, _)) = encoder0 {
         x0[sel.len()..].copy_from_slice(c.as_slice());
     }
+    checkpoint(control)?;
     check_rank(&mut problem, &x0, sel)?;
+    checkpoint(control)?;
     let report = solve::solve(
         input.solver,
         &mut problem,
@@ -294,6 +320,9 @@ pub fn fit(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Fitted, Cali
         &input.settings,
         control,
     );
+    if report.termination == Termination::Cancelled {
+        checkpoint(control)?;
+    }
     Ok(Fitted {
         problem,
         x0,
@@ -359,8 +388,10 @@ pub fn calibrate(
         bounds,
     } = fit(input, control)?;
     let before = problem.summary(&x0);
+    checkpoint(control)?;
     let after = problem.summary(&report.x);
-    let (cov, sigma) = covariance(&mut problem, &report.x, report.cost);
+    checkpoint(control)?;
+    let (cov, sigma) = covariance(&mut problem, &report.x, report.cost, control)?;
     let at_bound = bounds.at_bound(&report.x);
     let nominal = input.robot.geometry();
     let m = sel.len();
@@ -419,21 +450,29 @@ pub fn calibrate(
 }
 
 /// Covariance of the variables at the solution, and the noise estimate (mm).
-fn covariance(problem: &mut Problem, x: &[f64], cost: f64) -> (DMatrix<f64>, f64) {
+/// `(J^T B)(J^T B)^T` is accumulated point by point (`Problem::jtb_gram`): no dim x 3N matrix
+/// is formed, so a large Stage 2 needs O(dim^2) here, not O(dim N).
+fn covariance(
+    problem: &mut Problem,
+    x: &[f64],
+    cost: f64,
+    control: Control<'_>,
+) -> Result<(DMatrix<f64>, f64), CalibError> {
     let dim = problem.dim();
     let mut h = vec![0.0; dim * dim];
     let mut g = vec![0.0; dim];
     problem.normal(x, &mut h, &mut g);
+    checkpoint(control)?;
     let hm = DMatrix::from_row_slice(dim, dim, &h);
     let Some(hinv) = pseudo_inverse(&hm) else {
-        return (DMatrix::from_element(dim, dim, f64::NAN), f64::NAN);
+        return Ok((DMatrix::from_element(dim, dim, f64::NAN), f64::NAN));
     };
     let ssr = 2.0 * cost;
-    match problem.jt_b(x) {
-        Some(jtb) => {
-            let n3 = jtb.len() / dim;
-            let jtb = DMatrix::from_row_slice(dim, n3, &jtb);
-            let c = &jtb * jtb.transpose();
+    let gram = problem.jtb_gram(x);
+    checkpoint(control)?;
+    Ok(match gram {
+        Some(c) => {
+            let c = DMatrix::from_row_slice(dim, dim, &c);
             let m = problem.residual_count() as f64;
             let dof = 2.0 * m - (&hinv * &c).trace();
             let sigma2 = if dof > 0.0 { ssr / dof } else { f64::NAN };
@@ -444,7 +483,7 @@ fn covariance(problem: &mut Problem, x: &[f64], cost: f64) -> (DMatrix<f64>, f64
             let s2 = if dof > 0.0 { ssr / dof } else { f64::NAN };
             (hinv * s2, s2.sqrt())
         }
-    }
+    })
 }
 
 fn pseudo_inverse(h: &DMatrix<f64>) -> Option<DMatrix<f64>> {

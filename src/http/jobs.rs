@@ -151,8 +151,10 @@ pub async fn create_job(
     let robot = robots::resolve(&state.pool, req.spec.robot.as_ref()).await?;
     let robot_json = serde_json::to_string(&robot.to_spec()).map_err(anyhow::Error::from)?;
     let spec = req.spec.clone();
+    let max_cost = state.config.max_job_cost;
     tokio::task::spawn_blocking(move || -> Result<(), String> {
         request::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
+            .and_then(|job| job.check_cost(max_cost))
             .map(|_| ())
             .map_err(|e| e.to_string())
     })

@@ -27,6 +27,7 @@ fn run_err(e: RunError) -> ApiError {
     match e {
         RunError::Invalid(m) => ApiError::Unprocessable(m),
         RunError::Cancelled => ApiError::Conflict("the job was cancelled".into()),
+        RunError::TimeLimit(m) => ApiError::Unprocessable(m),
     }
 }
 

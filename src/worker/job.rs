@@ -35,7 +35,10 @@ pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphoreP
     ));
 
     let ended = match load_inputs(&ctx, &job).await {
-        Ok(inputs) => solve(id, job.request.clone(), inputs, cancel, progress).await,
+        Ok(inputs) => {
+            let limit = ctx.time_limit;
+            solve(id, job.request.clone(), inputs, cancel, progress, limit).await
+        }
         Err(msg) => Ended::Failed(msg),
     };
     beat.abort();
@@ -87,6 +90,7 @@ async fn solve(
     inputs: Inputs,
     cancel: Arc<AtomicBool>,
     progress: Arc<AtomicU64>,
+    time_limit: Option<Duration>,
 ) -> Ended {
     let work = move || -> Result<serde_json::Value, RunError> {
         let body: serde_json::Value =
@@ -94,7 +98,10 @@ async fn solve(
         let req = request::split(&body).map_err(RunError::Invalid)?;
         let robot = inputs.robot.to_robot().map_err(RunError::Invalid)?;
         let validation = inputs.validation_csv.as_ref();
-        let prepared = request::prepare_job(&req.spec, robot, &inputs.csv, validation)?;
+        // The time limit runs from here: past it the solve stops wherever it is (the same
+        // checks as a cancel) and the job fails with "time limit", freeing this worker.
+        let prepared = request::prepare_job(&req.spec, robot, &inputs.csv, validation)?
+            .with_time_limit(time_limit);
         let report = |p: f64| progress.store(p.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
         execute(
             &prepared,

@@ -42,6 +42,8 @@ struct Ctx {
     owner: Arc<str>,
     lease: Duration,
     max_attempts: i64,
+    /// `--max-job-secs`.
+    time_limit: Option<Duration>,
 }
 
 /// A running worker; `stop` ends it after in-flight jobs stop (they go back to the queue).
@@ -68,6 +70,7 @@ impl Worker {
             owner: owner.into(),
             lease: cfg.lease(),
             max_attempts: cfg.max_attempts.max(1),
+            time_limit: cfg.job_time_limit(),
         };
         init_compute_pool();
         let n = db::jobs::recover(&ctx.pool, None, ctx.max_attempts).await?;

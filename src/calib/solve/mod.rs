@@ -17,6 +17,7 @@ mod step;
 pub mod tr;
 
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
 
 pub(crate) use state::Linearised;
 
@@ -205,15 +206,41 @@ impl Bounds {
     }
 }
 
-/// Cooperative cancellation, checked once per iteration.
+/// Cooperative cancellation and the job's time limit, checked once per iteration of every
+/// solver and between the passes over the data that follow a solve (rank check, summaries,
+/// covariance, validation), so a stop is seen within about one pass.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct Control<'a> {
     pub cancel: Option<&'a AtomicBool>,
+    /// Past this instant the work stops as if cancelled, and reports `Stop::TimeLimit`.
+    pub deadline: Option<Instant>,
 }
 
-impl Control<'_> {
+/// Why work was stopped from outside.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stop {
+    Cancelled,
+    TimeLimit,
+}
+
+impl<'a> Control<'a> {
+    pub fn new(cancel: Option<&'a AtomicBool>, deadline: Option<Instant>) -> Self {
+        Control { cancel, deadline }
+    }
+
+    /// Whether the work must stop (cancelled, or past the deadline).
     pub fn cancelled(&self) -> bool {
-        self.cancel.is_some_and(|c| c.load(Ordering::Relaxed))
+        self.stopped().is_some()
+    }
+
+    /// The reason to stop, if any: a cancel wins over the time limit.
+    pub fn stopped(&self) -> Option<Stop> {
+        if self.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            return Some(Stop::Cancelled);
+        }
+        self.deadline
+            .is_some_and(|d| Instant::now() >= d)
+            .then_some(Stop::TimeLimit)
     }
 }
 
