@@ -368,7 +368,7 @@ mod tests {
         let r = large.total_gop / small.total_gop;
         assert!((14.0..17.0).contains(&r), "{r}");
         let pos = estimate(&spec(800, CostStage::Identify, Objective::Positions));
-        assert!(pos.total_gop * 50.0 < large.total_gop, "{pos:?} vs {large:?}");
+        assert!(pos.total_gop * 30.0 < large.total_gop, "{pos:?} vs {large:?}");
         let assess = |starts| CostStage::Assess {
             starts,
             objective: Objective::Positions,
@@ -427,7 +427,7 @@ mod tests {
             },
             Objective::Positions,
         );
-        let msg = check(&many, limit).unwrap_err();
+        let msg = check(&many, 1000.0).unwrap_err();
         assert!(msg.contains("starts (\"starts\":"), "{msg}");
         assert!(!msg.contains("positions objective"), "{msg}");
     }

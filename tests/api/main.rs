@@ -1,5 +1,6 @@
 mod auth;
 mod auto;
+mod cost;
 mod datasets;
 mod helpers;
 mod jobs;
