@@ -91,9 +91,11 @@ fn measure(case: &str) -> (f64, f64) {
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    // The libtest harness prints its own status on the same line.
     let line = text
-        .lines()
-        .find_map(|l| l.strip_prefix("PEAK "))
+        .split("PEAK ")
+        .nth(1)
+        .and_then(|t| t.lines().next())
         .unwrap_or_else(|| panic!("no PEAK line in {text}"));
     let v: Vec<f64> = line.split_whitespace().map(|t| t.parse().unwrap()).collect();
     (v[0] / 1024.0, v[1] / 1024.0)
