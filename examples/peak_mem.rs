@@ -52,7 +52,11 @@ fn setup(points: usize) -> (Measurements, Selection, Selection) {
         .filter(|k| invisible_reason(*k).is_none())
         .collect();
     let full = Selection::new(full, 6);
-    let mut p = Problem::new(robot.geometry(), full.indices.clone(), meas.subset(&(0..200).collect::<Vec<_>>()));
+    let mut p = Problem::new(
+        robot.geometry(),
+        full.indices.clone(),
+        meas.subset(&(0..200).collect::<Vec<_>>()),
+    );
     let id = identifiability(&mut p, &vec![0.0; full.len()], &full.kinds);
     let mut keep = id.recommended.clone();
     keep.sort_unstable();
@@ -119,7 +123,11 @@ fn case(name: &str) {
 
 fn rate() {
     println!("job,points,estimate_gop,seconds,gop_per_s");
-    for (name, n) in [("stage2-distances", 800), ("stage2-positions", 2000), ("stage1-positions", 800)] {
+    for (name, n) in [
+        ("stage2-distances", 800),
+        ("stage2-positions", 2000),
+        ("stage1-positions", 800),
+    ] {
         let (meas, dh, sel) = setup(n);
         let sel = if name.starts_with("stage1") { dh } else { sel };
         let objective = if name.ends_with("positions") {
@@ -140,8 +148,15 @@ fn rate() {
                         objective,
                         ..AssessSpec::default()
                     };
-                    assess(&robot, &meas, &sel, &BoundSettings::default(), &spec, AssessControl::default())
-                        .unwrap();
+                    assess(
+                        &robot,
+                        &meas,
+                        &sel,
+                        &BoundSettings::default(),
+                        &spec,
+                        AssessControl::default(),
+                    )
+                    .unwrap();
                 });
             CostStage::Assess {
                 starts: 4,
@@ -189,7 +204,11 @@ fn main() {
     let exe = std::env::current_exe().unwrap();
     let run = |name: &str| -> (f64, f64) {
         let out = Command::new(&exe).args(["--case", name]).output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let s = String::from_utf8(out.stdout).unwrap();
         let v: Vec<f64> = s.split_whitespace().map(|t| t.parse().unwrap()).collect();
         (v[0] / 1024.0, v[1] / 1024.0)

@@ -3,6 +3,7 @@
 //! (before anything is queued), `execute` runs Stage 1 or Stage 2 and renders the result.
 
 use crate::calib::auto::{self, AutoChoice, AutoSpec};
+use crate::calib::cost::{self, CostSpec, CostStage, JobCost};
 use crate::calib::kinematics::ParamKind;
 use crate::calib::objective::Objective;
 use crate::calib::outliers;
@@ -17,7 +18,6 @@ use crate::dataset::Dataset;
 use crate::report;
 use crate::screen;
 use serde::Deserialize;
-use crate::calib::cost::{self, CostSpec, CostStage, JobCost};
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
@@ -105,7 +105,11 @@ impl Prepared {
             (meas.distinct_poses(), meas.residual_count())
         };
         let full_model = if self.auto {
-            Some(build_model(&self.robot, ModelKind::Dh, true).selection.len())
+            Some(
+                build_model(&self.robot, ModelKind::Dh, true)
+                    .selection
+                    .len(),
+            )
         } else {
             None
         };

@@ -84,20 +84,33 @@ fn run_case(case: &str) {
 /// Runs `case` in a child process; returns (VmHWM before the job, after), MB.
 fn measure(case: &str) -> (f64, f64) {
     let out = std::process::Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "peak_memory_child", "--nocapture", "--test-threads", "1"])
+        .args([
+            "--exact",
+            "peak_memory_child",
+            "--nocapture",
+            "--test-threads",
+            "1",
+        ])
         .env(CASE, case)
         .env("RAYON_NUM_THREADS", "2")
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // The libtest harness prints its own status on the same line.
     let line = text
         .split("PEAK ")
         .nth(1)
         .and_then(|t| t.lines().next())
         .unwrap_or_else(|| panic!("no PEAK line in {text}"));
-    let v: Vec<f64> = line.split_whitespace().map(|t| t.parse().unwrap()).collect();
+    let v: Vec<f64> = line
+        .split_whitespace()
+        .map(|t| t.parse().unwrap())
+        .collect();
     (v[0] / 1024.0, v[1] / 1024.0)
 }
 
@@ -116,7 +129,10 @@ fn stage_1_peak_memory_is_within_1_5x_of_stage_2() {
     eprintln!("Stage 2: {b2:.1} -> {p2:.1} MB; Stage 1: {b1:.1} -> {p1:.1} MB");
     // The distance cache alone is 16 MB: Stage 2 must have held it.
     assert!(p2 - b2 > 15.0, "Stage 2 grew only {:.1} MB", p2 - b2);
-    assert!(p1 <= 1.5 * p2, "Stage 1 peak {p1:.1} MB > 1.5 x Stage 2's {p2:.1} MB");
+    assert!(
+        p1 <= 1.5 * p2,
+        "Stage 1 peak {p1:.1} MB > 1.5 x Stage 2's {p2:.1} MB"
+    );
     assert!(
         p1 - b1 <= 1.5 * (p2 - b2),
         "Stage 1 grew {:.1} MB > 1.5 x Stage 2's {:.1} MB",

@@ -168,10 +168,14 @@ pub fn estimate(s: &CostSpec) -> JobCost {
                     // fits on all of it.
                     let all_rows = residual_rows(s.method, Objective::Positions, s.rows, s.pairs);
                     t += 2.0 * jac_pass(all_rows, s.rows, f + extra);
-                    t += AUTO_WIDEN_SCORES
-                        * (STAGE2_PASSES * jac_pass(all_rows, s.rows, f + extra));
+                    t +=
+                        AUTO_WIDEN_SCORES * (STAGE2_PASSES * jac_pass(all_rows, s.rows, f + extra));
                     pass = pass.max(jac_pass(all_rows, s.rows, f + extra));
-                    pass = pass.max(jac_pass(rows2, s.rows, variables(s.method, s.objective, full)));
+                    pass = pass.max(jac_pass(
+                        rows2,
+                        s.rows,
+                        variables(s.method, s.objective, full),
+                    ));
                     f
                 }
                 None => s.params as f64,
@@ -368,7 +372,10 @@ mod tests {
         let r = large.total_gop / small.total_gop;
         assert!((14.0..17.0).contains(&r), "{r}");
         let pos = estimate(&spec(800, CostStage::Identify, Objective::Positions));
-        assert!(pos.total_gop * 30.0 < large.total_gop, "{pos:?} vs {large:?}");
+        assert!(
+            pos.total_gop * 30.0 < large.total_gop,
+            "{pos:?} vs {large:?}"
+        );
         let assess = |starts| CostStage::Assess {
             starts,
             objective: Objective::Positions,
@@ -383,7 +390,10 @@ mod tests {
         auto.auto = Some(27);
         assert!(estimate(&auto).total_gop > 20.0 * pos.total_gop);
         auto.drop_outliers = true;
-        assert!(estimate(&auto).total_gop > estimate(&spec(800, CostStage::Identify, Objective::Positions)).total_gop);
+        assert!(
+            estimate(&auto).total_gop
+                > estimate(&spec(800, CostStage::Identify, Objective::Positions)).total_gop
+        );
     }
 
     #[test]

@@ -19,7 +19,12 @@ fn sim_csv(points: usize, seed: u64) -> String {
     spec.validation_points = 0;
     let s = simulate(&robot, &spec).unwrap();
     let mut out = String::from("q1,q2,q3,q4,q5,q6,x,y,z\n");
-    for (q, p) in s.calibration.q.chunks(6).zip(s.calibration.values.chunks(3)) {
+    for (q, p) in s
+        .calibration
+        .q
+        .chunks(6)
+        .zip(s.calibration.values.chunks(3))
+    {
         let q: Vec<String> = q.iter().map(|v| format!("{:.6}", v.to_degrees())).collect();
         out += &format!("{},{:.5},{:.5},{:.5}\n", q.join(","), p[0], p[1], p[2]);
     }
@@ -54,13 +59,20 @@ async fn a_job_above_the_cost_limit_is_refused_with_the_cheaper_ways_and_each_of
     let resp = app.post_json("/api/jobs", &job(id, heavy.clone())).await;
     assert_eq!(resp.status(), 422);
     let msg = error_of(resp).await;
-    assert!(msg.contains("above the limit of 20") && msg.contains("--max-job-cost"), "{msg}");
+    assert!(
+        msg.contains("above the limit of 20") && msg.contains("--max-job-cost"),
+        "{msg}"
+    );
     assert!(msg.contains("positions objective"), "{msg}");
     let starts = number_after(&msg, "at most");
     assert!((2..50).contains(&starts), "{msg}");
     let points = number_before(&msg, " points (of 1500)");
     assert!((10..1500).contains(&points), "{msg}");
-    assert_eq!(app.job_count().await, 0, "nothing is stored for a refused job");
+    assert_eq!(
+        app.job_count().await,
+        0,
+        "nothing is stored for a refused job"
+    );
 
     // Each way the message names is accepted.
     let mut fewer_starts = heavy.clone();
@@ -83,10 +95,22 @@ async fn a_job_above_the_cost_limit_is_refused_with_the_cheaper_ways_and_each_of
 async fn the_real_data_sets_pass_the_default_cost_limit_with_default_jobs() {
     let dir = std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/real"));
     let sets = [
-        ("abb-irb120-faro/robot_smr1.json", "abb-irb120-faro/smr1_data.csv"),
-        ("abb-irb120-faro/robot_smr1.json", "abb-irb120-faro/smr1_validate.csv"),
-        ("meca500-faro-2023-06/robot.json", "meca500-faro-2023-06/data.csv"),
-        ("meca500-faro-2023-06/robot.json", "meca500-faro-2023-06/validate.csv"),
+        (
+            "abb-irb120-faro/robot_smr1.json",
+            "abb-irb120-faro/smr1_data.csv",
+        ),
+        (
+            "abb-irb120-faro/robot_smr1.json",
+            "abb-irb120-faro/smr1_validate.csv",
+        ),
+        (
+            "meca500-faro-2023-06/robot.json",
+            "meca500-faro-2023-06/data.csv",
+        ),
+        (
+            "meca500-faro-2023-06/robot.json",
+            "meca500-faro-2023-06/validate.csv",
+        ),
     ];
     let requests = [
         json!({ "model": "dh-" }),
@@ -128,12 +152,19 @@ async fn a_job_past_max_job_secs_fails_with_time_limit_and_its_worker_takes_the_
     let done = app.wait_finished(slow).await;
     assert_eq!(done["status"], "failed", "{done}");
     let err = done["error"].as_str().unwrap();
-    assert!(err.starts_with("time limit") && err.contains("1 s (--max-job-secs)"), "{err}");
+    assert!(
+        err.starts_with("time limit") && err.contains("1 s (--max-job-secs)"),
+        "{err}"
+    );
     assert!(done["result"].is_null());
     // The one worker is free again: the queued job runs to its end.
     let after = app.wait_finished(next).await;
     assert_eq!(after["status"], "succeeded", "{after}");
-    assert!(started.elapsed() < Duration::from_secs(20), "{:?}", started.elapsed());
+    assert!(
+        started.elapsed() < Duration::from_secs(20),
+        "{:?}",
+        started.elapsed()
+    );
 }
 
 /// Cancels `body` once it is running (and, with `after_progress`, has reported progress), and
@@ -218,5 +249,8 @@ fn cancel_is_seen_promptly_in_every_phase_of_a_stage_2_job() {
             Err(e) => panic!("at {at:?}: {e}"),
         }
     }
-    assert!(cut >= 4, "only {cut} of 7 runs were cut (whole run {whole:?})");
+    assert!(
+        cut >= 4,
+        "only {cut} of 7 runs were cut (whole run {whole:?})"
+    );
 }
