@@ -497,3 +497,38 @@ fn pseudo_inverse(h: &DMatrix<f64>) -> Option<DMatrix<f64>> {
         inv[(a, c)] / (d[a] * d[c])
     }))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::params::ModelKind;
+    use crate::calib::robots::find_preset;
+    use crate::calib::synth::{SimSpec, simulate};
+
+    #[test]
+    fn the_point_by_point_gram_matches_j_t_b_times_its_transpose() {
+        let robot = find_preset("HP20D").unwrap();
+        let mut spec = SimSpec::new(Method::ThreeD, 60, 0.05, 4);
+        spec.validation_points = 0;
+        let s = simulate(&robot, &spec).unwrap();
+        // Repeated readings too: their pairs are no residuals.
+        let mut q = s.calibration.q.clone();
+        let mut v = s.calibration.values.clone();
+        q.extend_from_slice(&s.calibration.q[..12]);
+        v.extend(s.calibration.values[..6].iter().map(|x| x + 0.01));
+        let meas = Measurements::three_d(6, q, v);
+        let sel = crate::calib::params::build_model(&robot, ModelKind::DhMinus, true).selection;
+        let mut p = Problem::new(robot.geometry(), sel.indices.clone(), meas);
+        let x: Vec<f64> = (0..sel.len()).map(|k| 1e-3 * (k as f64 - 3.0)).collect();
+        let dim = p.dim();
+        let jtb = p.jt_b(&x).unwrap();
+        let jtb = DMatrix::from_row_slice(dim, jtb.len() / dim, &jtb);
+        let want = &jtb * jtb.transpose();
+        let got = DMatrix::from_row_slice(dim, dim, &p.jtb_gram(&x).unwrap());
+        let scale = want.abs().max();
+        assert!(
+            (&got - &want).abs().max() <= 1e-10 * scale,
+            "{got} vs {want}"
+        );
+    }
+}
