@@ -60,6 +60,13 @@ pub struct ServeArgs {
         default_value_t = 30
     )]
     pub request_timeout_secs: u64,
+    /// Largest estimated cost of a job, in Gop (1e9 operations; see `calib::cost`): a job
+    /// above it is refused with 422 naming the cheaper ways to run it.
+    #[arg(long, env = "KINCAL_MAX_JOB_COST", default_value_t = crate::calib::cost::DEFAULT_MAX_JOB_GOP)]
+    pub max_job_cost: f64,
+    /// Seconds a job may run; past them it fails with "time limit" and frees its worker.
+    #[arg(long, env = "KINCAL_MAX_JOB_SECS", default_value_t = 3600.0)]
+    pub max_job_secs: f64,
 }
 
 impl ServeArgs {
@@ -90,6 +97,12 @@ impl ServeArgs {
         self.keep_days
             .filter(|d| d.is_finite() && *d > 0.0)
             .map(|d| Duration::from_secs_f64((d * 86_400.0).min(1e12)))
+    }
+
+    /// The time limit of one job (`--max-job-secs`; 0 or less means none).
+    pub fn job_time_limit(&self) -> Option<Duration> {
+        (self.max_job_secs > 0.0 && self.max_job_secs.is_finite())
+            .then(|| Duration::from_secs_f64(self.max_job_secs.min(1e9)))
     }
 
     pub fn lease(&self) -> Duration {

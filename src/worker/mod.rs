@@ -61,6 +61,8 @@ struct Ctx {
     /// `--keep-days`: finished jobs older than this are deleted.
     keep: Option<Duration>,
     stop: watch::Receiver<bool>,
+    /// `--max-job-secs`.
+    time_limit: Option<Duration>,
 }
 
 /// A running worker; `stop` ends it after in-flight jobs stop (they go back to the queue).
@@ -92,6 +94,7 @@ impl Worker {
             max_attempts: cfg.max_attempts.max(1),
             keep: cfg.keep(),
             stop: stop_rx.clone(),
+            time_limit: cfg.job_time_limit(),
         };
         init_compute_pool();
         // A failure here (a read-only or full database) is not fatal: the sweep tries again.
