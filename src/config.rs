@@ -47,6 +47,26 @@ pub struct ServeArgs {
         default_value_t = 30
     )]
     pub request_timeout_secs: u64,
+    /// Seconds a client has to send a request's headers (an idle keep-alive connection is
+    /// closed after as long); the connection is closed without an answer past it.
+    #[arg(long = "header-read-timeout", env = "KINCAL_HEADER_READ_TIMEOUT", default_value_t = 30.0)]
+    pub header_read_timeout_secs: f64,
+    /// Seconds an upload (headers and body) may take before it is answered with 408.
+    #[arg(long = "upload-timeout", env = "KINCAL_UPLOAD_TIMEOUT", default_value_t = 300.0)]
+    pub upload_timeout_secs: f64,
+    /// Connections served at once; one more is answered 503 and closed.
+    #[arg(long, env = "KINCAL_MAX_CONNECTIONS", default_value_t = 512)]
+    pub max_connections: usize,
+    /// Synchronous computations (/correct, /validate, exports, reports) run at once (503 beyond
+    /// it); defaults to the number of cores.
+    #[arg(long, env = "KINCAL_MAX_SYNC_COMPUTE")]
+    pub max_sync_compute: Option<usize>,
+    /// Most targets one /correct request may carry (about 1 s of work at the default).
+    #[arg(long, env = "KINCAL_MAX_TARGETS", default_value_t = crate::post::DEFAULT_MAX_TARGETS)]
+    pub max_targets: usize,
+    /// Largest JSON request body in bytes (413 beyond it); uploads have --upload-limit.
+    #[arg(long, env = "KINCAL_JSON_LIMIT", default_value_t = 1024 * 1024)]
+    pub json_limit: usize,
 }
 
 impl ServeArgs {
@@ -65,6 +85,20 @@ impl ServeArgs {
         self.workers
             .filter(|&n| n > 0)
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }
+
+    pub fn sync_compute_slots(&self) -> usize {
+        self.max_sync_compute
+            .filter(|&n| n > 0)
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }
+
+    pub fn header_read_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.header_read_timeout_secs.clamp(0.05, 86_400.0))
+    }
+
+    pub fn upload_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.upload_timeout_secs.clamp(0.05, 86_400.0))
     }
 
     pub fn lease(&self) -> Duration {

@@ -7,12 +7,13 @@ use crate::calib::export::{PULSE_CONVENTION, dh_table, home_pulses, to_urdf};
 use crate::calib::kinematics::Geometry;
 use crate::calib::metrics::{per_test, validate_1d, validate_3d};
 use crate::calib::params::Method;
-use crate::calib::robots::{Robot, RobotSpec};
+use crate::calib::robots::{MAX_ANGLE_DEG, MAX_LENGTH_MM, Robot, RobotSpec, check_magnitude};
 use crate::dataset::Dataset;
 use crate::run::RunError;
 use nalgebra::Vector3;
 use serde::Deserialize;
 use serde_json::{Value, json};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 fn invalid(m: impl Into<String>) -> RunError {
     RunError::Invalid(m.into())
@@ -122,8 +123,19 @@ pub enum ExportFormat {
 }
 
 impl ExportFormat {
+    /// The format's name, as `parse` takes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            ExportFormat::Json => "json",
+            ExportFormat::Csv => "csv",
+            ExportFormat::Urdf => "urdf",
+            ExportFormat::Pulses => "pulses",
+        }
+    }
+
+    /// A format by name, in any letter case; nothing else (no spaces or control characters).
     pub fn parse(s: &str) -> Option<Self> {
-        match s.trim().to_ascii_lowercase().as_str() {
+        match s.to_ascii_lowercase().as_str() {
             "json" => Some(ExportFormat::Json),
             "csv" => Some(ExportFormat::Csv),
             "urdf" => Some(ExportFormat::Urdf),
@@ -183,23 +195,43 @@ pub struct TargetSpec {
     pub q: Option<Vec<f64>>,
 }
 
-/// Largest number of targets one request may correct.
+/// Largest number of targets one CLI call may correct.
 pub const MAX_TARGETS: usize = 10_000;
+/// The service's default cap on targets per request: about 1 s of work (see the README).
+pub const DEFAULT_MAX_TARGETS: usize = 1_000;
 
 /// Joint values to command to the nominal controller so the real robot reaches each target.
 pub fn correct(result: &Value, nominal: &Robot, targets: &[TargetSpec]) -> Result<Value, RunError> {
+    correct_with(result, nominal, targets, MAX_TARGETS, &AtomicBool::new(false))
+}
+
+/// `correct` with a cap on the number of targets, stopping with `Cancelled` once `cancel` is set
+/// (it is read before each target).
+pub fn correct_with(
+    result: &Value,
+    nominal: &Robot,
+    targets: &[TargetSpec],
+    max_targets: usize,
+    cancel: &AtomicBool,
+) -> Result<Value, RunError> {
     let cal = calibrated_geometry(result, nominal)?;
     let nom = nominal.geometry();
-    if targets.is_empty() || targets.len() > MAX_TARGETS {
+    if targets.is_empty() || targets.len() > max_targets {
         return Err(invalid(format!(
-            "give 1 to {MAX_TARGETS} targets, got {}",
+            "targets: give 1 to {max_targets} targets, got {}",
             targets.len()
         )));
     }
     let settings = IkSettings::default();
     let n = nominal.joints();
+    for (i, t) in targets.iter().enumerate() {
+        check_target(t, n).map_err(|m| invalid(format!("target {}: {m}", i + 1)))?;
+    }
     let mut out = Vec::with_capacity(targets.len());
     for (i, t) in targets.iter().enumerate() {
+        if cancel.load(Ordering::Relaxed) {
+            return Err(RunError::Cancelled);
+        }
         let at = |m: String| invalid(format!("target {}: {m}", i + 1));
         let c = match (&t.q, t.x, t.y, t.z) {
             (Some(q), None, None, None) => {
@@ -226,6 +258,34 @@ pub fn correct(result: &Value, nominal: &Robot, targets: &[TargetSpec]) -> Resul
         out.push(serde_json::to_value(c).unwrap_or(Value::Null));
     }
     Ok(json!({ "robot": nominal.name, "corrections": out }))
+}
+
+/// Magnitudes and lengths of one target: positions within `MAX_LENGTH_MM`, angles within
+/// `MAX_ANGLE_DEG`, `q` and `seed` one value per joint.
+fn check_target(t: &TargetSpec, joints: usize) -> Result<(), String> {
+    for (f, v) in [("x", t.x), ("y", t.y), ("z", t.z)] {
+        if let Some(v) = v {
+            check_magnitude(f, v, MAX_LENGTH_MM, "mm")?;
+        }
+    }
+    for (f, v) in [("rx", t.rx), ("ry", t.ry), ("rz", t.rz)] {
+        if let Some(v) = v {
+            check_magnitude(f, v, MAX_ANGLE_DEG, "degrees")?;
+        }
+    }
+    for (f, list) in [("q", &t.q), ("seed", &t.seed)] {
+        let Some(list) = list else { continue };
+        if list.len() != joints {
+            return Err(format!(
+                "{f} has {} values but the robot has {joints} joints",
+                list.len()
+            ));
+        }
+        for (k, v) in list.iter().enumerate() {
+            check_magnitude(&format!("{f}[{}]", k + 1), *v, MAX_ANGLE_DEG, "degrees")?;
+        }
+    }
+    Ok(())
 }
 
 /// Reads targets from CSV: `x,y,z[,rx,ry,rz][,q1..qn]` (the q columns are the seed) or `q1..qn`.

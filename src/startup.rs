@@ -3,8 +3,12 @@
 use crate::config::ServeArgs;
 use crate::http::{self, AppState};
 use crate::worker::{Queue, Worker};
+use hyper_util::rt::TokioIo;
+use hyper_util::service::TowerToHyperService;
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::net::TcpListener;
+use tokio::sync::{Semaphore, watch};
 
 pub struct Application {
     port: u16,
@@ -20,11 +24,13 @@ impl Application {
         let pool = crate::db::connect(&args.db).await?;
         let queue = Arc::new(Queue::default());
         let worker = Worker::start(pool.clone(), queue.clone(), &args).await?;
+        let compute = Arc::new(http::compute::Compute::new(args.sync_compute_slots()));
         let state = AppState {
             pool,
             config: Arc::new(args),
             queue,
             job_views: Default::default(),
+            compute,
         };
         let router = http::app(state.clone())?;
         let listener = TcpListener::bind(state.config.addr).await?;
@@ -50,22 +56,112 @@ impl Application {
     pub async fn run_until_stopped(self) -> anyhow::Result<()> {
         let addr = self.listener.local_addr()?;
         tracing::info!(%addr, "listening");
-        use axum::serve::ListenerExt;
-        // No Nagle: a response written in pieces (headers, then a file or a large body) must
-        // not wait for the client's delayed ACK (a 40 ms stall per such response otherwise).
-        let listener = self.listener.tap_io(|tcp| {
-            if let Err(e) = tcp.set_nodelay(true) {
-                tracing::debug!(error = %e, "could not set TCP_NODELAY");
-            }
-        });
-        axum::serve(listener, self.router)
-            .with_graceful_shutdown(shutdown_signal())
-            .await?;
+        let limits = ConnLimits {
+            header_read_timeout: self.state.config.header_read_timeout(),
+            max_connections: self.state.config.max_connections.max(1),
+        };
+        serve_connections(self.listener, self.router, limits, shutdown_signal()).await;
         tracing::info!("shutting down");
         self.worker.stop().await;
         self.state.pool.close().await;
         Ok(())
     }
+}
+
+/// What the accept loop enforces on every connection.
+struct ConnLimits {
+    header_read_timeout: Duration,
+    max_connections: usize,
+}
+
+/// The accept loop (axum::serve has no header-read timer and no connection cap): HTTP/1.1 with
+/// hyper's header-read timeout, at most `max_connections` at once (one more gets a 503 and is
+/// closed), and a graceful drain once `stop` resolves.
+async fn serve_connections(
+    listener: TcpListener,
+    router: axum::Router,
+    limits: ConnLimits,
+    stop: impl std::future::Future<Output = ()>,
+) {
+    let slots = Arc::new(Semaphore::new(limits.max_connections));
+    let mut builder = hyper::server::conn::http1::Builder::new();
+    builder
+        .timer(hyper_util::rt::TokioTimer::new())
+        .header_read_timeout(limits.header_read_timeout)
+        .keep_alive(true);
+    let builder = Arc::new(builder);
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let mut stop = std::pin::pin!(stop);
+    loop {
+        let (tcp, peer) = tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok(a) => a,
+                Err(e) => {
+                    // EMFILE and friends: back off instead of spinning.
+                    tracing::warn!(error = %e, "accept failed");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+            _ = &mut stop => break,
+        };
+        // No Nagle: a response written in pieces (headers, then a file or a large body) must
+        // not wait for the client's delayed ACK (a 40 ms stall per such response otherwise).
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::debug!(error = %e, "could not set TCP_NODELAY");
+        }
+        let Ok(permit) = slots.clone().try_acquire_owned() else {
+            tracing::warn!(%peer, cap = limits.max_connections, "connection cap reached");
+            tokio::spawn(refuse(tcp));
+            continue;
+        };
+        let service = TowerToHyperService::new(router.clone());
+        let builder = builder.clone();
+        let mut stop_rx = stop_rx.clone();
+        tokio::spawn(async move {
+            let conn = builder.serve_connection(TokioIo::new(tcp), service);
+            let mut conn = std::pin::pin!(conn);
+            tokio::select! {
+                r = conn.as_mut() => {
+                    if let Err(e) = r {
+                        tracing::debug!(%peer, error = %e, "connection ended");
+                    }
+                    drop(permit);
+                    return;
+                }
+                _ = stop_rx.wait_for(|s| *s) => {}
+            }
+            conn.as_mut().graceful_shutdown();
+            let _ = conn.await;
+            drop(permit);
+        });
+    }
+    drop(listener);
+    let _ = stop_tx.send(true);
+    // Every connection hands its slot back when it ends: holding all of them means drained.
+    let all = u32::try_from(limits.max_connections).unwrap_or(u32::MAX);
+    let drained = tokio::time::timeout(DRAIN, slots.acquire_many(all)).await;
+    if drained.is_err() {
+        tracing::warn!("connections still open after {DRAIN:?}; stopping anyway");
+    }
+}
+
+/// How long a shutdown waits for open requests to finish.
+const DRAIN: Duration = Duration::from_secs(60);
+
+/// Answers a connection over the cap with a 503 and closes it.
+async fn refuse(mut tcp: tokio::net::TcpStream) {
+    use tokio::io::AsyncWriteExt;
+    let body = r#"{"error":"too many connections to this server; retry shortly"}"#;
+    let resp = format!(
+        "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\nretry-after: 1\r\nconnection: close\r\ncontent-length: {}\r\n\r\n{body}",
+        body.len()
+    );
+    let write = async {
+        tcp.write_all(resp.as_bytes()).await?;
+        tcp.shutdown().await
+    };
+    let _ = tokio::time::timeout(Duration::from_secs(1), write).await;
 }
 
 /// The entry point of `kincal serve`.

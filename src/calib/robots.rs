@@ -94,6 +94,27 @@ pub struct RobotSpec {
 
 /// Largest number of joints a robot file may have.
 pub const MAX_JOINTS: usize = 12;
+/// Largest length anywhere at an interface (a DH length, a tool offset, a measured
+/// coordinate, a target), in mm: 100 m, far beyond any robot cell.
+pub const MAX_LENGTH_MM: f64 = 100_000.0;
+/// Largest angle anywhere at an interface (a DH angle, a joint reading, an orientation), in
+/// degrees: ten turns.
+pub const MAX_ANGLE_DEG: f64 = 3_600.0;
+/// Largest axis resolution, in pulses per revolution.
+pub const MAX_PULSES_PER_REV: f64 = 1e9;
+
+/// Checks that `v` is finite and within `limit` in magnitude; the error names `what`.
+pub fn check_magnitude(what: &str, v: f64, limit: f64, unit: &str) -> Result<(), String> {
+    if !v.is_finite() {
+        return Err(format!("{what} is not a finite number"));
+    }
+    if v.abs() > limit {
+        return Err(format!(
+            "{what} is {v}, beyond the limit of \u{b1}{limit} {unit}"
+        ));
+    }
+    Ok(())
+}
 
 impl RobotSpec {
     /// Checks the description and converts it to core units; the error names the field.
@@ -110,16 +131,11 @@ impl RobotSpec {
         }
         let mut rows = Vec::with_capacity(self.joints.len());
         for (i, j) in self.joints.iter().enumerate() {
-            for (field, v) in [
-                ("d", j.d),
-                ("a", j.a),
-                ("alpha", j.alpha),
-                ("theta", j.theta),
-            ] {
-                if !v.is_finite() {
-                    return Err(format!("joint {} {field} is not a finite number", i + 1));
-                }
-            }
+            let at = |f: &str| format!("joint {} {f}", i + 1);
+            check_magnitude(&at("d"), j.d, MAX_LENGTH_MM, "mm")?;
+            check_magnitude(&at("a"), j.a, MAX_LENGTH_MM, "mm")?;
+            check_magnitude(&at("alpha"), j.alpha, MAX_ANGLE_DEG, "degrees")?;
+            check_magnitude(&at("theta"), j.theta, MAX_ANGLE_DEG, "degrees")?;
             rows.push(DhRow {
                 d: j.d,
                 a: j.a,
@@ -128,17 +144,11 @@ impl RobotSpec {
             });
         }
         let t = &self.tool;
-        for (field, v) in [
-            ("x", t.x),
-            ("y", t.y),
-            ("z", t.z),
-            ("rx", t.rx),
-            ("ry", t.ry),
-            ("rz", t.rz),
-        ] {
-            if !v.is_finite() {
-                return Err(format!("tool {field} is not a finite number"));
-            }
+        for (field, v) in [("x", t.x), ("y", t.y), ("z", t.z)] {
+            check_magnitude(&format!("tool {field}"), v, MAX_LENGTH_MM, "mm")?;
+        }
+        for (field, v) in [("rx", t.rx), ("ry", t.ry), ("rz", t.rz)] {
+            check_magnitude(&format!("tool {field}"), v, MAX_ANGLE_DEG, "degrees")?;
         }
         if let Some(p) = &self.pulses_per_rev {
             if p.len() != rows.len() {
@@ -150,6 +160,12 @@ impl RobotSpec {
             }
             if let Some(i) = p.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
                 return Err(format!("pulses_per_rev of axis {} must be positive", i + 1));
+            }
+            if let Some(i) = p.iter().position(|v| *v > MAX_PULSES_PER_REV) {
+                return Err(format!(
+                    "pulses_per_rev of axis {} is beyond the limit of {MAX_PULSES_PER_REV}",
+                    i + 1
+                ));
             }
         }
         Ok(Robot {

@@ -167,9 +167,10 @@ pub async fn create_dataset(
         positions: up.positions.as_ref().map(|p| p.to_vec()),
         options: opts.clone(),
     };
-    let data = tokio::task::spawn_blocking(move || source.parse(max_rows))
-        .await
-        .map_err(|e| anyhow::anyhow!("CSV parser task failed: {e}"))?
+    let data = state
+        .compute
+        .run("the CSV parser", move |_| source.parse(max_rows))
+        .await?
         .map_err(ApiError::Csv)?;
     let row = db::datasets::insert_with(
         &state.pool,
@@ -314,9 +315,12 @@ pub async fn get_dataset_csv(
     let csv = if source.positions.is_none() && source.options.is_default() {
         source.data
     } else {
-        tokio::task::spawn_blocking(move || source.parse(usize::MAX).map(|d| d.to_csv()))
-            .await
-            .map_err(|e| anyhow::anyhow!("CSV conversion task failed: {e}"))?
+        state
+            .compute
+            .run("the CSV conversion", move |_| {
+                source.parse(usize::MAX).map(|d| d.to_csv())
+            })
+            .await?
             .map_err(ApiError::Csv)?
             .into_bytes()
     };

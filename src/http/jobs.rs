@@ -151,14 +151,15 @@ pub async fn create_job(
     let robot = robots::resolve(&state.pool, req.spec.robot.as_ref()).await?;
     let robot_json = serde_json::to_string(&robot.to_spec()).map_err(anyhow::Error::from)?;
     let spec = req.spec.clone();
-    tokio::task::spawn_blocking(move || -> Result<(), String> {
-        request::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
-            .map(|_| ())
-            .map_err(|e| e.to_string())
-    })
-    .await
-    .map_err(|e| anyhow::anyhow!("validating the job failed: {e}"))?
-    .map_err(ApiError::Unprocessable)?;
+    state
+        .compute
+        .run("validating the job", move |_| -> Result<(), String> {
+            request::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        })
+        .await?
+        .map_err(ApiError::Unprocessable)?;
 
     let request_json = serde_json::to_string(&body).map_err(anyhow::Error::from)?;
     let new = db::jobs::NewJob {

@@ -1,5 +1,6 @@
 //! The HTTP side: one router per resource, merged here with auth, timeouts, CORS and static files.
 
+pub mod compute;
 pub mod datasets;
 pub mod error;
 pub mod health;
@@ -12,8 +13,8 @@ pub mod robots;
 use crate::config::ServeArgs;
 use crate::worker::Queue;
 use axum::Router;
-use axum::extract::{Request, State};
-use axum::http::{HeaderValue, Method, StatusCode, header};
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::http::{HeaderName, HeaderValue, Method, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::Response;
 use error::ApiError;
@@ -33,6 +34,8 @@ pub struct AppState {
     pub queue: Arc<Queue>,
     /// Rendered job views, so that polling costs no database round trip.
     pub job_views: Arc<job_views::JobViews>,
+    /// The bounded low-priority pool of the synchronous computations.
+    pub compute: Arc<compute::Compute>,
 }
 
 pub fn app(state: AppState) -> anyhow::Result<Router> {
@@ -46,11 +49,18 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
         .merge(health::router())
         .merge(openapi::router())
         .route("/api/{*rest}", axum::routing::any(api_not_found))
+        .layer(DefaultBodyLimit::max(cfg.json_limit))
+        .layer(middleware::from_fn_with_state(state.clone(), json_limit))
         .layer(TimeoutLayer::with_status_code(
             StatusCode::REQUEST_TIMEOUT,
             timeout,
         ))
-        .merge(datasets::upload_router(cfg.upload_limit))
+        .merge(
+            datasets::upload_router(cfg.upload_limit).layer(TimeoutLayer::with_status_code(
+                StatusCode::REQUEST_TIMEOUT,
+                cfg.upload_timeout(),
+            )),
+        )
         .layer(middleware::from_fn_with_state(state.clone(), require_token));
     let mut app = api
         .fallback_service(ServeDir::new(&cfg.static_dir))
@@ -65,11 +75,39 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
                 .allow_origin(origin)
                 .allow_methods([Method::GET, Method::POST, Method::DELETE])
                 .allow_headers([header::AUTHORIZATION, header::CONTENT_TYPE])
-                .expose_headers([header::LOCATION]),
+                .expose_headers([
+                    header::LOCATION,
+                    header::RETRY_AFTER,
+                    HeaderName::from_static(NEXT_CURSOR),
+                ]),
         );
     }
     Ok(app)
 }
+
+/// A body announced larger than `--json-limit` is refused before it is read, naming the cap
+/// (a chunked one is cut off by `DefaultBodyLimit` when it gets there).
+async fn json_limit(
+    State(state): State<AppState>,
+    req: Request,
+    next: Next,
+) -> Result<Response, ApiError> {
+    let len = req
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    let limit = state.config.json_limit;
+    match len {
+        Some(n) if n > limit as u64 => Err(ApiError::PayloadTooLarge(format!(
+            "the request body has {n} bytes, more than this server's limit of {limit} bytes for JSON bodies (--json-limit)"
+        ))),
+        _ => Ok(next.run(req).await),
+    }
+}
+
+/// The response header of a list page that has a next page: pass it back as `?cursor=`.
+pub const NEXT_CURSOR: &str = "next-cursor";
 
 async fn api_not_found(method: Method, uri: axum::http::Uri) -> ApiError {
     ApiError::not_found(format!("no such endpoint: {method} {}", uri.path()))

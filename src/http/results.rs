@@ -26,7 +26,7 @@ pub fn router() -> Router<AppState> {
 fn run_err(e: RunError) -> ApiError {
     match e {
         RunError::Invalid(m) => ApiError::Unprocessable(m),
-        RunError::Cancelled => ApiError::Conflict("the job was cancelled".into()),
+        RunError::Cancelled => ApiError::Conflict("the computation was stopped".into()),
     }
 }
 
@@ -73,19 +73,27 @@ pub async fn export_job(
     q: Result<Query<ExportQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Response> {
     let Query(q) = q?;
-    let name = q.format.unwrap_or_else(|| "json".into());
-    let format = ExportFormat::parse(&name).ok_or_else(|| {
-        ApiError::BadRequest(format!(
-            "unknown format '{name}': use json, csv, urdf or pulses"
-        ))
-    })?;
+    let format = match q.format.as_deref() {
+        None => ExportFormat::Json,
+        Some(name) => ExportFormat::parse(name).ok_or_else(|| {
+            let shown: String = name.chars().take(40).collect::<String>().escape_debug().to_string();
+            ApiError::BadRequest(format!(
+                "format: unknown format \"{shown}\"; use one of json, csv, urdf, pulses"
+            ))
+        })?,
+    };
     let (result, robot) = finished(&state, &id).await?;
-    let (mime, body) = post::export(&result, &robot, format).map_err(run_err)?;
+    let (mime, body) = state
+        .compute
+        .run("the export", move |_| post::export(&result, &robot, format))
+        .await?
+        .map_err(run_err)?;
     let ext = match format {
         ExportFormat::Csv => "csv",
         ExportFormat::Urdf => "urdf",
         _ => "json",
     };
+    let name = format.name();
     let disposition = format!("attachment; filename=\"kincal-job-{id}-{name}.{ext}\"");
     Ok((
         [
@@ -106,16 +114,26 @@ pub struct CorrectRequest {
 }
 
 #[utoipa::path(post, path = "/api/jobs/{id}/correct", tag = "results", request_body = CorrectRequest,
-    responses((status = 200, description = "joint values to command"), (status = 404), (status = 409), (status = 422)))]
+    responses((status = 200, description = "joint values to command"), (status = 404), (status = 409), (status = 413), (status = 422), (status = 503)))]
 pub async fn correct_targets(
     State(state): State<AppState>,
     Path(id): Path<String>,
     ApiJson(body): ApiJson<CorrectRequest>,
 ) -> ApiResult<ApiJson<Value>> {
     let (result, robot) = finished(&state, &id).await?;
-    let out = tokio::task::spawn_blocking(move || post::correct(&result, &robot, &body.targets))
-        .await
-        .map_err(|e| anyhow::anyhow!("target correction failed: {e}"))?
+    let max = state.config.max_targets;
+    if body.targets.len() > max {
+        return Err(ApiError::PayloadTooLarge(format!(
+            "targets: {} targets, more than this server's limit of {max} per request (--max-targets); send them in several requests",
+            body.targets.len()
+        )));
+    }
+    let out = state
+        .compute
+        .run("target correction", move |cancel| {
+            post::correct_with(&result, &robot, &body.targets, max, cancel)
+        })
+        .await?
         .map_err(run_err)?;
     Ok(ApiJson(out))
 }
@@ -139,12 +157,13 @@ pub async fn validate_job(
         .ok_or_else(|| {
             ApiError::unprocessable(format!("no dataset with id {}", body.dataset_id))
         })?;
-    let out = tokio::task::spawn_blocking(move || -> Result<Value, ApiError> {
-        let data = csv.parse(usize::MAX).map_err(ApiError::Csv)?;
-        post::validate(&result, &robot, &data).map_err(run_err)
-    })
-    .await
-    .map_err(|e| anyhow::anyhow!("validation failed: {e}"))??;
+    let out = state
+        .compute
+        .run("validation", move |_| -> Result<Value, ApiError> {
+            let data = csv.parse(usize::MAX).map_err(ApiError::Csv)?;
+            post::validate(&result, &robot, &data).map_err(run_err)
+        })
+        .await??;
     Ok(ApiJson(out))
 }
 
@@ -158,12 +177,18 @@ pub async fn job_report(
     let row = db::jobs::get(&state.pool, id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
-    let parse = |s: &str| serde_json::from_str::<Value>(s).unwrap_or(Value::Null);
-    let doc = serde_json::json!({
-        "id": row.id, "status": row.status, "created_at": row.created_at,
-        "finished_at": row.finished_at, "error": row.error,
-        "request": parse(&row.request),
-        "result": row.result.as_deref().map(parse).unwrap_or(Value::Null),
-    });
-    Ok(Html(crate::html_report::job_report(&doc)))
+    let html = state
+        .compute
+        .run("the report", move |_| {
+            let parse = |s: &str| serde_json::from_str::<Value>(s).unwrap_or(Value::Null);
+            let doc = serde_json::json!({
+                "id": row.id, "status": row.status, "created_at": row.created_at,
+                "finished_at": row.finished_at, "error": row.error,
+                "request": parse(&row.request),
+                "result": row.result.as_deref().map(parse).unwrap_or(Value::Null),
+            });
+            crate::html_report::job_report(&doc)
+        })
+        .await?;
+    Ok(Html(html))
 }

@@ -150,7 +150,7 @@ async fn sweep_expired(ctx: &Ctx) {
 /// kernel preempts them at once whenever an HTTP or database thread wakes, so requests are
 /// answered promptly while solves saturate the cores, and a solve still gets every cycle the
 /// HTTP side leaves.
-fn lower_compute_priority() {
+pub(crate) fn lower_compute_priority() {
     use thread_priority::{
         NormalThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
         set_current_thread_priority, set_thread_priority_and_policy, thread_native_id,
