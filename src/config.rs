@@ -49,10 +49,18 @@ pub struct ServeArgs {
     pub request_timeout_secs: u64,
     /// Seconds a client has to send a request's headers (an idle keep-alive connection is
     /// closed after as long); the connection is closed without an answer past it.
-    #[arg(long = "header-read-timeout", env = "KINCAL_HEADER_READ_TIMEOUT", default_value_t = 30.0)]
+    #[arg(
+        long = "header-read-timeout",
+        env = "KINCAL_HEADER_READ_TIMEOUT",
+        default_value_t = 30.0
+    )]
     pub header_read_timeout_secs: f64,
     /// Seconds an upload (headers and body) may take before it is answered with 408.
-    #[arg(long = "upload-timeout", env = "KINCAL_UPLOAD_TIMEOUT", default_value_t = 300.0)]
+    #[arg(
+        long = "upload-timeout",
+        env = "KINCAL_UPLOAD_TIMEOUT",
+        default_value_t = 300.0
+    )]
     pub upload_timeout_secs: f64,
     /// Connections served at once; one more is answered 503 and closed.
     #[arg(long, env = "KINCAL_MAX_CONNECTIONS", default_value_t = 512)]

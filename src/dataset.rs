@@ -20,6 +20,7 @@ pub use paired::parse_paired;
 
 use crate::calib::objective::Measurements;
 use crate::calib::params::Method;
+use crate::calib::robots::MAX_LENGTH_MM;
 use rows::{Row, char_name, check_width, foreign_char, read_rows};
 use std::fmt;
 
@@ -337,6 +338,12 @@ fn build<'a>(
             let v = at.number(&names[c], mm, hint)?;
             if lay.kind == Method::OneD && v <= 0.0 {
                 return Err(at.error(format!("radial distance 'r' must be positive, got {v}")));
+            }
+            if v.abs() > MAX_LENGTH_MM {
+                return Err(at.error(format!(
+                    "'{}' value {v} mm is beyond the limit of +-{MAX_LENGTH_MM} mm: is the length unit right (mm, m or in)?",
+                    names[c]
+                )));
             }
             data.values.push(v);
         }

@@ -202,7 +202,13 @@ pub const DEFAULT_MAX_TARGETS: usize = 1_000;
 
 /// Joint values to command to the nominal controller so the real robot reaches each target.
 pub fn correct(result: &Value, nominal: &Robot, targets: &[TargetSpec]) -> Result<Value, RunError> {
-    correct_with(result, nominal, targets, MAX_TARGETS, &AtomicBool::new(false))
+    correct_with(
+        result,
+        nominal,
+        targets,
+        MAX_TARGETS,
+        &AtomicBool::new(false),
+    )
 }
 
 /// `correct` with a cap on the number of targets, stopping with `Cancelled` once `cancel` is set

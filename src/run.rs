@@ -16,11 +16,11 @@ use crate::calib::stage2::{self, CalibError, Stage2Input};
 use crate::dataset::Dataset;
 use crate::report;
 use crate::screen;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::sync::atomic::AtomicBool;
 
 /// Stage 2 (`identify`, the default) or Stage 1 (`assess`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Stage {
     #[default]
@@ -29,7 +29,7 @@ pub enum Stage {
 }
 
 /// A robot by preset/saved name, or given whole.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(untagged)]
 pub enum RobotRef {
     Name(String),
@@ -37,7 +37,7 @@ pub enum RobotRef {
 }
 
 /// What a client asks for; the same fields as the CLI's flags.
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct JobSpec {
     pub robot: Option<RobotRef>,

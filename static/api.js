@@ -10,6 +10,11 @@ export class ApiError extends Error {
 }
 
 async function request(method, path, body, headers = {}) {
+  return (await send(method, path, body, headers)).data;
+}
+
+/** `request` that also gives the response, for its headers. */
+async function send(method, path, body, headers = {}) {
   const init = { method, headers: { Accept: 'application/json', ...headers } };
   if (body instanceof FormData || typeof body === 'string') {
     init.body = body;
@@ -33,7 +38,22 @@ async function request(method, path, body, headers = {}) {
       `${res.status} ${res.statusText}`;
     throw new ApiError(res.status, String(msg), data);
   }
-  return data;
+  return { data, res };
+}
+
+/** Every page of a list: the server sends a page at a time, with the next page's cursor in the
+ *  `next-cursor` header (at most `maxPages` pages are read). */
+async function listAll(path, key, maxPages = 50) {
+  const items = [];
+  let cursor = null;
+  for (let i = 0; i < maxPages; i++) {
+    const url = cursor ? `${path}?cursor=${encodeURIComponent(cursor)}` : path;
+    const { data, res } = await send('GET', url);
+    items.push(...asList(data, key));
+    cursor = res.headers && res.headers.get ? res.headers.get('next-cursor') : null;
+    if (!cursor) break;
+  }
+  return items;
 }
 
 /** A list may come bare or wrapped ({robots:[...]}, {items:[...]}, ...). */
@@ -60,10 +80,10 @@ export function formatQuery(format) {
 }
 
 export const api = {
-  robots: () => request('GET', '/api/robots').then((d) => asList(d, 'robots')),
+  robots: () => listAll('/api/robots', 'robots'),
   robot: (name) => request('GET', `/api/robots/${encodeURIComponent(name)}`),
   saveRobot: (robot) => request('POST', '/api/robots', robot),
-  datasets: () => request('GET', '/api/datasets').then((d) => asList(d, 'datasets')),
+  datasets: () => listAll('/api/datasets', 'datasets'),
   /** One file; `format` {length_unit, angle_unit, delimiter, columns} goes in the query. */
   uploadDataset(file, name, format) {
     const form = new FormData();
@@ -79,6 +99,7 @@ export const api = {
     if (name) form.append('name', name);
     return request('POST', `/api/datasets${formatQuery(format)}`, form);
   },
+  /** The newest page of jobs (the table shows the newest 100). */
   jobs: () => request('GET', '/api/jobs').then((d) => asList(d, 'jobs')),
   job: (id) => request('GET', `/api/jobs/${encodeURIComponent(id)}`),
   submitJob: (body) => request('POST', '/api/jobs', body),

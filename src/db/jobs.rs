@@ -302,6 +302,26 @@ pub async fn recover(
     Ok(wrote(done)?.rows_affected())
 }
 
+/// One page of jobs, newest first: at most `limit` with an id below `before` (all when none).
+pub async fn list_page(
+    pool: &SqlitePool,
+    status: Option<&str>,
+    before: Option<i64>,
+    limit: i64,
+) -> sqlx::Result<Vec<JobRow>> {
+    sqlx::query_as(
+        "SELECT id, dataset_id, validation_dataset_id, status, request, seed, attempt, progress,
+                cancel_requested, error, NULL AS result, created_at, started_at, finished_at
+         FROM jobs WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR id < ?2)
+         ORDER BY id DESC LIMIT ?3",
+    )
+    .bind(status)
+    .bind(before)
+    .bind(limit)
+    .fetch_all(pool)
+    .await
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -38,3 +38,19 @@ pub async fn delete(pool: &SqlitePool, name: &str) -> sqlx::Result<bool> {
         .await?;
     Ok(done.rows_affected() == 1)
 }
+
+/// One page of saved robots by name: at most `limit` named after `after`.
+pub async fn list_page(
+    pool: &SqlitePool,
+    after: Option<&str>,
+    limit: i64,
+) -> sqlx::Result<Vec<RobotRow>> {
+    sqlx::query_as(
+        "SELECT name, spec, created_at FROM robots WHERE (?1 IS NULL OR name > ?1)
+         ORDER BY name LIMIT ?2",
+    )
+    .bind(after)
+    .bind(limit)
+    .fetch_all(pool)
+    .await
+}

@@ -70,7 +70,9 @@ impl Compute {
         }
         match rx.await {
             Ok(Ok(v)) => Ok(v),
-            Ok(Err(_)) | Err(_) => Err(anyhow::anyhow!("{what} failed (the computation panicked)").into()),
+            Ok(Err(_)) | Err(_) => {
+                Err(anyhow::anyhow!("{what} failed (the computation panicked)").into())
+            }
         }
     }
 }

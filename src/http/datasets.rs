@@ -280,11 +280,32 @@ fn clean_name(name: Option<String>) -> ApiResult<String> {
     })
 }
 
-#[utoipa::path(get, path = "/api/datasets", tag = "datasets",
-    responses((status = 200, body = [DatasetView])))]
-pub async fn list_datasets(State(state): State<AppState>) -> ApiResult<ApiJson<Vec<DatasetView>>> {
-    let rows = db::datasets::list(&state.pool).await?;
-    Ok(ApiJson(rows.into_iter().map(DatasetView::from).collect()))
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+pub struct PageQuery {
+    /// At most this many (default 100, at most 1000).
+    pub limit: Option<i64>,
+    /// The `next-cursor` header of the previous page.
+    pub cursor: Option<String>,
+}
+
+#[utoipa::path(get, path = "/api/datasets", tag = "datasets", params(PageQuery),
+    responses((status = 200, body = [DatasetView],
+        headers(("next-cursor" = String, description = "the cursor of the next page, when there is one"))),
+        (status = 400)))]
+pub async fn list_datasets(
+    State(state): State<AppState>,
+    q: Result<Query<PageQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Response> {
+    let Query(q) = q?;
+    let limit = super::page::limit(q.limit);
+    let before = super::page::id_cursor(q.cursor.as_deref())?;
+    let rows = db::datasets::list_page(&state.pool, before, limit + 1).await?;
+    Ok(super::page::respond(
+        rows,
+        limit,
+        |r| r.id.to_string(),
+        DatasetView::from,
+    ))
 }
 
 #[utoipa::path(get, path = "/api/datasets/{id}", tag = "datasets",

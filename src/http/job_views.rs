@@ -14,6 +14,8 @@ use std::time::{Duration, Instant};
 pub const FRESH: Duration = Duration::from_millis(50);
 /// Views kept at most; when full, the cache starts afresh (dead entries go first anyway).
 const CAPACITY: usize = 256;
+/// Bytes of views kept at most; a body larger than a sixteenth of it is not kept at all.
+const BYTES: usize = 32 * 1024 * 1024;
 
 struct View {
     writes: u64,
@@ -23,27 +25,45 @@ struct View {
 
 #[derive(Default)]
 pub struct JobViews {
-    views: Mutex<HashMap<i64, View>>,
+    views: Mutex<Views>,
+}
+
+#[derive(Default)]
+struct Views {
+    map: HashMap<i64, View>,
+    bytes: usize,
 }
 
 impl JobViews {
     /// The body of job `id`, if it was read after the `writes`-th job write and within `FRESH`.
     pub fn get(&self, id: i64, writes: u64, now: Instant) -> Option<Bytes> {
         let views = self.lock();
-        let v = views.get(&id)?;
+        let v = views.map.get(&id)?;
         (v.writes == writes && now.duration_since(v.read_at) < FRESH).then(|| v.body.clone())
     }
 
     /// Keeps `body`, read from the database after the `writes`-th job write, at `read_at`.
     pub fn put(&self, id: i64, writes: u64, read_at: Instant, body: Bytes) {
-        let mut views = self.lock();
-        if views.len() >= CAPACITY && !views.contains_key(&id) {
-            views.retain(|_, v| v.writes == writes && read_at.duration_since(v.read_at) < FRESH);
-            if views.len() >= CAPACITY {
-                views.clear();
+        if body.len() > BYTES / 16 {
+            return;
+        }
+        let mut guard = self.lock();
+        let views = &mut *guard;
+        if let Some(old) = views.map.remove(&id) {
+            views.bytes -= old.body.len();
+        }
+        if views.map.len() >= CAPACITY || views.bytes + body.len() > BYTES {
+            views
+                .map
+                .retain(|_, v| v.writes == writes && read_at.duration_since(v.read_at) < FRESH);
+            views.bytes = views.map.values().map(|v| v.body.len()).sum();
+            if views.map.len() >= CAPACITY || views.bytes + body.len() > BYTES {
+                views.map.clear();
+                views.bytes = 0;
             }
         }
-        views.insert(
+        views.bytes += body.len();
+        views.map.insert(
             id,
             View {
                 writes,
@@ -53,7 +73,7 @@ impl JobViews {
         );
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<i64, View>> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Views> {
         self.views.lock().unwrap_or_else(|e| e.into_inner())
     }
 }
@@ -82,6 +102,23 @@ mod tests {
         }
         cache.put(-1, 2, t0, Bytes::from_static(b"new"));
         assert!(cache.get(-1, 2, t0).is_some());
-        assert_eq!(cache.lock().len(), 1);
+        assert_eq!(cache.lock().map.len(), 1);
+    }
+
+    #[test]
+    fn the_cache_holds_a_bounded_number_of_bytes() {
+        let cache = JobViews::default();
+        let t0 = Instant::now();
+        let big = Bytes::from(vec![b' '; BYTES / 16]);
+        for id in 0..CAPACITY as i64 {
+            cache.put(id, 1, t0, big.clone());
+            assert!(cache.lock().bytes <= BYTES);
+        }
+        let views = cache.lock();
+        assert!(views.map.len() <= 16, "{} views", views.map.len());
+        assert_eq!(views.bytes, views.map.values().map(|v| v.body.len()).sum());
+        drop(views);
+        cache.put(-1, 1, t0, Bytes::from(vec![b' '; BYTES / 16 + 1]));
+        assert!(cache.get(-1, 1, t0).is_none(), "too large to keep");
     }
 }

@@ -2,7 +2,7 @@
 
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult, parse_id};
-use super::robots;
+use super::{page, robots};
 use crate::db::{self, jobs::JobRow};
 use crate::worker::request;
 use axum::Router;
@@ -19,7 +19,8 @@ use serde_json::Value;
 pub struct JobView {
     #[serde(flatten)]
     pub meta: JobMeta,
-    /// The request as submitted, with `seed` filled in.
+    /// The request as checked and stored (strings trimmed, absent fields left out), with
+    /// `seed` filled in.
     #[schema(value_type = Object)]
     pub request: Value,
     /// Exactly what `kincal calibrate --json` prints; null until the job succeeds (and in lists).
@@ -58,6 +59,8 @@ pub struct ListQuery {
     pub status: Option<String>,
     /// At most this many (default 100, at most 1000).
     pub limit: Option<i64>,
+    /// The `next-cursor` header of the previous page.
+    pub cursor: Option<String>,
 }
 
 const STATUSES: [&str; 5] = ["queued", "running", "succeeded", "failed", "cancelled"];
@@ -120,15 +123,15 @@ const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
     responses((status = 202, body = Submitted), (status = 422), (status = 429)))]
 pub async fn create_job(
     State(state): State<AppState>,
-    ApiJson(mut body): ApiJson<Value>,
+    ApiJson(body): ApiJson<Value>,
 ) -> ApiResult<Response> {
     let mut req = request::split(&body).map_err(ApiError::Unprocessable)?;
+    drop(body);
     let seed = match req.spec.seed {
         Some(s) => s,
         None => {
             let s = rand::thread_rng().gen_range(0..=MAX_AUTO_SEED);
             req.spec.seed = Some(s);
-            body["seed"] = Value::from(s);
             s
         }
     };
@@ -161,7 +164,8 @@ pub async fn create_job(
         .await?
         .map_err(ApiError::Unprocessable)?;
 
-    let request_json = serde_json::to_string(&body).map_err(anyhow::Error::from)?;
+    // The normalised request, not the body as sent (see `request::JobRequest::to_json`).
+    let request_json = serde_json::to_string(&req.to_json()).map_err(anyhow::Error::from)?;
     let new = db::jobs::NewJob {
         dataset_id: req.dataset_id,
         validation_dataset_id: req.validation_dataset_id,
@@ -196,11 +200,13 @@ pub async fn create_job(
 }
 
 #[utoipa::path(get, path = "/api/jobs", tag = "jobs", params(ListQuery),
-    responses((status = 200, body = [JobView]), (status = 400)))]
+    responses((status = 200, body = [JobView],
+        headers(("next-cursor" = String, description = "the cursor of the next page, when there is one"))),
+        (status = 400)))]
 pub async fn list_jobs(
     State(state): State<AppState>,
     q: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
-) -> ApiResult<ApiJson<Vec<JobView>>> {
+) -> ApiResult<Response> {
     let Query(q) = q?;
     if let Some(s) = q.status.as_deref()
         && !STATUSES.contains(&s)
@@ -210,9 +216,10 @@ pub async fn list_jobs(
             STATUSES.join(", ")
         )));
     }
-    let limit = q.limit.unwrap_or(100).clamp(1, 1000);
-    let rows = db::jobs::list(&state.pool, q.status.as_deref(), limit).await?;
-    Ok(ApiJson(rows.into_iter().map(view).collect()))
+    let limit = page::limit(q.limit);
+    let before = page::id_cursor(q.cursor.as_deref())?;
+    let rows = db::jobs::list_page(&state.pool, q.status.as_deref(), before, limit + 1).await?;
+    Ok(page::respond(rows, limit, |r| r.id.to_string(), view))
 }
 
 /// The stored job as a `JobView` body.

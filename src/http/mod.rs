@@ -7,6 +7,7 @@ pub mod health;
 pub mod job_views;
 pub mod jobs;
 pub mod openapi;
+pub mod page;
 pub mod results;
 pub mod robots;
 

@@ -76,7 +76,12 @@ pub async fn export_job(
     let format = match q.format.as_deref() {
         None => ExportFormat::Json,
         Some(name) => ExportFormat::parse(name).ok_or_else(|| {
-            let shown: String = name.chars().take(40).collect::<String>().escape_debug().to_string();
+            let shown: String = name
+                .chars()
+                .take(40)
+                .collect::<String>()
+                .escape_debug()
+                .to_string();
             ApiError::BadRequest(format!(
                 "format: unknown format \"{shown}\"; use one of json, csv, urdf, pulses"
             ))

@@ -7,11 +7,11 @@ use crate::calib::robots::{Robot, RobotSpec, find_preset, presets};
 use crate::db;
 use crate::run::RobotRef;
 use axum::Router;
-use axum::extract::{Path, State};
+use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use sqlx::SqlitePool;
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
@@ -121,27 +121,84 @@ pub async fn resolve(pool: &SqlitePool, r: Option<&RobotRef>) -> ApiResult<Robot
     }
 }
 
-#[utoipa::path(get, path = "/api/robots", tag = "robots",
-    responses((status = 200, body = [RobotSummary])))]
-pub async fn list_robots(State(state): State<AppState>) -> ApiResult<ApiJson<Vec<RobotSummary>>> {
-    let mut out: Vec<RobotSummary> = presets()
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+pub struct PageQuery {
+    /// At most this many (default 100, at most 1000).
+    pub limit: Option<i64>,
+    /// The `next-cursor` header of the previous page.
+    pub cursor: Option<String>,
+}
+
+/// A robot list's cursor: the last name shown, hex-encoded (names need not be ASCII).
+fn name_cursor(name: &str) -> String {
+    name.bytes().map(|b| format!("{b:02x}")).collect()
+}
+
+fn parse_name_cursor(c: &str) -> ApiResult<String> {
+    let bytes: Option<Vec<u8>> = (c.len() % 2 == 0)
+        .then(|| {
+            (0..c.len())
+                .step_by(2)
+                .map(|i| c.get(i..i + 2).and_then(|h| u8::from_str_radix(h, 16).ok()))
+                .collect()
+        })
+        .flatten();
+    bytes
+        .and_then(|b| String::from_utf8(b).ok())
+        .ok_or_else(|| super::page::bad_cursor(c))
+}
+
+/// The presets (in their fixed order), then the saved robots by name.
+#[utoipa::path(get, path = "/api/robots", tag = "robots", params(PageQuery),
+    responses((status = 200, body = [RobotSummary],
+        headers(("next-cursor" = String, description = "the cursor of the next page, when there is one"))),
+        (status = 400)))]
+pub async fn list_robots(
+    State(state): State<AppState>,
+    q: Result<Query<PageQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Response> {
+    let Query(q) = q?;
+    let limit = super::page::limit(q.limit);
+    let after = match q.cursor.as_deref().map(str::trim).filter(|c| !c.is_empty()) {
+        Some(c) => Some(parse_name_cursor(c)?),
+        None => None,
+    };
+    let presets = presets();
+    // A cursor naming a preset continues after it; any other continues among the saved ones.
+    let (first_preset, saved_after) = match &after {
+        None => (0, None),
+        Some(name) => match presets.iter().position(|r| r.name == *name) {
+            Some(i) => (i + 1, None),
+            None => (presets.len(), Some(name.as_str())),
+        },
+    };
+    let mut out: Vec<RobotSummary> = presets[first_preset..]
         .iter()
         .map(|r| RobotSummary {
             name: r.name.clone(),
             source: "preset",
             joints: r.joints(),
         })
+        .take(limit as usize + 1)
         .collect();
-    for row in db::robots::list(&state.pool).await? {
-        let robot = saved_robot(&row)?;
-        let joints = robot.joints();
-        out.push(RobotSummary {
-            name: robot.name,
-            source: "saved",
-            joints,
-        });
+    let wanted = (limit + 1 - out.len() as i64).max(0);
+    if wanted > 0 {
+        for row in db::robots::list_page(&state.pool, saved_after, wanted).await? {
+            let robot = saved_robot(&row)?;
+            let joints = robot.joints();
+            out.push(RobotSummary {
+                name: robot.name,
+                source: "saved",
+                joints,
+            });
+        }
     }
-    Ok(ApiJson(out))
+    Ok(super::page::respond(
+        out,
+        limit,
+        |r| name_cursor(&r.name),
+        |r| r,
+    ))
 }
 
 #[utoipa::path(get, path = "/api/robots/{name}", tag = "robots",

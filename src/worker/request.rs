@@ -1,9 +1,21 @@
-//! A job request as stored: the `JobSpec` fields plus the dataset references.
+//! A job request as stored: the `JobSpec` fields plus the dataset references, parsed, checked
+//! against the caps below and trimmed, then stored re-serialised (`JobRequest::to_json`), never
+//! as the raw body.
 
 use crate::calib::robots::Robot;
 use crate::dataset::Source;
-use crate::run::{JobSpec, Prepared, RunError, prepare};
+use crate::run::{JobSpec, Prepared, RobotRef, RunError, prepare};
 use serde_json::{Map, Value};
+
+/// Longest robot name, parameter name or keyword (model, solver, bounds, objective,
+/// starts_from), in characters.
+pub const MAX_NAME_CHARS: usize = 64;
+/// Most entries in `params` or `bound_overrides` (a 12-joint robot has 54 parameters).
+pub const MAX_PARAMS: usize = 200;
+/// Largest `tool_bound`, in mm.
+pub const MAX_TOOL_BOUND_MM: f64 = 1_000.0;
+/// Largest half-width in `bound_overrides`, in mm or degrees.
+pub const MAX_BOUND: f64 = 1_000.0;
 
 #[derive(Debug, Clone)]
 pub struct JobRequest {
@@ -37,11 +49,105 @@ pub fn split(body: &Value) -> Result<JobRequest, String> {
             format!("{path}: {}", e.into_inner())
         }
     })?;
+    let mut spec = spec;
+    normalise(&mut spec)?;
     Ok(JobRequest {
         dataset_id,
         validation_dataset_id,
         spec,
     })
+}
+
+impl JobRequest {
+    /// The request as stored and shown: the checked, trimmed fields re-serialised, absent
+    /// ones left out.
+    pub fn to_json(&self) -> Value {
+        let mut obj = match serde_json::to_value(&self.spec) {
+            Ok(Value::Object(m)) => m,
+            _ => Map::new(),
+        };
+        obj.retain(|_, v| !v.is_null());
+        obj.insert("dataset_id".into(), Value::from(self.dataset_id));
+        if let Some(v) = self.validation_dataset_id {
+            obj.insert("validation_dataset_id".into(), Value::from(v));
+        }
+        Value::Object(obj)
+    }
+}
+
+/// Trims every string of the request and checks the caps on strings, lists and bounds; the
+/// error names the field and the cap.
+fn normalise(spec: &mut JobSpec) -> Result<(), String> {
+    match &mut spec.robot {
+        Some(RobotRef::Name(n)) => trim_field("robot", n)?,
+        Some(RobotRef::Spec(r)) => trim_field("robot.name", &mut r.name)?,
+        None => {}
+    }
+    for (field, v) in [
+        ("model", &mut spec.model),
+        ("solver", &mut spec.solver),
+        ("bounds", &mut spec.bounds),
+        ("starts_from", &mut spec.starts_from),
+        ("objective", &mut spec.objective),
+    ] {
+        if let Some(v) = v {
+            trim_field(field, v)?;
+        }
+    }
+    if let Some(p) = &mut spec.params {
+        if p.len() > MAX_PARAMS {
+            return Err(format!(
+                "params: {} entries, more than the limit of {MAX_PARAMS}",
+                p.len()
+            ));
+        }
+        for (i, name) in p.iter_mut().enumerate() {
+            trim_field(&format!("params[{i}]"), name)?;
+        }
+    }
+    if let Some(t) = spec.tool_bound
+        && t.is_finite()
+        && t > MAX_TOOL_BOUND_MM
+    {
+        return Err(format!(
+            "tool_bound: {t} mm is beyond the limit of {MAX_TOOL_BOUND_MM} mm"
+        ));
+    }
+    if let Some(o) = spec.bound_overrides.take() {
+        if o.len() > MAX_PARAMS {
+            return Err(format!(
+                "bound_overrides: {} entries, more than the limit of {MAX_PARAMS}",
+                o.len()
+            ));
+        }
+        let mut trimmed = std::collections::BTreeMap::new();
+        for (mut name, v) in o {
+            trim_field("bound_overrides", &mut name)?;
+            if v.is_finite() && v.abs() > MAX_BOUND {
+                return Err(format!(
+                    "bound_overrides.{name}: {v} is beyond the limit of {MAX_BOUND} (mm, or degrees for an angle)"
+                ));
+            }
+            trimmed.insert(name, v);
+        }
+        spec.bound_overrides = Some(trimmed);
+    }
+    Ok(())
+}
+
+/// Trims `v` in place; at most `MAX_NAME_CHARS` characters may remain.
+fn trim_field(field: &str, v: &mut String) -> Result<(), String> {
+    let t = v.trim();
+    let n = t.chars().count();
+    if n > MAX_NAME_CHARS {
+        return Err(format!(
+            "{field}: {n} characters, more than the limit of {MAX_NAME_CHARS}"
+        ));
+    }
+    if t.len() != v.len() {
+        *v = t.to_owned();
+    }
+    Ok(())
 }
 
 fn id_field(name: &str, v: &Value) -> Result<i64, String> {
