@@ -341,8 +341,9 @@ fn build<'a>(
             }
             if v.abs() > MAX_LENGTH_MM {
                 return Err(at.error(format!(
-                    "'{}' value {v} mm is beyond the limit of +-{MAX_LENGTH_MM} mm: is the length unit right (mm, m or in)?",
-                    names[c]
+                    "'{}' value {} mm is beyond the limit of +-{MAX_LENGTH_MM} mm: is the length unit right (mm, m or in)?",
+                    names[c],
+                    crate::calib::robots::short_number(v)
                 )));
             }
             data.values.push(v);

@@ -110,10 +110,20 @@ pub fn check_magnitude(what: &str, v: f64, limit: f64, unit: &str) -> Result<(),
     }
     if v.abs() > limit {
         return Err(format!(
-            "{what} is {v}, beyond the limit of \u{b1}{limit} {unit}"
+            "{what} is {}, beyond the limit of \u{b1}{limit} {unit}",
+            short_number(v)
         ));
     }
     Ok(())
+}
+
+/// A number for a message: exponent notation when huge (`1e300`, not 301 digits).
+pub fn short_number(v: f64) -> String {
+    if v.abs() >= 1e9 {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }
 
 impl RobotSpec {

@@ -116,7 +116,10 @@ mod tests {
         }
         let views = cache.lock();
         assert!(views.map.len() <= 16, "{} views", views.map.len());
-        assert_eq!(views.bytes, views.map.values().map(|v| v.body.len()).sum());
+        assert_eq!(
+            views.bytes,
+            views.map.values().map(|v| v.body.len()).sum::<usize>()
+        );
         drop(views);
         cache.put(-1, 1, t0, Bytes::from(vec![b' '; BYTES / 16 + 1]));
         assert!(cache.get(-1, 1, t0).is_none(), "too large to keep");

@@ -2,7 +2,7 @@
 //! against the caps below and trimmed, then stored re-serialised (`JobRequest::to_json`), never
 //! as the raw body.
 
-use crate::calib::robots::Robot;
+use crate::calib::robots::{Robot, short_number};
 use crate::dataset::Source;
 use crate::run::{JobSpec, Prepared, RobotRef, RunError, prepare};
 use serde_json::{Map, Value};
@@ -110,7 +110,8 @@ fn normalise(spec: &mut JobSpec) -> Result<(), String> {
         && t > MAX_TOOL_BOUND_MM
     {
         return Err(format!(
-            "tool_bound: {t} mm is beyond the limit of {MAX_TOOL_BOUND_MM} mm"
+            "tool_bound: {} mm is beyond the limit of {MAX_TOOL_BOUND_MM} mm",
+            short_number(t)
         ));
     }
     if let Some(o) = spec.bound_overrides.take() {
@@ -125,7 +126,8 @@ fn normalise(spec: &mut JobSpec) -> Result<(), String> {
             trim_field("bound_overrides", &mut name)?;
             if v.is_finite() && v.abs() > MAX_BOUND {
                 return Err(format!(
-                    "bound_overrides.{name}: {v} is beyond the limit of {MAX_BOUND} (mm, or degrees for an angle)"
+                    "bound_overrides.{name}: {} is beyond the limit of {MAX_BOUND} (mm, or degrees for an angle)",
+                    short_number(v)
                 ));
             }
             trimmed.insert(name, v);

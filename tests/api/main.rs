@@ -4,6 +4,7 @@ mod datasets;
 mod helpers;
 mod jobs;
 mod layouts;
+mod limits;
 mod misc;
 mod outliers;
 mod proptests;
