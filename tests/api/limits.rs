@@ -2,7 +2,7 @@
 //! magnitudes, the export format, and the bounded synchronous computations.
 
 use crate::helpers::{TestApp, csv_3d, error_of, job, spawn_app, spawn_app_with, with_cell};
-use kincal::calib::robots::find_preset;
+use kincal::calib::robots::{find_preset, presets};
 use serde_json::{Value, json};
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -200,7 +200,7 @@ async fn oversize_fields_and_bodies_are_refused_and_nothing_is_stored() {
     assert_eq!(app.job_count().await, 0);
     assert_eq!(
         app.get_json("/api/robots").await.as_array().unwrap().len(),
-        3,
+        presets().len(),
         "only the presets"
     );
     // Padding is accepted but not stored: the request is kept normalised.
@@ -337,15 +337,15 @@ async fn export_format_and_correction_targets_are_checked() {
 async fn a_saturated_sync_endpoint_answers_503_and_a_timed_out_one_stops() {
     let app = spawn_app_with(|a| {
         a.max_sync_compute = Some(1);
-        a.request_timeout_secs = 1;
+        a.request_timeout_secs = 3;
         a.max_targets = 100_000;
         a.json_limit = 64 * 1024 * 1024;
     })
     .await;
     let id = finished_stage2(&app).await;
     let path = format!("/api/jobs/{id}/correct");
-    // About a minute of work at normal priority, were it not stopped.
-    let big = unreachable_targets(100_000);
+    // Over half a minute of work at normal priority (0.7 ms a target), were it not stopped.
+    let big = unreachable_targets(50_000);
     let client = app.client.clone();
     let url = app.url(&path);
     let long = tokio::spawn(async move { client.post(url).json(&big).send().await });
@@ -359,7 +359,13 @@ async fn a_saturated_sync_endpoint_answers_503_and_a_timed_out_one_stops() {
         }
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    let busy = busy.expect("the only slot was never seen busy");
+    let Some(busy) = busy else {
+        let long = long.await.unwrap().unwrap();
+        panic!(
+            "the only slot was never seen busy; the long request got {}",
+            long.status()
+        );
+    };
     assert_eq!(busy.headers()["retry-after"], "1");
     assert!(error_of(busy).await.contains("busy"));
     let long = long.await.unwrap().unwrap();
@@ -367,7 +373,7 @@ async fn a_saturated_sync_endpoint_answers_503_and_a_timed_out_one_stops() {
     // The timed-out correction stops at its next target and frees the slot.
     let timed_out = Instant::now();
     let mut freed = false;
-    for _ in 0..400 {
+    for _ in 0..200 {
         let resp = app.post_json(&path, &small).await;
         if resp.status() == 200 {
             freed = true;
@@ -377,7 +383,7 @@ async fn a_saturated_sync_endpoint_answers_503_and_a_timed_out_one_stops() {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     assert!(freed, "the slot stayed busy after the 408");
-    assert!(timed_out.elapsed() < Duration::from_secs(20));
+    assert!(timed_out.elapsed() < Duration::from_secs(15));
 }
 
 #[tokio::test]
@@ -451,7 +457,9 @@ async fn lists_page_with_a_cursor_and_a_capped_page_size() {
         }
         assert!(names.len() < 10);
     }
-    assert_eq!(names, ["HP20D", "MH5-Hi", "MH6", "arm a", "arm b"]);
+    let mut expected: Vec<String> = presets().iter().map(|r| r.name.clone()).collect();
+    expected.extend(["arm a".to_string(), "arm b".to_string()]);
+    assert_eq!(names, expected);
 
     let ds = ids[0];
     let mut jobs = Vec::new();
