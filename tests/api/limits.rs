@@ -348,7 +348,19 @@ async fn a_saturated_sync_endpoint_answers_503_and_a_timed_out_one_stops() {
     let big = unreachable_targets(50_000);
     let client = app.client.clone();
     let url = app.url(&path);
-    let long = tokio::spawn(async move { client.post(url).json(&big).send().await });
+    // The long request retries while a short one holds the slot.
+    let long = tokio::spawn(async move {
+        loop {
+            let resp = client.post(&url).json(&big).send().await;
+            match resp {
+                Ok(r) if r.status() == 503 => {
+                    tokio::time::sleep(Duration::from_millis(10)).await;
+                }
+                other => return other,
+            }
+        }
+    });
+    tokio::time::sleep(Duration::from_millis(300)).await;
     let small = json!({ "targets": [ { "q": [10, 20, -10, 5, 30, 0] } ] });
     let mut busy = None;
     for _ in 0..200 {
