@@ -135,7 +135,9 @@ fn name_cursor(name: &str) -> String {
 }
 
 fn parse_name_cursor(c: &str) -> ApiResult<String> {
-    let bytes: Option<Vec<u8>> = (c.len() % 2 == 0)
+    let bytes: Option<Vec<u8>> = c
+        .len()
+        .is_multiple_of(2)
         .then(|| {
             (0..c.len())
                 .step_by(2)
