@@ -339,13 +339,6 @@ fn build<'a>(
             if lay.kind == Method::OneD && v <= 0.0 {
                 return Err(at.error(format!("radial distance 'r' must be positive, got {v}")));
             }
-            if v.abs() > MAX_LENGTH_MM {
-                return Err(at.error(format!(
-                    "'{}' value {} mm is beyond the limit of +-{MAX_LENGTH_MM} mm: is the length unit right (mm, m or in)?",
-                    names[c],
-                    crate::calib::robots::short_number(v)
-                )));
-            }
             data.values.push(v);
         }
         for (col, out) in lay.label_cols.iter().zip(labels.iter_mut()) {
@@ -362,6 +355,16 @@ fn build<'a>(
     let [group, pose, test] = labels;
     (data.group, data.pose, data.test) = (group, pose, test);
     check_whole(&data, opts)?;
+    // After the whole-file checks, which name a unit mistake better.
+    let nv = lay.value_cols.len().max(1);
+    if let Some(k) = data.values.iter().position(|v| v.abs() > MAX_LENGTH_MM) {
+        let (v, c) = (data.values[k], lay.value_cols[k % nv]);
+        return Err(cell(k / nv, c).error(format!(
+            "'{}' value {} mm is beyond the limit of +-{MAX_LENGTH_MM} mm: is the length unit right (mm, m or in)?",
+            names[c],
+            crate::calib::robots::short_number(v)
+        )));
+    }
     Ok(data)
 }
 
