@@ -21,6 +21,7 @@ pub use paired::{parse_paired, parse_paired_targets};
 
 use crate::calib::objective::Measurements;
 use crate::calib::params::Method;
+use crate::calib::robots::MAX_LENGTH_MM;
 use rows::{Row, char_name, check_width, foreign_char, read_rows};
 use std::fmt;
 
@@ -400,6 +401,16 @@ fn build<'a>(
     let [group, pose, test, target] = labels;
     (data.group, data.pose, data.test, data.target) = (group, pose, test, target);
     check_whole(&data, opts)?;
+    // After the whole-file checks, which name a unit mistake better.
+    let nv = lay.value_cols.len().max(1);
+    if let Some(k) = data.values.iter().position(|v| v.abs() > MAX_LENGTH_MM) {
+        let (v, c) = (data.values[k], lay.value_cols[k % nv]);
+        return Err(cell(k / nv, c).error(format!(
+            "'{}' value {} mm is beyond the limit of +-{MAX_LENGTH_MM} mm: is the length unit right (mm, m or in)?",
+            names[c],
+            crate::calib::robots::short_number(v)
+        )));
+    }
     Ok(data)
 }
 

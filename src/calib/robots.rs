@@ -121,6 +121,37 @@ pub struct RobotSpec {
 
 /// Largest number of joints a robot file may have.
 pub const MAX_JOINTS: usize = 12;
+/// Largest length anywhere at an interface (a DH length, a tool offset, a measured
+/// coordinate, a target), in mm: 100 m, far beyond any robot cell.
+pub const MAX_LENGTH_MM: f64 = 100_000.0;
+/// Largest angle anywhere at an interface (a DH angle, a joint reading, an orientation), in
+/// degrees: ten turns.
+pub const MAX_ANGLE_DEG: f64 = 3_600.0;
+/// Largest axis resolution, in pulses per revolution.
+pub const MAX_PULSES_PER_REV: f64 = 1e9;
+
+/// Checks that `v` is finite and within `limit` in magnitude; the error names `what`.
+pub fn check_magnitude(what: &str, v: f64, limit: f64, unit: &str) -> Result<(), String> {
+    if !v.is_finite() {
+        return Err(format!("{what} is not a finite number"));
+    }
+    if v.abs() > limit {
+        return Err(format!(
+            "{what} is {}, beyond the limit of \u{b1}{limit} {unit}",
+            short_number(v)
+        ));
+    }
+    Ok(())
+}
+
+/// A number for a message: exponent notation when huge (`1e300`, not 301 digits).
+pub fn short_number(v: f64) -> String {
+    if v.abs() >= 1e9 {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
 
 impl RobotSpec {
     /// Checks the description and converts it to core units; the error names the field.
@@ -137,16 +168,11 @@ impl RobotSpec {
         }
         let mut rows = Vec::with_capacity(self.joints.len());
         for (i, j) in self.joints.iter().enumerate() {
-            for (field, v) in [
-                ("d", j.d),
-                ("a", j.a),
-                ("alpha", j.alpha),
-                ("theta", j.theta),
-            ] {
-                if !v.is_finite() {
-                    return Err(format!("joint {} {field} is not a finite number", i + 1));
-                }
-            }
+            let at = |f: &str| format!("joint {} {f}", i + 1);
+            check_magnitude(&at("d"), j.d, MAX_LENGTH_MM, "mm")?;
+            check_magnitude(&at("a"), j.a, MAX_LENGTH_MM, "mm")?;
+            check_magnitude(&at("alpha"), j.alpha, MAX_ANGLE_DEG, "degrees")?;
+            check_magnitude(&at("theta"), j.theta, MAX_ANGLE_DEG, "degrees")?;
             rows.push(DhRow {
                 d: j.d,
                 a: j.a,
@@ -155,17 +181,11 @@ impl RobotSpec {
             });
         }
         let t = &self.tool;
-        for (field, v) in [
-            ("x", t.x),
-            ("y", t.y),
-            ("z", t.z),
-            ("rx", t.rx),
-            ("ry", t.ry),
-            ("rz", t.rz),
-        ] {
-            if !v.is_finite() {
-                return Err(format!("tool {field} is not a finite number"));
-            }
+        for (field, v) in [("x", t.x), ("y", t.y), ("z", t.z)] {
+            check_magnitude(&format!("tool {field}"), v, MAX_LENGTH_MM, "mm")?;
+        }
+        for (field, v) in [("rx", t.rx), ("ry", t.ry), ("rz", t.rz)] {
+            check_magnitude(&format!("tool {field}"), v, MAX_ANGLE_DEG, "degrees")?;
         }
         if self.targets.len() >= MAX_TARGETS {
             return Err(format!(
@@ -176,12 +196,12 @@ impl RobotSpec {
         }
         for (k, t) in self.targets.iter().enumerate() {
             for (field, v) in [("x", t.x), ("y", t.y), ("z", t.z)] {
-                if !v.is_finite() {
-                    return Err(format!(
-                        "targets[{k}] (target {}) {field} is not a finite number",
-                        k + 2
-                    ));
-                }
+                check_magnitude(
+                    &format!("targets[{k}] (target {}) {field}", k + 2),
+                    v,
+                    MAX_LENGTH_MM,
+                    "mm",
+                )?;
             }
         }
         if let Some(p) = &self.pulses_per_rev {
@@ -194,6 +214,12 @@ impl RobotSpec {
             }
             if let Some(i) = p.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
                 return Err(format!("pulses_per_rev of axis {} must be positive", i + 1));
+            }
+            if let Some(i) = p.iter().position(|v| *v > MAX_PULSES_PER_REV) {
+                return Err(format!(
+                    "pulses_per_rev of axis {} is beyond the limit of {MAX_PULSES_PER_REV}",
+                    i + 1
+                ));
             }
         }
         Ok(Robot {

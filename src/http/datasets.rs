@@ -178,9 +178,10 @@ pub async fn create_dataset(
         options: opts.clone(),
     };
     let positions = source.positions.clone();
-    let data = tokio::task::spawn_blocking(move || source.parse(max_rows))
-        .await
-        .map_err(|e| anyhow::anyhow!("CSV parser task failed: {e}"))?
+    let data = state
+        .compute
+        .run("the CSV parser", move |_| source.parse(max_rows))
+        .await?
         .map_err(ApiError::Csv)?;
     let size = (up.data.len() + up.positions.iter().map(|p| p.len()).sum::<usize>()) as u64;
     if let Some(msg) =
@@ -316,11 +317,32 @@ fn clean_name(name: Option<String>) -> ApiResult<String> {
     })
 }
 
-#[utoipa::path(get, path = "/api/datasets", tag = "datasets",
-    responses((status = 200, body = [DatasetView])))]
-pub async fn list_datasets(State(state): State<AppState>) -> ApiResult<ApiJson<Vec<DatasetView>>> {
-    let rows = db::datasets::list(&state.pool).await?;
-    Ok(ApiJson(rows.into_iter().map(DatasetView::from).collect()))
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+pub struct PageQuery {
+    /// At most this many (default 100, at most 1000).
+    pub limit: Option<i64>,
+    /// The `next-cursor` header of the previous page.
+    pub cursor: Option<String>,
+}
+
+#[utoipa::path(get, path = "/api/datasets", tag = "datasets", params(PageQuery),
+    responses((status = 200, body = [DatasetView],
+        headers(("next-cursor" = String, description = "the cursor of the next page, when there is one"))),
+        (status = 400)))]
+pub async fn list_datasets(
+    State(state): State<AppState>,
+    q: Result<Query<PageQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Response> {
+    let Query(q) = q?;
+    let limit = super::page::limit(q.limit);
+    let before = super::page::id_cursor(q.cursor.as_deref())?;
+    let rows = db::datasets::list_page(&state.pool, before, limit + 1).await?;
+    Ok(super::page::respond(
+        rows,
+        limit,
+        |r| r.id.to_string(),
+        DatasetView::from,
+    ))
 }
 
 #[utoipa::path(get, path = "/api/datasets/{id}", tag = "datasets",
@@ -351,9 +373,12 @@ pub async fn get_dataset_csv(
     let csv = if source.positions.is_empty() && source.options.is_default() {
         source.data
     } else {
-        tokio::task::spawn_blocking(move || source.parse(usize::MAX).map(|d| d.to_csv()))
-            .await
-            .map_err(|e| anyhow::anyhow!("CSV conversion task failed: {e}"))?
+        state
+            .compute
+            .run("the CSV conversion", move |_| {
+                source.parse(usize::MAX).map(|d| d.to_csv())
+            })
+            .await?
             .map_err(ApiError::Csv)?
             .into_bytes()
     };
