@@ -16,7 +16,8 @@ WORKDIR /app
 USER kincal
 VOLUME /data
 EXPOSE 8080
-# Inside a container the server must listen on all interfaces; set KINCAL_TOKEN to protect writes.
+# Inside a container the server must listen on all interfaces, so it needs a token: it refuses
+# to start without KINCAL_TOKEN (or KINCAL_INSECURE_OPEN=true on a trusted, isolated network).
 ENV KINCAL_ADDR=0.0.0.0:8080 \
     KINCAL_DB=/data/kincal.db \
     KINCAL_STATIC_DIR=/app/static

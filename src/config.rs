@@ -16,6 +16,10 @@ pub struct ServeArgs {
     /// When set, every write needs `Authorization: Bearer <token>`.
     #[arg(long, env = "KINCAL_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
+    /// Listen on a non-loopback address without a token: anyone who can reach the port may
+    /// upload, submit and delete. Without it `serve` refuses such an address.
+    #[arg(long, env = "KINCAL_INSECURE_OPEN")]
+    pub insecure_open: bool,
     /// Directory served at `/` (the browser GUI); nothing outside it is served.
     #[arg(long, env = "KINCAL_STATIC_DIR", default_value = "static")]
     pub static_dir: PathBuf,

@@ -164,8 +164,26 @@ async fn refuse(mut tcp: tokio::net::TcpStream) {
     let _ = tokio::time::timeout(Duration::from_secs(1), write).await;
 }
 
+/// Refuses to expose an unprotected server: a non-loopback address needs a token, unless
+/// `--insecure-open` says the network is trusted.
+pub fn check_exposure(args: &ServeArgs) -> anyhow::Result<()> {
+    let open = args.token.as_deref().is_none_or(|t| t.trim().is_empty());
+    if !open || args.addr.ip().is_loopback() {
+        return Ok(());
+    }
+    if args.insecure_open {
+        tracing::warn!(addr = %args.addr, "listening on a non-loopback address with no token (--insecure-open): anyone who can reach the port can change calibrations");
+        return Ok(());
+    }
+    anyhow::bail!(
+        "refusing to listen on {} with no token: anyone who can reach that port could upload, submit and delete calibrations. Give a token (--token or KINCAL_TOKEN), listen on a loopback address (--addr 127.0.0.1:8080), or pass --insecure-open (KINCAL_INSECURE_OPEN=true) on a trusted, isolated network",
+        args.addr
+    )
+}
+
 /// The entry point of `kincal serve`.
 pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    check_exposure(&args)?;
     let app = Application::build(args).await?;
     let addr = app.listener.local_addr()?;
     // Scripts (and the crash test) read the port from this line.

@@ -9,6 +9,20 @@ export class ApiError extends Error {
   }
 }
 
+const TOKEN_KEY = 'kincal.token';
+
+/** The API token the user signed in with (this tab only: sessionStorage), or ''. */
+export function getToken() {
+  try { return sessionStorage.getItem(TOKEN_KEY) || ''; } catch { return ''; }
+}
+
+export function setToken(token) {
+  try {
+    if (token) sessionStorage.setItem(TOKEN_KEY, token);
+    else sessionStorage.removeItem(TOKEN_KEY);
+  } catch { /* storage off: the token lives as long as the page */ }
+}
+
 async function request(method, path, body, headers = {}) {
   return (await send(method, path, body, headers)).data;
 }
@@ -16,6 +30,8 @@ async function request(method, path, body, headers = {}) {
 /** `request` that also gives the response, for its headers. */
 async function send(method, path, body, headers = {}) {
   const init = { method, headers: { Accept: 'application/json', ...headers } };
+  const token = getToken();
+  if (token) init.headers.Authorization = `Bearer ${token}`;
   if (body instanceof FormData || typeof body === 'string') {
     init.body = body;
   } else if (body !== undefined) {
@@ -36,6 +52,8 @@ async function send(method, path, body, headers = {}) {
   if (!res.ok) {
     const msg = (data && typeof data === 'object' && data.error) || (typeof data === 'string' && data) ||
       `${res.status} ${res.statusText}`;
+    // A 401 brings the sign-in box back (see signin.js).
+    if (res.status === 401) window.dispatchEvent(new CustomEvent('kincal:unauthorized', { detail: String(msg) }));
     throw new ApiError(res.status, String(msg), data);
   }
   return { data, res };

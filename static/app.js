@@ -8,6 +8,7 @@ import { setupRobot } from './robot.js';
 import { state, $, show } from './state.js';
 import { applyModel, freezeFlagged, onGridChange, renderGrid, useRecommended } from './grid.js';
 import { recall, refreshDatasets, setupData } from './data.js';
+import { setupSignin } from './signin.js';
 
 const POLL_MS = 300;
 const JOBS_MS = 3000;
@@ -222,6 +223,7 @@ async function main() {
   $('param-grid').addEventListener('change', onGridChange);
   for (const b of document.querySelectorAll('.model-buttons button[data-model]')) b.addEventListener('click', () => applyModel(b.dataset.model));
   $('calibrate-tool').addEventListener('change', () => applyModel(state.modelKind || 'dh-'));
+  setupSignin();
   setupData();
   setupRuns();
   try {

@@ -338,3 +338,50 @@ fn validate_export_and_correct_work_from_a_result_file() {
     ]);
     assert!(msg.contains("joints") || msg.contains("pulses"), "{msg}");
 }
+
+#[test]
+fn serve_refuses_a_network_address_without_a_token() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("k.db");
+    let out = Command::new(env!("CARGO_BIN_EXE_kincal"))
+        .args(["serve", "--addr", "0.0.0.0:0", "--db", db.to_str().unwrap()])
+        .env_remove("KINCAL_TOKEN")
+        .env_remove("KINCAL_INSECURE_OPEN")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("refusing to listen on 0.0.0.0:0 with no token")
+            && err.contains("--token")
+            && err.contains("--insecure-open"),
+        "{err}"
+    );
+    assert!(!db.exists(), "nothing is created when serve refuses");
+    // With a token, or --insecure-open, it starts (and says where it listens).
+    for extra in [
+        &["--token", "s3cret-token-for-the-test"][..],
+        &["--insecure-open"][..],
+    ] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_kincal"))
+            .args(["serve", "--addr", "0.0.0.0:0", "--db", db.to_str().unwrap()])
+            .args(extra)
+            .env_remove("KINCAL_TOKEN")
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        std::io::BufRead::read_line(
+            &mut std::io::BufReader::new(child.stdout.take().unwrap()),
+            &mut line,
+        )
+        .unwrap();
+        child.kill().unwrap();
+        child.wait().unwrap();
+        assert!(
+            line.starts_with("listening on http://0.0.0.0:"),
+            "{extra:?}: {line}"
+        );
+    }
+}

@@ -474,6 +474,43 @@ async function main() {
     await page.selectOption('#robot-select', 'HP20D');
   });
 
+  await test('with a server token: a write without it brings the sign-in box, signing in lets the upload through', async () => {
+    const port = await freePort();
+    const token = 'e2e-token-0123456789abcdef';
+    const args = ['serve', '--addr', `127.0.0.1:${port}`, '--db', path.join(tmp, 'token.db'), '--static-dir', path.join(root, 'static'), '--token', token];
+    const proc = spawn(BIN, args, { cwd: root, stdio: ['ignore', 'ignore', 'ignore'] });
+    try {
+      const url = `http://127.0.0.1:${port}`;
+      const t0 = Date.now();
+      for (;;) {
+        try { if ((await fetch(`${url}/healthz`)).ok) break; } catch { /* not up yet */ }
+        if (Date.now() - t0 > 30_000) throw new Error('the token server did not start');
+        await new Promise((r) => setTimeout(r, 200));
+      }
+      const p = await context.newPage();
+      await p.goto(url, { waitUntil: 'load' });
+      await p.waitForSelector('body[data-ready="true"]', { timeout: 20_000 });
+      await p.evaluate(() => sessionStorage.removeItem('kincal.token'));
+      await p.setInputFiles('#csv-file', csv);
+      await p.waitForSelector('#signin-msg:not([hidden])', { timeout: 15_000 });
+      const msg = await p.textContent('#signin-msg');
+      assert(/sign in/i.test(msg), `the sign-in message says: ${msg}`);
+      assert(await p.isVisible('#token-input'), 'the token box is shown after a 401');
+      await p.fill('#token-input', token);
+      await p.click('#signin-form button[type="submit"]');
+      assert(await p.isVisible('#signed-in'), 'signed in is shown');
+      assert((await p.evaluate(() => sessionStorage.getItem('kincal.token'))) === token, 'the token is kept in sessionStorage');
+      await p.setInputFiles('#csv-file', []);
+      await p.setInputFiles('#csv-file', csv);
+      await p.waitForSelector('#dataset-info [data-field="points"]', { timeout: 15_000 });
+      const list = await (await fetch(`${url}/api/datasets`, { headers: { Authorization: `Bearer ${token}` } })).json();
+      assert(Array.isArray(list) && list.length === 1, `the token server holds ${JSON.stringify(list).slice(0, 120)}`);
+      await p.close();
+    } finally {
+      proc.kill('SIGTERM');
+    }
+  });
+
   await test('axe-core finds no serious or critical violations on the GUI and the HTML report', async () => {
     if (!fs.existsSync(AXE)) throw new Error(`axe-core is missing (${AXE}): run npm ci in tests/browser`);
     await page.selectOption('#robot-select', 'HP20D');
