@@ -64,9 +64,9 @@ fn main() {
         })
     );
     println!(
-        "jt_b        {:.1} us",
+        "jtb_gram    {:.1} us",
         avg(300, || {
-            p.jt_b(&x);
+            p.jtb_gram(&x);
         })
     );
     println!(

@@ -5,7 +5,7 @@
 use crate::calib::auto::{self, AutoChoice, AutoSpec};
 use crate::calib::cost::{self, CostSpec, CostStage, JobCost};
 use crate::calib::kinematics::ParamKind;
-use crate::calib::objective::Objective;
+use crate::calib::objective::{Measurements, Objective};
 use crate::calib::outliers;
 use crate::calib::params::{
     BoundSettings, ModelKind, Scenario, Selection, build_model, parse_selection,
@@ -103,7 +103,11 @@ pub struct TargetStart {
 
 /// Gives `robot` one extra target per extra target of `data`: the robot file's `targets`
 /// where given, else an offset placed from the data through the nominal model.
-fn fit_targets(mut robot: Robot, data: &Dataset) -> Result<(Robot, Vec<TargetStart>), RunError> {
+fn fit_targets(
+    mut robot: Robot,
+    data: &Dataset,
+    meas: &Measurements,
+) -> Result<(Robot, Vec<TargetStart>), RunError> {
     let labels = data.target_labels();
     let extra = labels.len() - 1;
     if robot.targets.len() > extra {
@@ -115,7 +119,7 @@ fn fit_targets(mut robot: Robot, data: &Dataset) -> Result<(Robot, Vec<TargetSta
         let mut base = robot.clone();
         base.targets.clear();
         let offsets =
-            crate::calib::targets::starting_offsets(&base.geometry(), &data.measurements(), &known)
+            crate::calib::targets::starting_offsets(&base.geometry(), meas, &known)
                 .ok_or_else(|| {
                     invalid(format!(
                         "the data's {} targets could not be placed on the tool (each needs rows of its own beside the first target's)",
@@ -288,7 +292,8 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
             robot.joints()
         )));
     }
-    let (robot, targets) = fit_targets(robot, data)?;
+    let meas = data.measurements();
+    let (robot, targets) = fit_targets(robot, data, &meas)?;
     let auto = spec
         .model
         .as_deref()
@@ -363,7 +368,6 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
         ));
     }
     let mut assess = assess_spec(spec)?;
-    let meas = data.measurements();
     assess.objective = match &spec.objective {
         Some(_) => objective,
         None => stage1::default_objective(&meas),

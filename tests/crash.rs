@@ -2,91 +2,11 @@
 //! finishes exactly once, earlier datasets and results are intact, and the file is sound. The
 //! killed run's lease must expire first (startup recovers only expired leases), so it is short.
 
+mod server;
+
 use serde_json::{Value, json};
-use std::io::{BufRead, BufReader};
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
-use std::time::Duration;
-
-/// Kills the server if the test fails half-way, so no orphan keeps computing.
-struct Server(Child);
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Starts `kincal serve` on `db`; returns the process (the caller waits on it) and its base URL,
-/// read from the line it prints once listening.
-#[allow(clippy::zombie_processes)]
-fn start_server(db: &Path, lease_secs: f64) -> (Server, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_kincal"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "1"])
-        .arg("--db")
-        .arg(db)
-        .arg("--lease-secs")
-        .arg(lease_secs.to_string())
-        .env_remove("KINCAL_TOKEN")
-        .stdout(Stdio::piped())
-        .stderr(if std::env::var_os("CRASH_TEST_LOG").is_some() {
-            Stdio::inherit()
-        } else {
-            Stdio::null()
-        })
-        .spawn()
-        .expect("server starts");
-    let mut out = BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    loop {
-        line.clear();
-        if out.read_line(&mut line).unwrap() == 0 {
-            let status = child.wait().unwrap();
-            panic!("server exited before listening: {status}");
-        }
-        if let Some(at) = line.find("listening on ") {
-            let url = line[at + "listening on ".len()..].trim().to_owned();
-            // Keep draining stdout so the server never blocks on a full pipe.
-            std::thread::spawn(move || std::io::copy(&mut out, &mut std::io::sink()));
-            return (Server(child), url);
-        }
-    }
-}
-
-fn csv_3d(rows: usize) -> String {
-    use rand::{Rng, SeedableRng};
-    let robot = kincal::calib::robots::find_preset("HP20D").unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-    let mut s = String::from("q1,q2,q3,q4,q5,q6,x,y,z\n");
-    for _ in 0..rows {
-        let q: Vec<f64> = (0..6).map(|_| rng.gen_range(-60.0..60.0)).collect();
-        let rad: Vec<f64> = q.iter().map(|v: &f64| v.to_radians()).collect();
-        let p = kincal::calib::kinematics::tool_point(&robot.geometry(), &rad);
-        let qs: Vec<String> = q.iter().map(|v| format!("{v:.4}")).collect();
-        s += &format!("{},{:.4},{:.4},{:.4}\n", qs.join(","), p.x, p.y, p.z);
-    }
-    s
-}
-
-async fn get(c: &reqwest::Client, url: &str) -> Value {
-    c.get(url).send().await.unwrap().json().await.unwrap()
-}
-
-async fn wait_until(c: &reqwest::Client, url: &str, done: impl Fn(&Value) -> bool) -> Value {
-    for _ in 0..20_000 {
-        let v = get(c, url).await;
-        if done(&v) {
-            return v;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    panic!("{url} never reached the expected state");
-}
-
-fn finished(j: &Value) -> bool {
-    !matches!(j["status"].as_str(), Some("queued" | "running"))
-}
+use server::{csv_3d, finished, get, start_server, wait_until};
+use std::process::Command;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
@@ -94,9 +14,9 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     let db = dir.path().join("kincal.db");
     let c = reqwest::Client::new();
     // Enough points and starts that Stage 1 runs for seconds, so the kill lands mid-run.
-    let csv = csv_3d(60);
+    let csv = csv_3d(60, 3);
 
-    let (mut server, url) = start_server(&db, 2.0);
+    let (mut server, url) = start_server(&db, &["--lease-secs", "2"], false);
     let ds: Value = c
         .post(format!("{url}/api/datasets?name=cell"))
         .header("content-type", "text/csv")
@@ -145,7 +65,7 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     server.0.kill().unwrap(); // SIGKILL
     server.0.wait().unwrap();
 
-    let (mut server, url) = start_server(&db, 1.0);
+    let (mut server, url) = start_server(&db, &["--lease-secs", "1"], false);
     let job_url = format!("{url}/api/jobs/{long}");
     let done = wait_until(&c, &job_url, finished).await;
     assert_eq!(done["status"], "succeeded", "{done}");

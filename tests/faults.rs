@@ -2,80 +2,14 @@
 //! two processes on one database, graceful restarts then a crash, a full disk (a small tmpfs,
 //! mounted here: the tests run as root, in CI too) and a read-only database file.
 
+mod server;
+
 use serde_json::{Value, json};
-use std::io::{BufRead, BufReader, Write};
+use server::{csv_3d, finished, get, start_server, wait_until};
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
-
-/// Kills the server if the test fails half-way, so no orphan keeps computing.
-struct Server(Child);
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-impl Server {
-    /// SIGTERM, and the server must exit cleanly.
-    fn stop(mut self) {
-        let pid = self.0.id().to_string();
-        Command::new("kill").args(["-TERM", &pid]).status().unwrap();
-        assert!(self.0.wait().unwrap().success(), "SIGTERM stops cleanly");
-    }
-
-    /// SIGKILL: a crash.
-    fn crash(mut self) {
-        self.0.kill().unwrap();
-        self.0.wait().unwrap();
-    }
-}
-
-fn is_root() -> bool {
-    Command::new("id")
-        .arg("-u")
-        .output()
-        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
-}
-
-/// Starts `kincal serve` on `db` with `args`; as user `nobody` when `unprivileged` and this runs
-/// as root (root ignores file permissions). Returns the process and its base URL.
-#[allow(clippy::zombie_processes)]
-fn start_server(db: &Path, args: &[&str], unprivileged: bool) -> (Server, String) {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_kincal"));
-    cmd.args(["serve", "--addr", "127.0.0.1:0", "--workers", "1"])
-        .arg("--db")
-        .arg(db)
-        .args(args)
-        .env_remove("KINCAL_TOKEN")
-        .stdout(Stdio::piped())
-        .stderr(if std::env::var_os("CRASH_TEST_LOG").is_some() {
-            Stdio::inherit()
-        } else {
-            Stdio::null()
-        });
-    if unprivileged && is_root() {
-        use std::os::unix::process::CommandExt;
-        cmd.uid(65534).gid(65534);
-    }
-    let mut child = cmd.spawn().expect("server starts");
-    let mut out = BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    loop {
-        line.clear();
-        if out.read_line(&mut line).unwrap() == 0 {
-            let status = child.wait().unwrap();
-            panic!("server exited before listening: {status}");
-        }
-        if let Some(at) = line.find("listening on ") {
-            let url = line[at + "listening on ".len()..].trim().to_owned();
-            std::thread::spawn(move || std::io::copy(&mut out, &mut std::io::sink()));
-            return (Server(child), url);
-        }
-    }
-}
 
 /// A tmpfs of `mb` MB mounted on a fresh directory, unmounted on drop.
 struct Tmpfs {
@@ -110,25 +44,6 @@ impl Drop for Tmpfs {
     }
 }
 
-fn csv_3d(rows: usize, seed: u64) -> String {
-    use rand::{Rng, SeedableRng};
-    let robot = kincal::calib::robots::find_preset("HP20D").unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut s = String::from("q1,q2,q3,q4,q5,q6,x,y,z\n");
-    for _ in 0..rows {
-        let q: Vec<f64> = (0..6).map(|_| rng.gen_range(-60.0..60.0)).collect();
-        let rad: Vec<f64> = q.iter().map(|v: &f64| v.to_radians()).collect();
-        let p = kincal::calib::kinematics::tool_point(&robot.geometry(), &rad);
-        let qs: Vec<String> = q.iter().map(|v| format!("{v:.4}")).collect();
-        s += &format!("{},{:.4},{:.4},{:.4}\n", qs.join(","), p.x, p.y, p.z);
-    }
-    s
-}
-
-async fn get(c: &reqwest::Client, url: &str) -> Value {
-    c.get(url).send().await.unwrap().json().await.unwrap()
-}
-
 async fn upload(c: &reqwest::Client, url: &str, csv: &str) -> reqwest::Response {
     c.post(format!("{url}/api/datasets?name=cell"))
         .header("content-type", "text/csv")
@@ -150,22 +65,6 @@ async fn submit(c: &reqwest::Client, url: &str, body: Value) -> reqwest::Respons
 fn long_job(ds: i64, starts: u32) -> Value {
     json!({ "dataset_id": ds, "robot": "HP20D", "model": "dh-", "stage": "assess",
             "starts": starts, "seed": 1 })
-}
-
-async fn wait_until(c: &reqwest::Client, url: &str, done: impl Fn(&Value) -> bool) -> Value {
-    let t = Instant::now();
-    while t.elapsed() < Duration::from_secs(600) {
-        let v = get(c, url).await;
-        if done(&v) {
-            return v;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    panic!("{url} never reached the expected state");
-}
-
-fn finished(j: &Value) -> bool {
-    !matches!(j["status"].as_str(), Some("queued" | "running"))
 }
 
 fn computing(j: &Value) -> bool {

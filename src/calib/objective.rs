@@ -283,6 +283,8 @@ pub struct Problem {
     measured_dist: Option<Arc<Vec<f64>>>,
     /// Each row's point (pose and target): pairs of one point are never residuals.
     point: Arc<Vec<usize>>,
+    /// `meas.residual_count()`, taken once (the sums ask for it every evaluation).
+    measured_residuals: usize,
     /// The last `normal` call: point, cost, `J^T J`, `J^T r`.
     last_normal: Option<Cached>,
     objective: Objective,
@@ -390,6 +392,7 @@ impl Problem {
         let point = Arc::new(meas.point_ids());
         Problem {
             point,
+            measured_residuals: meas.residual_count(),
             work: nominal.clone(),
             frames: Frames::with_joints(nominal.joints),
             nominal,
@@ -530,7 +533,7 @@ impl Problem {
     pub fn residual_count(&self) -> usize {
         match self.objective() {
             Objective::Positions => 3 * self.meas.points(),
-            Objective::Distances => self.meas.residual_count(),
+            Objective::Distances => self.measured_residuals,
         }
     }
 
@@ -944,7 +947,8 @@ impl Problem {
     }
 
     /// For 3DCAL: `J^T B`, where `B = d(measured distances)/d(measured points)`, dim x 3N
-    /// (row-major). Used for the sandwich covariance, since pair residuals share point noise.
+    /// (row-major): the reference `jtb_gram` is tested against (the covariance uses that).
+    #[cfg(test)]
     pub fn jt_b(&mut self, x: &[f64]) -> Option<Vec<f64>> {
         if self.objective() == Objective::Positions {
             return None;
@@ -1027,7 +1031,7 @@ impl Problem {
         let MeasuredValues::Points(meas) = &self.meas.values else {
             return None;
         };
-        let pose = &self.meas.pose;
+        let pose = &self.point;
         let n = self.meas.points();
         let m = self.selection.len();
         let (pts, jac) = (&self.pts, &self.jac);
