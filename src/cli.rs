@@ -11,7 +11,9 @@ use clap::{Args, Parser, Subcommand};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
+mod accounts;
 mod files;
+pub use accounts::{AuditArgs, UsersCmd, audit_cmd, users_cmd};
 pub use files::FileArgs;
 
 #[derive(Parser, Debug)]
@@ -54,6 +56,11 @@ pub enum Command {
     Correct(CorrectArgs),
     /// Run the web service (REST API, job queue, browser GUI).
     Serve(crate::config::ServeArgs),
+    /// Manage the accounts of a server's database (the server need not run).
+    #[command(subcommand)]
+    Users(UsersCmd),
+    /// Show the audit log of a server's database, newest first.
+    Audit(AuditArgs),
 }
 
 #[derive(Args, Debug, Clone)]

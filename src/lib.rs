@@ -1,6 +1,7 @@
 #![forbid(unsafe_code)]
 //! kincal: kinematic calibration of industrial robots from 3D positions or 1D radial distances.
 
+pub mod accounts;
 pub mod calib;
 pub mod cli;
 pub mod config;

@@ -31,6 +31,7 @@ impl Application {
             queue,
             job_views: Default::default(),
             compute,
+            auth: Default::default(),
         };
         let router = http::app(state.clone())?;
         let listener = TcpListener::bind(state.config.addr).await?;
@@ -115,7 +116,16 @@ async fn serve_connections(
             tokio::spawn(refuse(tcp));
             continue;
         };
-        let service = TowerToHyperService::new(router.clone());
+        // The peer address, for the audit log's "from where".
+        let with_peer = tower::ServiceExt::map_request(
+            router.clone(),
+            move |mut req: hyper::Request<hyper::body::Incoming>| {
+                req.extensions_mut()
+                    .insert(axum::extract::ConnectInfo(peer));
+                req
+            },
+        );
+        let service = TowerToHyperService::new(with_peer);
         let builder = builder.clone();
         let mut stop_rx = stop_rx.clone();
         tokio::spawn(async move {
@@ -164,26 +174,33 @@ async fn refuse(mut tcp: tokio::net::TcpStream) {
     let _ = tokio::time::timeout(Duration::from_secs(1), write).await;
 }
 
-/// Refuses to expose an unprotected server: a non-loopback address needs a token, unless
-/// `--insecure-open` says the network is trusted.
-pub fn check_exposure(args: &ServeArgs) -> anyhow::Result<()> {
-    let open = args.token.as_deref().is_none_or(|t| t.trim().is_empty());
+/// Refuses to expose an unprotected server: a non-loopback address needs an account or a
+/// token, unless `--insecure-open` says the network is trusted.
+pub fn check_exposure(args: &ServeArgs, has_accounts: bool) -> anyhow::Result<()> {
+    let open = !has_accounts && args.token.as_deref().is_none_or(|t| t.trim().is_empty());
     if !open || args.addr.ip().is_loopback() {
         return Ok(());
     }
     if args.insecure_open {
-        tracing::warn!(addr = %args.addr, "listening on a non-loopback address with no token (--insecure-open): anyone who can reach the port can change calibrations");
+        tracing::warn!(addr = %args.addr, "listening on a non-loopback address with no account and no token (--insecure-open): anyone who can reach the port can change calibrations");
         return Ok(());
     }
     anyhow::bail!(
-        "refusing to listen on {} with no token: anyone who can reach that port could upload, submit and delete calibrations. Give a token (--token or KINCAL_TOKEN), listen on a loopback address (--addr 127.0.0.1:8080), or pass --insecure-open (KINCAL_INSECURE_OPEN=true) on a trusted, isolated network",
-        args.addr
+        "refusing to listen on {} with no account and no token: anyone who can reach that port could read, upload, submit and delete calibrations. Create the first admin with `kincal users add NAME --role admin --db {}` (it prints the admin's token), or give a bootstrap token (--token or KINCAL_TOKEN), or listen on a loopback address (--addr 127.0.0.1:8080), or pass --insecure-open (KINCAL_INSECURE_OPEN=true) on a trusted, isolated network",
+        args.addr,
+        args.db.display()
     )
 }
 
 /// The entry point of `kincal serve`.
 pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
-    check_exposure(&args)?;
+    let has_accounts = {
+        let pool = crate::db::connect(&args.db).await?;
+        let has = crate::db::users::any_active(&pool).await?;
+        pool.close().await;
+        has
+    };
+    check_exposure(&args, has_accounts)?;
     let app = Application::build(args).await?;
     let addr = app.listener.local_addr()?;
     // Scripts (and the crash test) read the port from this line.

@@ -17,13 +17,15 @@ pub struct DatasetRow {
     pub paired: bool,
     /// The targets' labels as a JSON array (NULL: one target).
     pub targets: Option<String>,
+    /// Who uploaded it (NULL: accounts were off).
+    pub owner: Option<String>,
 }
 
 /// The columns of a `DatasetRow`, as a literal so queries stay `&'static str`.
 macro_rules! row_columns {
     () => {
         "id, name, kind, points, joints, created_at, length_unit, angle_unit, delimiter, \
-         columns, positions_csv IS NOT NULL AS paired, targets"
+         columns, positions_csv IS NOT NULL AS paired, targets, owner"
     };
 }
 
@@ -33,6 +35,8 @@ pub struct NewDataset<'a> {
     pub points: i64,
     pub joints: i64,
     pub csv: &'a [u8],
+    /// Who uploads it (None: accounts are off).
+    pub owner: Option<&'a str>,
 }
 
 /// Stores a dataset in kincal's own format (a header, commas, mm and degrees).
@@ -57,8 +61,8 @@ pub async fn insert_with(
     let mut tx = pool.begin().await?;
     let row: Option<DatasetRow> = sqlx::query_as(concat!(
         "INSERT INTO datasets (name, kind, points, joints, csv, positions_csv, length_unit,
-             angle_unit, delimiter, columns, targets)
-         SELECT ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ? WHERE (SELECT COUNT(*) FROM datasets) < ?
+             angle_unit, delimiter, columns, targets, owner)
+         SELECT ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ? WHERE (SELECT COUNT(*) FROM datasets) < ?
          RETURNING ",
         row_columns!()
     ))
@@ -73,6 +77,7 @@ pub async fn insert_with(
     .bind(opts.delimiter.map(|d| d.as_str()))
     .bind(opts.columns.as_ref().map(|c| c.join(",")))
     .bind((targets.len() > 1).then(|| serde_json::to_string(targets).unwrap_or_default()))
+    .bind(d.owner)
     .bind(max_datasets)
     // `fetch_all`: see `db::jobs::first` (a commit error must not be lost).
     .fetch_all(&mut *tx)
@@ -200,19 +205,23 @@ pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<Deleted> {
     })
 }
 
-/// One page of datasets, newest first: at most `limit` with an id below `before`.
+/// One page of datasets, newest first: at most `limit` with an id below `before`, only
+/// `owner`'s when given.
 pub async fn list_page(
     pool: &SqlitePool,
+    owner: Option<&str>,
     before: Option<i64>,
     limit: i64,
 ) -> sqlx::Result<Vec<DatasetRow>> {
     sqlx::query_as(concat!(
         "SELECT ",
         row_columns!(),
-        " FROM datasets WHERE (?1 IS NULL OR id < ?1) ORDER BY id DESC LIMIT ?2"
+        " FROM datasets WHERE (?1 IS NULL OR id < ?1) AND (?3 IS NULL OR owner = ?3 COLLATE NOCASE)
+         ORDER BY id DESC LIMIT ?2"
     ))
     .bind(before)
     .bind(limit)
+    .bind(owner)
     .fetch_all(pool)
     .await
 }

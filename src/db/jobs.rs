@@ -54,10 +54,12 @@ pub struct JobRow {
     pub created_at: String,
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
+    /// Who submitted it (NULL: accounts were off).
+    pub owner: Option<String>,
 }
 
 const COLUMNS: &str = "id, dataset_id, validation_dataset_id, status, request, seed, attempt, \
-     progress, cancel_requested, error, result, created_at, started_at, finished_at";
+     progress, cancel_requested, error, result, created_at, started_at, finished_at, owner";
 
 /// What a worker needs to run a claimed job.
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -81,6 +83,8 @@ pub struct NewJob<'a> {
     pub request: &'a str,
     pub robot: &'a str,
     pub seed: i64,
+    /// Who submits it (None: accounts are off).
+    pub owner: Option<&'a str>,
 }
 
 pub enum Submitted {
@@ -92,8 +96,8 @@ pub enum Submitted {
 /// Queues a job if its datasets still exist and fewer than `max_queued` jobs wait.
 pub async fn insert(pool: &SqlitePool, j: NewJob<'_>, max_queued: i64) -> sqlx::Result<Submitted> {
     let id: sqlx::Result<Option<i64>> = sqlx::query_scalar(
-        "INSERT INTO jobs (dataset_id, validation_dataset_id, request, robot, seed)
-         SELECT ?1, ?2, ?3, ?4, ?5
+        "INSERT INTO jobs (dataset_id, validation_dataset_id, request, robot, seed, owner)
+         SELECT ?1, ?2, ?3, ?4, ?5, ?7
          WHERE EXISTS (SELECT 1 FROM datasets WHERE id = ?1)
            AND (?2 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = ?2))
            AND (SELECT COUNT(*) FROM jobs WHERE status = 'queued') < ?6
@@ -105,6 +109,7 @@ pub async fn insert(pool: &SqlitePool, j: NewJob<'_>, max_queued: i64) -> sqlx::
     .bind(j.robot)
     .bind(j.seed)
     .bind(max_queued)
+    .bind(j.owner)
     .fetch_all(pool)
     .await
     .map(first);
@@ -140,7 +145,7 @@ pub async fn list(
 ) -> sqlx::Result<Vec<JobRow>> {
     sqlx::query_as(
         "SELECT id, dataset_id, validation_dataset_id, status, request, seed, attempt, progress,
-                cancel_requested, error, NULL AS result, created_at, started_at, finished_at
+                cancel_requested, error, NULL AS result, created_at, started_at, finished_at, owner
          FROM jobs WHERE (?1 IS NULL OR status = ?1) ORDER BY id DESC LIMIT ?2",
     )
     .bind(status)
@@ -407,22 +412,26 @@ pub async fn recover(
     Ok(out)
 }
 
-/// One page of jobs, newest first: at most `limit` with an id below `before` (all when none).
+/// One page of jobs, newest first: at most `limit` with an id below `before` (all when none),
+/// only of one status and one owner when given.
 pub async fn list_page(
     pool: &SqlitePool,
     status: Option<&str>,
+    owner: Option<&str>,
     before: Option<i64>,
     limit: i64,
 ) -> sqlx::Result<Vec<JobRow>> {
     sqlx::query_as(
         "SELECT id, dataset_id, validation_dataset_id, status, request, seed, attempt, progress,
-                cancel_requested, error, NULL AS result, created_at, started_at, finished_at
+                cancel_requested, error, NULL AS result, created_at, started_at, finished_at, owner
          FROM jobs WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR id < ?2)
+           AND (?4 IS NULL OR owner = ?4 COLLATE NOCASE)
          ORDER BY id DESC LIMIT ?3",
     )
     .bind(status)
     .bind(before)
     .bind(limit)
+    .bind(owner)
     .fetch_all(pool)
     .await
 }
@@ -451,6 +460,7 @@ mod tests {
             points: 0,
             joints: 6,
             csv,
+            owner: None,
         };
         let ds = datasets::insert(&pool, ds).await.unwrap().id;
         let new = |seed| NewJob {
@@ -459,6 +469,7 @@ mod tests {
             request: "{}",
             robot: "{}",
             seed,
+            owner: None,
         };
         let Submitted::Queued(a) = moves(insert(&pool, new(1), 10)).await else {
             panic!("not queued")

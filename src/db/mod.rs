@@ -1,10 +1,12 @@
 //! All SQL of the service, as free async functions over the pool.
 
+pub mod audit;
 pub mod datasets;
 pub mod jobs;
 pub mod reports;
 pub mod robots;
 pub mod storage;
+pub mod users;
 
 use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};

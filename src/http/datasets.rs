@@ -3,14 +3,15 @@
 
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult, parse_id};
+use crate::accounts::Identity;
 use crate::dataset::{ConvertedFrom, ParseOptions, Source, parse_columns};
 use crate::db;
-use axum::Router;
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, FromRequest, Multipart, Path, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
+use axum::{Extension, Router};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
@@ -34,6 +35,8 @@ pub struct DatasetView {
     /// The targets (reflectors) the rows measured, in order: one label for a single target;
     /// with several, target k's offset is `tool{k}_x, tool{k}_y, tool{k}_z` (k >= 2).
     pub targets: Vec<String>,
+    /// Who uploaded it (null: uploaded while accounts were off).
+    pub owner: Option<String>,
 }
 
 impl From<db::datasets::DatasetRow> for DatasetView {
@@ -59,6 +62,7 @@ impl From<db::datasets::DatasetRow> for DatasetView {
                 .targets
                 .and_then(|t| serde_json::from_str(&t).ok())
                 .unwrap_or_else(|| vec!["1".to_string()]),
+            owner: r.owner,
         }
     }
 }
@@ -137,6 +141,7 @@ struct Upload {
         (status = 507)))]
 pub async fn create_dataset(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     Query(q): Query<UploadQuery>,
     headers: HeaderMap,
     req: Request,
@@ -198,6 +203,7 @@ pub async fn create_dataset(
             points: data.points() as i64,
             joints: data.joints as i64,
             csv: &up.data,
+            owner: who.name(),
         },
         &positions,
         &opts,
@@ -319,6 +325,8 @@ fn clean_name(name: Option<String>) -> ApiResult<String> {
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 pub struct PageQuery {
+    /// Only the datasets this user uploaded.
+    pub owner: Option<String>,
     /// At most this many (default 100, at most 1000).
     pub limit: Option<i64>,
     /// The `next-cursor` header of the previous page.
@@ -336,7 +344,8 @@ pub async fn list_datasets(
     let Query(q) = q?;
     let limit = super::page::limit(q.limit);
     let before = super::page::id_cursor(q.cursor.as_deref())?;
-    let rows = db::datasets::list_page(&state.pool, before, limit + 1).await?;
+    let owner = q.owner.as_deref().map(str::trim).filter(|o| !o.is_empty());
+    let rows = db::datasets::list_page(&state.pool, owner, before, limit + 1).await?;
     Ok(super::page::respond(
         rows,
         limit,
@@ -386,12 +395,16 @@ pub async fn get_dataset_csv(
 }
 
 #[utoipa::path(delete, path = "/api/datasets/{id}", tag = "datasets",
-    responses((status = 204), (status = 404), (status = 409)))]
+    responses((status = 204), (status = 403), (status = 404), (status = 409)))]
 pub async fn delete_dataset(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     Path(id): Path<String>,
 ) -> ApiResult<StatusCode> {
     let id = parse_id("dataset", &id)?;
+    if let Some(row) = db::datasets::get(&state.pool, id).await? {
+        super::access::check_owner(&who, &format!("dataset {id}"), row.owner.as_deref())?;
+    }
     match db::datasets::delete(&state.pool, id).await? {
         db::datasets::Deleted::Yes => Ok(StatusCode::NO_CONTENT),
         db::datasets::Deleted::NotFound => {

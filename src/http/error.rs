@@ -28,10 +28,12 @@ pub enum ApiError {
     /// Every synchronous-computation slot is busy: 503 with `Retry-After`.
     #[error("{0}")]
     Busy(String),
-    #[error(
-        "this server needs 'Authorization: Bearer <token>' on writes; the token is missing or wrong"
-    )]
-    Unauthorized,
+    /// No token, or a wrong or revoked one, while accounts are on: 401.
+    #[error("{0}")]
+    Unauthorized(String),
+    /// The caller's role (or ownership) does not allow this: 403.
+    #[error("{0}")]
+    Forbidden(String),
     /// A storage quota (`--max-datasets`, `--max-db-mb`) refuses new data: 507.
     #[error("{0}")]
     InsufficientStorage(String),
@@ -52,7 +54,8 @@ impl ApiError {
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::TooManyRequests(_) => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Busy(_) => StatusCode::SERVICE_UNAVAILABLE,
-            ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
+            ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
             ApiError::InsufficientStorage(_) => StatusCode::INSUFFICIENT_STORAGE,
             ApiError::Db(e) => match crate::db::fault(e) {
                 crate::db::Fault::Full => StatusCode::INSUFFICIENT_STORAGE,

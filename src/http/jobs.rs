@@ -3,14 +3,15 @@
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult, parse_id};
 use super::{page, robots};
+use crate::accounts::Identity;
 use crate::db::{self, jobs::JobRow};
 use crate::worker::request;
-use axum::Router;
 use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
+use axum::{Extension, Router};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -45,6 +46,8 @@ pub struct JobMeta {
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
     pub error: Option<String>,
+    /// Who submitted it (null: submitted while accounts were off).
+    pub owner: Option<String>,
 }
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
@@ -57,6 +60,8 @@ pub struct Submitted {
 pub struct ListQuery {
     /// Only jobs with this status.
     pub status: Option<String>,
+    /// Only the jobs this user submitted.
+    pub owner: Option<String>,
     /// At most this many (default 100, at most 1000).
     pub limit: Option<i64>,
     /// The `next-cursor` header of the previous page.
@@ -86,6 +91,7 @@ fn meta(row: &JobRow) -> JobMeta {
         started_at: row.started_at.clone(),
         finished_at: row.finished_at.clone(),
         error: row.error.clone(),
+        owner: row.owner.clone(),
     }
 }
 
@@ -123,6 +129,7 @@ const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
     responses((status = 202, body = Submitted), (status = 422), (status = 429)))]
 pub async fn create_job(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     ApiJson(body): ApiJson<Value>,
 ) -> ApiResult<Response> {
     let mut req = request::split(&body).map_err(ApiError::Unprocessable)?;
@@ -174,6 +181,7 @@ pub async fn create_job(
         request: &request_json,
         robot: &robot_json,
         seed: seed as i64,
+        owner: who.name(),
     };
     let size = (request_json.len() + robot_json.len()) as u64;
     if let Some(msg) =
@@ -226,7 +234,9 @@ pub async fn list_jobs(
     }
     let limit = page::limit(q.limit);
     let before = page::id_cursor(q.cursor.as_deref())?;
-    let rows = db::jobs::list_page(&state.pool, q.status.as_deref(), before, limit + 1).await?;
+    let owner = q.owner.as_deref().map(str::trim).filter(|o| !o.is_empty());
+    let rows =
+        db::jobs::list_page(&state.pool, q.status.as_deref(), owner, before, limit + 1).await?;
     Ok(page::respond(rows, limit, |r| r.id.to_string(), view))
 }
 
@@ -256,13 +266,26 @@ pub async fn get_job(
     Ok(json_response(body))
 }
 
+/// An operator may cancel or delete only its own jobs (a missing job is left to the caller's 404).
+async fn check_job_owner(state: &AppState, who: &Identity, id: i64) -> ApiResult<()> {
+    if who.may_change(None) {
+        return Ok(());
+    }
+    match db::jobs::get(&state.pool, id).await? {
+        Some(row) => super::access::check_owner(who, &format!("job {id}"), row.owner.as_deref()),
+        None => Ok(()),
+    }
+}
+
 #[utoipa::path(post, path = "/api/jobs/{id}/cancel", tag = "jobs",
-    responses((status = 200, body = JobView), (status = 404), (status = 409)))]
+    responses((status = 200, body = JobView), (status = 403), (status = 404), (status = 409)))]
 pub async fn cancel_job(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     Path(raw): Path<String>,
 ) -> ApiResult<Response> {
     let id = parse_id("job", &raw)?;
+    check_job_owner(&state, &who, id).await?;
     match db::jobs::request_cancel(&state.pool, id).await? {
         db::jobs::Cancel::NotFound => {
             return Err(ApiError::not_found(format!("no job with id {id}")));
@@ -277,12 +300,14 @@ pub async fn cancel_job(
 }
 
 #[utoipa::path(delete, path = "/api/jobs/{id}", tag = "jobs",
-    responses((status = 204), (status = 404), (status = 409)))]
+    responses((status = 204), (status = 403), (status = 404), (status = 409)))]
 pub async fn delete_job(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     Path(raw): Path<String>,
 ) -> ApiResult<StatusCode> {
     let id = parse_id("job", &raw)?;
+    check_job_owner(&state, &who, id).await?;
     match db::jobs::delete(&state.pool, id).await? {
         db::jobs::Deleted::Yes => Ok(StatusCode::NO_CONTENT),
         db::jobs::Deleted::NotFound => Err(ApiError::not_found(format!("no job with id {id}"))),

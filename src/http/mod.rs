@@ -1,5 +1,8 @@
-//! The HTTP side: one router per resource, merged here with auth, timeouts, CORS and static files.
+//! The HTTP side: one router per resource, merged here with access control and audit
+//! (`access`), timeouts, CORS and static files.
 
+pub mod access;
+pub mod audit;
 pub mod compute;
 pub mod datasets;
 pub mod error;
@@ -10,6 +13,7 @@ pub mod openapi;
 pub mod page;
 pub mod results;
 pub mod robots;
+pub mod users;
 
 use crate::config::ServeArgs;
 use crate::worker::Queue;
@@ -22,7 +26,6 @@ use error::ApiError;
 use sqlx::SqlitePool;
 use std::sync::Arc;
 use std::time::Duration;
-use subtle::ConstantTimeEq;
 use tower_http::cors::CorsLayer;
 use tower_http::services::ServeDir;
 use tower_http::timeout::TimeoutLayer;
@@ -37,6 +40,8 @@ pub struct AppState {
     pub job_views: Arc<job_views::JobViews>,
     /// The bounded low-priority pool of the synchronous computations.
     pub compute: Arc<compute::Compute>,
+    /// Token lookups of the access check.
+    pub auth: Arc<access::AuthCache>,
 }
 
 pub fn app(state: AppState) -> anyhow::Result<Router> {
@@ -49,6 +54,8 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
         .merge(results::router())
         .merge(health::router())
         .merge(openapi::router())
+        .merge(users::router())
+        .merge(audit::router())
         .route("/api/{*rest}", axum::routing::any(api_not_found))
         .layer(DefaultBodyLimit::max(cfg.json_limit))
         .layer(middleware::from_fn_with_state(state.clone(), json_limit))
@@ -62,7 +69,7 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
                 cfg.upload_timeout(),
             )),
         )
-        .layer(middleware::from_fn_with_state(state.clone(), require_token));
+        .layer(middleware::from_fn_with_state(state.clone(), access::guard));
     let mut app = api
         .fallback_service(ServeDir::new(&cfg.static_dir))
         .layer(TraceLayer::new_for_http())
@@ -112,32 +119,6 @@ pub const NEXT_CURSOR: &str = "next-cursor";
 
 async fn api_not_found(method: Method, uri: axum::http::Uri) -> ApiError {
     ApiError::not_found(format!("no such endpoint: {method} {}", uri.path()))
-}
-
-/// With a token configured, every write needs `Authorization: Bearer <token>`.
-async fn require_token(
-    State(state): State<AppState>,
-    req: Request,
-    next: Next,
-) -> Result<Response, ApiError> {
-    let Some(token) = state.config.token.as_deref() else {
-        return Ok(next.run(req).await);
-    };
-    let m = req.method();
-    if m == Method::GET || m == Method::HEAD || m == Method::OPTIONS {
-        return Ok(next.run(req).await);
-    }
-    let given = req
-        .headers()
-        .get(header::AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "))
-        .unwrap_or("");
-    if bool::from(given.as_bytes().ct_eq(token.as_bytes())) && !token.is_empty() {
-        Ok(next.run(req).await)
-    } else {
-        Err(ApiError::Unauthorized)
-    }
 }
 
 /// Percent-encodes a path segment (for `Location` headers).

@@ -2,15 +2,16 @@
 
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult};
+use crate::accounts::Identity;
 use crate::calib::params::{ModelKind, build_model};
 use crate::calib::robots::{Robot, RobotSpec, find_preset, presets};
 use crate::db;
 use crate::run::RobotRef;
-use axum::Router;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
+use axum::{Extension, Router};
 use serde::{Deserialize, Serialize};
 use sqlx::SqlitePool;
 
@@ -20,6 +21,8 @@ pub struct RobotSummary {
     /// "preset" or "saved".
     pub source: &'static str,
     pub joints: usize,
+    /// Who saved it (null for presets, and for robots saved while accounts were off).
+    pub owner: Option<String>,
 }
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
@@ -42,6 +45,8 @@ pub struct RobotView {
     pub name: String,
     pub source: &'static str,
     pub joints: usize,
+    /// Who saved it (null for presets, and for robots saved while accounts were off).
+    pub owner: Option<String>,
     #[schema(value_type = Object)]
     pub spec: RobotSpec,
     pub models: Vec<ModelView>,
@@ -53,7 +58,7 @@ pub fn router() -> Router<AppState> {
         .route("/api/robots/{name}", get(get_robot).delete(delete_robot))
 }
 
-fn view(robot: &Robot, source: &'static str) -> RobotView {
+fn view(robot: &Robot, source: &'static str, owner: Option<String>) -> RobotView {
     let mut models = Vec::new();
     for kind in [ModelKind::DhMinus, ModelKind::DhMinusMinus] {
         for tool in [false, true] {
@@ -77,6 +82,7 @@ fn view(robot: &Robot, source: &'static str) -> RobotView {
         name: robot.name.clone(),
         source,
         joints: robot.joints(),
+        owner,
         spec: robot.to_spec(),
         models,
     }
@@ -89,13 +95,28 @@ fn saved_robot(row: &db::robots::RobotRow) -> ApiResult<Robot> {
         .map_err(|e| anyhow::anyhow!("stored robot '{}' is invalid: {e}", row.name).into())
 }
 
+/// A robot found by name, where it came from, and who saved it.
+pub struct Found {
+    pub robot: Robot,
+    pub source: &'static str,
+    pub owner: Option<String>,
+}
+
 /// Finds a robot by name: presets first, then saved robots, ignoring letter case.
-pub async fn find_robot(pool: &SqlitePool, name: &str) -> ApiResult<Option<(Robot, &'static str)>> {
-    if let Some(r) = find_preset(name) {
-        return Ok(Some((r, "preset")));
+pub async fn find_robot(pool: &SqlitePool, name: &str) -> ApiResult<Option<Found>> {
+    if let Some(robot) = find_preset(name) {
+        return Ok(Some(Found {
+            robot,
+            source: "preset",
+            owner: None,
+        }));
     }
     match db::robots::get(pool, name).await? {
-        Some(row) => Ok(Some((saved_robot(&row)?, "saved"))),
+        Some(row) => Ok(Some(Found {
+            robot: saved_robot(&row)?,
+            source: "saved",
+            owner: row.owner,
+        })),
         None => Ok(None),
     }
 }
@@ -112,7 +133,7 @@ pub async fn resolve(pool: &SqlitePool, r: Option<&RobotRef>) -> ApiResult<Robot
             .to_robot()
             .map_err(|e| ApiError::unprocessable(format!("robot: {e}"))),
         RobotRef::Name(name) => match find_robot(pool, name).await? {
-            Some((robot, _)) => Ok(robot),
+            Some(found) => Ok(found.robot),
             None => Err(ApiError::unprocessable(format!(
                 "unknown robot '{name}'; GET /api/robots lists the presets and saved robots, \
                  or pass a robot description object"
@@ -123,6 +144,8 @@ pub async fn resolve(pool: &SqlitePool, r: Option<&RobotRef>) -> ApiResult<Robot
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 pub struct PageQuery {
+    /// Only the robots this user saved (presets have no owner).
+    pub owner: Option<String>,
     /// At most this many (default 100, at most 1000).
     pub limit: Option<i64>,
     /// The `next-cursor` header of the previous page.
@@ -165,7 +188,12 @@ pub async fn list_robots(
         Some(c) => Some(parse_name_cursor(c)?),
         None => None,
     };
-    let presets = presets();
+    let owner = q.owner.as_deref().map(str::trim).filter(|o| !o.is_empty());
+    let presets = if owner.is_some() {
+        Vec::new()
+    } else {
+        presets()
+    };
     // A cursor naming a preset continues after it; any other continues among the saved ones.
     let (first_preset, saved_after) = match &after {
         None => (0, None),
@@ -180,18 +208,20 @@ pub async fn list_robots(
             name: r.name.clone(),
             source: "preset",
             joints: r.joints(),
+            owner: None,
         })
         .take(limit as usize + 1)
         .collect();
     let wanted = (limit + 1 - out.len() as i64).max(0);
     if wanted > 0 {
-        for row in db::robots::list_page(&state.pool, saved_after, wanted).await? {
+        for row in db::robots::list_page(&state.pool, owner, saved_after, wanted).await? {
             let robot = saved_robot(&row)?;
             let joints = robot.joints();
             out.push(RobotSummary {
                 name: robot.name,
                 source: "saved",
                 joints,
+                owner: row.owner,
             });
         }
     }
@@ -210,7 +240,7 @@ pub async fn get_robot(
     Path(name): Path<String>,
 ) -> ApiResult<ApiJson<RobotView>> {
     match find_robot(&state.pool, &name).await? {
-        Some((robot, source)) => Ok(ApiJson(view(&robot, source))),
+        Some(f) => Ok(ApiJson(view(&f.robot, f.source, f.owner))),
         None => Err(ApiError::not_found(format!("no robot named '{name}'"))),
     }
 }
@@ -220,6 +250,7 @@ pub async fn get_robot(
     responses((status = 201, body = RobotView), (status = 409), (status = 422)))]
 pub async fn create_robot(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     ApiJson(spec): ApiJson<RobotSpec>,
 ) -> ApiResult<Response> {
     let mut robot = spec.to_robot().map_err(ApiError::Unprocessable)?;
@@ -231,14 +262,14 @@ pub async fn create_robot(
         )));
     }
     let json = serde_json::to_string(&robot.to_spec()).map_err(anyhow::Error::from)?;
-    if !db::robots::insert(&state.pool, &robot.name, &json).await? {
+    if !db::robots::insert(&state.pool, &robot.name, &json, who.name()).await? {
         return Err(ApiError::Conflict(format!(
             "a robot named '{}' is already saved",
             robot.name
         )));
     }
     let location = format!("/api/robots/{}", super::path_escape(&robot.name));
-    let body = view(&robot, "saved");
+    let body = view(&robot, "saved", who.name().map(str::to_owned));
     Ok((
         StatusCode::CREATED,
         [(header::LOCATION, location)],

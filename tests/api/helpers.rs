@@ -59,11 +59,8 @@ impl TestApp {
     }
 
     pub async fn get(&self, path: &str) -> Response {
-        self.client
-            .get(self.url(path))
-            .send()
-            .await
-            .expect("request")
+        let rb = self.client.get(self.url(path));
+        self.auth(rb).send().await.expect("request")
     }
 
     pub async fn get_json(&self, path: &str) -> Value {
@@ -140,6 +137,26 @@ impl TestApp {
     pub async fn wait_finished(&self, id: i64) -> Value {
         for _ in 0..6000 {
             let job = self.get_json(&format!("/api/jobs/{id}")).await;
+            if !matches!(job["status"].as_str(), Some("queued" | "running")) {
+                return job;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+        }
+        panic!("job {id} never finished");
+    }
+
+    /// `wait_finished` with another caller's token.
+    pub async fn wait_finished_as(&self, id: i64, token: &str) -> Value {
+        for _ in 0..6000 {
+            let resp = self
+                .client
+                .get(self.url(&format!("/api/jobs/{id}")))
+                .bearer_auth(token)
+                .send()
+                .await
+                .expect("request");
+            assert_eq!(resp.status(), 200);
+            let job: Value = resp.json().await.expect("json");
             if !matches!(job["status"].as_str(), Some("queued" | "running")) {
                 return job;
             }

@@ -15,6 +15,7 @@ async fn pool_with_jobs(n: usize) -> (tempfile::TempDir, sqlx::SqlitePool, Vec<i
             points: 3,
             joints: 6,
             csv: b"x",
+            owner: None,
         },
     )
     .await
@@ -27,6 +28,7 @@ async fn pool_with_jobs(n: usize) -> (tempfile::TempDir, sqlx::SqlitePool, Vec<i
             request: "{}",
             robot: "{}",
             seed: seed as i64,
+            owner: None,
         };
         let db::jobs::Submitted::Queued(id) = db::jobs::insert(&pool, new, 10).await.unwrap()
         else {
@@ -310,6 +312,7 @@ async fn quotas_refuse_new_data_and_store_nothing() {
         points: 3,
         joints: 6,
         csv: b"y",
+        owner: None,
     };
     let opts = kincal::dataset::ParseOptions::default();
     // One dataset is stored already: a limit of 2 takes one more, then refuses.

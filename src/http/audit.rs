@@ -1,0 +1,89 @@
+//! `GET /api/audit` (admins): the audit log, newest first, filtered and paginated. There is no
+//! route that changes or removes an entry.
+
+use super::AppState;
+use super::error::{ApiError, ApiResult};
+use super::page;
+use crate::db;
+use axum::Router;
+use axum::extract::{Query, State};
+use axum::response::Response;
+use axum::routing::get;
+use serde::Deserialize;
+
+pub fn router() -> Router<AppState> {
+    Router::new().route("/api/audit", get(list_audit))
+}
+
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[serde(deny_unknown_fields)]
+pub struct AuditQuery {
+    /// Only this actor's entries (a user's name, or `(token)`).
+    pub actor: Option<String>,
+    /// Only this action (`job.create`), or every action on a kind (`job`).
+    pub action: Option<String>,
+    /// ok, refused, rejected or error.
+    pub outcome: Option<String>,
+    /// Entries at or after this time (ISO 8601 UTC, e.g. `2026-12-13` or `2026-12-13T08:00`).
+    pub since: Option<String>,
+    /// Entries before this time.
+    pub until: Option<String>,
+    /// At most this many (default 100, at most 1000).
+    pub limit: Option<i64>,
+    /// The `next-cursor` header of the previous page.
+    pub cursor: Option<String>,
+}
+
+const OUTCOMES: [&str; 4] = ["ok", "refused", "rejected", "error"];
+
+/// A time filter must look like the stored ones (`YYYY-MM-DD`, optionally `THH:MM...`).
+fn check_time(what: &str, t: Option<String>) -> ApiResult<Option<String>> {
+    let Some(t) = t.map(|t| t.trim().to_owned()).filter(|t| !t.is_empty()) else {
+        return Ok(None);
+    };
+    let b = t.as_bytes();
+    let date_ok = b.len() >= 10
+        && b[..10].iter().enumerate().all(|(i, c)| {
+            if i == 4 || i == 7 {
+                *c == b'-'
+            } else {
+                c.is_ascii_digit()
+            }
+        });
+    if !date_ok || (b.len() > 10 && b[10] != b'T') {
+        return Err(ApiError::BadRequest(format!(
+            "{what}: '{t}' is not an ISO 8601 UTC time such as 2026-12-13 or 2026-12-13T08:00:00Z"
+        )));
+    }
+    Ok(Some(t.trim_end_matches('Z').to_owned()))
+}
+
+#[utoipa::path(get, path = "/api/audit", tag = "audit", params(AuditQuery),
+    responses((status = 200, body = [db::audit::Entry],
+        headers(("next-cursor" = String, description = "the cursor of the next page, when there is one"))),
+        (status = 400), (status = 401), (status = 403)))]
+pub async fn list_audit(
+    State(state): State<AppState>,
+    q: Result<Query<AuditQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Response> {
+    let Query(q) = q?;
+    if let Some(o) = q.outcome.as_deref()
+        && !OUTCOMES.contains(&o)
+    {
+        return Err(ApiError::BadRequest(format!(
+            "outcome: unknown '{o}'; use one of {}",
+            OUTCOMES.join(", ")
+        )));
+    }
+    let limit = page::limit(q.limit);
+    let filter = db::audit::Filter {
+        actor: q.actor.filter(|a| !a.trim().is_empty()),
+        action: q.action.filter(|a| !a.trim().is_empty()),
+        outcome: q.outcome,
+        since: check_time("since", q.since)?,
+        until: check_time("until", q.until)?,
+        before: page::id_cursor(q.cursor.as_deref())?,
+    };
+    let rows = db::audit::list(&state.pool, &filter, limit + 1).await?;
+    Ok(page::respond(rows, limit, |e| e.id.to_string(), |e| e))
+}
