@@ -194,7 +194,8 @@ pub fn check_exposure(args: &ServeArgs, has_accounts: bool) -> anyhow::Result<()
 
 /// The entry point of `kincal serve`.
 pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
-    let has_accounts = {
+    // A database that does not exist yet has no account (and is not created by a refusal).
+    let has_accounts = args.db.exists() && {
         let pool = crate::db::connect(&args.db).await?;
         let has = crate::db::users::any_active(&pool).await?;
         pool.close().await;

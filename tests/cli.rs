@@ -352,7 +352,8 @@ fn serve_refuses_a_network_address_without_a_token() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("refusing to listen on 0.0.0.0:0 with no token")
+        err.contains("refusing to listen on 0.0.0.0:0 with no account and no token")
+            && err.contains("kincal users add")
             && err.contains("--token")
             && err.contains("--insecure-open"),
         "{err}"

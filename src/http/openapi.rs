@@ -1,4 +1,4 @@
-use super::{AppState, datasets, health, jobs, results, robots};
+use super::{AppState, audit, datasets, health, jobs, results, robots, users};
 use axum::Router;
 use axum::routing::get;
 use utoipa::OpenApi;
@@ -29,6 +29,13 @@ use utoipa::OpenApi;
         results::validate_job,
         results::job_report,
         health::health,
+        users::me,
+        users::list_users,
+        users::get_user,
+        users::add_user,
+        users::rotate_user,
+        users::revoke_user,
+        audit::list_audit,
     ),
     components(schemas(
         robots::RobotSummary,
@@ -41,10 +48,33 @@ use utoipa::OpenApi;
         jobs::Submitted,
         results::CorrectRequest,
         results::ValidateRequest,
+        users::Me,
+        users::UserView,
+        users::Issued,
+        users::NewUser,
+        crate::accounts::Role,
+        crate::db::audit::Entry,
         ErrorBody,
-    ))
+    )),
+    modifiers(&BearerAuth),
+    security(("bearer" = []))
 )]
 pub struct ApiDoc;
+
+/// Every `/api` route but `/healthz` and this document needs `Authorization: Bearer <token>`
+/// once the server has an account or a `--token`.
+struct BearerAuth;
+
+impl utoipa::Modify for BearerAuth {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme(
+            "bearer",
+            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+        );
+    }
+}
 
 /// Every error response has this body (CSV errors add `file`, `line` and `column`).
 #[derive(serde::Serialize, utoipa::ToSchema)]

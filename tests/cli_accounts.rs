@@ -1,0 +1,180 @@
+//! `kincal users` and `kincal audit` on a database file, and `serve` with accounts.
+
+use serde_json::Value;
+use std::io::BufRead;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+
+fn kincal(db: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_kincal"))
+        .args(args)
+        .arg("--db")
+        .arg(db)
+        .env_remove("KINCAL_DB")
+        .env_remove("KINCAL_TOKEN")
+        .env_remove("KINCAL_INSECURE_OPEN")
+        .output()
+        .unwrap()
+}
+
+fn ok(db: &Path, args: &[&str]) -> String {
+    let out = kincal(db, args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// The token `users add` or `users rotate` printed: the last line of stdout.
+fn token_of(stdout: &str) -> String {
+    stdout.lines().last().expect("a line").to_owned()
+}
+
+#[test]
+fn users_add_prints_a_token_once_and_stores_only_its_hash() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("k.db");
+    let admin = token_of(&ok(&db, &["users", "add", "ada", "--role", "admin"]));
+    let op = token_of(&ok(&db, &["users", "add", "olga", "--role", "operator"]));
+    assert!(admin.starts_with("kct_") && admin.len() == 68, "{admin}");
+    assert_ne!(admin, op);
+    // The database holds neither token.
+    let mut bytes = std::fs::read(&db).unwrap();
+    for side in ["-wal", "-shm"] {
+        if let Ok(b) = std::fs::read(format!("{}{side}", db.display())) {
+            bytes.extend(b);
+        }
+    }
+    let text = String::from_utf8_lossy(&bytes);
+    assert!(!text.contains(&admin[4..]) && !text.contains(&op[4..]));
+    // Refusals.
+    let out = kincal(&db, &["users", "add", "OLGA", "--role", "viewer"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("exists"));
+    let out = kincal(&db, &["users", "add", "x", "--role", "root"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("viewer, operator or admin"));
+    // List, rotate, revoke.
+    let list: Value = serde_json::from_str(&ok(&db, &["users", "list", "--json"])).unwrap();
+    let names: Vec<&str> = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|u| u["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["ada", "olga"]);
+    assert!(list[0].get("token").is_none());
+    let new = token_of(&ok(&db, &["users", "rotate", "olga"]));
+    assert_ne!(new, op);
+    ok(&db, &["users", "revoke", "olga"]);
+    let table = ok(&db, &["users", "list"]);
+    assert!(
+        table
+            .lines()
+            .any(|l| l.starts_with("olga") && l.contains("revoked")),
+        "{table}"
+    );
+    let out = kincal(&db, &["users", "revoke", "nobody"]);
+    assert!(!out.status.success());
+    // Every change is in the audit log, as the command line's.
+    let audit = ok(&db, &["audit", "--json"]);
+    let entries: Vec<Value> = audit
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let actions: Vec<&str> = entries
+        .iter()
+        .map(|e| e["action"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        actions,
+        [
+            "user.revoke",
+            "user.revoke",
+            "user.rotate",
+            "user.create",
+            "user.create",
+            "user.create"
+        ],
+        "{audit}"
+    );
+    assert_eq!(entries[0]["outcome"], "rejected");
+    assert_eq!(entries[1]["resource"], "user olga");
+    assert!(entries[1]["actor"].as_str().unwrap().starts_with("cli:"));
+    assert_eq!(entries[1]["remote"], "cli");
+    let only = ok(&db, &["audit", "--action", "user.rotate"]);
+    assert_eq!(only.lines().count(), 2, "a header and one entry: {only}");
+}
+
+/// Starts `serve` on `addr`; returns the child and the URL it printed.
+fn serve(db: &Path, addr: &str) -> (std::process::Child, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kincal"))
+        .args(["serve", "--addr", addr, "--workers", "1", "--db"])
+        .arg(db)
+        .env_remove("KINCAL_TOKEN")
+        .env_remove("KINCAL_INSECURE_OPEN")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line.trim().trim_start_matches("listening on ").to_owned();
+    (child, url)
+}
+
+#[test]
+fn with_an_account_serve_listens_on_the_network_and_asks_for_tokens() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("k.db");
+    // No account yet: refused.
+    let out = Command::new(env!("CARGO_BIN_EXE_kincal"))
+        .args(["serve", "--addr", "0.0.0.0:0", "--db"])
+        .arg(&db)
+        .env_remove("KINCAL_TOKEN")
+        .env_remove("KINCAL_INSECURE_OPEN")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let admin = token_of(&ok(&db, &["users", "add", "ada", "--role", "admin"]));
+    let (mut child, url) = serve(&db, "0.0.0.0:0");
+    assert!(url.starts_with("http://0.0.0.0:"), "{url}");
+    let port = url.rsplit(':').next().unwrap().to_owned();
+    let base = format!("http://127.0.0.1:{port}");
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let (anon, authed, health) = rt.block_on(async {
+        let c = reqwest::Client::new();
+        let anon = c
+            .get(format!("{base}/api/jobs"))
+            .send()
+            .await
+            .unwrap()
+            .status();
+        let authed = c
+            .get(format!("{base}/api/me"))
+            .bearer_auth(&admin)
+            .send()
+            .await
+            .unwrap()
+            .json::<Value>()
+            .await
+            .unwrap();
+        let health = c
+            .get(format!("{base}/healthz"))
+            .send()
+            .await
+            .unwrap()
+            .status();
+        (anon, authed, health)
+    });
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert_eq!(anon, 401);
+    assert_eq!(authed["name"], "ada");
+    assert_eq!(authed["role"], "admin");
+    assert_eq!(health, 200);
+}
