@@ -8,7 +8,7 @@ import { setupRobot } from './robot.js';
 import { state, $, show } from './state.js';
 import { applyModel, freezeFlagged, onGridChange, renderGrid, useRecommended } from './grid.js';
 import { recall, refreshDatasets, setupData } from './data.js';
-import { setupSignin } from './signin.js';
+import { applyRole, may, refreshSession, session, setupSignin, whyNot } from './signin.js';
 
 const POLL_MS = 300;
 const JOBS_MS = 3000;
@@ -69,7 +69,7 @@ async function run(stage) {
       return show(err, e.message);
     }
   }
-  track(job.id, { id: job.id, status: job.status || 'queued', request: body, progress: 0 });
+  track(job.id, { id: job.id, status: job.status || 'queued', request: body, progress: 0, owner: session.name });
   refreshJobs();
 }
 
@@ -88,6 +88,8 @@ function setProgress(job) {
   st.textContent = text(job.status);
   st.className = `badge status-${job.status}`;
   $('cancel-job').hidden = TERMINAL.has(job.status);
+  $('cancel-job').disabled = !may('change', job.owner);
+  $('cancel-job').title = may('change', job.owner) ? '' : whyNot('change');
 }
 
 function track(id, initial) {
@@ -232,9 +234,20 @@ async function main() {
   } catch {
     $('server-status').textContent = 'server not answering /healthz';
   }
-  await setupRobot({ state, $, normaliseRobot, applyModel, renderGrid, fixed });
+  await refreshSession();
+  const robots = await setupRobot({ state, $, normaliseRobot, applyModel, renderGrid, fixed });
   await refreshDatasets(recall('kincal.dataset'));
   const jobs = (await refreshJobs()) || [];
+  applyRole();
+  // Signing in after a 401 left the lists empty loads them again.
+  window.addEventListener('kincal:signed-in', async (e) => {
+    if (e.detail && e.detail.reload) {
+      await robots.refresh();
+      await refreshDatasets(recall('kincal.dataset'));
+    }
+    refreshJobs();
+    applyRole();
+  });
   const m = /^#job=(.+)$/.exec(location.hash);
   if (m) openJob(decodeURIComponent(m[1]));
   else if (jobs[0] && !TERMINAL.has(jobs[0].status)) openJob(jobs[0].id);

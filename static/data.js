@@ -6,6 +6,7 @@ import { api } from './api.js';
 import { esc, text } from './format.js';
 import { state, $, show } from './state.js';
 import { setTargets } from './grid.js';
+import { may, whyNot } from './signin.js';
 
 function datasetLabel(d) {
   return `${d.name || `dataset ${d.id}`} · ${String(d.kind || '?').toUpperCase()}, ${text(d.points)} points`;
@@ -97,7 +98,7 @@ async function upload(file, which, positions) {
 export function setupData() {
   $('csv-file').addEventListener('change', (e) => e.target.files[0] && upload(e.target.files[0], 'data'));
   $('validation-file').addEventListener('change', (e) => e.target.files[0] && upload(e.target.files[0], 'validation'));
-  const pairReady = () => { $('upload-pair').disabled = !($('joints-file').files[0] && $('positions-file').files.length); };
+  const pairReady = () => { $('upload-pair').disabled = !may('upload') || !($('joints-file').files[0] && $('positions-file').files.length); };
   $('joints-file').addEventListener('change', pairReady);
   $('positions-file').addEventListener('change', pairReady);
   $('upload-pair').addEventListener('click', () => {
@@ -111,6 +112,7 @@ export function setupData() {
   zone.addEventListener('drop', (e) => {
     e.preventDefault();
     const f = e.dataTransfer && e.dataTransfer.files[0];
+    if (f && !may('upload')) { show($('dataset-error'), `Cannot upload: ${whyNot('upload')}`); return; }
     if (f) upload(f, 'data');
   });
   $('dataset-select').addEventListener('change', (e) => {

@@ -4,6 +4,7 @@
 import { COLS, TARGET_KEYS, TOOL_KEYS, allParams, buildModel, sameRobot, serverModel } from './model.js';
 import { esc } from './format.js';
 import { state, $ } from './state.js';
+import { may } from './signin.js';
 
 function gridCell(name, label) {
   // The visible text is the column or axis; the accessible name says which parameter it is.
@@ -63,7 +64,7 @@ export function syncGrid() {
   $('auto-note').hidden = !auto;
   $('param-grid').classList.toggle('auto', auto);
   if (auto) $('model-count').textContent = 'chosen by cross-validation when Stage 2 runs';
-  $('run-stage1').disabled = auto;
+  $('run-stage1').disabled = auto || !may('submit');
   $('run-stage1').title = auto ? 'Stage 1 assesses a set you choose: pick DH, DH(-), DH(-)(-) or parameters first' : '';
 }
 

@@ -119,4 +119,6 @@ export async function setupRobot({ state, $, normaliseRobot, applyModel, renderG
   });
 
   await refreshList();
+  // Loads the list again (after a sign-in that follows a 401).
+  return { refresh: () => refreshList(select.value) };
 }

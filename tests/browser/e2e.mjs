@@ -474,37 +474,99 @@ async function main() {
     await page.selectOption('#robot-select', 'HP20D');
   });
 
-  await test('with a server token: a write without it brings the sign-in box, signing in lets the upload through', async () => {
+  // Starts a second server on `db` with extra flags; resolves to its URL and process.
+  async function extraServer(db, extra = []) {
     const port = await freePort();
-    const token = 'e2e-token-0123456789abcdef';
-    const args = ['serve', '--addr', `127.0.0.1:${port}`, '--db', path.join(tmp, 'token.db'), '--static-dir', path.join(root, 'static'), '--token', token];
+    const args = ['serve', '--addr', `127.0.0.1:${port}`, '--db', db, '--static-dir', path.join(root, 'static'), ...extra];
     const proc = spawn(BIN, args, { cwd: root, stdio: ['ignore', 'ignore', 'ignore'] });
+    const url = `http://127.0.0.1:${port}`;
+    const t0 = Date.now();
+    for (;;) {
+      try { if ((await fetch(`${url}/healthz`)).ok) break; } catch { /* not up yet */ }
+      if (Date.now() - t0 > 30_000) { proc.kill('SIGTERM'); throw new Error('the extra server did not start'); }
+      await new Promise((r) => setTimeout(r, 200));
+    }
+    return { url, proc };
+  }
+
+  async function signIn(p, token, who) {
+    await p.fill('#token-input', token);
+    await p.click('#signin-form button[type="submit"]');
+    await p.waitForFunction((w) => document.getElementById('who').textContent.includes(w), who, { timeout: 15_000 });
+  }
+
+  await test('with a server token: the page asks for it, and signed in as the bootstrap admin the upload goes through', async () => {
+    const token = 'e2e-token-0123456789abcdef';
+    const { url, proc } = await extraServer(path.join(tmp, 'token.db'), ['--token', token]);
     try {
-      const url = `http://127.0.0.1:${port}`;
-      const t0 = Date.now();
-      for (;;) {
-        try { if ((await fetch(`${url}/healthz`)).ok) break; } catch { /* not up yet */ }
-        if (Date.now() - t0 > 30_000) throw new Error('the token server did not start');
-        await new Promise((r) => setTimeout(r, 200));
-      }
       const p = await context.newPage();
       await p.goto(url, { waitUntil: 'load' });
-      await p.waitForSelector('body[data-ready="true"]', { timeout: 20_000 });
       await p.evaluate(() => sessionStorage.removeItem('kincal.token'));
-      await p.setInputFiles('#csv-file', csv);
+      await p.reload({ waitUntil: 'load' });
+      await p.waitForSelector('body[data-ready="true"]', { timeout: 20_000 });
       await p.waitForSelector('#signin-msg:not([hidden])', { timeout: 15_000 });
       const msg = await p.textContent('#signin-msg');
       assert(/sign in/i.test(msg), `the sign-in message says: ${msg}`);
       assert(await p.isVisible('#token-input'), 'the token box is shown after a 401');
-      await p.fill('#token-input', token);
-      await p.click('#signin-form button[type="submit"]');
-      assert(await p.isVisible('#signed-in'), 'signed in is shown');
+      assert(await p.isDisabled('#run-stage2'), 'nothing can be run before signing in');
+      await signIn(p, token, '(token) (admin)');
       assert((await p.evaluate(() => sessionStorage.getItem('kincal.token'))) === token, 'the token is kept in sessionStorage');
-      await p.setInputFiles('#csv-file', []);
+      await p.waitForSelector('#robot-card[data-loaded="HP20D"]', { timeout: 15_000 });
       await p.setInputFiles('#csv-file', csv);
       await p.waitForSelector('#dataset-info [data-field="points"]', { timeout: 15_000 });
       const list = await (await fetch(`${url}/api/datasets`, { headers: { Authorization: `Bearer ${token}` } })).json();
-      assert(Array.isArray(list) && list.length === 1, `the token server holds ${JSON.stringify(list).slice(0, 120)}`);
+      assert(Array.isArray(list) && list.length === 1 && list[0].owner === '(token)', `the token server holds ${JSON.stringify(list).slice(0, 160)}`);
+      await p.close();
+    } finally {
+      proc.kill('SIGTERM');
+    }
+  });
+
+  await test('with accounts: a viewer sees its role and cannot upload, run or save; an operator uploads and runs; a 401 brings sign-in back', async () => {
+    const db = path.join(tmp, 'accounts.db');
+    const add = (name, role) => {
+      const r = spawnSync(BIN, ['users', 'add', name, '--role', role, '--db', db], { encoding: 'utf8', timeout: 30_000 });
+      if (r.status !== 0) throw new Error(`users add ${name}: ${r.stderr}`);
+      return r.stdout.trim().split('\n').pop();
+    };
+    const viewer = add('vera', 'viewer');
+    const operator = add('olga', 'operator');
+    const { url, proc } = await extraServer(db);
+    try {
+      const p = await context.newPage();
+      await p.goto(url, { waitUntil: 'load' });
+      await p.evaluate(() => sessionStorage.removeItem('kincal.token'));
+      await p.reload({ waitUntil: 'load' });
+      await p.waitForSelector('body[data-ready="true"]', { timeout: 20_000 });
+      await p.waitForSelector('#signin-msg:not([hidden])', { timeout: 15_000 });
+      await signIn(p, viewer, 'vera (viewer)');
+      await p.waitForSelector('#robot-card[data-loaded="HP20D"]', { timeout: 15_000 });
+      for (const id of ['csv-file', 'joints-file', 'run-stage1', 'run-stage2', 'save-robot']) {
+        assert(await p.isDisabled(`#${id}`), `#${id} is disabled for a viewer`);
+      }
+      const title = await p.getAttribute('#run-stage2', 'title');
+      assert(/operator/.test(title), `the disabled run button says why: ${title}`);
+      assert((await p.getAttribute('body', 'data-role')) === 'viewer', 'the page knows the role');
+      await p.click('#sign-out');
+      await p.waitForSelector('#token-input', { state: 'visible' });
+      await signIn(p, operator, 'olga (operator)');
+      assert(!(await p.isDisabled('#csv-file')) && !(await p.isDisabled('#run-stage2')), 'an operator may upload and run');
+      assert(await p.isDisabled('#save-robot'), 'saving robots is for admins');
+      await p.setInputFiles('#csv-file', csv);
+      await p.waitForSelector('#dataset-info [data-field="points"]', { timeout: 15_000 });
+      const list = await (await fetch(`${url}/api/datasets`, { headers: { Authorization: `Bearer ${operator}` } })).json();
+      assert(list.length === 1 && list[0].owner === 'olga', `the upload is olga's: ${JSON.stringify(list).slice(0, 160)}`);
+      // Revoked while signed in: the next call is a 401 and the box comes back.
+      const r = spawnSync(BIN, ['users', 'revoke', 'olga', '--db', db], { encoding: 'utf8', timeout: 30_000 });
+      assert(r.status === 0, `revoke: ${r.stderr}`);
+      await new Promise((res) => setTimeout(res, 1500));
+      await p.click('#run-stage2');
+      await p.waitForSelector('#signin-msg:not([hidden])', { timeout: 15_000 });
+      assert(await p.isVisible('#token-input'), 'the token box is back after the revoke');
+      const audit = spawnSync(BIN, ['audit', '--json', '--db', db], { encoding: 'utf8', timeout: 30_000 });
+      const entries = audit.stdout.trim().split('\n').map((l) => JSON.parse(l));
+      assert(entries.some((e) => e.action === 'dataset.create' && e.actor === 'olga' && e.outcome === 'ok'), 'the upload is in the audit log');
+      assert(entries.some((e) => e.action === 'job.create' && e.outcome === 'refused'), `the refused run is in the audit log: ${audit.stdout.slice(0, 400)}`);
       await p.close();
     } finally {
       proc.kill('SIGTERM');

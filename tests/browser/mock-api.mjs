@@ -127,6 +127,7 @@ const server = http.createServer(async (req, res) => {
   const url = new URL(req.url, 'http://x');
   const p = url.pathname;
   if (p === '/healthz') return send(res, 200, { status: 'ok' });
+  if (p === '/api/me' && req.method === 'GET') return send(res, 200, { accounts: false, name: null, role: 'admin' });
   if (p === '/api/robots' && req.method === 'GET') return send(res, 200, Object.values(robots).map((r) => ({ name: r.name, joints: r.joints.length, preset: ['HP20D', 'MH6'].includes(r.name) })));
   if (p === '/api/robots' && req.method === 'POST') { const r = JSON.parse(await readBody(req)); robots[r.name] = r; return send(res, 201, r); }
   let m = /^\/api\/robots\/(.+)$/.exec(p);
