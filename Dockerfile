@@ -16,10 +16,14 @@ WORKDIR /app
 USER kincal
 VOLUME /data
 EXPOSE 8080
-# Inside a container the server must listen on all interfaces, so it needs a token: it refuses
-# to start without KINCAL_TOKEN (or KINCAL_INSECURE_OPEN=true on a trusted, isolated network).
+# Inside a container the server must listen on all interfaces, so it refuses to start until an
+# account or a token exists. Create the first admin on the volume (it prints the token):
+#   docker run --rm -v kincal-data:/data kincal users add admin --role admin
+# or give KINCAL_TOKEN (a bootstrap admin), or KINCAL_INSECURE_OPEN=true on a trusted, isolated
+# network. TLS belongs to a reverse proxy in front (see the README's Security section).
 ENV KINCAL_ADDR=0.0.0.0:8080 \
     KINCAL_DB=/data/kincal.db \
     KINCAL_STATIC_DIR=/app/static
 STOPSIGNAL SIGTERM
-CMD ["kincal", "serve"]
+ENTRYPOINT ["kincal"]
+CMD ["serve"]
