@@ -13,11 +13,12 @@ pub struct ServeArgs {
     /// SQLite database file, created on first start.
     #[arg(long, env = "KINCAL_DB", default_value = "kincal.db")]
     pub db: PathBuf,
-    /// When set, every write needs `Authorization: Bearer <token>`.
+    /// A bootstrap admin token: when set (or once any account exists, see `kincal users`),
+    /// every /api route needs `Authorization: Bearer <token>`.
     #[arg(long, env = "KINCAL_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
-    /// Listen on a non-loopback address without a token: anyone who can reach the port may
-    /// upload, submit and delete. Without it `serve` refuses such an address.
+    /// Listen on a non-loopback address with no account and no token: anyone who can reach
+    /// the port may read, upload, submit and delete. Without it `serve` refuses such an address.
     #[arg(long, env = "KINCAL_INSECURE_OPEN")]
     pub insecure_open: bool,
     /// Directory served at `/` (the browser GUI); nothing outside it is served.

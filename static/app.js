@@ -143,7 +143,7 @@ async function refreshJobs() {
   try { jobs = await api.jobs(); } catch { return; }
   const body = $('jobs').querySelector('tbody');
   if (!jobs.length) {
-    body.innerHTML = '<tr><td colspan="6" class="muted">no jobs yet</td></tr>';
+    body.innerHTML = '<tr><td colspan="7" class="muted">no jobs yet</td></tr>';
     return jobs;
   }
   body.innerHTML = jobs.slice(0, 100).map((j) => {
@@ -152,7 +152,7 @@ async function refreshJobs() {
     const sel = String(j.id) === String(state.shownJob) ? ' class="selected"' : '';
     const pct = j.status === 'running' && Number(j.progress) > 0 ? ` ${Math.round(j.progress * 100)} %` : '';
     return `<tr data-job-id="${esc(j.id)}" tabindex="0"${sel}><td>${esc(text(j.id))}</td><td>${esc(stage)}</td><td>${esc(jobRobot(req))}</td>
-<td>${esc(jobParams(req))}</td><td><span class="badge status-${esc(j.status)}">${esc(text(j.status))}${pct}</span></td><td>${esc(when(j.created_at))}</td></tr>`;
+<td>${esc(jobParams(req))}</td><td><span class="badge status-${esc(j.status)}">${esc(text(j.status))}${pct}</span></td><td data-col="owner">${esc(j.owner || DASH)}</td><td>${esc(when(j.created_at))}</td></tr>`;
   }).join('');
   return jobs;
 }

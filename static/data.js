@@ -23,7 +23,7 @@ function describeFormat(d) {
 
 function describeDataset(d) {
   return `<dl class="facts"><div><dt>Name</dt><dd>${esc(text(d.name))} <span class="muted">#<span data-field="id">${esc(text(d.id))}</span></span></dd></div><div><dt>Kind</dt><dd data-field="kind">${esc(String(text(d.kind)).toUpperCase())}</dd></div>
-<div><dt>Points</dt><dd data-field="points">${esc(text(d.points))}</dd></div><div><dt>Joints</dt><dd>${esc(text(d.joints))}</dd></div>${describeTargets(d)}${describeFormat(d)}</dl>`;
+<div><dt>Points</dt><dd data-field="points">${esc(text(d.points))}</dd></div><div><dt>Joints</dt><dd>${esc(text(d.joints))}</dd></div>${d.owner ? `<div><dt>Owner</dt><dd data-field="owner">${esc(d.owner)}</dd></div>` : ''}${describeTargets(d)}${describeFormat(d)}</dl>`;
 }
 
 function describeTargets(d) {

@@ -232,15 +232,15 @@ async fn users(cmd: &UsersCmd) -> Result<()> {
 
 pub fn audit_cmd(a: &AuditArgs) -> Result<()> {
     runtime()?.block_on(async {
-        let pool = db::connect(&a.db.db).await?;
         let filter = db::audit::Filter {
             actor: a.actor.clone(),
             action: a.action.clone(),
-            outcome: a.outcome.clone(),
-            since: a.since.clone(),
-            until: a.until.clone(),
+            outcome: db::audit::check_outcome(a.outcome.clone()).map_err(anyhow::Error::msg)?,
+            since: db::audit::check_time("--since", a.since.clone()).map_err(anyhow::Error::msg)?,
+            until: db::audit::check_time("--until", a.until.clone()).map_err(anyhow::Error::msg)?,
             before: None,
         };
+        let pool = db::connect(&a.db.db).await?;
         let rows = db::audit::list(&pool, &filter, a.limit.max(1)).await?;
         pool.close().await;
         if a.json {

@@ -64,6 +64,46 @@ pub async fn append(pool: &SqlitePool, e: &Entry) -> sqlx::Result<()> {
     .map(|_| ())
 }
 
+/// The outcome words, for filters.
+pub const OUTCOMES: [&str; 4] = ["ok", "refused", "rejected", "error"];
+
+/// Checks an outcome filter.
+pub fn check_outcome(o: Option<String>) -> Result<Option<String>, String> {
+    match o
+        .map(|o| o.trim().to_ascii_lowercase())
+        .filter(|o| !o.is_empty())
+    {
+        Some(o) if !OUTCOMES.contains(&o.as_str()) => Err(format!(
+            "outcome: unknown '{o}'; use one of {}",
+            OUTCOMES.join(", ")
+        )),
+        o => Ok(o),
+    }
+}
+
+/// Checks a time filter: it must look like the stored times (`YYYY-MM-DD`, optionally
+/// `THH:MM...`, UTC) to compare as text; a trailing `Z` is dropped.
+pub fn check_time(what: &str, t: Option<String>) -> Result<Option<String>, String> {
+    let Some(t) = t.map(|t| t.trim().to_owned()).filter(|t| !t.is_empty()) else {
+        return Ok(None);
+    };
+    let b = t.as_bytes();
+    let date_ok = b.len() >= 10
+        && b[..10].iter().enumerate().all(|(i, c)| {
+            if i == 4 || i == 7 {
+                *c == b'-'
+            } else {
+                c.is_ascii_digit()
+            }
+        });
+    if !date_ok || (b.len() > 10 && b[10] != b'T') {
+        return Err(format!(
+            "{what}: '{t}' is not an ISO 8601 UTC time such as 2026-12-13 or 2026-12-13T08:00:00Z"
+        ));
+    }
+    Ok(Some(t.trim_end_matches('Z').to_owned()))
+}
+
 /// What to list: every field optional.
 #[derive(Debug, Default, Clone)]
 pub struct Filter {

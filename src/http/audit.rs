@@ -34,30 +34,6 @@ pub struct AuditQuery {
     pub cursor: Option<String>,
 }
 
-const OUTCOMES: [&str; 4] = ["ok", "refused", "rejected", "error"];
-
-/// A time filter must look like the stored ones (`YYYY-MM-DD`, optionally `THH:MM...`).
-fn check_time(what: &str, t: Option<String>) -> ApiResult<Option<String>> {
-    let Some(t) = t.map(|t| t.trim().to_owned()).filter(|t| !t.is_empty()) else {
-        return Ok(None);
-    };
-    let b = t.as_bytes();
-    let date_ok = b.len() >= 10
-        && b[..10].iter().enumerate().all(|(i, c)| {
-            if i == 4 || i == 7 {
-                *c == b'-'
-            } else {
-                c.is_ascii_digit()
-            }
-        });
-    if !date_ok || (b.len() > 10 && b[10] != b'T') {
-        return Err(ApiError::BadRequest(format!(
-            "{what}: '{t}' is not an ISO 8601 UTC time such as 2026-12-13 or 2026-12-13T08:00:00Z"
-        )));
-    }
-    Ok(Some(t.trim_end_matches('Z').to_owned()))
-}
-
 #[utoipa::path(get, path = "/api/audit", tag = "audit", params(AuditQuery),
     responses((status = 200, body = [db::audit::Entry],
         headers(("next-cursor" = String, description = "the cursor of the next page, when there is one"))),
@@ -67,21 +43,13 @@ pub async fn list_audit(
     q: Result<Query<AuditQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Response> {
     let Query(q) = q?;
-    if let Some(o) = q.outcome.as_deref()
-        && !OUTCOMES.contains(&o)
-    {
-        return Err(ApiError::BadRequest(format!(
-            "outcome: unknown '{o}'; use one of {}",
-            OUTCOMES.join(", ")
-        )));
-    }
     let limit = page::limit(q.limit);
     let filter = db::audit::Filter {
         actor: q.actor.filter(|a| !a.trim().is_empty()),
         action: q.action.filter(|a| !a.trim().is_empty()),
-        outcome: q.outcome,
-        since: check_time("since", q.since)?,
-        until: check_time("until", q.until)?,
+        outcome: db::audit::check_outcome(q.outcome).map_err(ApiError::BadRequest)?,
+        since: db::audit::check_time("since", q.since).map_err(ApiError::BadRequest)?,
+        until: db::audit::check_time("until", q.until).map_err(ApiError::BadRequest)?,
         before: page::id_cursor(q.cursor.as_deref())?,
     };
     let rows = db::audit::list(&state.pool, &filter, limit + 1).await?;
