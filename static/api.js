@@ -59,6 +59,24 @@ async function send(method, path, body, headers = {}) {
   return { data, res };
 }
 
+/**
+ * GET `path` with the token, for what links cannot carry (a link sends no Authorization):
+ * the Response of a 2xx, else an ApiError with the server's message (a 401 brings sign-in back).
+ */
+export async function fetchAuthed(path) {
+  const headers = {};
+  const token = getToken();
+  if (token) headers.Authorization = `Bearer ${token}`;
+  let res;
+  try { res = await fetch(path, { headers }); } catch (e) { throw new ApiError(0, `cannot reach the server (${e.message})`); }
+  if (res.ok) return res;
+  let msg = '';
+  try { msg = (await res.json()).error || ''; } catch { /* not JSON */ }
+  msg = msg || `${res.status} ${res.statusText}`;
+  if (res.status === 401) window.dispatchEvent(new CustomEvent('kincal:unauthorized', { detail: String(msg) }));
+  throw new ApiError(res.status, String(msg));
+}
+
 /** Every page of a list: the server sends a page at a time, with the next page's cursor in the
  *  `next-cursor` header (at most `maxPages` pages are read). */
 async function listAll(path, key, maxPages = 50) {

@@ -1,6 +1,6 @@
 // kincal's page: robot -> data -> model -> run -> results, talking only to the REST API.
 
-import { api } from './api.js';
+import { api, fetchAuthed, getToken } from './api.js';
 import { esc, fixed, text, when, DASH } from './format.js';
 import { allParams, normaliseRobot, sameRobot } from './model.js';
 import { renderResult, resultCsv, isAssess } from './results.js';
@@ -204,7 +204,44 @@ async function openJob(id) {
   }
 }
 
+/** The file name a download is saved under: the server's, else one from the path. */
+function fileName(res, href) {
+  const cd = res.headers.get('content-disposition') || '';
+  const m = /filename="([^"]+)"/.exec(cd);
+  if (m) return m[1];
+  const u = new URL(href, location.href);
+  const ext = { csv: 'csv', urdf: 'urdf', pulses: 'csv', json: 'json' }[u.searchParams.get('format')] || 'txt';
+  return `kincal-${u.pathname.split('/').filter(Boolean).slice(1).join('-')}.${ext}`;
+}
+
+/**
+ * With a token, the report and export links are fetched with it (a link sends none): the
+ * report opens in a new tab, an export is saved. Without one the links work as they are.
+ */
+async function authedLink(e) {
+  const a = e.target.closest('a#report-link, a[download][href^="/api/"]');
+  if (!a || !getToken()) return;
+  e.preventDefault();
+  const href = a.getAttribute('href');
+  const tab = a.id === 'report-link' ? window.open('', '_blank') : null;
+  try {
+    const res = await fetchAuthed(href);
+    if (tab) {
+      const html = await res.text();
+      tab.document.open();
+      tab.document.write(html);
+      tab.document.close();
+    } else {
+      download(fileName(res, href), res.headers.get('content-type') || 'application/octet-stream', await res.blob());
+    }
+  } catch (err) {
+    if (tab) tab.close();
+    show($('run-error'), `${a.textContent}: ${err.message}`);
+  }
+}
+
 function setupRuns() {
+  $('results').addEventListener('click', authedLink);
   $('run-stage1').addEventListener('click', () => run('assess'));
   $('run-stage2').addEventListener('click', () => run('identify'));
   $('cancel-job').addEventListener('click', cancel);

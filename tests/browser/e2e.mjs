@@ -556,6 +556,19 @@ async function main() {
       await p.waitForSelector('#dataset-info [data-field="points"]', { timeout: 15_000 });
       const list = await (await fetch(`${url}/api/datasets`, { headers: { Authorization: `Bearer ${operator}` } })).json();
       assert(list.length === 1 && list[0].owner === 'olga', `the upload is olga's: ${JSON.stringify(list).slice(0, 160)}`);
+      // A run, its export and its report: links carry no token, so the page fetches them with it.
+      await p.click('#run-stage2');
+      const jobId = await waitForJobResult(p, 'identify', '');
+      const owner = await p.textContent(`#jobs tr[data-job-id="${jobId}"] [data-col="owner"]`);
+      assert(owner.trim() === 'olga', `the job list shows the owner: ${owner}`);
+      const [dl] = await Promise.all([p.waitForEvent('download', { timeout: 15_000 }), p.click('#export-urdf')]);
+      const urdf = fs.readFileSync(await dl.path(), 'utf8');
+      assert(urdf.includes('<robot name="HP20D_calibrated">'), `the URDF download under accounts: ${urdf.slice(0, 120)}`);
+      const [tab] = await Promise.all([context.waitForEvent('page', { timeout: 15_000 }), p.click('#report-link')]);
+      await tab.waitForFunction(() => document.body && /kincal/i.test(document.body.textContent), null, { timeout: 15_000 });
+      const styled = await tab.evaluate(() => getComputedStyle(document.querySelector('table')).borderCollapse);
+      assert(styled === 'collapse', `the report opened under accounts, with its stylesheet (border-collapse ${styled})`);
+      await tab.close();
       // Revoked while signed in: the next call is a 401 and the box comes back.
       const r = spawnSync(BIN, ['users', 'revoke', 'olga', '--db', db], { encoding: 'utf8', timeout: 30_000 });
       assert(r.status === 0, `revoke: ${r.stderr}`);
