@@ -1,5 +1,6 @@
 //! A printable HTML report of one job: robot, data, model, chapter 4's tables, SVG plots and the
-//! validation. Self-contained (inline CSS and SVG, no scripts, nothing fetched).
+//! validation. Inline SVG, no scripts, no inline style: the look comes from [`REPORT_CSS`], which
+//! the server serves at `/api/report.css` and the page links relatively.
 
 use serde_json::Value;
 use std::fmt::Write;
@@ -26,6 +27,13 @@ fn text(v: &Value) -> String {
     }
 }
 
+/// The report's stylesheet (served at `/api/report.css`).
+pub const REPORT_CSS: &str = "body{font:14px/1.45 system-ui,sans-serif;max-width:900px;margin:2em auto;padding:0 1em;color:#222}\
+table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}\
+td:first-child,th:first-child{text-align:left}tr.flagged{background:#fde2e0}figure{margin:1em 0}\
+svg{width:100%;max-width:560px;height:auto;border:1px solid #eee}.note{color:#666;font-size:12px}\
+@media print{body{margin:0}figure{break-inside:avoid}}\n";
+
 const W: f64 = 560.0;
 const H: f64 = 200.0;
 const PAD: f64 = 40.0;
@@ -40,7 +48,7 @@ pub fn svg_lines(title: &str, series: &[(&str, &str, Vec<f64>)], log: bool) -> S
         .collect();
     let n = series.iter().map(|s| s.2.len()).max().unwrap_or(0);
     let mut out = format!(
-        "<figure><svg viewBox=\"0 0 {W} {H}\" role=\"img\" aria-label=\"{}\">",
+        "<figure><svg viewBox=\"0 0 {W} {H}\" width=\"{W}\" height=\"{H}\" role=\"img\" aria-label=\"{}\">",
         esc(title)
     );
     if all.is_empty() || n == 0 {
@@ -117,7 +125,7 @@ pub fn svg_lines(title: &str, series: &[(&str, &str, Vec<f64>)], log: bool) -> S
 /// A bar chart of labelled values (log scale), marking `flagged` bars.
 pub fn svg_bars(title: &str, bars: &[(String, f64, bool)]) -> String {
     let mut out = format!(
-        "<figure><svg viewBox=\"0 0 {W} {H}\" role=\"img\" aria-label=\"{}\">",
+        "<figure><svg viewBox=\"0 0 {W} {H}\" width=\"{W}\" height=\"{H}\" role=\"img\" aria-label=\"{}\">",
         esc(title)
     );
     let vals: Vec<f64> = bars.iter().map(|b| b.1.max(1e-12).log10()).collect();
@@ -532,7 +540,9 @@ pub fn job_report(job: &Value) -> String {
         "<!doctype html><html lang=\"en\"><head><meta charset=\"utf-8\"><meta name=\"viewport\" content=\"width=device-width\">",
     );
     let _ = write!(out, "<title>kincal report {}</title>", text(&job["id"]));
-    out.push_str("<style>body{font:14px/1.45 system-ui,sans-serif;max-width:900px;margin:2em auto;padding:0 1em;color:#222}table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}td:first-child,th:first-child{text-align:left}tr.flagged{background:#fde2e0}figure{margin:1em 0}svg{width:100%;max-width:560px;border:1px solid #eee}.note{color:#666;font-size:12px}@media print{body{margin:0}figure{break-inside:avoid}}</style></head><body><main>");
+    // No inline style: the page is served under a CSP without 'unsafe-inline'. Saved on its own
+    // it stays readable (plain tables; the plots keep their size and colours as attributes).
+    out.push_str("<link rel=\"stylesheet\" href=\"../../report.css\"></head><body><main>");
     let _ = write!(out, "<h1>Calibration report: {}</h1>", text(&r["robot"]));
     let req = &job["request"];
     let _ = write!(
@@ -600,6 +610,27 @@ mod tests {
         assert!(html.contains("j&lt;1&gt;"));
         assert_eq!(html.matches("<svg").count(), 2);
         assert!(html.contains("149.900"));
+    }
+
+    #[test]
+    fn the_report_has_no_inline_style_or_script_and_links_its_stylesheet() {
+        let job = json!({"id": 3, "status": "succeeded", "request": {"model": "dh-"},
+            "result": {"stage": "assess", "robot": "HP20D", "threshold": 0.1,
+            "parameters": [{"name": "a1", "nominal": 150.0, "mean": 150.0, "variance": 0.5, "min": 149.0, "max": 151.0, "flagged": true}],
+            "cost_history": [10.0, 0.1], "point_residuals_before_mm": [1.0], "point_residuals_after_mm": [0.1]}});
+        let html = job_report(&job);
+        for bad in ["<style", "style=", "<script", "javascript:"] {
+            assert!(!html.contains(bad), "the report contains {bad:?}: {html}");
+        }
+        let handler = html.split(" on").skip(1).find(|rest| {
+            let name: String = rest.chars().take_while(|c| c.is_ascii_alphabetic()).collect();
+            !name.is_empty() && rest[name.len()..].starts_with('=')
+        });
+        assert!(handler.is_none(), "an inline event handler: on{handler:?}");
+        assert!(html.contains("<link rel=\"stylesheet\" href=\"../../report.css\">"));
+        assert!(html.contains("<tr class=\"flagged\">"), "{html}");
+        assert!(REPORT_CSS.contains("tr.flagged{background:#fde2e0}"));
+        assert!(html.contains("width=\"560\" height=\"200\""), "{html}");
     }
 
     #[test]

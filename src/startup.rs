@@ -154,7 +154,8 @@ async fn refuse(mut tcp: tokio::net::TcpStream) {
     use tokio::io::AsyncWriteExt;
     let body = r#"{"error":"too many connections to this server; retry shortly"}"#;
     let resp = format!(
-        "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\nretry-after: 1\r\nconnection: close\r\ncontent-length: {}\r\n\r\n{body}",
+        "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\nretry-after: 1\r\nconnection: close\r\n{}content-length: {}\r\n\r\n{body}",
+        crate::http::protect::RAW_HEADERS,
         body.len()
     );
     let write = async {

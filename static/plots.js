@@ -159,7 +159,7 @@ export function correlationPlot(matrix, names) {
     }
   }
   const h = top + size + 8;
-  const legend = '<div class="legend"><span class="key" style="background:rgb(31,111,235)"></span> −1 <span class="key" style="background:#fff;border:1px solid #ccc"></span> 0 <span class="key" style="background:rgb(198,40,40)"></span> +1 · hover a cell for its value</div>';
+  const legend = '<div class="legend"><span class="key key-neg"></span> −1 <span class="key key-zero"></span> 0 <span class="key key-pos"></span> +1 · hover a cell for its value</div>';
   return `<figure class="plot" id="plot-correlation"><figcaption>${esc(title)}</figcaption>
 <svg viewBox="0 0 ${W} ${h}" role="img" aria-label="${esc(title)}">${body}</svg>${legend}</figure>`;
 }

@@ -8,7 +8,7 @@ use crate::db;
 use axum::Router;
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, FromRequest, Multipart, Path, Query, Request, State};
-use axum::http::{HeaderMap, StatusCode, header};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use serde::{Deserialize, Serialize};
@@ -367,9 +367,14 @@ pub async fn get_dataset_csv(
     Path(id): Path<String>,
 ) -> ApiResult<Response> {
     let id = parse_id("dataset", &id)?;
+    let missing = || ApiError::not_found(format!("no dataset with id {id}"));
+    let name = db::datasets::get(&state.pool, id)
+        .await?
+        .ok_or_else(missing)?
+        .name;
     let source = db::datasets::source(&state.pool, id)
         .await?
-        .ok_or_else(|| ApiError::not_found(format!("no dataset with id {id}")))?;
+        .ok_or_else(missing)?;
     let csv = if source.positions.is_empty() && source.options.is_default() {
         source.data
     } else {
@@ -382,7 +387,15 @@ pub async fn get_dataset_csv(
             .map_err(ApiError::Csv)?
             .into_bytes()
     };
-    Ok(([(header::CONTENT_TYPE, "text/csv")], csv).into_response())
+    let disposition = super::protect::attachment(&name, &format!("dataset-{id}"), "csv");
+    Ok((
+        [
+            (header::CONTENT_TYPE, HeaderValue::from_static("text/csv")),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        csv,
+    )
+        .into_response())
 }
 
 #[utoipa::path(delete, path = "/api/datasets/{id}", tag = "datasets",

@@ -35,6 +35,9 @@ pub enum ApiError {
     /// A storage quota (`--max-datasets`, `--max-db-mb`) refuses new data: 507.
     #[error("{0}")]
     InsufficientStorage(String),
+    /// A write from another site's page (`Origin`, `Sec-Fetch-Site`): 403.
+    #[error("{0}")]
+    CrossOrigin(String),
     #[error("database error")]
     Db(#[from] sqlx::Error),
     #[error("internal error")]
@@ -54,6 +57,7 @@ impl ApiError {
             ApiError::Busy(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::InsufficientStorage(_) => StatusCode::INSUFFICIENT_STORAGE,
+            ApiError::CrossOrigin(_) => StatusCode::FORBIDDEN,
             ApiError::Db(e) => match crate::db::fault(e) {
                 crate::db::Fault::Full => StatusCode::INSUFFICIENT_STORAGE,
                 crate::db::Fault::Unavailable => StatusCode::SERVICE_UNAVAILABLE,

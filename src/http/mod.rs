@@ -8,6 +8,7 @@ pub mod job_views;
 pub mod jobs;
 pub mod openapi;
 pub mod page;
+pub mod protect;
 pub mod results;
 pub mod robots;
 
@@ -64,7 +65,9 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
         )
         .layer(middleware::from_fn_with_state(state.clone(), require_token));
     let mut app = api
-        .fallback_service(ServeDir::new(&cfg.static_dir))
+        .fallback_service(protect::guard_static(ServeDir::new(&cfg.static_dir)))
+        .layer(middleware::from_fn_with_state(state.clone(), protect::same_origin_writes))
+        .layer(middleware::from_fn(protect::headers))
         .layer(TraceLayer::new_for_http())
         .with_state(state);
     if let Some(origin) = &cfg.cors_origin {

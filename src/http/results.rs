@@ -21,6 +21,7 @@ pub fn router() -> Router<AppState> {
         .route("/api/jobs/{id}/correct", post(correct_targets))
         .route("/api/jobs/{id}/validate", post(validate_job))
         .route("/api/jobs/{id}/report", get(job_report))
+        .route("/api/report.css", get(report_css))
 }
 
 fn run_err(e: RunError) -> ApiError {
@@ -171,6 +172,18 @@ pub async fn validate_job(
         })
         .await??;
     Ok(ApiJson(out))
+}
+
+/// The report's stylesheet: the report links it, having no inline style (see `protect.rs`).
+async fn report_css() -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "text/css; charset=utf-8"),
+            (header::CACHE_CONTROL, "public, max-age=3600"),
+        ],
+        crate::html_report::REPORT_CSS,
+    )
+        .into_response()
 }
 
 #[utoipa::path(get, path = "/api/jobs/{id}/report", tag = "results",
