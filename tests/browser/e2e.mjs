@@ -33,6 +33,10 @@ let server = null;
 let serverLog = '';
 let base = '';
 let context = null;
+/** CSP violations reported by the pages (`control`: from the deliberate-violation page). */
+const cspViolations = [];
+const controlPages = new Set();
+const EXPECTED_CSP = "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
 
 function log(...a) { console.log('[e2e]', ...a); }
 
@@ -171,7 +175,10 @@ const AXE = path.join(here, 'node_modules/axe-core/axe.min.js');
 
 /** axe-core's serious and critical violations on the page, as 'rule: target' lines. */
 async function axeViolations(page) {
-  await page.addScriptTag({ path: AXE });
+  // Served from the page's own origin through a route: the CSP refuses an inline script.
+  const url = new URL('/__e2e__/axe.min.js', page.url()).href;
+  await page.route(url, (r) => r.fulfill({ path: AXE, contentType: 'text/javascript' }));
+  await page.addScriptTag({ url });
   const v = await page.evaluate(async () => {
     const r = await window.axe.run(document, { resultTypes: ['violations'] });
     return r.violations.filter((x) => x.impact === 'serious' || x.impact === 'critical')
@@ -197,6 +204,13 @@ async function main() {
     viewport: { width: 1280, height: 800 },
     acceptDownloads: true,
     args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync'],
+  });
+  // Browser protections: every securitypolicyviolation event of every page, from the start.
+  await context.exposeBinding('__kincalCspViolation', ({ page: from }, v) => cspViolations.push({ ...v, control: controlPages.has(from) }));
+  await context.addInitScript(() => {
+    document.addEventListener('securitypolicyviolation', (e) => {
+      window.__kincalCspViolation({ directive: e.violatedDirective, blocked: e.blockedURI, source: e.sourceFile, line: e.lineNumber, sample: e.sample, url: document.URL });
+    }, true);
   });
   const page = context.pages()[0] || (await context.newPage());
   const pageErrors = [];
@@ -524,12 +538,131 @@ async function main() {
     assert(gui.length === 0 && rep.length === 0, `GUI:\n  ${gui.join('\n  ')}\nreport:\n  ${rep.join('\n  ')}`);
   });
 
+  if (MOCK) {
+    log('browser protections: not checked against the mock API');
+  } else {
+    await protectionTests(page, csv);
+  }
+
   if (pageErrors.length) {
     results.push({ name: 'no errors in the page console', ok: false });
     log(`FAIL page console errors:\n  ${pageErrors.join('\n  ')}`);
   } else {
     results.push({ name: 'no errors in the page console', ok: true });
   }
+}
+
+/** Browser protections: the headers, zero CSP violations over the whole flow, cross-site writes refused. */
+async function protectionTests(page, csv) {
+  const headersOf = (resp, what) => {
+    const h = resp.headers();
+    assert(h['content-security-policy'] === EXPECTED_CSP, `${what}: CSP is '${h['content-security-policy']}'`);
+    assert(h['x-content-type-options'] === 'nosniff', `${what}: X-Content-Type-Options is '${h['x-content-type-options']}'`);
+    assert(h['referrer-policy'] === 'no-referrer', `${what}: Referrer-Policy is '${h['referrer-policy']}'`);
+  };
+
+  await test('the GUI page, its files and the HTML report carry the CSP, nosniff and no-referrer', async () => {
+    for (const p of ['/', '/app.js', '/style.css', '/api/robots', '/api/report.css', '/no-such-file.js']) {
+      headersOf(await page.request.get(`${base}${p}`), `GET ${p}`);
+    }
+    const gui = await context.newPage();
+    const g = await gui.goto(base, { waitUntil: 'load' });
+    headersOf(g, 'the GUI page (navigation)');
+    await gui.close();
+    const rp = await context.newPage();
+    const r = await rp.goto(`${base}/api/jobs/${await lastJobId()}/report`, { waitUntil: 'load' });
+    headersOf(r, 'the HTML report (navigation)');
+    // The report's look comes from its linked stylesheet, which the CSP lets through.
+    const look = await rp.evaluate(() => ({ width: getComputedStyle(document.body).maxWidth, inline: document.querySelectorAll('style, [style], script').length }));
+    assert(look.width === '900px', `the report's stylesheet did not apply: body max-width ${look.width}`);
+    assert(look.inline === 0, `the report has ${look.inline} inline style or script elements`);
+    await rp.close();
+  });
+
+  await test('no Content-Security-Policy violation anywhere in the GUI flow and the report', async () => {
+    const seen = cspViolations.filter((v) => !v.control);
+    assert(seen.length === 0, `${seen.length} CSP violations:\n  ${seen.map((v) => JSON.stringify(v)).join('\n  ')}`);
+    // The listener does see one: an inline script and an inline style on a GUI page are refused.
+    const c = await context.newPage();
+    controlPages.add(c);
+    await c.goto(base, { waitUntil: 'load' });
+    const ran = await c.evaluate(async () => {
+      const s = document.createElement('script');
+      s.textContent = 'window.__inlineRan = true';
+      document.head.appendChild(s);
+      const d = document.createElement('div');
+      d.setAttribute('style', 'color: rgb(1, 2, 3)');
+      document.body.appendChild(d);
+      await new Promise((r) => setTimeout(r, 300));
+      return { script: window.__inlineRan === true, style: getComputedStyle(d).color === 'rgb(1, 2, 3)' };
+    });
+    await c.waitForTimeout(200);
+    await c.close();
+    const control = cspViolations.filter((v) => v.control).map((v) => v.directive);
+    assert(!ran.script && !ran.style, `the inline script ran: ${ran.script}, the inline style applied: ${ran.style}`);
+    assert(control.some((d) => d.startsWith('script-src')) && control.some((d) => d.startsWith('style-src')), `the control page reported ${JSON.stringify(control)}`);
+    log(`CSP: 0 violations over the flow; the control page's inline script and style were refused and reported (${control.join(', ')})`);
+  });
+
+  await test('a page from another site cannot upload: 403 and nothing stored', async () => {
+    // The other site is a real server on loopback (a page fulfilled by a route would not be in
+    // the loopback address space, and Chromium itself would refuse its request to loopback).
+    const http = await import('node:http');
+    const evilPort = await freePort();
+    const evilServer = http.createServer((req, res) => {
+      res.writeHead(200, { 'content-type': 'text/html' });
+      res.end('<!doctype html><html lang="en"><title>another site</title><p>another site</p></html>');
+    });
+    await new Promise((ok) => evilServer.listen(evilPort, '127.0.0.1', ok));
+    const p = await context.newPage();
+    controlPages.add(p);
+    try {
+      const trace = [];
+      p.on('requestfailed', (r) => trace.push(`failed ${r.url()}: ${r.failure() && r.failure().errorText}`));
+      p.on('console', (m) => trace.push(`console ${m.text()}`));
+      await p.goto(`http://localhost:${evilPort}/`, { waitUntil: 'load' });
+      const before = await apiJson('/api/datasets');
+      const target = `${base}/api/datasets?name=cross-site-upload`;
+      const [resp] = await Promise.all([
+        p.waitForResponse((r) => r.url() === target && r.request().method() === 'POST', { timeout: 15_000 })
+          .catch((e) => { throw new Error(`${e.message}\n${trace.join('\n')}`); }),
+        p.evaluate(async ([url, text]) => {
+          const fd = new FormData();
+          fd.append('file', new Blob([text], { type: 'text/csv' }), 'x.csv');
+          try { await fetch(url, { method: 'POST', mode: 'no-cors', body: fd }); } catch { /* opaque */ }
+        }, [target, fs.readFileSync(csv, 'utf8')]),
+      ]);
+      // The answer is opaque to the page (and to Playwright); its status is not.
+      assert(resp.status() === 403, `the cross-site upload got ${resp.status()}`);
+      const after = await apiJson('/api/datasets');
+      assert(after.length === before.length && !after.some((d) => d.name === 'cross-site-upload'), `datasets ${before.length} -> ${after.length}`);
+      log(`upload from http://localhost:${evilPort}: ${resp.status()}, datasets still ${after.length}`);
+      // The same request from the GUI's own origin is stored: only the origin made the difference.
+      const own = await context.newPage();
+      controlPages.add(own);
+      await own.goto(base, { waitUntil: 'load' });
+      const status = await own.evaluate(async ([url, text]) => {
+        const fd = new FormData();
+        fd.append('file', new Blob([text], { type: 'text/csv' }), 'x.csv');
+        return (await fetch(url, { method: 'POST', body: fd })).status;
+      }, [`${base}/api/datasets?name=same-origin-upload`, fs.readFileSync(csv, 'utf8')]);
+      await own.close();
+      const mine = (await apiJson('/api/datasets')).find((d) => d.name === 'same-origin-upload');
+      assert(status === 201 && mine, `the same upload from ${base} got ${status}`);
+      log(`the same upload from ${base}: ${status}`);
+      await fetch(`${base}/api/datasets/${mine.id}`, { method: 'DELETE' });
+    } finally {
+      await p.close();
+      evilServer.close();
+    }
+  });
+}
+
+async function lastJobId() {
+  const jobs = await apiJson('/api/jobs');
+  const done = jobs.find((j) => j.status === 'succeeded');
+  assert(done, 'no succeeded job to report on');
+  return done.id;
 }
 
 let fatal = null;
