@@ -623,7 +623,10 @@ mod tests {
             assert!(!html.contains(bad), "the report contains {bad:?}: {html}");
         }
         let handler = html.split(" on").skip(1).find(|rest| {
-            let name: String = rest.chars().take_while(|c| c.is_ascii_alphabetic()).collect();
+            let name: String = rest
+                .chars()
+                .take_while(|c| c.is_ascii_alphabetic())
+                .collect();
             !name.is_empty() && rest[name.len()..].starts_with('=')
         });
         assert!(handler.is_none(), "an inline event handler: on{handler:?}");

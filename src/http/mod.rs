@@ -66,7 +66,10 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
         .layer(middleware::from_fn_with_state(state.clone(), require_token));
     let mut app = api
         .fallback_service(protect::guard_static(ServeDir::new(&cfg.static_dir)))
-        .layer(middleware::from_fn_with_state(state.clone(), protect::same_origin_writes))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            protect::same_origin_writes,
+        ))
         .layer(middleware::from_fn(protect::headers))
         .layer(TraceLayer::new_for_http())
         .with_state(state);

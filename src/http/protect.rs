@@ -6,9 +6,9 @@
 
 use super::AppState;
 use super::error::ApiError;
+use axum::Router;
 use axum::extract::{Request, State};
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
-use axum::Router;
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use tower_http::services::ServeDir;
@@ -301,14 +301,26 @@ mod tests {
         ] {
             assert!(is_private(p), "{p} should be private");
         }
-        for p in ["/", "/index.html", "/app.js", "/style.css", "/db.js", "/a.dbx"] {
+        for p in [
+            "/",
+            "/index.html",
+            "/app.js",
+            "/style.css",
+            "/db.js",
+            "/a.dbx",
+        ] {
             assert!(!is_private(p), "{p} should be served");
         }
     }
 
     #[test]
     fn attachment_names_are_ascii_with_the_utf8_name_beside() {
-        let v = |n: &str| attachment(n, "dataset-7", "csv").to_str().unwrap().to_string();
+        let v = |n: &str| {
+            attachment(n, "dataset-7", "csv")
+                .to_str()
+                .unwrap()
+                .to_string()
+        };
         assert_eq!(
             v("HP20D run 3"),
             "attachment; filename=\"HP20D_run_3.csv\"; filename*=UTF-8''HP20D%20run%203.csv"
@@ -334,10 +346,26 @@ mod tests {
         assert!(!allowed_origin("http://127.0.0.1:8081", h, None));
         assert!(!allowed_origin("http://evil.example", h, None));
         assert!(!allowed_origin("null", h, None));
-        assert!(allowed_origin("http://Example.com", Some("example.com"), None));
-        assert!(allowed_origin("https://example.com", Some("example.com:443"), None));
-        assert!(!allowed_origin("https://example.com", Some("example.com:80"), None));
-        assert!(allowed_origin("http://[::1]:3000", Some("[::1]:3000"), None));
+        assert!(allowed_origin(
+            "http://Example.com",
+            Some("example.com"),
+            None
+        ));
+        assert!(allowed_origin(
+            "https://example.com",
+            Some("example.com:443"),
+            None
+        ));
+        assert!(!allowed_origin(
+            "https://example.com",
+            Some("example.com:80"),
+            None
+        ));
+        assert!(allowed_origin(
+            "http://[::1]:3000",
+            Some("[::1]:3000"),
+            None
+        ));
         let cors = Some("http://localhost:5173/");
         assert!(allowed_origin("http://localhost:5173", h, cors));
         assert!(!allowed_origin("http://localhost:5174", h, cors));

@@ -13,8 +13,16 @@ fn assert_protected(resp: &Response, what: &str) {
     let get = |name: &str| h.get(name).and_then(|v| v.to_str().ok()).unwrap_or("");
     assert_eq!(get("content-security-policy"), CSP, "CSP of {what}");
     assert!(!get("content-security-policy").contains("unsafe-inline"));
-    assert_eq!(get("x-content-type-options"), "nosniff", "nosniff on {what}");
-    assert_eq!(get("referrer-policy"), "no-referrer", "referrer policy of {what}");
+    assert_eq!(
+        get("x-content-type-options"),
+        "nosniff",
+        "nosniff on {what}"
+    );
+    assert_eq!(
+        get("referrer-policy"),
+        "no-referrer",
+        "referrer policy of {what}"
+    );
 }
 
 /// A server whose static directory holds an index page, a script, dotfiles and database files.
@@ -53,7 +61,9 @@ async fn every_kind_of_answer_carries_the_csp_nosniff_and_no_referrer() {
     let not_found = app.get("/api/nothing").await;
     assert_eq!(not_found.status(), 404);
     assert_protected(&not_found, "an API 404");
-    let invalid = app.post_json("/api/jobs", &json!({"dataset_id": "x"})).await;
+    let invalid = app
+        .post_json("/api/jobs", &json!({"dataset_id": "x"}))
+        .await;
     assert_eq!(invalid.status(), 422);
     assert_protected(&invalid, "a 422 error");
     let page = app.get("/").await;
@@ -93,7 +103,10 @@ async fn the_static_directory_never_serves_dotfiles_or_database_files() {
         let resp = app.get(path).await;
         assert_eq!(resp.status(), 404, "GET {path}");
         let body = resp.text().await.unwrap();
-        assert!(!body.contains("SECRET") && !body.contains("SQLite"), "{path}: {body}");
+        assert!(
+            !body.contains("SECRET") && !body.contains("SQLite"),
+            "{path}: {body}"
+        );
     }
     assert_eq!(app.get("/sub/ok.js").await.text().await.unwrap(), "2");
     assert_eq!(app.get("/").await.text().await.unwrap(), "<h1>kincal</h1>");
@@ -118,7 +131,10 @@ async fn the_report_links_a_stylesheet_and_has_no_inline_style() {
     assert_eq!(resp.status(), 200);
     assert_protected(&resp, "the HTML report");
     let html = resp.text().await.unwrap();
-    assert!(!html.contains("<style") && !html.contains("style="), "{html}");
+    assert!(
+        !html.contains("<style") && !html.contains("style="),
+        "{html}"
+    );
     assert!(!html.contains("<script"), "{html}");
     let href = html
         .split("<link rel=\"stylesheet\" href=\"")
@@ -131,7 +147,12 @@ async fn the_report_links_a_stylesheet_and_has_no_inline_style() {
     assert_eq!(css.status(), 200);
     let ctype = css.headers()["content-type"].to_str().unwrap().to_owned();
     assert!(ctype.starts_with("text/css"), "{ctype}");
-    assert!(css.text().await.unwrap().contains("tr.flagged{background:#fde2e0}"));
+    assert!(
+        css.text()
+            .await
+            .unwrap()
+            .contains("tr.flagged{background:#fde2e0}")
+    );
 }
 
 #[tokio::test]
@@ -183,7 +204,10 @@ async fn a_write_from_another_sites_page_is_refused_with_403_and_nothing_stored(
         vec![("origin", "null")],
         vec![("origin", "http://127.0.0.1:1")],
         vec![("sec-fetch-site", "cross-site")],
-        vec![("origin", "http://evil.example"), ("sec-fetch-site", "same-origin")],
+        vec![
+            ("origin", "http://evil.example"),
+            ("sec-fetch-site", "same-origin"),
+        ],
     ] {
         let resp = post_dataset(&app, &headers).await;
         assert_eq!(resp.status(), 403, "{headers:?}");
@@ -203,7 +227,11 @@ async fn a_write_from_another_sites_page_is_refused_with_403_and_nothing_stored(
         .await
         .unwrap();
     assert_eq!(resp.status(), 403);
-    assert!(error_of(resp).await.contains("Origin 'https://evil.example'"));
+    assert!(
+        error_of(resp)
+            .await
+            .contains("Origin 'https://evil.example'")
+    );
     assert_eq!(app.job_count().await, 0);
     let resp = app
         .client
