@@ -70,7 +70,6 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
             state.clone(),
             protect::same_origin_writes,
         ))
-        .layer(middleware::from_fn(protect::headers))
         .layer(TraceLayer::new_for_http())
         .with_state(state);
     if let Some(origin) = &cfg.cors_origin {
@@ -89,7 +88,8 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
                 ]),
         );
     }
-    Ok(app)
+    // Outermost, so that CORS preflight answers carry the headers too.
+    Ok(app.layer(middleware::from_fn(protect::headers)))
 }
 
 /// A body announced larger than `--json-limit` is refused before it is read, naming the cap

@@ -306,3 +306,61 @@ async fn a_write_from_the_cors_origin_is_accepted() {
     assert_eq!(resp.status(), 403);
     assert_eq!(app.dataset_count().await, 1);
 }
+
+#[tokio::test]
+async fn a_cors_preflight_and_the_connection_caps_503_carry_the_headers_too() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let app = spawn_app_with(|a| {
+        a.cors_origin = Some("http://gui.example".into());
+        a.max_connections = 1;
+    })
+    .await;
+    let preflight = app
+        .client
+        .request(reqwest::Method::OPTIONS, app.url("/api/datasets"))
+        .header("origin", "http://gui.example")
+        .header("access-control-request-method", "POST")
+        .send()
+        .await
+        .unwrap();
+    assert!(preflight.status().is_success(), "{}", preflight.status());
+    assert_protected(&preflight, "a CORS preflight");
+    drop(preflight);
+
+    let addr = app.address.trim_start_matches("http://").to_owned();
+    let _held = tokio::net::TcpStream::connect(&addr).await.unwrap();
+    let mut answer = String::new();
+    for _ in 0..100 {
+        let mut tcp = tokio::net::TcpStream::connect(&addr).await.unwrap();
+        let _ = tcp
+            .write_all(b"GET /healthz HTTP/1.1\r\nHost: kincal\r\nConnection: close\r\n\r\n")
+            .await;
+        let mut buf = Vec::new();
+        let _ = tokio::time::timeout(
+            std::time::Duration::from_secs(10),
+            tcp.read_to_end(&mut buf),
+        )
+        .await;
+        answer = String::from_utf8_lossy(&buf).to_ascii_lowercase();
+        if answer.starts_with("http/1.1 503") {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    assert!(answer.starts_with("http/1.1 503"), "{answer}");
+    assert!(
+        answer.contains(&format!(
+            "content-security-policy: {}\r\n",
+            CSP.to_ascii_lowercase()
+        )),
+        "{answer}"
+    );
+    assert!(
+        answer.contains("x-content-type-options: nosniff\r\n"),
+        "{answer}"
+    );
+    assert!(
+        answer.contains("referrer-policy: no-referrer\r\n"),
+        "{answer}"
+    );
+}
