@@ -37,6 +37,9 @@ pub enum ApiError {
     /// A storage quota (`--max-datasets`, `--max-db-mb`) refuses new data: 507.
     #[error("{0}")]
     InsufficientStorage(String),
+    /// A write from another site's page (`Origin`, `Sec-Fetch-Site`): 403.
+    #[error("{0}")]
+    CrossOrigin(String),
     #[error("database error")]
     Db(#[from] sqlx::Error),
     #[error("internal error")]
@@ -57,6 +60,7 @@ impl ApiError {
             ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
             ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
             ApiError::InsufficientStorage(_) => StatusCode::INSUFFICIENT_STORAGE,
+            ApiError::CrossOrigin(_) => StatusCode::FORBIDDEN,
             ApiError::Db(e) => match crate::db::fault(e) {
                 crate::db::Fault::Full => StatusCode::INSUFFICIENT_STORAGE,
                 crate::db::Fault::Unavailable => StatusCode::SERVICE_UNAVAILABLE,

@@ -11,6 +11,7 @@ pub mod job_views;
 pub mod jobs;
 pub mod openapi;
 pub mod page;
+pub mod protect;
 pub mod results;
 pub mod robots;
 pub mod users;
@@ -71,7 +72,11 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
         )
         .layer(middleware::from_fn_with_state(state.clone(), access::guard));
     let mut app = api
-        .fallback_service(ServeDir::new(&cfg.static_dir))
+        .fallback_service(protect::guard_static(ServeDir::new(&cfg.static_dir)))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            protect::same_origin_writes,
+        ))
         .layer(TraceLayer::new_for_http())
         .with_state(state);
     if let Some(origin) = &cfg.cors_origin {
@@ -90,7 +95,8 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
                 ]),
         );
     }
-    Ok(app)
+    // Outermost, so that CORS preflight answers carry the headers too.
+    Ok(app.layer(middleware::from_fn(protect::headers)))
 }
 
 /// A body announced larger than `--json-limit` is refused before it is read, naming the cap

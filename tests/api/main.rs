@@ -9,6 +9,7 @@ mod limits;
 mod misc;
 mod outliers;
 mod proptests;
+mod protect;
 mod queue;
 mod results;
 mod robots;
