@@ -52,7 +52,7 @@ pub fn rule(method: &Method, route: &str) -> Rule {
     use Role::{Admin, Operator, Viewer};
     let write = !matches!(*method, Method::GET | Method::HEAD | Method::OPTIONS);
     match (write, method.as_str(), route) {
-        (_, _, "/healthz" | "/api/openapi.json") => Rule {
+        (_, _, "/healthz" | "/api/openapi.json") | (false, _, "/api/report.css") => Rule {
             need: Need::Open,
             action: None,
         },
@@ -242,11 +242,14 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
         ..Default::default()
     });
     let who = identify(&state, bearer(&req)).await;
+    let cors = state.config.cors_origin.as_deref();
     let decided = who.and_then(|who| {
         if let Some(e) = entry.as_mut() {
             e.actor = who.name().map(str::to_owned);
             e.role = (who != Identity::Open).then(|| who.role().to_string());
         }
+        // A cross-site write is refused whoever sends it (see `protect::same_origin_writes`).
+        super::protect::check_origin(&req, cors)?;
         authorize(&who, rule.need, &method, req.uri().path()).map(|()| who)
     });
     let resp = match decided {
@@ -272,27 +275,8 @@ fn resource_of(route: &str, path: &str) -> Option<String> {
         _ => return None,
     };
     let id = path.split('/').nth(3).filter(|s| !s.is_empty())?;
-    Some(format!("{kind} {}", percent_decode(id)))
-}
-
-fn percent_decode(s: &str) -> String {
-    let b = s.as_bytes();
-    let mut out = Vec::with_capacity(b.len());
-    let mut i = 0;
-    while i < b.len() {
-        let hex = |j: usize| b.get(j).and_then(|c| (*c as char).to_digit(16));
-        match (b[i], hex(i + 1), hex(i + 2)) {
-            (b'%', Some(h), Some(l)) => {
-                out.push((h * 16 + l) as u8);
-                i += 3;
-            }
-            (c, _, _) => {
-                out.push(c);
-                i += 1;
-            }
-        }
-    }
-    String::from_utf8_lossy(&out).into_owned()
+    let id = super::protect::percent_decode(id);
+    Some(format!("{kind} {}", String::from_utf8_lossy(&id)))
 }
 
 /// Largest error body read back for the audit's `detail`.
@@ -359,6 +343,11 @@ mod tests {
             Need::Role(Role::Viewer)
         );
         assert_eq!(rule(&Method::GET, "/healthz").need, Need::Open);
+        assert_eq!(rule(&Method::GET, "/api/report.css").need, Need::Open);
+        assert_eq!(
+            rule(&Method::POST, "/api/report.css").need,
+            Need::Role(Role::Viewer)
+        );
         assert_eq!(rule(&Method::PUT, "/api/{*rest}").action, Some("other"));
         assert_eq!(rule(&post, "/api/jobs/{id}/correct").action, None);
     }

@@ -83,7 +83,7 @@ fn is_database(name: &str) -> bool {
         || name.contains(".sqlite")
 }
 
-fn percent_decode(s: &str) -> Vec<u8> {
+pub(crate) fn percent_decode(s: &str) -> Vec<u8> {
     let b = s.as_bytes();
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;
@@ -147,17 +147,25 @@ pub async fn same_origin_writes(
     req: Request,
     next: Next,
 ) -> Result<Response, ApiError> {
+    // The `/api` routes check it in `access::guard`, so that a refusal is audited.
+    if !req.uri().path().starts_with("/api/") {
+        check_origin(&req, state.config.cors_origin.as_deref())?;
+    }
+    Ok(next.run(req).await)
+}
+
+/// The check of `same_origin_writes` for one request (reads always pass).
+pub fn check_origin(req: &Request, cors: Option<&str>) -> Result<(), ApiError> {
     let m = req.method();
     if m == Method::GET || m == Method::HEAD || m == Method::OPTIONS {
-        return Ok(next.run(req).await);
+        return Ok(());
     }
     check_write(
         req.method(),
         req.headers(),
         req.uri().authority().map(|a| a.as_str()),
-        state.config.cors_origin.as_deref(),
-    )?;
-    Ok(next.run(req).await)
+        cors,
+    )
 }
 
 fn check_write(
