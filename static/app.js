@@ -227,7 +227,9 @@ async function authedLink(e) {
   try {
     const res = await fetchAuthed(href);
     if (tab) {
-      const html = await res.text();
+      // The report links its stylesheet relative to its own URL; the tab is about:blank.
+      const at = new URL(href, location.href);
+      const html = (await res.text()).replace(/(href|src)="(\.\.?\/[^"]*)"/g, (m, attr, rel) => `${attr}="${new URL(rel, at)}"`);
       tab.document.open();
       tab.document.write(html);
       tab.document.close();
