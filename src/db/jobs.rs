@@ -38,12 +38,54 @@ pub(crate) fn first<T>(rows: Vec<T>) -> Option<T> {
 
 const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
 
+/// Where a job is in its life: queued -> running -> succeeded | failed | cancelled (a queued
+/// job may also be cancelled; a running one may go back to queued when its lease expires or
+/// its process stops).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    sqlx::Type,
+    serde::Serialize,
+    serde::Deserialize,
+    utoipa::ToSchema,
+)]
+#[sqlx(type_name = "TEXT", rename_all = "lowercase")]
+#[serde(rename_all = "lowercase")]
+pub enum JobStatus {
+    Queued,
+    Running,
+    Succeeded,
+    Failed,
+    Cancelled,
+}
+
+impl JobStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Queued => "queued",
+            JobStatus::Running => "running",
+            JobStatus::Succeeded => "succeeded",
+            JobStatus::Failed => "failed",
+            JobStatus::Cancelled => "cancelled",
+        }
+    }
+}
+
+impl std::fmt::Display for JobStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct JobRow {
     pub id: i64,
     pub dataset_id: i64,
     pub validation_dataset_id: Option<i64>,
-    pub status: String,
+    pub status: JobStatus,
     pub request: String,
     pub seed: i64,
     pub attempt: i64,
@@ -416,7 +458,7 @@ pub async fn recover(
 /// only of one status and one owner when given.
 pub async fn list_page(
     pool: &SqlitePool,
-    status: Option<&str>,
+    status: Option<JobStatus>,
     owner: Option<&str>,
     before: Option<i64>,
     limit: i64,

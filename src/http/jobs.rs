@@ -4,7 +4,7 @@ use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult, parse_id};
 use super::{page, robots};
 use crate::accounts::Identity;
-use crate::db::{self, jobs::JobRow};
+use crate::db::{self, jobs::JobRow, jobs::JobStatus};
 use crate::worker::request;
 use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
@@ -32,8 +32,7 @@ pub struct JobView {
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct JobMeta {
     pub id: i64,
-    /// queued | running | succeeded | failed | cancelled
-    pub status: String,
+    pub status: JobStatus,
     /// 0..1
     pub progress: f64,
     pub attempt: i64,
@@ -59,7 +58,7 @@ pub struct Submitted {
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 pub struct ListQuery {
     /// Only jobs with this status.
-    pub status: Option<String>,
+    pub status: Option<JobStatus>,
     /// Only the jobs this user submitted.
     pub owner: Option<String>,
     /// At most this many (default 100, at most 1000).
@@ -67,8 +66,6 @@ pub struct ListQuery {
     /// The `next-cursor` header of the previous page.
     pub cursor: Option<String>,
 }
-
-const STATUSES: [&str; 5] = ["queued", "running", "succeeded", "failed", "cancelled"];
 
 pub fn router() -> Router<AppState> {
     Router::new()
@@ -80,7 +77,7 @@ pub fn router() -> Router<AppState> {
 fn meta(row: &JobRow) -> JobMeta {
     JobMeta {
         id: row.id,
-        status: row.status.clone(),
+        status: row.status,
         progress: row.progress,
         attempt: row.attempt,
         dataset_id: row.dataset_id,
@@ -224,19 +221,10 @@ pub async fn list_jobs(
     q: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Response> {
     let Query(q) = q?;
-    if let Some(s) = q.status.as_deref()
-        && !STATUSES.contains(&s)
-    {
-        return Err(ApiError::BadRequest(format!(
-            "unknown status '{s}'; use one of {}",
-            STATUSES.join(", ")
-        )));
-    }
     let limit = page::limit(q.limit);
     let before = page::id_cursor(q.cursor.as_deref())?;
     let owner = q.owner.as_deref().map(str::trim).filter(|o| !o.is_empty());
-    let rows =
-        db::jobs::list_page(&state.pool, q.status.as_deref(), owner, before, limit + 1).await?;
+    let rows = db::jobs::list_page(&state.pool, q.status, owner, before, limit + 1).await?;
     Ok(page::respond(rows, limit, |r| r.id.to_string(), view))
 }
 

@@ -45,6 +45,7 @@ use utoipa::OpenApi;
         datasets::DatasetView,
         crate::dataset::ConvertedFrom,
         jobs::JobView,
+        crate::db::jobs::JobStatus,
         jobs::Submitted,
         results::CorrectRequest,
         results::ValidateRequest,

@@ -38,8 +38,10 @@ async fn finished(state: &AppState, raw: &str) -> ApiResult<(Value, Robot)> {
     let row = db::jobs::get(&state.pool, id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
-    let result: Value = match (row.status.as_str(), row.result.as_deref()) {
-        ("succeeded", Some(r)) => serde_json::from_str(r).map_err(anyhow::Error::from)?,
+    let result: Value = match (row.status, row.result.as_deref()) {
+        (crate::db::jobs::JobStatus::Succeeded, Some(r)) => {
+            serde_json::from_str(r).map_err(anyhow::Error::from)?
+        }
         (status, _) => {
             return Err(ApiError::Conflict(format!(
                 "job {id} is {status}: this needs a succeeded Stage 2 job"

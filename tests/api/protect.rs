@@ -247,7 +247,12 @@ async fn a_write_from_another_sites_page_is_refused_with_403_and_nothing_stored(
     let refused = refused.as_array().unwrap();
     assert_eq!(refused.len(), 7, "{refused:#?}");
     assert!(refused.iter().all(|e| e["status"] == 403));
-    assert!(refused[0]["detail"].as_str().unwrap().contains("another site"));
+    assert!(
+        refused[0]["detail"]
+            .as_str()
+            .unwrap()
+            .contains("another site")
+    );
     assert_eq!(refused[0]["action"], "dataset.delete");
 }
 

@@ -58,7 +58,7 @@ async fn recover(pool: &sqlx::SqlitePool) -> db::jobs::Recovered {
 
 async fn status(pool: &sqlx::SqlitePool, id: i64) -> (String, i64) {
     let j = db::jobs::get(pool, id).await.unwrap().unwrap();
-    (j.status, j.attempt)
+    (j.status.to_string(), j.attempt)
 }
 
 /// (crashes, solo) of a job.
@@ -157,7 +157,7 @@ async fn a_job_whose_process_keeps_dying_fails_after_max_attempts() {
         assert_eq!(charged(&pool, id).await.0, attempt);
     }
     let j = db::jobs::get(&pool, id).await.unwrap().unwrap();
-    assert_eq!(j.status, "failed");
+    assert_eq!(j.status.as_str(), "failed");
     let err = j.error.unwrap();
     assert!(err.contains("3 times while it ran alone"), "{err}");
     assert!(claim(&pool, "a", 0).await.is_none());
