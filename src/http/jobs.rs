@@ -15,6 +15,7 @@ use axum::{Extension, Router};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use serde_json::value::RawValue;
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct JobView {
@@ -101,17 +102,34 @@ fn view(row: JobRow) -> JobView {
     }
 }
 
-/// A `JobView` body with the stored request and result spliced in as they are (both were
-/// written by serde_json): polling a finished job does not re-parse a large result.
+/// A `JobView` with the stored request and result as the JSON they are stored as (both were
+/// written by serde_json): polling a finished job does not rebuild a large result.
+#[derive(Serialize)]
+struct RawJobView<'a> {
+    #[serde(flatten)]
+    meta: JobMeta,
+    request: &'a RawValue,
+    result: Option<&'a RawValue>,
+}
+
 fn raw_body(row: &JobRow) -> ApiResult<Bytes> {
-    let mut body = serde_json::to_string(&meta(row)).map_err(anyhow::Error::from)?;
-    body.pop(); // the closing brace
-    body.push_str(",\"request\":");
-    body.push_str(&row.request);
-    body.push_str(",\"result\":");
-    body.push_str(row.result.as_deref().unwrap_or("null"));
-    body.push('}');
-    Ok(body.into())
+    let view = RawJobView {
+        meta: meta(row),
+        request: stored_json(row.id, &row.request)?,
+        result: row
+            .result
+            .as_deref()
+            .map(|r| stored_json(row.id, r))
+            .transpose()?,
+    };
+    Ok(serde_json::to_vec(&view)
+        .map_err(anyhow::Error::from)?
+        .into())
+}
+
+fn stored_json(id: i64, s: &str) -> ApiResult<&RawValue> {
+    serde_json::from_str(s)
+        .map_err(|e| anyhow::anyhow!("job {id}: its stored JSON is unreadable: {e}").into())
 }
 
 fn json_response(body: Bytes) -> Response {
