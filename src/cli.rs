@@ -1,7 +1,10 @@
 //! The `kincal` command line: robots, model, simulate, calibrate (and serve).
 
-use crate::calib::params::{Method, ModelKind, build_model};
+use crate::calib::objective::Objective;
+use crate::calib::params::{Method, ModelKind, Scenario, build_model};
 use crate::calib::robots::{Robot, RobotSpec, find_preset, presets};
+use crate::calib::solve::SolverKind;
+use crate::calib::stage1::StartsFrom;
 use crate::calib::synth::{SimRows, SimSpec, simulate};
 use crate::dataset::{AngleUnit, LengthUnit};
 use crate::report;
@@ -163,22 +166,22 @@ pub struct CalibrateArgs {
     )]
     pub params: Option<Vec<String>>,
     /// auto (chosen by cross-validation), dh- or dh-- (or dh)
-    #[arg(long)]
-    pub model: Option<String>,
+    #[arg(long, value_parser = run::parse_keyword::<run::ModelChoice>)]
+    pub model: Option<run::ModelChoice>,
     /// 3D data: distances (eq. 3.9, default) or positions (device frame estimated; auto's default)
-    #[arg(long)]
-    pub objective: Option<String>,
+    #[arg(long, value_parser = run::parse_keyword::<Objective>)]
+    pub objective: Option<Objective>,
     #[arg(long)]
     pub calibrate_tool: bool,
     /// Stage 2: refit without the rows the outlier screen suspects (median + 6 robust sigmas)
     #[arg(long)]
     pub drop_outliers: bool,
     /// tr (trust region, default) or lm (Levenberg-Marquardt)
-    #[arg(long, default_value = "tr")]
-    pub solver: String,
+    #[arg(long, default_value = "tr", value_parser = run::parse_keyword::<SolverKind>)]
+    pub solver: SolverKind,
     /// repaired (+-3 deg, +-2 mm) or out-of-box (+-1 deg, +-1 mm)
-    #[arg(long, default_value = "repaired")]
-    pub bounds: String,
+    #[arg(long, default_value = "repaired", value_parser = run::parse_keyword::<Scenario>)]
+    pub bounds: Scenario,
     /// Bound on the tool translation errors, mm.
     #[arg(long, default_value_t = 10.0)]
     pub tool_bound: f64,
@@ -193,8 +196,8 @@ pub struct CalibrateArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// sa or uniform
-    #[arg(long)]
-    pub starts_from: Option<String>,
+    #[arg(long, value_parser = run::parse_keyword::<StartsFrom>)]
+    pub starts_from: Option<StartsFrom>,
     /// Variance (unit^2) above which Stage 1 flags a parameter.
     #[arg(long)]
     pub threshold: Option<f64>,
@@ -461,17 +464,17 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         robot: Some(RobotRef::Name(robot.name.clone())),
         stage,
         params: a.params.clone(),
-        model: a.model.clone(),
+        model: a.model,
         calibrate_tool: a.calibrate_tool,
-        solver: Some(a.solver.clone()),
-        bounds: Some(a.bounds.clone()),
+        solver: Some(a.solver),
+        bounds: Some(a.bounds),
         tool_bound: Some(a.tool_bound),
         bound_overrides: parse_overrides(&a.bound)?,
         starts: a.starts,
         seed: a.seed,
         threshold: a.threshold,
-        starts_from: a.starts_from.clone(),
-        objective: a.objective.clone(),
+        starts_from: a.starts_from,
+        objective: a.objective,
         drop_outliers: a.drop_outliers,
     };
     let mut job = run::prepare(&spec, robot, &data)?;

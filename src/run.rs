@@ -30,6 +30,73 @@ pub enum Stage {
     Assess,
 }
 
+/// `model` of a job: `auto` (chosen by cross-validation in Stage 2) or a DH error model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModelChoice {
+    Auto,
+    Kind(ModelKind),
+}
+
+impl ModelChoice {
+    pub fn parse(s: &str) -> Option<Self> {
+        if s.trim().eq_ignore_ascii_case("auto") {
+            return Some(ModelChoice::Auto);
+        }
+        ModelKind::parse(s).map(ModelChoice::Kind)
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ModelChoice::Auto => "auto",
+            ModelChoice::Kind(k) => k.as_str(),
+        }
+    }
+}
+
+/// The keywords of a job request as serde enums: written as their canonical word, read from
+/// any spelling `parse` takes (any case, surrounding blanks), refused with the words to use.
+macro_rules! keyword_serde {
+    ($($ty:ty => $what:literal, $choices:literal;)*) => {$(
+        impl Serialize for $ty {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.serialize_str(self.as_str())
+            }
+        }
+
+        impl<'de> Deserialize<'de> for $ty {
+            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                let s = String::deserialize(d)?;
+                <$ty>::parse(&s).ok_or_else(|| serde::de::Error::custom(keyword_error($what, &s, $choices)))
+            }
+        }
+    )*};
+}
+
+keyword_serde! {
+    ModelChoice => "model", "auto, dh, dh- or dh--";
+    SolverKind => "solver", "tr or lm";
+    Scenario => "bounds", "repaired or out-of-box";
+    Objective => "objective", "distances or positions";
+    StartsFrom => "starts_from", "sa or uniform";
+}
+
+/// "unknown model 'x': use auto, dh, dh- or dh--", with a long value cut short.
+pub fn keyword_error(what: &str, given: &str, choices: &str) -> String {
+    let given = given.trim();
+    let shown: String = given.chars().take(40).collect();
+    let more = if shown.len() < given.len() { "..." } else { "" };
+    format!(
+        "unknown {what} '{}{more}': use {choices}",
+        shown.escape_debug()
+    )
+}
+
+/// Parses a keyword given on the command line (clap's value parser).
+pub fn parse_keyword<T: for<'de> Deserialize<'de>>(s: &str) -> Result<T, String> {
+    T::deserialize(serde::de::value::StrDeserializer::<serde::de::value::Error>::new(s))
+        .map_err(|e| e.to_string())
+}
+
 /// A robot by preset/saved name, or given whole.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(untagged)]
@@ -46,21 +113,21 @@ pub struct JobSpec {
     #[serde(default)]
     pub stage: Stage,
     pub params: Option<Vec<String>>,
-    pub model: Option<String>,
+    pub model: Option<ModelChoice>,
     #[serde(default)]
     pub calibrate_tool: bool,
-    pub solver: Option<String>,
-    pub bounds: Option<String>,
+    pub solver: Option<SolverKind>,
+    pub bounds: Option<Scenario>,
     pub tool_bound: Option<f64>,
     /// Per-parameter half-widths of Omega (mm or degrees).
     pub bound_overrides: Option<std::collections::BTreeMap<String, f64>>,
     pub starts: Option<usize>,
     pub seed: Option<u64>,
     pub threshold: Option<f64>,
-    pub starts_from: Option<String>,
+    pub starts_from: Option<StartsFrom>,
     /// 3D data: `distances` (eq. 3.9, the default) or `positions` (device frame estimated;
     /// the default with `model: auto`).
-    pub objective: Option<String>,
+    pub objective: Option<Objective>,
     /// Stage 2: refit without the rows the outlier screen suspects.
     #[serde(default)]
     pub drop_outliers: bool,
@@ -294,10 +361,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
     }
     let meas = data.measurements();
     let (robot, targets) = fit_targets(robot, data, &meas)?;
-    let auto = spec
-        .model
-        .as_deref()
-        .is_some_and(|m| m.trim().eq_ignore_ascii_case("auto"));
+    let auto = spec.model == Some(ModelChoice::Auto);
     let (selection, model) = match (&spec.params, &spec.model) {
         (Some(_), Some(_)) => return Err(invalid("give either params or model, not both")),
         (None, None) => {
@@ -305,15 +369,13 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
                 "give params (a list of parameter names) or model (auto, dh, dh- or dh--)",
             ));
         }
-        (None, Some(_)) if auto => (Selection::new(Vec::new(), robot.joints()), None),
+        (None, Some(ModelChoice::Auto)) => (Selection::new(Vec::new(), robot.joints()), None),
         (Some(p), None) => (
             parse_selection(p, robot.joints()).map_err(|e| invalid(e.to_string()))?,
             None,
         ),
-        (None, Some(m)) => {
-            let kind = ModelKind::parse(m).ok_or_else(|| {
-                invalid(format!("unknown model '{m}': use auto, dh, dh- or dh--"))
-            })?;
+        (None, Some(ModelChoice::Kind(kind))) => {
+            let kind = *kind;
             let mut sel = build_model(&robot, kind, spec.calibrate_tool).selection;
             // Offsets placed from the data are estimates, never known: fitted even when the
             // tool is taken as known.
@@ -328,16 +390,8 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
             (Selection::new(sel.kinds, robot.joints()), Some(kind))
         }
     };
-    let solver = match &spec.solver {
-        None => SolverKind::TrustRegion,
-        Some(s) => SolverKind::parse(s)
-            .ok_or_else(|| invalid(format!("unknown solver '{s}': use tr or lm")))?,
-    };
-    let scenario = match &spec.bounds {
-        None => Scenario::Repaired,
-        Some(s) => Scenario::parse(s)
-            .ok_or_else(|| invalid(format!("unknown bounds '{s}': use repaired or out-of-box")))?,
-    };
+    let solver = spec.solver.unwrap_or(SolverKind::TrustRegion);
+    let scenario = spec.bounds.unwrap_or(Scenario::Repaired);
     let mut overrides = Vec::new();
     for (name, v) in spec.bound_overrides.iter().flatten() {
         let k = ParamKind::parse(name, robot.joints())
@@ -353,14 +407,10 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
     )?;
     let bounds = BoundSettings::new(scenario, spec.tool_bound.unwrap_or(10.0), overrides)
         .map_err(invalid)?;
-    let objective = match &spec.objective {
+    let objective = match spec.objective {
         None if auto && data.kind == crate::calib::params::Method::ThreeD => Objective::Positions,
         None => Objective::Distances,
-        Some(o) => Objective::parse(o).ok_or_else(|| {
-            invalid(format!(
-                "unknown objective '{o}': use distances or positions"
-            ))
-        })?,
+        Some(o) => o,
     };
     if objective == Objective::Positions && data.kind == crate::calib::params::Method::OneD {
         return Err(invalid(
@@ -429,9 +479,8 @@ fn assess_spec(spec: &JobSpec) -> Result<AssessSpec, RunError> {
         }
         a.threshold = t;
     }
-    if let Some(s) = &spec.starts_from {
-        a.starts_from = StartsFrom::parse(s)
-            .ok_or_else(|| invalid(format!("unknown starts_from '{s}': use sa or uniform")))?;
+    if let Some(s) = spec.starts_from {
+        a.starts_from = s;
     }
     Ok(a)
 }
@@ -590,4 +639,42 @@ fn execute_until(
         f(1.0);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn keywords_read_any_spelling_and_are_written_canonically() {
+        let spec: JobSpec = serde_json::from_value(json!({
+            "model": " DH(-) ", "solver": "Levenberg-Marquardt", "bounds": "out_of_box",
+            "objective": "POSITIONS", "starts_from": "uniform"
+        }))
+        .unwrap();
+        assert_eq!(spec.model, Some(ModelChoice::Kind(ModelKind::DhMinus)));
+        assert_eq!(spec.solver, Some(SolverKind::LevenbergMarquardt));
+        let v = serde_json::to_value(&spec).unwrap();
+        assert_eq!(v["model"], "dh-");
+        assert_eq!(v["solver"], "lm");
+        assert_eq!(v["bounds"], "out-of-box");
+        assert_eq!(v["objective"], "positions");
+        assert_eq!(v["starts_from"], "uniform");
+        let auto: JobSpec = serde_json::from_value(json!({ "model": "Auto" })).unwrap();
+        assert_eq!(auto.model, Some(ModelChoice::Auto));
+    }
+
+    #[test]
+    fn a_wrong_keyword_names_the_field_and_the_words_to_use() {
+        let e = serde_json::from_value::<JobSpec>(json!({ "solver": "newton" })).unwrap_err();
+        assert!(e.to_string().contains("unknown solver 'newton': use tr or lm"), "{e}");
+        let long = "x".repeat(10_000);
+        let e = serde_json::from_value::<JobSpec>(json!({ "model": long })).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("unknown model 'xxxx") && msg.contains("...'"), "{msg}");
+        assert!(msg.len() < 200, "a long value is cut short: {} bytes", msg.len());
+        assert_eq!(parse_keyword::<Scenario>("repaired"), Ok(Scenario::Repaired));
+        assert!(parse_keyword::<StartsFrom>("random").unwrap_err().contains("sa or uniform"));
+    }
 }

@@ -7,8 +7,8 @@ use crate::dataset::Source;
 use crate::run::{JobSpec, Prepared, RobotRef, RunError, prepare};
 use serde_json::{Map, Value};
 
-/// Longest robot name, parameter name or keyword (model, solver, bounds, objective,
-/// starts_from), in characters.
+/// Longest robot name or parameter name, in characters (the keywords model, solver, bounds,
+/// objective and starts_from are enums).
 pub const MAX_NAME_CHARS: usize = 64;
 /// Most entries in `params` or `bound_overrides` (a 12-joint robot has 54 parameters).
 pub const MAX_PARAMS: usize = 200;
@@ -82,17 +82,6 @@ fn normalise(spec: &mut JobSpec) -> Result<(), String> {
         Some(RobotRef::Name(n)) => trim_field("robot", n)?,
         Some(RobotRef::Spec(r)) => trim_field("robot.name", &mut r.name)?,
         None => {}
-    }
-    for (field, v) in [
-        ("model", &mut spec.model),
-        ("solver", &mut spec.solver),
-        ("bounds", &mut spec.bounds),
-        ("starts_from", &mut spec.starts_from),
-        ("objective", &mut spec.objective),
-    ] {
-        if let Some(v) = v {
-            trim_field(field, v)?;
-        }
     }
     if let Some(p) = &mut spec.params {
         if p.len() > MAX_PARAMS {
