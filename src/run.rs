@@ -668,13 +668,31 @@ mod tests {
     #[test]
     fn a_wrong_keyword_names_the_field_and_the_words_to_use() {
         let e = serde_json::from_value::<JobSpec>(json!({ "solver": "newton" })).unwrap_err();
-        assert!(e.to_string().contains("unknown solver 'newton': use tr or lm"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("unknown solver 'newton': use tr or lm"),
+            "{e}"
+        );
         let long = "x".repeat(10_000);
         let e = serde_json::from_value::<JobSpec>(json!({ "model": long })).unwrap_err();
         let msg = e.to_string();
-        assert!(msg.contains("unknown model 'xxxx") && msg.contains("...'"), "{msg}");
-        assert!(msg.len() < 200, "a long value is cut short: {} bytes", msg.len());
-        assert_eq!(parse_keyword::<Scenario>("repaired"), Ok(Scenario::Repaired));
-        assert!(parse_keyword::<StartsFrom>("random").unwrap_err().contains("sa or uniform"));
+        assert!(
+            msg.contains("unknown model 'xxxx") && msg.contains("...'"),
+            "{msg}"
+        );
+        assert!(
+            msg.len() < 200,
+            "a long value is cut short: {} bytes",
+            msg.len()
+        );
+        assert_eq!(
+            parse_keyword::<Scenario>("repaired"),
+            Ok(Scenario::Repaired)
+        );
+        assert!(
+            parse_keyword::<StartsFrom>("random")
+                .unwrap_err()
+                .contains("sa or uniform")
+        );
     }
 }

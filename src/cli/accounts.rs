@@ -177,7 +177,7 @@ async fn users(cmd: &UsersCmd) -> Result<()> {
                 println!("{}", serde_json::to_string_pretty(&v)?);
                 return Ok(());
             }
-            println!("{:<24} {:<9} {:<25} {}", "name", "role", "created", "state");
+            println!("{:<24} {:<9} {:<25} state", "name", "role", "created");
             for u in &users {
                 let state = match (&u.revoked_at, &u.rotated_at) {
                     (Some(r), _) => format!("revoked {r}"),

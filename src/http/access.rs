@@ -88,10 +88,13 @@ pub struct AuthCache {
     inner: Mutex<CacheInner>,
 }
 
+/// An active account's name and role (none: no active account has the token).
+type Holder = Option<(String, Role)>;
+
 #[derive(Default)]
 struct CacheInner {
     accounts_on: Option<(bool, Instant)>,
-    tokens: HashMap<[u8; 32], (Option<(String, Role)>, Instant)>,
+    tokens: HashMap<[u8; 32], (Holder, Instant)>,
 }
 
 impl AuthCache {
