@@ -489,6 +489,9 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         },
     )?;
     bar.finish();
+    for w in doc["warnings"].as_array().into_iter().flatten() {
+        eprintln!("warning: {}", w.as_str().unwrap_or_default());
+    }
     if a.json {
         println!("{}", serde_json::to_string(&doc)?);
     } else {

@@ -586,8 +586,51 @@ fn execute_until(
             report::stage1_json(job, &res)
         }
     };
+    let mut out = out;
+    let mut warnings = limit_warnings(&job.robot, &job.dataset, "calibration data");
+    if let Some(v) = &job.validation {
+        warnings.extend(limit_warnings(&job.robot, v, "validation data"));
+    }
+    if !warnings.is_empty() {
+        out["warnings"] = serde_json::json!(warnings);
+    }
     if let Some(f) = progress.on_progress {
         f(1.0);
     }
     Ok(out)
+}
+
+/// Most rows outside the joint limits named one by one in the warnings.
+const LIMIT_WARNINGS_LISTED: usize = 10;
+
+/// Warnings (not refusals) for rows of `data` whose joint readings lie outside the robot's
+/// limits: line, joint, reading and the range, in degrees.
+pub fn limit_warnings(robot: &Robot, data: &Dataset, what: &str) -> Vec<String> {
+    let Some(lim) = &robot.limits else {
+        return Vec::new();
+    };
+    let q: Vec<f64> = data.q_deg.iter().map(|v| v.to_radians()).collect();
+    let rows = robot.outside_limits(&q);
+    let mut out: Vec<String> = rows
+        .iter()
+        .take(LIMIT_WARNINGS_LISTED)
+        .map(|&(row, j)| {
+            let [lo, hi] = lim[j].map(f64::to_degrees);
+            format!(
+                "{what} line {}: joint {} reads {} deg, outside robot {}'s limits [{lo:.1}, {hi:.1}] deg",
+                data.lines.get(row).copied().unwrap_or(row as u64 + 1),
+                j + 1,
+                data.q_row(row)[j],
+                robot.name
+            )
+        })
+        .collect();
+    if rows.len() > LIMIT_WARNINGS_LISTED {
+        out.push(format!(
+            "{what}: {} more rows outside the joint limits ({} in all)",
+            rows.len() - LIMIT_WARNINGS_LISTED,
+            rows.len()
+        ));
+    }
+    out
 }

@@ -176,6 +176,7 @@ impl DhTable {
             tool: self.tool.clone(),
             targets: self.targets.clone(),
             pulses_per_rev,
+            limits: None,
         }
     }
 }

@@ -16,11 +16,32 @@ pub struct Robot {
     /// Offsets of extra targets (reflectors 2.. on the tool, mm in the last link frame).
     pub targets: Vec<[f64; 3]>,
     pub pulses_per_rev: Option<Vec<f64>>,
+    /// Joint limits `[min, max]` in radians (joint readings, without DH offsets), if known.
+    pub limits: Option<Vec<[f64; 2]>>,
 }
 
 impl Robot {
     pub fn joints(&self) -> usize {
         self.rows.len()
+    }
+
+    /// Rows (0-based) of `q` (row-major, radians) outside the joint limits, with the first
+    /// offending joint (0-based); empty when the robot has no limits.
+    pub fn outside_limits(&self, q: &[f64]) -> Vec<(usize, usize)> {
+        let Some(lim) = &self.limits else {
+            return Vec::new();
+        };
+        let n = self.joints().max(1);
+        let tol = 1e-9;
+        q.chunks_exact(n)
+            .enumerate()
+            .filter_map(|(row, qs)| {
+                qs.iter()
+                    .zip(lim)
+                    .position(|(v, l)| *v < l[0] - tol || *v > l[1] + tol)
+                    .map(|j| (row, j))
+            })
+            .collect()
     }
 
     pub fn geometry(&self) -> Geometry {
@@ -58,6 +79,11 @@ impl Robot {
                 })
                 .collect(),
             pulses_per_rev: self.pulses_per_rev.clone(),
+            limits: self.limits.as_ref().map(|l| {
+                l.iter()
+                    .map(|[a, b]| [a.to_degrees(), b.to_degrees()])
+                    .collect()
+            }),
         }
     }
 }
@@ -117,6 +143,10 @@ pub struct RobotSpec {
     pub targets: Vec<TargetSpec>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pulses_per_rev: Option<Vec<f64>>,
+    /// Optional joint limits, `[min, max]` in degrees per joint (joint readings as the
+    /// controller reports them, without the DH offsets).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limits: Option<Vec<[f64; 2]>>,
 }
 
 /// Largest number of joints a robot file may have.
@@ -222,7 +252,9 @@ impl RobotSpec {
                 ));
             }
         }
+        let limits = self.check_limits(rows.len())?;
         Ok(Robot {
+            limits,
             name: name.to_string(),
             rows,
             tool: Tool {
@@ -239,7 +271,44 @@ impl RobotSpec {
     }
 }
 
-fn preset(name: &str, rows: [[f64; 4]; 6], tool: [f64; 3], pulses: Option<[f64; 6]>) -> Robot {
+impl RobotSpec {
+    /// Checks `limits` (degrees) and converts them to radians; the error names the joint.
+    fn check_limits(&self, joints: usize) -> Result<Option<Vec<[f64; 2]>>, String> {
+        let Some(lim) = &self.limits else {
+            return Ok(None);
+        };
+        if lim.len() != joints {
+            return Err(format!(
+                "limits has {} entries but the robot has {joints} joints",
+                lim.len()
+            ));
+        }
+        for (i, [lo, hi]) in lim.iter().enumerate() {
+            let at = |f: &str| format!("limits[{i}] (joint {}) {f}", i + 1);
+            check_magnitude(&at("min"), *lo, MAX_ANGLE_DEG, "degrees")?;
+            check_magnitude(&at("max"), *hi, MAX_ANGLE_DEG, "degrees")?;
+            if lo >= hi {
+                return Err(format!(
+                    "limits[{i}] (joint {}): min {lo} must be below max {hi} (degrees)",
+                    i + 1
+                ));
+            }
+        }
+        Ok(Some(
+            lim.iter()
+                .map(|[a, b]| [a.to_radians(), b.to_radians()])
+                .collect(),
+        ))
+    }
+}
+
+fn preset(
+    name: &str,
+    rows: [[f64; 4]; 6],
+    tool: [f64; 3],
+    pulses: Option<[f64; 6]>,
+    limits: [[f64; 2]; 6],
+) -> Robot {
     RobotSpec {
         name: name.into(),
         joints: rows
@@ -259,6 +328,7 @@ fn preset(name: &str, rows: [[f64; 4]; 6], tool: [f64; 3], pulses: Option<[f64; 
         },
         targets: Vec::new(),
         pulses_per_rev: pulses.map(|p| p.to_vec()),
+        limits: Some(limits.to_vec()),
     }
     .to_robot()
     .expect("presets are valid")
@@ -281,6 +351,39 @@ pub const MH5_HI_PULSES: [f64; 6] = [
     1_048_576.0,
     491_520.0,
     409_600.0,
+];
+
+// Joint ranges (degrees) of the presets, S, L, U, R, B, T axes, from Yaskawa Motoman's
+// published specifications; they apply to the joint readings (the DH offsets, e.g. joint 2's
+// 90 degrees, come on top). Check them against your controller's soft limits: a cell's cabling
+// or fixtures often allow less.
+/// "MOTOMAN-HP20D" datasheet (Yaskawa Motoman, HP20D specifications, "Maximum motion range").
+const HP20D_LIMITS: [[f64; 2]; 6] = [
+    [-180.0, 180.0],
+    [-110.0, 155.0],
+    [-165.0, 255.0],
+    [-200.0, 200.0],
+    [-50.0, 230.0],
+    [-360.0, 360.0],
+];
+/// "MOTOMAN-MH5F / MH5LF" datasheet (Yaskawa Motoman, MH5 specifications, "Maximum motion
+/// range"); the rebuilt MH5-Hi keeps the MH5's mechanics and so its ranges.
+const MH5_LIMITS: [[f64; 2]; 6] = [
+    [-170.0, 170.0],
+    [-65.0, 150.0],
+    [-138.0, 255.0],
+    [-190.0, 190.0],
+    [-125.0, 125.0],
+    [-360.0, 360.0],
+];
+/// "MOTOMAN-MH6" datasheet (Yaskawa Motoman, MH6 specifications, "Maximum motion range").
+const MH6_LIMITS: [[f64; 2]; 6] = [
+    [-170.0, 170.0],
+    [-90.0, 155.0],
+    [-175.0, 250.0],
+    [-180.0, 180.0],
+    [-45.0, 225.0],
+    [-360.0, 360.0],
 ];
 
 const MH5_ROWS: [[f64; 4]; 6] = [
@@ -307,12 +410,14 @@ pub fn presets() -> Vec<Robot> {
             ],
             [2.549, 0.342, 70.079],
             None,
+            HP20D_LIMITS,
         ),
         preset(
             "MH5-Hi",
             MH5_ROWS,
             [0.0, 100.0, -17.78],
             Some(MH5_HI_PULSES),
+            MH5_LIMITS,
         ),
         preset(
             "MH6",
@@ -326,8 +431,15 @@ pub fn presets() -> Vec<Robot> {
             ],
             [0.951, -149.920, 138.040],
             None,
+            MH6_LIMITS,
         ),
-        preset("MH5", MH5_ROWS, [0.0, 100.0, -17.78], Some(MH5_PULSES)),
+        preset(
+            "MH5",
+            MH5_ROWS,
+            [0.0, 100.0, -17.78],
+            Some(MH5_PULSES),
+            MH5_LIMITS,
+        ),
     ]
 }
 
@@ -406,5 +518,30 @@ mod tests {
         let mut spec = find_preset("MH6").unwrap().to_spec();
         spec.pulses_per_rev = Some(vec![1.0; 5]);
         assert!(spec.to_robot().unwrap_err().contains("pulses_per_rev"));
+        let mut spec = find_preset("MH6").unwrap().to_spec();
+        spec.limits.as_mut().unwrap()[2] = [10.0, -10.0];
+        assert!(spec.to_robot().unwrap_err().contains("limits[2] (joint 3)"));
+        let mut spec = find_preset("MH6").unwrap().to_spec();
+        spec.limits.as_mut().unwrap().pop();
+        assert!(spec.to_robot().unwrap_err().contains("limits has 5 entries"));
+    }
+
+    #[test]
+    fn limits_round_trip_and_flag_rows_outside() {
+        let robot = find_preset("HP20D").unwrap();
+        let spec = robot.to_spec();
+        assert_eq!(spec.limits.as_ref().unwrap()[1], [-110.0, 155.0]);
+        assert_eq!(spec.to_robot().unwrap(), robot);
+        let inside = [0.0; 6];
+        let mut outside = [0.0; 6];
+        outside[4] = 240f64.to_radians();
+        let q: Vec<f64> = inside.iter().chain(&outside).copied().collect();
+        assert_eq!(robot.outside_limits(&q), vec![(1, 4)]);
+        let mut free = robot.clone();
+        free.limits = None;
+        assert!(free.outside_limits(&q).is_empty());
+        // A robot file without limits stays valid and serialises without them.
+        let text = serde_json::to_string(&free.to_spec()).unwrap();
+        assert!(!text.contains("limits"));
     }
 }
