@@ -12,7 +12,9 @@ use serde_json::json;
 use std::path::{Path, PathBuf};
 
 mod files;
+mod plan;
 pub use files::FileArgs;
+pub use plan::{PlanArgs, plan_cmd};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -52,6 +54,8 @@ pub enum Command {
     Export(ExportArgs),
     /// Joint values to command so the calibrated robot reaches targets (from a Stage 2 result).
     Correct(CorrectArgs),
+    /// Choose which poses to measure: minimise the predicted error after calibration.
+    Plan(Box<PlanArgs>),
     /// Run the web service (REST API, job queue, browser GUI).
     Serve(crate::config::ServeArgs),
 }

@@ -8,6 +8,7 @@ pub mod dataset;
 pub mod db;
 pub mod html_report;
 pub mod http;
+pub mod planning;
 pub mod post;
 pub mod report;
 pub mod report_validation;

@@ -23,6 +23,7 @@ fn main() -> ExitCode {
         Command::Calibrate(a) => cli::calibrate_cmd(a),
         Command::Export(a) => cli::export_cmd(a),
         Command::Correct(a) => cli::correct_cmd(a),
+        Command::Plan(a) => cli::plan_cmd(a),
         Command::Serve(a) => tokio::runtime::Runtime::new()
             .map_err(anyhow::Error::from)
             .and_then(|rt| rt.block_on(kincal::startup::serve(a.clone()))),

@@ -12,6 +12,7 @@ pub mod metrics;
 pub mod objective;
 pub mod outliers;
 pub mod params;
+pub mod plan;
 pub mod robots;
 pub mod solve;
 pub mod stage1;

@@ -232,3 +232,40 @@ pub fn simulate(robot: &Robot, spec: &SimSpec) -> Result<Simulation, String> {
         encoder,
     })
 }
+
+/// How the simulated device sees the true tool point: a 3D frame `m = R p + t`, or the radial
+/// distance to an encoder (mm, base frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Device {
+    Frame(Matrix3<f64>, Vector3<f64>),
+    Encoder(Vector3<f64>),
+}
+
+/// Measurements of the robot `truth` at given poses `q` (row-major, radians): `x,y,z` per pose
+/// (3D) or `r` per pose (1D), with Gaussian noise of standard deviation `noise` mm (per axis or
+/// radial), drawn from `rng`. For planned poses (`calib::plan`).
+pub fn measure_at(
+    truth: &Geometry,
+    q: &[f64],
+    device: Device,
+    noise: f64,
+    rng: &mut impl Rng,
+) -> Vec<f64> {
+    let n = truth.joints;
+    let normal = Normal::new(0.0, noise.max(1e-300)).expect("a finite noise");
+    let mut draw = |rng: &mut _| if noise > 0.0 { normal.sample(rng) } else { 0.0 };
+    let mut out = Vec::new();
+    for qi in q.chunks_exact(n) {
+        let p = tool_point(truth, qi);
+        match device {
+            Device::Frame(r, t) => {
+                let m = r * p + t;
+                for k in 0..3 {
+                    out.push(m[k] + draw(rng));
+                }
+            }
+            Device::Encoder(e) => out.push((p - e).norm() + draw(rng)),
+        }
+    }
+    out
+}
