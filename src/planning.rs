@@ -359,7 +359,7 @@ fn render(p: &PreparedPlan, robot: &Robot, r: &PlanResult) -> PlanDoc {
             .spec
             .limits
             .iter()
-            .map(|l| l.map(f64::to_degrees))
+            .map(|l| l.map(|v| (v.to_degrees() * 1e9).round() / 1e9))
             .collect(),
         workspace: p.spec.workspace,
         criterion: criterion_text(p),
@@ -437,10 +437,10 @@ pub fn text(doc: &PlanDoc) -> String {
         );
     }
     if !doc.curve.is_empty() {
-        s += "predicted error against N (um):  N  planned  random\n";
+        s += "predicted error against N (um)\n      N  planned   random\n";
         for c in &doc.curve {
             s += &format!(
-                "  {:>30} {:>8.1} {:>7.1}\n",
+                "  {:>5} {:>8.1} {:>8.1}\n",
                 c.points,
                 um(c.planned_mm),
                 um(c.random_mm)

@@ -385,17 +385,21 @@ pub fn plan(robot: &Robot, spec: &PlanSpec) -> Result<PlanResult, String> {
             (hi, Some(reached))
         }
     };
-    design.refresh();
-    let before = design.criterion();
+    // The exchange optimises the design's information; for the distances objective that is a
+    // surrogate, so the greedy design is kept if the exact prediction says it is better.
+    let greedy_q = pick(&cand_q, joints, &design.chosen);
+    let greedy_pred = predict(&lin, &w, &greedy_q, spec.noise_mm);
     let swaps = design.exchange(&cands);
-    if std::env::var("KINCAL_PLAN_DEBUG").is_ok() {
-        eprintln!("greedy {before:.4e} exchange {:.4e} swaps {swaps}", design.criterion());
-    }
-    let chosen = design.chosen.clone();
-    let q = pick(&cand_q, joints, &chosen);
-    let (mse, var) = predict(&lin, &w, &q, spec.noise_mm).ok_or(
-        "the planned poses cannot identify the parameters (rank-deficient); choose fewer parameters",
-    )?;
+    let exchanged_q = pick(&cand_q, joints, &design.chosen);
+    let exchanged_pred = predict(&lin, &w, &exchanged_q, spec.noise_mm);
+    let ((mse, var), q, swaps) = match (greedy_pred, exchanged_pred) {
+        (Some(g), Some(e)) if g.0 < e.0 => (g, greedy_q, 0),
+        (_, Some(e)) => (e, exchanged_q, swaps),
+        (Some(g), None) => (g, greedy_q, 0),
+        (None, None) => {
+            return Err("the planned poses cannot identify the parameters (rank-deficient); choose fewer parameters".into());
+        }
+    };
     let (rmse, rvar) = random_baseline(&lin, spec, &w, n, RANDOM_DESIGNS, &mut rng)?;
     let params = spec
         .selection
