@@ -81,7 +81,8 @@ impl Robot {
             pulses_per_rev: self.pulses_per_rev.clone(),
             limits: self.limits.as_ref().map(|l| {
                 l.iter()
-                    .map(|[a, b]| [a.to_degrees(), b.to_degrees()])
+                    // Rounded to 1e-9 degrees so that a limit given as 60 reads back as 60.
+                    .map(|l| l.map(|v| (v.to_degrees() * 1e9).round() / 1e9))
                     .collect()
             }),
         }

@@ -253,7 +253,7 @@ pub fn measure_at(
 ) -> Vec<f64> {
     let n = truth.joints;
     let normal = Normal::new(0.0, noise.max(1e-300)).expect("a finite noise");
-    let mut draw = |rng: &mut _| if noise > 0.0 { normal.sample(rng) } else { 0.0 };
+    let draw = |rng: &mut _| if noise > 0.0 { normal.sample(rng) } else { 0.0 };
     let mut out = Vec::new();
     for qi in q.chunks_exact(n) {
         let p = tool_point(truth, qi);

@@ -8,6 +8,7 @@ pub mod job_views;
 pub mod jobs;
 pub mod openapi;
 pub mod page;
+pub mod plans;
 pub mod results;
 pub mod robots;
 
@@ -44,6 +45,7 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
     let timeout = Duration::from_secs(cfg.request_timeout_secs.max(1));
     let api = Router::new()
         .merge(robots::router())
+        .merge(plans::router())
         .merge(datasets::router())
         .merge(jobs::router())
         .merge(results::router())

@@ -1,4 +1,4 @@
-use super::{AppState, datasets, health, jobs, results, robots};
+use super::{AppState, datasets, health, jobs, plans, results, robots};
 use axum::Router;
 use axum::routing::get;
 use utoipa::OpenApi;
@@ -29,6 +29,7 @@ use utoipa::OpenApi;
         results::validate_job,
         results::job_report,
         health::health,
+        plans::create_plan,
     ),
     components(schemas(
         robots::RobotSummary,
@@ -41,6 +42,9 @@ use utoipa::OpenApi;
         jobs::Submitted,
         results::CorrectRequest,
         results::ValidateRequest,
+        plans::PlanResponse,
+        crate::planning::PlanRequest,
+        crate::planning::PlanDoc,
         ErrorBody,
     ))
 )]

@@ -8,6 +8,7 @@ mod layouts;
 mod limits;
 mod misc;
 mod outliers;
+mod plans;
 mod proptests;
 mod queue;
 mod results;

@@ -1,0 +1,93 @@
+use crate::helpers::{error_of, spawn_app};
+use kincal::calib::robots::find_preset;
+use serde_json::{Value, json};
+
+#[tokio::test]
+async fn a_plan_returns_poses_predictions_and_csv() {
+    let app = spawn_app().await;
+    let resp = app
+        .post_json(
+            "/api/plans",
+            &json!({"robot": "MH6", "kind": "3d", "points": 24, "model": "dh-",
+                    "calibrate_tool": true, "curve": true, "candidates": 1000}),
+        )
+        .await;
+    assert_eq!(resp.status(), 200);
+    let body: Value = resp.json().await.unwrap();
+    let plan = &body["plan"];
+    assert_eq!(plan["points"], 24);
+    assert_eq!(plan["poses"].as_array().unwrap().len(), 24);
+    assert!(plan["predicted_rms_mm"].as_f64().unwrap() < plan["random_rms_mm"].as_f64().unwrap());
+    assert!(plan["curve"].as_array().unwrap().len() >= 5);
+    let csv = body["csv"].as_str().unwrap();
+    assert!(csv.starts_with("q1,q2,q3,q4,q5,q6\n"));
+    assert_eq!(csv.lines().count(), 25);
+}
+
+#[tokio::test]
+async fn a_saved_robots_limits_bound_its_plan() {
+    let app = spawn_app().await;
+    let mut spec = serde_json::to_value(find_preset("HP20D").unwrap().to_spec()).unwrap();
+    spec["name"] = json!("narrow arm");
+    spec["limits"] = json!([[-90, 90], [-20, 60], [-30, 120], [-90, 90], [-30, 120], [-180, 180]]);
+    assert_eq!(app.post_json("/api/robots", &spec).await.status(), 201);
+    let r = app.get_json("/api/robots/narrow%20arm").await;
+    assert_eq!(r["spec"]["limits"][1], json!([-20.0, 60.0]));
+    let body: Value = app
+        .post_json(
+            "/api/plans",
+            &json!({"robot": "narrow arm", "kind": "3d", "points": 20, "model": "dh--",
+                    "candidates": 500}),
+        )
+        .await
+        .json()
+        .await
+        .unwrap();
+    for q in body["plan"]["poses"].as_array().unwrap() {
+        let q2 = q[1].as_f64().unwrap();
+        assert!((-20.0..=60.0).contains(&q2), "{q}");
+    }
+}
+
+#[tokio::test]
+async fn bad_limits_and_oversized_plans_get_422_naming_the_cause() {
+    let app = spawn_app().await;
+    let mut spec = serde_json::to_value(find_preset("HP20D").unwrap().to_spec()).unwrap();
+    spec["name"] = json!("bad limits");
+    spec["limits"] = json!([[0, 10], [5, -5], [0, 1], [0, 1], [0, 1], [0, 1]]);
+    let resp = app.post_json("/api/robots", &spec).await;
+    assert_eq!(resp.status(), 422);
+    assert!(error_of(resp).await.contains("limits[1] (joint 2)"));
+
+    let resp = app
+        .post_json(
+            "/api/plans",
+            &json!({"robot": "HP20D", "kind": "3d", "points": 1000, "model": "dh-",
+                    "candidates": 5000}),
+        )
+        .await;
+    assert_eq!(resp.status(), 422);
+    let e = error_of(resp).await;
+    assert!(e.contains("limit of 400000"), "{e}");
+
+    let resp = app
+        .post_json("/api/plans", &json!({"robot": "HP20D", "kind": "3d", "points": 30,
+                                         "model": "dh-", "limits": {"q7": [0, 1]}}))
+        .await;
+    assert_eq!(resp.status(), 422);
+    assert!(error_of(resp).await.contains("unknown joint 'q7'"));
+
+    let resp = app
+        .post_json("/api/plans", &json!({"robot": "HP20D", "kind": "3d", "pionts": 30}))
+        .await;
+    assert_eq!(resp.status(), 422);
+    assert!(error_of(resp).await.contains("pionts"));
+}
+
+#[tokio::test]
+async fn the_plan_route_is_in_the_openapi_document() {
+    let app = spawn_app().await;
+    let doc = app.get_json("/api/openapi.json").await;
+    assert!(doc["paths"]["/api/plans"]["post"].is_object());
+    assert!(doc["components"]["schemas"]["PlanRequest"].is_object());
+}
