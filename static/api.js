@@ -124,4 +124,5 @@ export const api = {
   submitJob: (body) => request('POST', '/api/jobs', body),
   cancelJob: (id) => request('POST', `/api/jobs/${encodeURIComponent(id)}/cancel`),
   health: () => request('GET', '/healthz'),
+  plan: (body) => request('POST', '/api/plans', body),
 };

@@ -9,6 +9,7 @@ import { state, $, show } from './state.js';
 import { applyModel, freezeFlagged, onGridChange, renderGrid, useRecommended } from './grid.js';
 import { recall, refreshDatasets, setupData } from './data.js';
 import { setupSignin } from './signin.js';
+import { setupPlan } from './plan.js';
 
 const POLL_MS = 300;
 const JOBS_MS = 3000;
@@ -233,6 +234,7 @@ async function main() {
     $('server-status').textContent = 'server not answering /healthz';
   }
   await setupRobot({ state, $, normaliseRobot, applyModel, renderGrid, fixed });
+  setupPlan({ state, $ });
   await refreshDatasets(recall('kincal.dataset'));
   const jobs = (await refreshJobs()) || [];
   const m = /^#job=(.+)$/.exec(location.hash);

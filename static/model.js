@@ -38,6 +38,7 @@ export function normaliseRobot(data) {
   const robot = { name: r.name || '', joints, tool };
   if (Array.isArray(r.targets)) robot.targets = r.targets.map((t) => ({ x: num(t && t.x), y: num(t && t.y), z: num(t && t.z) }));
   if (Array.isArray(r.pulses_per_rev)) robot.pulses_per_rev = r.pulses_per_rev;
+  if (Array.isArray(r.limits)) robot.limits = r.limits.map((l) => [num(l && l[0]), num(l && l[1])]);
   return { robot, models: data && (data.models || r.models) };
 }
 
@@ -152,5 +153,8 @@ export function serverModel(models, kind, calibrateTool) {
 export function sameRobot(a, b) {
   if (!a || !b || a.joints.length !== b.joints.length) return false;
   const eq = (x, y) => Math.abs(x - y) < 1e-9;
-  return a.joints.every((r, i) => COLS.every((c) => eq(r[c], b.joints[i][c]))) && TOOL_KEYS.every((k) => eq(a.tool[k], b.tool[k]));
+  const la = a.limits || [];
+  const lb = b.limits || [];
+  const sameLimits = la.length === lb.length && la.every((l, i) => eq(l[0], lb[i][0]) && eq(l[1], lb[i][1]));
+  return a.joints.every((r, i) => COLS.every((c) => eq(r[c], b.joints[i][c]))) && TOOL_KEYS.every((k) => eq(a.tool[k], b.tool[k])) && sameLimits;
 }

@@ -163,3 +163,28 @@ export function correlationPlot(matrix, names) {
   return `<figure class="plot" id="plot-correlation"><figcaption>${esc(title)}</figcaption>
 <svg viewBox="0 0 ${W} ${h}" role="img" aria-label="${esc(title)}">${body}</svg>${legend}</figure>`;
 }
+
+/** Pose planning: predicted RMS validation error against the number of poses, planned
+ * (greedy designs) and random poses in the same limits, log scale on the error. */
+export function errorCurvePlot(curve) {
+  const title = 'Predicted validation error against the number of poses';
+  const rows = (Array.isArray(curve) ? curve : []).filter((c) => c && isNum(c.points) && isNum(c.planned_mm) && c.planned_mm > 0);
+  if (rows.length < 2) return empty('plot-plan', title, 'no curve in this plan');
+  const ys = rows.flatMap((c) => [c.planned_mm, c.random_mm]).filter((v) => isNum(v) && v > 0).map((v) => v * 1000);
+  const { a, b, ticks } = logTicks(Math.min(...ys), Math.max(...ys));
+  const x0 = rows[0].points;
+  const x1 = rows[rows.length - 1].points;
+  const xOf = (n) => M.l + (x1 === x0 ? PW / 2 : ((n - x0) / (x1 - x0)) * PW);
+  const yOf = (um) => M.t + PH - ((Math.log10(um) - a) / (b - a)) * PH;
+  const yt = ticks.map((e) => `<line class="grid" x1="${M.l}" y1="${yOf(10 ** e)}" x2="${M.l + PW}" y2="${yOf(10 ** e)}"/><text x="${M.l - 6}" y="${yOf(10 ** e) + 4}" text-anchor="end">${powLabel(e)}</text>`).join('');
+  const xt = niceTicks(x0, x1, 6).ticks.filter((t) => t >= x0 && t <= x1)
+    .map((t) => `<line x1="${xOf(t)}" y1="${M.t + PH}" x2="${xOf(t)}" y2="${M.t + PH + 4}"/><text x="${xOf(t).toFixed(1)}" y="${M.t + PH + 16}" text-anchor="middle">${t}</text>`).join('');
+  const line = (key, cls) => {
+    const pts = rows.filter((c) => isNum(c[key]) && c[key] > 0);
+    const poly = pts.map((c) => `${xOf(c.points).toFixed(1)},${yOf(c[key] * 1000).toFixed(1)}`).join(' ');
+    const dots = pts.map((c) => `<circle class="${cls}" cx="${xOf(c.points).toFixed(1)}" cy="${yOf(c[key] * 1000).toFixed(1)}" r="2.8"><title>${c.points} poses: ${sig(c[key] * 1000, 3)} µm</title></circle>`).join('');
+    return `<polyline class="line-${cls}" points="${poly}"/>${dots}`;
+  };
+  const legend = '<div class="legend"><span class="key key-a"></span> planned <span class="key key-b"></span> random poses</div>';
+  return frame('plot-plan', title, `${axes(yt, xt, 'poses', 'RMS error (µm)')}${line('random_mm', 'dot-before')}${line('planned_mm', 'dot-after')}`, legend);
+}

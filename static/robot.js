@@ -20,8 +20,10 @@ export async function setupRobot({ state, $, normaliseRobot, applyModel, renderG
 
   function renderDh() {
     const body = $('dh-table').querySelector('tbody');
+    const lim = state.robot.limits;
+    const limitCell = (i, k) => `<td><input type="number" step="any" data-joint="${i}" data-limit="${k}" value="${lim && lim[i] ? lim[i][k] : ''}" aria-label="q${i + 1} ${k ? 'max' : 'min'}, deg"></td>`;
     body.innerHTML = state.robot.joints.map((row, i) => `<tr><th scope="row">${i + 1}</th>${COLS.map((c) =>
-      `<td><input type="number" step="any" data-joint="${i}" data-col="${c}" value="${row[c]}" aria-label="${c}${i + 1}"></td>`).join('')}</tr>`).join('');
+      `<td><input type="number" step="any" data-joint="${i}" data-col="${c}" value="${row[c]}" aria-label="${c}${i + 1}"></td>`).join('')}${limitCell(i, 0)}${limitCell(i, 1)}</tr>`).join('');
     for (const input of document.querySelectorAll('#tool-table input[data-tool]')) input.value = state.robot.tool[input.dataset.tool];
   }
 
@@ -76,8 +78,31 @@ export async function setupRobot({ state, $, normaliseRobot, applyModel, renderG
 
   select.addEventListener('change', () => load(select.value));
 
+  /** The limits as typed: every cell empty (none), or every cell a number with min < max. */
+  function readLimits() {
+    const cells = [...document.querySelectorAll('#dh-table input[data-limit]')];
+    if (cells.every((c) => c.value.trim() === '')) return { limits: undefined };
+    const n = state.robot.joints.length;
+    const limits = Array.from({ length: n }, () => [NaN, NaN]);
+    for (const c of cells) limits[Number(c.dataset.joint)][Number(c.dataset.limit)] = c.value.trim() === '' ? NaN : Number(c.value);
+    const bad = limits.findIndex(([lo, hi]) => !Number.isFinite(lo) || !Number.isFinite(hi) || lo >= hi);
+    if (bad >= 0) return { error: `Joint ${bad + 1}: give both limits with min below max, or leave every limit empty.` };
+    return { limits };
+  }
+
   $('dh-table').addEventListener('input', (e) => {
     const t = e.target;
+    if (t.dataset.limit !== undefined) {
+      const { limits, error } = readLimits();
+      for (const c of document.querySelectorAll('#dh-table input[data-limit]')) c.classList.toggle('invalid', Boolean(error) && c.value.trim() !== '' && !Number.isFinite(Number(c.value)));
+      if (!error) {
+        if (limits) state.robot.limits = limits;
+        else delete state.robot.limits;
+      }
+      markEdited();
+      if (error) say(error, true);
+      return;
+    }
     if (!t.dataset.col) return;
     const v = Number(t.value);
     t.classList.toggle('invalid', t.value === '' || !Number.isFinite(v));
@@ -95,20 +120,25 @@ export async function setupRobot({ state, $, normaliseRobot, applyModel, renderG
   $('add-joint').addEventListener('click', () => {
     state.robot.joints.push({ d: 0, a: 0, alpha: 0, theta: 0 });
     if (state.robot.pulses_per_rev) delete state.robot.pulses_per_rev;
+    if (state.robot.limits) state.robot.limits.push([-180, 180]);
     afterShapeChange();
   });
   $('remove-joint').addEventListener('click', () => {
     if (state.robot.joints.length <= 1) return;
     state.robot.joints.pop();
     if (state.robot.pulses_per_rev) delete state.robot.pulses_per_rev;
+    if (state.robot.limits) state.robot.limits.pop();
     afterShapeChange();
   });
   $('save-robot').addEventListener('click', async () => {
     const name = $('robot-name').value.trim();
     if (!name) return say('Give the robot a name first.', true);
     if (document.querySelector('#robot-card input.invalid')) return say('Some DH values are not numbers.', true);
+    const typed = readLimits();
+    if (typed.error) return say(typed.error, true);
     const robot = { name, joints: state.robot.joints, tool: state.robot.tool };
     if (state.robot.pulses_per_rev) robot.pulses_per_rev = state.robot.pulses_per_rev;
+    if (typed.limits) robot.limits = typed.limits;
     try {
       await api.saveRobot(robot);
       await refreshList(name);
