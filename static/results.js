@@ -235,7 +235,13 @@ export function renderResult(job) {
   if (job.status === 'failed') return `<div class="error" id="job-error">Job ${esc(job.id)} failed: ${esc(text(job.error))}</div>`;
   if (job.status === 'cancelled') return `<p class="muted" id="job-cancelled">Job ${esc(job.id)} was cancelled.</p>`;
   if (!job.result) return `<p class="muted">Job ${esc(job.id)} is ${esc(text(job.status))}: the result appears here when it finishes.</p>`;
-  return (isAssess(job) ? stage1(job) : stage2(job)) + downloads(job);
+  return warnings(job.result) + (isAssess(job) ? stage1(job) : stage2(job)) + downloads(job);
+}
+
+/** The result's warnings (e.g. joint readings outside the robot's limits): shown, not refused. */
+function warnings(r) {
+  const w = Array.isArray(r.warnings) ? r.warnings : [];
+  return w.length ? `<div class="note" id="result-warnings">${w.map((x) => `<p>${esc(text(x))}</p>`).join('')}</div>` : '';
 }
 
 function csvCell(v) {

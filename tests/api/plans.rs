@@ -91,3 +91,30 @@ async fn the_plan_route_is_in_the_openapi_document() {
     assert!(doc["paths"]["/api/plans"]["post"].is_object());
     assert!(doc["components"]["schemas"]["PlanRequest"].is_object());
 }
+
+#[tokio::test]
+async fn a_job_on_data_outside_the_joint_limits_succeeds_with_warnings() {
+    // csv_3d draws every joint in +-60 degrees: HP20D's joint 5 stops at -50.
+    let app = spawn_app().await;
+    let id = app.dataset(&crate::helpers::csv_3d(40)).await;
+    let job = app
+        .submit(json!({"dataset_id": id, "robot": "HP20D", "model": "dh-"}))
+        .await;
+    let done = app.wait_finished(job).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let warnings = done["result"]["warnings"].as_array().unwrap();
+    assert!(
+        warnings[0].as_str().unwrap().contains("joint 5 reads"),
+        "{warnings:?}"
+    );
+    // The same robot without limits: no warnings.
+    let mut spec = serde_json::to_value(find_preset("HP20D").unwrap().to_spec()).unwrap();
+    spec.as_object_mut().unwrap().remove("limits");
+    spec["name"] = json!("free arm");
+    let job = app
+        .submit(json!({"dataset_id": id, "robot": spec, "model": "dh-"}))
+        .await;
+    let done = app.wait_finished(job).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert!(done["result"]["warnings"].is_null(), "{}", done["result"]["warnings"]);
+}
