@@ -5,13 +5,19 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use kincal::calib::objective::Objective;
 use kincal::calib::params::{Method, ModelKind, build_model};
-use kincal::calib::plan::{DEFAULT_CANDIDATES, DEFAULT_NOISE_MM, Goal, PlanSpec, default_limits, plan};
+use kincal::calib::plan::{
+    DEFAULT_CANDIDATES, DEFAULT_NOISE_MM, Goal, PlanSpec, default_limits, plan,
+};
 use kincal::calib::robots::find_preset;
 use std::hint::black_box;
 
 fn plans(c: &mut Criterion) {
     let robot = find_preset("HP20D").unwrap();
-    for (method, points) in [(Method::ThreeD, 30), (Method::ThreeD, 100), (Method::OneD, 30)] {
+    for (method, points) in [
+        (Method::ThreeD, 30),
+        (Method::ThreeD, 100),
+        (Method::OneD, 30),
+    ] {
         let sel = build_model(&robot, ModelKind::DhMinus, method == Method::ThreeD).selection;
         let spec = PlanSpec {
             method,
@@ -27,7 +33,9 @@ fn plans(c: &mut Criterion) {
             curve: false,
         };
         let name = format!("plan {} HP20D {points} poses", method.as_str());
-        c.bench_function(&name, |b| b.iter(|| black_box(plan(&robot, &spec).unwrap())));
+        c.bench_function(&name, |b| {
+            b.iter(|| black_box(plan(&robot, &spec).unwrap()))
+        });
     }
 }
 

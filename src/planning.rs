@@ -149,7 +149,8 @@ fn parse_limits(
                     robot.joints()
                 )
             })?;
-        if !(lo.is_finite() && hi.is_finite() && lo < hi) || lo.abs() > 3600.0 || hi.abs() > 3600.0 {
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) || lo.abs() > 3600.0 || hi.abs() > 3600.0
+        {
             return Err(format!(
                 "limits {name}: give min < max in degrees (within +-3600), got {lo}:{hi}"
             ));
@@ -218,7 +219,9 @@ pub fn prepare(req: &PlanRequest, robot: &Robot) -> Result<PreparedPlan, String>
     };
     let objective = match (&req.objective, method) {
         (Some(_), Method::OneD) => {
-            return Err("objective applies to 3D data; 1D data always fits radial distances".into());
+            return Err(
+                "objective applies to 3D data; 1D data always fits radial distances".into(),
+            );
         }
         (None, Method::OneD) => Objective::Distances,
         (None, Method::ThreeD) if auto => Objective::Positions,

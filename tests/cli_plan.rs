@@ -14,7 +14,11 @@ fn plan_json(extra: &[&str], out: &std::path::Path) -> (Value, Vec<Vec<f64>>, St
     let mut args = vec!["plan", "--json", "--out", out.to_str().unwrap()];
     args.extend_from_slice(extra);
     let o = kincal(&args);
-    assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let doc: Value = serde_json::from_slice(&o.stdout).unwrap();
     let text = std::fs::read_to_string(out).unwrap();
     let mut lines = text.lines();
@@ -48,7 +52,14 @@ fn plan_writes_n_poses_in_degrees_within_the_robots_limits() {
     let out = dir.path().join("poses.csv");
     let (doc, rows, header) = plan_json(
         &[
-            "--robot", "HP20D", "--kind", "3d", "--points", "24", "--model", "dh-",
+            "--robot",
+            "HP20D",
+            "--kind",
+            "3d",
+            "--points",
+            "24",
+            "--model",
+            "dh-",
             "--calibrate-tool",
         ],
         &out,
@@ -77,8 +88,17 @@ fn plan_keeps_a_narrowed_joint_and_the_tool_point_box() {
     let out = dir.path().join("poses.csv");
     let (doc, rows, _) = plan_json(
         &[
-            "--robot", "MH6", "--kind", "3d", "--points", "30", "--model", "dh--",
-            "--limit", "q2=-30:40", "--workspace=-1500:1500,-1500:1500,0:2000",
+            "--robot",
+            "MH6",
+            "--kind",
+            "3d",
+            "--points",
+            "30",
+            "--model",
+            "dh--",
+            "--limit",
+            "q2=-30:40",
+            "--workspace=-1500:1500,-1500:1500,0:2000",
         ],
         &out,
     );
@@ -97,7 +117,14 @@ fn plan_auto_finds_the_fewest_points_for_a_target_and_says_when_it_cannot() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("poses.csv");
     let base = [
-        "--robot", "HP20D", "--kind", "3d", "--model", "dh-", "--calibrate-tool", "--points",
+        "--robot",
+        "HP20D",
+        "--kind",
+        "3d",
+        "--model",
+        "dh-",
+        "--calibrate-tool",
+        "--points",
         "auto",
     ];
     let mut args = base.to_vec();
@@ -105,7 +132,10 @@ fn plan_auto_finds_the_fewest_points_for_a_target_and_says_when_it_cannot() {
     let (doc, rows, _) = plan_json(&args, &out);
     let n = doc["points"].as_u64().unwrap() as usize;
     assert_eq!(rows.len(), n);
-    assert!(n > 22, "12 um needs more than the 22 minimum poses, got {n}");
+    assert!(
+        n > 22,
+        "12 um needs more than the 22 minimum poses, got {n}"
+    );
     assert!(doc["predicted_rms_mm"].as_f64().unwrap() <= 0.012);
     assert_eq!(doc["target_reached"], true);
     // The predicted error falls with N.
@@ -128,12 +158,18 @@ fn plan_1d_proposes_an_encoder_clear_of_every_tool_point() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("poses.csv");
     let (doc, _, _) = plan_json(
-        &["--robot", "MH5-Hi", "--kind", "1d", "--points", "32", "--model", "dh-"],
+        &[
+            "--robot", "MH5-Hi", "--kind", "1d", "--points", "32", "--model", "dh-",
+        ],
         &out,
     );
     let e = &doc["encoder"];
     assert_eq!(e["proposed"], true);
-    let (x, y, z) = (e["x"].as_f64().unwrap(), e["y"].as_f64().unwrap(), e["z"].as_f64().unwrap());
+    let (x, y, z) = (
+        e["x"].as_f64().unwrap(),
+        e["y"].as_f64().unwrap(),
+        e["z"].as_f64().unwrap(),
+    );
     for p in doc["tool_points"].as_array().unwrap() {
         let d = ((p[0].as_f64().unwrap() - x).powi(2)
             + (p[1].as_f64().unwrap() - y).powi(2)
@@ -144,8 +180,16 @@ fn plan_1d_proposes_an_encoder_clear_of_every_tool_point() {
     // A given encoder is used as given.
     let (doc, _, _) = plan_json(
         &[
-            "--robot", "MH5-Hi", "--kind", "1d", "--points", "32", "--model", "dh-",
-            "--encoder", "0,500,0",
+            "--robot",
+            "MH5-Hi",
+            "--kind",
+            "1d",
+            "--points",
+            "32",
+            "--model",
+            "dh-",
+            "--encoder",
+            "0,500,0",
         ],
         &out,
     );
@@ -157,17 +201,52 @@ fn plan_1d_proposes_an_encoder_clear_of_every_tool_point() {
 fn plan_refuses_what_it_cannot_do_with_a_reason() {
     let out = std::env::temp_dir().join("kincal-plan-refused.csv");
     let o = out.to_str().unwrap();
-    let e = refused(&["plan", "--robot", "HP20D", "--kind", "3d", "--points", "10", "--model", "dh-", "--out", o]);
+    let e = refused(&[
+        "plan", "--robot", "HP20D", "--kind", "3d", "--points", "10", "--model", "dh-", "--out", o,
+    ]);
     assert!(e.contains("too few") && e.contains("at least 20"), "{e}");
-    let e = refused(&["plan", "--robot", "HP20D", "--kind", "3d", "--points", "30", "--model", "dh-", "--limit", "q9=0:10", "--out", o]);
+    let e = refused(&[
+        "plan", "--robot", "HP20D", "--kind", "3d", "--points", "30", "--model", "dh-", "--limit",
+        "q9=0:10", "--out", o,
+    ]);
     assert!(e.contains("unknown joint 'q9'"), "{e}");
-    let e = refused(&["plan", "--robot", "HP20D", "--kind", "3d", "--points", "auto", "--model", "dh-", "--out", o]);
+    let e = refused(&[
+        "plan", "--robot", "HP20D", "--kind", "3d", "--points", "auto", "--model", "dh-", "--out",
+        o,
+    ]);
     assert!(e.contains("--target-um"), "{e}");
-    let e = refused(&["plan", "--robot", "HP20D", "--kind", "3d", "--points", "30", "--model", "dh-", "--workspace=5000:6000,0:1,0:1", "--out", o]);
+    let e = refused(&[
+        "plan",
+        "--robot",
+        "HP20D",
+        "--kind",
+        "3d",
+        "--points",
+        "30",
+        "--model",
+        "dh-",
+        "--workspace=5000:6000,0:1,0:1",
+        "--out",
+        o,
+    ]);
     assert!(e.contains("workspace box"), "{e}");
-    let e = refused(&["plan", "--robot", "HP20D", "--kind", "2d", "--points", "30", "--model", "dh-", "--out", o]);
+    let e = refused(&[
+        "plan", "--robot", "HP20D", "--kind", "2d", "--points", "30", "--model", "dh-", "--out", o,
+    ]);
     assert!(e.contains("unknown kind"), "{e}");
-    let e = refused(&["plan", "--robot", "HP20D", "--kind", "3d", "--points", "30", "--params", "theta1,a2", "--out", o]);
+    let e = refused(&[
+        "plan",
+        "--robot",
+        "HP20D",
+        "--kind",
+        "3d",
+        "--points",
+        "30",
+        "--params",
+        "theta1,a2",
+        "--out",
+        o,
+    ]);
     assert!(e.contains("theta1 cannot be identified"), "{e}");
 }
 
@@ -177,13 +256,28 @@ fn calibrate_warns_about_rows_outside_the_joint_limits_but_calibrates() {
     let d = dir.path().to_str().unwrap();
     // +-120 degrees on every joint: HP20D's joint 5 stops at -50.
     let o = kincal(&[
-        "simulate", "--robot", "HP20D", "--kind", "3d", "--points", "40", "--joint-range", "120",
-        "--out", d,
+        "simulate",
+        "--robot",
+        "HP20D",
+        "--kind",
+        "3d",
+        "--points",
+        "40",
+        "--joint-range",
+        "120",
+        "--out",
+        d,
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let data = dir.path().join("calibration.csv");
     let o = kincal(&[
-        "calibrate", "--robot", "HP20D", "--data", data.to_str().unwrap(), "--model", "dh-",
+        "calibrate",
+        "--robot",
+        "HP20D",
+        "--data",
+        data.to_str().unwrap(),
+        "--model",
+        "dh-",
         "--json",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

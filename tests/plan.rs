@@ -25,7 +25,12 @@ const TRIALS: usize = 600;
 
 fn random_poses(limits: &[[f64; 2]], count: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
     (0..count)
-        .flat_map(|_| limits.iter().map(|[a, b]| rng.gen_range(*a..=*b)).collect::<Vec<_>>())
+        .flat_map(|_| {
+            limits
+                .iter()
+                .map(|[a, b]| rng.gen_range(*a..=*b))
+                .collect::<Vec<_>>()
+        })
         .collect()
 }
 
@@ -33,7 +38,11 @@ fn random_poses(limits: &[[f64; 2]], count: usize, rng: &mut ChaCha8Rng) -> Vec<
 fn random_truth(robot: &Robot, sel: &Selection, rng: &mut ChaCha8Rng) -> Geometry {
     let mut g = robot.geometry();
     for (k, &idx) in sel.kinds.iter().zip(&sel.indices) {
-        let w = if k.is_angle() { 0.3f64.to_radians() } else { 0.5 };
+        let w = if k.is_angle() {
+            0.3f64.to_radians()
+        } else {
+            0.5
+        };
         g.values[idx] += rng.gen_range(-w..w);
     }
     g
@@ -42,7 +51,10 @@ fn random_truth(robot: &Robot, sel: &Selection, rng: &mut ChaCha8Rng) -> Geometr
 /// Mean squared aligned error (mm^2) of `calibrated` against `truth` at poses `q`.
 fn aligned_mse(calibrated: &Geometry, truth: &Geometry, q: &[f64]) -> f64 {
     let n = truth.joints;
-    let a: Vec<Vector3<f64>> = q.chunks_exact(n).map(|x| tool_point(calibrated, x)).collect();
+    let a: Vec<Vector3<f64>> = q
+        .chunks_exact(n)
+        .map(|x| tool_point(calibrated, x))
+        .collect();
     let b: Vec<Vector3<f64>> = q.chunks_exact(n).map(|x| tool_point(truth, x)).collect();
     let t = fit_rigid(&a, &b).unwrap();
     a.iter()
@@ -110,7 +122,13 @@ fn monte_carlo(s: &Setup<'_>, planned: &[f64], points: usize, trials: usize) -> 
     (mean(|r| r.0).sqrt(), mean(|r| r.1).sqrt())
 }
 
-fn planned(robot: &Robot, sel: &Selection, method: Method, objective: Objective, points: usize) -> PlanResult {
+fn planned(
+    robot: &Robot,
+    sel: &Selection,
+    method: Method,
+    objective: Objective,
+    points: usize,
+) -> PlanResult {
     let spec = PlanSpec {
         method,
         objective,
@@ -149,7 +167,10 @@ fn check(name: &str, method: Method, objective: Objective, points: usize, margin
         obs_random * 1e3,
         obs_random / plan.random_rms_mm
     );
-    assert!(ratio < margin, "{name}: planned/random {ratio:.3} is not below {margin}");
+    assert!(
+        ratio < margin,
+        "{name}: planned/random {ratio:.3} is not below {margin}"
+    );
     assert!(
         (agree - 1.0).abs() < 0.2,
         "{name}: Monte Carlo {obs_planned} mm vs predicted {} mm",
@@ -165,7 +186,13 @@ fn check(name: &str, method: Method, objective: Objective, points: usize, margin
 
 #[test]
 fn planned_3d_poses_beat_random_ones_and_the_prediction_holds() {
-    check("3d distances", Method::ThreeD, Objective::Distances, 24, 0.9);
+    check(
+        "3d distances",
+        Method::ThreeD,
+        Objective::Distances,
+        24,
+        0.9,
+    );
 }
 
 #[test]

@@ -524,7 +524,11 @@ mod tests {
         assert!(spec.to_robot().unwrap_err().contains("limits[2] (joint 3)"));
         let mut spec = find_preset("MH6").unwrap().to_spec();
         spec.limits.as_mut().unwrap().pop();
-        assert!(spec.to_robot().unwrap_err().contains("limits has 5 entries"));
+        assert!(
+            spec.to_robot()
+                .unwrap_err()
+                .contains("limits has 5 entries")
+        );
     }
 
     #[test]

@@ -149,6 +149,11 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     } else {
         print!("{}", planning::text(&doc));
     }
-    eprintln!("wrote {} ({} poses, q1..q{} in degrees)", a.out.display(), doc.points, robot.joints());
+    eprintln!(
+        "wrote {} ({} poses, q1..q{} in degrees)",
+        a.out.display(),
+        doc.points,
+        robot.joints()
+    );
     Ok(())
 }

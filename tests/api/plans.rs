@@ -29,7 +29,14 @@ async fn a_saved_robots_limits_bound_its_plan() {
     let app = spawn_app().await;
     let mut spec = serde_json::to_value(find_preset("HP20D").unwrap().to_spec()).unwrap();
     spec["name"] = json!("narrow arm");
-    spec["limits"] = json!([[-90, 90], [-20, 60], [-30, 120], [-90, 90], [-30, 120], [-180, 180]]);
+    spec["limits"] = json!([
+        [-90, 90],
+        [-20, 60],
+        [-30, 120],
+        [-90, 90],
+        [-30, 120],
+        [-180, 180]
+    ]);
     assert_eq!(app.post_json("/api/robots", &spec).await.status(), 201);
     let r = app.get_json("/api/robots/narrow%20arm").await;
     assert_eq!(r["spec"]["limits"][1], json!([-20.0, 60.0]));
@@ -71,14 +78,20 @@ async fn bad_limits_and_oversized_plans_get_422_naming_the_cause() {
     assert!(e.contains("limit of 400000"), "{e}");
 
     let resp = app
-        .post_json("/api/plans", &json!({"robot": "HP20D", "kind": "3d", "points": 30,
-                                         "model": "dh-", "limits": {"q7": [0, 1]}}))
+        .post_json(
+            "/api/plans",
+            &json!({"robot": "HP20D", "kind": "3d", "points": 30,
+                                         "model": "dh-", "limits": {"q7": [0, 1]}}),
+        )
         .await;
     assert_eq!(resp.status(), 422);
     assert!(error_of(resp).await.contains("unknown joint 'q7'"));
 
     let resp = app
-        .post_json("/api/plans", &json!({"robot": "HP20D", "kind": "3d", "pionts": 30}))
+        .post_json(
+            "/api/plans",
+            &json!({"robot": "HP20D", "kind": "3d", "pionts": 30}),
+        )
         .await;
     assert_eq!(resp.status(), 422);
     assert!(error_of(resp).await.contains("pionts"));
@@ -116,5 +129,9 @@ async fn a_job_on_data_outside_the_joint_limits_succeeds_with_warnings() {
         .await;
     let done = app.wait_finished(job).await;
     assert_eq!(done["status"], "succeeded", "{done}");
-    assert!(done["result"]["warnings"].is_null(), "{}", done["result"]["warnings"]);
+    assert!(
+        done["result"]["warnings"].is_null(),
+        "{}",
+        done["result"]["warnings"]
+    );
 }

@@ -167,7 +167,12 @@ impl Design {
     }
 
     /// The best unused candidate to add (ties to the lower index) and its gain.
-    fn best_addition(&self, cands: &Candidates, c: &DMatrix<f64>, allow: Option<usize>) -> Option<(usize, f64)> {
+    fn best_addition(
+        &self,
+        cands: &Candidates,
+        c: &DMatrix<f64>,
+        allow: Option<usize>,
+    ) -> Option<(usize, f64)> {
         let (d, k) = (cands.dim, cands.k);
         (0..cands.len())
             .into_par_iter()
@@ -181,11 +186,24 @@ impl Design {
                 |s, i| gain(c, &self.w, cands.u(i), d, k, 1.0, s).map(|(g, _)| (i, g)),
             )
             .flatten()
-            .reduce_with(|a, b| if b.1 > a.1 || (b.1 == a.1 && b.0 < a.0) { b } else { a })
+            .reduce_with(|a, b| {
+                if b.1 > a.1 || (b.1 == a.1 && b.0 < a.0) {
+                    b
+                } else {
+                    a
+                }
+            })
     }
 
     /// Applies a rank-k update of `c` for rows `u` (`sign` 1 adds, -1 removes).
-    fn update(c: &mut DMatrix<f64>, w: &DMatrix<f64>, u: &[f64], d: usize, k: usize, sign: f64) -> bool {
+    fn update(
+        c: &mut DMatrix<f64>,
+        w: &DMatrix<f64>,
+        u: &[f64],
+        d: usize,
+        k: usize,
+        sign: f64,
+    ) -> bool {
         let mut s = Scratch {
             x: vec![0.0; d * k],
             wx: vec![0.0; d * k],
@@ -294,7 +312,10 @@ mod tests {
         let mut ends: Vec<f64> = d.chosen.iter().map(|&i| ts[i]).collect();
         ends.sort_by(f64::total_cmp);
         let want = [-1.0, -0.9, 0.9, 1.0];
-        assert!(ends.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9), "{ends:?}");
+        assert!(
+            ends.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9),
+            "{ends:?}"
+        );
         // C = diag(1/4, 1/(2 (1 + 0.81))), tr(W C) = 1/4 + 1/(3 * 3.62).
         assert!((d.criterion() - (0.25 + 1.0 / (3.0 * 3.62))).abs() < 1e-9);
     }
@@ -304,7 +325,14 @@ mod tests {
         let rows: Vec<f64> = (0..40)
             .flat_map(|i| {
                 let t = i as f64 * 0.37;
-                [1.0, t.sin(), t.cos(), (2.0 * t).sin(), 0.5, t.cos() * t.sin()]
+                [
+                    1.0,
+                    t.sin(),
+                    t.cos(),
+                    (2.0 * t).sin(),
+                    0.5,
+                    t.cos() * t.sin(),
+                ]
             })
             .collect();
         let cands = Candidates { dim: 3, k: 2, rows };

@@ -49,7 +49,10 @@ const ENCODER_SEARCH_CANDIDATES: usize = 600;
 pub enum Goal {
     Points(usize),
     /// RMS validation error to reach (mm) and the most poses to try.
-    Target { rms_mm: f64, max_points: usize },
+    Target {
+        rms_mm: f64,
+        max_points: usize,
+    },
 }
 
 /// What to plan.
@@ -149,7 +152,9 @@ fn check(spec: &PlanSpec, robot: &Robot) -> Result<usize, String> {
         Goal::Points(n) => n,
         Goal::Target { rms_mm, max_points } => {
             if !(rms_mm.is_finite() && rms_mm > 0.0) {
-                return Err(format!("the target must be a positive error, got {rms_mm} mm"));
+                return Err(format!(
+                    "the target must be a positive error, got {rms_mm} mm"
+                ));
             }
             max_points
         }
@@ -161,7 +166,9 @@ fn check(spec: &PlanSpec, robot: &Robot) -> Result<usize, String> {
         ));
     }
     if want > MAX_POINTS {
-        return Err(format!("at most {MAX_POINTS} points can be planned, asked for {want}"));
+        return Err(format!(
+            "at most {MAX_POINTS} points can be planned, asked for {want}"
+        ));
     }
     if spec.candidates < 2 * want || spec.candidates > MAX_CANDIDATES {
         return Err(format!(
@@ -240,7 +247,10 @@ fn random_baseline(
     if ok == 0 {
         return Ok((f64::INFINITY, vec![f64::INFINITY; lin.errors()]));
     }
-    Ok((mse / ok as f64, var.into_iter().map(|v| v / ok as f64).collect()))
+    Ok((
+        mse / ok as f64,
+        var.into_iter().map(|v| v / ok as f64).collect(),
+    ))
 }
 
 fn pick(q: &[f64], joints: usize, idx: &[usize]) -> Vec<f64> {
