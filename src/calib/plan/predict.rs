@@ -173,3 +173,74 @@ impl Linear {
         Some(cov.view((0, 0), (m, m)).into_owned())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::kinematics::ParamKind;
+    use crate::calib::plan::design::spd_inverse;
+    use crate::calib::robots::find_preset;
+
+    fn poses(count: usize) -> Vec<f64> {
+        (0..count * 6)
+            .map(|k| ((k * 37 % 101) as f64 / 101.0 - 0.5) * 2.4)
+            .collect()
+    }
+
+    fn linear(method: Method, objective: Objective, kinds: &[ParamKind]) -> Linear {
+        let robot = find_preset("HP20D").unwrap();
+        Linear {
+            geometry: robot.geometry(),
+            selection: kinds.iter().map(|k| k.index(6)).collect(),
+            method,
+            objective,
+            encoder: Some(Vector3::new(300.0, 600.0, 100.0)),
+        }
+    }
+
+    #[test]
+    fn a_rotation_of_the_whole_robot_is_no_position_error_after_alignment() {
+        // theta1 turns every point about the base axis: a rigid motion, so it weighs nothing;
+        // a2 bends the arm and weighs a lot.
+        let lin = linear(
+            Method::ThreeD,
+            Objective::Distances,
+            &[ParamKind::Theta(0), ParamKind::A(1)],
+        );
+        let w = lin.validation_weight(&poses(50));
+        assert!(w[(0, 0)].abs() < 1e-6 * w[(1, 1)], "{w}");
+        assert!(w[(1, 1)] > 0.01);
+    }
+
+    #[test]
+    fn the_design_rows_carry_the_information_stage_2_uses() {
+        // For the positions objective and for 1D the design's information is exact: its
+        // inverse's error block equals the covariance computed through objective::Problem.
+        let kinds = [
+            ParamKind::A(1),
+            ParamKind::Theta(1),
+            ParamKind::A(2),
+            ParamKind::Theta(2),
+            ParamKind::D(3),
+            ParamKind::ToolZ,
+        ];
+        for (method, objective) in [
+            (Method::ThreeD, Objective::Positions),
+            (Method::OneD, Objective::Distances),
+        ] {
+            let lin = linear(method, objective, &kinds);
+            let q = poses(40);
+            let cands = lin.candidates(&q);
+            let info = cands.mean_information() * cands.len() as f64;
+            let inv = spd_inverse(&info).unwrap();
+            let m = lin.errors();
+            let want = inv.view((0, 0), (m, m)).into_owned();
+            let got = lin.covariance(&q).unwrap();
+            let scale = want.abs().max();
+            assert!(
+                (&got - &want).abs().max() < 1e-6 * scale,
+                "{method:?}: {got} vs {want}"
+            );
+        }
+    }
+}
