@@ -15,6 +15,7 @@
 
 pub mod design;
 pub mod predict;
+mod sample;
 
 use super::objective::Objective;
 use super::params::{Method, Selection};
@@ -22,8 +23,9 @@ use super::robots::Robot;
 use design::{Design, trace_product};
 use nalgebra::{DMatrix, Vector3};
 use predict::Linear;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use sample::{propose_encoder, sample};
 
 /// Default noise: 20 um per axis (3D) or radially (1D), a laser tracker's order.
 pub const DEFAULT_NOISE_MM: f64 = 0.02;
@@ -42,7 +44,7 @@ pub const DEFAULT_HALF_RANGE_DEG: f64 = 75.0;
 /// An encoder location must be this far from every candidate tool point, mm.
 pub const ENCODER_CLEARANCE_MM: f64 = 150.0;
 /// Candidates used to compare encoder locations.
-const ENCODER_SEARCH_CANDIDATES: usize = 600;
+pub(crate) const ENCODER_SEARCH_CANDIDATES: usize = 600;
 
 /// How many poses: a number, or the fewest that reach a target error.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -180,44 +182,6 @@ fn check(spec: &PlanSpec, robot: &Robot) -> Result<usize, String> {
     Ok(min)
 }
 
-/// Draws `count` poses uniformly in the limits whose tool point is in the box (if any).
-fn sample(
-    lin: &Linear,
-    spec: &PlanSpec,
-    count: usize,
-    rng: &mut ChaCha8Rng,
-) -> Result<Vec<f64>, String> {
-    let n = lin.geometry.joints;
-    let tries = count.saturating_mul(200).max(10_000);
-    let mut out = Vec::with_capacity(count * n);
-    let mut q = vec![0.0; n];
-    for t in 0..tries {
-        if out.len() == count * n {
-            break;
-        }
-        for (v, [lo, hi]) in q.iter_mut().zip(&spec.limits) {
-            *v = rng.gen_range(*lo..=*hi);
-        }
-        if let Some(b) = &spec.workspace {
-            let p = super::kinematics::tool_point(&lin.geometry, &q);
-            if (0..3).any(|k| p[k] < b[k][0] || p[k] > b[k][1]) {
-                if t + 1 == tries {
-                    break;
-                }
-                continue;
-            }
-        }
-        out.extend_from_slice(&q);
-    }
-    if out.len() < count * n {
-        return Err(format!(
-            "only {} of {tries} random poses within the joint limits put the tool point inside the workspace box (needed {count}); widen the box or the limits",
-            out.len() / n
-        ));
-    }
-    Ok(out)
-}
-
 /// Predicted mean squared error (mm^2) and variances (core units^2) at poses `q`.
 fn predict(lin: &Linear, w: &DMatrix<f64>, q: &[f64], noise: f64) -> Option<(f64, Vec<f64>)> {
     let cov = lin.covariance(q)? * (noise * noise);
@@ -260,75 +224,18 @@ fn pick(q: &[f64], joints: usize, idx: &[usize]) -> Vec<f64> {
 }
 
 /// A greedy design of `n` poses from `cand_q` for `lin`, and its surrogate criterion.
-fn greedy(lin: &Linear, cand_q: &[f64], w: &DMatrix<f64>, n: usize) -> Option<(Design, f64)> {
+pub(crate) fn greedy(
+    lin: &Linear,
+    cand_q: &[f64],
+    w: &DMatrix<f64>,
+    n: usize,
+) -> Option<(Design, f64)> {
     let cands = lin.candidates(cand_q);
     let mut d = Design::new(&cands, lin.padded(w))?;
     d.grow(&cands, n);
     d.refresh();
     let c = d.criterion();
     Some((d, c))
-}
-
-/// Encoder locations to compare: a grid around the candidates' tool points, away from the
-/// robot's column (the base axis) and from every tool point.
-fn encoder_grid(pts: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
-    let mut lo = Vector3::repeat(f64::INFINITY);
-    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-    for p in pts {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
-    }
-    let span = hi - lo;
-    let steps = [5usize, 5, 3];
-    let mut out = Vec::new();
-    for i in 0..steps[0] {
-        for j in 0..steps[1] {
-            for k in 0..steps[2] {
-                let f = |a: usize, s: usize| a as f64 / (s - 1) as f64;
-                let e = Vector3::new(
-                    lo.x - 0.2 * span.x + 1.4 * span.x * f(i, steps[0]),
-                    lo.y - 0.2 * span.y + 1.4 * span.y * f(j, steps[1]),
-                    lo.z + span.z * f(k, steps[2]),
-                );
-                let column = (e.x * e.x + e.y * e.y).sqrt() < ENCODER_CLEARANCE_MM;
-                let near = pts.iter().any(|p| (p - e).norm() < ENCODER_CLEARANCE_MM);
-                if !column && !near {
-                    out.push(e);
-                }
-            }
-        }
-    }
-    out
-}
-
-/// Proposes the encoder location whose greedy design of `n` poses predicts the least error.
-fn propose_encoder(
-    lin: &Linear,
-    cand_q: &[f64],
-    w: &DMatrix<f64>,
-    n: usize,
-) -> Result<Vector3<f64>, String> {
-    let joints = lin.geometry.joints;
-    let sub = (cand_q.len() / joints).min(ENCODER_SEARCH_CANDIDATES);
-    let sub_q = &cand_q[..sub * joints];
-    let (pts, _) = lin.points(sub_q);
-    let grid = encoder_grid(&pts);
-    let score = |e: &Vector3<f64>| {
-        let l = Linear {
-            encoder: Some(*e),
-            ..lin.clone()
-        };
-        greedy(&l, sub_q, w, n.min(sub / 2)).map_or(f64::INFINITY, |(_, c)| c)
-    };
-    use rayon::prelude::*;
-    grid.par_iter()
-        .map(|e| (score(e), *e))
-        .filter(|(s, _)| s.is_finite())
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, e)| e)
-        .ok_or_else(|| {
-            "no encoder location around the workspace gives an identifiable design; give one with --encoder".to_string()
-        })
 }
 
 /// Plans the poses.
