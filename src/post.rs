@@ -74,8 +74,12 @@ pub fn target_labels(result: &Value) -> Vec<String> {
 /// The calibrated robot as a robot file, for the result document.
 pub fn calibrated_robot_spec(nominal: &Robot, calibrated: &Geometry) -> Value {
     match dh_table(&nominal.name, &nominal.geometry(), calibrated) {
-        Ok(t) => serde_json::to_value(t.to_robot_spec(nominal.pulses_per_rev.clone()))
-            .unwrap_or(Value::Null),
+        Ok(t) => {
+            let mut spec = t.to_robot_spec(nominal.pulses_per_rev.clone());
+            // The joint limits are the controller's, on joint readings: calibration keeps them.
+            spec.limits = nominal.to_spec().limits;
+            serde_json::to_value(spec).unwrap_or(Value::Null)
+        }
         Err(_) => Value::Null,
     }
 }

@@ -120,6 +120,11 @@ async fn a_job_on_data_outside_the_joint_limits_succeeds_with_warnings() {
         warnings[0].as_str().unwrap().contains("joint 5 reads"),
         "{warnings:?}"
     );
+    // The calibrated robot file keeps the limits (they are the controller's, on readings).
+    assert_eq!(
+        done["result"]["calibrated_robot"]["limits"][4],
+        json!([-50.0, 230.0])
+    );
     // The same robot without limits: no warnings.
     let mut spec = serde_json::to_value(find_preset("HP20D").unwrap().to_spec()).unwrap();
     spec.as_object_mut().unwrap().remove("limits");
