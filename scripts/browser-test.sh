@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# End-to-end test of the browser GUI in headless Chromium (tests/browser/e2e.mjs).
+# End-to-end test of the browser GUI in headless Chromium (tests/browser/e2e.mjs, then
+# tests/browser/plan.mjs).
 # Installs what it needs when missing (Debian chromium + chromium-driver, the npm packages),
 # then runs the test against KINCAL_BIN (default target/debug/kincal; build it first).
 #   scripts/browser-test.sh                     # uses target/debug/kincal
@@ -26,4 +27,8 @@ if [ ! -d tests/browser/node_modules/playwright-core ] || [ ! -d tests/browser/n
 fi
 
 export KINCAL_BIN="${KINCAL_BIN:-target/debug/kincal}"
-exec node tests/browser/e2e.mjs
+node tests/browser/e2e.mjs
+# The "Plan poses" panel and the DH editor's joint limits (a real server, not the mock).
+if [ "${KINCAL_MOCK:-}" != "1" ]; then
+  node tests/browser/plan.mjs
+fi

@@ -17,7 +17,9 @@ use std::path::{Path, PathBuf};
 mod accounts;
 mod files;
 pub use accounts::{AuditArgs, UsersCmd, audit_cmd, users_cmd};
+mod plan;
 pub use files::FileArgs;
+pub use plan::{PlanArgs, plan_cmd};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -57,6 +59,8 @@ pub enum Command {
     Export(ExportArgs),
     /// Joint values to command so the calibrated robot reaches targets (from a Stage 2 result).
     Correct(CorrectArgs),
+    /// Choose which poses to measure: minimise the predicted error after calibration.
+    Plan(Box<PlanArgs>),
     /// Run the web service (REST API, job queue, browser GUI).
     Serve(crate::config::ServeArgs),
     /// Manage the accounts of a server's database (the server need not run).
@@ -499,6 +503,9 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         },
     )?;
     bar.finish();
+    for w in doc["warnings"].as_array().into_iter().flatten() {
+        eprintln!("warning: {}", w.as_str().unwrap_or_default());
+    }
     if a.json {
         println!("{}", serde_json::to_string(&doc)?);
     } else {

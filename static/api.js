@@ -143,4 +143,5 @@ export const api = {
   cancelJob: (id) => request('POST', `/api/jobs/${encodeURIComponent(id)}/cancel`),
   health: () => request('GET', '/healthz'),
   me: () => request('GET', '/api/me'),
+  plan: (body) => request('POST', '/api/plans', body),
 };

@@ -9,6 +9,7 @@ import { state, $, show } from './state.js';
 import { applyModel, freezeFlagged, onGridChange, renderGrid, useRecommended } from './grid.js';
 import { recall, refreshDatasets, setupData } from './data.js';
 import { applyRole, may, refreshSession, session, setupSignin, whyNot } from './signin.js';
+import { setupPlan } from './plan.js';
 
 const POLL_MS = 300;
 const JOBS_MS = 3000;
@@ -275,6 +276,7 @@ async function main() {
   }
   await refreshSession();
   const robots = await setupRobot({ state, $, normaliseRobot, applyModel, renderGrid, fixed });
+  setupPlan({ state, $ });
   await refreshDatasets(recall('kincal.dataset'));
   const jobs = (await refreshJobs()) || [];
   applyRole();

@@ -12,6 +12,7 @@ pub mod jobs;
 pub mod openapi;
 pub mod page;
 pub mod protect;
+pub mod plans;
 pub mod results;
 pub mod robots;
 pub mod users;
@@ -50,6 +51,7 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
     let timeout = Duration::from_secs(cfg.request_timeout_secs.max(1));
     let api = Router::new()
         .merge(robots::router())
+        .merge(plans::router())
         .merge(datasets::router())
         .merge(jobs::router())
         .merge(results::router())

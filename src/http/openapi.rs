@@ -1,4 +1,4 @@
-use super::{AppState, audit, datasets, health, jobs, results, robots, users};
+use super::{AppState, audit, datasets, health, jobs, plans, results, robots, users};
 use axum::Router;
 use axum::routing::get;
 use utoipa::OpenApi;
@@ -36,6 +36,7 @@ use utoipa::OpenApi;
         users::rotate_user,
         users::revoke_user,
         audit::list_audit,
+        plans::create_plan,
     ),
     components(schemas(
         robots::RobotSummary,
@@ -55,6 +56,9 @@ use utoipa::OpenApi;
         users::NewUser,
         crate::accounts::Role,
         crate::db::audit::Entry,
+        plans::PlanResponse,
+        crate::planning::PlanRequest,
+        crate::planning::PlanDoc,
         ErrorBody,
     )),
     modifiers(&BearerAuth),
