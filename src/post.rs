@@ -28,7 +28,7 @@ pub fn calibrated_geometry(result: &Value, nominal: &Robot) -> Result<Geometry, 
     }
     let spec: RobotSpec = serde_json::from_value(result["calibrated_robot"].clone())
         .map_err(|e| invalid(format!("the result has no usable calibrated_robot: {e}")))?;
-    let robot = spec.to_robot().map_err(invalid)?;
+    let robot = spec.to_robot().map_err(|e| invalid(e.to_string()))?;
     if robot.joints() != nominal.joints() {
         return Err(invalid(format!(
             "the result is for {} joints but robot {} has {}",
@@ -319,12 +319,12 @@ pub fn correct_with(
 fn check_target(t: &TargetSpec, joints: usize) -> Result<(), String> {
     for (f, v) in [("x", t.x), ("y", t.y), ("z", t.z)] {
         if let Some(v) = v {
-            check_magnitude(f, v, MAX_LENGTH_MM, "mm")?;
+            check_magnitude(f, v, MAX_LENGTH_MM, "mm").map_err(|e| e.to_string())?;
         }
     }
     for (f, v) in [("rx", t.rx), ("ry", t.ry), ("rz", t.rz)] {
         if let Some(v) = v {
-            check_magnitude(f, v, MAX_ANGLE_DEG, "degrees")?;
+            check_magnitude(f, v, MAX_ANGLE_DEG, "degrees").map_err(|e| e.to_string())?;
         }
     }
     for (f, list) in [("q", &t.q), ("seed", &t.seed)] {
@@ -336,7 +336,8 @@ fn check_target(t: &TargetSpec, joints: usize) -> Result<(), String> {
             ));
         }
         for (k, v) in list.iter().enumerate() {
-            check_magnitude(&format!("{f}[{}]", k + 1), *v, MAX_ANGLE_DEG, "degrees")?;
+            check_magnitude(&format!("{f}[{}]", k + 1), *v, MAX_ANGLE_DEG, "degrees")
+                .map_err(|e| e.to_string())?;
         }
     }
     Ok(())

@@ -406,7 +406,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
         targets.len(),
     )?;
     let bounds = BoundSettings::new(scenario, spec.tool_bound.unwrap_or(10.0), overrides)
-        .map_err(invalid)?;
+        .map_err(|e| invalid(e.to_string()))?;
     let objective = match spec.objective {
         None if auto && data.kind == crate::calib::params::Method::ThreeD => Objective::Positions,
         None => Objective::Distances,

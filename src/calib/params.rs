@@ -150,20 +150,30 @@ impl Default for BoundSettings {
     }
 }
 
+/// A refusal of the bounds of Omega.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BoundsError {
+    #[error("tool bound must be a positive number of mm, got {0}")]
+    Tool(f64),
+    #[error("bound for {name} must be positive, got {value}")]
+    Override { name: String, value: f64 },
+}
+
 impl BoundSettings {
     /// Validated construction: every width must be finite and positive.
     pub fn new(
         scenario: Scenario,
         tool_mm: f64,
         overrides: Vec<(ParamKind, f64)>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, BoundsError> {
         if !(tool_mm.is_finite() && tool_mm > 0.0) {
-            return Err(format!(
-                "tool bound must be a positive number of mm, got {tool_mm}"
-            ));
+            return Err(BoundsError::Tool(tool_mm));
         }
         if let Some((k, v)) = overrides.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
-            return Err(format!("bound for {} must be positive, got {v}", k.name()));
+            return Err(BoundsError::Override {
+                name: k.name(),
+                value: *v,
+            });
         }
         Ok(BoundSettings {
             scenario,

@@ -161,18 +161,64 @@ pub const MAX_ANGLE_DEG: f64 = 3_600.0;
 /// Largest axis resolution, in pulses per revolution.
 pub const MAX_PULSES_PER_REV: f64 = 1e9;
 
+/// A number at an interface that is not finite, or beyond its sanity limit.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MagnitudeError {
+    #[error("{what} is not a finite number")]
+    NotFinite { what: String },
+    #[error("{what} is {}, beyond the limit of \u{b1}{limit} {unit}", short_number(*.value))]
+    Beyond {
+        what: String,
+        value: f64,
+        limit: f64,
+        unit: &'static str,
+    },
+}
+
 /// Checks that `v` is finite and within `limit` in magnitude; the error names `what`.
-pub fn check_magnitude(what: &str, v: f64, limit: f64, unit: &str) -> Result<(), String> {
+pub fn check_magnitude(
+    what: &str,
+    v: f64,
+    limit: f64,
+    unit: &'static str,
+) -> Result<(), MagnitudeError> {
     if !v.is_finite() {
-        return Err(format!("{what} is not a finite number"));
+        return Err(MagnitudeError::NotFinite { what: what.into() });
     }
     if v.abs() > limit {
-        return Err(format!(
-            "{what} is {}, beyond the limit of \u{b1}{limit} {unit}",
-            short_number(v)
-        ));
+        return Err(MagnitudeError::Beyond {
+            what: what.into(),
+            value: v,
+            limit,
+            unit,
+        });
     }
     Ok(())
+}
+
+/// A refusal of a robot description; the message names the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RobotError {
+    #[error("robot name must be 1 to 64 characters")]
+    Name,
+    #[error("a robot needs 1 to {MAX_JOINTS} joints, this one has {0}")]
+    JointCount(usize),
+    #[error(transparent)]
+    Magnitude(#[from] MagnitudeError),
+    #[error("targets lists {0} extra targets; at most {max} are allowed", max = MAX_TARGETS - 1)]
+    TooManyTargets(usize),
+    #[error("{field} has {given} entries but the robot has {joints} joints")]
+    PerJointCount {
+        field: &'static str,
+        given: usize,
+        joints: usize,
+    },
+    #[error("pulses_per_rev of axis {0} must be positive")]
+    PulsesNotPositive(usize),
+    #[error("pulses_per_rev of axis {0} is beyond the limit of {MAX_PULSES_PER_REV}")]
+    PulsesBeyond(usize),
+    #[error("limits[{i}] (joint {joint}): min {lo} must be below max {hi} (degrees)", i = .joint - 1)]
+    LimitsOrder { joint: usize, lo: f64, hi: f64 },
 }
 
 /// A number for a message: exponent notation when huge (`1e300`, not 301 digits).
@@ -186,16 +232,13 @@ pub fn short_number(v: f64) -> String {
 
 impl RobotSpec {
     /// Checks the description and converts it to core units; the error names the field.
-    pub fn to_robot(&self) -> Result<Robot, String> {
+    pub fn to_robot(&self) -> Result<Robot, RobotError> {
         let name = self.name.trim();
         if name.is_empty() || name.len() > 64 {
-            return Err("robot name must be 1 to 64 characters".into());
+            return Err(RobotError::Name);
         }
         if self.joints.is_empty() || self.joints.len() > MAX_JOINTS {
-            return Err(format!(
-                "a robot needs 1 to {MAX_JOINTS} joints, this one has {}",
-                self.joints.len()
-            ));
+            return Err(RobotError::JointCount(self.joints.len()));
         }
         let mut rows = Vec::with_capacity(self.joints.len());
         for (i, j) in self.joints.iter().enumerate() {
@@ -219,11 +262,7 @@ impl RobotSpec {
             check_magnitude(&format!("tool {field}"), v, MAX_ANGLE_DEG, "degrees")?;
         }
         if self.targets.len() >= MAX_TARGETS {
-            return Err(format!(
-                "targets lists {} extra targets; at most {} are allowed",
-                self.targets.len(),
-                MAX_TARGETS - 1
-            ));
+            return Err(RobotError::TooManyTargets(self.targets.len()));
         }
         for (k, t) in self.targets.iter().enumerate() {
             for (field, v) in [("x", t.x), ("y", t.y), ("z", t.z)] {
@@ -237,20 +276,17 @@ impl RobotSpec {
         }
         if let Some(p) = &self.pulses_per_rev {
             if p.len() != rows.len() {
-                return Err(format!(
-                    "pulses_per_rev has {} entries but the robot has {} joints",
-                    p.len(),
-                    rows.len()
-                ));
+                return Err(RobotError::PerJointCount {
+                    field: "pulses_per_rev",
+                    given: p.len(),
+                    joints: rows.len(),
+                });
             }
             if let Some(i) = p.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
-                return Err(format!("pulses_per_rev of axis {} must be positive", i + 1));
+                return Err(RobotError::PulsesNotPositive(i + 1));
             }
             if let Some(i) = p.iter().position(|v| *v > MAX_PULSES_PER_REV) {
-                return Err(format!(
-                    "pulses_per_rev of axis {} is beyond the limit of {MAX_PULSES_PER_REV}",
-                    i + 1
-                ));
+                return Err(RobotError::PulsesBeyond(i + 1));
             }
         }
         let limits = self.check_limits(rows.len())?;
@@ -274,25 +310,27 @@ impl RobotSpec {
 
 impl RobotSpec {
     /// Checks `limits` (degrees) and converts them to radians; the error names the joint.
-    fn check_limits(&self, joints: usize) -> Result<Option<Vec<[f64; 2]>>, String> {
+    fn check_limits(&self, joints: usize) -> Result<Option<Vec<[f64; 2]>>, RobotError> {
         let Some(lim) = &self.limits else {
             return Ok(None);
         };
         if lim.len() != joints {
-            return Err(format!(
-                "limits has {} entries but the robot has {joints} joints",
-                lim.len()
-            ));
+            return Err(RobotError::PerJointCount {
+                field: "limits",
+                given: lim.len(),
+                joints,
+            });
         }
         for (i, [lo, hi]) in lim.iter().enumerate() {
             let at = |f: &str| format!("limits[{i}] (joint {}) {f}", i + 1);
             check_magnitude(&at("min"), *lo, MAX_ANGLE_DEG, "degrees")?;
             check_magnitude(&at("max"), *hi, MAX_ANGLE_DEG, "degrees")?;
             if lo >= hi {
-                return Err(format!(
-                    "limits[{i}] (joint {}): min {lo} must be below max {hi} (degrees)",
-                    i + 1
-                ));
+                return Err(RobotError::LimitsOrder {
+                    joint: i + 1,
+                    lo: *lo,
+                    hi: *hi,
+                });
             }
         }
         Ok(Some(
@@ -515,18 +553,34 @@ mod tests {
     fn robot_spec_rejects_bad_fields_by_name() {
         let mut spec = find_preset("MH6").unwrap().to_spec();
         spec.joints[2].a = f64::NAN;
-        assert!(spec.to_robot().unwrap_err().contains("joint 3 a"));
+        assert!(
+            spec.to_robot()
+                .unwrap_err()
+                .to_string()
+                .contains("joint 3 a")
+        );
         let mut spec = find_preset("MH6").unwrap().to_spec();
         spec.pulses_per_rev = Some(vec![1.0; 5]);
-        assert!(spec.to_robot().unwrap_err().contains("pulses_per_rev"));
+        assert!(
+            spec.to_robot()
+                .unwrap_err()
+                .to_string()
+                .contains("pulses_per_rev")
+        );
         let mut spec = find_preset("MH6").unwrap().to_spec();
         spec.limits.as_mut().unwrap()[2] = [10.0, -10.0];
-        assert!(spec.to_robot().unwrap_err().contains("limits[2] (joint 3)"));
+        assert!(
+            spec.to_robot()
+                .unwrap_err()
+                .to_string()
+                .contains("limits[2] (joint 3)")
+        );
         let mut spec = find_preset("MH6").unwrap().to_spec();
         spec.limits.as_mut().unwrap().pop();
         assert!(
             spec.to_robot()
                 .unwrap_err()
+                .to_string()
                 .contains("limits has 5 entries")
         );
     }

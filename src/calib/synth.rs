@@ -151,16 +151,22 @@ fn random_q(n: usize, range: f64, rng: &mut impl Rng) -> Vec<f64> {
     (0..n).map(|_| rng.gen_range(-range..range)).collect()
 }
 
+/// A refusal of a simulation's settings.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    #[error("simulate at least 3 points, not {0}")]
+    TooFewPoints(usize),
+    #[error("noise must be a non-negative number of mm, got {0}")]
+    Noise(f64),
+}
+
 /// Runs the simulation for `robot`.
-pub fn simulate(robot: &Robot, spec: &SimSpec) -> Result<Simulation, String> {
+pub fn simulate(robot: &Robot, spec: &SimSpec) -> Result<Simulation, SimError> {
     if spec.points < 3 {
-        return Err("simulate at least 3 points".into());
+        return Err(SimError::TooFewPoints(spec.points));
     }
     if !(spec.noise.is_finite() && spec.noise >= 0.0) {
-        return Err(format!(
-            "noise must be a non-negative number of mm, got {}",
-            spec.noise
-        ));
+        return Err(SimError::Noise(spec.noise));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let mut errors = match &spec.errors {
@@ -175,7 +181,8 @@ pub fn simulate(robot: &Robot, spec: &SimSpec) -> Result<Simulation, String> {
     for (k, d) in &errors {
         truth.values[k.index(n)] += d;
     }
-    let noise = Normal::new(0.0, spec.noise.max(1e-300)).map_err(|e| e.to_string())?;
+    let noise =
+        Normal::new(0.0, spec.noise.max(1e-300)).map_err(|_| SimError::Noise(spec.noise))?;
     let draw = |rng: &mut ChaCha8Rng| {
         if spec.noise > 0.0 {
             noise.sample(rng)

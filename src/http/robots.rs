@@ -253,7 +253,9 @@ pub async fn create_robot(
     Extension(who): Extension<Identity>,
     ApiJson(spec): ApiJson<RobotSpec>,
 ) -> ApiResult<Response> {
-    let mut robot = spec.to_robot().map_err(ApiError::Unprocessable)?;
+    let mut robot = spec
+        .to_robot()
+        .map_err(|e| ApiError::Unprocessable(e.to_string()))?;
     robot.name = robot.name.trim().to_owned();
     if find_preset(&robot.name).is_some() {
         return Err(ApiError::Conflict(format!(

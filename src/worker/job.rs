@@ -93,7 +93,10 @@ async fn solve(
         let body: serde_json::Value =
             serde_json::from_str(&request).map_err(|e| RunError::Invalid(e.to_string()))?;
         let req = request::split(&body).map_err(RunError::Invalid)?;
-        let robot = inputs.robot.to_robot().map_err(RunError::Invalid)?;
+        let robot = inputs
+            .robot
+            .to_robot()
+            .map_err(|e| RunError::Invalid(e.to_string()))?;
         let validation = inputs.validation_csv.as_ref();
         // The time limit runs from here: past it the solve stops wherever it is (the same
         // checks as a cancel) and the job fails with "time limit", freeing this worker.
