@@ -9,6 +9,7 @@ pub mod dataset;
 pub mod db;
 pub mod html_report;
 pub mod http;
+pub mod job_request;
 pub mod planning;
 pub mod post;
 pub mod report;

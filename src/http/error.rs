@@ -130,7 +130,13 @@ impl From<JsonRejection> for ApiError {
     fn from(r: JsonRejection) -> Self {
         let msg = r.body_text();
         match r {
-            JsonRejection::JsonDataError(_) => ApiError::Unprocessable(msg),
+            // "Failed to deserialize the JSON body into the target type: robot: ..." says
+            // nothing the client needs; the field and the reason are the message.
+            JsonRejection::JsonDataError(_) => ApiError::Unprocessable(
+                msg.strip_prefix("Failed to deserialize the JSON body into the target type: ")
+                    .map(str::to_owned)
+                    .unwrap_or(msg),
+            ),
             JsonRejection::MissingJsonContentType(_) => ApiError::UnsupportedMediaType(
                 "expected a JSON body with 'Content-Type: application/json'".into(),
             ),

@@ -5,6 +5,7 @@ use super::error::{ApiError, ApiJson, ApiResult, parse_id};
 use super::{page, robots};
 use crate::accounts::Identity;
 use crate::db::{self, jobs::JobRow, jobs::JobStatus};
+use crate::job_request::JobRequest;
 use crate::worker::request;
 use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
@@ -145,10 +146,8 @@ const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
 pub async fn create_job(
     State(state): State<AppState>,
     Extension(who): Extension<Identity>,
-    ApiJson(body): ApiJson<Value>,
+    ApiJson(mut req): ApiJson<JobRequest>,
 ) -> ApiResult<Response> {
-    let mut req = request::split(&body).map_err(ApiError::Unprocessable)?;
-    drop(body);
     let seed = match req.spec.seed {
         Some(s) => s,
         None => {
@@ -188,7 +187,7 @@ pub async fn create_job(
         .await?
         .map_err(ApiError::Unprocessable)?;
 
-    // The normalised request, not the body as sent (see `request::JobRequest::to_json`).
+    // The normalised request, not the body as sent (see `JobRequest::to_json`).
     let request_json = serde_json::to_string(&req.to_json()).map_err(anyhow::Error::from)?;
     let new = db::jobs::NewJob {
         dataset_id: req.dataset_id,

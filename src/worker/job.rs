@@ -90,9 +90,8 @@ async fn solve(
     time_limit: Option<Duration>,
 ) -> Ended {
     let work = move || -> Result<serde_json::Value, RunError> {
-        let body: serde_json::Value =
-            serde_json::from_str(&request).map_err(|e| RunError::Invalid(e.to_string()))?;
-        let req = request::split(&body).map_err(RunError::Invalid)?;
+        let req: crate::job_request::JobRequest = serde_json::from_str(&request)
+            .map_err(|e| RunError::Invalid(format!("the stored request: {e}")))?;
         let robot = inputs
             .robot
             .to_robot()
