@@ -24,7 +24,9 @@ fn the_python_client_uploads_submits_polls_and_downloads_the_urdf() {
     let run = |token: &str| {
         Command::new("python3")
             .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/client.py"))
-            .args(["--url", &url, "--robot", "HP20D", "--model", "dh-", "--data"])
+            .args([
+                "--url", &url, "--robot", "HP20D", "--model", "dh-", "--data",
+            ])
             .arg(&csv)
             .arg("--urdf")
             .arg(&urdf)
@@ -38,7 +40,10 @@ fn the_python_client_uploads_submits_polls_and_downloads_the_urdf() {
     let refused = run("kct_wrong");
     srv.stop();
     assert!(out.status.success(), "{stdout}\n{stderr}");
-    assert!(stdout.contains("dataset 1: 3d, 40 points, 6 joints"), "{stdout}");
+    assert!(
+        stdout.contains("dataset 1: 3d, 40 points, 6 joints"),
+        "{stdout}"
+    );
     assert!(stdout.contains("succeeded, rms"), "{stdout}");
     let text = std::fs::read_to_string(&urdf).unwrap();
     assert!(text.contains("<robot name=\"HP20D_calibrated\">"), "{text}");
