@@ -101,6 +101,7 @@ export function setupData() {
   const pairReady = () => { $('upload-pair').disabled = !may('upload') || !($('joints-file').files[0] && $('positions-file').files.length); };
   $('joints-file').addEventListener('change', pairReady);
   $('positions-file').addEventListener('change', pairReady);
+  window.addEventListener('kincal:role', pairReady);
   $('upload-pair').addEventListener('click', () => {
     const j = $('joints-file').files[0];
     const p = [...$('positions-file').files];

@@ -4,7 +4,7 @@
 import { COLS, TARGET_KEYS, TOOL_KEYS, allParams, buildModel, sameRobot, serverModel } from './model.js';
 import { esc } from './format.js';
 import { state, $ } from './state.js';
-import { may } from './signin.js';
+import { may, whyNot } from './signin.js';
 
 function gridCell(name, label) {
   // The visible text is the column or axis; the accessible name says which parameter it is.
@@ -43,6 +43,9 @@ export function setTargets(labels) {
 
 const paramsNow = () => allParams(state.robot ? state.robot.joints.length : 0, state.targets.length);
 
+// The role decides whether Stage 1 may run (signin.js).
+window.addEventListener('kincal:role', () => syncGrid());
+
 /** Puts state.checked and the reasons onto the checkboxes. */
 export function syncGrid() {
   for (const box of document.querySelectorAll('#param-grid input[data-param]')) {
@@ -65,7 +68,7 @@ export function syncGrid() {
   $('param-grid').classList.toggle('auto', auto);
   if (auto) $('model-count').textContent = 'chosen by cross-validation when Stage 2 runs';
   $('run-stage1').disabled = auto || !may('submit');
-  $('run-stage1').title = auto ? 'Stage 1 assesses a set you choose: pick DH, DH(-), DH(-)(-) or parameters first' : '';
+  $('run-stage1').title = auto ? 'Stage 1 assesses a set you choose: pick DH, DH(-), DH(-)(-) or parameters first' : may('submit') ? '' : whyNot('submit');
 }
 
 export function applyModel(kind) {

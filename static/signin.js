@@ -3,7 +3,7 @@
 // in, and with which role, comes from GET /api/me; what the role may not do is disabled.
 
 import { api, getToken, setToken } from './api.js';
-import { $, state } from './state.js';
+import { $ } from './state.js';
 
 /** The caller as the server sees it: accounts off means everyone may do everything. */
 export const session = { known: false, accounts: false, name: null, role: 'viewer' };
@@ -52,11 +52,16 @@ export function applyRole() {
   for (const id of ['csv-file', 'joints-file', 'positions-file', 'validation-file', 'upload-pair']) allow(id, 'upload');
   for (const id of ['run-stage1', 'run-stage2']) allow(id, 'submit');
   allow('save-robot', 'robot');
-  // The conditions the page sets on its own still hold when the role allows.
-  if (may('upload')) $('upload-pair').disabled = !($('joints-file').files[0] && $('positions-file').files.length);
-  if (may('submit')) $('run-stage1').disabled = state.modelKind === 'auto';
+  // Controls with conditions of their own (a pair needs both files, Stage 1 no auto model)
+  // apply them again, with may(), where they are kept (data.js, grid.js).
+  window.dispatchEvent(new Event('kincal:role'));
   $('drop-zone').classList.toggle('disabled', !may('upload'));
   document.body.dataset.role = session.known ? (session.accounts ? session.role : 'open') : '';
+}
+
+/** Nobody is known to be signed in (signed out, or a 401). */
+function forget() {
+  Object.assign(session, { known: false, accounts: true, name: null, role: 'viewer' });
 }
 
 function render(message) {
@@ -77,7 +82,7 @@ export async function refreshSession() {
     Object.assign(session, { known: true, accounts: Boolean(me.accounts), name: me.name, role: me.role });
     render('');
   } catch (e) {
-    Object.assign(session, { known: false, accounts: true, name: null, role: 'viewer' });
+    forget();
     if (e.status !== 401) render(`cannot tell who is signed in: ${e.message}`);
   }
   applyRole();
@@ -98,13 +103,13 @@ export function setupSignin() {
   });
   $('sign-out').addEventListener('click', () => {
     setToken('');
-    Object.assign(session, { known: false, accounts: true, name: null, role: 'viewer' });
+    forget();
     render('');
     applyRole();
   });
   window.addEventListener('kincal:unauthorized', (e) => {
     setToken('');
-    Object.assign(session, { known: false, accounts: true, name: null, role: 'viewer' });
+    forget();
     render(`${e.detail}: sign in with an API token`);
     applyRole();
     $('token-input').focus();

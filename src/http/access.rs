@@ -268,7 +268,8 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
     }
 }
 
-/// "job 12" from `/api/jobs/{id}/cancel` and `/api/jobs/12/cancel`.
+/// "job 12" from `/api/jobs/{id}/cancel` and `/api/jobs/12/cancel`: the kind from the route,
+/// the id from the path.
 fn resource_of(route: &str, path: &str) -> Option<String> {
     let kind = match route.split('/').nth(2)? {
         "datasets" => "dataset",
@@ -291,15 +292,14 @@ async fn audit(pool: &SqlitePool, mut e: db::audit::Entry, resp: Response) -> Re
     let status = resp.status();
     e.status = i64::from(status.as_u16());
     e.outcome = db::audit::outcome(status.as_u16()).to_owned();
+    // A create names its new resource in `Location` (`/api/jobs/12`).
     if let Some(loc) = resp
         .headers()
         .get(header::LOCATION)
         .and_then(|v| v.to_str().ok())
+        && let Some(r) = resource_of(loc, loc)
     {
-        let route = loc.rsplit_once('/').map_or(loc, |(r, _)| r);
-        if let Some(r) = resource_of(&format!("{route}/{{id}}"), loc) {
-            e.resource = Some(r);
-        }
+        e.resource = Some(r);
     }
     let resp = if status.is_success() {
         resp

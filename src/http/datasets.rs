@@ -415,7 +415,10 @@ pub async fn delete_dataset(
     Path(id): Path<String>,
 ) -> ApiResult<StatusCode> {
     let id = parse_id("dataset", &id)?;
-    if let Some(row) = db::datasets::get(&state.pool, id).await? {
+    // Only an operator's delete needs the owner (a missing dataset is left to the 404 below).
+    if !who.may_change(None)
+        && let Some(row) = db::datasets::get(&state.pool, id).await?
+    {
         super::access::check_owner(&who, &format!("dataset {id}"), row.owner.as_deref())?;
     }
     match db::datasets::delete(&state.pool, id).await? {

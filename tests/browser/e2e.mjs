@@ -503,6 +503,17 @@ async function main() {
     return { url, proc };
   }
 
+  // A page of `url` with no token in its tab: loaded, and showing the sign-in message its 401s bring.
+  async function signedOutPage(url) {
+    const p = await context.newPage();
+    await p.goto(url, { waitUntil: 'load' });
+    await p.evaluate(() => sessionStorage.removeItem('kincal.token'));
+    await p.reload({ waitUntil: 'load' });
+    await p.waitForSelector('body[data-ready="true"]', { timeout: 20_000 });
+    await p.waitForSelector('#signin-msg:not([hidden])', { timeout: 15_000 });
+    return p;
+  }
+
   async function signIn(p, token, who) {
     await p.fill('#token-input', token);
     await p.click('#signin-form button[type="submit"]');
@@ -513,12 +524,7 @@ async function main() {
     const token = 'e2e-token-0123456789abcdef';
     const { url, proc } = await extraServer(path.join(tmp, 'token.db'), ['--token', token]);
     try {
-      const p = await context.newPage();
-      await p.goto(url, { waitUntil: 'load' });
-      await p.evaluate(() => sessionStorage.removeItem('kincal.token'));
-      await p.reload({ waitUntil: 'load' });
-      await p.waitForSelector('body[data-ready="true"]', { timeout: 20_000 });
-      await p.waitForSelector('#signin-msg:not([hidden])', { timeout: 15_000 });
+      const p = await signedOutPage(url);
       const msg = await p.textContent('#signin-msg');
       assert(/sign in/i.test(msg), `the sign-in message says: ${msg}`);
       assert(await p.isVisible('#token-input'), 'the token box is shown after a 401');
@@ -547,12 +553,7 @@ async function main() {
     const operator = add('olga', 'operator');
     const { url, proc } = await extraServer(db);
     try {
-      const p = await context.newPage();
-      await p.goto(url, { waitUntil: 'load' });
-      await p.evaluate(() => sessionStorage.removeItem('kincal.token'));
-      await p.reload({ waitUntil: 'load' });
-      await p.waitForSelector('body[data-ready="true"]', { timeout: 20_000 });
-      await p.waitForSelector('#signin-msg:not([hidden])', { timeout: 15_000 });
+      const p = await signedOutPage(url);
       await signIn(p, viewer, 'vera (viewer)');
       await p.waitForSelector('#robot-card[data-loaded="HP20D"]', { timeout: 15_000 });
       for (const id of ['csv-file', 'joints-file', 'run-stage1', 'run-stage2', 'save-robot']) {
