@@ -37,7 +37,7 @@ class ApiError(Exception):
 
 @dataclass(frozen=True)
 class Dataset:
-    id: int
+    id: str  # a UUID
     name: str
     kind: str
     points: int
@@ -46,13 +46,13 @@ class Dataset:
 
     @staticmethod
     def from_json(v: dict[str, Any]) -> "Dataset":
-        return Dataset(int(v["id"]), str(v["name"]), str(v["kind"]), int(v["points"]),
+        return Dataset(str(v["id"]), str(v["name"]), str(v["kind"]), int(v["points"]),
                        int(v["joints"]), v.get("owner"))
 
 
 @dataclass(frozen=True)
 class Job:
-    id: int
+    id: str  # a UUID
     status: str
     progress: float
     error: Optional[str]
@@ -66,7 +66,7 @@ class Job:
 
     @staticmethod
     def from_json(v: dict[str, Any]) -> "Job":
-        return Job(int(v["id"]), str(v["status"]), float(v.get("progress") or 0.0),
+        return Job(str(v["id"]), str(v["status"]), float(v.get("progress") or 0.0),
                    v.get("error"), v.get("result"))
 
 
@@ -109,12 +109,12 @@ class Client:
         body = {"dataset_id": dataset.id, "robot": robot, "model": model,
                 "calibrate_tool": calibrate_tool}
         v = self._json("POST", "/api/jobs", body)
-        return Job(int(v["id"]), str(v["status"]), 0.0, None, None)
+        return Job(str(v["id"]), str(v["status"]), 0.0, None, None)
 
-    def job(self, job_id: int) -> Job:
+    def job(self, job_id: str) -> Job:
         return Job.from_json(self._json("GET", f"/api/jobs/{job_id}"))
 
-    def wait(self, job_id: int, poll_s: float = 0.2, give_up_s: float = 600.0) -> Job:
+    def wait(self, job_id: str, poll_s: float = 0.2, give_up_s: float = 600.0) -> Job:
         deadline = time.monotonic() + give_up_s
         while True:
             j = self.job(job_id)
@@ -124,7 +124,7 @@ class Client:
                 raise TimeoutError(f"job {job_id} still {j.status} after {give_up_s} s")
             time.sleep(poll_s)
 
-    def urdf(self, job_id: int) -> str:
+    def urdf(self, job_id: str) -> str:
         raw, _ = self._send("GET", f"/api/jobs/{job_id}/export?format=urdf")
         return raw.decode()
 

@@ -18,8 +18,9 @@ pub const MAX_BOUND: f64 = 1_000.0;
 
 #[derive(Debug, Clone)]
 pub struct JobRequest {
-    pub dataset_id: i64,
-    pub validation_dataset_id: Option<i64>,
+    /// Public ids (UUIDs), as `POST /api/datasets` returned them.
+    pub dataset_id: uuid::Uuid,
+    pub validation_dataset_id: Option<uuid::Uuid>,
     pub spec: JobSpec,
 }
 
@@ -74,9 +75,12 @@ impl JobRequest {
             _ => Map::new(),
         };
         obj.retain(|_, v| !v.is_null());
-        obj.insert("dataset_id".into(), Value::from(self.dataset_id));
+        obj.insert(
+            "dataset_id".into(),
+            Value::from(self.dataset_id.to_string()),
+        );
         if let Some(v) = self.validation_dataset_id {
-            obj.insert("validation_dataset_id".into(), Value::from(v));
+            obj.insert("validation_dataset_id".into(), Value::from(v.to_string()));
         }
         Value::Object(obj)
     }
@@ -148,7 +152,22 @@ fn trim_field(field: &str, v: &mut String) -> Result<(), String> {
     Ok(())
 }
 
-fn id_field(name: &str, v: &Value) -> Result<i64, String> {
-    v.as_i64()
-        .ok_or_else(|| format!("`{name}` must be a dataset id (an integer), found {v}"))
+fn id_field(name: &str, v: &Value) -> Result<uuid::Uuid, String> {
+    let shown = || {
+        let s = v.to_string();
+        let cut: String = s.chars().take(60).collect();
+        if cut.len() < s.len() {
+            format!("{cut}...")
+        } else {
+            cut
+        }
+    };
+    v.as_str()
+        .and_then(|s| uuid::Uuid::parse_str(s.trim()).ok())
+        .ok_or_else(|| {
+            format!(
+                "`{name}` must be a dataset id (the UUID string POST /api/datasets returned), found {}",
+                shown()
+            )
+        })
 }

@@ -273,6 +273,7 @@ pub fn prepare(req: &PlanRequest, robot: &Robot) -> Result<PreparedPlan, String>
         encoder: req.encoder.map(Vector3::from),
         curve: req.curve,
     };
+    plan::check(&spec, robot)?;
     Ok(PreparedPlan {
         spec,
         model,
@@ -285,6 +286,40 @@ pub fn prepare(req: &PlanRequest, robot: &Robot) -> Result<PreparedPlan, String>
 pub fn execute(p: &PreparedPlan, robot: &Robot) -> Result<PlanDoc, String> {
     let r = plan::plan(robot, &p.spec)?;
     Ok(render(p, robot, &r))
+}
+
+/// The plan and its poses as CSV (`q1..qn` in degrees, as `kincal plan --out` writes them):
+/// the body of `POST /api/plans` and the result of a plan job.
+#[derive(Debug, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct PlanResponse {
+    pub plan: PlanDoc,
+    pub csv: String,
+}
+
+impl PlanResponse {
+    pub fn new(plan: PlanDoc) -> Self {
+        let csv = poses_csv(&plan);
+        PlanResponse { plan, csv }
+    }
+}
+
+/// `execute`, followed and stopped by `watch` (a plan job).
+pub fn execute_watched(
+    p: &PreparedPlan,
+    robot: &Robot,
+    watch: &plan::Watch,
+) -> Result<PlanDoc, String> {
+    let r = plan::plan_watched(robot, &p.spec, watch)?;
+    Ok(render(p, robot, &r))
+}
+
+/// A plan's size: points (for a target, the most points tried) times candidates.
+pub fn work(p: &PreparedPlan) -> usize {
+    let points = match p.spec.goal {
+        plan::Goal::Points(n) => n,
+        plan::Goal::Target { max_points, .. } => max_points,
+    };
+    points.saturating_mul(p.spec.candidates)
 }
 
 fn criterion_text(p: &PreparedPlan) -> String {

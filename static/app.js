@@ -9,7 +9,7 @@ import { state, $, show } from './state.js';
 import { applyModel, freezeFlagged, onGridChange, renderGrid, useRecommended } from './grid.js';
 import { recall, refreshDatasets, setupData } from './data.js';
 import { applyRole, may, refreshSession, session, setupSignin, whyNot } from './signin.js';
-import { setupPlan } from './plan.js';
+import { setupPlan, showPlanResult } from './plan.js';
 
 const POLL_MS = 300;
 const JOBS_MS = 3000;
@@ -139,6 +139,10 @@ function jobParams(req) {
   return DASH;
 }
 
+/** A job's id in the table: the UUID's random tail (its head is the time, alike for jobs of the
+ * same minute); the whole id is the cell's title and in the result's heading. */
+const shortId = (id) => `…${String(id).slice(-8)}`;
+
 async function refreshJobs() {
   let jobs;
   try { jobs = await api.jobs(); } catch { return; }
@@ -149,10 +153,10 @@ async function refreshJobs() {
   }
   body.innerHTML = jobs.slice(0, 100).map((j) => {
     const req = j.request || {};
-    const stage = req.stage === 'assess' ? '1 assess' : req.stage === 'identify' || req.stage === undefined ? '2 identify' : text(req.stage);
+    const stage = j.kind === 'plan' ? 'plan' : req.stage === 'assess' ? '1 assess' : req.stage === 'identify' || req.stage === undefined ? '2 identify' : text(req.stage);
     const sel = String(j.id) === String(state.shownJob) ? ' class="selected"' : '';
     const pct = j.status === 'running' && Number(j.progress) > 0 ? ` ${Math.round(j.progress * 100)} %` : '';
-    return `<tr data-job-id="${esc(j.id)}" tabindex="0"${sel}><td>${esc(text(j.id))}</td><td>${esc(stage)}</td><td>${esc(jobRobot(req))}</td>
+    return `<tr data-job-id="${esc(j.id)}" tabindex="0"${sel}><td><code class="id" title="${esc(j.id)}">${esc(shortId(j.id))}</code></td><td>${esc(stage)}</td><td>${esc(jobRobot(req))}</td>
 <td>${esc(jobParams(req))}</td><td><span class="badge status-${esc(j.status)}">${esc(text(j.status))}${pct}</span></td><td data-col="owner">${esc(j.owner || DASH)}</td><td>${esc(when(j.created_at))}</td></tr>`;
   }).join('');
   return jobs;
@@ -175,6 +179,13 @@ function showJob(job) {
   const req = job.request || {};
   $('result-title').textContent = `job ${job.id} · ${jobRobot(req)} · ${job.status}${job.finished_at ? ` · ${when(job.finished_at)}` : ''}`;
   const root = $('results');
+  if (job.kind === 'plan') {
+    // A plan queued as a job: its poses go to the "Plan poses" panel.
+    root.innerHTML = `<p class="muted" id="plan-job-note">Job ${esc(job.id)} is a pose plan (${esc(text(job.status))}); ${job.status === 'succeeded' ? 'its poses are shown under “Plan poses”.' : 'nothing to show here.'}</p>`;
+    root.dataset.jobId = String(job.id);
+    if (job.status === 'succeeded' && job.result) showPlanResult(job.result);
+    return;
+  }
   root.innerHTML = renderResult(job);
   root.dataset.jobId = String(job.id);
   root.dataset.stage = isAssess(job) ? 'assess' : 'identify';

@@ -51,6 +51,28 @@ ${errorCurvePlot(plan.curve)}
   link.href = URL.createObjectURL(new Blob([csv], { type: 'text/csv' }));
 }
 
+/** Shows a plan job's result (a PlanResponse) in the panel. */
+export function showPlanResult(result) {
+  const out = document.getElementById('plan-out');
+  if (out && result && result.plan) render(result.plan, result.csv, out);
+}
+
+const POLL_MS = 500;
+
+/** Polls plan job `id` until it ends: its PlanResponse, or an Error with the job's message. */
+async function followPlanJob(id, say) {
+  for (;;) {
+    const job = await api.job(id);
+    if (job.status === 'succeeded') return job.result;
+    if (job.status === 'failed' || job.status === 'cancelled') {
+      throw new Error(`job ${id} ${job.status}${job.error ? `: ${job.error}` : ''}`);
+    }
+    const pct = Math.round((Number(job.progress) || 0) * 100);
+    say(`Large plan queued as job ${id}: ${job.status}${job.status === 'running' ? ` ${pct} %` : ''}…`);
+    await new Promise((r) => setTimeout(r, POLL_MS));
+  }
+}
+
 export function setupPlan({ state, $ }) {
   const out = $('plan-out');
   const msg = $('plan-msg');
@@ -66,9 +88,11 @@ export function setupPlan({ state, $ }) {
     say('Planning…');
     $('plan-run').disabled = true;
     try {
-      const { plan, csv } = await api.plan(planBody(state, $));
-      render(plan, csv, out);
-      say('');
+      const answer = await api.plan(planBody(state, $));
+      // A plan too large to answer at once comes back queued as a job: follow it.
+      const done = answer.plan ? answer : await followPlanJob(answer.id, say);
+      render(done.plan, done.csv, out);
+      say(answer.plan ? '' : `Planned by job ${answer.id}.`);
     } catch (e) {
       say(`Not planned: ${e.message}`, true);
     } finally {

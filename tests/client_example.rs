@@ -40,10 +40,14 @@ fn the_python_client_uploads_submits_polls_and_downloads_the_urdf() {
     let refused = run("kct_wrong");
     srv.stop();
     assert!(out.status.success(), "{stdout}\n{stderr}");
-    assert!(
-        stdout.contains("dataset 1: 3d, 40 points, 6 joints"),
-        "{stdout}"
-    );
+    // "dataset <uuid>: 3d, 40 points, 6 joints"
+    let line = stdout.lines().next().unwrap_or_default();
+    let (id, rest) = line
+        .strip_prefix("dataset ")
+        .and_then(|l| l.split_once(": "))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    assert!(uuid::Uuid::parse_str(id).is_ok(), "{stdout}");
+    assert_eq!(rest, "3d, 40 points, 6 joints", "{stdout}");
     assert!(stdout.contains("succeeded, rms"), "{stdout}");
     let text = std::fs::read_to_string(&urdf).unwrap();
     assert!(text.contains("<robot name=\"HP20D_calibrated\">"), "{text}");

@@ -27,7 +27,7 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
         .json()
         .await
         .unwrap();
-    let ds_id = ds["id"].as_i64().unwrap();
+    let ds_id = ds["id"].as_str().unwrap().to_owned();
     let submit = |body: Value| {
         let c = c.clone();
         let url = url.clone();
@@ -41,7 +41,7 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
                 .json()
                 .await
                 .unwrap();
-            r["id"].as_i64().expect("job accepted")
+            r["id"].as_str().expect("job accepted").to_owned()
         }
     };
     let early = submit(json!({ "dataset_id": ds_id, "robot": "HP20D", "model": "dh-" })).await;

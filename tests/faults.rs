@@ -62,7 +62,7 @@ async fn submit(c: &reqwest::Client, url: &str, body: Value) -> reqwest::Respons
 }
 
 /// A Stage 1 job long enough (seconds) for a fault to land while it runs.
-fn long_job(ds: i64, starts: u32) -> Value {
+fn long_job(ds: &str, starts: u32) -> Value {
     json!({ "dataset_id": ds, "robot": "HP20D", "model": "dh-", "stage": "assess",
             "starts": starts, "seed": 1 })
 }
@@ -72,13 +72,19 @@ fn computing(j: &Value) -> bool {
 }
 
 /// Uploads a dataset and starts a long job; returns (dataset id, job URL path) once it runs.
-async fn start_long_job(c: &reqwest::Client, url: &str, starts: u32) -> (i64, String) {
+async fn start_long_job(c: &reqwest::Client, url: &str, starts: u32) -> (String, String) {
     let r = upload(c, url, &csv_3d(60, 3)).await;
     assert_eq!(r.status(), 201);
-    let ds = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
-    let r = submit(c, url, long_job(ds, starts)).await;
+    let ds = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_owned();
+    let r = submit(c, url, long_job(&ds, starts)).await;
     assert_eq!(r.status(), 202);
-    let id = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_owned();
     let path = format!("/api/jobs/{id}");
     let seen = wait_until(c, &format!("{url}{path}"), computing).await;
     assert_eq!(seen["status"], "running", "the job must still run");
@@ -86,9 +92,9 @@ async fn start_long_job(c: &reqwest::Client, url: &str, starts: u32) -> (i64, St
 }
 
 /// (claims, crashes) of a job, read from the file.
-async fn counts(db: &Path, id: i64) -> (i64, i64) {
+async fn counts(db: &Path, id: &str) -> (i64, i64) {
     let pool = kincal::db::connect(db).await.unwrap();
-    let out = sqlx::query_as("SELECT claims, crashes FROM jobs WHERE id = ?")
+    let out = sqlx::query_as("SELECT claims, crashes FROM jobs WHERE uid = ?")
         .bind(id)
         .fetch_one(&pool)
         .await
@@ -129,7 +135,7 @@ async fn a_second_process_on_the_same_database_does_not_steal_a_live_job() {
     assert_eq!(done["attempt"], 1, "one run, in the first process");
     second.stop();
     first.stop();
-    let id = path.rsplit('/').next().unwrap().parse().unwrap();
+    let id = path.rsplit('/').next().unwrap();
     assert_eq!(
         counts(&db, id).await,
         (1, 0),
@@ -171,7 +177,7 @@ async fn graceful_restarts_then_a_crash_cost_the_job_one_attempt() {
         "the crashed run and the one that finished"
     );
     server.stop();
-    let id = path.rsplit('/').next().unwrap().parse().unwrap();
+    let id = path.rsplit('/').next().unwrap();
     assert_eq!(
         counts(&db, id).await,
         (4, 1),
@@ -207,7 +213,7 @@ async fn a_full_disk_refuses_new_data_with_507_and_loses_no_result() {
         body["error"].as_str().unwrap().contains("disk is full"),
         "{body}"
     );
-    let r = submit(&c, &url, long_job(ds, 10)).await;
+    let r = submit(&c, &url, long_job(&ds, 10)).await;
     assert_eq!(r.status(), 507, "a job submitted to a full disk");
 
     // The job finishes computing; its result cannot be written and is kept, the write retried.
@@ -266,7 +272,7 @@ async fn a_read_only_database_answers_503_and_writes_again_once_writable() {
     let (server, url) = start_server(&db, &[], true);
     let list = get(&c, &format!("{url}/api/datasets")).await;
     assert_eq!(list.as_array().unwrap().len(), 1, "reads still work");
-    let ds = list[0]["id"].as_i64().unwrap();
+    let ds = list[0]["id"].as_str().unwrap().to_owned();
     let r = upload(&c, &url, &csv).await;
     assert_eq!(r.status(), 503, "an upload to a read-only database");
     assert_eq!(r.headers()["retry-after"], "5");
@@ -299,7 +305,10 @@ async fn a_read_only_database_answers_503_and_writes_again_once_writable() {
     )
     .await;
     assert_eq!(r.status(), 202);
-    let id = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_owned();
     let done = wait_until(&c, &format!("{url}/api/jobs/{id}"), finished).await;
     assert_eq!(
         done["status"], "succeeded",

@@ -3,7 +3,10 @@ use sqlx::SqlitePool;
 
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct DatasetRow {
+    /// The internal row id.
     pub id: i64,
+    /// The public id (a UUIDv7, see migration 0006).
+    pub uid: String,
     pub name: String,
     pub kind: String,
     pub points: i64,
@@ -24,7 +27,7 @@ pub struct DatasetRow {
 /// The columns of a `DatasetRow`, as a literal so queries stay `&'static str`.
 macro_rules! row_columns {
     () => {
-        "id, name, kind, points, joints, created_at, length_unit, angle_unit, delimiter, \
+        "id, uid, name, kind, points, joints, created_at, length_unit, angle_unit, delimiter, \
          columns, positions_csv IS NOT NULL AS paired, targets, owner"
     };
 }
@@ -60,12 +63,13 @@ pub async fn insert_with(
 ) -> sqlx::Result<Option<DatasetRow>> {
     let mut tx = pool.begin().await?;
     let row: Option<DatasetRow> = sqlx::query_as(concat!(
-        "INSERT INTO datasets (name, kind, points, joints, csv, positions_csv, length_unit,
+        "INSERT INTO datasets (uid, name, kind, points, joints, csv, positions_csv, length_unit,
              angle_unit, delimiter, columns, targets, owner)
-         SELECT ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ? WHERE (SELECT COUNT(*) FROM datasets) < ?
+         SELECT ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ? WHERE (SELECT COUNT(*) FROM datasets) < ?
          RETURNING ",
         row_columns!()
     ))
+    .bind(super::new_uid())
     .bind(d.name)
     .bind(d.kind)
     .bind(d.points)
@@ -103,10 +107,18 @@ pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<DatasetRow>> {
     sqlx::query_as(concat!(
         "SELECT ",
         row_columns!(),
-        " FROM datasets ORDER BY id DESC"
+        " FROM datasets ORDER BY uid DESC"
     ))
     .fetch_all(pool)
     .await
+}
+
+/// The row id of the dataset with public id `uid`.
+pub async fn id_of(pool: &SqlitePool, uid: &str) -> sqlx::Result<Option<i64>> {
+    sqlx::query_scalar("SELECT id FROM datasets WHERE uid = ?")
+        .bind(uid)
+        .fetch_optional(pool)
+        .await
 }
 
 pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<DatasetRow>> {
@@ -205,19 +217,19 @@ pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<Deleted> {
     })
 }
 
-/// One page of datasets, newest first: at most `limit` with an id below `before`, only
-/// `owner`'s when given.
+/// One page of datasets, newest first: at most `limit` with a public id below `before` (ids
+/// sort by age), only `owner`'s when given.
 pub async fn list_page(
     pool: &SqlitePool,
     owner: Option<&str>,
-    before: Option<i64>,
+    before: Option<&str>,
     limit: i64,
 ) -> sqlx::Result<Vec<DatasetRow>> {
     sqlx::query_as(concat!(
         "SELECT ",
         row_columns!(),
-        " FROM datasets WHERE (?1 IS NULL OR id < ?1) AND (?3 IS NULL OR owner = ?3 COLLATE NOCASE)
-         ORDER BY id DESC LIMIT ?2"
+        " FROM datasets WHERE (?1 IS NULL OR uid < ?1) AND (?3 IS NULL OR owner = ?3 COLLATE NOCASE)
+         ORDER BY uid DESC LIMIT ?2"
     ))
     .bind(before)
     .bind(limit)

@@ -80,11 +80,36 @@ impl std::fmt::Display for JobStatus {
     }
 }
 
+/// What a job does: calibrate a robot from a dataset, or plan the poses to measure (a plan too
+/// large to answer at once; it has no dataset).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    sqlx::Type,
+    serde::Serialize,
+    serde::Deserialize,
+    utoipa::ToSchema,
+)]
+#[sqlx(type_name = "TEXT", rename_all = "lowercase")]
+#[serde(rename_all = "lowercase")]
+pub enum JobKind {
+    Calibrate,
+    Plan,
+}
+
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct JobRow {
+    /// The internal row id.
     pub id: i64,
-    pub dataset_id: i64,
-    pub validation_dataset_id: Option<i64>,
+    /// The public id (a UUIDv7, see migration 0006).
+    pub uid: String,
+    pub kind: JobKind,
+    /// The datasets' public ids (kept after they are deleted); none for a plan.
+    pub dataset_uid: Option<String>,
+    pub validation_dataset_uid: Option<String>,
     pub status: JobStatus,
     pub request: String,
     pub seed: i64,
@@ -100,19 +125,23 @@ pub struct JobRow {
     pub owner: Option<String>,
 }
 
-const COLUMNS: &str = "id, dataset_id, validation_dataset_id, status, request, seed, attempt, \
+const COLUMNS: &str = "id, uid, kind, dataset_uid, validation_dataset_uid, status, request, seed, attempt, \
      progress, cancel_requested, error, result, created_at, started_at, finished_at, owner";
 
 /// What a worker needs to run a claimed job.
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct Claimed {
     pub id: i64,
+    /// The public id, for the logs.
+    pub uid: String,
     /// This claim's fencing token (the `claims` counter): every later write passes it.
     pub claim: i64,
     pub attempt: i64,
     /// The job must run alone in its process (it died beside other jobs before).
     pub solo: bool,
-    pub dataset_id: i64,
+    pub kind: JobKind,
+    /// None for a plan.
+    pub dataset_id: Option<i64>,
     pub validation_dataset_id: Option<i64>,
     pub request: String,
     pub robot: String,
@@ -120,7 +149,9 @@ pub struct Claimed {
 }
 
 pub struct NewJob<'a> {
-    pub dataset_id: i64,
+    pub kind: JobKind,
+    /// The dataset's row id; None for a plan.
+    pub dataset_id: Option<i64>,
     pub validation_dataset_id: Option<i64>,
     pub request: &'a str,
     pub robot: &'a str,
@@ -130,17 +161,21 @@ pub struct NewJob<'a> {
 }
 
 pub enum Submitted {
-    Queued(i64),
+    /// Its row id and public id.
+    Queued(i64, String),
     QueueFull,
     DatasetGone,
 }
 
 /// Queues a job if its datasets still exist and fewer than `max_queued` jobs wait.
 pub async fn insert(pool: &SqlitePool, j: NewJob<'_>, max_queued: i64) -> sqlx::Result<Submitted> {
+    let uid = super::new_uid();
     let id: sqlx::Result<Option<i64>> = sqlx::query_scalar(
-        "INSERT INTO jobs (dataset_id, validation_dataset_id, request, robot, seed, owner)
-         SELECT ?1, ?2, ?3, ?4, ?5, ?7
-         WHERE EXISTS (SELECT 1 FROM datasets WHERE id = ?1)
+        "INSERT INTO jobs (uid, kind, dataset_id, dataset_uid, validation_dataset_id,
+                           validation_dataset_uid, request, robot, seed, owner)
+         SELECT ?8, ?9, ?1, (SELECT uid FROM datasets WHERE id = ?1), ?2,
+                (SELECT uid FROM datasets WHERE id = ?2), ?3, ?4, ?5, ?7
+         WHERE (?1 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = ?1))
            AND (?2 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = ?2))
            AND (SELECT COUNT(*) FROM jobs WHERE status = 'queued') < ?6
          RETURNING id",
@@ -152,11 +187,13 @@ pub async fn insert(pool: &SqlitePool, j: NewJob<'_>, max_queued: i64) -> sqlx::
     .bind(j.seed)
     .bind(max_queued)
     .bind(j.owner)
+    .bind(&uid)
+    .bind(j.kind)
     .fetch_all(pool)
     .await
     .map(first);
     if let Some(id) = wrote(id)? {
-        return Ok(Submitted::Queued(id));
+        return Ok(Submitted::Queued(id, uid));
     }
     let full: bool =
         sqlx::query_scalar("SELECT (SELECT COUNT(*) FROM jobs WHERE status = 'queued') >= ?")
@@ -168,6 +205,24 @@ pub async fn insert(pool: &SqlitePool, j: NewJob<'_>, max_queued: i64) -> sqlx::
     } else {
         Submitted::DatasetGone
     })
+}
+
+/// The row id of the job with public id `uid`.
+pub async fn id_of(pool: &SqlitePool, uid: &str) -> sqlx::Result<Option<i64>> {
+    sqlx::query_scalar("SELECT id FROM jobs WHERE uid = ?")
+        .bind(uid)
+        .fetch_optional(pool)
+        .await
+}
+
+/// The job with public id `uid`.
+pub async fn get_by_uid(pool: &SqlitePool, uid: &str) -> sqlx::Result<Option<JobRow>> {
+    sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM jobs WHERE uid = ?"
+    )))
+    .bind(uid)
+    .fetch_optional(pool)
+    .await
 }
 
 pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<JobRow>> {
@@ -186,9 +241,10 @@ pub async fn list(
     limit: i64,
 ) -> sqlx::Result<Vec<JobRow>> {
     sqlx::query_as(
-        "SELECT id, dataset_id, validation_dataset_id, status, request, seed, attempt, progress,
-                cancel_requested, error, NULL AS result, created_at, started_at, finished_at, owner
-         FROM jobs WHERE (?1 IS NULL OR status = ?1) ORDER BY id DESC LIMIT ?2",
+        "SELECT id, uid, kind, dataset_uid, validation_dataset_uid, status, request, seed,
+                attempt, progress, cancel_requested, error, NULL AS result, created_at,
+                started_at, finished_at, owner
+         FROM jobs WHERE (?1 IS NULL OR status = ?1) ORDER BY uid DESC LIMIT ?2",
     )
     .bind(status)
     .bind(limit)
@@ -261,7 +317,7 @@ pub async fn claim(
              lease_owner = ?1, lease_expires_at = ?2, progress = 0, started_at = {NOW}
          WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1)
            AND status = 'queued' AND (solo = 0 OR ?3)
-         RETURNING id, claims AS claim, attempt, solo, dataset_id, validation_dataset_id,
+         RETURNING id, uid, claims AS claim, attempt, solo, kind, dataset_id, validation_dataset_id,
                    request, robot, cancel_requested"
     )))
     .bind(owner)
@@ -454,21 +510,22 @@ pub async fn recover(
     Ok(out)
 }
 
-/// One page of jobs, newest first: at most `limit` with an id below `before` (all when none),
-/// only of one status and one owner when given.
+/// One page of jobs, newest first: at most `limit` with a public id below `before` (all when
+/// none; ids sort by age), only of one status and one owner when given.
 pub async fn list_page(
     pool: &SqlitePool,
     status: Option<JobStatus>,
     owner: Option<&str>,
-    before: Option<i64>,
+    before: Option<&str>,
     limit: i64,
 ) -> sqlx::Result<Vec<JobRow>> {
     sqlx::query_as(
-        "SELECT id, dataset_id, validation_dataset_id, status, request, seed, attempt, progress,
-                cancel_requested, error, NULL AS result, created_at, started_at, finished_at, owner
-         FROM jobs WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR id < ?2)
+        "SELECT id, uid, kind, dataset_uid, validation_dataset_uid, status, request, seed,
+                attempt, progress, cancel_requested, error, NULL AS result, created_at,
+                started_at, finished_at, owner
+         FROM jobs WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR uid < ?2)
            AND (?4 IS NULL OR owner = ?4 COLLATE NOCASE)
-         ORDER BY id DESC LIMIT ?3",
+         ORDER BY uid DESC LIMIT ?3",
     )
     .bind(status)
     .bind(before)
@@ -506,17 +563,18 @@ mod tests {
         };
         let ds = datasets::insert(&pool, ds).await.unwrap().id;
         let new = |seed| NewJob {
-            dataset_id: ds,
+            kind: JobKind::Calibrate,
+            dataset_id: Some(ds),
             validation_dataset_id: None,
             request: "{}",
             robot: "{}",
             seed,
             owner: None,
         };
-        let Submitted::Queued(a) = moves(insert(&pool, new(1), 10)).await else {
+        let Submitted::Queued(a, _) = moves(insert(&pool, new(1), 10)).await else {
             panic!("not queued")
         };
-        let Submitted::Queued(b) = moves(insert(&pool, new(2), 10)).await else {
+        let Submitted::Queued(b, _) = moves(insert(&pool, new(2), 10)).await else {
             panic!("not queued")
         };
         let lease = db::now_ms() + 60_000;

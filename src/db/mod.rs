@@ -113,9 +113,153 @@ pub async fn ping(pool: &SqlitePool) -> sqlx::Result<()> {
     sqlx::query("SELECT 1").execute(pool).await.map(|_| ())
 }
 
+/// A new public id: a UUIDv7 (time-ordered; within this process strictly increasing), as the
+/// lowercase hyphenated text the tables store.
+pub fn new_uid() -> String {
+    uuid::Uuid::now_v7().to_string()
+}
+
 /// Milliseconds since the Unix epoch, the unit of lease expiry.
 pub fn now_ms() -> i64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_millis() as i64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sqlx::migrate::Migrator;
+
+    /// A database made by the migrations before 0006 gets public ids: UUIDv7s whose time is
+    /// the row's `created_at`, the stored requests of jobs whose dataset exists name it by its
+    /// UUID, and the jobs' AUTOINCREMENT counter survives the table rebuild.
+    #[tokio::test]
+    async fn migration_0006_gives_existing_rows_time_ordered_uuids() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("old.db");
+        let opts = SqliteConnectOptions::new()
+            .filename(&path)
+            .create_if_missing(true);
+        let old = SqlitePoolOptions::new().connect_with(opts).await.unwrap();
+        let mut before: Migrator = sqlx::migrate!("./migrations");
+        before.migrations = before
+            .migrations
+            .iter()
+            .filter(|m| m.version < 6)
+            .cloned()
+            .collect::<Vec<_>>()
+            .into();
+        before.run(&old).await.unwrap();
+        for (name, at) in [
+            ("a", "2026-01-02T03:04:05.678Z"),
+            ("b", "2026-03-04T05:06:07.890Z"),
+        ] {
+            sqlx::query(
+                "INSERT INTO datasets (name, kind, points, joints, csv, created_at)
+                 VALUES (?, '3d', 1, 6, x'00', ?)",
+            )
+            .bind(name)
+            .bind(at)
+            .execute(&old)
+            .await
+            .unwrap();
+        }
+        // Job 1 of dataset 1 (kept), job 2 of dataset 2 (deleted below), job 3 deleted: the
+        // counter is at 3.
+        for (ds, status) in [(1, "queued"), (2, "succeeded"), (1, "failed")] {
+            sqlx::query(
+                "INSERT INTO jobs (dataset_id, status, request, robot, seed, created_at)
+                 VALUES (?1, ?2, json_object('dataset_id', ?1, 'robot', 'HP20D'), '{}', 7,
+                         '2026-05-06T07:08:09.012Z')",
+            )
+            .bind(ds)
+            .bind(status)
+            .execute(&old)
+            .await
+            .unwrap();
+        }
+        sqlx::query("DELETE FROM jobs WHERE id = 3")
+            .execute(&old)
+            .await
+            .unwrap();
+        sqlx::query("DELETE FROM datasets WHERE id = 2")
+            .execute(&old)
+            .await
+            .unwrap();
+        old.close().await;
+
+        let pool = connect(&path).await.unwrap();
+        let uid: String = sqlx::query_scalar("SELECT uid FROM datasets WHERE id = 1")
+            .fetch_one(&pool)
+            .await
+            .unwrap();
+        let u = uuid::Uuid::parse_str(&uid).unwrap();
+        assert_eq!(u.get_version_num(), 7, "{uid}");
+        assert_eq!(u.get_variant(), uuid::Variant::RFC4122, "{uid}");
+        let (secs, nanos) = u.get_timestamp().unwrap().to_unix();
+        // 2026-01-02T03:04:05.678Z
+        assert_eq!((secs, nanos / 1_000_000), (1_767_323_045, 678), "{uid}");
+
+        let jobs: Vec<(i64, String, String, Option<String>, String)> =
+            sqlx::query_as("SELECT id, uid, kind, dataset_uid, request FROM jobs ORDER BY id")
+                .fetch_all(&pool)
+                .await
+                .unwrap();
+        assert_eq!(jobs.len(), 2);
+        assert!(jobs.iter().all(|j| j.2 == "calibrate"));
+        assert_eq!(jobs[0].3.as_deref(), Some(uid.as_str()));
+        let req: serde_json::Value = serde_json::from_str(&jobs[0].4).unwrap();
+        assert_eq!(
+            req["dataset_id"],
+            uid.as_str(),
+            "a queued job names its dataset by UUID"
+        );
+        assert_eq!(jobs[1].3, None, "its dataset was deleted");
+        assert_ne!(jobs[0].1, jobs[1].1);
+        let j: String = jobs[0].1.clone();
+        assert_eq!(uuid::Uuid::parse_str(&j).unwrap().get_version_num(), 7);
+
+        // The counter: a new job gets id 4, not 3.
+        let ds = datasets::insert(
+            &pool,
+            datasets::NewDataset {
+                name: "c",
+                kind: "3d",
+                points: 1,
+                joints: 6,
+                csv: b"x",
+                owner: None,
+            },
+        )
+        .await
+        .unwrap();
+        assert!(ds.uid > uid, "a new id sorts after the old ones");
+        let new = jobs::NewJob {
+            kind: jobs::JobKind::Calibrate,
+            dataset_id: Some(ds.id),
+            validation_dataset_id: None,
+            request: "{}",
+            robot: "{}",
+            seed: 1,
+            owner: None,
+        };
+        let jobs::Submitted::Queued(id, _) = jobs::insert(&pool, new, 10).await.unwrap() else {
+            panic!("not queued");
+        };
+        assert_eq!(id, 4);
+        // A dataset cannot be stored without a public id, nor a calibration without a dataset.
+        let no_uid = sqlx::query(
+            "INSERT INTO datasets (name, kind, points, joints, csv) VALUES ('d', '3d', 1, 6, x'00')",
+        )
+        .execute(&pool)
+        .await;
+        assert!(no_uid.is_err());
+        let no_dataset = sqlx::query(
+            "INSERT INTO jobs (uid, kind, request, robot, seed) VALUES ('x', 'calibrate', '{}', '{}', 1)",
+        )
+        .execute(&pool)
+        .await;
+        assert!(no_dataset.is_err());
+    }
 }

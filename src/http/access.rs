@@ -228,8 +228,10 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
     if rule.need == Need::Open {
         return next.run(req).await;
     }
-    let mut entry = rule.action.map(|action| db::audit::Entry {
-        action: action.to_owned(),
+    // Every guarded request gets an entry; it is appended when the route is a write, or when
+    // the response says the request became one (`AuditAs`).
+    let mut entry = db::audit::Entry {
+        action: rule.action.unwrap_or_default().to_owned(),
         method: method.to_string(),
         path: req.uri().path().to_owned(),
         remote: req
@@ -243,14 +245,12 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
             .map(|v| v.chars().take(200).collect()),
         resource: resource_of(&route, req.uri().path()),
         ..Default::default()
-    });
+    };
     let who = identify(&state, bearer(&req)).await;
     let cors = state.config.cors_origin.as_deref();
     let decided = who.and_then(|who| {
-        if let Some(e) = entry.as_mut() {
-            e.actor = who.name().map(str::to_owned);
-            e.role = (who != Identity::Open).then(|| who.role().to_string());
-        }
+        entry.actor = who.name().map(str::to_owned);
+        entry.role = (who != Identity::Open).then(|| who.role().to_string());
         // A cross-site write is refused whoever sends it (see `protect::same_origin_writes`).
         super::protect::check_origin(&req, cors)?;
         authorize(&who, rule.need, &method, req.uri().path()).map(|()| who)
@@ -262,11 +262,22 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
         }
         Err(e) => e.into_response(),
     };
-    match entry {
-        Some(e) => audit(&state.pool, e, resp).await,
+    let action = rule
+        .action
+        .or_else(|| resp.extensions().get::<AuditAs>().map(|a| a.0));
+    match action {
+        Some(action) => {
+            entry.action = action.to_owned();
+            audit(&state.pool, entry, resp).await
+        }
         None => resp,
     }
 }
+
+/// Marks the response of a read route whose request became a write (a plan too large to answer
+/// at once, queued as a job), with the action it is audited under.
+#[derive(Debug, Clone, Copy)]
+pub struct AuditAs(pub &'static str);
 
 /// "job 12" from `/api/jobs/{id}/cancel` and `/api/jobs/12/cancel`: the kind from the route,
 /// the id from the path.

@@ -16,7 +16,9 @@ use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct DatasetView {
-    pub id: i64,
+    /// The public id, a UUID (version 7: ids sort by age).
+    #[schema(format = Uuid)]
+    pub id: String,
     pub name: String,
     /// "3d" or "1d".
     pub kind: String,
@@ -48,7 +50,7 @@ impl From<db::datasets::DatasetRow> for DatasetView {
         }
         .converted_from();
         DatasetView {
-            id: r.id,
+            id: r.uid,
             name: r.name,
             kind: r.kind,
             points: r.points,
@@ -217,7 +219,7 @@ pub async fn create_dataset(
              nothing was stored. Delete datasets you no longer need to make room"
         ))
     })?;
-    let location = format!("/api/datasets/{}", row.id);
+    let location = format!("/api/datasets/{}", row.uid);
     Ok((
         StatusCode::CREATED,
         [(header::LOCATION, location)],
@@ -343,13 +345,13 @@ pub async fn list_datasets(
 ) -> ApiResult<Response> {
     let Query(q) = q?;
     let limit = super::page::limit(q.limit);
-    let before = super::page::id_cursor(q.cursor.as_deref())?;
+    let before = super::page::uid_cursor(q.cursor.as_deref())?;
     let owner = q.owner.as_deref().map(str::trim).filter(|o| !o.is_empty());
-    let rows = db::datasets::list_page(&state.pool, owner, before, limit + 1).await?;
+    let rows = db::datasets::list_page(&state.pool, owner, before.as_deref(), limit + 1).await?;
     Ok(super::page::respond(
         rows,
         limit,
-        |r| r.id.to_string(),
+        |r| r.uid.clone(),
         DatasetView::from,
     ))
 }
@@ -360,10 +362,10 @@ pub async fn get_dataset(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> ApiResult<ApiJson<DatasetView>> {
-    let id = parse_id("dataset", &id)?;
+    let (id, uid) = row_id(&state, &id).await?;
     let row = db::datasets::get(&state.pool, id)
         .await?
-        .ok_or_else(|| ApiError::not_found(format!("no dataset with id {id}")))?;
+        .ok_or_else(|| ApiError::not_found(format!("no dataset with id {uid}")))?;
     Ok(ApiJson(row.into()))
 }
 
@@ -375,8 +377,8 @@ pub async fn get_dataset_csv(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> ApiResult<Response> {
-    let id = parse_id("dataset", &id)?;
-    let missing = || ApiError::not_found(format!("no dataset with id {id}"));
+    let (id, uid) = row_id(&state, &id).await?;
+    let missing = || ApiError::not_found(format!("no dataset with id {uid}"));
     let name = db::datasets::get(&state.pool, id)
         .await?
         .ok_or_else(missing)?
@@ -396,7 +398,7 @@ pub async fn get_dataset_csv(
             .map_err(ApiError::Csv)?
             .into_bytes()
     };
-    let disposition = super::protect::attachment(&name, &format!("dataset-{id}"), "csv");
+    let disposition = super::protect::attachment(&name, &format!("dataset-{uid}"), "csv");
     Ok((
         [
             (header::CONTENT_TYPE, HeaderValue::from_static("text/csv")),
@@ -414,20 +416,30 @@ pub async fn delete_dataset(
     Extension(who): Extension<Identity>,
     Path(id): Path<String>,
 ) -> ApiResult<StatusCode> {
-    let id = parse_id("dataset", &id)?;
+    let (id, uid) = row_id(&state, &id).await?;
     // Only an operator's delete needs the owner (a missing dataset is left to the 404 below).
     if !who.may_change(None)
         && let Some(row) = db::datasets::get(&state.pool, id).await?
     {
-        super::access::check_owner(&who, &format!("dataset {id}"), row.owner.as_deref())?;
+        super::access::check_owner(&who, &format!("dataset {uid}"), row.owner.as_deref())?;
     }
     match db::datasets::delete(&state.pool, id).await? {
         db::datasets::Deleted::Yes => Ok(StatusCode::NO_CONTENT),
         db::datasets::Deleted::NotFound => {
-            Err(ApiError::not_found(format!("no dataset with id {id}")))
+            Err(ApiError::not_found(format!("no dataset with id {uid}")))
         }
         db::datasets::Deleted::InUse => Err(ApiError::Conflict(format!(
-            "dataset {id} is used by a queued or running job; cancel the job first"
+            "dataset {uid} is used by a queued or running job; cancel the job first"
         ))),
+    }
+}
+
+/// The row id of the dataset a path names by its public id, and that id as stored; 404 when
+/// none has it.
+async fn row_id(state: &AppState, raw: &str) -> ApiResult<(i64, String)> {
+    let uid = parse_id("dataset", raw)?;
+    match db::datasets::id_of(&state.pool, &uid).await? {
+        Some(id) => Ok((id, uid)),
+        None => Err(ApiError::not_found(format!("no dataset with id {uid}"))),
     }
 }

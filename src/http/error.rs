@@ -171,10 +171,15 @@ impl<T: serde::Serialize> IntoResponse for ApiJson<T> {
     }
 }
 
-/// Parses an id from the path; anything that is not one names nothing, so 404.
-pub fn parse_id(what: &str, raw: &str) -> Result<i64, ApiError> {
-    raw.parse::<i64>()
-        .map_err(|_| ApiError::NotFound(format!("no {what} with id '{raw}'")))
+/// Parses a public id (a UUID) from the path, as the lowercase hyphenated text the tables
+/// store; anything that is not one names nothing, so 404.
+pub fn parse_id(what: &str, raw: &str) -> Result<String, ApiError> {
+    uuid::Uuid::parse_str(raw.trim())
+        .map(|u| u.to_string())
+        .map_err(|_| {
+            let shown: String = raw.chars().take(60).collect();
+            ApiError::NotFound(format!("no {what} with id '{}'", shown.escape_debug()))
+        })
 }
 
 pub type ApiResult<T> = Result<T, ApiError>;

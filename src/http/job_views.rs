@@ -30,20 +30,20 @@ pub struct JobViews {
 
 #[derive(Default)]
 struct Views {
-    map: HashMap<i64, View>,
+    map: HashMap<String, View>,
     bytes: usize,
 }
 
 impl JobViews {
     /// The body of job `id`, if it was read after the `writes`-th job write and within `FRESH`.
-    pub fn get(&self, id: i64, writes: u64, now: Instant) -> Option<Bytes> {
+    pub fn get(&self, id: &str, writes: u64, now: Instant) -> Option<Bytes> {
         let views = self.lock();
-        let v = views.map.get(&id)?;
+        let v = views.map.get(id)?;
         (v.writes == writes && now.duration_since(v.read_at) < FRESH).then(|| v.body.clone())
     }
 
     /// Keeps `body`, read from the database after the `writes`-th job write, at `read_at`.
-    pub fn put(&self, id: i64, writes: u64, read_at: Instant, body: Bytes) {
+    pub fn put(&self, id: String, writes: u64, read_at: Instant, body: Bytes) {
         if body.len() > BYTES / 16 {
             return;
         }
@@ -86,11 +86,11 @@ mod tests {
     fn a_view_is_served_until_a_job_write_or_its_age_ends_it() {
         let cache = JobViews::default();
         let t0 = Instant::now();
-        cache.put(7, 3, t0, Bytes::from_static(b"{\"id\":7}"));
-        assert_eq!(cache.get(7, 3, t0).as_deref(), Some(&b"{\"id\":7}"[..]));
-        assert!(cache.get(8, 3, t0).is_none(), "another job");
-        assert!(cache.get(7, 4, t0).is_none(), "a job write since");
-        assert!(cache.get(7, 3, t0 + FRESH).is_none(), "too old");
+        cache.put("7".into(), 3, t0, Bytes::from_static(b"{\"id\":7}"));
+        assert_eq!(cache.get("7", 3, t0).as_deref(), Some(&b"{\"id\":7}"[..]));
+        assert!(cache.get("8", 3, t0).is_none(), "another job");
+        assert!(cache.get("7", 4, t0).is_none(), "a job write since");
+        assert!(cache.get("7", 3, t0 + FRESH).is_none(), "too old");
     }
 
     #[test]
@@ -98,10 +98,10 @@ mod tests {
         let cache = JobViews::default();
         let t0 = Instant::now();
         for id in 0..CAPACITY as i64 {
-            cache.put(id, 1, t0, Bytes::from_static(b"old"));
+            cache.put(id.to_string(), 1, t0, Bytes::from_static(b"old"));
         }
-        cache.put(-1, 2, t0, Bytes::from_static(b"new"));
-        assert!(cache.get(-1, 2, t0).is_some());
+        cache.put("-1".into(), 2, t0, Bytes::from_static(b"new"));
+        assert!(cache.get("-1", 2, t0).is_some());
         assert_eq!(cache.lock().map.len(), 1);
     }
 
@@ -111,7 +111,7 @@ mod tests {
         let t0 = Instant::now();
         let big = Bytes::from(vec![b' '; BYTES / 16]);
         for id in 0..CAPACITY as i64 {
-            cache.put(id, 1, t0, big.clone());
+            cache.put(id.to_string(), 1, t0, big.clone());
             assert!(cache.lock().bytes <= BYTES);
         }
         let views = cache.lock();
@@ -121,7 +121,7 @@ mod tests {
             views.map.values().map(|v| v.body.len()).sum::<usize>()
         );
         drop(views);
-        cache.put(-1, 1, t0, Bytes::from(vec![b' '; BYTES / 16 + 1]));
-        assert!(cache.get(-1, 1, t0).is_none(), "too large to keep");
+        cache.put("-1".into(), 1, t0, Bytes::from(vec![b' '; BYTES / 16 + 1]));
+        assert!(cache.get("-1", 1, t0).is_none(), "too large to keep");
     }
 }

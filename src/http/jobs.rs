@@ -4,7 +4,7 @@ use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult, parse_id};
 use super::{page, robots};
 use crate::accounts::Identity;
-use crate::db::{self, jobs::JobRow, jobs::JobStatus};
+use crate::db::{self, jobs::JobKind, jobs::JobRow, jobs::JobStatus};
 use crate::job_request::JobRequest;
 use crate::worker::request;
 use axum::body::Bytes;
@@ -33,13 +33,20 @@ pub struct JobView {
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct JobMeta {
-    pub id: i64,
+    /// The public id, a UUID (version 7: ids sort by age).
+    #[schema(format = Uuid)]
+    pub id: String,
+    /// `calibrate` (of a dataset) or `plan` (a pose plan too large to answer at once).
+    pub kind: JobKind,
     pub status: JobStatus,
     /// 0..1
     pub progress: f64,
     pub attempt: i64,
-    pub dataset_id: i64,
-    pub validation_dataset_id: Option<i64>,
+    /// The dataset calibrated from (null for a plan), named as it was when the job was made.
+    #[schema(format = Uuid)]
+    pub dataset_id: Option<String>,
+    #[schema(format = Uuid)]
+    pub validation_dataset_id: Option<String>,
     /// The seed the run uses (the request's, or one chosen at submission).
     pub seed: u64,
     pub cancel_requested: bool,
@@ -53,7 +60,8 @@ pub struct JobMeta {
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct Submitted {
-    pub id: i64,
+    #[schema(format = Uuid)]
+    pub id: String,
     pub status: &'static str,
 }
 
@@ -78,12 +86,13 @@ pub fn router() -> Router<AppState> {
 
 fn meta(row: &JobRow) -> JobMeta {
     JobMeta {
-        id: row.id,
+        id: row.uid.clone(),
+        kind: row.kind,
         status: row.status,
         progress: row.progress,
         attempt: row.attempt,
-        dataset_id: row.dataset_id,
-        validation_dataset_id: row.validation_dataset_id,
+        dataset_id: row.dataset_uid.clone(),
+        validation_dataset_id: row.validation_dataset_uid.clone(),
         seed: row.seed as u64,
         cancel_requested: row.cancel_requested,
         created_at: row.created_at.clone(),
@@ -116,11 +125,11 @@ struct RawJobView<'a> {
 fn raw_body(row: &JobRow) -> ApiResult<Bytes> {
     let view = RawJobView {
         meta: meta(row),
-        request: stored_json(row.id, &row.request)?,
+        request: stored_json(&row.uid, &row.request)?,
         result: row
             .result
             .as_deref()
-            .map(|r| stored_json(row.id, r))
+            .map(|r| stored_json(&row.uid, r))
             .transpose()?,
     };
     Ok(serde_json::to_vec(&view)
@@ -128,7 +137,7 @@ fn raw_body(row: &JobRow) -> ApiResult<Bytes> {
         .into())
 }
 
-fn stored_json(id: i64, s: &str) -> ApiResult<&RawValue> {
+fn stored_json<'a>(id: &str, s: &'a str) -> ApiResult<&'a RawValue> {
     serde_json::from_str(s)
         .map_err(|e| anyhow::anyhow!("job {id}: its stored JSON is unreadable: {e}").into())
 }
@@ -156,21 +165,22 @@ pub async fn create_job(
             s
         }
     };
-    for id in std::iter::once(req.dataset_id).chain(req.validation_dataset_id) {
-        if db::datasets::get(&state.pool, id).await?.is_none() {
-            return Err(ApiError::unprocessable(format!("no dataset with id {id}")));
-        }
-    }
-    let csv = db::datasets::source(&state.pool, req.dataset_id)
+    let dataset_id = dataset_row(&state, "dataset_id", req.dataset_id).await?;
+    let validation_dataset_id = match req.validation_dataset_id {
+        Some(v) => Some(dataset_row(&state, "validation_dataset_id", v).await?),
+        None => None,
+    };
+    let gone = |uid| ApiError::unprocessable(format!("no dataset with id {uid}"));
+    let csv = db::datasets::source(&state.pool, dataset_id)
         .await?
-        .ok_or_else(|| ApiError::unprocessable(format!("no dataset with id {}", req.dataset_id)))?;
-    let validation_csv = match req.validation_dataset_id {
-        Some(v) => Some(
+        .ok_or_else(|| gone(req.dataset_id))?;
+    let validation_csv = match (validation_dataset_id, req.validation_dataset_id) {
+        (Some(v), Some(uid)) => Some(
             db::datasets::source(&state.pool, v)
                 .await?
-                .ok_or_else(|| ApiError::unprocessable(format!("no dataset with id {v}")))?,
+                .ok_or_else(|| gone(uid))?,
         ),
-        None => None,
+        _ => None,
     };
     let robot = robots::resolve(&state.pool, req.spec.robot.as_ref()).await?;
     let robot_json = serde_json::to_string(&robot.to_spec()).map_err(anyhow::Error::from)?;
@@ -190,8 +200,9 @@ pub async fn create_job(
     // The normalised request, not the body as sent (see `JobRequest::to_json`).
     let request_json = serde_json::to_string(&req.to_json()).map_err(anyhow::Error::from)?;
     let new = db::jobs::NewJob {
-        dataset_id: req.dataset_id,
-        validation_dataset_id: req.validation_dataset_id,
+        kind: JobKind::Calibrate,
+        dataset_id: Some(dataset_id),
+        validation_dataset_id,
         request: &request_json,
         robot: &robot_json,
         seed: seed as i64,
@@ -203,8 +214,8 @@ pub async fn create_job(
     {
         return Err(ApiError::InsufficientStorage(msg));
     }
-    let id = match db::jobs::insert(&state.pool, new, state.config.max_queued).await? {
-        db::jobs::Submitted::Queued(id) => id,
+    let uid = match db::jobs::insert(&state.pool, new, state.config.max_queued).await? {
+        db::jobs::Submitted::Queued(_, uid) => uid,
         db::jobs::Submitted::QueueFull => {
             return Err(ApiError::TooManyRequests(format!(
                 "the queue is full ({} jobs waiting); retry later",
@@ -216,9 +227,9 @@ pub async fn create_job(
         }
     };
     state.queue.notify.notify_one();
-    let location = format!("/api/jobs/{id}");
+    let location = format!("/api/jobs/{uid}");
     let body = Submitted {
-        id,
+        id: uid,
         status: "queued",
     };
     Ok((
@@ -239,18 +250,36 @@ pub async fn list_jobs(
 ) -> ApiResult<Response> {
     let Query(q) = q?;
     let limit = page::limit(q.limit);
-    let before = page::id_cursor(q.cursor.as_deref())?;
+    let before = page::uid_cursor(q.cursor.as_deref())?;
     let owner = q.owner.as_deref().map(str::trim).filter(|o| !o.is_empty());
-    let rows = db::jobs::list_page(&state.pool, q.status, owner, before, limit + 1).await?;
-    Ok(page::respond(rows, limit, |r| r.id.to_string(), view))
+    let rows =
+        db::jobs::list_page(&state.pool, q.status, owner, before.as_deref(), limit + 1).await?;
+    Ok(page::respond(rows, limit, |r| r.uid.clone(), view))
 }
 
 /// The stored job as a `JobView` body.
-async fn job_body(state: &AppState, id: i64) -> ApiResult<Bytes> {
-    let row = db::jobs::get(&state.pool, id)
+async fn job_body(state: &AppState, uid: &str) -> ApiResult<Bytes> {
+    let row = db::jobs::get_by_uid(&state.pool, uid)
         .await?
-        .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
+        .ok_or_else(|| ApiError::not_found(format!("no job with id {uid}")))?;
     raw_body(&row)
+}
+
+/// The row id of the job a path names by its public id, and that id as stored; 404 when none
+/// has it.
+pub(super) async fn row_id(state: &AppState, raw: &str) -> ApiResult<(i64, String)> {
+    let uid = parse_id("job", raw)?;
+    match db::jobs::id_of(&state.pool, &uid).await? {
+        Some(id) => Ok((id, uid)),
+        None => Err(ApiError::not_found(format!("no job with id {uid}"))),
+    }
+}
+
+/// The row id of a dataset a job request names (422 when none has that id).
+async fn dataset_row(state: &AppState, field: &str, uid: uuid::Uuid) -> ApiResult<i64> {
+    db::datasets::id_of(&state.pool, &uid.to_string())
+        .await?
+        .ok_or_else(|| ApiError::unprocessable(format!("{field}: no dataset with id {uid}")))
 }
 
 #[utoipa::path(get, path = "/api/jobs/{id}", tag = "jobs",
@@ -259,15 +288,15 @@ pub async fn get_job(
     State(state): State<AppState>,
     Path(raw): Path<String>,
 ) -> ApiResult<Response> {
-    let id = parse_id("job", &raw)?;
+    let uid = parse_id("job", &raw)?;
     // The write counter is read before the row (see `job_views`).
     let writes = db::jobs::writes();
     let now = std::time::Instant::now();
-    if let Some(body) = state.job_views.get(id, writes, now) {
+    if let Some(body) = state.job_views.get(&uid, writes, now) {
         return Ok(json_response(body));
     }
-    let body = job_body(&state, id).await?;
-    state.job_views.put(id, writes, now, body.clone());
+    let body = job_body(&state, &uid).await?;
+    state.job_views.put(uid, writes, now, body.clone());
     Ok(json_response(body))
 }
 
@@ -277,7 +306,9 @@ async fn check_job_owner(state: &AppState, who: &Identity, id: i64) -> ApiResult
         return Ok(());
     }
     match db::jobs::get(&state.pool, id).await? {
-        Some(row) => super::access::check_owner(who, &format!("job {id}"), row.owner.as_deref()),
+        Some(row) => {
+            super::access::check_owner(who, &format!("job {}", row.uid), row.owner.as_deref())
+        }
         None => Ok(()),
     }
 }
@@ -289,19 +320,21 @@ pub async fn cancel_job(
     Extension(who): Extension<Identity>,
     Path(raw): Path<String>,
 ) -> ApiResult<Response> {
-    let id = parse_id("job", &raw)?;
+    let (id, uid) = row_id(&state, &raw).await?;
     check_job_owner(&state, &who, id).await?;
     match db::jobs::request_cancel(&state.pool, id).await? {
         db::jobs::Cancel::NotFound => {
-            return Err(ApiError::not_found(format!("no job with id {id}")));
+            return Err(ApiError::not_found(format!("no job with id {uid}")));
         }
         db::jobs::Cancel::Finished => {
-            return Err(ApiError::Conflict(format!("job {id} has already finished")));
+            return Err(ApiError::Conflict(format!(
+                "job {uid} has already finished"
+            )));
         }
         db::jobs::Cancel::Requested => state.queue.cancel_local(id),
         db::jobs::Cancel::Cancelled => {}
     }
-    Ok(json_response(job_body(&state, id).await?))
+    Ok(json_response(job_body(&state, &uid).await?))
 }
 
 #[utoipa::path(delete, path = "/api/jobs/{id}", tag = "jobs",
@@ -311,13 +344,13 @@ pub async fn delete_job(
     Extension(who): Extension<Identity>,
     Path(raw): Path<String>,
 ) -> ApiResult<StatusCode> {
-    let id = parse_id("job", &raw)?;
+    let (id, uid) = row_id(&state, &raw).await?;
     check_job_owner(&state, &who, id).await?;
     match db::jobs::delete(&state.pool, id).await? {
         db::jobs::Deleted::Yes => Ok(StatusCode::NO_CONTENT),
-        db::jobs::Deleted::NotFound => Err(ApiError::not_found(format!("no job with id {id}"))),
+        db::jobs::Deleted::NotFound => Err(ApiError::not_found(format!("no job with id {uid}"))),
         db::jobs::Deleted::Active => Err(ApiError::Conflict(format!(
-            "job {id} is queued or running; cancel it first"
+            "job {uid} is queued or running; cancel it first"
         ))),
     }
 }

@@ -27,6 +27,16 @@ pub fn id_cursor(cursor: Option<&str>) -> ApiResult<Option<i64>> {
     }
 }
 
+/// A public-id cursor (the lists of datasets and jobs give the last id of a page).
+pub fn uid_cursor(cursor: Option<&str>) -> ApiResult<Option<String>> {
+    match cursor.map(str::trim).filter(|c| !c.is_empty()) {
+        None => Ok(None),
+        Some(c) => uuid::Uuid::parse_str(c)
+            .map(|u| Some(u.to_string()))
+            .map_err(|_| bad_cursor(c)),
+    }
+}
+
 pub fn bad_cursor(c: &str) -> ApiError {
     let shown: String = c.chars().take(40).collect();
     ApiError::BadRequest(format!(

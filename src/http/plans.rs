@@ -1,27 +1,31 @@
-//! `POST /api/plans`: which poses to measure (`kincal plan` over HTTP). Plans are computed
-//! synchronously on the bounded low-priority pool (`compute`); a plan larger than
-//! `SYNC_PLAN_WORK` (points times candidates) is refused with 422 naming the limit: the
-//! CLI plans any size.
+//! `POST /api/plans`: which poses to measure (`kincal plan` over HTTP). A plan up to
+//! `SYNC_PLAN_WORK` (points times candidates) is computed at once on the bounded low-priority
+//! pool (`compute`) and answered with 200; a larger one is queued as a plan job (202 and the
+//! job's `Location`), which the workers run like a calibration (lease, cancel, time limit,
+//! progress). Queuing a job is a write: it needs the operator role and is audited as
+//! `plan.create`; a plan answered at once stores nothing and is a read.
 
 use super::AppState;
+use super::access::AuditAs;
 use super::error::{ApiError, ApiJson, ApiResult};
+use super::jobs::Submitted;
 use super::robots::resolve;
-use crate::calib::plan::Goal;
-use crate::planning::{self, PlanDoc, PlanRequest};
-use axum::Router;
+use crate::accounts::{Identity, Role};
+use crate::calib::plan::Watch;
+use crate::db::{self, jobs::JobKind};
+use crate::planning::{self, PlanRequest};
 use axum::extract::State;
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
 use axum::routing::post;
-use serde::Serialize;
+use axum::{Extension, Router};
+use std::sync::atomic::Ordering;
 
-/// Largest `points x candidates` (for a target: the most points tried) planned in a request.
+/// Largest `points x candidates` (for a target: the most points tried) planned at once; a
+/// larger plan runs as a job.
 pub const SYNC_PLAN_WORK: usize = 400_000;
 
-/// The plan and its poses as CSV (`q1..qn` in degrees, as `kincal plan --out` writes them).
-#[derive(Debug, Serialize, utoipa::ToSchema)]
-pub struct PlanResponse {
-    pub plan: PlanDoc,
-    pub csv: String,
-}
+pub use crate::planning::PlanResponse;
 
 pub fn router() -> Router<AppState> {
     Router::new().route("/api/plans", post(create_plan))
@@ -29,29 +33,94 @@ pub fn router() -> Router<AppState> {
 
 #[utoipa::path(post, path = "/api/plans", tag = "plans", request_body = PlanRequest,
     responses((status = 200, description = "the planned poses and the predicted errors", body = PlanResponse),
-        (status = 422, description = "a bad request, or a plan above the synchronous limit"), (status = 503)))]
+        (status = 202, description = "a plan above the synchronous limit, queued as a job: poll the job at Location; its result is a PlanResponse", body = Submitted),
+        (status = 403, description = "a plan that must be queued, asked by a viewer"),
+        (status = 422, description = "a bad request"), (status = 429), (status = 503)))]
 pub async fn create_plan(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     ApiJson(req): ApiJson<PlanRequest>,
-) -> ApiResult<ApiJson<PlanResponse>> {
+) -> ApiResult<Response> {
     let robot = resolve(&state.pool, req.robot.as_ref()).await?;
     let prepared = planning::prepare(&req, &robot).map_err(ApiError::unprocessable)?;
-    let points = match prepared.spec.goal {
-        Goal::Points(n) => n,
-        Goal::Target { max_points, .. } => max_points,
-    };
-    let work = points.saturating_mul(prepared.spec.candidates);
+    let work = planning::work(&prepared);
     if work > SYNC_PLAN_WORK {
-        return Err(ApiError::unprocessable(format!(
-            "this plan is too large for a request: points ({points}) x candidates ({}) = {work}, above this server's limit of {SYNC_PLAN_WORK}; use fewer candidates or points (or max_points), or the CLI (kincal plan), which has no limit",
-            prepared.spec.candidates
-        )));
+        return queue_plan(&state, &who, &req, &robot, work).await;
     }
     let doc = state
         .compute
-        .run("plan", move |_cancel| planning::execute(&prepared, &robot))
+        .run("plan", move |cancel| {
+            let stop = || cancel.load(Ordering::Relaxed);
+            let watch = Watch {
+                stop: &stop,
+                progress: &|_| {},
+            };
+            planning::execute_watched(&prepared, &robot, &watch)
+        })
         .await?
         .map_err(ApiError::unprocessable)?;
-    let csv = planning::poses_csv(&doc);
-    Ok(ApiJson(PlanResponse { plan: doc, csv }))
+    Ok(ApiJson(PlanResponse::new(doc)).into_response())
+}
+
+/// Queues a plan too large to answer at once as a plan job (202, `Location` the job).
+async fn queue_plan(
+    state: &AppState,
+    who: &Identity,
+    req: &PlanRequest,
+    robot: &crate::calib::robots::Robot,
+    work: usize,
+) -> ApiResult<Response> {
+    let audited = |mut resp: Response| {
+        resp.extensions_mut().insert(AuditAs("plan.create"));
+        resp
+    };
+    if who.role() < Role::Operator {
+        let name = who.name().unwrap_or("anonymous");
+        let e = ApiError::Forbidden(format!(
+            "this plan (points x candidates = {work}, above {SYNC_PLAN_WORK}) runs as a job, and queuing a job needs the operator role; '{name}' is a {} (plan fewer points or candidates, or ask an operator)",
+            who.role()
+        ));
+        return Ok(audited(e.into_response()));
+    }
+    let request_json = serde_json::to_string(req).map_err(anyhow::Error::from)?;
+    let robot_json = serde_json::to_string(&robot.to_spec()).map_err(anyhow::Error::from)?;
+    let size = (request_json.len() + robot_json.len()) as u64;
+    if let Some(msg) =
+        db::storage::over_quota(&state.pool, size, state.config.max_db_bytes()).await?
+    {
+        return Ok(audited(ApiError::InsufficientStorage(msg).into_response()));
+    }
+    let new = db::jobs::NewJob {
+        kind: JobKind::Plan,
+        dataset_id: None,
+        validation_dataset_id: None,
+        request: &request_json,
+        robot: &robot_json,
+        seed: req.seed.unwrap_or(1) as i64,
+        owner: who.name(),
+    };
+    let uid = match db::jobs::insert(&state.pool, new, state.config.max_queued).await? {
+        db::jobs::Submitted::Queued(_, uid) => uid,
+        db::jobs::Submitted::QueueFull | db::jobs::Submitted::DatasetGone => {
+            let e = ApiError::TooManyRequests(format!(
+                "the queue is full ({} jobs waiting); retry later",
+                state.config.max_queued
+            ));
+            return Ok(audited(e.into_response()));
+        }
+    };
+    state.queue.notify.notify_one();
+    let location = format!("/api/jobs/{uid}");
+    let body = Submitted {
+        id: uid,
+        status: "queued",
+    };
+    Ok(audited(
+        (
+            StatusCode::ACCEPTED,
+            [(header::LOCATION, location)],
+            ApiJson(body),
+        )
+            .into_response(),
+    ))
 }

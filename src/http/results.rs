@@ -2,7 +2,7 @@
 //! stored Stage 2 result and the robot the job was submitted with (see `crate::post`).
 
 use super::AppState;
-use super::error::{ApiError, ApiJson, ApiResult, parse_id};
+use super::error::{ApiError, ApiJson, ApiResult};
 use crate::calib::robots::{Robot, RobotSpec};
 use crate::db;
 use crate::post::{self, ExportFormat, TargetSpec};
@@ -34,10 +34,15 @@ fn run_err(e: RunError) -> ApiError {
 
 /// The job's JSON view, its Stage 2 result and robot; 409 until a Stage 2 result exists.
 async fn finished(state: &AppState, raw: &str) -> ApiResult<(Value, Robot)> {
-    let id = parse_id("job", raw)?;
-    let row = db::jobs::get(&state.pool, id)
+    let (row_id, id) = super::jobs::row_id(state, raw).await?;
+    let row = db::jobs::get(&state.pool, row_id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
+    if row.kind == db::jobs::JobKind::Plan {
+        return Err(ApiError::Conflict(format!(
+            "job {id} is a pose plan: this needs a succeeded Stage 2 (identify) job"
+        )));
+    }
     let result: Value = match (row.status, row.result.as_deref()) {
         (crate::db::jobs::JobStatus::Succeeded, Some(r)) => {
             serde_json::from_str(r).map_err(anyhow::Error::from)?
@@ -53,7 +58,7 @@ async fn finished(state: &AppState, raw: &str) -> ApiResult<(Value, Robot)> {
             "job {id} is a Stage 1 assessment: this needs a Stage 2 (identify) result"
         )));
     }
-    let robot_json = db::reports::job_robot(&state.pool, id)
+    let robot_json = db::reports::job_robot(&state.pool, row_id)
         .await?
         .unwrap_or_default();
     let spec: RobotSpec = serde_json::from_str(&robot_json).map_err(anyhow::Error::from)?;
@@ -150,7 +155,8 @@ pub async fn correct_targets(
 #[derive(Debug, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ValidateRequest {
-    pub dataset_id: i64,
+    /// The public id (UUID) of the dataset to validate on.
+    pub dataset_id: uuid::Uuid,
 }
 
 #[utoipa::path(post, path = "/api/jobs/{id}/validate", tag = "results", request_body = ValidateRequest,
@@ -161,11 +167,13 @@ pub async fn validate_job(
     ApiJson(body): ApiJson<ValidateRequest>,
 ) -> ApiResult<ApiJson<Value>> {
     let (result, robot) = finished(&state, &id).await?;
-    let csv = db::datasets::source(&state.pool, body.dataset_id)
+    let gone = || ApiError::unprocessable(format!("no dataset with id {}", body.dataset_id));
+    let dataset = db::datasets::id_of(&state.pool, &body.dataset_id.to_string())
         .await?
-        .ok_or_else(|| {
-            ApiError::unprocessable(format!("no dataset with id {}", body.dataset_id))
-        })?;
+        .ok_or_else(gone)?;
+    let csv = db::datasets::source(&state.pool, dataset)
+        .await?
+        .ok_or_else(gone)?;
     let out = state
         .compute
         .run("validation", move |_| -> Result<Value, ApiError> {
@@ -194,8 +202,8 @@ pub async fn job_report(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> ApiResult<Html<String>> {
-    let id = parse_id("job", &id)?;
-    let row = db::jobs::get(&state.pool, id)
+    let (row_id, id) = super::jobs::row_id(&state, &id).await?;
+    let row = db::jobs::get(&state.pool, row_id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
     let html = state
@@ -203,7 +211,7 @@ pub async fn job_report(
         .run("the report", move |_| {
             let parse = |s: &str| serde_json::from_str::<Value>(s).unwrap_or(Value::Null);
             let doc = serde_json::json!({
-                "id": row.id, "status": row.status, "created_at": row.created_at,
+                "id": row.uid, "status": row.status, "created_at": row.created_at,
                 "finished_at": row.finished_at, "error": row.error,
                 "request": parse(&row.request),
                 "result": row.result.as_deref().map(parse).unwrap_or(Value::Null),

@@ -4,7 +4,7 @@
 use super::{Ctx, lease_until, request};
 use crate::calib::robots::RobotSpec;
 use crate::dataset::Source;
-use crate::db::{self, jobs::Outcome};
+use crate::db::{self, jobs::JobKind, jobs::Outcome};
 use crate::run::{Progress, RunError, execute};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -23,7 +23,7 @@ enum Ended {
 pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphorePermit) {
     // `attempt` below is this claim's fencing token (`claims`), not the job's attempt count.
     let (id, attempt) = (job.id, job.claim);
-    tracing::info!(job = id, attempt, "job started");
+    tracing::info!(job = id, uid = %job.uid, attempt, "job started");
     let cancel = Arc::new(AtomicBool::new(job.cancel_requested));
     ctx.queue.lock().insert(id, cancel.clone());
     let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
@@ -35,12 +35,16 @@ pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphoreP
         progress.clone(),
     ));
 
-    let ended = match load_inputs(&ctx, &job).await {
-        Ok(inputs) => {
-            let limit = ctx.time_limit;
-            solve(id, job.request.clone(), inputs, cancel, progress, limit).await
+    let limit = ctx.time_limit;
+    let ended = match job.kind {
+        JobKind::Plan => {
+            let (request, robot) = (job.request.clone(), job.robot.clone());
+            plan(id, request, robot, cancel, progress, limit).await
         }
-        Err(msg) => Ended::Failed(msg),
+        JobKind::Calibrate => match load_inputs(&ctx, &job).await {
+            Ok(inputs) => solve(id, job.request.clone(), inputs, cancel, progress, limit).await,
+            Err(msg) => Ended::Failed(msg),
+        },
     };
     beat.abort();
     ctx.queue.lock().remove(&id);
@@ -62,12 +66,15 @@ struct Inputs {
 async fn load_csv(ctx: &Ctx, id: i64) -> Result<Source, String> {
     db::datasets::source(&ctx.pool, id)
         .await
-        .map_err(|e| format!("reading dataset {id}: {e}"))?
-        .ok_or_else(|| format!("dataset {id} no longer exists"))
+        .map_err(|e| format!("reading the dataset: {e}"))?
+        .ok_or_else(|| "the dataset no longer exists".to_string())
 }
 
 async fn load_inputs(ctx: &Ctx, job: &db::jobs::Claimed) -> Result<Inputs, String> {
-    let csv = load_csv(ctx, job.dataset_id).await?;
+    let dataset = job
+        .dataset_id
+        .ok_or("this calibration job names no dataset")?;
+    let csv = load_csv(ctx, dataset).await?;
     let validation_csv = match job.validation_dataset_id {
         Some(id) => Some(load_csv(ctx, id).await?),
         None => None,
@@ -123,6 +130,60 @@ async fn solve(
         Ok(Err(e)) => Ended::Failed(e.to_string()),
         Err(e) => Ended::Failed(panic_message(e)),
     }
+}
+
+/// A plan job: `POST /api/plans` too large to answer at once. It stops on a cancel (handed back
+/// or cancelled, as a calibration) and at the time limit (failed, saying so).
+async fn plan(
+    job: i64,
+    request: String,
+    robot: String,
+    cancel: Arc<AtomicBool>,
+    progress: Arc<AtomicU64>,
+    time_limit: Option<Duration>,
+) -> Ended {
+    let work = move || -> Ended {
+        let req: crate::planning::PlanRequest = match serde_json::from_str(&request) {
+            Ok(r) => r,
+            Err(e) => return Ended::Failed(format!("the stored plan request: {e}")),
+        };
+        let robot = match serde_json::from_str::<RobotSpec>(&robot)
+            .map_err(|e| format!("stored robot is unreadable: {e}"))
+            .and_then(|s| s.to_robot().map_err(|e| e.to_string()))
+        {
+            Ok(r) => r,
+            Err(e) => return Ended::Failed(e),
+        };
+        let prepared = match crate::planning::prepare(&req, &robot) {
+            Ok(p) => p,
+            Err(e) => return Ended::Failed(e),
+        };
+        let started = std::time::Instant::now();
+        let out_of_time = || time_limit.is_some_and(|t| started.elapsed() > t);
+        let stop = || cancel.load(Ordering::Relaxed) || out_of_time();
+        let report = |p: f64| progress.store(p.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
+        let watch = crate::calib::plan::Watch {
+            stop: &stop,
+            progress: &report,
+        };
+        match crate::planning::execute_watched(&prepared, &robot, &watch) {
+            Ok(doc) => match serde_json::to_string(&crate::planning::PlanResponse::new(doc)) {
+                Ok(s) => Ended::Done(s),
+                Err(e) => Ended::Failed(format!("the plan could not be serialised: {e}")),
+            },
+            Err(e) if e == crate::calib::plan::STOPPED && cancel.load(Ordering::Relaxed) => {
+                Ended::Stopped
+            }
+            Err(e) if e == crate::calib::plan::STOPPED => Ended::Failed(format!(
+                "time limit: the plan ran longer than {} s (--max-job-secs) and was stopped; plan fewer points or candidates",
+                time_limit.map_or(0.0, |d| d.as_secs_f64())
+            )),
+            Err(e) => Ended::Failed(e),
+        }
+    };
+    let task = tokio::task::spawn_blocking(move || on_compute_pool(job, work));
+    task.await
+        .unwrap_or_else(|e| Ended::Failed(panic_message(e)))
 }
 
 /// Runs `work` on a pool of its own (see `job_pool`) and waits for it; a panic there is re-raised

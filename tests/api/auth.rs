@@ -16,7 +16,7 @@ struct Accounts {
     admin: String,
 }
 
-async fn add_user(app: &TestApp, token: &str, name: &str, role: &str) -> String {
+pub(crate) async fn add_user(app: &TestApp, token: &str, name: &str, role: &str) -> String {
     let resp = app
         .client
         .post(app.url("/api/users"))
@@ -89,7 +89,7 @@ enum Fresh {
 }
 
 /// A Stage 2 job by `token`'s caller, run to success.
-async fn finished_job(app: &TestApp, ds: i64, token: &str) -> i64 {
+async fn finished_job(app: &TestApp, ds: &str, token: &str) -> String {
     let body = job(ds, json!({ "stage": "identify" }));
     let r = call(
         app,
@@ -100,8 +100,11 @@ async fn finished_job(app: &TestApp, ds: i64, token: &str) -> i64 {
     )
     .await;
     assert_eq!(r.status(), 202);
-    let id = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
-    let done = app.wait_finished_as(id, token).await;
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_owned();
+    let done = app.wait_finished_as(&id, token).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     id
 }
@@ -134,10 +137,13 @@ async fn every_route_answers_each_caller_as_the_access_table_says() {
         )
         .await;
         assert_eq!(r.status(), 201);
-        r.json::<Value>().await.unwrap()["id"].as_i64().unwrap()
+        r.json::<Value>().await.unwrap()["id"]
+            .as_str()
+            .unwrap()
+            .to_owned()
     };
     let jid = {
-        let body = job(ds, json!({}));
+        let body = job(&ds, json!({}));
         let r = call(
             app,
             Some(&acc.op),
@@ -147,9 +153,12 @@ async fn every_route_answers_each_caller_as_the_access_table_says() {
         )
         .await;
         assert_eq!(r.status(), 202);
-        let id = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+        let id = r.json::<Value>().await.unwrap()["id"]
+            .as_str()
+            .unwrap()
+            .to_owned();
         assert_eq!(
-            app.wait_finished_as(id, &acc.op).await["status"],
+            app.wait_finished_as(&id, &acc.op).await["status"],
             "succeeded"
         );
         id
@@ -393,12 +402,13 @@ async fn every_route_answers_each_caller_as_the_access_table_says() {
                         &Body::Csv(csv_3d(30)),
                     )
                     .await;
-                    let id = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+                    let id = r.json::<Value>().await.unwrap()["id"]
+                        .as_str()
+                        .unwrap()
+                        .to_owned();
                     path.replace("{}", &id.to_string())
                 }
-                Fresh::FinishedJob => {
-                    path.replace("{}", &finished_job(app, ds, &acc.op).await.to_string())
-                }
+                Fresh::FinishedJob => path.replace("{}", &finished_job(app, &ds, &acc.op).await),
                 Fresh::Robot => {
                     let name = format!("arm{serial}");
                     let r = call(
@@ -619,13 +629,13 @@ async fn lists_show_and_filter_the_owner() {
         1,
         "owner filters ignore case"
     );
-    let ds = olga[0]["id"].as_i64().unwrap();
+    let ds = olga[0]["id"].as_str().unwrap().to_owned();
     let r = call(
         app,
         Some(&acc.op2),
         Method::POST,
         "/api/jobs",
-        &Body::Json(job(ds, json!({}))),
+        &Body::Json(job(&ds, json!({}))),
     )
     .await;
     assert_eq!(r.status(), 202);
@@ -672,7 +682,10 @@ async fn the_audit_log_records_allowed_and_refused_writes_and_cannot_be_changed(
     )
     .await;
     assert_eq!(r.status(), 201);
-    let ds = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    let ds = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_owned();
     let r = call(
         app,
         Some(&acc.viewer),

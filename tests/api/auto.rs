@@ -7,8 +7,8 @@ use serde_json::json;
 async fn auto_job_lists_its_candidates_and_the_choice() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_3d(40)).await;
-    let jid = app.submit(job(id, json!({ "model": "auto" }))).await;
-    let done = app.wait_finished(jid).await;
+    let jid = app.submit(job(&id, json!({ "model": "auto" }))).await;
+    let done = app.wait_finished(&jid).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     let r = &done["result"];
     assert_eq!(r["model"], "auto");
@@ -49,24 +49,24 @@ async fn positions_objective_and_refusals() {
     let id = app.dataset(&csv_3d(40)).await;
     let jid = app
         .submit(job(
-            id,
+            &id,
             json!({ "objective": "positions", "calibrate_tool": true }),
         ))
         .await;
-    let done = app.wait_finished(jid).await;
+    let done = app.wait_finished(&jid).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     assert_eq!(done["result"]["objective"], "positions");
     assert!(done["result"]["rms_after_mm"].as_f64().unwrap() < 1e-3);
     let before = app.job_count().await;
     let resp = app
-        .post_json("/api/jobs", &job(id, json!({ "objective": "angles" })))
+        .post_json("/api/jobs", &job(&id, json!({ "objective": "angles" })))
         .await;
     assert_eq!(resp.status(), 422);
     assert!(error_of(resp).await.contains("unknown objective 'angles'"));
     let resp = app
         .post_json(
             "/api/jobs",
-            &job(id, json!({ "model": "auto", "stage": "assess" })),
+            &job(&id, json!({ "model": "auto", "stage": "assess" })),
         )
         .await;
     assert_eq!(resp.status(), 422);

@@ -56,7 +56,7 @@ async fn a_job_above_the_cost_limit_is_refused_with_the_cheaper_ways_and_each_of
     let csv = csv_3d(1500);
     let id = app.dataset(&csv).await;
     let heavy = json!({ "stage": "assess", "objective": "distances", "starts": 50 });
-    let resp = app.post_json("/api/jobs", &job(id, heavy.clone())).await;
+    let resp = app.post_json("/api/jobs", &job(&id, heavy.clone())).await;
     assert_eq!(resp.status(), 422);
     let msg = error_of(resp).await;
     assert!(
@@ -77,16 +77,16 @@ async fn a_job_above_the_cost_limit_is_refused_with_the_cheaper_ways_and_each_of
     // Each way the message names is accepted.
     let mut fewer_starts = heavy.clone();
     fewer_starts["starts"] = json!(starts);
-    app.submit(job(id, fewer_starts)).await;
+    app.submit(job(&id, fewer_starts)).await;
     let mut positions = heavy.clone();
     positions["objective"] = json!("positions");
-    app.submit(job(id, positions)).await;
+    app.submit(job(&id, positions)).await;
     let smaller = app.dataset(&csv_3d(points)).await;
-    app.submit(job(smaller, heavy.clone())).await;
+    app.submit(job(&smaller, heavy.clone())).await;
     // ...and one step past the suggested starts is not.
     let mut more = heavy;
     more["starts"] = json!(starts + 1);
-    let resp = app.post_json("/api/jobs", &job(id, more)).await;
+    let resp = app.post_json("/api/jobs", &job(&id, more)).await;
     assert_eq!(resp.status(), 422);
     assert_eq!(app.job_count().await, 3);
 }
@@ -145,11 +145,11 @@ async fn a_job_past_max_job_secs_fails_with_time_limit_and_its_worker_takes_the_
     })
     .await;
     let heavy = app.dataset(&heavy_csv()).await;
-    let slow = app.submit(heavy_job(heavy)).await;
+    let slow = app.submit(heavy_job(&heavy)).await;
     let small = app.dataset(&csv_3d(40)).await;
-    let next = app.submit(job(small, json!({}))).await;
+    let next = app.submit(job(&small, json!({}))).await;
     let started = Instant::now();
-    let done = app.wait_finished(slow).await;
+    let done = app.wait_finished(&slow).await;
     assert_eq!(done["status"], "failed", "{done}");
     let err = done["error"].as_str().unwrap();
     assert!(
@@ -158,7 +158,7 @@ async fn a_job_past_max_job_secs_fails_with_time_limit_and_its_worker_takes_the_
     );
     assert!(done["result"].is_null());
     // The one worker is free again: the queued job runs to its end.
-    let after = app.wait_finished(next).await;
+    let after = app.wait_finished(&next).await;
     assert_eq!(after["status"], "succeeded", "{after}");
     assert!(
         started.elapsed() < Duration::from_secs(20),
@@ -172,11 +172,11 @@ async fn a_job_past_max_job_secs_fails_with_time_limit_and_its_worker_takes_the_
 async fn cancel_running(csv: &str, body: Value, after_progress: bool) -> Duration {
     let app = spawn_app().await;
     let id = app.dataset(csv).await;
-    let jid = app.submit(job(id, body)).await;
+    let jid = app.submit(job(&id, body)).await;
     if after_progress {
-        app.wait_progress(jid).await;
+        app.wait_progress(&jid).await;
     } else {
-        app.wait_status(jid, "running").await;
+        app.wait_status(&jid, "running").await;
         tokio::time::sleep(Duration::from_millis(300)).await;
     }
     let t = Instant::now();
@@ -184,7 +184,7 @@ async fn cancel_running(csv: &str, body: Value, after_progress: bool) -> Duratio
         .post_json(&format!("/api/jobs/{jid}/cancel"), &json!({}))
         .await;
     assert_eq!(resp.status(), 200);
-    let done = app.wait_finished(jid).await;
+    let done = app.wait_finished(&jid).await;
     assert_eq!(done["status"], "cancelled", "{done}");
     t.elapsed()
 }

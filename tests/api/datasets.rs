@@ -1,5 +1,6 @@
 use crate::helpers::{
-    csv_1d, csv_3d, error_of, file_part, heavy_csv, heavy_job, spawn_app, spawn_app_with, with_cell,
+    csv_1d, csv_3d, error_of, file_part, heavy_csv, heavy_job, id_of, spawn_app, spawn_app_with,
+    with_cell,
 };
 use serde_json::{Value, json};
 
@@ -10,7 +11,7 @@ async fn upload_of_a_3d_csv_body_returns_201_with_its_summary() {
     assert_eq!(resp.status(), 201);
     let loc = resp.headers()["location"].to_str().unwrap().to_owned();
     let body: Value = resp.json().await.unwrap();
-    assert_eq!(loc, format!("/api/datasets/{}", body["id"]));
+    assert_eq!(loc, format!("/api/datasets/{}", id_of(&body)));
     assert_eq!(body["name"], "test");
     assert_eq!(body["kind"], "3d");
     assert_eq!(body["points"], 30);
@@ -32,7 +33,7 @@ async fn upload_as_multipart_keeps_the_name_and_the_exact_bytes() {
     assert_eq!(body["name"], "cell 4 encoder");
     assert_eq!(body["kind"], "1d");
     let bytes = app
-        .get(&format!("/api/datasets/{}/csv", body["id"]))
+        .get(&format!("/api/datasets/{}/csv", id_of(&body)))
         .await
         .text()
         .await
@@ -160,13 +161,13 @@ async fn datasets_are_listed_newest_first_and_can_be_deleted() {
     let a = app.dataset(&csv_3d(10)).await;
     let b = app.dataset(&csv_1d(10)).await;
     let list = app.get_json("/api/datasets").await;
-    let ids: Vec<i64> = list
+    let ids: Vec<String> = list
         .as_array()
         .unwrap()
         .iter()
-        .map(|d| d["id"].as_i64().unwrap())
+        .map(|d| d["id"].as_str().unwrap().to_owned())
         .collect();
-    assert_eq!(ids, vec![b, a]);
+    assert_eq!(ids, vec![b.clone(), a.clone()]);
     assert_eq!(
         app.delete(&format!("/api/datasets/{a}")).await.status(),
         204
@@ -178,13 +179,13 @@ async fn datasets_are_listed_newest_first_and_can_be_deleted() {
 async fn a_dataset_used_by_a_running_job_cannot_be_deleted_until_it_ends() {
     let app = spawn_app().await;
     let id = app.dataset(&heavy_csv()).await;
-    let job_id = app.submit(heavy_job(id)).await;
+    let job_id = app.submit(heavy_job(&id)).await;
     let resp = app.delete(&format!("/api/datasets/{id}")).await;
     assert_eq!(resp.status(), 409);
     assert!(error_of(resp).await.contains("cancel"));
     app.post_json(&format!("/api/jobs/{job_id}/cancel"), &json!({}))
         .await;
-    app.wait_finished(job_id).await;
+    app.wait_finished(&job_id).await;
     assert_eq!(
         app.delete(&format!("/api/datasets/{id}")).await.status(),
         204

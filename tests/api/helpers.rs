@@ -104,21 +104,19 @@ impl TestApp {
     }
 
     /// Uploads a CSV that must be accepted; returns its id.
-    pub async fn dataset(&self, csv: &str) -> i64 {
+    pub async fn dataset(&self, csv: &str) -> String {
         let resp = self.upload_csv(csv).await;
         assert_eq!(resp.status(), 201);
-        resp.json::<Value>().await.unwrap()["id"].as_i64().unwrap()
+        id_of(&resp.json::<Value>().await.unwrap())
     }
 
     /// Submits a job that must be accepted; returns its id.
-    pub async fn submit(&self, body: Value) -> i64 {
+    pub async fn submit(&self, body: Value) -> String {
         let resp = self.post_json("/api/jobs", &body).await;
         let status = resp.status();
         let text = resp.text().await.unwrap();
         assert_eq!(status, 202, "submit failed: {text}");
-        serde_json::from_str::<Value>(&text).unwrap()["id"]
-            .as_i64()
-            .unwrap()
+        id_of(&serde_json::from_str::<Value>(&text).unwrap())
     }
 
     pub async fn dataset_count(&self) -> usize {
@@ -134,7 +132,7 @@ impl TestApp {
     }
 
     /// Polls a job until it has finished (gives up after many polls, without timing anything).
-    pub async fn wait_finished(&self, id: i64) -> Value {
+    pub async fn wait_finished(&self, id: impl std::fmt::Display) -> Value {
         for _ in 0..6000 {
             let job = self.get_json(&format!("/api/jobs/{id}")).await;
             if !matches!(job["status"].as_str(), Some("queued" | "running")) {
@@ -146,7 +144,7 @@ impl TestApp {
     }
 
     /// `wait_finished` with another caller's token.
-    pub async fn wait_finished_as(&self, id: i64, token: &str) -> Value {
+    pub async fn wait_finished_as(&self, id: impl std::fmt::Display, token: &str) -> Value {
         for _ in 0..6000 {
             let resp = self
                 .client
@@ -166,7 +164,7 @@ impl TestApp {
     }
 
     /// Polls a running job until its progress is above zero.
-    pub async fn wait_progress(&self, id: i64) -> Value {
+    pub async fn wait_progress(&self, id: impl std::fmt::Display) -> Value {
         for _ in 0..6000 {
             let job = self.get_json(&format!("/api/jobs/{id}")).await;
             assert!(
@@ -181,7 +179,7 @@ impl TestApp {
         panic!("job {id} never advanced");
     }
 
-    pub async fn wait_status(&self, id: i64, status: &str) -> Value {
+    pub async fn wait_status(&self, id: impl std::fmt::Display, status: &str) -> Value {
         for _ in 0..6000 {
             let job = self.get_json(&format!("/api/jobs/{id}")).await;
             if job["status"] == status {
@@ -191,6 +189,15 @@ impl TestApp {
         }
         panic!("job {id} never reached {status}");
     }
+}
+
+/// The public id (a UUID) of a created dataset or job, from its body.
+pub fn id_of(body: &Value) -> String {
+    let id = body["id"]
+        .as_str()
+        .unwrap_or_else(|| panic!("no id in {body}"));
+    assert!(uuid::Uuid::parse_str(id).is_ok(), "id {id} is not a UUID");
+    id.to_owned()
 }
 
 pub async fn error_of(resp: Response) -> String {
@@ -257,11 +264,12 @@ pub fn heavy_csv() -> String {
 }
 
 /// A Stage 1 job that runs until cancelled (in any test's lifetime).
-pub fn heavy_job(dataset_id: i64) -> Value {
+pub fn heavy_job(dataset_id: impl std::fmt::Display) -> Value {
     job(dataset_id, json!({ "stage": "assess", "starts": 1000 }))
 }
 
-pub fn job(dataset_id: i64, extra: Value) -> Value {
+pub fn job(dataset_id: impl std::fmt::Display, extra: Value) -> Value {
+    let dataset_id = dataset_id.to_string();
     let mut body = json!({ "dataset_id": dataset_id, "robot": "HP20D", "model": "dh-" });
     for (k, v) in extra.as_object().unwrap() {
         body[k] = v.clone();

@@ -1,5 +1,5 @@
 use crate::helpers::{
-    TestApp, csv_1d, csv_3d, error_of, heavy_csv, heavy_job, job, spawn_app, spawn_app_with,
+    TestApp, csv_1d, csv_3d, error_of, heavy_csv, heavy_job, id_of, job, spawn_app, spawn_app_with,
 };
 use kincal::calib::robots::find_preset;
 use kincal::dataset::parse_csv;
@@ -27,13 +27,15 @@ fn expected_result(request: &Value, csv: &str) -> Value {
 
 async fn full_flow(app: &TestApp, csv: &str, extra: Value) {
     let id = app.dataset(csv).await;
-    let resp = app.post_json("/api/jobs", &job(id, extra)).await;
+    let resp = app.post_json("/api/jobs", &job(&id, extra)).await;
     assert_eq!(resp.status(), 202);
     let loc = resp.headers()["location"].to_str().unwrap().to_owned();
     let body: Value = resp.json().await.unwrap();
     assert_eq!(body["status"], "queued");
-    assert_eq!(loc, format!("/api/jobs/{}", body["id"]));
-    let done = app.wait_finished(body["id"].as_i64().unwrap()).await;
+    assert_eq!(loc, format!("/api/jobs/{}", id_of(&body)));
+    let done = app
+        .wait_finished(body["id"].as_str().unwrap().to_owned())
+        .await;
     assert_eq!(done["status"], "succeeded", "{done}");
     assert_eq!(done["progress"], 1.0);
     assert_eq!(done["attempt"], 1);
@@ -151,21 +153,32 @@ async fn submit_returns_422_for_an_unknown_parameter() {
 async fn submit_returns_422_for_too_few_points() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_3d(8)).await;
-    assert_job_refused(&app, job(id, json!({})), 422, "points").await;
+    assert_job_refused(&app, job(&id, json!({})), 422, "points").await;
 }
 
 #[tokio::test]
 async fn submit_returns_422_naming_an_unknown_field() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_3d(30)).await;
-    assert_job_refused(&app, job(id, json!({ "colour": "red" })), 422, "colour").await;
+    assert_job_refused(&app, job(&id, json!({ "colour": "red" })), 422, "colour").await;
 }
 
 #[tokio::test]
 async fn submit_returns_422_for_a_missing_or_unknown_dataset() {
     let app = spawn_app().await;
     assert_job_refused(&app, json!({ "robot": "HP20D" }), 422, "dataset_id").await;
-    assert_job_refused(&app, job(41, json!({})), 422, "no dataset with id 41").await;
+    let unknown = "0190f3a0-0000-7000-8000-000000000041";
+    let needle = format!("dataset_id: no dataset with id {unknown}");
+    assert_job_refused(&app, job(unknown, json!({})), 422, &needle).await;
+    // Row ids are internal: an integer names no dataset.
+    let body = json!({ "dataset_id": 41, "robot": "HP20D" });
+    assert_job_refused(
+        &app,
+        body,
+        422,
+        "the UUID string POST /api/datasets returned",
+    )
+    .await;
     assert_job_refused(
         &app,
         job(-1, json!({ "dataset_id": "x" })),
@@ -198,7 +211,7 @@ async fn submit_returns_400_for_malformed_json_and_415_without_json_type() {
 async fn submit_returns_429_when_the_queue_is_full() {
     let app = spawn_app_with(|a| a.max_queued = 0).await;
     let id = app.dataset(&csv_3d(30)).await;
-    assert_job_refused(&app, job(id, json!({})), 429, "queue is full").await;
+    assert_job_refused(&app, job(&id, json!({})), 429, "queue is full").await;
 }
 
 #[tokio::test]
@@ -218,8 +231,8 @@ async fn unknown_job_ids_return_404() {
 async fn cancel_stops_a_running_stage_1_job() {
     let app = spawn_app().await;
     let id = app.dataset(&heavy_csv()).await;
-    let job_id = app.submit(heavy_job(id)).await;
-    app.wait_status(job_id, "running").await;
+    let job_id = app.submit(heavy_job(&id)).await;
+    app.wait_status(&job_id, "running").await;
     let resp = app
         .post_json(&format!("/api/jobs/{job_id}/cancel"), &json!({}))
         .await;
@@ -227,7 +240,7 @@ async fn cancel_stops_a_running_stage_1_job() {
     // A poll right after the cancel sees it (no view read before it is served).
     let polled = app.get_json(&format!("/api/jobs/{job_id}")).await;
     assert_eq!(polled["cancel_requested"], true, "{polled}");
-    let done = app.wait_finished(job_id).await;
+    let done = app.wait_finished(&job_id).await;
     assert_eq!(done["status"], "cancelled");
     assert!(done["result"].is_null());
     let resp = app
@@ -240,12 +253,12 @@ async fn cancel_stops_a_running_stage_1_job() {
 async fn two_stage_1_jobs_run_side_by_side_and_each_cancels_on_its_own() {
     let app = spawn_app().await; // two workers
     let id = app.dataset(&heavy_csv()).await;
-    let a = app.submit(heavy_job(id)).await;
-    app.wait_progress(a).await;
+    let a = app.submit(heavy_job(&id)).await;
+    app.wait_progress(&a).await;
     // The second starts while the first is in full swing; both advance at once, neither waits
     // for the other to run out of work.
-    let b = app.submit(heavy_job(id)).await;
-    app.wait_status(b, "running").await;
+    let b = app.submit(heavy_job(&id)).await;
+    app.wait_status(&b, "running").await;
     let mut both_advanced = false;
     for _ in 0..3000 {
         let (ja, jb) = (
@@ -268,41 +281,41 @@ async fn two_stage_1_jobs_run_side_by_side_and_each_cancels_on_its_own() {
     // Cancelling the later one stops it while the first keeps running.
     app.post_json(&format!("/api/jobs/{b}/cancel"), &json!({}))
         .await;
-    assert_eq!(app.wait_finished(b).await["status"], "cancelled");
+    assert_eq!(app.wait_finished(&b).await["status"], "cancelled");
     assert_eq!(
         app.get_json(&format!("/api/jobs/{a}")).await["status"],
         "running"
     );
     app.post_json(&format!("/api/jobs/{a}/cancel"), &json!({}))
         .await;
-    assert_eq!(app.wait_finished(a).await["status"], "cancelled");
+    assert_eq!(app.wait_finished(&a).await["status"], "cancelled");
 }
 
 #[tokio::test]
 async fn jobs_are_listed_newest_first_and_filtered_by_status() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_3d(30)).await;
-    let a = app.submit(job(id, json!({}))).await;
-    app.wait_finished(a).await;
+    let a = app.submit(job(&id, json!({}))).await;
+    app.wait_finished(&a).await;
     let heavy = app.dataset(&heavy_csv()).await;
-    let b = app.submit(heavy_job(heavy)).await;
-    app.wait_status(b, "running").await;
+    let b = app.submit(heavy_job(&heavy)).await;
+    app.wait_status(&b, "running").await;
     let all = app.get_json("/api/jobs").await;
-    let ids: Vec<i64> = all
+    let ids: Vec<String> = all
         .as_array()
         .unwrap()
         .iter()
-        .map(|j| j["id"].as_i64().unwrap())
+        .map(|j| j["id"].as_str().unwrap().to_owned())
         .collect();
-    assert_eq!(ids, vec![b, a]);
+    assert_eq!(ids, vec![b.clone(), a.clone()]);
     let ok = app.get_json("/api/jobs?status=succeeded").await;
     assert_eq!(ok.as_array().unwrap().len(), 1);
-    assert_eq!(ok[0]["id"], a);
+    assert_eq!(ok[0]["id"], a.as_str());
     assert_eq!(app.get("/api/jobs?status=bogus").await.status(), 400);
     assert_eq!(app.delete(&format!("/api/jobs/{b}")).await.status(), 409);
     app.post_json(&format!("/api/jobs/{b}/cancel"), &json!({}))
         .await;
-    app.wait_finished(b).await;
+    app.wait_finished(&b).await;
     assert_eq!(app.delete(&format!("/api/jobs/{a}")).await.status(), 204);
     assert_eq!(app.job_count().await, 1);
 }
@@ -315,7 +328,7 @@ async fn a_job_can_name_a_robot_object_instead_of_a_preset() {
     let job_id = app
         .submit(json!({ "dataset_id": id, "robot": spec, "model": "dh-" }))
         .await;
-    assert_eq!(app.wait_finished(job_id).await["status"], "succeeded");
+    assert_eq!(app.wait_finished(&job_id).await["status"], "succeeded");
 }
 
 #[tokio::test]
@@ -327,22 +340,24 @@ async fn a_validation_dataset_is_checked_at_submission_and_reported_in_the_resul
     // A validation set of the other kind is judged too: the calibrated geometry is what is
     // validated (radii with the encoder located anew). A Stage 1 job takes none at all.
     let id = app
-        .submit(job(cal, json!({ "validation_dataset_id": one_d })))
+        .submit(job(&cal, json!({ "validation_dataset_id": one_d })))
         .await;
-    let done = app.wait_finished(id).await;
+    let done = app.wait_finished(&id).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     assert_eq!(done["result"]["validation"]["kind"], "1d");
     let body = job(
-        cal,
+        &cal,
         json!({ "validation_dataset_id": val, "stage": "assess", "starts": 4 }),
     );
     assert_job_refused(&app, body, 422, "validation").await;
-    let body = job(cal, json!({ "validation_dataset_id": 77 }));
-    assert_job_refused(&app, body, 422, "no dataset with id 77").await;
+    let unknown = "0190f3a0-0000-7000-8000-000000000077";
+    let body = job(&cal, json!({ "validation_dataset_id": unknown }));
+    let needle = format!("validation_dataset_id: no dataset with id {unknown}");
+    assert_job_refused(&app, body, 422, &needle).await;
     let id = app
-        .submit(job(cal, json!({ "validation_dataset_id": val })))
+        .submit(job(&cal, json!({ "validation_dataset_id": val })))
         .await;
-    let done = app.wait_finished(id).await;
+    let done = app.wait_finished(&id).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     assert_eq!(done["validation_dataset_id"], val);
     assert!(done["result"]["validation"].is_object());

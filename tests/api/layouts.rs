@@ -1,6 +1,6 @@
 //! Uploads of files in other layouts: units, delimiters, headerless columns, pairs of files.
 
-use crate::helpers::{TestApp, error_of, file_part, job, spawn_app};
+use crate::helpers::{TestApp, error_of, file_part, id_of, job, spawn_app};
 use serde_json::{Value, json};
 
 const REAL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/real");
@@ -29,12 +29,12 @@ async fn upload(app: &TestApp, query: &str, body: &str) -> reqwest::Response {
     .await
 }
 
-async fn robot_job(app: &TestApp, dataset: i64) -> Value {
+async fn robot_job(app: &TestApp, dataset: &str) -> Value {
     let robot: Value = serde_json::from_str(&real("meca500-faro-2023-06/robot.json")).unwrap();
     let id = app
         .submit(job(dataset, json!({"robot": robot, "model": "dh-"})))
         .await;
-    let done = app.wait_finished(id).await;
+    let done = app.wait_finished(&id).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     done
 }
@@ -55,7 +55,7 @@ async fn a_raw_file_in_metres_without_a_header_is_stored_with_what_it_was_conver
     assert_eq!(d["paired"], false);
     // The stored file reads back converted, in kincal's own format.
     let csv = app
-        .get(&format!("/api/datasets/{}/csv", d["id"]))
+        .get(&format!("/api/datasets/{}/csv", id_of(&d)))
         .await
         .text()
         .await
@@ -76,8 +76,8 @@ async fn a_raw_file_in_metres_without_a_header_is_stored_with_what_it_was_conver
     let plain = app.get_json(&format!("/api/datasets/{back}")).await;
     assert_eq!(plain["converted_from"], Value::Null);
     let (a, b) = (
-        robot_job(&app, d["id"].as_i64().unwrap()).await,
-        robot_job(&app, back).await,
+        robot_job(&app, d["id"].as_str().unwrap()).await,
+        robot_job(&app, &back).await,
     );
     assert_eq!(a["result"]["parameters"], b["result"]["parameters"]);
     assert_eq!(a["result"]["points"], 276);
@@ -110,7 +110,7 @@ async fn a_joints_file_and_a_positions_file_upload_as_one_dataset() {
     );
     assert_eq!(d["name"], "joints.txt");
     let csv = app
-        .get(&format!("/api/datasets/{}/csv", d["id"]))
+        .get(&format!("/api/datasets/{}/csv", id_of(&d)))
         .await
         .text()
         .await
@@ -225,9 +225,9 @@ async fn a_job_validated_on_a_file_with_a_test_column_reports_each_test() {
     }
     let val = app.dataset(&tagged).await;
     let id = app
-        .submit(job(data, json!({"validation_dataset_id": val})))
+        .submit(job(&data, json!({"validation_dataset_id": val})))
         .await;
-    let done = app.wait_finished(id).await;
+    let done = app.wait_finished(&id).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     let t = done["result"]["validation"]["per_test"]
         .as_array()
@@ -268,7 +268,7 @@ async fn a_joints_file_with_one_positions_file_per_reflector_calibrates_every_ta
     assert_eq!(resp.status(), 201);
     let d: Value = resp.json().await.unwrap();
     assert_eq!(d["points"], 3000);
-    let id = d["id"].as_i64().unwrap();
+    let id = d["id"].as_str().unwrap().to_owned();
     // Stored as sent; read back in kincal's format, pose by pose with a target column.
     let csv = app
         .get(&format!("/api/datasets/{id}/csv"))
@@ -284,11 +284,11 @@ async fn a_joints_file_with_one_positions_file_per_reflector_calibrates_every_ta
     let robot: Value = serde_json::from_str(&real("abb-irb120-faro/robot_smr1.json")).unwrap();
     let jid = app
         .submit(job(
-            id,
+            &id,
             json!({"robot": robot, "model": "dh-", "calibrate_tool": true, "objective": "positions"}),
         ))
         .await;
-    let done = app.wait_finished(jid).await;
+    let done = app.wait_finished(&jid).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     let r = &done["result"];
     let names: Vec<&str> = r["parameters"]
@@ -324,7 +324,7 @@ async fn a_joints_file_with_one_positions_file_per_reflector_calibrates_every_ta
         .post_json(
             "/api/jobs",
             &job(
-                id,
+                &id,
                 json!({"robot": robot, "model": null, "params": ["a2", "tool4_x"]}),
             ),
         )

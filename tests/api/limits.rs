@@ -171,14 +171,14 @@ async fn oversize_fields_and_bodies_are_refused_and_nothing_is_stored() {
     // The 1.5 MB robot name of the review: beyond the JSON body cap.
     let huge = "x".repeat(1_500_000);
     let resp = app
-        .post_json("/api/jobs", &job(ds, json!({ "robot": huge })))
+        .post_json("/api/jobs", &job(&ds, json!({ "robot": huge })))
         .await;
     assert_eq!(resp.status(), 413);
     assert!(error_of(resp).await.contains("--json-limit"));
     // Under the body cap, the field cap names the field and the limit.
     let long = format!("HP20D{}", "x".repeat(100_000));
     let resp = app
-        .post_json("/api/jobs", &job(ds, json!({ "robot": long })))
+        .post_json("/api/jobs", &job(&ds, json!({ "robot": long })))
         .await;
     assert_eq!(resp.status(), 422);
     let msg = error_of(resp).await;
@@ -189,7 +189,7 @@ async fn oversize_fields_and_bodies_are_refused_and_nothing_is_stored() {
         msg.len()
     );
     let resp = app
-        .post_json("/api/jobs", &job(ds, json!({ "model": "d".repeat(5000) })))
+        .post_json("/api/jobs", &job(&ds, json!({ "model": "d".repeat(5000) })))
         .await;
     assert_eq!(resp.status(), 422);
     assert!(error_of(resp).await.starts_with("model:"));
@@ -205,7 +205,7 @@ async fn oversize_fields_and_bodies_are_refused_and_nothing_is_stored() {
     );
     // Padding is accepted but not stored: the request is kept normalised.
     let padded = format!("{}HP20D{}", " ".repeat(50_000), "\t".repeat(50_000));
-    let id = app.submit(job(ds, json!({ "robot": padded }))).await;
+    let id = app.submit(job(&ds, json!({ "robot": padded }))).await;
     let list = app.get_json("/api/jobs").await;
     let stored = &list.as_array().unwrap()[0]["request"];
     assert_eq!(stored["robot"], "HP20D", "{stored}");
@@ -236,7 +236,7 @@ async fn absurd_magnitudes_get_422_naming_the_field_and_the_limit() {
 
     let ds = app.dataset(&csv_3d(40)).await;
     let resp = app
-        .post_json("/api/jobs", &job(ds, json!({ "tool_bound": 1e300 })))
+        .post_json("/api/jobs", &job(&ds, json!({ "tool_bound": 1e300 })))
         .await;
     assert_eq!(resp.status(), 422);
     let msg = error_of(resp).await;
@@ -244,7 +244,7 @@ async fn absurd_magnitudes_get_422_naming_the_field_and_the_limit() {
     let resp = app
         .post_json(
             "/api/jobs",
-            &job(ds, json!({ "bound_overrides": { "a1": 1e200 } })),
+            &job(&ds, json!({ "bound_overrides": { "a1": 1e200 } })),
         )
         .await;
     assert_eq!(resp.status(), 422);
@@ -252,7 +252,7 @@ async fn absurd_magnitudes_get_422_naming_the_field_and_the_limit() {
     let mut robot = robot_named("inline");
     robot["joints"][2]["a"] = json!(-2e5);
     let resp = app
-        .post_json("/api/jobs", &job(ds, json!({ "robot": robot })))
+        .post_json("/api/jobs", &job(&ds, json!({ "robot": robot })))
         .await;
     assert_eq!(resp.status(), 422);
     assert!(error_of(resp).await.contains("joint 3 a"));
@@ -268,10 +268,12 @@ async fn absurd_magnitudes_get_422_naming_the_field_and_the_limit() {
     assert_eq!(app.dataset_count().await, 1);
 }
 
-async fn finished_stage2(app: &TestApp) -> i64 {
+async fn finished_stage2(app: &TestApp) -> String {
     let ds = app.dataset(&csv_3d(40)).await;
-    let id = app.submit(job(ds, json!({ "calibrate_tool": true }))).await;
-    let done = app.wait_finished(id).await;
+    let id = app
+        .submit(job(&ds, json!({ "calibrate_tool": true })))
+        .await;
+    let done = app.wait_finished(&id).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     id
 }
@@ -418,7 +420,7 @@ async fn lists_page_with_a_cursor_and_a_capped_page_size() {
         let items: Value = resp.json().await.unwrap();
         let items = items.as_array().unwrap();
         assert!(items.len() <= 2);
-        seen.extend(items.iter().map(|d| d["id"].as_i64().unwrap()));
+        seen.extend(items.iter().map(|d| d["id"].as_str().unwrap().to_owned()));
         match next {
             Some(c) => path = format!("/api/datasets?limit=2&cursor={c}"),
             None => break,
@@ -473,10 +475,10 @@ async fn lists_page_with_a_cursor_and_a_capped_page_size() {
     expected.extend(["arm a".to_string(), "arm b".to_string()]);
     assert_eq!(names, expected);
 
-    let ds = ids[0];
+    let ds = ids[0].clone();
     let mut jobs = Vec::new();
     for _ in 0..3 {
-        jobs.push(app.submit(job(ds, json!({}))).await);
+        jobs.push(app.submit(job(&ds, json!({}))).await);
     }
     let first = app.get("/api/jobs?limit=2").await;
     let cursor = first.headers()["next-cursor"].to_str().unwrap().to_owned();
@@ -484,12 +486,12 @@ async fn lists_page_with_a_cursor_and_a_capped_page_size() {
     let second = app.get(&format!("/api/jobs?limit=2&cursor={cursor}")).await;
     assert!(second.headers().get("next-cursor").is_none());
     let second: Value = second.json().await.unwrap();
-    let listed: Vec<i64> = first
+    let listed: Vec<String> = first
         .as_array()
         .unwrap()
         .iter()
         .chain(second.as_array().unwrap())
-        .map(|j| j["id"].as_i64().unwrap())
+        .map(|j| j["id"].as_str().unwrap().to_owned())
         .collect();
     jobs.reverse();
     assert_eq!(listed, jobs);

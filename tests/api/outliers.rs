@@ -23,7 +23,7 @@ async fn a_stage2_result_lists_the_suspected_row_by_its_file_line() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_with_a_bad_row()).await;
     let done = app
-        .wait_finished(app.submit(job(id, json!({}))).await)
+        .wait_finished(app.submit(job(&id, json!({}))).await)
         .await;
     assert_eq!(done["status"], "succeeded", "{done}");
     let r = &done["result"];
@@ -51,7 +51,7 @@ async fn drop_outliers_refits_without_them_and_keeps_the_first_fit() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_with_a_bad_row()).await;
     let done = app
-        .wait_finished(app.submit(job(id, json!({"drop_outliers": true}))).await)
+        .wait_finished(app.submit(job(&id, json!({"drop_outliers": true}))).await)
         .await;
     assert_eq!(done["status"], "succeeded", "{done}");
     let r = &done["result"];
@@ -74,14 +74,14 @@ async fn drop_outliers_must_be_a_boolean_and_needs_stage_2() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_3d(40)).await;
     let resp = app
-        .post_json("/api/jobs", &job(id, json!({"drop_outliers": "yes"})))
+        .post_json("/api/jobs", &job(&id, json!({"drop_outliers": "yes"})))
         .await;
     assert_eq!(resp.status(), 422);
     assert!(error_of(resp).await.contains("drop_outliers"));
     let resp = app
         .post_json(
             "/api/jobs",
-            &job(id, json!({"drop_outliers": true, "stage": "assess"})),
+            &job(&id, json!({"drop_outliers": true, "stage": "assess"})),
         )
         .await;
     assert_eq!(resp.status(), 422);

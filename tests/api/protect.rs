@@ -125,7 +125,7 @@ async fn the_servers_own_database_is_not_served_when_the_static_dir_holds_it() {
 async fn the_report_links_a_stylesheet_and_has_no_inline_style() {
     let app = spawn_app().await;
     let ds = app.dataset(&csv_3d(30)).await;
-    let id = app.submit(job(ds, json!({}))).await;
+    let id = app.submit(job(&ds, json!({}))).await;
     let url = app.url(&format!("/api/jobs/{id}/report"));
     let resp = app.get(&format!("/api/jobs/{id}/report")).await;
     assert_eq!(resp.status(), 200);
@@ -167,9 +167,7 @@ async fn a_dataset_csv_downloads_as_an_attachment_named_after_the_dataset() {
         )
         .await;
     assert_eq!(resp.status(), 201);
-    let id = resp.json::<serde_json::Value>().await.unwrap()["id"]
-        .as_i64()
-        .unwrap();
+    let id = crate::helpers::id_of(&resp.json::<serde_json::Value>().await.unwrap());
     let resp = app.get(&format!("/api/datasets/{id}/csv")).await;
     assert_eq!(resp.status(), 200);
     assert_protected(&resp, "the dataset CSV");
@@ -222,7 +220,7 @@ async fn a_write_from_another_sites_page_is_refused_with_403_and_nothing_stored(
         .client
         .post(app.url("/api/jobs"))
         .header("origin", "https://evil.example")
-        .json(&job(ds, json!({})))
+        .json(&job(&ds, json!({})))
         .send()
         .await
         .unwrap();

@@ -23,14 +23,15 @@ async fn pool_with_jobs(n: usize) -> (tempfile::TempDir, sqlx::SqlitePool, Vec<i
     let mut ids = Vec::new();
     for seed in 0..n {
         let new = db::jobs::NewJob {
-            dataset_id: ds.id,
+            kind: db::jobs::JobKind::Calibrate,
+            dataset_id: Some(ds.id),
             validation_dataset_id: None,
             request: "{}",
             robot: "{}",
             seed: seed as i64,
             owner: None,
         };
-        let db::jobs::Submitted::Queued(id) = db::jobs::insert(&pool, new, 10).await.unwrap()
+        let db::jobs::Submitted::Queued(id, _) = db::jobs::insert(&pool, new, 10).await.unwrap()
         else {
             panic!("not queued");
         };

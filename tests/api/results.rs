@@ -3,10 +3,12 @@
 use crate::helpers::{TestApp, csv_3d, error_of, job, spawn_app};
 use serde_json::{Value, json};
 
-async fn finished_stage2(app: &TestApp) -> (i64, i64) {
+async fn finished_stage2(app: &TestApp) -> (String, String) {
     let ds = app.dataset(&csv_3d(40)).await;
-    let id = app.submit(job(ds, json!({ "calibrate_tool": true }))).await;
-    let done = app.wait_finished(id).await;
+    let id = app
+        .submit(job(&ds, json!({ "calibrate_tool": true })))
+        .await;
+    let done = app.wait_finished(&id).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     (id, ds)
 }
@@ -92,11 +94,11 @@ async fn a_stage_one_job_has_a_report_but_no_export() {
     let ds = app.dataset(&csv_3d(40)).await;
     let id = app
         .submit(job(
-            ds,
+            &ds,
             json!({ "stage": "assess", "starts": 4, "seed": 1 }),
         ))
         .await;
-    app.wait_finished(id).await;
+    app.wait_finished(&id).await;
     let resp = app.get(&format!("/api/jobs/{id}/export")).await;
     assert_eq!(resp.status(), 409);
     assert!(error_of(resp).await.contains("Stage 1"));

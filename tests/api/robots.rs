@@ -44,7 +44,7 @@ async fn a_saved_robot_is_found_by_any_case_and_usable_in_jobs() {
     let job = app
         .submit(json!({ "dataset_id": id, "robot": "cell 7 arm", "model": "dh--" }))
         .await;
-    assert_eq!(app.wait_finished(job).await["status"], "succeeded");
+    assert_eq!(app.wait_finished(&job).await["status"], "succeeded");
 }
 
 #[tokio::test]

@@ -56,6 +56,17 @@ try {
   await page.click('#plan-run');
   await page.waitForFunction(() => /not reached/.test(document.getElementById('plan-card').textContent), null, { timeout: 60_000 });
   check(true, 'an unreachable target is reported');
+  // Above the synchronous limit (30 x 14000 > 400000) the plan is queued as a job: the panel
+  // follows the job and shows its plan; the job list names it a plan.
+  await page.uncheck('#plan-auto');
+  await page.fill('#plan-points', '30');
+  await page.fill('#plan-candidates', '14000');
+  await page.click('#plan-run');
+  await page.waitForFunction(() => /Planned by job/.test(document.getElementById('plan-msg').textContent), null, { timeout: 120_000 });
+  const jobSummary = await page.textContent('#plan-summary');
+  check(/^30 poses: predicted error/.test(jobSummary), `a plan job's result is shown: ${jobSummary}`);
+  await page.waitForFunction(() => [...document.querySelectorAll('#jobs tbody tr td:nth-child(2)')].some((td) => td.textContent === 'plan'), null, { timeout: 30_000 });
+  check(true, 'the job list shows the plan job');
   check(errors.length === 0, `no console errors ${JSON.stringify(errors)}`);
   await page.screenshot({ path: path.join(tmp, 'plan.png'), fullPage: true });
   console.log(`screenshot ${path.join(tmp, 'plan.png')}`);

@@ -236,7 +236,12 @@ impl Design {
 
     /// Greedy additions until the design holds `n` poses (or the candidates run out).
     pub fn grow(&mut self, cands: &Candidates, n: usize) {
-        while self.chosen.len() < n {
+        self.grow_until(cands, n, &|| false);
+    }
+
+    /// `grow`, stopping early once `stop` says so.
+    pub fn grow_until(&mut self, cands: &Candidates, n: usize, stop: &dyn Fn() -> bool) {
+        while self.chosen.len() < n && !stop() {
             match self.best_addition(cands, &self.c.clone(), None) {
                 Some((i, _)) => self.add(cands, i),
                 None => break,
@@ -255,12 +260,20 @@ impl Design {
 
     /// Fedorov exchange passes; returns the number of swaps made.
     pub fn exchange(&mut self, cands: &Candidates) -> usize {
+        self.exchange_until(cands, &|| false)
+    }
+
+    /// `exchange`, stopping early (between swaps) once `stop` says so.
+    pub fn exchange_until(&mut self, cands: &Candidates, stop: &dyn Fn() -> bool) -> usize {
         self.refresh();
         let (d, k) = (cands.dim, cands.k);
         let mut swaps = 0;
         for _ in 0..MAX_PASSES {
             let mut improved = false;
             for pos in 0..self.chosen.len() {
+                if stop() {
+                    break;
+                }
                 let i = self.chosen[pos];
                 let mut c_minus = self.c.clone();
                 if !Self::update(&mut c_minus, &self.w, cands.u(i), d, k, -1.0) {

@@ -131,7 +131,8 @@ pub fn default_limits(robot: &Robot) -> Vec<[f64; 2]> {
     })
 }
 
-fn check(spec: &PlanSpec, robot: &Robot) -> Result<usize, String> {
+/// Checks a plan before it runs (a plan job is checked before it is queued); the fewest points.
+pub fn check(spec: &PlanSpec, robot: &Robot) -> Result<usize, String> {
     if spec.selection.is_empty() {
         return Err("no parameters to plan for".into());
     }
@@ -238,8 +239,41 @@ pub(crate) fn greedy(
     Some((d, c))
 }
 
+/// How a caller follows a plan and stops it (a plan job: its cancel flag and time limit).
+pub struct Watch<'a> {
+    /// Polled between steps; once true the plan ends with `STOPPED`.
+    pub stop: &'a dyn Fn() -> bool,
+    /// Called with the fraction done, 0..1.
+    pub progress: &'a dyn Fn(f64),
+}
+
+/// The error of a plan its `Watch` stopped.
+pub const STOPPED: &str = "the plan was stopped";
+
+impl Watch<'_> {
+    fn check(&self, done: f64) -> Result<(), String> {
+        if (self.stop)() {
+            return Err(STOPPED.into());
+        }
+        (self.progress)(done);
+        Ok(())
+    }
+}
+
 /// Plans the poses.
 pub fn plan(robot: &Robot, spec: &PlanSpec) -> Result<PlanResult, String> {
+    plan_watched(
+        robot,
+        spec,
+        &Watch {
+            stop: &|| false,
+            progress: &|_| {},
+        },
+    )
+}
+
+/// Plans the poses, reporting progress to `watch` and stopping when it says so.
+pub fn plan_watched(robot: &Robot, spec: &PlanSpec, watch: &Watch) -> Result<PlanResult, String> {
     let min = check(spec, robot)?;
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let mut lin = Linear {
@@ -262,9 +296,11 @@ pub fn plan(robot: &Robot, spec: &PlanSpec) -> Result<PlanResult, String> {
         Goal::Target { .. } => min,
     };
     let proposed = spec.method == Method::OneD && spec.encoder.is_none();
+    watch.check(0.05)?;
     if proposed {
         lin.encoder = Some(propose_encoder(&lin, &cand_q, &w, first)?);
     }
+    watch.check(0.15)?;
     let cands = lin.candidates(&cand_q);
     check_rank(&lin, &cands, &spec.selection)?;
     let mut design = Design::new(&cands, lin.padded(&w))
@@ -272,7 +308,7 @@ pub fn plan(robot: &Robot, spec: &PlanSpec) -> Result<PlanResult, String> {
     let exact = |idx: &[usize]| predict(&lin, &w, &pick(&cand_q, joints, idx), spec.noise_mm);
     let (n, target_reached) = match spec.goal {
         Goal::Points(n) => {
-            design.grow(&cands, n);
+            design.grow_until(&cands, n, watch.stop);
             (n, None)
         }
         Goal::Target { rms_mm, max_points } => {
@@ -281,9 +317,10 @@ pub fn plan(robot: &Robot, spec: &PlanSpec) -> Result<PlanResult, String> {
             let (mut lo, mut hi) = (min - 1, min);
             design.grow(&cands, hi);
             while !meets(&design.chosen) && hi < max_points {
+                watch.check(0.15 + 0.35 * hi as f64 / max_points as f64)?;
                 lo = hi;
                 hi = (hi + hi / 2).min(max_points);
-                design.grow(&cands, hi);
+                design.grow_until(&cands, hi, watch.stop);
             }
             let reached = meets(&design.chosen);
             if reached {
@@ -304,9 +341,11 @@ pub fn plan(robot: &Robot, spec: &PlanSpec) -> Result<PlanResult, String> {
     };
     // The exchange optimises the design's information; for the distances objective that is a
     // surrogate, so the greedy design is kept if the exact prediction says it is better.
+    watch.check(0.5)?;
     let greedy_q = pick(&cand_q, joints, &design.chosen);
     let greedy_pred = predict(&lin, &w, &greedy_q, spec.noise_mm);
-    let swaps = design.exchange(&cands);
+    let swaps = design.exchange_until(&cands, watch.stop);
+    watch.check(0.8)?;
     let exchanged_q = pick(&cand_q, joints, &design.chosen);
     let exchanged_pred = predict(&lin, &w, &exchanged_q, spec.noise_mm);
     let ((mse, var), q, swaps) = match (greedy_pred, exchanged_pred) {
@@ -318,6 +357,7 @@ pub fn plan(robot: &Robot, spec: &PlanSpec) -> Result<PlanResult, String> {
         }
     };
     let (rmse, rvar) = random_baseline(&lin, spec, &w, n, RANDOM_DESIGNS, &mut rng)?;
+    watch.check(0.85)?;
     let params = spec
         .selection
         .kinds
@@ -337,7 +377,7 @@ pub fn plan(robot: &Robot, spec: &PlanSpec) -> Result<PlanResult, String> {
         })
         .collect();
     let curve = if spec.curve {
-        curve(&lin, spec, &cand_q, &w, min, n, &mut rng)?
+        curve(&lin, spec, &cand_q, &w, (min, n), &mut rng, watch)?
     } else {
         Vec::new()
     };
@@ -399,9 +439,9 @@ fn curve(
     spec: &PlanSpec,
     cand_q: &[f64],
     w: &DMatrix<f64>,
-    min: usize,
-    n: usize,
+    (min, n): (usize, usize),
     rng: &mut ChaCha8Rng,
+    watch: &Watch,
 ) -> Result<Vec<CurvePoint>, String> {
     let joints = lin.geometry.joints;
     let top = (2 * n).max(3 * min).min(spec.candidates / 2).max(min);
@@ -418,8 +458,10 @@ fn curve(
     ns.sort_unstable();
     ns.dedup();
     let mut out = Vec::new();
-    for m in ns {
-        d.grow(&cands, m);
+    let steps = ns.len();
+    for (k, m) in ns.into_iter().enumerate() {
+        watch.check(0.85 + 0.15 * k as f64 / steps as f64)?;
+        d.grow_until(&cands, m, watch.stop);
         let q = pick(cand_q, joints, &d.chosen);
         let planned = predict(lin, w, &q, spec.noise_mm).map_or(f64::INFINITY, |(e, _)| e);
         let (random, _) = random_baseline(lin, spec, w, m, 4, rng)?;
