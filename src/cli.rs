@@ -63,6 +63,8 @@ pub enum Command {
     Plan(Box<PlanArgs>),
     /// Run the web service (REST API, job queue, browser GUI).
     Serve(crate::config::ServeArgs),
+    /// Run jobs only, with no HTTP: a compute node beside `serve` nodes on the same database.
+    Worker(crate::config::WorkerArgs),
     /// Manage the accounts of a server's database (the server need not run).
     #[command(subcommand)]
     Users(UsersCmd),

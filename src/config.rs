@@ -33,7 +33,8 @@ pub struct ServeArgs {
     /// Most jobs that may wait in the queue (429 beyond it).
     #[arg(long, env = "KINCAL_MAX_QUEUED", default_value_t = 1000)]
     pub max_queued: i64,
-    /// Jobs run at once; defaults to the number of cores.
+    /// Jobs run at once; defaults to the number of cores. 0: an API-only node that runs no job
+    /// (`kincal worker` processes on the same database run them).
     #[arg(long, env = "KINCAL_WORKERS")]
     pub workers: Option<usize>,
     /// Seconds a claimed job's lease lasts without a heartbeat.
@@ -114,9 +115,9 @@ impl ServeArgs {
         ServeArgs::from_arg_matches(&matches).expect("defaults parse")
     }
 
+    /// Jobs this process runs at once (0: none, an API-only node).
     pub fn worker_count(&self) -> usize {
         self.workers
-            .filter(|&n| n > 0)
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
     }
 
@@ -154,5 +155,48 @@ impl ServeArgs {
 
     pub fn lease(&self) -> Duration {
         Duration::from_secs_f64(self.lease_secs.clamp(0.2, 86_400.0))
+    }
+}
+
+/// Flags of `kincal worker`: a process with no HTTP that claims and runs the jobs of a database
+/// that API nodes (`kincal serve`, `--workers 0` for an API-only one) fill. The queue's flags
+/// mean what they mean for `serve`, and read the same environment variables.
+#[derive(clap::Args, Debug, Clone)]
+pub struct WorkerArgs {
+    /// SQLite database file the API nodes use.
+    #[arg(long, env = "KINCAL_DB", default_value = "kincal.db")]
+    pub db: PathBuf,
+    /// Jobs run at once; defaults to the number of cores.
+    #[arg(long, env = "KINCAL_WORKERS")]
+    pub workers: Option<usize>,
+    /// Seconds a claimed job's lease lasts without a heartbeat.
+    #[arg(long, env = "KINCAL_LEASE_SECS", default_value_t = 30.0)]
+    pub lease_secs: f64,
+    /// Crashes before a job is failed (see `kincal serve --help`).
+    #[arg(long, env = "KINCAL_MAX_ATTEMPTS", default_value_t = 3)]
+    pub max_attempts: i64,
+    /// Seconds a job may run; past them it fails with "time limit".
+    #[arg(long, env = "KINCAL_MAX_JOB_SECS", default_value_t = 3600.0)]
+    pub max_job_secs: f64,
+    /// Days a finished job is kept (off by default).
+    #[arg(long, env = "KINCAL_KEEP_DAYS")]
+    pub keep_days: Option<f64>,
+}
+
+impl WorkerArgs {
+    /// The queue settings as `serve`'s, which the worker reads.
+    pub fn serve_args(&self) -> ServeArgs {
+        let mut s = ServeArgs::defaults();
+        s.db = self.db.clone();
+        s.workers = Some(
+            self.workers
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+                .max(1),
+        );
+        s.lease_secs = self.lease_secs;
+        s.max_attempts = self.max_attempts;
+        s.max_job_secs = self.max_job_secs;
+        s.keep_days = self.keep_days;
+        s
     }
 }

@@ -29,6 +29,9 @@ fn main() -> ExitCode {
         Command::Serve(a) => tokio::runtime::Runtime::new()
             .map_err(anyhow::Error::from)
             .and_then(|rt| rt.block_on(kincal::startup::serve(a.clone()))),
+        Command::Worker(a) => tokio::runtime::Runtime::new()
+            .map_err(anyhow::Error::from)
+            .and_then(|rt| rt.block_on(kincal::startup::work(a.clone()))),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,6 +1,6 @@
 //! Builds and runs the service: database, worker, router, graceful shutdown.
 
-use crate::config::ServeArgs;
+use crate::config::{ServeArgs, WorkerArgs};
 use crate::http::{self, AppState};
 use crate::worker::{Queue, Worker};
 use hyper_util::rt::TokioIo;
@@ -158,6 +158,25 @@ async fn serve_connections(
 
 /// How long a shutdown waits for open requests to finish.
 const DRAIN: Duration = Duration::from_secs(60);
+
+/// The entry point of `kincal worker`: claims and runs jobs until SIGTERM or Ctrl-C, then hands
+/// its running jobs back to the queue (their attempt is given back) and exits.
+pub async fn work(args: WorkerArgs) -> anyhow::Result<()> {
+    let serve = args.serve_args();
+    let pool = crate::db::connect(&serve.db).await?;
+    let worker = Worker::start(pool.clone(), Arc::new(Queue::default()), &serve).await?;
+    // Scripts (and the tests) wait for this line.
+    println!(
+        "worker running {} jobs at once on {}",
+        serve.worker_count(),
+        serve.db.display()
+    );
+    shutdown_signal().await;
+    tracing::info!("stopping: running jobs go back to the queue");
+    worker.stop().await;
+    pool.close().await;
+    Ok(())
+}
 
 /// Answers a connection over the cap with a 503 and closes it.
 async fn refuse(mut tcp: tokio::net::TcpStream) {

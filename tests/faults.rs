@@ -5,7 +5,7 @@
 mod server;
 
 use serde_json::{Value, json};
-use server::{csv_3d, finished, get, start_server, wait_until};
+use server::{csv_3d, finished, get, start_server, start_worker, wait_until};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -141,6 +141,71 @@ async fn a_second_process_on_the_same_database_does_not_steal_a_live_job() {
         (1, 0),
         "claimed once, never recovered"
     );
+}
+
+/// An API-only node (`serve --workers 0`) queues; `kincal worker` processes on the same database
+/// run the jobs. SIGTERM hands a worker's running job back (its attempt given back), another
+/// worker takes it, a cancel through the API reaches it, and it runs the next job to the end.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_api_only_node_and_worker_processes_share_one_database() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("kincal.db");
+    let c = reqwest::Client::new();
+    let lease = ["--lease-secs", "1.5"];
+    let (api, url) = start_server(&db, &["--workers", "0", "--lease-secs", "1.5"], false);
+    let r = upload(&c, &url, &csv_3d(60, 3)).await;
+    assert_eq!(r.status(), 201);
+    let ds = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_owned();
+    let r = submit(&c, &url, long_job(&ds, 1000)).await;
+    assert_eq!(r.status(), 202);
+    let job = format!("{url}{}", r.headers()["location"].to_str().unwrap());
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    assert_eq!(
+        get(&c, &job).await["status"],
+        "queued",
+        "the API node runs no job"
+    );
+
+    let first = start_worker(&db, &lease);
+    let seen = wait_until(&c, &job, computing).await;
+    assert_eq!(seen["status"], "running", "{seen}");
+    first.stop();
+    // Another process's write shows within `job_views::FRESH` (50 ms).
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let back = get(&c, &job).await;
+    assert_eq!(
+        (back["status"].as_str(), back["attempt"].as_i64()),
+        (Some("queued"), Some(0)),
+        "SIGTERM hands the job back and gives its attempt back: {back}"
+    );
+
+    let second = start_worker(&db, &lease);
+    let seen = wait_until(&c, &job, computing).await;
+    assert_eq!(seen["status"], "running", "{seen}");
+    let r = c.post(format!("{job}/cancel")).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    let done = wait_until(&c, &job, finished).await;
+    assert_eq!(
+        done["status"], "cancelled",
+        "the worker process saw the cancel: {done}"
+    );
+
+    let r = submit(
+        &c,
+        &url,
+        json!({ "dataset_id": ds, "robot": "HP20D", "model": "dh-" }),
+    )
+    .await;
+    assert_eq!(r.status(), 202);
+    let short = format!("{url}{}", r.headers()["location"].to_str().unwrap());
+    let done = wait_until(&c, &short, finished).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["attempt"], 1);
+    second.stop();
+    api.stop();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

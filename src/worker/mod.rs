@@ -100,7 +100,11 @@ impl Worker {
         // A failure here (a read-only or full database) is not fatal: the sweep tries again.
         sweep_expired(&ctx).await;
         let workers = cfg.worker_count();
-        tracing::info!(workers, lease_s = ctx.lease.as_secs_f64(), "worker started");
+        if workers == 0 {
+            tracing::info!("no worker slots (--workers 0): this node runs no job");
+        } else {
+            tracing::info!(workers, lease_s = ctx.lease.as_secs_f64(), "worker started");
+        }
         let task = tokio::spawn(dispatch(ctx, workers, stop_rx));
         Ok(Worker { stop, task })
     }

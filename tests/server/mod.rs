@@ -45,8 +45,11 @@ pub fn is_root() -> bool {
 #[allow(clippy::zombie_processes)]
 pub fn start_server(db: &Path, args: &[&str], unprivileged: bool) -> (Server, String) {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_kincal"));
-    cmd.args(["serve", "--addr", "127.0.0.1:0", "--workers", "1"])
-        .arg("--db")
+    cmd.args(["serve", "--addr", "127.0.0.1:0"]);
+    if !args.contains(&"--workers") {
+        cmd.args(["--workers", "1"]);
+    }
+    cmd.arg("--db")
         .arg(db)
         .args(args)
         .env_remove("KINCAL_TOKEN")
@@ -75,6 +78,32 @@ pub fn start_server(db: &Path, args: &[&str], unprivileged: bool) -> (Server, St
             return (Server(child), url);
         }
     }
+}
+
+/// Starts `kincal worker` on `db` with `args` (no HTTP); returns once it runs.
+#[allow(clippy::zombie_processes)]
+pub fn start_worker(db: &Path, args: &[&str]) -> Server {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kincal"))
+        .arg("worker")
+        .arg("--db")
+        .arg(db)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(if std::env::var_os("CRASH_TEST_LOG").is_some() {
+            Stdio::inherit()
+        } else {
+            Stdio::null()
+        })
+        .spawn()
+        .expect("worker starts");
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    if out.read_line(&mut line).unwrap() == 0 || !line.starts_with("worker running") {
+        let status = child.wait().unwrap();
+        panic!("the worker exited before running: {status} {line}");
+    }
+    std::thread::spawn(move || std::io::copy(&mut out, &mut std::io::sink()));
+    Server(child)
 }
 
 pub fn csv_3d(rows: usize, seed: u64) -> String {
