@@ -503,14 +503,14 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         },
     )?;
     bar.finish();
-    for w in doc["warnings"].as_array().into_iter().flatten() {
-        eprintln!("warning: {}", w.as_str().unwrap_or_default());
+    for w in doc.warnings() {
+        eprintln!("warning: {w}");
     }
     if a.json {
         println!("{}", serde_json::to_string(&doc)?);
     } else {
         print!("{}", report::table(&doc));
-        if let Some(v) = doc.get("validation") {
+        if let Some(v) = doc.stage2().and_then(|d| d.validation.as_ref()) {
             print!("{}", crate::report_validation::summary(v));
         }
     }
@@ -556,11 +556,19 @@ impl DelayedBar {
     }
 }
 
-fn read_result(path: &Path) -> Result<serde_json::Value> {
+/// A Stage 2 result document written by `kincal calibrate --json` (or a job's stored result).
+fn read_result(path: &Path) -> Result<crate::docs::Stage2Doc> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_str(&text)
-        .with_context(|| format!("{} is not a kincal result (JSON)", path.display()))
+    let doc: crate::docs::ResultDoc = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a kincal result", path.display()))?;
+    match doc {
+        crate::docs::ResultDoc::Identify(d) => Ok(*d),
+        crate::docs::ResultDoc::Assess(_) => bail!(
+            "{}: this needs a Stage 2 (identify) result; Stage 1 only assesses parameters",
+            path.display()
+        ),
+    }
 }
 
 pub fn export_cmd(a: &ExportArgs) -> Result<()> {

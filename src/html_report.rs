@@ -2,7 +2,9 @@
 //! validation. Inline SVG, no scripts, no inline style: the look comes from [`REPORT_CSS`], which
 //! the server serves at `/api/report.css` and the page links relatively.
 
-use serde_json::Value;
+use crate::docs::{
+    AutoDoc, CalibratedRobot, ResultDoc, Stage1Doc, Stage2Doc, TestStatsDoc, ValidationDoc,
+};
 use std::fmt::Write;
 
 fn esc(s: &str) -> String {
@@ -12,19 +14,26 @@ fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-fn num(v: &Value, digits: usize) -> String {
-    match v.as_f64() {
-        Some(x) if x.is_finite() => format!("{x:.digits$}"),
-        _ => "—".into(),
+fn num(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "—".into()
     }
 }
 
-fn text(v: &Value) -> String {
-    match v {
-        Value::String(s) => esc(s),
-        Value::Null => "—".into(),
-        other => esc(&other.to_string()),
-    }
+fn num_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "—".into(), |v| num(v, digits))
+}
+
+/// Text, escaped; `—` for none.
+fn text(v: Option<&str>) -> String {
+    v.map_or_else(|| "—".into(), esc)
+}
+
+/// A list of names as JSON (`["a1","a2"]`), escaped.
+fn list<T: serde::Serialize>(v: &T) -> String {
+    esc(&serde_json::to_string(v).unwrap_or_default())
 }
 
 /// The report's stylesheet (served at `/api/report.css`).
@@ -169,148 +178,147 @@ pub fn svg_bars(title: &str, bars: &[(String, f64, bool)]) -> String {
     out
 }
 
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .map(|a| a.iter().filter_map(Value::as_f64).collect())
-        .unwrap_or_default()
+/// What the report says about the job itself, besides its result.
+#[derive(Debug, Clone, Default)]
+pub struct ReportJob {
+    pub id: String,
+    pub status: String,
+    pub created_at: Option<String>,
+    pub finished_at: Option<String>,
+    pub error: Option<String>,
+    /// The request's `model` and `params`, as the client gave them.
+    pub model: Option<String>,
+    pub params: Option<Vec<String>>,
+    /// `None` until the job has succeeded.
+    pub result: Option<ResultDoc>,
 }
 
 /// What `model: auto` tried: each candidate's cross-validated RMS, the choice and why.
-fn auto_section(a: &Value, out: &mut String) {
-    if !a.is_object() {
-        return;
-    }
+fn auto_section(a: &AutoDoc, out: &mut String) {
     let _ = write!(
         out,
         "<h3>Model auto</h3><p>{}</p><table id=\"auto\"><tr><th>Candidate</th><th>Unknowns</th><th>CV RMS mm</th><th>Note</th></tr>",
-        text(&a["reason"])
+        esc(&a.reason)
     );
-    for c in a["candidates"].as_array().into_iter().flatten() {
-        let chosen = c["name"] == a["chosen"];
+    for c in &a.candidates {
+        let chosen = c.name == a.chosen;
         let _ = write!(
             out,
             "<tr><td>{}{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            text(&c["name"]),
+            esc(&c.name),
             if chosen { " (chosen)" } else { "" },
-            text(&c["unknowns"]),
-            num(&c["cv_rms_mm"], 4),
-            if c["note"].is_null() {
-                String::new()
-            } else {
-                text(&c["note"])
-            }
+            c.unknowns,
+            num_opt(c.cv_rms_mm, 4),
+            c.note.as_deref().map(esc).unwrap_or_default()
         );
     }
     out.push_str("</table>");
-    for w in a["widened_bounds"].as_array().into_iter().flatten() {
+    for w in &a.widened_bounds {
         let _ = write!(
             out,
             "<p>Widened the bound of {}: ±{} → ±{} {}.</p>",
-            text(&w["name"]),
-            num(&w["from"], 3),
-            num(&w["to"], 3),
-            text(&w["unit"])
+            esc(&w.name),
+            num(w.from, 3),
+            num(w.to, 3),
+            esc(&w.unit)
         );
     }
-    if let Some(b) = a.get("below_points_rule").filter(|b| b.is_object()) {
+    if let Some(b) = &a.below_points_rule {
         let _ = write!(
             out,
             "<p>{} poses for {} unknowns: {} short of the twice-the-unknowns rule (§4.3), accepted by cross-validation.</p>",
-            text(&b["poses"]),
-            text(&b["unknowns"]),
-            text(&b["short_by"])
+            b.poses, b.unknowns, b.short_by
         );
     }
 }
 
-fn stage2_section(r: &Value, out: &mut String) {
+fn stage2_section(r: &Stage2Doc, out: &mut String) {
     out.push_str("<h2>Stage 2: identified parameters</h2><table><tr><th>Parameter</th><th>Nominal</th><th>Estimate</th><th>Delta</th><th>Std. error</th><th>Bound</th></tr>");
-    for p in r["parameters"].as_array().into_iter().flatten() {
+    for p in &r.parameters {
         let _ = write!(
             out,
             "<tr><td>{} in {}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            text(&p["name"]),
-            text(&p["unit"]),
-            num(&p["nominal"], 3),
-            num(&p["estimate"], 3),
-            num(&p["delta"], 3),
-            num(&p["std_error"], 4),
-            if p["at_bound"] == true {
-                "at bound"
-            } else {
-                ""
-            }
+            esc(&p.name),
+            esc(&p.unit),
+            num(p.nominal, 3),
+            num(p.estimate, 3),
+            num(p.delta, 3),
+            num_opt(p.std_error, 4),
+            if p.at_bound { "at bound" } else { "" }
         );
     }
     out.push_str("</table>");
-    auto_section(&r["auto"], out);
+    if let Some(a) = &r.auto {
+        auto_section(a, out);
+    }
     let _ = write!(
         out,
         "<p>Residual RMS {} → {} mm, largest {} → {} mm. {} iterations, {} evaluations, termination: {}.</p>",
-        num(&r["rms_before_mm"], 4),
-        num(&r["rms_after_mm"], 4),
-        num(&r["max_before_mm"], 4),
-        num(&r["max_after_mm"], 4),
-        text(&r["iterations"]),
-        text(&r["evaluations"]),
-        text(&r["termination"])
+        num(r.rms_before_mm, 4),
+        num(r.rms_after_mm, 4),
+        num(r.max_before_mm, 4),
+        num(r.max_after_mm, 4),
+        r.iterations,
+        r.evaluations,
+        esc(&r.termination)
     );
-    if r.get("encoder").is_some() {
-        let e = &r["encoder"];
+    if let Some(e) = &r.encoder {
         let _ = write!(
             out,
             "<p>Encoder at ({}, {}, {}) mm.</p>",
-            num(&e["x"], 3),
-            num(&e["y"], 3),
-            num(&e["z"], 3)
+            num(e.x, 3),
+            num(e.y, 3),
+            num(e.z, 3)
         );
     }
     out.push_str(&svg_lines(
         "Cost per iteration (mm², log scale)",
-        &[("cost", "#2e86c1", floats(&r["cost_history"]))],
+        &[("cost", "#2e86c1", r.cost_history.clone())],
         true,
     ));
     out.push_str(&svg_lines(
         "Residual of each point (mm, log scale)",
         &[
-            ("before", "#c0392b", floats(&r["point_residuals_before_mm"])),
-            ("after", "#27ae60", floats(&r["point_residuals_after_mm"])),
+            ("before", "#c0392b", r.point_residuals_before_mm.clone()),
+            ("after", "#27ae60", r.point_residuals_after_mm.clone()),
         ],
         true,
     ));
     outlier_section(r, out);
-    robot_section(&r["calibrated_robot"], out);
-    if let Some(v) = r.get("validation") {
+    if let Some(spec) = &r.calibrated_robot {
+        robot_section(spec, out);
+    }
+    if let Some(v) = &r.validation {
         validation_section(v, out);
     }
 }
 
 /// The outlier screen's suspects, and what dropping them changed.
-fn outlier_section(r: &Value, out: &mut String) {
-    let Some(list) = r["outliers"].as_array() else {
+fn outlier_section(r: &Stage2Doc, out: &mut String) {
+    let Some(scr) = &r.outlier_screen else {
         return;
     };
-    let scr = &r["outlier_screen"];
+    let rows = &r.outliers;
     let _ = write!(
         out,
         "<h2>Outliers</h2><p>{}. Threshold {} mm.</p>",
-        text(&scr["rule"]),
-        num(&scr["threshold_mm"], 4)
+        esc(&scr.rule),
+        num_opt(scr.threshold_mm, 4)
     );
-    if list.is_empty() {
+    if rows.is_empty() {
         out.push_str("<p>No row is suspect.</p>");
         return;
     }
     out.push_str(
         "<table id=\"outliers\"><tr><th>Line</th><th>Residual, mm</th><th>Extent</th></tr>",
     );
-    for o in list {
+    for o in rows {
         let _ = write!(
             out,
             "<tr><td>{}</td><td>{}</td><td>{}</td></tr>",
-            text(&o["line"]),
-            num(&o["residual_mm"], 4),
-            if o["whole_pose"] == true {
+            o.line,
+            num(o.residual_mm, 4),
+            if o.whole_pose {
                 "every reading of its pose"
             } else {
                 ""
@@ -318,30 +326,29 @@ fn outlier_section(r: &Value, out: &mut String) {
         );
     }
     out.push_str("</table>");
-    let first = &scr["first_fit"];
-    if !first.is_null() {
+    if let Some(first) = &scr.first_fit {
         let _ = write!(
             out,
             "<p>Dropped lines {}: residual RMS {} mm on {} points before, {} mm on {} after; validation RMS {} → {} mm.</p>",
-            text(&r["dropped_lines"]),
-            num(&first["rms_after_mm"], 4),
-            text(&first["points"]),
-            num(&r["rms_after_mm"], 4),
-            text(&r["points"]),
-            num(&first["validation_rms_mm"], 4),
-            num(&r["validation"]["calibrated"]["rms"], 4)
+            list(&r.dropped_lines),
+            num(first.rms_after_mm, 4),
+            first.points,
+            num(r.rms_after_mm, 4),
+            r.points,
+            num_opt(first.validation_rms_mm, 4),
+            num_opt(r.validation.as_ref().map(|v| v.calibrated_rms()), 4)
         );
         out.push_str("<table><tr><th>Parameter</th><th>First fit</th><th>Refit</th><th>Change</th><th>In std. errors</th></tr>");
-        for c in first["changes"].as_array().into_iter().flatten() {
+        for c in &first.changes {
             let _ = write!(
                 out,
                 "<tr><td>{} in {}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                text(&c["name"]),
-                text(&c["unit"]),
-                num(&c["first_fit"], 4),
-                num(&c["refit"], 4),
-                num(&c["change"], 4),
-                num(&c["change_in_std_errors"], 2)
+                esc(&c.name),
+                esc(&c.unit),
+                num(c.first_fit, 4),
+                num(c.refit, 4),
+                num(c.change, 4),
+                num_opt(c.change_in_std_errors, 2)
             );
         }
         out.push_str("</table>");
@@ -349,115 +356,117 @@ fn outlier_section(r: &Value, out: &mut String) {
 }
 
 /// The calibrated DH table, as a controller would take it.
-fn robot_section(spec: &Value, out: &mut String) {
-    let Some(rows) = spec["joints"].as_array() else {
-        return;
-    };
+fn robot_section(spec: &CalibratedRobot, out: &mut String) {
     out.push_str("<h2>Calibrated DH table</h2><table><tr><th>Link</th><th>d mm</th><th>a mm</th><th>α deg</th><th>θ offset deg</th></tr>");
-    for (i, j) in rows.iter().enumerate() {
+    for (i, j) in spec.joints.iter().enumerate() {
         let _ = write!(
             out,
             "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             i + 1,
-            num(&j["d"], 3),
-            num(&j["a"], 3),
-            num(&j["alpha"], 3),
-            num(&j["theta"], 3)
+            num(j.d, 3),
+            num(j.a, 3),
+            num(j.alpha, 3),
+            num(j.theta, 3)
         );
     }
-    let t = &spec["tool"];
+    let t = &spec.tool;
     let _ = write!(
         out,
         "</table><p>Tool x {} y {} z {} mm, rx {} ry {} rz {} deg.</p>",
-        num(&t["x"], 3),
-        num(&t["y"], 3),
-        num(&t["z"], 3),
-        num(&t["rx"], 3),
-        num(&t["ry"], 3),
-        num(&t["rz"], 3)
+        num(t.x, 3),
+        num(t.y, 3),
+        num(t.z, 3),
+        num(t.rx, 3),
+        num(t.ry, 3),
+        num(t.rz, 3)
     );
-    if let Some(ts) = spec["targets"].as_array() {
-        for (k, t) in ts.iter().enumerate() {
-            let _ = write!(
-                out,
-                "<p>Target {} (tool{}_x, tool{}_y, tool{}_z): x {} y {} z {} mm.</p>",
-                k + 2,
-                k + 2,
-                k + 2,
-                k + 2,
-                num(&t["x"], 3),
-                num(&t["y"], 3),
-                num(&t["z"], 3)
-            );
-        }
+    for (k, t) in spec.targets.iter().enumerate() {
+        let _ = write!(
+            out,
+            "<p>Target {} (tool{}_x, tool{}_y, tool{}_z): x {} y {} z {} mm.</p>",
+            k + 2,
+            k + 2,
+            k + 2,
+            k + 2,
+            num(t.x, 3),
+            num(t.y, 3),
+            num(t.z, 3)
+        );
     }
 }
 
-fn validation_section(v: &Value, out: &mut String) {
+fn validation_section(v: &ValidationDoc, out: &mut String) {
     let _ = write!(
         out,
         "<h2>Validation on {} held-out points</h2>",
-        text(&v["points"])
+        v.points()
     );
     out.push_str(
         "<table><tr><th>Statistic</th><th>Nominal</th><th>Calibrated</th><th>Improvement</th></tr>",
     );
-    let imp = &v["improvement"];
-    if v["kind"] == "3d" {
-        for (k, axis) in ["ΔX", "ΔY", "ΔZ"].iter().enumerate() {
-            let _ = write!(
-                out,
-                "<tr><td>{axis} RMS (alignment) mm</td><td>{}</td><td>{}</td><td>{} %</td></tr>",
-                num(&v["nominal"]["axis_rms"][k], 4),
-                num(&v["calibrated"]["axis_rms"][k], 4),
-                num(&imp["axis_rms"][k], 2)
-            );
+    let formula = match v {
+        ValidationDoc::ThreeD(v) => {
+            let imp = &v.improvement;
+            for (k, axis) in ["ΔX", "ΔY", "ΔZ"].iter().enumerate() {
+                let _ = write!(
+                    out,
+                    "<tr><td>{axis} RMS (alignment) mm</td><td>{}</td><td>{}</td><td>{} %</td></tr>",
+                    num(v.nominal.axis_rms[k], 4),
+                    num(v.calibrated.axis_rms[k], 4),
+                    num_opt(imp.axis_rms[k], 2)
+                );
+            }
+            let (n, c) = (&v.nominal.stats, &v.calibrated.stats);
+            for (label, a, b, p) in [
+                ("Mean error", n.mean, c.mean, Some(imp.mean)),
+                ("Minimum error", n.min, c.min, None),
+                ("Maximum error", n.max, c.max, Some(imp.max)),
+                ("Spread", n.spread, c.spread, None),
+                ("Standard deviation", n.std_dev, c.std_dev, Some(imp.std_dev)),
+            ] {
+                let _ = write!(
+                    out,
+                    "<tr><td>{label} mm</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                    num(a, 4),
+                    num(b, 4),
+                    p.map(|x| format!("{} %", num_opt(x, 2)))
+                        .unwrap_or_default()
+                );
+            }
+            &imp.formula
         }
-        for (key, label) in [
-            ("mean", "Mean error"),
-            ("min", "Minimum error"),
-            ("max", "Maximum error"),
-            ("spread", "Spread"),
-            ("std_dev", "Standard deviation"),
-        ] {
-            let _ = write!(
-                out,
-                "<tr><td>{label} mm</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                num(&v["nominal"]["stats"][key], 4),
-                num(&v["calibrated"]["stats"][key], 4),
-                imp.get(key)
-                    .map(|x| format!("{} %", num(x, 2)))
-                    .unwrap_or_default()
-            );
+        ValidationDoc::OneD(v) => {
+            let (n, c, imp) = (&v.nominal, &v.calibrated, &v.improvement);
+            for (label, a, b, p) in [
+                ("Deviation", n.deviation, c.deviation, imp.deviation),
+                ("Radial RMS", Some(n.rms), Some(c.rms), imp.rms),
+                (
+                    "Largest radial residual",
+                    Some(n.max_abs),
+                    Some(c.max_abs),
+                    imp.max_abs,
+                ),
+            ] {
+                let _ = write!(
+                    out,
+                    "<tr><td>{label} mm</td><td>{}</td><td>{}</td><td>{} %</td></tr>",
+                    num_opt(a, 4),
+                    num_opt(b, 4),
+                    num_opt(p, 2)
+                );
+            }
+            &imp.formula
         }
-    } else {
-        for (key, label) in [
-            ("deviation", "Deviation"),
-            ("rms", "Radial RMS"),
-            ("max_abs", "Largest radial residual"),
-        ] {
-            let _ = write!(
-                out,
-                "<tr><td>{label} mm</td><td>{}</td><td>{}</td><td>{} %</td></tr>",
-                num(&v["nominal"][key], 4),
-                num(&v["calibrated"][key], 4),
-                num(&imp[key], 2)
-            );
-        }
-    }
-    let _ = write!(
-        out,
-        "</table><p class=\"note\">{}</p>",
-        text(&imp["formula"])
-    );
-    per_test_section(v, out);
+    };
+    let _ = write!(out, "</table><p class=\"note\">{}</p>", esc(formula));
+    per_test_section(v.per_test(), out);
 }
 
 /// Table 4.3's "Performance Analysis": one block of rows per validation test.
-fn per_test_section(v: &Value, out: &mut String) {
-    let Some(tests) = v["per_test"].as_array().filter(|t| !t.is_empty()) else {
+fn per_test_section(tests: &[TestStatsDoc], out: &mut String) {
+    if tests.is_empty() {
         return;
-    };
+    }
     out.push_str(
         "<h3>Validation per test</h3><table><tr><th>Test</th><th>Nominal</th><th>Calibrated</th><th>Improvement</th></tr>",
     );
@@ -465,67 +474,61 @@ fn per_test_section(v: &Value, out: &mut String) {
         let _ = write!(
             out,
             "<tr><th colspan=\"4\">{} ({} points)</th></tr>",
-            text(&t["test"]),
-            text(&t["points"])
+            esc(&t.test),
+            t.points
         );
-        for (key, label) in [
-            ("mean", "Mean error"),
-            ("min", "Minimum error"),
-            ("max", "Maximum error"),
-            ("spread", "Spread"),
-            ("std_dev", "Standard deviation"),
+        let (n, c, i) = (&t.nominal, &t.calibrated, &t.improvement);
+        for (label, a, b, p) in [
+            ("Mean error", n.mean, c.mean, i.mean),
+            ("Minimum error", n.min, c.min, None),
+            ("Maximum error", n.max, c.max, i.max),
+            ("Spread", n.spread, c.spread, None),
+            ("Standard deviation", n.std_dev, c.std_dev, i.std_dev),
         ] {
-            let imp = t["improvement"]
-                .get(key)
-                .filter(|x| !x.is_null())
+            let imp = p
                 .map(|x| format!("{} %", num(x, 2)))
                 .unwrap_or_default();
             let _ = write!(
                 out,
                 "<tr><td>{label} mm</td><td>{}</td><td>{}</td><td>{imp}</td></tr>",
-                num(&t["nominal"][key], 3),
-                num(&t["calibrated"][key], 3),
+                num(a, 3),
+                num(b, 3),
             );
         }
     }
     out.push_str("</table>");
 }
 
-fn stage1_section(r: &Value, out: &mut String) {
+fn stage1_section(r: &Stage1Doc, out: &mut String) {
     out.push_str("<h2>Stage 1: relevance assessment</h2><table><tr><th>Parameter</th><th>Nominal</th><th>Mean</th><th>Variance</th><th>Min</th><th>Max</th></tr>");
     let mut bars = Vec::new();
-    for p in r["parameters"].as_array().into_iter().flatten() {
-        let flagged = p["flagged"] == true;
+    for p in &r.parameters {
         let _ = write!(
             out,
             "<tr{}><td>{} in {}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            if flagged { " class=\"flagged\"" } else { "" },
-            text(&p["name"]),
-            text(&p["unit"]),
-            num(&p["nominal"], 3),
-            num(&p["mean"], 3),
-            num(&p["variance"], 3),
-            num(&p["min"], 3),
-            num(&p["max"], 3)
+            if p.flagged { " class=\"flagged\"" } else { "" },
+            esc(&p.name),
+            esc(&p.unit),
+            num(p.nominal, 3),
+            num(p.mean, 3),
+            num(p.variance, 3),
+            num(p.min, 3),
+            num(p.max, 3)
         );
-        bars.push((
-            p["name"].as_str().unwrap_or("").to_string(),
-            p["variance"].as_f64().unwrap_or(0.0),
-            flagged,
-        ));
+        bars.push((p.name.clone(), p.variance, p.flagged));
     }
     out.push_str("</table>");
-    let id = &r["identifiability"];
+    let id = &r.identifiability;
     let _ = write!(
         out,
         "<p>Flagged (variance above {}): {}. Jacobian rank {}, condition number {}; unidentifiable: {}; dependent groups: {}; recommended: {}.</p>",
-        num(&r["threshold"], 3),
-        text(&r["flagged"]),
-        text(&id["rank"]),
-        num(&id["condition_number"], 1),
-        text(&id["unidentifiable"]),
-        text(&id["dependent_groups"]),
-        text(&id["recommended"])
+        num(r.threshold, 3),
+        list(&r.flagged),
+        id.rank,
+        num_opt(id.condition_number, 1),
+        list(&id.unidentifiable),
+        list(&id.dependent_groups),
+        list(&id.recommended)
     );
     out.push_str(&svg_bars(
         "Variance of each parameter across the starts",
@@ -533,41 +536,54 @@ fn stage1_section(r: &Value, out: &mut String) {
     ));
 }
 
-/// The report page for a job document (`{"id","status","request","result",...}`).
-pub fn job_report(job: &Value) -> String {
-    let r = &job["result"];
+/// The report page of a job.
+pub fn job_report(job: &ReportJob) -> String {
+    let r = job.result.as_ref();
     let mut out = String::from(
         "<!doctype html><html lang=\"en\"><head><meta charset=\"utf-8\"><meta name=\"viewport\" content=\"width=device-width\">",
     );
-    let _ = write!(out, "<title>kincal report {}</title>", text(&job["id"]));
+    let _ = write!(out, "<title>kincal report {}</title>", esc(&job.id));
     // No inline style: the page is served under a CSP without 'unsafe-inline'. Saved on its own
     // it stays readable (plain tables; the plots keep their size and colours as attributes).
     out.push_str("<link rel=\"stylesheet\" href=\"../../report.css\"></head><body><main>");
-    let _ = write!(out, "<h1>Calibration report: {}</h1>", text(&r["robot"]));
-    let req = &job["request"];
+    let _ = write!(
+        out,
+        "<h1>Calibration report: {}</h1>",
+        text(r.map(|r| r.robot()))
+    );
     let _ = write!(
         out,
         "<p>Job {} — status {} — created {} — finished {}.</p>",
-        text(&job["id"]),
-        text(&job["status"]),
-        text(&job["created_at"]),
-        text(&job["finished_at"])
+        esc(&job.id),
+        esc(&job.status),
+        text(job.created_at.as_deref()),
+        text(job.finished_at.as_deref())
     );
+    let s2 = r.and_then(ResultDoc::stage2);
+    let (method, points) = match r {
+        Some(ResultDoc::Identify(d)) => (Some(d.method.as_str()), Some(d.points.to_string())),
+        Some(ResultDoc::Assess(d)) => (Some(d.method.as_str()), None),
+        None => (None, None),
+    };
     let _ = write!(
         out,
         "<p>Method {} on {} points; model {}; parameters {}; solver {}; bounds {}.</p>",
-        text(&r["method"]),
-        text(&r["points"]),
-        text(&req["model"]),
-        text(&req["params"]),
-        text(&r["solver"]),
-        text(&r["bounds"])
+        text(method),
+        text(points.as_deref()),
+        text(job.model.as_deref()),
+        job.params.as_ref().map_or_else(|| "—".into(), list),
+        text(s2.map(|d| d.solver.as_str())),
+        text(s2.map(|d| d.bounds.as_str()))
     );
-    match r["stage"].as_str() {
-        Some("assess") => stage1_section(r, &mut out),
-        Some(_) => stage2_section(r, &mut out),
+    match r {
+        Some(ResultDoc::Assess(d)) => stage1_section(d, &mut out),
+        Some(ResultDoc::Identify(d)) => stage2_section(d, &mut out),
         None => {
-            let _ = write!(out, "<p>No result yet. {}</p>", text(&job["error"]));
+            let _ = write!(
+                out,
+                "<p>No result yet. {}</p>",
+                text(job.error.as_deref())
+            );
         }
     }
     out.push_str(
@@ -579,18 +595,80 @@ pub fn job_report(job: &Value) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use serde_json::json;
+    use crate::docs::{
+        AutoCandidate, AutoDoc, BelowPointsRule, Estimate, EstimateChange, FirstFit, OutlierRow,
+        OutlierScreen, WidenedBound,
+    };
+
+    fn fixture(name: &str) -> ResultDoc {
+        let path = format!(
+            "{}/tests/fixtures/results/{name}.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    }
+
+    fn stage2() -> Stage2Doc {
+        match fixture("stage2_3d") {
+            ResultDoc::Identify(d) => *d,
+            ResultDoc::Assess(_) => panic!("a Stage 2 fixture"),
+        }
+    }
+
+    fn job(id: &str, result: ResultDoc) -> ReportJob {
+        ReportJob {
+            id: id.into(),
+            status: "succeeded".into(),
+            model: Some("dh-".into()),
+            result: Some(result),
+            ..ReportJob::default()
+        }
+    }
 
     #[test]
     fn the_report_lists_auto_candidates_and_the_choice() {
-        let job = json!({"id": 2, "status": "succeeded", "request": {"model": "auto"},
-            "result": {"stage": "identify", "parameters": [], "auto": {
-                "chosen": "dh-", "reason": "dh- <is> the smallest",
-                "candidates": [{"name": "dh-", "unknowns": 10, "cv_rms_mm": 0.1126, "note": null},
-                               {"name": "pivot-3", "unknowns": 3, "cv_rms_mm": null, "note": "fold 2: rank"}],
-                "widened_bounds": [{"name": "a2", "unit": "mm", "from": 0.4, "to": 0.8}],
-                "below_points_rule": {"poses": 24, "unknowns": 19, "short_by": 14}}}});
-        let html = job_report(&job);
+        let mut d = stage2();
+        d.auto = Some(AutoDoc {
+            chosen: "dh-".into(),
+            parameters: vec![],
+            reason: "dh- <is> the smallest".into(),
+            folds: 5,
+            poses: 24,
+            cv_rms_mm: Some(0.1126),
+            rule: String::new(),
+            candidates: vec![
+                AutoCandidate {
+                    name: "dh-".into(),
+                    parameters: vec![],
+                    unknowns: 10,
+                    cv_rms_mm: Some(0.1126),
+                    fold_rms_mm: vec![],
+                    note: None,
+                },
+                AutoCandidate {
+                    name: "pivot-3".into(),
+                    parameters: vec![],
+                    unknowns: 3,
+                    cv_rms_mm: None,
+                    fold_rms_mm: vec![],
+                    note: Some("fold 2: rank".into()),
+                },
+            ],
+            widened_bounds: vec![WidenedBound {
+                name: "a2".into(),
+                unit: "mm".into(),
+                from: 0.4,
+                to: 0.8,
+            }],
+            below_points_rule: Some(BelowPointsRule {
+                unknowns: 19,
+                poses: 24,
+                poses_the_rule_needs: 38,
+                short_by: 14,
+                note: String::new(),
+            }),
+        });
+        let html = job_report(&job("2", ResultDoc::Identify(Box::new(d))));
         assert!(html.contains("dh- &lt;is&gt; the smallest"), "{html}");
         assert!(
             html.contains("<td>dh- (chosen)</td><td>10</td><td>0.1126</td>"),
@@ -603,10 +681,18 @@ mod tests {
 
     #[test]
     fn the_report_escapes_text_and_draws_the_plots() {
-        let job = json!({"id": "j<1>", "status": "succeeded", "request": {"model": "dh-"},
-            "result": {"stage": "identify", "robot": "HP20D", "parameters": [{"name": "a1", "unit": "mm", "nominal": 150.0, "estimate": 149.9, "delta": -0.1, "std_error": 0.01, "at_bound": false}],
-            "cost_history": [10.0, 0.1, 0.001], "point_residuals_before_mm": [1.0, 2.0], "point_residuals_after_mm": [0.1, 0.2]}});
-        let html = job_report(&job);
+        let mut d = stage2();
+        d.parameters = vec![Estimate {
+            name: "a1".into(),
+            unit: "mm".into(),
+            nominal: 150.0,
+            estimate: 149.9,
+            delta: -0.1,
+            std_error: Some(0.01),
+            at_bound: false,
+        }];
+        d.cost_history = vec![10.0, 0.1, 0.001];
+        let html = job_report(&job("j<1>", ResultDoc::Identify(Box::new(d))));
         assert!(html.contains("j&lt;1&gt;"));
         assert_eq!(html.matches("<svg").count(), 2);
         assert!(html.contains("149.900"));
@@ -614,11 +700,11 @@ mod tests {
 
     #[test]
     fn the_report_has_no_inline_style_or_script_and_links_its_stylesheet() {
-        let job = json!({"id": 3, "status": "succeeded", "request": {"model": "dh-"},
-            "result": {"stage": "assess", "robot": "HP20D", "threshold": 0.1,
-            "parameters": [{"name": "a1", "nominal": 150.0, "mean": 150.0, "variance": 0.5, "min": 149.0, "max": 151.0, "flagged": true}],
-            "cost_history": [10.0, 0.1], "point_residuals_before_mm": [1.0], "point_residuals_after_mm": [0.1]}});
-        let html = job_report(&job);
+        let mut doc = fixture("stage1");
+        if let ResultDoc::Assess(d) = &mut doc {
+            d.parameters[0].flagged = true;
+        }
+        let html = job_report(&job("3", doc));
         for bad in ["<style", "style=", "<script", "javascript:"] {
             assert!(!html.contains(bad), "the report contains {bad:?}: {html}");
         }
@@ -638,14 +724,17 @@ mod tests {
 
     #[test]
     fn the_report_gives_each_validation_test_its_rows() {
-        let st =
-            |m: f64| json!({"mean": m, "min": 0.01, "max": 0.5, "spread": 0.49, "std_dev": 0.1});
-        let v = json!({"kind": "3d", "points": 49, "nominal": {}, "calibrated": {}, "improvement": {},
-            "per_test": [{"test": "<step>", "points": 40, "nominal": st(0.237), "calibrated": st(0.043),
-                          "improvement": {"mean": 81.86}}]});
+        let d = stage2();
+        let mut v = d.validation.clone().unwrap();
+        if let ValidationDoc::ThreeD(v) = &mut v {
+            v.per_test[0].test = "<step>".into();
+            v.per_test[0].nominal.mean = 0.237;
+            v.per_test[0].calibrated.mean = 0.043;
+            v.per_test[0].improvement.mean = Some(81.86);
+        }
         let mut out = String::new();
         validation_section(&v, &mut out);
-        assert!(out.contains("&lt;step&gt; (40 points)"), "{out}");
+        assert!(out.contains("&lt;step&gt; (8 points)"), "{out}");
         assert!(
             out.contains("<td>Mean error mm</td><td>0.237</td><td>0.043</td><td>81.86 %</td>"),
             "{out}"
@@ -654,12 +743,41 @@ mod tests {
 
     #[test]
     fn the_report_lists_the_outliers_and_the_refit() {
-        let job = json!({"id": 1, "status": "succeeded", "request": {},
-            "result": {"stage": "identify", "parameters": [], "rms_after_mm": 0.08, "points": 559,
-            "outliers": [{"line": 74, "residual_mm": 2.5, "whole_pose": false}], "dropped_lines": [74],
-            "outlier_screen": {"rule": "median + 6 robust sigmas", "threshold_mm": 0.43,
-                "first_fit": {"rms_after_mm": 0.19, "points": 564, "changes": [{"name": "a2", "unit": "mm", "first_fit": 1.0, "refit": 1.1, "change": 0.1, "change_in_std_errors": 2.0}]}}}});
-        let html = job_report(&job);
+        let mut d = stage2();
+        d.rms_after_mm = 0.08;
+        d.points = 559;
+        d.outliers = vec![OutlierRow {
+            line: 74,
+            row: 72,
+            residual_mm: 2.5,
+            whole_pose: false,
+            target: None,
+        }];
+        d.dropped_lines = vec![74];
+        let first = FirstFit {
+            points: 564,
+            rms_before_mm: 1.0,
+            rms_after_mm: 0.19,
+            max_after_mm: 1.0,
+            sigma_mm: None,
+            parameters: vec![],
+            changes: vec![EstimateChange {
+                name: "a2".into(),
+                unit: "mm".into(),
+                first_fit: 1.0,
+                refit: 1.1,
+                change: 0.1,
+                change_in_std_errors: Some(2.0),
+            }],
+            validation_rms_mm: None,
+        };
+        d.outlier_screen = Some(OutlierScreen {
+            rule: "median + 6 robust sigmas".into(),
+            threshold_mm: Some(0.43),
+            first_fit: Some(first),
+            ..crate::screen::screen_doc(None)
+        });
+        let html = job_report(&job("1", ResultDoc::Identify(Box::new(d))));
         assert!(
             html.contains("<table id=\"outliers\"><tr><th>Line</th>"),
             "{html}"
@@ -667,5 +785,16 @@ mod tests {
         assert!(html.contains("<td>74</td><td>2.5000</td>"));
         assert!(html.contains("Dropped lines [74]: residual RMS 0.1900 mm on 564 points before, 0.0800 mm on 559 after"));
         assert!(html.contains("<td>a2 in mm</td><td>1.0000</td><td>1.1000</td>"));
+    }
+
+    #[test]
+    fn a_job_without_a_result_says_why() {
+        let html = job_report(&ReportJob {
+            id: "4".into(),
+            status: "failed".into(),
+            error: Some("time <limit>".into()),
+            ..ReportJob::default()
+        });
+        assert!(html.contains("<p>No result yet. time &lt;limit&gt;</p>"), "{html}");
     }
 }

@@ -6,6 +6,7 @@ pub mod calib;
 pub mod cli;
 pub mod config;
 pub mod dataset;
+pub mod docs;
 pub mod db;
 pub mod html_report;
 pub mod http;

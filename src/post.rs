@@ -3,32 +3,44 @@
 //! robot, so the CLI and the service give the same answers from a stored result.
 
 use crate::calib::correct::{IkSettings, Target, correct_cartesian, correct_joints};
-use crate::calib::export::{PULSE_CONVENTION, dh_table, home_pulses, to_urdf};
+use crate::calib::export::{dh_table, home_pulses, to_urdf};
 use crate::calib::kinematics::Geometry;
 use crate::calib::metrics::{per_test, validate_1d, validate_3d};
 use crate::calib::params::Method;
-use crate::calib::robots::{MAX_ANGLE_DEG, MAX_LENGTH_MM, Robot, RobotSpec, check_magnitude};
+use crate::calib::robots::{MAX_ANGLE_DEG, MAX_LENGTH_MM, Robot, check_magnitude};
 use crate::dataset::Dataset;
-use crate::run::RunError;
+use crate::docs::{
+    CalibratedRobot, CorrectionDoc, DhTableDoc, PulsesDoc, Stage2Doc, Validation1dDoc,
+    Validation3dDoc, ValidationDoc,
+};
 use nalgebra::Vector3;
 use serde::Deserialize;
-use serde_json::{Value, json};
 use std::sync::atomic::{AtomicBool, Ordering};
 
-fn invalid(m: impl Into<String>) -> RunError {
-    RunError::Invalid(m.into())
+/// Why a post-processing step was refused or stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PostError {
+    /// The result, robot or input cannot be used as asked (a client error).
+    #[error("{0}")]
+    Invalid(String),
+    #[error("cancelled")]
+    Cancelled,
+}
+
+fn invalid(m: impl Into<String>) -> PostError {
+    PostError::Invalid(m.into())
 }
 
 /// The calibrated geometry a Stage 2 result describes.
-pub fn calibrated_geometry(result: &Value, nominal: &Robot) -> Result<Geometry, RunError> {
-    if result["stage"] != "identify" {
-        return Err(invalid(
-            "this needs a Stage 2 (identify) result; Stage 1 only assesses parameters",
-        ));
-    }
-    let spec: RobotSpec = serde_json::from_value(result["calibrated_robot"].clone())
+pub fn calibrated_geometry(result: &Stage2Doc, nominal: &Robot) -> Result<Geometry, PostError> {
+    let spec = result
+        .calibrated_robot
+        .as_ref()
+        .ok_or_else(|| invalid("the result has no usable calibrated_robot"))?
+        .to_spec();
+    let robot = spec
+        .to_robot()
         .map_err(|e| invalid(format!("the result has no usable calibrated_robot: {e}")))?;
-    let robot = spec.to_robot().map_err(|e| invalid(e.to_string()))?;
     if robot.joints() != nominal.joints() {
         return Err(invalid(format!(
             "the result is for {} joints but robot {} has {}",
@@ -42,16 +54,14 @@ pub fn calibrated_geometry(result: &Value, nominal: &Robot) -> Result<Geometry, 
 
 /// The nominal robot of a result: `nominal` with the starting offsets of the extra targets
 /// its data had (the result's `targets`), so nominal and calibrated geometries match.
-pub fn nominal_robot(result: &Value, nominal: &Robot) -> Robot {
+pub fn nominal_robot(result: &Stage2Doc, nominal: &Robot) -> Robot {
     let mut robot = nominal.clone();
-    if let Some(ts) = result["targets"].as_array() {
-        let starts: Vec<[f64; 3]> = ts
+    if !result.targets.is_empty() {
+        let starts: Vec<[f64; 3]> = result
+            .targets
             .iter()
             .skip(1)
-            .map(|t| {
-                let s = &t["start"];
-                [s["x"].as_f64(), s["y"].as_f64(), s["z"].as_f64()].map(|v| v.unwrap_or(0.0))
-            })
+            .map(|t| [t.start.x, t.start.y, t.start.z])
             .collect();
         if starts.len() >= robot.targets.len() {
             robot.targets = starts;
@@ -61,33 +71,31 @@ pub fn nominal_robot(result: &Value, nominal: &Robot) -> Robot {
 }
 
 /// The target labels of a result's data, in order (`["1"]` for one target).
-pub fn target_labels(result: &Value) -> Vec<String> {
-    match result["targets"].as_array() {
-        Some(ts) if !ts.is_empty() => ts
-            .iter()
-            .map(|t| t["target"].as_str().unwrap_or("").to_string())
-            .collect(),
-        _ => vec!["1".to_string()],
+pub fn target_labels(result: &Stage2Doc) -> Vec<String> {
+    if result.targets.is_empty() {
+        return vec!["1".to_string()];
     }
+    result.targets.iter().map(|t| t.target.clone()).collect()
 }
 
-/// The calibrated robot as a robot file, for the result document.
-pub fn calibrated_robot_spec(nominal: &Robot, calibrated: &Geometry) -> Value {
-    match dh_table(&nominal.name, &nominal.geometry(), calibrated) {
-        Ok(t) => {
-            let mut spec = t.to_robot_spec(nominal.pulses_per_rev.clone());
-            // The joint limits are the controller's, on joint readings: calibration keeps them.
-            spec.limits = nominal.to_spec().limits;
-            serde_json::to_value(spec).unwrap_or(Value::Null)
-        }
-        Err(_) => Value::Null,
-    }
+/// The calibrated robot as a robot file, for the result document; `None` when the geometry
+/// cannot be tabulated against the nominal one.
+pub fn calibrated_robot(nominal: &Robot, calibrated: &Geometry) -> Option<CalibratedRobot> {
+    let t = dh_table(&nominal.name, &nominal.geometry(), calibrated).ok()?;
+    let mut spec = t.to_robot_spec(nominal.pulses_per_rev.clone());
+    // The joint limits are the controller's, on joint readings: calibration keeps them.
+    spec.limits = nominal.to_spec().limits;
+    Some(CalibratedRobot::from(&spec))
 }
 
 /// Nominal and calibrated models side by side on a held-out dataset. ISO 9283 groups rows by
 /// the `pose` column, else by repeated joint readings (`Dataset::pose_labels`); a `test`
 /// column gives the statistics of each test (`per_test`, Table 4.3).
-pub fn validate(result: &Value, nominal: &Robot, data: &Dataset) -> Result<Value, RunError> {
+pub fn validate(
+    result: &Stage2Doc,
+    nominal: &Robot,
+    data: &Dataset,
+) -> Result<ValidationDoc, PostError> {
     let cal = calibrated_geometry(result, nominal)?;
     if data.joints != nominal.joints() {
         return Err(invalid(format!(
@@ -105,7 +113,7 @@ pub fn validate(result: &Value, nominal: &Robot, data: &Dataset) -> Result<Value
         data.target_ids(&labels)
             .map_err(|e| invalid(format!("validation data: {e}")))?
     };
-    let doc = match data.kind {
+    Ok(match data.kind {
         Method::ThreeD => {
             let pts: Vec<Vector3<f64>> = data
                 .values
@@ -126,22 +134,15 @@ pub fn validate(result: &Value, nominal: &Robot, data: &Dataset) -> Result<Value
                     .map_err(|e| invalid(e.to_string()))?,
                 None => Vec::new(),
             };
-            serde_json::to_value(v).map(|mut d| {
-                d["per_test"] = serde_json::to_value(tests).unwrap_or(Value::Null);
-                d["iso9283_poses_from"] = json!(if data.pose.is_some() {
-                    "the pose column"
-                } else {
-                    "repeated joint readings (identical q1..qn)"
-                });
-                d
-            })
+            let from = if data.pose.is_some() {
+                "the pose column"
+            } else {
+                "repeated joint readings (identical q1..qn)"
+            };
+            ValidationDoc::ThreeD(Box::new(Validation3dDoc::new(&v, &tests, from)))
         }
         Method::OneD => {
-            let e = &result["encoder"];
-            let seed = match (e["x"].as_f64(), e["y"].as_f64(), e["z"].as_f64()) {
-                (Some(x), Some(y), Some(z)) => Some(Vector3::new(x, y, z)),
-                _ => None,
-            };
+            let seed = result.encoder.as_ref().map(|e| Vector3::new(e.x, e.y, e.z));
             let v = validate_1d(&nom, &cal, &q, &data.values, data.group.as_deref(), seed)
                 .map_err(|e| invalid(e.to_string()))?;
             let tests = match &data.test {
@@ -149,16 +150,9 @@ pub fn validate(result: &Value, nominal: &Robot, data: &Dataset) -> Result<Value
                     .map_err(|e| invalid(e.to_string()))?,
                 None => Vec::new(),
             };
-            serde_json::to_value(v).map(|mut d| {
-                d["per_test"] = serde_json::to_value(tests).unwrap_or(Value::Null);
-                d
-            })
+            ValidationDoc::OneD(Box::new(Validation1dDoc::new(&v, &tests)))
         }
-    }
-    .map_err(|e| invalid(e.to_string()))?;
-    let mut doc = doc;
-    doc["kind"] = json!(data.kind.as_str());
-    Ok(doc)
+    })
 }
 
 /// What `export` can write.
@@ -193,21 +187,21 @@ impl ExportFormat {
     }
 }
 
-/// An export: its media type and text.
+/// An export: its media type and text (the `json` and `pulses` formats are a `DhTableDoc` and a
+/// `PulsesDoc`).
 pub fn export(
-    result: &Value,
+    result: &Stage2Doc,
     nominal: &Robot,
     format: ExportFormat,
-) -> Result<(&'static str, String), RunError> {
+) -> Result<(&'static str, String), PostError> {
     let cal = calibrated_geometry(result, nominal)?;
     let nom = nominal_robot(result, nominal).geometry();
     let table = dh_table(&nominal.name, &nom, &cal).map_err(|e| invalid(e.to_string()))?;
-    let json_text = |v: Value| serde_json::to_string_pretty(&v).unwrap_or_default();
+    fn json_text<T: serde::Serialize>(v: &T) -> String {
+        serde_json::to_string_pretty(v).unwrap_or_default()
+    }
     Ok(match format {
-        ExportFormat::Json => (
-            "application/json",
-            json_text(serde_json::to_value(&table).unwrap_or(Value::Null)),
-        ),
+        ExportFormat::Json => ("application/json", json_text(&DhTableDoc::from(&table))),
         ExportFormat::Csv => ("text/csv", table.to_csv()),
         ExportFormat::Urdf => (
             "application/xml",
@@ -221,9 +215,7 @@ pub fn export(
                 ))
             })?;
             let p = home_pulses(&nom, &cal, ppr).map_err(|e| invalid(e.to_string()))?;
-            let mut v = serde_json::to_value(p).unwrap_or(Value::Null);
-            v["convention"] = json!(PULSE_CONVENTION);
-            ("application/json", json_text(v))
+            ("application/json", json_text(&PulsesDoc::from(&p)))
         }
     })
 }
@@ -249,7 +241,11 @@ pub const MAX_TARGETS: usize = 10_000;
 pub const DEFAULT_MAX_TARGETS: usize = 1_000;
 
 /// Joint values to command to the nominal controller so the real robot reaches each target.
-pub fn correct(result: &Value, nominal: &Robot, targets: &[TargetSpec]) -> Result<Value, RunError> {
+pub fn correct(
+    result: &Stage2Doc,
+    nominal: &Robot,
+    targets: &[TargetSpec],
+) -> Result<CorrectionDoc, PostError> {
     correct_with(
         result,
         nominal,
@@ -262,12 +258,12 @@ pub fn correct(result: &Value, nominal: &Robot, targets: &[TargetSpec]) -> Resul
 /// `correct` with a cap on the number of targets, stopping with `Cancelled` once `cancel` is set
 /// (it is read before each target).
 pub fn correct_with(
-    result: &Value,
+    result: &Stage2Doc,
     nominal: &Robot,
     targets: &[TargetSpec],
     max_targets: usize,
     cancel: &AtomicBool,
-) -> Result<Value, RunError> {
+) -> Result<CorrectionDoc, PostError> {
     let cal = calibrated_geometry(result, nominal)?;
     let nom = nominal_robot(result, nominal).geometry();
     if targets.is_empty() || targets.len() > max_targets {
@@ -284,7 +280,7 @@ pub fn correct_with(
     let mut out = Vec::with_capacity(targets.len());
     for (i, t) in targets.iter().enumerate() {
         if cancel.load(Ordering::Relaxed) {
-            return Err(RunError::Cancelled);
+            return Err(PostError::Cancelled);
         }
         let at = |m: String| invalid(format!("target {}: {m}", i + 1));
         let c = match (&t.q, t.x, t.y, t.z) {
@@ -309,9 +305,12 @@ pub fn correct_with(
                 ));
             }
         };
-        out.push(serde_json::to_value(c).unwrap_or(Value::Null));
+        out.push((&c).into());
     }
-    Ok(json!({ "robot": nominal.name, "corrections": out }))
+    Ok(CorrectionDoc {
+        robot: nominal.name.clone(),
+        corrections: out,
+    })
 }
 
 /// Magnitudes and lengths of one target: positions within `MAX_LENGTH_MM`, angles within
@@ -344,7 +343,7 @@ fn check_target(t: &TargetSpec, joints: usize) -> Result<(), String> {
 }
 
 /// Reads targets from CSV: `x,y,z[,rx,ry,rz][,q1..qn]` (the q columns are the seed) or `q1..qn`.
-pub fn targets_from_csv(text: &str, joints: usize) -> Result<Vec<TargetSpec>, RunError> {
+pub fn targets_from_csv(text: &str, joints: usize) -> Result<Vec<TargetSpec>, PostError> {
     let mut rdr = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .from_reader(text.trim_start_matches('\u{feff}').as_bytes());
@@ -360,7 +359,7 @@ pub fn targets_from_csv(text: &str, joints: usize) -> Result<Vec<TargetSpec>, Ru
     for (row, rec) in rdr.records().enumerate() {
         let line = row + 2;
         let rec = rec.map_err(|e| invalid(format!("targets line {line}: {e}")))?;
-        let num = |c: Option<usize>| -> Result<Option<f64>, RunError> {
+        let num = |c: Option<usize>| -> Result<Option<f64>, PostError> {
             let Some(c) = c else { return Ok(None) };
             let s = rec.get(c).unwrap_or("");
             s.parse::<f64>()

@@ -1,14 +1,20 @@
-//! Rendering results: the `--json` documents (also the service's job results) and the tables
+//! Building the result documents (`crate::docs`) from the core's results, and the tables
 //! printed without `--json`, in the manner of Tables 3.6 and 4.1. Units: mm and degrees.
 
 use crate::calib::auto::AutoChoice;
 use crate::calib::identify::Identifiability;
-use crate::calib::kinematics::ParamKind;
+use crate::calib::kinematics::{Geometry, ParamKind};
 use crate::calib::objective::FRAME_NAMES;
-use crate::calib::stage1::AssessResult;
+use crate::calib::params::{BoundSettings, Method, ModelKind, Selection};
+use crate::calib::robots::Robot;
+use crate::calib::solve::SolverKind;
+use crate::calib::stage1::{AssessResult, AssessSpec};
 use crate::calib::stage2::Stage2Result;
-use crate::run::Prepared;
-use serde_json::{Value, json};
+use crate::docs::{
+    Agreement, AutoCandidate, AutoDoc, BelowPointsRule, EncoderDoc, Estimate, FrameDoc,
+    FrameValue, IdentifiabilityDoc, OutlierScreen, ResultDoc, Spread, Stage1Doc, Stage1Solution,
+    Stage2Doc, TargetDoc, WidenedBound, Xyz, finite,
+};
 use std::fmt::Write;
 
 fn unit(k: ParamKind) -> &'static str {
@@ -19,122 +25,158 @@ fn user(k: ParamKind, v: f64) -> f64 {
     if k.is_angle() { v.to_degrees() } else { v }
 }
 
-/// Finite numbers as JSON numbers, anything else as null.
-fn num(v: f64) -> Value {
-    if v.is_finite() { json!(v) } else { Value::Null }
+/// One target of the data: its label and its starting offset (mm in the last link frame).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetStart {
+    pub label: String,
+    pub offset: [f64; 3],
+    /// `robot`: the robot file's tool or `targets`; `data`: placed from the data
+    /// (`calib::targets::starting_offsets`).
+    pub from: &'static str,
 }
 
-/// The Stage 2 document (`kincal calibrate --json`).
-pub fn stage2_json(job: &Prepared, r: &Stage2Result) -> Value {
-    let params: Vec<Value> = r
+/// What a document says about the job besides the core's result (`run::Prepared` gives it).
+#[derive(Debug, Clone, Copy)]
+pub struct JobContext<'a> {
+    pub robot: &'a Robot,
+    pub model: Option<ModelKind>,
+    pub calibrate_tool: bool,
+    pub solver: SolverKind,
+    pub bounds: &'a BoundSettings,
+    /// Rows of the calibration data.
+    pub points: usize,
+    pub method: Method,
+    pub selection: &'a Selection,
+    pub targets: &'a [TargetStart],
+    pub assess: &'a AssessSpec,
+}
+
+/// The Stage 2 document (`kincal calibrate --json`), before the outlier screen, validation and
+/// warnings are added.
+pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
+    let parameters = r
         .estimates
         .iter()
         .map(|e| {
             let k = e.kind;
-            json!({
-                "name": k.name(),
-                "unit": unit(k),
-                "nominal": user(k, e.nominal),
-                "estimate": user(k, e.nominal + e.delta),
-                "delta": user(k, e.delta),
-                "std_error": num(user(k, e.std_error)),
-                "at_bound": e.at_bound,
-            })
+            Estimate {
+                name: k.name(),
+                unit: unit(k).into(),
+                nominal: user(k, e.nominal),
+                estimate: user(k, e.nominal + e.delta),
+                delta: user(k, e.delta),
+                std_error: finite(user(k, e.std_error)),
+                at_bound: e.at_bound,
+            }
         })
         .collect();
     let count = r.residual_count.max(1) as f64;
-    let mut out = json!({
-        "stage": "identify",
-        "method": r.method.as_str(),
-        "robot": job.robot.name,
-        "model": job.model.map(|m| m.as_str()),
-        "calibrate_tool": job.calibrate_tool,
-        "solver": job.solver.as_str(),
-        "bounds": job.bounds.scenario.as_str(),
-        "objective": r.objective.as_str(),
-        "points": job.dataset.points(),
-        "residuals": r.residual_count,
-        "parameters": params,
-        "rms_before_mm": r.rms_before,
-        "rms_after_mm": r.rms_after,
-        "max_before_mm": r.max_before,
-        "max_after_mm": r.max_after,
-        "sigma_mm": num(r.sigma),
-        "iterations": r.report.iterations,
-        "evaluations": r.report.evaluations,
-        "termination": r.report.termination.as_str(),
-        "converged": r.report.termination.converged(),
-        "cost_history": r.report.cost_history.iter().map(|c| 2.0 * c / count).collect::<Vec<_>>(),
-        "correlation": r.correlation.iter().map(|row| row.iter().map(|v| num(*v)).collect::<Vec<_>>()).collect::<Vec<_>>(),
-        "calibrated_robot": crate::post::calibrated_robot_spec(&job.robot, &r.calibrated),
-        "point_residuals_before_mm": r.point_residuals_before,
-        "point_residuals_after_mm": r.point_residuals_after,
-        "elapsed_ms": r.elapsed_ms,
-    });
-    out["targets"] = targets_json(job, Some(&r.calibrated));
-    if let Some((v, se)) = &r.frame {
+    let frame = r.frame.as_ref().map(|(v, se)| {
         let shown = |k: usize, x: f64| if k < 3 { x } else { x.to_degrees() };
-        out["frame"] = json!({
-            "note": "the measuring device's frame in the robot base frame: base point = R m + t, R = Rz(rz) Ry(ry) Rx(rx); mm and degrees",
-            "values": FRAME_NAMES.iter().enumerate().map(|(k, n)| json!({
-                "name": n,
-                "unit": if k < 3 { "mm" } else { "deg" },
-                "value": shown(k, v[k]),
-                "std_error": num(shown(k, se[k])),
-            })).collect::<Vec<_>>(),
-        });
+        FrameDoc {
+            note: "the measuring device's frame in the robot base frame: base point = R m + t, R = Rz(rz) Ry(ry) Rx(rx); mm and degrees".into(),
+            values: FRAME_NAMES
+                .iter()
+                .enumerate()
+                .map(|(k, n)| FrameValue {
+                    name: n.to_string(),
+                    unit: if k < 3 { "mm" } else { "deg" }.into(),
+                    value: shown(k, v[k]),
+                    std_error: finite(shown(k, se[k])),
+                })
+                .collect(),
+        }
+    });
+    let encoder = r.encoder.as_ref().map(|(e, s, at_bound)| EncoderDoc {
+        x: e.x,
+        y: e.y,
+        z: e.z,
+        std_error: [finite(s.x), finite(s.y), finite(s.z)],
+        at_bound: *at_bound,
+    });
+    Stage2Doc {
+        method: r.method.as_str().into(),
+        robot: job.robot.name.clone(),
+        model: job.model.map(|m| m.as_str().into()),
+        calibrate_tool: job.calibrate_tool,
+        solver: job.solver.as_str().into(),
+        bounds: job.bounds.scenario.as_str().into(),
+        objective: r.objective.as_str().into(),
+        points: job.points,
+        residuals: r.residual_count,
+        parameters,
+        rms_before_mm: r.rms_before,
+        rms_after_mm: r.rms_after,
+        max_before_mm: r.max_before,
+        max_after_mm: r.max_after,
+        sigma_mm: finite(r.sigma),
+        iterations: r.report.iterations,
+        evaluations: r.report.evaluations,
+        termination: r.report.termination.as_str().into(),
+        converged: r.report.termination.converged(),
+        cost_history: r.report.cost_history.iter().map(|c| 2.0 * c / count).collect(),
+        correlation: r
+            .correlation
+            .iter()
+            .map(|row| row.iter().map(|v| finite(*v)).collect())
+            .collect(),
+        calibrated_robot: crate::post::calibrated_robot(job.robot, &r.calibrated),
+        point_residuals_before_mm: r.point_residuals_before.clone(),
+        point_residuals_after_mm: r.point_residuals_after.clone(),
+        elapsed_ms: r.elapsed_ms,
+        targets: targets_doc(job.targets, Some(&r.calibrated)),
+        frame,
+        encoder,
+        validation: None,
+        outlier_screen: None,
+        outliers: Vec::new(),
+        dropped_lines: Vec::new(),
+        drop_outliers: false,
+        auto: None,
+        warnings: Vec::new(),
     }
-    if let Some((e, s, at_bound)) = &r.encoder {
-        out["encoder"] = json!({
-            "x": e.x, "y": e.y, "z": e.z,
-            "std_error": [num(s.x), num(s.y), num(s.z)],
-            "at_bound": at_bound,
-        });
-    }
-    out
 }
 
 /// The data's targets: label, parameter names, the starting offset and where it came from, and
 /// the calibrated offset (Stage 2).
-pub fn targets_json(
-    job: &Prepared,
-    calibrated: Option<&crate::calib::kinematics::Geometry>,
-) -> Value {
-    let xyz = |v: [f64; 3]| json!({"x": v[0], "y": v[1], "z": v[2]});
-    Value::Array(
-        job.targets
-            .iter()
-            .enumerate()
-            .map(|(k, t)| {
-                let names: Vec<String> = if k == 0 {
-                    vec!["tool_x".into(), "tool_y".into(), "tool_z".into()]
-                } else {
-                    (0..3).map(|a| ParamKind::Target(k, a).name()).collect()
-                };
-                let mut v = json!({
-                    "target": t.label,
-                    "parameters": names,
-                    "start": xyz(t.offset),
-                    "start_from": match t.from {
-                        "data" => "placed from the data through the nominal model (the robot file gives no offset for it)",
-                        _ if k == 0 => "the robot file's tool",
-                        _ => "the robot file's targets",
-                    },
-                });
-                if let Some(g) = calibrated.filter(|g| k < g.targets()) {
-                    let o = g.target_offset(k);
-                    v["calibrated"] = xyz([o.x, o.y, o.z]);
+pub fn targets_doc(targets: &[TargetStart], calibrated: Option<&Geometry>) -> Vec<TargetDoc> {
+    let xyz = |v: [f64; 3]| Xyz {
+        x: v[0],
+        y: v[1],
+        z: v[2],
+    };
+    targets
+        .iter()
+        .enumerate()
+        .map(|(k, t)| {
+            let parameters: Vec<String> = if k == 0 {
+                vec!["tool_x".into(), "tool_y".into(), "tool_z".into()]
+            } else {
+                (0..3).map(|a| ParamKind::Target(k, a).name()).collect()
+            };
+            TargetDoc {
+                target: t.label.clone(),
+                parameters,
+                start: xyz(t.offset),
+                start_from: match t.from {
+                    "data" => "placed from the data through the nominal model (the robot file gives no offset for it)",
+                    _ if k == 0 => "the robot file's tool",
+                    _ => "the robot file's targets",
                 }
-                v
-            })
-            .collect(),
-    )
+                .into(),
+                calibrated: calibrated.filter(|g| k < g.targets()).map(|g| {
+                    let o = g.target_offset(k);
+                    xyz([o.x, o.y, o.z])
+                }),
+            }
+        })
+        .collect()
 }
 
-fn var_name(job: &Prepared, k: usize) -> String {
+fn var_name(job: &JobContext<'_>, k: usize) -> String {
     match job.selection.kinds.get(k) {
         Some(kind) => kind.name(),
-        None if job.dataset.kind == crate::calib::params::Method::OneD => {
+        None if job.method == Method::OneD => {
             ["encoder_x", "encoder_y", "encoder_z"][k - job.selection.len()].to_string()
         }
         None => FRAME_NAMES[k - job.selection.len()].to_string(),
@@ -142,60 +184,68 @@ fn var_name(job: &Prepared, k: usize) -> String {
 }
 
 /// What `model: auto` tried and why it chose what it chose.
-pub fn auto_json(c: &AutoChoice) -> Value {
+pub fn auto_doc(c: &AutoChoice) -> AutoDoc {
     let chosen = &c.candidates[c.chosen];
-    json!({
-        "chosen": chosen.name,
-        "parameters": chosen.selection.names(),
-        "reason": c.reason,
-        "folds": c.folds,
-        "poses": c.poses,
-        "cv_rms_mm": num(c.cv_rms),
-        "rule": format!(
+    AutoDoc {
+        chosen: chosen.name.clone(),
+        parameters: chosen.selection.names(),
+        reason: c.reason.clone(),
+        folds: c.folds,
+        poses: c.poses,
+        cv_rms_mm: finite(c.cv_rms),
+        rule: format!(
             "{}-fold cross-validation over poses (repeated readings kept together); the smallest candidate within {:.0}% of the best held-out RMS wins, and none that predicts worse than the nominal robot; a bound that holds a parameter is doubled (at most {} times) while cross-validation improves by more than {:.0}%",
             c.folds,
             crate::calib::auto::PARSIMONY * 100.0,
             crate::calib::auto::WIDEN_STEPS,
             crate::calib::auto::PARSIMONY * 100.0
         ),
-        "candidates": c.candidates.iter().map(|k| json!({
-            "name": k.name,
-            "parameters": k.selection.names(),
-            "unknowns": k.unknowns,
-            "cv_rms_mm": k.cv_rms.map(num),
-            "fold_rms_mm": k.fold_rms,
-            "note": k.note,
-        })).collect::<Vec<_>>(),
-        "widened_bounds": c.widened.iter().map(|w| json!({
-            "name": w.kind.name(),
-            "unit": unit(w.kind),
-            "from": w.from,
-            "to": w.to,
-        })).collect::<Vec<_>>(),
-        "below_points_rule": c.below_rule.map(|(unknowns, needed)| json!({
-            "unknowns": unknowns,
-            "poses": c.poses,
-            "poses_the_rule_needs": needed,
-            "short_by": needed.saturating_sub(c.poses),
-            "note": "fewer poses than twice the unknowns (§4.3): accepted because the set has full rank in every fold and cross-validation supports it",
-        })),
-    })
+        candidates: c
+            .candidates
+            .iter()
+            .map(|k| AutoCandidate {
+                name: k.name.clone(),
+                parameters: k.selection.names(),
+                unknowns: k.unknowns,
+                cv_rms_mm: k.cv_rms.and_then(finite),
+                fold_rms_mm: k.fold_rms.clone(),
+                note: k.note.clone(),
+            })
+            .collect(),
+        widened_bounds: c
+            .widened
+            .iter()
+            .map(|w| WidenedBound {
+                name: w.kind.name(),
+                unit: unit(w.kind).into(),
+                from: w.from,
+                to: w.to,
+            })
+            .collect(),
+        below_points_rule: c.below_rule.map(|(unknowns, needed)| BelowPointsRule {
+            unknowns,
+            poses: c.poses,
+            poses_the_rule_needs: needed,
+            short_by: needed.saturating_sub(c.poses),
+            note: "fewer poses than twice the unknowns (§4.3): accepted because the set has full rank in every fold and cross-validation supports it".into(),
+        }),
+    }
 }
 
-fn identifiability_json(job: &Prepared, id: &Identifiability) -> Value {
+fn identifiability_doc(job: &JobContext<'_>, id: &Identifiability) -> IdentifiabilityDoc {
     let names = |v: &[usize]| v.iter().map(|&k| var_name(job, k)).collect::<Vec<_>>();
-    json!({
-        "rank": id.rank,
-        "condition_number": num(id.condition_number),
-        "singular_values": id.singular_values,
-        "unidentifiable": names(&id.unidentifiable),
-        "dependent_groups": id.dependent_groups.iter().map(|g| names(g)).collect::<Vec<_>>(),
-        "recommended": names(&id.recommended),
-    })
+    IdentifiabilityDoc {
+        rank: id.rank,
+        condition_number: finite(id.condition_number),
+        singular_values: id.singular_values.clone(),
+        unidentifiable: names(&id.unidentifiable),
+        dependent_groups: id.dependent_groups.iter().map(|g| names(g)).collect(),
+        recommended: names(&id.recommended),
+    }
 }
 
 /// Where the variance test and the Jacobian agree: both should name the same suspects.
-fn agreement(job: &Prepared, r: &AssessResult) -> Value {
+fn agreement(job: &JobContext<'_>, r: &AssessResult) -> Agreement {
     let id = &r.at_nominal;
     let mut suspects: Vec<usize> = id.unidentifiable.clone();
     for g in &id.dependent_groups {
@@ -218,239 +268,235 @@ fn agreement(job: &Prepared, r: &AssessResult) -> Value {
         .dependent_groups
         .iter()
         .all(|g| g.iter().any(|k| flagged.contains(k)));
-    json!({
-        "agrees": only_variance.is_empty() && groups_flagged,
-        "flagged_not_in_jacobian": only_variance,
-        "in_dependency_not_flagged": only_jacobian,
-        "note": "a parameter can sit in a dependency yet vary little when its lever arm is short (e.g. tool_x with theta6)",
-    })
+    Agreement {
+        agrees: only_variance.is_empty() && groups_flagged,
+        flagged_not_in_jacobian: only_variance,
+        in_dependency_not_flagged: only_jacobian,
+        note: "a parameter can sit in a dependency yet vary little when its lever arm is short (e.g. tool_x with theta6)".into(),
+    }
 }
 
 /// The Stage 1 document (`kincal calibrate --stage assess --json`).
-pub fn stage1_json(job: &Prepared, r: &AssessResult) -> Value {
-    let params: Vec<Value> = r
-        .params
-        .iter()
-        .map(|p| {
-            json!({
-                "name": p.kind.name(), "unit": unit(p.kind), "nominal": p.nominal,
-                "mean": p.mean, "variance": p.variance, "min": p.min, "max": p.max,
-                "flagged": p.flagged,
-            })
-        })
-        .collect();
+pub fn stage1_doc(job: &JobContext<'_>, r: &AssessResult) -> Stage1Doc {
     let n = r.solutions.len().max(1) as f64;
-    json!({
-        "stage": "assess",
-        "method": r.method.as_str(),
-        "objective": r.objective.as_str(),
-        "robot": job.robot.name,
-        "starts": r.solutions.len(),
-        "starts_from": job.assess.starts_from.as_str(),
-        "seed": job.assess.seed,
-        "threshold": job.assess.threshold,
-        "parameters": params,
-        "flagged": r.params.iter().filter(|p| p.flagged).map(|p| p.kind.name()).collect::<Vec<_>>(),
-        "solutions": r.solutions.iter().map(|s| json!({
-            "cost": s.objective, "start_cost": s.start_objective,
-            "iterations": s.iterations, "evaluations": s.evaluations,
-        })).collect::<Vec<_>>(),
-        "mean_tr_iterations": r.solutions.iter().map(|s| s.iterations as f64).sum::<f64>() / n,
-        "identifiability": identifiability_json(job, &r.at_nominal),
-        "identifiability_at_solution": identifiability_json(job, &r.at_solution),
-        "agreement": agreement(job, r),
-        "elapsed_ms": r.elapsed_ms,
-    })
+    Stage1Doc {
+        method: r.method.as_str().into(),
+        objective: r.objective.as_str().into(),
+        robot: job.robot.name.clone(),
+        starts: r.solutions.len(),
+        starts_from: job.assess.starts_from.as_str().into(),
+        seed: job.assess.seed,
+        threshold: job.assess.threshold,
+        parameters: r
+            .params
+            .iter()
+            .map(|p| Spread {
+                name: p.kind.name(),
+                unit: unit(p.kind).into(),
+                nominal: p.nominal,
+                mean: p.mean,
+                variance: p.variance,
+                min: p.min,
+                max: p.max,
+                flagged: p.flagged,
+            })
+            .collect(),
+        flagged: r
+            .params
+            .iter()
+            .filter(|p| p.flagged)
+            .map(|p| p.kind.name())
+            .collect(),
+        solutions: r
+            .solutions
+            .iter()
+            .map(|s| Stage1Solution {
+                cost: s.objective,
+                start_cost: s.start_objective,
+                iterations: s.iterations,
+                evaluations: s.evaluations,
+            })
+            .collect(),
+        mean_tr_iterations: r.solutions.iter().map(|s| s.iterations as f64).sum::<f64>() / n,
+        identifiability: identifiability_doc(job, &r.at_nominal),
+        identifiability_at_solution: identifiability_doc(job, &r.at_solution),
+        agreement: agreement(job, r),
+        elapsed_ms: r.elapsed_ms,
+        warnings: Vec::new(),
+    }
 }
 
-fn f(v: &Value) -> String {
-    v.as_f64()
-        .map(|x| format!("{x:.3}"))
-        .unwrap_or_else(|| "-".into())
+fn f(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.3}")
+    } else {
+        "-".into()
+    }
+}
+
+fn fo(v: Option<f64>, digits: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.digits$}"),
+        _ => "-".into(),
+    }
+}
+
+/// A list of names as JSON (`["a1","a2"]`), as the table has always shown it.
+fn names<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v).unwrap_or_default()
 }
 
 /// A readable table of a result document (either stage).
-pub fn table(doc: &Value) -> String {
+pub fn table(doc: &ResultDoc) -> String {
     let mut s = String::new();
-    let stage = doc["stage"].as_str().unwrap_or("identify");
-    let _ = writeln!(
-        s,
-        "{} {} of {} ({} method)",
-        if stage == "assess" {
-            "Stage 1 assessment"
-        } else {
-            "Stage 2 calibration"
-        },
-        doc["solver"].as_str().unwrap_or("SA-TR"),
-        doc["robot"].as_str().unwrap_or("?"),
-        doc["method"].as_str().unwrap_or("?"),
-    );
-    let empty = vec![];
-    let params = doc["parameters"].as_array().unwrap_or(&empty);
-    if stage == "assess" {
-        let _ = writeln!(
-            s,
-            "{:<10} {:>12} {:>12} {:>10}  flag",
-            "parameter", "nominal", "mean", "variance"
-        );
-        for p in params {
-            let _ = writeln!(
-                s,
-                "{:<10} {:>12} {:>12} {:>10}  {}",
-                format!(
-                    "{} {}",
-                    p["name"].as_str().unwrap_or(""),
-                    p["unit"].as_str().unwrap_or("")
-                ),
-                f(&p["nominal"]),
-                f(&p["mean"]),
-                f(&p["variance"]),
-                if p["flagged"].as_bool() == Some(true) {
-                    "FLAGGED"
-                } else {
-                    ""
-                }
-            );
-        }
-        let _ = writeln!(
-            s,
-            "dependent groups: {}",
-            doc["identifiability"]["dependent_groups"]
-        );
-        let _ = writeln!(
-            s,
-            "unidentifiable:   {}",
-            doc["identifiability"]["unidentifiable"]
-        );
-        let _ = writeln!(
-            s,
-            "recommended:      {}",
-            doc["identifiability"]["recommended"]
-        );
-    } else {
-        let _ = writeln!(
-            s,
-            "{:<14} {:>11} {:>11} {:>9} {:>9}",
-            "parameter", "nominal", "estimate", "delta", "std err"
-        );
-        for p in params {
-            let _ = writeln!(
-                s,
-                "{:<14} {:>11} {:>11} {:>9} {:>9}{}",
-                format!(
-                    "{} in {}",
-                    p["name"].as_str().unwrap_or(""),
-                    p["unit"].as_str().unwrap_or("")
-                ),
-                f(&p["nominal"]),
-                f(&p["estimate"]),
-                f(&p["delta"]),
-                p["std_error"]
-                    .as_f64()
-                    .map(|x| format!("{x:.4}"))
-                    .unwrap_or_else(|| "-".into()),
-                if p["at_bound"].as_bool() == Some(true) {
-                    "  at bound"
-                } else {
-                    ""
-                }
-            );
-        }
-        if let Some(fr) = doc.get("frame") {
-            let vals: Vec<String> = fr["values"]
-                .as_array()
-                .unwrap_or(&empty)
-                .iter()
-                .map(|v| format!("{} {}", v["name"].as_str().unwrap_or(""), f(&v["value"])))
-                .collect();
-            let _ = writeln!(s, "device frame: {} (mm, deg)", vals.join(", "));
-        }
-        if let Some(a) = doc.get("auto") {
-            let _ = writeln!(s, "model auto: {}", a["reason"].as_str().unwrap_or(""));
-            let _ = writeln!(
-                s,
-                "  {:<14} {:>8} {:>12}",
-                "candidate", "unknowns", "cv RMS mm"
-            );
-            for c in a["candidates"].as_array().unwrap_or(&empty) {
-                let _ = writeln!(
-                    s,
-                    "  {:<14} {:>8} {:>12}{}",
-                    c["name"].as_str().unwrap_or(""),
-                    c["unknowns"]
-                        .as_u64()
-                        .map(|v| v.to_string())
-                        .unwrap_or_default(),
-                    c["cv_rms_mm"]
-                        .as_f64()
-                        .map(|x| format!("{x:.4}"))
-                        .unwrap_or_else(|| "-".into()),
-                    c["note"]
-                        .as_str()
-                        .map(|n| format!("  ({n})"))
-                        .unwrap_or_default()
-                );
-            }
-            for w in a["widened_bounds"].as_array().unwrap_or(&empty) {
-                let _ = writeln!(
-                    s,
-                    "  widened the bound of {}: +-{} -> +-{} {}",
-                    w["name"].as_str().unwrap_or(""),
-                    f(&w["from"]),
-                    f(&w["to"]),
-                    w["unit"].as_str().unwrap_or("")
-                );
-            }
-            if let Some(b) = a.get("below_points_rule").filter(|b| !b.is_null()) {
-                let _ = writeln!(
-                    s,
-                    "  {} poses for {} unknowns: {} short of the twice-the-unknowns rule, accepted by cross-validation",
-                    b["poses"], b["unknowns"], b["short_by"]
-                );
-            }
-        }
-        if doc.get("encoder").is_some() {
-            let e = &doc["encoder"];
-            let _ = writeln!(
-                s,
-                "encoder at ({}, {}, {}) mm",
-                f(&e["x"]),
-                f(&e["y"]),
-                f(&e["z"])
-            );
-        }
-        outlier_lines(doc, &mut s);
-        let _ = writeln!(
-            s,
-            "residual RMS {} -> {} mm, max {} -> {} mm; {} iterations, {} ({})",
-            f(&doc["rms_before_mm"]),
-            f(&doc["rms_after_mm"]),
-            f(&doc["max_before_mm"]),
-            f(&doc["max_after_mm"]),
-            doc["iterations"],
-            doc["termination"].as_str().unwrap_or(""),
-            if doc["converged"].as_bool() == Some(true) {
-                "converged"
-            } else {
-                "NOT converged"
-            }
-        );
+    match doc {
+        ResultDoc::Assess(d) => stage1_table(d, &mut s),
+        ResultDoc::Identify(d) => stage2_table(d, &mut s),
     }
-    let _ = writeln!(s, "elapsed {} ms", f(&doc["elapsed_ms"]));
     s
 }
 
+fn stage1_table(d: &Stage1Doc, s: &mut String) {
+    let _ = writeln!(
+        s,
+        "Stage 1 assessment SA-TR of {} ({} method)",
+        d.robot, d.method
+    );
+    let _ = writeln!(
+        s,
+        "{:<10} {:>12} {:>12} {:>10}  flag",
+        "parameter", "nominal", "mean", "variance"
+    );
+    for p in &d.parameters {
+        let _ = writeln!(
+            s,
+            "{:<10} {:>12} {:>12} {:>10}  {}",
+            format!("{} {}", p.name, p.unit),
+            f(p.nominal),
+            f(p.mean),
+            f(p.variance),
+            if p.flagged { "FLAGGED" } else { "" }
+        );
+    }
+    let id = &d.identifiability;
+    let _ = writeln!(s, "dependent groups: {}", names(&id.dependent_groups));
+    let _ = writeln!(s, "unidentifiable:   {}", names(&id.unidentifiable));
+    let _ = writeln!(s, "recommended:      {}", names(&id.recommended));
+    let _ = writeln!(s, "elapsed {} ms", f(d.elapsed_ms));
+}
+
+fn stage2_table(d: &Stage2Doc, s: &mut String) {
+    let _ = writeln!(
+        s,
+        "Stage 2 calibration {} of {} ({} method)",
+        d.solver, d.robot, d.method
+    );
+    let _ = writeln!(
+        s,
+        "{:<14} {:>11} {:>11} {:>9} {:>9}",
+        "parameter", "nominal", "estimate", "delta", "std err"
+    );
+    for p in &d.parameters {
+        let _ = writeln!(
+            s,
+            "{:<14} {:>11} {:>11} {:>9} {:>9}{}",
+            format!("{} in {}", p.name, p.unit),
+            f(p.nominal),
+            f(p.estimate),
+            f(p.delta),
+            fo(p.std_error, 4),
+            if p.at_bound { "  at bound" } else { "" }
+        );
+    }
+    if let Some(fr) = &d.frame {
+        let vals: Vec<String> = fr
+            .values
+            .iter()
+            .map(|v| format!("{} {}", v.name, f(v.value)))
+            .collect();
+        let _ = writeln!(s, "device frame: {} (mm, deg)", vals.join(", "));
+    }
+    if let Some(a) = &d.auto {
+        let _ = writeln!(s, "model auto: {}", a.reason);
+        let _ = writeln!(
+            s,
+            "  {:<14} {:>8} {:>12}",
+            "candidate", "unknowns", "cv RMS mm"
+        );
+        for c in &a.candidates {
+            let _ = writeln!(
+                s,
+                "  {:<14} {:>8} {:>12}{}",
+                c.name,
+                c.unknowns,
+                fo(c.cv_rms_mm, 4),
+                c.note
+                    .as_deref()
+                    .map(|n| format!("  ({n})"))
+                    .unwrap_or_default()
+            );
+        }
+        for w in &a.widened_bounds {
+            let _ = writeln!(
+                s,
+                "  widened the bound of {}: +-{} -> +-{} {}",
+                w.name,
+                f(w.from),
+                f(w.to),
+                w.unit
+            );
+        }
+        if let Some(b) = &a.below_points_rule {
+            let _ = writeln!(
+                s,
+                "  {} poses for {} unknowns: {} short of the twice-the-unknowns rule, accepted by cross-validation",
+                b.poses, b.unknowns, b.short_by
+            );
+        }
+    }
+    if let Some(e) = &d.encoder {
+        let _ = writeln!(
+            s,
+            "encoder at ({}, {}, {}) mm",
+            f(e.x),
+            f(e.y),
+            f(e.z)
+        );
+    }
+    outlier_lines(d, s);
+    let _ = writeln!(
+        s,
+        "residual RMS {} -> {} mm, max {} -> {} mm; {} iterations, {} ({})",
+        f(d.rms_before_mm),
+        f(d.rms_after_mm),
+        f(d.max_before_mm),
+        f(d.max_after_mm),
+        d.iterations,
+        d.termination,
+        if d.converged {
+            "converged"
+        } else {
+            "NOT converged"
+        }
+    );
+    let _ = writeln!(s, "elapsed {} ms", f(d.elapsed_ms));
+}
+
 /// The outlier screen's suspects and, after `--drop-outliers`, the fit before and after.
-fn outlier_lines(doc: &Value, s: &mut String) {
-    let Some(list) = doc["outliers"].as_array() else {
+fn outlier_lines(d: &Stage2Doc, s: &mut String) {
+    let Some(scr) = &d.outlier_screen else {
         return;
     };
-    let scr = &doc["outlier_screen"];
+    outlier_screen_lines(d, scr, s);
+}
+
+fn outlier_screen_lines(d: &Stage2Doc, scr: &OutlierScreen, s: &mut String) {
+    let list = &d.outliers;
     if list.is_empty() {
         let _ = writeln!(
             s,
             "outliers: none (threshold {} mm)",
-            f(&scr["threshold_mm"])
+            fo(scr.threshold_mm, 3)
         );
         return;
     }
@@ -458,45 +504,44 @@ fn outlier_lines(doc: &Value, s: &mut String) {
         s,
         "outliers: {} suspected rows, residual above {} mm (median {} + {} x robust sigma {}):",
         list.len(),
-        f(&scr["threshold_mm"]),
-        f(&scr["median_mm"]),
-        scr["k"],
-        f(&scr["scale_mm"])
+        fo(scr.threshold_mm, 3),
+        fo(scr.median_mm, 3),
+        names(&scr.k),
+        fo(scr.scale_mm, 3)
     );
     for o in list {
-        let target = match o["target"].as_str() {
+        let target = match &o.target {
             Some(t) => format!("  target {t}"),
             None => String::new(),
         };
         let _ = writeln!(
             s,
             "  line {:>6}{target}  residual {} mm{}",
-            o["line"].to_string(),
-            f(&o["residual_mm"]),
-            if o["whole_pose"] == true {
+            o.line.to_string(),
+            f(o.residual_mm),
+            if o.whole_pose {
                 "  (every reading of this pose)"
             } else {
                 ""
             }
         );
     }
-    let first = &scr["first_fit"];
-    if first.is_null() {
+    let Some(first) = &scr.first_fit else {
         let _ = writeln!(s, "  (--drop-outliers refits without them)");
         return;
-    }
+    };
     let _ = writeln!(
         s,
         "dropped lines {}: residual RMS {} mm on {} points -> {} mm on {}",
-        doc["dropped_lines"],
-        f(&first["rms_after_mm"]),
-        first["points"],
-        f(&doc["rms_after_mm"]),
-        doc["points"]
+        names(&d.dropped_lines),
+        f(first.rms_after_mm),
+        first.points,
+        f(d.rms_after_mm),
+        d.points
     );
     if let (Some(a), Some(b)) = (
-        first["validation_rms_mm"].as_f64(),
-        doc["validation"]["calibrated"]["rms"].as_f64(),
+        first.validation_rms_mm,
+        d.validation.as_ref().map(|v| v.calibrated_rms()),
     ) {
         let _ = writeln!(s, "validation RMS {a:.4} -> {b:.4} mm");
     }
@@ -505,25 +550,15 @@ fn outlier_lines(doc: &Value, s: &mut String) {
         "  {:<14} {:>11} {:>11} {:>9} {:>8}",
         "parameter", "first fit", "refit", "change", "in SE"
     );
-    for c in first["changes"].as_array().into_iter().flatten() {
+    for c in &first.changes {
         let _ = writeln!(
             s,
             "  {:<14} {:>11} {:>11} {:>9} {:>8}",
-            format!(
-                "{} {}",
-                c["name"].as_str().unwrap_or(""),
-                c["unit"].as_str().unwrap_or("")
-            ),
-            f(&c["first_fit"]),
-            f(&c["refit"]),
-            c["change"]
-                .as_f64()
-                .map(|x| format!("{x:.4}"))
-                .unwrap_or_else(|| "-".into()),
-            c["change_in_std_errors"]
-                .as_f64()
-                .map(|x| format!("{x:.2}"))
-                .unwrap_or_else(|| "-".into()),
+            format!("{} {}", c.name, c.unit),
+            f(c.first_fit),
+            f(c.refit),
+            fo(Some(c.change), 4),
+            fo(c.change_in_std_errors, 2),
         );
     }
 }

@@ -15,7 +15,9 @@ use crate::calib::solve::{Control, Settings, SolverKind};
 use crate::calib::stage1::{self, AssessSpec, StartsFrom};
 use crate::calib::stage2::{self, CalibError, Stage2Input};
 use crate::dataset::Dataset;
-use crate::report;
+use crate::docs::{ResultDoc, Stage2Doc};
+use crate::post::PostError;
+use crate::report::{self, JobContext};
 use crate::screen;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::AtomicBool;
@@ -158,15 +160,7 @@ pub struct Prepared {
     pub time_limit: Option<Duration>,
 }
 
-/// One target of the data: its label and its starting offset (mm in the last link frame).
-#[derive(Debug, Clone, PartialEq)]
-pub struct TargetStart {
-    pub label: String,
-    pub offset: [f64; 3],
-    /// `robot`: the robot file's tool or `targets`; `data`: placed from the data
-    /// (`calib::targets::starting_offsets`).
-    pub from: &'static str,
-}
+pub use crate::report::TargetStart;
 
 /// Gives `robot` one extra target per extra target of `data`: the robot file's `targets`
 /// where given, else an offset placed from the data through the nominal model.
@@ -233,6 +227,22 @@ fn check_targets<'a>(
 }
 
 impl Prepared {
+    /// What the result documents say about this job (`crate::report`).
+    pub fn context(&self) -> JobContext<'_> {
+        JobContext {
+            robot: &self.robot,
+            model: self.model,
+            calibrate_tool: self.calibrate_tool,
+            solver: self.solver,
+            bounds: &self.bounds,
+            points: self.dataset.points(),
+            method: self.dataset.kind,
+            selection: &self.selection,
+            targets: &self.targets,
+            assess: &self.assess,
+        }
+    }
+
     /// Stops the job once it has run for `limit` (see `execute`).
     pub fn with_time_limit(mut self, limit: Option<Duration>) -> Self {
         self.time_limit = limit;
@@ -325,6 +335,15 @@ impl From<CalibError> for RunError {
             CalibError::Refused(m) => RunError::Invalid(m),
             CalibError::Cancelled => RunError::Cancelled,
             CalibError::TimeLimit => RunError::TimeLimit(e.to_string()),
+        }
+    }
+}
+
+impl From<PostError> for RunError {
+    fn from(e: PostError) -> Self {
+        match e {
+            PostError::Invalid(m) => RunError::Invalid(m),
+            PostError::Cancelled => RunError::Cancelled,
         }
     }
 }
@@ -491,22 +510,24 @@ fn identify(
     job: &Prepared,
     input: &Stage2Input<'_>,
     control: Control<'_>,
-) -> Result<serde_json::Value, RunError> {
+) -> Result<Stage2Doc, RunError> {
     let res = stage2::calibrate(input, control)?;
     checkpoint(control)?;
-    let mut doc = report::stage2_json(job, &res);
+    let mut doc = report::stage2_doc(&job.context(), &res);
     let scr = screen::screen_fit(input.meas, &res);
     checkpoint(control)?;
     let suspects = scr.as_ref().map_or(&[][..], |s| &s.suspects[..]);
-    let validate = |doc: &mut serde_json::Value| -> Result<(), RunError> {
+    let validate = |doc: &mut Stage2Doc| -> Result<(), RunError> {
         if let Some(v) = &job.validation {
             checkpoint(control)?;
-            doc["validation"] = crate::post::validate(doc, &job.robot, v)?;
+            doc.validation = Some(crate::post::validate(doc, &job.robot, v)?);
             checkpoint(control)?;
         }
         Ok(())
     };
-    if job.drop_outliers && !suspects.is_empty() {
+    if job.drop_outliers
+        && let Some(s) = scr.as_ref().filter(|_| !suspects.is_empty())
+    {
         let keep = outliers::kept_rows(input.meas.points(), suspects);
         let sub = input.meas.subset(&keep);
         let res2 = stage2::calibrate(
@@ -524,30 +545,28 @@ fn identify(
             e => e.into(),
         })?;
         checkpoint(control)?;
-        let mut refit = report::stage2_json(job, &res2);
-        refit["points"] = serde_json::json!(keep.len());
+        let mut refit = report::stage2_doc(&job.context(), &res2);
+        refit.points = keep.len();
         validate(&mut doc)?;
         validate(&mut refit)?;
-        let mut info = screen::screen_json(scr.as_ref());
-        info["first_fit"] = screen::first_fit_json(&doc, &refit);
-        refit["outlier_screen"] = info;
-        refit["outliers"] = screen::outliers_json(&job.dataset, scr.as_ref());
-        refit["dropped_lines"] =
-            serde_json::json!(scr.as_ref().map(|s| screen::lines(&job.dataset, s)));
-        refit["drop_outliers"] = serde_json::json!(true);
+        let mut info = screen::screen_doc(Some(s));
+        info.first_fit = Some(screen::first_fit(&doc, &refit));
+        refit.outlier_screen = Some(info);
+        refit.outliers = screen::outlier_rows(&job.dataset, Some(s));
+        refit.dropped_lines = screen::lines(&job.dataset, s);
+        refit.drop_outliers = true;
         return Ok(refit);
     }
     validate(&mut doc)?;
-    doc["outlier_screen"] = screen::screen_json(scr.as_ref());
-    doc["outliers"] = screen::outliers_json(&job.dataset, scr.as_ref());
-    doc["dropped_lines"] = serde_json::json!([]);
-    doc["drop_outliers"] = serde_json::json!(job.drop_outliers);
+    doc.outlier_screen = Some(screen::screen_doc(scr.as_ref()));
+    doc.outliers = screen::outlier_rows(&job.dataset, scr.as_ref());
+    doc.drop_outliers = job.drop_outliers;
     Ok(doc)
 }
 
 /// Runs a prepared job and renders its result as the CLI's `--json` output. A job with a time
 /// limit stops once it is spent, wherever it is, and fails with "time limit".
-pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<serde_json::Value, RunError> {
+pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<ResultDoc, RunError> {
     let deadline = job.time_limit.map(|d| Instant::now() + d);
     execute_until(job, progress, deadline).map_err(|e| match e {
         RunError::TimeLimit(_) => RunError::TimeLimit(format!(
@@ -563,7 +582,7 @@ fn execute_until(
     job: &Prepared,
     progress: Progress<'_>,
     deadline: Option<Instant>,
-) -> Result<serde_json::Value, RunError> {
+) -> Result<ResultDoc, RunError> {
     let meas = job.dataset.measurements();
     let control = Control::new(progress.cancel, deadline);
     let out = match job.stage {
@@ -605,10 +624,10 @@ fn execute_until(
             };
             let mut doc = identify(job, &input, control)?;
             if let Some(c) = &choice {
-                doc["model"] = serde_json::json!("auto");
-                doc["auto"] = report::auto_json(c);
+                doc.model = Some("auto".into());
+                doc.auto = Some(report::auto_doc(c));
             }
-            doc
+            ResultDoc::Identify(Box::new(doc))
         }
         Stage::Assess => {
             let cb = |done: usize, total: usize| {
@@ -632,7 +651,7 @@ fn execute_until(
             if res.cancelled {
                 return Err(RunError::Cancelled);
             }
-            report::stage1_json(job, &res)
+            ResultDoc::Assess(Box::new(report::stage1_doc(&job.context(), &res)))
         }
     };
     let mut out = out;
@@ -640,9 +659,7 @@ fn execute_until(
     if let Some(v) = &job.validation {
         warnings.extend(limit_warnings(&job.robot, v, "validation data"));
     }
-    if !warnings.is_empty() {
-        out["warnings"] = serde_json::json!(warnings);
-    }
+    *out.warnings_mut() = warnings;
     if let Some(f) = progress.on_progress {
         f(1.0);
     }

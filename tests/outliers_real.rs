@@ -33,7 +33,7 @@ fn run(robot: &Robot, cal: &Dataset, val: Option<&Dataset>, request: Value) -> V
     if let Some(v) = val {
         job = job.with_validation(v.clone()).unwrap();
     }
-    execute(&job, Progress::default()).unwrap()
+    serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap()
 }
 
 fn lines(doc: &Value, key: &str) -> Vec<u64> {

@@ -42,7 +42,7 @@ fn run(robot: &Robot, cal: &Dataset, val: &Dataset, request: Value) -> Value {
         .unwrap()
         .with_validation(val.clone())
         .unwrap();
-    execute(&job, Progress::default()).unwrap()
+    serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap()
 }
 
 fn val_rms(doc: &Value) -> f64 {
@@ -97,7 +97,7 @@ fn auto_against_reference(dir: &str, robot_file: &str, cal: &str, val: &str) -> 
     assert!(a < nominal, "auto {a} must beat nominal {nominal}");
     // The choice is made from the calibration data alone: the same without a validation set.
     let job = prepare(&spec(serde_json::json!({"model": "auto"})), robot, &cal).unwrap();
-    let blind = execute(&job, Progress::default()).unwrap();
+    let blind = serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap();
     assert_eq!(blind["auto"], auto["auto"]);
     (nominal, r, a)
 }
@@ -275,7 +275,7 @@ fn stage1_on_the_meca500_uses_positions_and_flags_what_distances_cannot_see() {
         &cal,
     )
     .unwrap();
-    let doc = execute(&job, Progress::default()).unwrap();
+    let doc = serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap();
     eprintln!(
         "Meca500 Stage 1 ({} parameters): {} ms, flagged {}",
         params.len(),

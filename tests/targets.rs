@@ -73,7 +73,7 @@ fn run(robot: &Robot, cal: &Dataset, val: &Dataset, request: Value) -> Value {
         .unwrap()
         .with_validation(val.clone())
         .unwrap();
-    execute(&job, Progress::default()).unwrap()
+    serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap()
 }
 
 fn rms(doc: &Value) -> f64 {
@@ -275,7 +275,7 @@ fn simulated_reflector_offsets_and_dh_errors_are_recovered() {
     }))
     .unwrap();
     let job = prepare(&spec, robot.clone(), &data).unwrap();
-    let doc = execute(&job, Progress::default()).unwrap();
+    let doc = serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap();
     let est = |name: &str| {
         doc["parameters"]
             .as_array()
@@ -318,11 +318,8 @@ fn simulated_reflector_offsets_and_dh_errors_are_recovered() {
         Progress::default(),
     )
     .unwrap();
-    assert!(
-        doc["rms_after_mm"].as_f64().unwrap() < 1e-6,
-        "{}",
-        doc["rms_after_mm"]
-    );
+    let rms = doc.stage2().expect("a Stage 2 result").rms_after_mm;
+    assert!(rms < 1e-6, "{rms}");
 
     // A parameter of a target the data does not have is refused by name.
     let spec: JobSpec = serde_json::from_value(json!({"params": ["a2", "tool4_x"]})).unwrap();

@@ -27,7 +27,7 @@ pub struct JobView {
     #[schema(value_type = Object)]
     pub request: Value,
     /// Exactly what `kincal calibrate --json` prints; null until the job succeeds (and in lists).
-    #[schema(value_type = Object)]
+    #[schema(value_type = Option<crate::docs::ResultDoc>)]
     pub result: Option<Value>,
 }
 

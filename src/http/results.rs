@@ -5,15 +5,14 @@ use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult, parse_id};
 use crate::calib::robots::{Robot, RobotSpec};
 use crate::db;
-use crate::post::{self, ExportFormat, TargetSpec};
-use crate::run::RunError;
+use crate::docs::{CorrectionDoc, ResultDoc, Stage2Doc, ValidationDoc};
+use crate::post::{self, ExportFormat, PostError, TargetSpec};
 use axum::Router;
 use axum::extract::{Path, Query, State};
 use axum::http::header;
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use serde::Deserialize;
-use serde_json::Value;
 
 pub fn router() -> Router<AppState> {
     Router::new()
@@ -24,23 +23,26 @@ pub fn router() -> Router<AppState> {
         .route("/api/report.css", get(report_css))
 }
 
-fn run_err(e: RunError) -> ApiError {
+fn run_err(e: PostError) -> ApiError {
     match e {
-        RunError::Invalid(m) => ApiError::Unprocessable(m),
-        RunError::Cancelled => ApiError::Conflict("the computation was stopped".into()),
-        RunError::TimeLimit(m) => ApiError::Unprocessable(m),
+        PostError::Invalid(m) => ApiError::Unprocessable(m),
+        PostError::Cancelled => ApiError::Conflict("the computation was stopped".into()),
     }
 }
 
-/// The job's JSON view, its Stage 2 result and robot; 409 until a Stage 2 result exists.
-async fn finished(state: &AppState, raw: &str) -> ApiResult<(Value, Robot)> {
+/// The job's Stage 2 result and robot; 409 until a Stage 2 result exists.
+async fn finished(state: &AppState, raw: &str) -> ApiResult<(Stage2Doc, Robot)> {
     let id = parse_id("job", raw)?;
     let row = db::jobs::get(&state.pool, id)
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
-    let result: Value = match (row.status, row.result.as_deref()) {
+    let result: ResultDoc = match (row.status, row.result.as_deref()) {
         (crate::db::jobs::JobStatus::Succeeded, Some(r)) => {
-            serde_json::from_str(r).map_err(anyhow::Error::from)?
+            serde_json::from_str(r).map_err(|e| {
+                ApiError::Conflict(format!(
+                    "job {id}'s stored result cannot be read as a result document: {e}"
+                ))
+            })?
         }
         (status, _) => {
             return Err(ApiError::Conflict(format!(
@@ -48,11 +50,12 @@ async fn finished(state: &AppState, raw: &str) -> ApiResult<(Value, Robot)> {
             )));
         }
     };
-    if result["stage"] != "identify" {
+    let ResultDoc::Identify(result) = result else {
         return Err(ApiError::Conflict(format!(
             "job {id} is a Stage 1 assessment: this needs a Stage 2 (identify) result"
         )));
-    }
+    };
+    let result = *result;
     let robot_json = db::reports::job_robot(&state.pool, id)
         .await?
         .unwrap_or_default();
@@ -128,7 +131,7 @@ pub async fn correct_targets(
     State(state): State<AppState>,
     Path(id): Path<String>,
     ApiJson(body): ApiJson<CorrectRequest>,
-) -> ApiResult<ApiJson<Value>> {
+) -> ApiResult<ApiJson<CorrectionDoc>> {
     let (result, robot) = finished(&state, &id).await?;
     let max = state.config.max_targets;
     if body.targets.len() > max {
@@ -159,7 +162,7 @@ pub async fn validate_job(
     State(state): State<AppState>,
     Path(id): Path<String>,
     ApiJson(body): ApiJson<ValidateRequest>,
-) -> ApiResult<ApiJson<Value>> {
+) -> ApiResult<ApiJson<ValidationDoc>> {
     let (result, robot) = finished(&state, &id).await?;
     let csv = db::datasets::source(&state.pool, body.dataset_id)
         .await?
@@ -168,7 +171,7 @@ pub async fn validate_job(
         })?;
     let out = state
         .compute
-        .run("validation", move |_| -> Result<Value, ApiError> {
+        .run("validation", move |_| -> Result<ValidationDoc, ApiError> {
             let data = csv.parse(usize::MAX).map_err(ApiError::Csv)?;
             post::validate(&result, &robot, &data).map_err(run_err)
         })
@@ -201,14 +204,25 @@ pub async fn job_report(
     let html = state
         .compute
         .run("the report", move |_| {
-            let parse = |s: &str| serde_json::from_str::<Value>(s).unwrap_or(Value::Null);
-            let doc = serde_json::json!({
-                "id": row.id, "status": row.status, "created_at": row.created_at,
-                "finished_at": row.finished_at, "error": row.error,
-                "request": parse(&row.request),
-                "result": row.result.as_deref().map(parse).unwrap_or(Value::Null),
-            });
-            crate::html_report::job_report(&doc)
+            let request = serde_json::from_str::<crate::job_request::JobRequest>(&row.request).ok();
+            let spec = request.as_ref().map(|r| &r.spec);
+            // A result this version cannot read is reported as no result, with the reason.
+            let (result, unreadable) = match row.result.as_deref().map(serde_json::from_str) {
+                Some(Ok(doc)) => (Some(doc), None),
+                Some(Err(e)) => (None, Some(format!("the stored result cannot be read: {e}"))),
+                None => (None, None),
+            };
+            let job = crate::html_report::ReportJob {
+                id: row.id.to_string(),
+                status: row.status.to_string(),
+                created_at: Some(row.created_at),
+                finished_at: row.finished_at,
+                error: row.error.or(unreadable),
+                model: spec.and_then(|s| s.model).map(|m| m.as_str().to_string()),
+                params: spec.and_then(|s| s.params.clone()),
+                result,
+            };
+            crate::html_report::job_report(&job)
         })
         .await?;
     Ok(Html(html))

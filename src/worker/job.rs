@@ -89,7 +89,7 @@ async fn solve(
     progress: Arc<AtomicU64>,
     time_limit: Option<Duration>,
 ) -> Ended {
-    let work = move || -> Result<serde_json::Value, RunError> {
+    let work = move || -> Result<crate::docs::ResultDoc, RunError> {
         let req: crate::job_request::JobRequest = serde_json::from_str(&request)
             .map_err(|e| RunError::Invalid(format!("the stored request: {e}")))?;
         let robot = inputs

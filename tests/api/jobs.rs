@@ -15,14 +15,15 @@ fn expected_result(request: &Value, csv: &str) -> Value {
     let spec: JobSpec = serde_json::from_value(spec).unwrap();
     let data = parse_csv(csv.as_bytes(), usize::MAX).unwrap();
     let prepared = prepare(&spec, find_preset("HP20D").unwrap(), &data).unwrap();
-    execute(
+    let doc = execute(
         &prepared,
         Progress {
             cancel: None,
             on_progress: None,
         },
     )
-    .unwrap()
+    .unwrap();
+    serde_json::to_value(doc).unwrap()
 }
 
 async fn full_flow(app: &TestApp, csv: &str, extra: Value) {
