@@ -371,3 +371,69 @@ pub struct Agreement {
     pub in_dependency_not_flagged: Vec<String>,
     pub note: String,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::Value;
+    use utoipa::OpenApi;
+
+    fn openapi() -> Value {
+        serde_json::to_value(crate::http::openapi::ApiDoc::openapi()).unwrap()
+    }
+
+    #[test]
+    fn the_openapi_document_declares_a_job_result_as_one_of_the_two_stages() {
+        let doc = openapi();
+        let schemas = &doc["components"]["schemas"];
+        let result = schemas["JobView"]["properties"]["result"].to_string();
+        assert!(
+            result.contains("#/components/schemas/ResultDoc"),
+            "JobView.result: {result}"
+        );
+        let one_of = schemas["ResultDoc"]["oneOf"].as_array().expect("oneOf");
+        assert_eq!(one_of.len(), 2, "{one_of:?}");
+        let text = schemas["ResultDoc"].to_string();
+        for want in ["Stage2Doc", "Stage1Doc", "\"identify\"", "\"assess\""] {
+            assert!(text.contains(want), "ResultDoc lacks {want}: {text}");
+        }
+        for name in [
+            "ValidationDoc",
+            "Validation3dDoc",
+            "CalibratedRobot",
+            "DhTableDoc",
+            "PulsesDoc",
+            "CorrectionDoc",
+            "OutlierScreen",
+            "AutoDoc",
+        ] {
+            assert!(schemas.get(name).is_some(), "no schema {name}");
+        }
+    }
+
+    /// Every field a stored result has is a property of its schema, so the schema is the shape.
+    #[test]
+    fn the_schemas_name_every_field_of_a_stored_result() {
+        let doc = openapi();
+        let schemas = &doc["components"]["schemas"];
+        for (file, schema) in [("stage2_3d", "Stage2Doc"), ("stage1", "Stage1Doc")] {
+            let path = format!(
+                "{}/tests/fixtures/results/{file}.json",
+                env!("CARGO_MANIFEST_DIR")
+            );
+            let stored: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap())
+                .unwrap();
+            let props = schemas[schema]["properties"]
+                .as_object()
+                .unwrap_or_else(|| panic!("{schema} has no properties"));
+            for key in stored.as_object().unwrap().keys() {
+                assert!(
+                    key == "stage" || props.contains_key(key),
+                    "{schema} lacks {key}"
+                );
+            }
+            let required = schemas[schema]["required"].to_string();
+            assert!(required.contains("\"parameters\""), "{schema}: {required}");
+        }
+    }
+}
