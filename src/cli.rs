@@ -560,8 +560,8 @@ impl DelayedBar {
 fn read_result(path: &Path) -> Result<crate::docs::Stage2Doc> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let doc: crate::docs::ResultDoc = serde_json::from_str(&text)
-        .with_context(|| format!("{} is not a kincal result", path.display()))?;
+    let doc = crate::docs::ResultDoc::from_json(&text)
+        .map_err(|e| anyhow::anyhow!("{} is not a kincal result: {e}", path.display()))?;
     match doc {
         crate::docs::ResultDoc::Identify(d) => Ok(*d),
         crate::docs::ResultDoc::Assess(_) => bail!(

@@ -396,11 +396,7 @@ fn robot_section(spec: &CalibratedRobot, out: &mut String) {
 }
 
 fn validation_section(v: &ValidationDoc, out: &mut String) {
-    let _ = write!(
-        out,
-        "<h2>Validation on {} held-out points</h2>",
-        v.points()
-    );
+    let _ = write!(out, "<h2>Validation on {} held-out points</h2>", v.points());
     out.push_str(
         "<table><tr><th>Statistic</th><th>Nominal</th><th>Calibrated</th><th>Improvement</th></tr>",
     );
@@ -422,7 +418,12 @@ fn validation_section(v: &ValidationDoc, out: &mut String) {
                 ("Minimum error", n.min, c.min, None),
                 ("Maximum error", n.max, c.max, Some(imp.max)),
                 ("Spread", n.spread, c.spread, None),
-                ("Standard deviation", n.std_dev, c.std_dev, Some(imp.std_dev)),
+                (
+                    "Standard deviation",
+                    n.std_dev,
+                    c.std_dev,
+                    Some(imp.std_dev),
+                ),
             ] {
                 let _ = write!(
                     out,
@@ -485,9 +486,7 @@ fn per_test_section(tests: &[TestStatsDoc], out: &mut String) {
             ("Spread", n.spread, c.spread, None),
             ("Standard deviation", n.std_dev, c.std_dev, i.std_dev),
         ] {
-            let imp = p
-                .map(|x| format!("{} %", num(x, 2)))
-                .unwrap_or_default();
+            let imp = p.map(|x| format!("{} %", num(x, 2))).unwrap_or_default();
             let _ = write!(
                 out,
                 "<tr><td>{label} mm</td><td>{}</td><td>{}</td><td>{imp}</td></tr>",
@@ -579,11 +578,7 @@ pub fn job_report(job: &ReportJob) -> String {
         Some(ResultDoc::Assess(d)) => stage1_section(d, &mut out),
         Some(ResultDoc::Identify(d)) => stage2_section(d, &mut out),
         None => {
-            let _ = write!(
-                out,
-                "<p>No result yet. {}</p>",
-                text(job.error.as_deref())
-            );
+            let _ = write!(out, "<p>No result yet. {}</p>", text(job.error.as_deref()));
         }
     }
     out.push_str(
@@ -795,6 +790,9 @@ mod tests {
             error: Some("time <limit>".into()),
             ..ReportJob::default()
         });
-        assert!(html.contains("<p>No result yet. time &lt;limit&gt;</p>"), "{html}");
+        assert!(
+            html.contains("<p>No result yet. time &lt;limit&gt;</p>"),
+            "{html}"
+        );
     }
 }

@@ -11,9 +11,9 @@ use crate::calib::solve::SolverKind;
 use crate::calib::stage1::{AssessResult, AssessSpec};
 use crate::calib::stage2::Stage2Result;
 use crate::docs::{
-    Agreement, AutoCandidate, AutoDoc, BelowPointsRule, EncoderDoc, Estimate, FrameDoc,
-    FrameValue, IdentifiabilityDoc, OutlierScreen, ResultDoc, Spread, Stage1Doc, Stage1Solution,
-    Stage2Doc, TargetDoc, WidenedBound, Xyz, finite,
+    Agreement, AutoCandidate, AutoDoc, BelowPointsRule, EncoderDoc, Estimate, FrameDoc, FrameValue,
+    IdentifiabilityDoc, OutlierScreen, ResultDoc, Spread, Stage1Doc, Stage1Solution, Stage2Doc,
+    TargetDoc, WidenedBound, Xyz, finite,
 };
 use std::fmt::Write;
 
@@ -114,7 +114,12 @@ pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
         evaluations: r.report.evaluations,
         termination: r.report.termination.as_str().into(),
         converged: r.report.termination.converged(),
-        cost_history: r.report.cost_history.iter().map(|c| 2.0 * c / count).collect(),
+        cost_history: r
+            .report
+            .cost_history
+            .iter()
+            .map(|c| 2.0 * c / count)
+            .collect(),
         correlation: r
             .correlation
             .iter()
@@ -455,13 +460,7 @@ fn stage2_table(d: &Stage2Doc, s: &mut String) {
         }
     }
     if let Some(e) = &d.encoder {
-        let _ = writeln!(
-            s,
-            "encoder at ({}, {}, {}) mm",
-            f(e.x),
-            f(e.y),
-            f(e.z)
-        );
+        let _ = writeln!(s, "encoder at ({}, {}, {}) mm", f(e.x), f(e.y), f(e.z));
     }
     outlier_lines(d, s);
     let _ = writeln!(

@@ -11,8 +11,7 @@ fn num(v: Option<f64>, digits: usize) -> String {
 }
 
 fn pct(v: Option<f64>) -> String {
-    v.map(|x| format!("{x:.1} %"))
-        .unwrap_or_else(|| "-".into())
+    v.map(|x| format!("{x:.1} %")).unwrap_or_else(|| "-".into())
 }
 
 /// The summary of a result's `validation` document.
@@ -55,7 +54,12 @@ pub fn summary(v: &ValidationDoc) -> String {
             vec![
                 ("RMS mm", Some(n.rms), Some(c.rms), imp.rms),
                 ("mean |res| mm", Some(n.mean_abs), Some(c.mean_abs), None),
-                ("max |res| mm", Some(n.max_abs), Some(c.max_abs), imp.max_abs),
+                (
+                    "max |res| mm",
+                    Some(n.max_abs),
+                    Some(c.max_abs),
+                    imp.max_abs,
+                ),
                 ("deviation mm", n.deviation, c.deviation, imp.deviation),
             ]
         }
@@ -125,9 +129,7 @@ mod tests {
 
     #[test]
     fn the_summary_shows_both_models_and_one_row_per_test() {
-        let stats = |m: f64| {
-            json!({"count": 9, "mean": m, "min": 0.1, "max": 2.0 * m, "spread": 1.0, "std_dev": 0.2, "rms": m})
-        };
+        let stats = |m: f64| json!({"count": 9, "mean": m, "min": 0.1, "max": 2.0 * m, "spread": 1.0, "std_dev": 0.2, "rms": m});
         let align = |rms: f64, m: f64| {
             json!({"transform": {"rotation": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
                 "translation": [0.0, 0.0, 0.0]}, "axis_rms": [rms, rms, rms],

@@ -58,7 +58,8 @@ pub fn screen_doc(s: Option<&Screen>) -> OutlierScreen {
         rule: format!(
             "a row is suspect when its residual is more than {K} robust sigmas from the median; robust sigma = {MAD_TO_SIGMA} x the median absolute deviation (at least {MIN_SCALE_MM} mm); residual: {}",
             match s.basis {
-                outliers::Basis::Positions => "each measured point's distance from the calibrated model after the rigid fit of the device frame",
+                outliers::Basis::Positions =>
+                    "each measured point's distance from the calibrated model after the rigid fit of the device frame",
                 outliers::Basis::Radial => "each row's radial residual",
             }
         ),

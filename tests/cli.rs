@@ -340,6 +340,43 @@ fn validate_export_and_correct_work_from_a_result_file() {
 }
 
 #[test]
+fn export_takes_a_stored_result_and_refuses_a_stage_one_or_broken_one() {
+    let fixtures = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/results");
+    let stage2 = format!("{fixtures}/stage2_3d.json");
+    let table = ok_json(&[
+        "export", "--robot", "MH5-Hi", "--result", &stage2, "--format", "json",
+    ]);
+    assert_eq!(table["robot"], "MH5-Hi");
+    assert_eq!(table["joints"].as_array().unwrap().len(), 6);
+    let stage1 = format!("{fixtures}/stage1.json");
+    let msg = refused(&[
+        "export", "--robot", "MH5-Hi", "--result", &stage1, "--format", "urdf",
+    ]);
+    assert!(
+        msg.contains("needs a Stage 2 (identify) result; Stage 1 only assesses parameters"),
+        "{msg}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let broken = dir.path().join("broken.json");
+    let mut doc: Value = serde_json::from_str(&std::fs::read_to_string(&stage2).unwrap()).unwrap();
+    doc["calibrated_robot"]["joints"] = serde_json::json!("six");
+    std::fs::write(&broken, doc.to_string()).unwrap();
+    let msg = refused(&[
+        "export",
+        "--robot",
+        "MH5-Hi",
+        "--result",
+        broken.to_str().unwrap(),
+        "--format",
+        "urdf",
+    ]);
+    assert!(
+        msg.contains("is not a kincal result") && msg.contains("invalid type: string \"six\""),
+        "{msg}"
+    );
+}
+
+#[test]
 fn serve_refuses_a_network_address_without_a_token() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("k.db");

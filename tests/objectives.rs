@@ -128,10 +128,9 @@ fn auto_widens_a_bound_that_holds_a_parameter_and_says_so() {
     }))
     .unwrap();
     let job = kincal::run::prepare(&spec, robot("HP20D"), &data).unwrap();
-    let doc = serde_json::to_value(
-        kincal::run::execute(&job, kincal::run::Progress::default()).unwrap(),
-    )
-    .unwrap();
+    let doc =
+        serde_json::to_value(kincal::run::execute(&job, kincal::run::Progress::default()).unwrap())
+            .unwrap();
     let widened = doc["auto"]["widened_bounds"].as_array().unwrap();
     let a2 = widened
         .iter()
@@ -154,10 +153,9 @@ fn auto_widens_a_bound_that_holds_a_parameter_and_says_so() {
     let spec: kincal::run::JobSpec =
         serde_json::from_value(serde_json::json!({"model": "auto"})).unwrap();
     let job = kincal::run::prepare(&spec, robot("HP20D"), &data).unwrap();
-    let doc = serde_json::to_value(
-        kincal::run::execute(&job, kincal::run::Progress::default()).unwrap(),
-    )
-    .unwrap();
+    let doc =
+        serde_json::to_value(kincal::run::execute(&job, kincal::run::Progress::default()).unwrap())
+            .unwrap();
     assert!(
         doc["auto"]["widened_bounds"].as_array().unwrap().is_empty(),
         "{}",

@@ -18,7 +18,10 @@ const FIXTURES: [(&str, &str, Option<&str>); 4] = [
 ];
 
 fn dir() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/results"))
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/results"
+    ))
 }
 
 fn read(name: &str) -> String {
@@ -31,8 +34,12 @@ fn golden(name: &str) -> String {
 
 fn load(name: &str) -> (Value, ResultDoc) {
     let text = read(&format!("{name}.json"));
-    let doc: ResultDoc =
-        serde_json::from_str(&text).unwrap_or_else(|e| panic!("{name} does not load: {e}"));
+    let doc = ResultDoc::from_json(&text).unwrap_or_else(|e| panic!("{name} does not load: {e}"));
+    let plain: ResultDoc = serde_json::from_str(&text).unwrap();
+    assert_eq!(
+        plain, doc,
+        "{name}: serde's tagged reading agrees with from_json"
+    );
     (serde_json::from_str(&text).unwrap(), doc)
 }
 
@@ -182,7 +189,10 @@ fn a_result_without_the_fields_added_later_still_loads_and_exports() {
     assert_eq!(d.objective, "distances");
     assert!(d.targets.is_empty() && d.outliers.is_empty() && d.warnings.is_empty());
     let (_, urdf) = post::export(d, &robot("MH5-Hi"), ExportFormat::Urdf).unwrap();
-    assert_eq!(urdf, golden("stage2_3d.export.urdf").split_once('\n').unwrap().1);
+    assert_eq!(
+        urdf,
+        golden("stage2_3d.export.urdf").split_once('\n').unwrap().1
+    );
     let table = kincal::report::table(&doc);
     assert!(
         table.starts_with("Stage 2 calibration tr of MH5-Hi (3d method)"),
@@ -205,5 +215,8 @@ fn a_document_that_is_not_a_result_is_refused_with_the_field_named() {
     assert!(e.contains("unknown variant `plan`"), "{e}");
     let (stored, _) = load("stage1");
     let doc: ResultDoc = serde_json::from_value(stored).unwrap();
-    assert!(doc.stage2().is_none(), "a Stage 1 document is no Stage 2 one");
+    assert!(
+        doc.stage2().is_none(),
+        "a Stage 1 document is no Stage 2 one"
+    );
 }

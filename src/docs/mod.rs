@@ -39,6 +39,38 @@ pub enum ResultDoc {
 }
 
 impl ResultDoc {
+    /// Reads a stored result or a `--json` file. Unlike plain `serde_json::from_str` (which
+    /// buffers a tagged document and loses the place), a refusal names the field and its line
+    /// and column, e.g. "calibrated_robot.joints: invalid type: ... at line 1 column 812".
+    pub fn from_json(text: &str) -> Result<ResultDoc, String> {
+        #[derive(Deserialize)]
+        struct Tag {
+            stage: Option<String>,
+        }
+        let tag: Tag = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        fn read<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+            let de = &mut serde_json::Deserializer::from_str(text);
+            serde_path_to_error::deserialize(de).map_err(|e| {
+                let path = e.path().to_string();
+                let inner = e.into_inner();
+                if path == "." {
+                    inner.to_string()
+                } else {
+                    format!("{path}: {inner}")
+                }
+            })
+        }
+        match tag.stage.as_deref() {
+            Some("identify") => read(text).map(|d| ResultDoc::Identify(Box::new(d))),
+            Some("assess") => read(text).map(|d| ResultDoc::Assess(Box::new(d))),
+            Some(other) => Err(format!(
+                "stage: unknown stage '{}': a result is identify (Stage 2) or assess (Stage 1)",
+                other.chars().take(40).collect::<String>().escape_debug()
+            )),
+            None => Err("stage: missing (identify or assess)".into()),
+        }
+    }
+
     /// The Stage 2 document, if this is one.
     pub fn stage2(&self) -> Option<&Stage2Doc> {
         match self {
@@ -411,6 +443,38 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_broken_result_is_refused_with_the_field_line_and_column() {
+        let path = format!(
+            "{}/tests/fixtures/results/stage2_3d.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let text = std::fs::read_to_string(path).unwrap();
+        let doc = ResultDoc::from_json(&text).unwrap();
+        assert_eq!(doc.robot(), "MH5-Hi");
+        let broken = text.replacen("\"rms_after_mm\":", "\"rms_after_mm\":\"x\",\"_\":", 1);
+        let e = ResultDoc::from_json(&broken).unwrap_err();
+        assert!(
+            e.starts_with("outlier_screen.first_fit.rms_after_mm: invalid type: string \"x\"")
+                && e.contains("at line 1 column"),
+            "{e}"
+        );
+        let nested = text.replacen("\"alpha\":", "\"alpha\":\"ninety\",\"_\":", 1);
+        let e = ResultDoc::from_json(&nested).unwrap_err();
+        assert!(
+            e.starts_with("calibrated_robot.joints[0].alpha: invalid type"),
+            "{e}"
+        );
+        let e = ResultDoc::from_json(r#"{"stage": "plan"}"#).unwrap_err();
+        assert!(e.contains("unknown stage 'plan'"), "{e}");
+        assert!(
+            ResultDoc::from_json("{}")
+                .unwrap_err()
+                .contains("stage: missing")
+        );
+        assert!(ResultDoc::from_json("[1,").is_err());
+    }
+
     /// Every field a stored result has is a property of its schema, so the schema is the shape.
     #[test]
     fn the_schemas_name_every_field_of_a_stored_result() {
@@ -421,8 +485,8 @@ mod tests {
                 "{}/tests/fixtures/results/{file}.json",
                 env!("CARGO_MANIFEST_DIR")
             );
-            let stored: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap())
-                .unwrap();
+            let stored: Value =
+                serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
             let props = schemas[schema]["properties"]
                 .as_object()
                 .unwrap_or_else(|| panic!("{schema} has no properties"));

@@ -38,7 +38,7 @@ async fn finished(state: &AppState, raw: &str) -> ApiResult<(Stage2Doc, Robot)> 
         .ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
     let result: ResultDoc = match (row.status, row.result.as_deref()) {
         (crate::db::jobs::JobStatus::Succeeded, Some(r)) => {
-            serde_json::from_str(r).map_err(|e| {
+            ResultDoc::from_json(r).map_err(|e| {
                 ApiError::Conflict(format!(
                     "job {id}'s stored result cannot be read as a result document: {e}"
                 ))
@@ -207,7 +207,7 @@ pub async fn job_report(
             let request = serde_json::from_str::<crate::job_request::JobRequest>(&row.request).ok();
             let spec = request.as_ref().map(|r| &r.spec);
             // A result this version cannot read is reported as no result, with the reason.
-            let (result, unreadable) = match row.result.as_deref().map(serde_json::from_str) {
+            let (result, unreadable) = match row.result.as_deref().map(ResultDoc::from_json) {
                 Some(Ok(doc)) => (Some(doc), None),
                 Some(Err(e)) => (None, Some(format!("the stored result cannot be read: {e}"))),
                 None => (None, None),
