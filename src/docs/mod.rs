@@ -418,10 +418,18 @@ mod tests {
     fn the_openapi_document_declares_a_job_result_as_one_of_the_two_stages() {
         let doc = openapi();
         let schemas = &doc["components"]["schemas"];
-        let result = schemas["JobView"]["properties"]["result"].to_string();
+        // `JobView` flattens its metadata, so its own properties sit in an `allOf` part.
+        let view = &schemas["JobView"];
+        let own = view["allOf"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .chain([view])
+            .find_map(|part| part["properties"].get("result"))
+            .unwrap_or_else(|| panic!("JobView has no result property: {view}"));
         assert!(
-            result.contains("#/components/schemas/ResultDoc"),
-            "JobView.result: {result}"
+            own.to_string().contains("#/components/schemas/ResultDoc"),
+            "JobView.result: {own}"
         );
         let one_of = schemas["ResultDoc"]["oneOf"].as_array().expect("oneOf");
         assert_eq!(one_of.len(), 2, "{one_of:?}");
