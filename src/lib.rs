@@ -7,6 +7,7 @@ pub mod cli;
 pub mod config;
 pub mod dataset;
 pub mod db;
+pub mod docs;
 pub mod html_report;
 pub mod http;
 pub mod job_request;

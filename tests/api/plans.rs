@@ -193,6 +193,8 @@ async fn a_plan_above_the_synchronous_limit_runs_as_a_job() {
     let resp = app.get(&format!("/api/jobs/{id}/export?format=csv")).await;
     assert_eq!(resp.status(), 409);
     assert!(error_of(resp).await.contains("pose plan"));
+    let resp = app.get(&format!("/api/jobs/{id}/report")).await;
+    assert_eq!(resp.status(), 409);
 
     let audit = app.get_json("/api/audit?action=plan.create").await;
     let entries = audit.as_array().unwrap();
