@@ -152,3 +152,133 @@ fn id_field(name: &str, v: &Value) -> Result<i64, String> {
     v.as_i64()
         .ok_or_else(|| format!("`{name}` must be a dataset id (an integer), found {v}"))
 }
+
+/// The OpenAPI schema of a job request (`JobRequest` is parsed by hand, so it has no derived
+/// schema). Schema only: never built; `the_schema_names_every_field_the_parser_takes` keeps
+/// its field names equal to what `split` accepts. Keywords are read in any case.
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[schema(as = JobRequest)]
+pub struct JobRequestSchema {
+    /// The calibration data: the id `POST /api/datasets` returned.
+    dataset_id: i64,
+    /// Held-out data scored after a Stage 2 fit.
+    validation_dataset_id: Option<i64>,
+    robot: RobotRefSchema,
+    /// `identify` (Stage 2, the default) or `assess` (Stage 1).
+    #[schema(value_type = Option<String>, default = "identify")]
+    stage: Option<StageSchema>,
+    /// Parameter names to estimate (`d1`, `a2`, `theta3`, `tool_x`, `tool2_x`...); give this
+    /// or `model`, not both.
+    #[schema(max_items = 200)]
+    params: Option<Vec<String>>,
+    /// An error model (chapter 3.1), or `auto` (Stage 2: chosen by cross-validation).
+    model: Option<ModelSchema>,
+    /// With `model`: calibrate the tool too.
+    #[schema(default = false)]
+    calibrate_tool: Option<bool>,
+    /// `tr` (trust region, the default) or `lm` (Levenberg-Marquardt).
+    solver: Option<SolverSchema>,
+    /// The bounds Omega: `repaired` (the default) or `out-of-box`.
+    bounds: Option<BoundsSchema>,
+    /// Half-width of Omega for the tool offsets, mm (default 10).
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    tool_bound: Option<f64>,
+    /// Per-parameter half-widths of Omega, mm or degrees (at most 200 entries).
+    #[schema(value_type = Option<std::collections::HashMap<String, f64>>)]
+    bound_overrides: Option<std::collections::BTreeMap<String, f64>>,
+    /// Stage 1: the number of starts (default 50; at least 2 to measure a variance).
+    #[schema(minimum = 1, maximum = 1000)]
+    starts: Option<u32>,
+    /// Stage 1: the random seed (stored with the job, so a run can be repeated).
+    seed: Option<u64>,
+    /// Stage 1: the variance (unit squared) above which a parameter is flagged (default 0.1).
+    #[schema(exclusive_minimum = 0.0)]
+    threshold: Option<f64>,
+    /// Stage 1: where the starts come from, `sa` (simulated annealing, the default) or `uniform`.
+    starts_from: Option<StartsFromSchema>,
+    /// 3D data: `distances` (eq. 3.9, the default) or `positions`.
+    objective: Option<ObjectiveSchema>,
+    /// Stage 2: refit without the rows the outlier screen suspects.
+    #[schema(default = false)]
+    drop_outliers: Option<bool>,
+}
+
+/// A robot: a preset's or saved robot's name (any case), or a robot description.
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[serde(untagged)]
+#[schema(as = RobotRef)]
+pub enum RobotRefSchema {
+    Name(String),
+    Spec(crate::calib::robots::RobotSpec),
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+#[schema(as = Stage)]
+pub enum StageSchema {
+    Identify,
+    Assess,
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[schema(as = Model)]
+pub enum ModelSchema {
+    #[serde(rename = "auto")]
+    Auto,
+    #[serde(rename = "dh")]
+    Dh,
+    #[serde(rename = "dh-")]
+    DhMinus,
+    #[serde(rename = "dh--")]
+    DhMinusMinus,
+    #[serde(rename = "dh(-)")]
+    DhMinusSpelt,
+    #[serde(rename = "dh(-)(-)")]
+    DhMinusMinusSpelt,
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[schema(as = Solver)]
+pub enum SolverSchema {
+    #[serde(rename = "tr")]
+    Tr,
+    #[serde(rename = "lm")]
+    Lm,
+    #[serde(rename = "trust-region")]
+    TrustRegion,
+    #[serde(rename = "levenberg-marquardt")]
+    LevenbergMarquardt,
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[schema(as = Bounds)]
+pub enum BoundsSchema {
+    #[serde(rename = "repaired")]
+    Repaired,
+    #[serde(rename = "out-of-box")]
+    OutOfBox,
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+#[schema(as = Objective)]
+pub enum ObjectiveSchema {
+    Distances,
+    Positions,
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+#[schema(as = StartsFrom)]
+pub enum StartsFromSchema {
+    Sa,
+    Uniform,
+}

@@ -79,28 +79,17 @@ export async function fetchAuthed(path) {
 
 /** Every page of a list: the server sends a page at a time, with the next page's cursor in the
  *  `next-cursor` header (at most `maxPages` pages are read). */
-async function listAll(path, key, maxPages = 50) {
+async function listAll(path, maxPages = 50) {
   const items = [];
   let cursor = null;
   for (let i = 0; i < maxPages; i++) {
     const url = cursor ? `${path}?cursor=${encodeURIComponent(cursor)}` : path;
     const { data, res } = await send('GET', url);
-    items.push(...asList(data, key));
+    items.push(...data);
     cursor = res.headers && res.headers.get ? res.headers.get('next-cursor') : null;
     if (!cursor) break;
   }
   return items;
-}
-
-/** A list may come bare or wrapped ({robots:[...]}, {items:[...]}, ...). */
-export function asList(data, key) {
-  if (Array.isArray(data)) return data;
-  if (data && typeof data === 'object') {
-    for (const k of [key, 'items', 'data', 'results']) {
-      if (k && Array.isArray(data[k])) return data[k];
-    }
-  }
-  return [];
 }
 
 /** The query string of an upload's file format; only what differs from kincal's own format. */
@@ -116,10 +105,12 @@ export function formatQuery(format) {
 }
 
 export const api = {
-  robots: () => listAll('/api/robots', 'robots'),
+  robots: () => listAll('/api/robots'),
   robot: (name) => request('GET', `/api/robots/${encodeURIComponent(name)}`),
   saveRobot: (robot) => request('POST', '/api/robots', robot),
-  datasets: () => listAll('/api/datasets', 'datasets'),
+  /** Every model of a robot (a name or a `RobotSpec`) for data with `targets` targets. */
+  models: (body) => request('POST', '/api/models', body),
+  datasets: () => listAll('/api/datasets'),
   /** One file; `format` {length_unit, angle_unit, delimiter, columns} goes in the query. */
   uploadDataset(file, name, format) {
     const form = new FormData();
@@ -137,7 +128,7 @@ export const api = {
     return request('POST', `/api/datasets${formatQuery(format)}`, form);
   },
   /** The newest page of jobs (the table shows the newest 100). */
-  jobs: () => request('GET', '/api/jobs').then((d) => asList(d, 'jobs')),
+  jobs: () => request('GET', '/api/jobs'),
   job: (id) => request('GET', `/api/jobs/${encodeURIComponent(id)}`),
   submitJob: (body) => request('POST', '/api/jobs', body),
   cancelJob: (id) => request('POST', `/api/jobs/${encodeURIComponent(id)}/cancel`),

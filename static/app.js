@@ -2,11 +2,10 @@
 
 import { api, fetchAuthed, getToken } from './api.js';
 import { esc, fixed, text, when, DASH } from './format.js';
-import { allParams, normaliseRobot, sameRobot } from './model.js';
 import { renderResult, resultCsv, isAssess } from './results.js';
-import { setupRobot } from './robot.js';
+import { robotRef, setupRobot } from './robot.js';
 import { state, $, show } from './state.js';
-import { applyModel, freezeFlagged, onGridChange, renderGrid, useRecommended } from './grid.js';
+import { allParams, applyModel, freezeFlagged, onGridChange, renderGrid, useRecommended } from './grid.js';
 import { recall, refreshDatasets, setupData } from './data.js';
 import { applyRole, may, refreshSession, session, setupSignin, whyNot } from './signin.js';
 import { setupPlan } from './plan.js';
@@ -25,7 +24,7 @@ function numberOr(id) {
 function jobBody(stage) {
   const body = {
     dataset_id: state.datasetId,
-    robot: sameRobot(state.robot, state.pristine) ? state.robot.name : { ...state.robot, name: state.robot.name || 'edited' },
+    robot: robotRef(state),
     stage,
     params: allParams(state.robot.joints.length, state.targets.length).filter((p) => state.checked.has(p)),
     solver: $('solver').value,
@@ -57,18 +56,12 @@ async function run(stage) {
   if (!state.datasetId) return show(err, 'Upload or choose a calibration dataset first (step 2).');
   if (state.modelKind === 'auto' && stage === 'assess') return show(err, 'Stage 1 assesses a set you choose: pick a model or parameters first (step 3).');
   if (state.checked.size === 0 && state.modelKind !== 'auto') return show(err, 'Check at least one parameter to estimate, or press Auto (step 3).');
-  let body = jobBody(stage);
+  const body = jobBody(stage);
   let job;
   try {
     job = await api.submitJob(body);
   } catch (e) {
-    if (body.validation_dataset_id !== undefined && /validation/i.test(e.message)) {
-      delete body.validation_dataset_id;
-      try { job = await api.submitJob(body); } catch (e2) { return show(err, e2.message); }
-      show($('run-note'), 'The server did not take the validation set on this job; it ran without it.');
-    } else {
-      return show(err, e.message);
-    }
+    return show(err, e.message);
   }
   track(job.id, { id: job.id, status: job.status || 'queued', request: body, progress: 0, owner: session.name });
   refreshJobs();
@@ -275,7 +268,7 @@ async function main() {
     $('server-status').textContent = 'server not answering /healthz';
   }
   await refreshSession();
-  const robots = await setupRobot({ state, $, normaliseRobot, applyModel, renderGrid, fixed });
+  const robots = await setupRobot({ state, $, applyModel, renderGrid });
   setupPlan({ state, $ });
   await refreshDatasets(recall('kincal.dataset'));
   const jobs = (await refreshJobs()) || [];

@@ -1,10 +1,40 @@
-// Step 3: the parameter grid of Table 3.1 (checked = estimated), filled by the model buttons,
-// and the changes Stage 1's results make to it (freeze flagged, use the recommended selection).
+// Step 3: the parameter grid of Table 3.1 (checked = estimated), filled by the model buttons
+// from the server's model builder (POST /api/models), and the changes Stage 1's results make
+// to it (freeze flagged, use the recommended selection).
 
-import { COLS, TARGET_KEYS, TOOL_KEYS, allParams, buildModel, sameRobot, serverModel } from './model.js';
+import { api } from './api.js';
+import { COLS, TOOL_KEYS, robotRef } from './robot.js';
 import { esc } from './format.js';
 import { state, $ } from './state.js';
 import { may, whyNot } from './signin.js';
+
+const TARGET_KEYS = ['x', 'y', 'z'];
+
+/** Every parameter name of an n-joint robot whose data has `targets` targets (Table 3.1):
+ *  d1..theta{n}, tool_x..tool_rz, then tool{k}_x..z for each further target. */
+export function allParams(n, targets = 1) {
+  const out = [];
+  for (let i = 1; i <= n; i++) for (const c of COLS) out.push(`${c}${i}`);
+  out.push(...TOOL_KEYS.map((k) => `tool_${k}`));
+  for (let k = 2; k <= targets; k++) out.push(...TARGET_KEYS.map((a) => `tool${k}_${a}`));
+  return out;
+}
+
+// The server's models of the robot and targets asked for last (one request per change).
+let modelsKey = null;
+let modelsAnswer = null;
+let applying = 0;
+
+function serverModels() {
+  const body = { robot: robotRef(state), targets: state.targets.length };
+  const key = JSON.stringify(body);
+  if (key !== modelsKey) {
+    modelsKey = key;
+    modelsAnswer = api.models(body);
+    modelsAnswer.catch(() => { if (modelsKey === key) modelsKey = null; });
+  }
+  return modelsAnswer;
+}
 
 function gridCell(name, label) {
   // The visible text is the column or axis; the accessible name says which parameter it is.
@@ -71,30 +101,40 @@ export function syncGrid() {
   $('run-stage1').title = auto ? 'Stage 1 assesses a set you choose: pick DH, DH(-), DH(-)(-) or parameters first' : may('submit') ? '' : whyNot('submit');
 }
 
-export function applyModel(kind) {
+/** Fills the grid with the server's model `kind` (or the candidates of `auto`); the grid is
+ *  aria-busy until the answer is in, and a later call wins over an earlier one. */
+export async function applyModel(kind) {
   if (!state.robot) return;
-  if (kind === 'auto') {
-    // The server picks the set; show the full model greyed as what it chooses from.
-    const full = buildModel(state.robot, 'dh', true, state.targets.length);
-    state.checked = new Set();
-    state.reasons = {};
-    for (const p of paramsNow()) {
-      state.reasons[p] = full.params.includes(p) ? 'a candidate: auto decides by cross-validation' : (full.frozen[p] || 'not a candidate');
+  const mine = ++applying;
+  const grid = $('param-grid');
+  grid.setAttribute('aria-busy', 'true');
+  let view;
+  try {
+    view = await serverModels();
+  } catch (e) {
+    if (mine === applying) {
+      grid.setAttribute('aria-busy', 'false');
+      $('model-count').textContent = `No model for this robot: ${e.message}`;
     }
-    state.modelKind = 'auto';
-    syncGrid();
     return;
   }
-  const tool = $('calibrate-tool').checked;
-  const fromServer = sameRobot(state.robot, state.pristine) ? serverModel(state.models, kind, tool) : null;
-  const local = buildModel(state.robot, kind, tool, state.targets.length);
-  const model = fromServer && kind !== 'dh' ? fromServer : local;
-  const valid = new Set(paramsNow());
-  state.checked = new Set(model.params.filter((p) => valid.has(p)));
-  // The server's selections know one target: the extra targets' offsets come from the builder.
-  for (const p of local.params) if (/^tool\d+_/.test(p)) state.checked.add(p);
-  state.reasons = { ...local.frozen, ...model.frozen };
+  if (mine !== applying) return;
+  const pick = (model, tool) => view.models.find((m) => m.model === model && m.calibrate_tool === tool);
+  const reasons = (m) => Object.fromEntries(m.frozen.map((f) => [f.param, f.reason]));
+  if (kind === 'auto') {
+    // The server picks the set; show the full model greyed as what it chooses from.
+    const full = pick('dh', true);
+    const why = reasons(full);
+    state.checked = new Set();
+    state.reasons = {};
+    for (const p of view.parameters) state.reasons[p] = full.params.includes(p) ? 'a candidate: auto decides by cross-validation' : (why[p] || 'not a candidate');
+  } else {
+    const model = pick(kind, $('calibrate-tool').checked);
+    state.checked = new Set(model.params);
+    state.reasons = reasons(model);
+  }
   state.modelKind = kind;
+  grid.setAttribute('aria-busy', 'false');
   syncGrid();
 }
 

@@ -3,7 +3,7 @@
 
 import { api } from './api.js';
 import { esc, sig } from './format.js';
-import { sameRobot } from './model.js';
+import { robotRef } from './robot.js';
 import { errorCurvePlot } from './plots.js';
 
 const MAX_AUTO_POINTS = 150;
@@ -15,7 +15,7 @@ function value(el) {
 
 export function planBody(state, $) {
   const body = {
-    robot: sameRobot(state.robot, state.pristine) ? state.robot.name : { ...state.robot, name: state.robot.name || 'edited' },
+    robot: robotRef(state),
     kind: $('plan-kind').value,
     model: $('plan-model').value,
     calibrate_tool: $('plan-tool').checked,

@@ -2,11 +2,33 @@
 
 import { api } from './api.js';
 import { esc } from './format.js';
-import { COLS, sameRobot } from './model.js';
 
 const DEFAULT_ROBOT = 'HP20D';
 
-export async function setupRobot({ state, $, normaliseRobot, applyModel, renderGrid }) {
+/** The columns of a DH row and the keys of the tool, as `RobotSpec` has them. */
+export const COLS = ['d', 'a', 'alpha', 'theta'];
+export const TOOL_KEYS = ['x', 'y', 'z', 'rx', 'ry', 'rz'];
+
+/** A robot as the editor holds it: the `spec` of GET /api/robots/{name} (a `RobotSpec`). */
+export function robotOf(view) {
+  return structuredClone({ ...view.spec, name: view.name });
+}
+
+export function sameRobot(a, b) {
+  if (!a || !b || a.joints.length !== b.joints.length) return false;
+  const eq = (x, y) => Math.abs(x - y) < 1e-9;
+  const la = a.limits || [];
+  const lb = b.limits || [];
+  const sameLimits = la.length === lb.length && la.every((l, i) => eq(l[0], lb[i][0]) && eq(l[1], lb[i][1]));
+  return a.joints.every((r, i) => COLS.every((c) => eq(r[c], b.joints[i][c]))) && TOOL_KEYS.every((k) => eq(a.tool[k], b.tool[k])) && sameLimits;
+}
+
+/** The robot a request sends: the loaded robot's name, or the edited robot whole. */
+export function robotRef(state) {
+  return sameRobot(state.robot, state.pristine) ? state.robot.name : { ...state.robot, name: state.robot.name || 'edited' };
+}
+
+export async function setupRobot({ state, $, applyModel, renderGrid }) {
   const select = $('robot-select');
   const msg = $('robot-msg');
   const savedNames = new Set();
@@ -30,27 +52,24 @@ export async function setupRobot({ state, $, normaliseRobot, applyModel, renderG
   function afterShapeChange() {
     renderDh();
     renderGrid();
-    applyModel(state.modelKind || 'dh-');
     markEdited();
+    return applyModel(state.modelKind || 'dh-');
   }
 
   async function load(name) {
     say('');
     try {
-      const data = await api.robot(name);
-      const { robot, models } = normaliseRobot(data);
-      if (!robot.name) robot.name = name;
+      const robot = robotOf(await api.robot(name));
       state.robot = robot;
       state.pristine = structuredClone(robot);
-      state.models = models;
       // The dissertation calibrates the HP20D's tool (Table 3.2) but not the MH5-Hi's or MH6's.
       if (!savedNames.has(name)) $('calibrate-tool').checked = robot.name.toUpperCase() === 'HP20D';
       $('robot-name').value = '';
       $('robot-name').placeholder = `name, e.g. ${robot.name}-cell2`;
       renderDh();
       renderGrid();
-      applyModel('dh-');
       markEdited();
+      await applyModel('dh-');
       $('robot-card').dataset.loaded = robot.name;
     } catch (e) {
       say(`Cannot load robot ${name}: ${e.message}`, true);
@@ -60,8 +79,8 @@ export async function setupRobot({ state, $, normaliseRobot, applyModel, renderG
   async function refreshList(selectName) {
     let list = [];
     try { list = await api.robots(); } catch (e) { say(`Cannot list robots: ${e.message}`, true); }
-    const items = list.map((r) => (typeof r === 'string' ? { name: r } : r)).filter((r) => r && r.name);
-    const isSaved = (r) => r.preset === false || r.builtin === false || (r.source !== undefined && r.source !== 'preset');
+    const items = list;
+    const isSaved = (r) => r.source === 'saved';
     const opt = (r) => `<option value="${esc(r.name)}">${esc(r.name)}</option>`;
     const presets = items.filter((r) => !isSaved(r));
     const custom = items.filter(isSaved);

@@ -5,7 +5,6 @@ export const $ = (id) => document.getElementById(id);
 export const state = {
   robot: null, // {name, joints, tool}
   pristine: null, // the robot as the server sent it
-  models: null, // the server's model selections
   checked: new Set(),
   reasons: {}, // name -> why it is frozen
   modelKind: null,

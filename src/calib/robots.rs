@@ -90,57 +90,73 @@ impl Robot {
 }
 
 /// One DH row as users write it: mm and degrees; `theta` is the joint offset (e.g. 90 for joint 2).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DhRowSpec {
+    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
     pub d: f64,
+    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
     pub a: f64,
+    #[schema(minimum = -3600.0, maximum = 3600.0)]
     pub alpha: f64,
     #[serde(default)]
+    #[schema(minimum = -3600.0, maximum = 3600.0)]
     pub theta: f64,
 }
 
 /// The tool as users write it: mm and degrees.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ToolSpec {
     #[serde(default)]
+    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
     pub x: f64,
     #[serde(default)]
+    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
     pub y: f64,
     #[serde(default)]
+    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
     pub z: f64,
     #[serde(default)]
+    #[schema(minimum = -3600.0, maximum = 3600.0)]
     pub rx: f64,
     #[serde(default)]
+    #[schema(minimum = -3600.0, maximum = 3600.0)]
     pub ry: f64,
     #[serde(default)]
+    #[schema(minimum = -3600.0, maximum = 3600.0)]
     pub rz: f64,
 }
 
 /// The offset of an extra target (reflector) on the tool, mm in the last link frame: the
 /// point whose parameters are `tool{k}_x, tool{k}_y, tool{k}_z` (`k = 2..`).
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TargetSpec {
     #[serde(default)]
+    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
     pub x: f64,
     #[serde(default)]
+    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
     pub y: f64,
     #[serde(default)]
+    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
     pub z: f64,
 }
 
 /// A robot file (JSON): DH rows, tool, optional extra targets (`targets`: the offsets of
 /// targets 2.., for data measured on several reflectors), optional pulses per revolution.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RobotSpec {
+    #[schema(min_length = 1, max_length = 64)]
     pub name: String,
+    #[schema(min_items = 1, max_items = 12)]
     pub joints: Vec<DhRowSpec>,
     #[serde(default)]
     pub tool: ToolSpec,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[schema(max_items = 15)]
     pub targets: Vec<TargetSpec>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pulses_per_rev: Option<Vec<f64>>,

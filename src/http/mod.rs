@@ -9,6 +9,7 @@ pub mod error;
 pub mod health;
 pub mod job_views;
 pub mod jobs;
+pub mod models;
 pub mod openapi;
 pub mod page;
 pub mod plans;
@@ -51,6 +52,7 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
     let timeout = Duration::from_secs(cfg.request_timeout_secs.max(1));
     let api = Router::new()
         .merge(robots::router())
+        .merge(models::router())
         .merge(plans::router())
         .merge(datasets::router())
         .merge(jobs::router())

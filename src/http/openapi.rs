@@ -1,4 +1,4 @@
-use super::{AppState, audit, datasets, health, jobs, plans, results, robots, users};
+use super::{AppState, audit, datasets, health, jobs, models, plans, results, robots, users};
 use axum::Router;
 use axum::routing::get;
 use utoipa::OpenApi;
@@ -37,12 +37,15 @@ use utoipa::OpenApi;
         users::revoke_user,
         audit::list_audit,
         plans::create_plan,
+        models::build_models,
     ),
     components(schemas(
         robots::RobotSummary,
         robots::RobotView,
         robots::ModelView,
         robots::FrozenParam,
+        models::ModelsRequest,
+        models::ModelsView,
         datasets::DatasetView,
         crate::dataset::ConvertedFrom,
         jobs::JobView,

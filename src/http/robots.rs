@@ -3,7 +3,7 @@
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult};
 use crate::accounts::Identity;
-use crate::calib::params::{ModelKind, build_model};
+use crate::calib::params::ModelKind;
 use crate::calib::robots::{Robot, RobotSpec, find_preset, presets};
 use crate::db;
 use crate::run::RobotRef;
@@ -62,20 +62,7 @@ fn view(robot: &Robot, source: &'static str, owner: Option<String>) -> RobotView
     let mut models = Vec::new();
     for kind in [ModelKind::DhMinus, ModelKind::DhMinusMinus] {
         for tool in [false, true] {
-            let m = build_model(robot, kind, tool);
-            models.push(ModelView {
-                model: kind.as_str(),
-                calibrate_tool: tool,
-                params: m.selection.names(),
-                frozen: m
-                    .frozen
-                    .iter()
-                    .map(|(k, r)| FrozenParam {
-                        param: k.name(),
-                        reason: r.clone(),
-                    })
-                    .collect(),
-            });
+            models.push(super::models::model_view(robot, kind, tool));
         }
     }
     RobotView {

@@ -306,6 +306,13 @@ async fn every_route_answers_each_caller_as_the_access_table_says() {
             Fresh::Nothing,
             READ,
         ),
+        (
+            p.clone(),
+            "/api/models".into(),
+            Body::Json(json!({ "robot": "HP20D", "targets": 2 })),
+            Fresh::Nothing,
+            READ,
+        ),
         // Writes.
         (
             p.clone(),

@@ -7,6 +7,7 @@ mod jobs;
 mod layouts;
 mod limits;
 mod misc;
+mod models;
 mod outliers;
 mod plans;
 mod proptests;

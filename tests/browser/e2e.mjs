@@ -154,6 +154,12 @@ async function test(name, fn) {
   }
 }
 
+/** Presses a model button and waits for the server's model (POST /api/models) to fill the grid. */
+async function pickModel(page, button) {
+  await page.click(button);
+  await page.waitForSelector('#param-grid[aria-busy="false"]', { timeout: 15_000 });
+}
+
 async function checkedParams(page) {
   return page.$$eval('#param-grid input[data-param]', (xs) => xs.filter((x) => x.checked).map((x) => x.dataset.param).sort());
 }
@@ -259,7 +265,7 @@ async function main() {
     }
     await shoot(page, 'start-1280x800.png', false);
     if (!(await page.isChecked('#calibrate-tool'))) await page.check('#calibrate-tool');
-    await page.click('#model-dh-');
+    await pickModel(page, '#model-dh-');
     const chosen = await checkedParams(page);
     assert(JSON.stringify(chosen) === JSON.stringify([...TABLE_3_2].sort()), `DH(-) with tool gave ${chosen}`);
     const frozenTitle = await page.getAttribute('[data-cell="theta1"]', 'title');
@@ -339,7 +345,7 @@ async function main() {
     assert(toolRows.length === 3, `the grid has ${toolRows.length} tool lines, expected one per target`);
     assert(JSON.stringify(toolRows[2]) === JSON.stringify(['tool3_x', 'tool3_y', 'tool3_z']), `third tool line: ${toolRows[2]}`);
     if (!(await page.isChecked('#calibrate-tool'))) await page.check('#calibrate-tool');
-    await page.click('#model-dh-');
+    await pickModel(page, '#model-dh-');
     const chosen = await checkedParams(page);
     for (const p of ['tool_x', 'tool2_x', 'tool2_z', 'tool3_y']) assert(chosen.includes(p), `DH(-) with the tool lacks ${p}: ${chosen}`);
     await page.click('#run-stage2');
@@ -359,7 +365,7 @@ async function main() {
   });
 
   await test('Auto: Stage 2 chooses the parameters by cross-validation and lists every candidate', async () => {
-    await page.click('#model-auto');
+    await pickModel(page, '#model-auto');
     assert((await checkedParams(page)).length === 0, 'Auto leaves the choice to the server');
     assert(await page.isVisible('#auto-note'), 'the Auto note is shown');
     assert(await page.isDisabled('#run-stage1'), 'Stage 1 is disabled under Auto');
@@ -387,7 +393,7 @@ async function main() {
     assert((await page.textContent('#auto-reason')).includes('cross-validated'), 'the reason is shown');
     log(`auto job ${id}: chose ${a.chosen} (${a.parameters.length} parameters) of ${a.candidates.length} candidates, cv ${a.cv_rms_mm} mm`);
     await shoot(page, 'auto-1280-full.png');
-    await page.click('#model-dh-');
+    await pickModel(page, '#model-dh-');
     assert(!(await page.isDisabled('#run-stage1')), 'Stage 1 is enabled again after leaving Auto');
   });
 
@@ -480,12 +486,41 @@ async function main() {
     await page.click('#save-robot');
     await page.waitForFunction((n) => document.getElementById('robot-card').dataset.loaded === n, name, { timeout: 15_000 });
     const saved = await apiJson(`/api/robots/${encodeURIComponent(name)}`);
-    const spec = saved.spec || saved.robot || saved;
+    const spec = saved.spec;
     assert(spec.joints[1].a === 761.5 && spec.tool.z === 71, `saved robot: ${JSON.stringify(spec).slice(0, 200)}`);
     const options = await page.$$eval('#robot-select option', (os) => os.map((o) => o.value));
     assert(options.includes(name), `robot list lacks ${name}: ${options}`);
     await shoot(page, 'robot-1280x800.png', false);
     await page.selectOption('#robot-select', 'HP20D');
+  });
+
+  await test('an edited robot gets the server\'s model: the grid shows POST /api/models\' selection and frozen reasons', async () => {
+    if (MOCK) return log('  (skipped: the mock has no model builder)');
+    await page.selectOption('#robot-select', 'HP20D');
+    await page.waitForSelector('#robot-card[data-loaded="HP20D"]');
+    if (await page.isChecked('#calibrate-tool')) await page.uncheck('#calibrate-tool');
+    await pickModel(page, '#model-dh-');
+    if (!(await page.isVisible('#dh-table'))) await page.click('#dh-details summary');
+    // a2 = 0: DH(-) leaves a zero length alone, with its own reason (calib/params.rs).
+    const asked = page.waitForResponse((r) => r.url().endsWith('/api/models') && r.request().method() === 'POST' && typeof r.request().postDataJSON().robot === 'object');
+    await page.fill('#dh-table input[data-joint="1"][data-col="a"]', '0');
+    await page.dispatchEvent('#dh-table input[data-joint="1"][data-col="a"]', 'change');
+    const resp = await asked;
+    const sent = resp.request().postDataJSON();
+    assert(sent.robot.joints[1].a === 0 && sent.targets >= 1, `sent ${JSON.stringify(sent).slice(0, 200)}`);
+    const view = await resp.json();
+    await page.waitForSelector('#param-grid[aria-busy="false"]', { timeout: 15_000 });
+    const want = view.models.find((m) => m.model === 'dh-' && m.calibrate_tool === false);
+    assert(JSON.stringify(await checkedParams(page)) === JSON.stringify([...want.params].sort()), `grid ${await checkedParams(page)} is not the server's ${want.params}`);
+    const reason = want.frozen.find((f) => f.param === 'a2');
+    assert(reason && /zero-valued/.test(reason.reason), `the server gives a2 no zero-length reason: ${JSON.stringify(want.frozen)}`);
+    const title = await page.getAttribute('[data-cell="a2"]', 'title');
+    assert(title === `a2 frozen: ${reason.reason}`, `a2 hover says: ${title}`);
+    assert(!(await page.isChecked('[data-param="a2"]')), 'a2 stays frozen');
+    await page.selectOption('#robot-select', 'MH6');
+    await page.waitForSelector('#robot-card[data-loaded="MH6"]');
+    await page.selectOption('#robot-select', 'HP20D');
+    await page.waitForSelector('#robot-card[data-loaded="HP20D"]');
   });
 
   // Starts a second server on `db` with extra flags; resolves to its URL and process.

@@ -7,7 +7,6 @@ import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { spawn } from 'node:child_process';
 import os from 'node:os';
-import { buildModel } from '../../static/model.js';
 
 // With KINCAL_CLI=path/to/kincal, jobs run `kincal calibrate --json` for real results.
 const CLI = process.env.KINCAL_CLI;
@@ -61,13 +60,12 @@ const robots = { HP20D, MH6 };
 const datasets = [];
 const jobs = [];
 
+// POST /api/models as the real server answered it for the presets (recorded into
+// models-fixture.json); the mock has no model builder of its own.
+const MODELS = JSON.parse(fs.readFileSync(path.join(path.dirname(fileURLToPath(import.meta.url)), 'models-fixture.json'), 'utf8'));
+
 function models(robot) {
-  const out = [];
-  for (const model of ['dh-', 'dh--']) for (const tool of [false, true]) {
-    const m = buildModel(robot, model, tool);
-    out.push({ model, calibrate_tool: tool, parameters: m.params, frozen: Object.entries(m.frozen).map(([name, reason]) => ({ name, reason })) });
-  }
-  return out;
+  return MODELS[`${robot}/1`].models.filter((m) => m.model !== 'dh');
 }
 
 function rng(seed) { let s = seed >>> 0 || 1; return () => ((s = (s * 1664525 + 1013904223) >>> 0) / 2 ** 32); }
@@ -128,10 +126,19 @@ const server = http.createServer(async (req, res) => {
   const p = url.pathname;
   if (p === '/healthz') return send(res, 200, { status: 'ok' });
   if (p === '/api/me' && req.method === 'GET') return send(res, 200, { accounts: false, name: null, role: 'admin' });
-  if (p === '/api/robots' && req.method === 'GET') return send(res, 200, Object.values(robots).map((r) => ({ name: r.name, joints: r.joints.length, preset: ['HP20D', 'MH6'].includes(r.name) })));
+  if (p === '/api/robots' && req.method === 'GET') return send(res, 200, Object.values(robots).map((r) => ({ name: r.name, joints: r.joints.length, source: ['HP20D', 'MH6'].includes(r.name) ? 'preset' : 'saved' })));
+  if (p === '/api/models' && req.method === 'POST') {
+    const q = JSON.parse(await readBody(req));
+    const found = typeof q.robot === 'string' && MODELS[`${q.robot.toUpperCase()}/${q.targets || 1}`];
+    return found ? send(res, 200, found) : send(res, 501, { error: 'the mock knows the models of the presets only (run against kincal serve)' });
+  }
   if (p === '/api/robots' && req.method === 'POST') { const r = JSON.parse(await readBody(req)); robots[r.name] = r; return send(res, 201, r); }
   let m = /^\/api\/robots\/(.+)$/.exec(p);
-  if (m) { const r = robots[decodeURIComponent(m[1])]; return r ? send(res, 200, { ...r, models: models(r) }) : send(res, 404, { error: 'unknown robot' }); }
+  if (m) {
+    const r = robots[decodeURIComponent(m[1])];
+    const preset = r && ['HP20D', 'MH6'].includes(r.name);
+    return r ? send(res, 200, { name: r.name, source: preset ? 'preset' : 'saved', joints: r.joints.length, owner: null, spec: r, models: preset ? models(r.name) : [] }) : send(res, 404, { error: 'unknown robot' });
+  }
   if (p === '/api/datasets' && req.method === 'GET') return send(res, 200, datasets);
   if (p === '/api/datasets' && req.method === 'POST') {
     const raw = (await readBody(req)).toString();

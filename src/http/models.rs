@@ -1,0 +1,170 @@
+//! `POST /api/models`: every error model of a robot (preset, saved or given whole) for data
+//! with a number of targets, with the reason each frozen parameter is frozen. It stores
+//! nothing; the GUI's parameter grid shows what this returns (one builder: `calib::params`).
+
+use super::AppState;
+use super::error::{ApiError, ApiJson, ApiResult};
+use super::robots::{FrozenParam, ModelView};
+use crate::calib::kinematics::{MAX_TARGETS, ParamKind};
+use crate::calib::params::{ModelKind, build_model};
+use crate::calib::robots::Robot;
+use crate::run::RobotRef;
+use axum::Router;
+use axum::extract::State;
+use axum::routing::post;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ModelsRequest {
+    /// A preset's or saved robot's name, or a robot description, as `POST /api/jobs` takes it.
+    #[schema(value_type = crate::job_request::RobotRefSchema)]
+    pub robot: RobotRef,
+    /// The targets (reflectors) of the data (a dataset's `targets` list): 1, the default, is
+    /// the tool point alone; each further one adds an offset `tool{k}_x..z`.
+    #[serde(default = "one_target")]
+    #[schema(minimum = 1, maximum = 16, default = 1)]
+    pub targets: usize,
+}
+
+fn one_target() -> usize {
+    1
+}
+
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct ModelsView {
+    /// The robot's name (as given, or the preset's or saved robot's).
+    pub robot: String,
+    pub joints: usize,
+    pub targets: usize,
+    /// Every parameter of this robot and data, in the order of Table 3.1 (joints, tool,
+    /// further targets); each model estimates some of them and freezes the rest.
+    pub parameters: Vec<String>,
+    /// `dh`, `dh-` and `dh--`, each without and with the tool calibrated.
+    pub models: Vec<ModelView>,
+}
+
+pub fn router() -> Router<AppState> {
+    Router::new().route("/api/models", post(build_models))
+}
+
+/// The model of `kind` for `robot`, as the API shows it.
+pub fn model_view(robot: &Robot, kind: ModelKind, calibrate_tool: bool) -> ModelView {
+    model_view_placed(robot, kind, calibrate_tool, robot.targets.len() + 1)
+}
+
+/// As `model_view`, for data with `targets` targets of which only the first
+/// `robot.targets.len() + 1` have an offset in the robot: the others are placed from the
+/// data when a job runs, so they are estimates and always estimated (as `run::prepare` does).
+fn model_view_placed(
+    robot: &Robot,
+    kind: ModelKind,
+    calibrate_tool: bool,
+    declared: usize,
+) -> ModelView {
+    let m = build_model(robot, kind, calibrate_tool);
+    let placed = |k: &ParamKind| matches!(k, ParamKind::Target(t, _) if *t >= declared);
+    let mut params = m.selection.names();
+    let mut frozen = Vec::new();
+    for (k, reason) in &m.frozen {
+        if placed(k) {
+            params.push(k.name());
+        } else {
+            frozen.push(FrozenParam {
+                param: k.name(),
+                reason: reason.clone(),
+            });
+        }
+    }
+    ModelView {
+        model: kind.as_str(),
+        calibrate_tool,
+        params,
+        frozen,
+    }
+}
+
+/// Every model of `robot` for data with `targets` targets.
+pub fn models_for(robot: &Robot, targets: usize) -> ModelsView {
+    let mut robot = robot.clone();
+    let extra = targets.saturating_sub(1);
+    robot.targets.truncate(extra);
+    let declared = robot.targets.len() + 1;
+    // Where a placed target sits does not change the model, only that it exists.
+    robot.targets.resize(extra, [0.0; 3]);
+    let mut models = Vec::new();
+    for kind in [ModelKind::Dh, ModelKind::DhMinus, ModelKind::DhMinusMinus] {
+        for tool in [false, true] {
+            models.push(model_view_placed(&robot, kind, tool, declared));
+        }
+    }
+    let n = robot.joints();
+    let parameters = (0..4 * n + crate::calib::kinematics::TOOL_PARAMS + 3 * extra)
+        .map(|i| ParamKind::from_index(i, n).name())
+        .collect();
+    ModelsView {
+        robot: robot.name.clone(),
+        joints: n,
+        targets: extra + 1,
+        parameters,
+        models,
+    }
+}
+
+/// Every error model (DH, DH(-), DH(-)(-), without and with the tool) of a robot, for data
+/// with this many targets; stores nothing.
+#[utoipa::path(post, path = "/api/models", tag = "robots",
+    request_body = ModelsRequest,
+    responses((status = 200, body = ModelsView)))]
+pub async fn build_models(
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<ModelsRequest>,
+) -> ApiResult<ApiJson<ModelsView>> {
+    if !(1..=MAX_TARGETS).contains(&req.targets) {
+        return Err(ApiError::unprocessable(format!(
+            "targets: {} is not between 1 and {MAX_TARGETS} (the tool point and up to {} further reflectors)",
+            req.targets,
+            MAX_TARGETS - 1
+        )));
+    }
+    let robot = super::robots::resolve(&state.pool, Some(&req.robot)).await?;
+    Ok(ApiJson(models_for(&robot, req.targets)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::robots::find_preset;
+
+    #[test]
+    fn placed_targets_are_estimated_even_with_the_tool_known() {
+        let robot = find_preset("HP20D").unwrap();
+        let v = models_for(&robot, 3);
+        assert_eq!(v.parameters.len(), 4 * 6 + 6 + 6);
+        let dh_minus = v
+            .models
+            .iter()
+            .find(|m| m.model == "dh-" && !m.calibrate_tool)
+            .unwrap();
+        assert!(dh_minus.params.iter().any(|p| p == "tool3_z"));
+        assert!(dh_minus.frozen.iter().any(|f| f.param == "tool_x"));
+        for m in &v.models {
+            assert_eq!(m.params.len() + m.frozen.len(), v.parameters.len());
+        }
+    }
+
+    #[test]
+    fn declared_targets_follow_the_tool() {
+        let mut robot = find_preset("HP20D").unwrap();
+        robot.targets = vec![[10.0, 0.0, 0.0], [0.0, 10.0, 0.0]];
+        let v = models_for(&robot, 2);
+        assert_eq!(v.targets, 2);
+        let known = v
+            .models
+            .iter()
+            .find(|m| m.model == "dh-" && !m.calibrate_tool)
+            .unwrap();
+        assert!(known.frozen.iter().any(|f| f.param == "tool2_x"));
+        assert!(!known.params.iter().any(|p| p.starts_with("tool3")));
+    }
+}
