@@ -166,7 +166,7 @@ pub struct JobRequestSchema {
     validation_dataset_id: Option<i64>,
     robot: RobotRefSchema,
     /// `identify` (Stage 2, the default) or `assess` (Stage 1).
-    #[schema(value_type = Option<String>, default = "identify")]
+    #[schema(default = "identify")]
     stage: Option<StageSchema>,
     /// Parameter names to estimate (`d1`, `a2`, `theta3`, `tool_x`, `tool2_x`...); give this
     /// or `model`, not both.
@@ -281,4 +281,102 @@ pub enum ObjectiveSchema {
 pub enum StartsFromSchema {
     Sa,
     Uniform,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+    use std::collections::BTreeSet;
+    use utoipa::PartialSchema;
+
+    fn schema_fields() -> (BTreeSet<String>, BTreeSet<String>) {
+        let s = serde_json::to_value(JobRequestSchema::schema()).unwrap();
+        let props = s["properties"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        let required = s["required"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_str().unwrap().to_owned())
+            .collect();
+        (props, required)
+    }
+
+    /// A request with every field set, as the parser takes it.
+    fn full() -> Value {
+        json!({
+            "dataset_id": 1, "validation_dataset_id": 2, "robot": "HP20D", "stage": "assess",
+            "params": ["a1"], "model": "dh-", "calibrate_tool": true, "solver": "lm",
+            "bounds": "out-of-box", "tool_bound": 5.0, "bound_overrides": {"a1": 1.0},
+            "starts": 4, "seed": 7, "threshold": 0.5, "starts_from": "uniform",
+            "objective": "positions", "drop_outliers": true,
+        })
+    }
+
+    #[test]
+    fn the_schema_names_every_field_the_parser_takes() {
+        let (props, required) = schema_fields();
+        let body = full();
+        let given: BTreeSet<String> = body.as_object().unwrap().keys().cloned().collect();
+        assert_eq!(props, given, "the schema's fields are the parser's");
+        // Every field of the full request survives parsing and storing.
+        let stored = split(&body).unwrap().to_json();
+        let kept: BTreeSet<String> = stored.as_object().unwrap().keys().cloned().collect();
+        assert_eq!(kept, given);
+        // A field the schema does not name is refused by the parser.
+        let mut extra = body.clone();
+        extra["dataset"] = json!(1);
+        assert!(
+            split(&extra)
+                .unwrap_err()
+                .contains("unknown field `dataset`")
+        );
+        // What the schema requires is what a job cannot go without.
+        assert_eq!(
+            required,
+            BTreeSet::from(["dataset_id".into(), "robot".into()])
+        );
+        let mut no_id = body;
+        no_id.as_object_mut().unwrap().remove("dataset_id");
+        assert!(split(&no_id).unwrap_err().contains("dataset_id"));
+    }
+
+    #[test]
+    fn the_schema_enums_are_the_keywords_the_parser_takes() {
+        let doc =
+            serde_json::to_value(<crate::http::openapi::ApiDoc as utoipa::OpenApi>::openapi())
+                .unwrap();
+        let schemas = &doc["components"]["schemas"];
+        for (field, schema) in [
+            ("stage", "Stage"),
+            ("model", "Model"),
+            ("solver", "Solver"),
+            ("bounds", "Bounds"),
+            ("objective", "Objective"),
+            ("starts_from", "StartsFrom"),
+        ] {
+            let prop = &schemas["JobRequest"]["properties"][field];
+            assert!(
+                prop.to_string()
+                    .contains(&format!("#/components/schemas/{schema}")),
+                "{field} does not name {schema}: {prop}"
+            );
+            let words = schemas[schema]["enum"].as_array().unwrap_or_else(|| {
+                panic!("{schema} has no enum: {}", schemas[schema]);
+            });
+            for w in words {
+                let mut body = json!({ "dataset_id": 1, "robot": "HP20D" });
+                body[field] = w.clone();
+                assert!(split(&body).is_ok(), "{field}: {w} is refused");
+            }
+            let mut body = json!({ "dataset_id": 1, "robot": "HP20D" });
+            body[field] = json!("no-such-word");
+            assert!(split(&body).is_err(), "{field}: any word is taken");
+        }
+    }
 }

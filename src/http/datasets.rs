@@ -67,7 +67,25 @@ impl From<db::datasets::DatasetRow> for DatasetView {
     }
 }
 
+/// The multipart form of an upload (schema only).
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+pub struct UploadForm {
+    /// One CSV file (kincal's columns, or named by `columns`).
+    #[schema(value_type = Option<String>, format = Binary)]
+    file: Option<String>,
+    /// A joints file, paired row by row with `positions`.
+    #[schema(value_type = Option<String>, format = Binary)]
+    joints: Option<String>,
+    /// A positions file (repeat the field for each target, in order).
+    #[schema(value_type = Option<String>, format = Binary)]
+    positions: Option<String>,
+    /// A name for the dataset.
+    name: Option<String>,
+}
+
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct UploadQuery {
     /// A name for the dataset (default: the file name, else "dataset").
     pub name: Option<String>,
@@ -133,11 +151,15 @@ struct Upload {
 }
 
 #[utoipa::path(post, path = "/api/datasets", tag = "datasets", params(UploadQuery),
-    request_body(content_type = "text/csv", content = String,
+    request_body(content((String = "text/csv"), (UploadForm = "multipart/form-data")),
         description = "the CSV; or multipart/form-data with a field `file` (or fields `joints` \
             and `positions`, paired row by row; one `positions` field per target, in order, \
             for several reflectors) and optional `name`"),
-    responses((status = 201, body = DatasetView), (status = 413), (status = 415), (status = 422),
+    responses((status = 201, body = DatasetView,
+            headers(("location" = String, description = "/api/datasets/{id}"))),
+        (status = 413, description = "the upload is larger than --upload-limit"),
+        (status = 415, description = "neither text/csv nor multipart/form-data"),
+        (status = 422, description = "a row or cell is wrong: the body names the file, line and column"),
         (status = 507)))]
 pub async fn create_dataset(
     State(state): State<AppState>,
@@ -324,6 +346,7 @@ fn clean_name(name: Option<String>) -> ApiResult<String> {
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct PageQuery {
     /// Only the datasets this user uploaded.
     pub owner: Option<String>,

@@ -4,18 +4,25 @@ use crate::db;
 use axum::Router;
 use axum::extract::State;
 use axum::routing::get;
-use serde_json::{Value, json};
 
 pub fn router() -> Router<AppState> {
     Router::new().route("/healthz", get(health))
 }
 
-#[utoipa::path(get, path = "/healthz", tag = "health", responses((status = 200)))]
-pub async fn health(State(state): State<AppState>) -> ApiResult<ApiJson<Value>> {
+#[derive(Debug, serde::Serialize, utoipa::ToSchema)]
+pub struct Health {
+    /// "ok".
+    pub status: &'static str,
+    /// Finished runs whose outcome waits to be written (e.g. the disk is full).
+    pub unsaved_results: usize,
+}
+
+#[utoipa::path(get, path = "/healthz", tag = "health", security(()),
+    responses((status = 200, body = Health)))]
+pub async fn health(State(state): State<AppState>) -> ApiResult<ApiJson<Health>> {
     db::ping(&state.pool).await.map_err(ApiError::Db)?;
-    // `unsaved_results`: finished runs whose outcome waits to be written (e.g. disk full).
-    Ok(ApiJson(json!({
-        "status": "ok",
-        "unsaved_results": crate::worker::unsaved(),
-    })))
+    Ok(ApiJson(Health {
+        status: "ok",
+        unsaved_results: crate::worker::unsaved(),
+    }))
 }

@@ -58,6 +58,7 @@ pub struct Submitted {
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct ListQuery {
     /// Only jobs with this status.
     pub status: Option<JobStatus>,
@@ -141,8 +142,12 @@ fn json_response(body: Bytes) -> Response {
 const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
 
 #[utoipa::path(post, path = "/api/jobs", tag = "jobs",
-    request_body(content = Object, description = "dataset_id, robot (a name or a robot object), stage, params or model, calibrate_tool, solver, bounds, tool_bound, starts, seed, threshold, objective, drop_outliers (Stage 2: refit without the outlier screen's suspects)"),
-    responses((status = 202, body = Submitted), (status = 422), (status = 429)))]
+    request_body = crate::job_request::JobRequestSchema,
+    responses((status = 202, description = "queued", body = Submitted,
+            headers(("location" = String, description = "/api/jobs/{id}"))),
+        (status = 422, description = "a field is wrong, the dataset or robot is unknown, or the job is above --max-job-cost"),
+        (status = 429, description = "the queue is full (--max-queued)"),
+        (status = 507)))]
 pub async fn create_job(
     State(state): State<AppState>,
     Extension(who): Extension<Identity>,

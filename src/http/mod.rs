@@ -4,6 +4,7 @@
 pub mod access;
 pub mod audit;
 pub mod compute;
+pub mod contract;
 pub mod datasets;
 pub mod error;
 pub mod health;

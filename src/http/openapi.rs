@@ -1,6 +1,7 @@
 use super::{AppState, audit, datasets, health, jobs, models, plans, results, robots, users};
 use axum::Router;
 use axum::routing::get;
+use serde_json::Value;
 use utoipa::OpenApi;
 
 #[derive(OpenApi)]
@@ -38,6 +39,7 @@ use utoipa::OpenApi;
         audit::list_audit,
         plans::create_plan,
         models::build_models,
+        results::report_css,
     ),
     components(schemas(
         robots::RobotSummary,
@@ -47,6 +49,7 @@ use utoipa::OpenApi;
         models::ModelsRequest,
         models::ModelsView,
         datasets::DatasetView,
+        datasets::UploadForm,
         crate::dataset::ConvertedFrom,
         jobs::JobView,
         crate::db::jobs::JobStatus,
@@ -63,6 +66,20 @@ use utoipa::OpenApi;
         crate::planning::PlanRequest,
         crate::planning::PlanDoc,
         ErrorBody,
+        health::Health,
+        crate::job_request::JobRequestSchema,
+        crate::job_request::RobotRefSchema,
+        crate::job_request::StageSchema,
+        crate::job_request::ModelSchema,
+        crate::job_request::SolverSchema,
+        crate::job_request::BoundsSchema,
+        crate::job_request::ObjectiveSchema,
+        crate::job_request::StartsFromSchema,
+        crate::calib::robots::RobotSpec,
+        crate::calib::robots::DhRowSpec,
+        crate::calib::robots::ToolSpec,
+        crate::calib::robots::TargetSpec,
+        ExportFormatName,
     )),
     modifiers(&BearerAuth),
     security(("bearer" = []))
@@ -87,13 +104,37 @@ impl utoipa::Modify for BearerAuth {
 /// Every error response has this body (CSV errors add `file`, `line` and `column`).
 #[derive(serde::Serialize, utoipa::ToSchema)]
 pub struct ErrorBody {
+    /// What is wrong and where, in words a person can act on.
     pub error: String,
+    /// A CSV error: the file (multipart field) it is in.
+    pub file: Option<String>,
+    /// A CSV error: the 1-based line.
+    pub line: Option<u64>,
+    /// A CSV error: the 1-based column.
+    pub column: Option<u64>,
+}
+
+/// `format` of `GET /api/jobs/{id}/export` (any case).
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum ExportFormatName {
+    Json,
+    Csv,
+    Urdf,
+    Pulses,
+}
+
+/// The document as served: utoipa's, completed by `contract` with the statuses every
+/// operation can return and the links from each create operation.
+pub fn document() -> Value {
+    let mut doc = serde_json::to_value(ApiDoc::openapi()).expect("OpenAPI document serialises");
+    super::contract::complete(&mut doc);
+    doc
 }
 
 pub fn router() -> Router<AppState> {
-    let doc = ApiDoc::openapi()
-        .to_json()
-        .expect("OpenAPI document serialises");
+    let doc = serde_json::to_string(&document()).expect("OpenAPI document serialises");
     Router::new().route(
         "/api/openapi.json",
         get(move || async move {

@@ -64,13 +64,17 @@ async fn finished(state: &AppState, raw: &str) -> ApiResult<(Value, Robot)> {
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct ExportQuery {
-    /// json (DH table), csv, urdf, or pulses (robots with axis resolutions)
+    /// json (DH table, the default), csv, urdf, or pulses (robots with axis resolutions)
+    #[param(value_type = Option<super::openapi::ExportFormatName>)]
     pub format: Option<String>,
 }
 
 #[utoipa::path(get, path = "/api/jobs/{id}/export", tag = "results", params(ExportQuery),
-    responses((status = 200, description = "the calibrated robot in the asked format"), (status = 404), (status = 409), (status = 422)))]
+    responses((status = 200, description = "the calibrated robot in the asked format", content(
+            (Object = "application/json"), (String = "text/csv"), (String = "application/xml"))),
+        (status = 404), (status = 409, description = "the job has not succeeded (or is a Stage 1 job)"), (status = 422)))]
 pub async fn export_job(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -177,7 +181,9 @@ pub async fn validate_job(
 }
 
 /// The report's stylesheet: the report links it, having no inline style (see `protect.rs`).
-async fn report_css() -> Response {
+#[utoipa::path(get, path = "/api/report.css", tag = "results", security(()),
+    responses((status = 200, description = "the HTML report's stylesheet", content_type = "text/css", body = String)))]
+pub async fn report_css() -> Response {
     (
         [
             (header::CONTENT_TYPE, "text/css; charset=utf-8"),
@@ -189,7 +195,7 @@ async fn report_css() -> Response {
 }
 
 #[utoipa::path(get, path = "/api/jobs/{id}/report", tag = "results",
-    responses((status = 200, description = "a printable HTML report"), (status = 404)))]
+    responses((status = 200, description = "a printable HTML report", content_type = "text/html", body = String), (status = 404)))]
 pub async fn job_report(
     State(state): State<AppState>,
     Path(id): Path<String>,

@@ -130,6 +130,7 @@ pub async fn resolve(pool: &SqlitePool, r: Option<&RobotRef>) -> ApiResult<Robot
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct PageQuery {
     /// Only the robots this user saved (presets have no owner).
     pub owner: Option<String>,
@@ -233,8 +234,10 @@ pub async fn get_robot(
 }
 
 #[utoipa::path(post, path = "/api/robots", tag = "robots",
-    request_body(content = Object, description = "a robot description: name, joints [{d,a,alpha,theta}], tool, pulses_per_rev"),
-    responses((status = 201, body = RobotView), (status = 409), (status = 422)))]
+    request_body(content = RobotSpec, description = "a robot description: name, joints [{d,a,alpha,theta}] (mm, degrees), tool, targets, pulses_per_rev, limits"),
+    responses((status = 201, body = RobotView,
+        headers(("location" = String, description = "/api/robots/{name}"))),
+        (status = 409, description = "a preset's or a saved robot's name"), (status = 422)))]
 pub async fn create_robot(
     State(state): State<AppState>,
     Extension(who): Extension<Identity>,
@@ -268,7 +271,7 @@ pub async fn create_robot(
 }
 
 #[utoipa::path(delete, path = "/api/robots/{name}", tag = "robots",
-    responses((status = 204), (status = 404), (status = 409)))]
+    responses((status = 204, description = "deleted"), (status = 404), (status = 409, description = "a preset cannot be deleted")))]
 pub async fn delete_robot(
     State(state): State<AppState>,
     Path(name): Path<String>,

@@ -8,6 +8,7 @@ mod layouts;
 mod limits;
 mod misc;
 mod models;
+mod openapi;
 mod outliers;
 mod plans;
 mod proptests;
