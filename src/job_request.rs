@@ -158,7 +158,9 @@ fn id_field(name: &str, v: &Value) -> Result<i64, String> {
 /// its field names equal to what `split` accepts. Keywords are read in any case.
 #[allow(dead_code)]
 #[derive(utoipa::ToSchema)]
-#[schema(as = JobRequest)]
+#[schema(as = JobRequest, example = json!({
+    "dataset_id": 1, "robot": "HP20D", "model": "dh-", "calibrate_tool": true
+}))]
 pub struct JobRequestSchema {
     /// The calibration data: the id `POST /api/datasets` returned.
     dataset_id: i64,
@@ -182,7 +184,7 @@ pub struct JobRequestSchema {
     /// The bounds Omega: `repaired` (the default) or `out-of-box`.
     bounds: Option<BoundsSchema>,
     /// Half-width of Omega for the tool offsets, mm (default 10).
-    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    #[schema(minimum = 0.0, exclusive_minimum = 0.0, maximum = 1000.0)]
     tool_bound: Option<f64>,
     /// Per-parameter half-widths of Omega, mm or degrees (at most 200 entries).
     #[schema(value_type = Option<std::collections::HashMap<String, f64>>)]
@@ -193,7 +195,7 @@ pub struct JobRequestSchema {
     /// Stage 1: the random seed (stored with the job, so a run can be repeated).
     seed: Option<u64>,
     /// Stage 1: the variance (unit squared) above which a parameter is flagged (default 0.1).
-    #[schema(exclusive_minimum = 0.0)]
+    #[schema(minimum = 0.0, exclusive_minimum = 0.0)]
     threshold: Option<f64>,
     /// Stage 1: where the starts come from, `sa` (simulated annealing, the default) or `uniform`.
     starts_from: Option<StartsFromSchema>,

@@ -26,6 +26,12 @@ pub fn complete(doc: &mut Value) {
         }
     }
     add_links(doc);
+    // A real upload (24 simulated HP20D poses), so that a reader, and a tool that follows
+    // the links, can start from a dataset that exists.
+    let csv = &mut doc["paths"]["/api/datasets"]["post"]["requestBody"]["content"]["text/csv"];
+    if csv.is_object() {
+        csv["example"] = json!(include_str!("upload_example.csv"));
+    }
 }
 
 /// `GET /api/openapi.json` itself (served by `openapi::router`, open to anyone).
@@ -200,9 +206,9 @@ fn add_links(doc: &mut Value) {
         "create_job".into(),
         link(
             "create_job",
-            "a job on the new dataset",
+            "a DH(-) job on the new dataset (the upload example is an HP20D's)",
             &[],
-            Some(json!({ "dataset_id": ID })),
+            Some(json!({ "dataset_id": ID, "robot": "HP20D", "model": "dh-" })),
         ),
     ));
     let job = by_id(

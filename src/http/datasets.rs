@@ -86,6 +86,7 @@ pub struct UploadForm {
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
 pub struct UploadQuery {
     /// A name for the dataset (default: the file name, else "dataset").
     pub name: Option<String>,
@@ -164,10 +165,11 @@ struct Upload {
 pub async fn create_dataset(
     State(state): State<AppState>,
     Extension(who): Extension<Identity>,
-    Query(q): Query<UploadQuery>,
+    q: Result<Query<UploadQuery>, axum::extract::rejection::QueryRejection>,
     headers: HeaderMap,
     req: Request,
 ) -> ApiResult<Response> {
+    let Query(q) = q?;
     let opts = q.options()?;
     let ctype = headers
         .get(header::CONTENT_TYPE)
@@ -347,6 +349,7 @@ fn clean_name(name: Option<String>) -> ApiResult<String> {
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
 pub struct PageQuery {
     /// Only the datasets this user uploaded.
     pub owner: Option<String>,

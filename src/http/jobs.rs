@@ -59,6 +59,7 @@ pub struct Submitted {
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
 pub struct ListQuery {
     /// Only jobs with this status.
     pub status: Option<JobStatus>,

@@ -65,6 +65,7 @@ async fn finished(state: &AppState, raw: &str) -> ApiResult<(Value, Robot)> {
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
 pub struct ExportQuery {
     /// json (DH table, the default), csv, urdf, or pulses (robots with axis resolutions)
     #[param(value_type = Option<super::openapi::ExportFormatName>)]

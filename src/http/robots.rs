@@ -131,6 +131,7 @@ pub async fn resolve(pool: &SqlitePool, r: Option<&RobotRef>) -> ApiResult<Robot
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
 pub struct PageQuery {
     /// Only the robots this user saved (presets have no owner).
     pub owner: Option<String>,

@@ -1,0 +1,87 @@
+#!/usr/bin/env bash
+# Schemathesis against a live server: the published contract (/api/openapi.json) checked with
+# every check (--checks all), valid and invalid data (-D all) and the stateful phase through
+# the document's links (--stateful=links). Installs schemathesis (pinned) into
+# .venv-schemathesis/ when missing; runs KINCAL_BIN (default target/release/kincal) on a
+# fresh temporary database with accounts on (an admin made by `kincal users add`), and with
+# small job limits so that generated jobs stay cheap (a job above --max-job-cost is refused
+# with 422, as the document says). Exits non-zero on any failure.
+#   scripts/schemathesis.sh                       # ~1-3 minutes on 2 cores
+#   ST_MAX_EXAMPLES=50 scripts/schemathesis.sh    # more examples per operation
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+ST_VERSION=3.39.16
+# Schemathesis 3.39 needs a Hypothesis of its time (6.132+ dropped an internal it uses).
+HYPOTHESIS_VERSION=6.131.0
+VENV=.venv-schemathesis
+BIN="${KINCAL_BIN:-target/release/kincal}"
+MAX_EXAMPLES="${ST_MAX_EXAMPLES:-60}"
+
+if [ ! -x "$VENV/bin/st" ] || ! "$VENV/bin/st" --version 2>/dev/null | grep -q "$ST_VERSION" \
+  || ! "$VENV/bin/python" -c "import hypothesis, sys; sys.exit(hypothesis.__version__ != '$HYPOTHESIS_VERSION')"; then
+  if ! python3 -c 'import venv, ensurepip' 2>/dev/null; then
+    echo "schemathesis: installing python3-venv" >&2
+    SUDO=""
+    [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq python3-venv >/dev/null
+  fi
+  echo "schemathesis: installing schemathesis $ST_VERSION into $VENV" >&2
+  rm -rf "$VENV"
+  python3 -m venv "$VENV"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "schemathesis==$ST_VERSION" \
+    "hypothesis==$HYPOTHESIS_VERSION"
+fi
+
+tmp="$(mktemp -d)"
+pid=""
+cleanup() {
+  if [ -n "$pid" ]; then kill "$pid" 2>/dev/null || true; wait "$pid" 2>/dev/null || true; fi
+  rm -rf "$tmp"
+}
+trap cleanup EXIT
+
+db="$tmp/st.db"
+token="$("$BIN" users add "st-admin-$RANDOM$RANDOM" --role admin --db "$db" | tail -n 1)"
+port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')"
+# Cheap jobs: at most 2 Gop each (a Stage 1 of many starts is refused with 422), 20 s each,
+# one worker, a short queue (429 past it), and small synchronous computations.
+"$BIN" serve --addr "127.0.0.1:$port" --db "$db" --static-dir static \
+  --max-job-cost 2 --max-job-secs 20 --workers 1 --max-queued 20 --max-targets 50 \
+  --max-rows 2000 --upload-limit 1000000 --json-limit 200000 \
+  >"$tmp/server.log" 2>&1 &
+pid=$!
+for _ in $(seq 100); do
+  curl -fsS "http://127.0.0.1:$port/healthz" >/dev/null 2>&1 && break
+  sleep 0.1
+done
+
+set +e
+PYTHONPATH="$PWD/scripts" SCHEMATHESIS_HOOKS=schemathesis_hooks \
+  "$VENV/bin/st" run "http://127.0.0.1:$port/api/openapi.json" \
+  --experimental=openapi-3.1 \
+  --checks all \
+  -D all \
+  --stateful=links \
+  -H "Authorization: Bearer $token" \
+  --hypothesis-max-examples "$MAX_EXAMPLES" \
+  --hypothesis-seed 15 \
+  --hypothesis-database none \
+  --hypothesis-suppress-health-check all \
+  --generation-allow-x00 false \
+  --request-timeout 30000 \
+  --workers 1 \
+  --code-sample-style curl ${ST_EXTRA:-}
+rc=$?
+set -e
+# What the run made (so that a run that reached no job says so).
+for what in datasets jobs robots users; do
+  curl -fsS -H "Authorization: Bearer $token" "http://127.0.0.1:$port/api/$what?limit=1000" 2>/dev/null \
+    | python3 -c "import json, sys, collections; v = json.load(sys.stdin); s = collections.Counter(x.get('status', 'stored') for x in v); print('schemathesis: $what left:', len(v), dict(s))" || true
+done
+if [ "$rc" -ne 0 ]; then
+  echo "schemathesis: failures (server log: last lines below)" >&2
+  tail -n 20 "$tmp/server.log" >&2
+fi
+exit "$rc"
