@@ -52,10 +52,17 @@ port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); p
   --max-rows 2000 --upload-limit 1000000 --json-limit 200000 \
   >"$tmp/server.log" 2>&1 &
 pid=$!
-for _ in $(seq 100); do
-  curl -fsS "http://127.0.0.1:$port/healthz" >/dev/null 2>&1 && break
-  sleep 0.1
-done
+python3 - "$port" <<'PY'
+import sys, time, urllib.request
+for _ in range(300):
+    try:
+        urllib.request.urlopen(f"http://127.0.0.1:{sys.argv[1]}/healthz", timeout=1)
+        break
+    except OSError:
+        time.sleep(0.1)
+else:
+    sys.exit("schemathesis: the server did not start")
+PY
 
 set +e
 PYTHONPATH="$PWD/scripts" SCHEMATHESIS_HOOKS=schemathesis_hooks \
@@ -72,14 +79,20 @@ PYTHONPATH="$PWD/scripts" SCHEMATHESIS_HOOKS=schemathesis_hooks \
   --generation-allow-x00 false \
   --request-timeout 30000 \
   --workers 1 \
-  --code-sample-style curl ${ST_EXTRA:-}
+  --code-sample-style curl \
+  --cassette-path "$tmp/cassette.yaml" ${ST_EXTRA:-}
 rc=$?
 set -e
-# What the run made (so that a run that reached no job says so).
-for what in datasets jobs robots users; do
-  curl -fsS -H "Authorization: Bearer $token" "http://127.0.0.1:$port/api/$what?limit=1000" 2>/dev/null \
-    | python3 -c "import json, sys, collections; v = json.load(sys.stdin); s = collections.Counter(x.get('status', 'stored') for x in v); print('schemathesis: $what left:', len(v), dict(s))" || true
-done
+# What the run did: the statuses of its requests (from the cassette), and what is left.
+python3 - "$tmp/cassette.yaml" "$port" "$token" <<'PY' || true
+import collections, json, re, sys, urllib.request
+codes = collections.Counter(re.findall(r"^\s+code: '?(\d+)", open(sys.argv[1]).read(), re.M))
+print("schemathesis: responses by status:", dict(sorted(codes.items())))
+for what in ["datasets", "jobs", "robots", "users"]:
+    req = urllib.request.Request(f"http://127.0.0.1:{sys.argv[2]}/api/{what}?limit=1000",
+                                 headers={"Authorization": f"Bearer {sys.argv[3]}"})
+    print(f"schemathesis: {what} left:", len(json.load(urllib.request.urlopen(req))))
+PY
 if [ "$rc" -ne 0 ]; then
   echo "schemathesis: failures (server log: last lines below)" >&2
   tail -n 20 "$tmp/server.log" >&2
