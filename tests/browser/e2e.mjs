@@ -690,6 +690,23 @@ async function protectionTests(page, csv) {
     await rp.close();
   });
 
+  await test('the API reference (linked from the GUI) renders every operation of /api/openapi.json', async () => {
+    const href = await page.getAttribute('a.api-link', 'href');
+    assert(href === 'api.html', `the GUI links ${href}`);
+    const doc = await apiJson('/api/openapi.json');
+    const ids = Object.values(doc.paths).flatMap((item) => Object.values(item).map((op) => op.operationId)).sort();
+    const p = await context.newPage();
+    await p.goto(`${base}/${href}`, { waitUntil: 'load' });
+    await p.waitForSelector('body[data-ready="true"]', { timeout: 15_000 });
+    const shown = (await p.$$eval('[data-operation]', (xs) => xs.map((x) => x.dataset.operation))).sort();
+    assert(JSON.stringify(shown) === JSON.stringify(ids), `shown ${shown.length} operations of ${ids.length}`);
+    const jobReq = await p.textContent('[data-schema="JobRequest"]');
+    assert(jobReq.includes('dataset_id') && jobReq.includes('starts_from'), 'JobRequest is shown with its fields');
+    const links = await p.$$eval('[data-operation="create_job"] .links a', (xs) => xs.map((a) => a.getAttribute('href')));
+    assert(links.includes('#op-get_job'), `create_job's links: ${links}`);
+    await p.close();
+  });
+
   await test('no Content-Security-Policy violation anywhere in the GUI flow and the report', async () => {
     const seen = cspViolations.filter((v) => !v.control);
     assert(seen.length === 0, `${seen.length} CSP violations:\n  ${seen.map((v) => JSON.stringify(v)).join('\n  ')}`);
