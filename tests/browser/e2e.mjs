@@ -693,6 +693,7 @@ async function protectionTests(page, csv) {
   await test('the API reference (linked from the GUI) renders every operation of /api/openapi.json', async () => {
     const href = await page.getAttribute('a.api-link', 'href');
     assert(href === 'api.html', `the GUI links ${href}`);
+    if (MOCK) return log('  (skipped: the mock serves no OpenAPI document)');
     const doc = await apiJson('/api/openapi.json');
     const ids = Object.values(doc.paths).flatMap((item) => Object.values(item).map((op) => op.operationId)).sort();
     const p = await context.newPage();
