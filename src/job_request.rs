@@ -171,3 +171,236 @@ fn id_field(name: &str, v: &Value) -> Result<uuid::Uuid, String> {
             )
         })
 }
+
+/// The OpenAPI schema of a job request (`JobRequest` is parsed by hand, so it has no derived
+/// schema). Schema only: never built; `the_schema_names_every_field_the_parser_takes` keeps
+/// its field names equal to what `split` accepts. Keywords are read in any case.
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[schema(as = JobRequest, example = json!({
+    "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77", "robot": "HP20D", "model": "dh-",
+    "calibrate_tool": true
+}))]
+pub struct JobRequestSchema {
+    /// The calibration data: the id (a UUID) `POST /api/datasets` returned.
+    dataset_id: uuid::Uuid,
+    /// Held-out data scored after a Stage 2 fit (a dataset's UUID).
+    validation_dataset_id: Option<uuid::Uuid>,
+    robot: RobotRefSchema,
+    /// `identify` (Stage 2, the default) or `assess` (Stage 1).
+    #[schema(default = "identify")]
+    stage: Option<StageSchema>,
+    /// Parameter names to estimate (`d1`, `a2`, `theta3`, `tool_x`, `tool2_x`...); give this
+    /// or `model`, not both.
+    #[schema(max_items = 200)]
+    params: Option<Vec<String>>,
+    /// An error model (chapter 3.1), or `auto` (Stage 2: chosen by cross-validation).
+    model: Option<ModelSchema>,
+    /// With `model`: calibrate the tool too.
+    #[schema(default = false)]
+    calibrate_tool: Option<bool>,
+    /// `tr` (trust region, the default) or `lm` (Levenberg-Marquardt).
+    solver: Option<SolverSchema>,
+    /// The bounds Omega: `repaired` (the default) or `out-of-box`.
+    bounds: Option<BoundsSchema>,
+    /// Half-width of Omega for the tool offsets, mm (default 10).
+    #[schema(minimum = 0.0, exclusive_minimum = 0.0, maximum = 1000.0)]
+    tool_bound: Option<f64>,
+    /// Per-parameter half-widths of Omega, mm or degrees (at most 200 entries).
+    #[schema(value_type = Option<std::collections::HashMap<String, f64>>)]
+    bound_overrides: Option<std::collections::BTreeMap<String, f64>>,
+    /// Stage 1: the number of starts (default 50; at least 2 to measure a variance).
+    #[schema(minimum = 1, maximum = 1000)]
+    starts: Option<u32>,
+    /// Stage 1: the random seed (stored with the job, so a run can be repeated).
+    seed: Option<u64>,
+    /// Stage 1: the variance (unit squared) above which a parameter is flagged (default 0.1).
+    #[schema(minimum = 0.0, exclusive_minimum = 0.0)]
+    threshold: Option<f64>,
+    /// Stage 1: where the starts come from, `sa` (simulated annealing, the default) or `uniform`.
+    starts_from: Option<StartsFromSchema>,
+    /// 3D data: `distances` (eq. 3.9, the default) or `positions`.
+    objective: Option<ObjectiveSchema>,
+    /// Stage 2: refit without the rows the outlier screen suspects.
+    #[schema(default = false)]
+    drop_outliers: Option<bool>,
+}
+
+/// A robot: a preset's or saved robot's name (any case), or a robot description.
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[serde(untagged)]
+#[schema(as = RobotRef)]
+pub enum RobotRefSchema {
+    Name(String),
+    Spec(crate::calib::robots::RobotSpec),
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+#[schema(as = Stage)]
+pub enum StageSchema {
+    Identify,
+    Assess,
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[schema(as = Model)]
+pub enum ModelSchema {
+    #[serde(rename = "auto")]
+    Auto,
+    #[serde(rename = "dh")]
+    Dh,
+    #[serde(rename = "dh-")]
+    DhMinus,
+    #[serde(rename = "dh--")]
+    DhMinusMinus,
+    #[serde(rename = "dh(-)")]
+    DhMinusSpelt,
+    #[serde(rename = "dh(-)(-)")]
+    DhMinusMinusSpelt,
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[schema(as = Solver)]
+pub enum SolverSchema {
+    #[serde(rename = "tr")]
+    Tr,
+    #[serde(rename = "lm")]
+    Lm,
+    #[serde(rename = "trust-region")]
+    TrustRegion,
+    #[serde(rename = "levenberg-marquardt")]
+    LevenbergMarquardt,
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[schema(as = Bounds)]
+pub enum BoundsSchema {
+    #[serde(rename = "repaired")]
+    Repaired,
+    #[serde(rename = "out-of-box")]
+    OutOfBox,
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+#[schema(as = Objective)]
+pub enum ObjectiveSchema {
+    Distances,
+    Positions,
+}
+
+#[allow(dead_code)]
+#[derive(utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+#[schema(as = StartsFrom)]
+pub enum StartsFromSchema {
+    Sa,
+    Uniform,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+    use std::collections::BTreeSet;
+    use utoipa::PartialSchema;
+
+    fn schema_fields() -> (BTreeSet<String>, BTreeSet<String>) {
+        let s = serde_json::to_value(JobRequestSchema::schema()).unwrap();
+        let props = s["properties"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        let required = s["required"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_str().unwrap().to_owned())
+            .collect();
+        (props, required)
+    }
+
+    /// A request with every field set, as the parser takes it.
+    fn full() -> Value {
+        json!({
+            "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77",
+            "validation_dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e78",
+            "robot": "HP20D", "stage": "assess",
+            "params": ["a1"], "model": "dh-", "calibrate_tool": true, "solver": "lm",
+            "bounds": "out-of-box", "tool_bound": 5.0, "bound_overrides": {"a1": 1.0},
+            "starts": 4, "seed": 7, "threshold": 0.5, "starts_from": "uniform",
+            "objective": "positions", "drop_outliers": true,
+        })
+    }
+
+    #[test]
+    fn the_schema_names_every_field_the_parser_takes() {
+        let (props, required) = schema_fields();
+        let body = full();
+        let given: BTreeSet<String> = body.as_object().unwrap().keys().cloned().collect();
+        assert_eq!(props, given, "the schema's fields are the parser's");
+        // Every field of the full request survives parsing and storing.
+        let stored = split(&body).unwrap().to_json();
+        let kept: BTreeSet<String> = stored.as_object().unwrap().keys().cloned().collect();
+        assert_eq!(kept, given);
+        // A field the schema does not name is refused by the parser.
+        let mut extra = body.clone();
+        extra["dataset"] = json!(1);
+        assert!(
+            split(&extra)
+                .unwrap_err()
+                .contains("unknown field `dataset`")
+        );
+        // What the schema requires is what a job cannot go without.
+        assert_eq!(
+            required,
+            BTreeSet::from(["dataset_id".into(), "robot".into()])
+        );
+        let mut no_id = body;
+        no_id.as_object_mut().unwrap().remove("dataset_id");
+        assert!(split(&no_id).unwrap_err().contains("dataset_id"));
+    }
+
+    #[test]
+    fn the_schema_enums_are_the_keywords_the_parser_takes() {
+        let doc =
+            serde_json::to_value(<crate::http::openapi::ApiDoc as utoipa::OpenApi>::openapi())
+                .unwrap();
+        let schemas = &doc["components"]["schemas"];
+        for (field, schema) in [
+            ("stage", "Stage"),
+            ("model", "Model"),
+            ("solver", "Solver"),
+            ("bounds", "Bounds"),
+            ("objective", "Objective"),
+            ("starts_from", "StartsFrom"),
+        ] {
+            let prop = &schemas["JobRequest"]["properties"][field];
+            assert!(
+                prop.to_string()
+                    .contains(&format!("#/components/schemas/{schema}")),
+                "{field} does not name {schema}: {prop}"
+            );
+            let words = schemas[schema]["enum"].as_array().unwrap_or_else(|| {
+                panic!("{schema} has no enum: {}", schemas[schema]);
+            });
+            for w in words {
+                let mut body = json!({ "dataset_id": 1, "robot": "HP20D" });
+                body[field] = w.clone();
+                assert!(split(&body).is_ok(), "{field}: {w} is refused");
+            }
+            let mut body = json!({ "dataset_id": 1, "robot": "HP20D" });
+            body[field] = json!("no-such-word");
+            assert!(split(&body).is_err(), "{field}: any word is taken");
+        }
+    }
+}

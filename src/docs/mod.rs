@@ -428,9 +428,14 @@ mod tests {
             .find_map(|part| part["properties"].get("result"))
             .unwrap_or_else(|| panic!("JobView has no result property: {view}"));
         assert!(
-            own.to_string().contains("#/components/schemas/ResultDoc"),
+            own.to_string().contains("#/components/schemas/JobResult"),
             "JobView.result: {own}"
         );
+        // A calibration's document, or a plan job's plan.
+        let job_result = schemas["JobResult"].to_string();
+        for want in ["#/components/schemas/ResultDoc", "#/components/schemas/PlanResponse"] {
+            assert!(job_result.contains(want), "JobResult lacks {want}: {job_result}");
+        }
         let one_of = schemas["ResultDoc"]["oneOf"].as_array().expect("oneOf");
         assert_eq!(one_of.len(), 2, "{one_of:?}");
         let text = schemas["ResultDoc"].to_string();

@@ -26,9 +26,20 @@ pub struct JobView {
     /// `seed` filled in.
     #[schema(value_type = Object)]
     pub request: Value,
-    /// Exactly what `kincal calibrate --json` prints; null until the job succeeds (and in lists).
-    #[schema(value_type = Option<crate::docs::ResultDoc>)]
+    /// A calibration's: exactly what `kincal calibrate --json` prints; a plan's: the body
+    /// `POST /api/plans` answers a small plan with. Null until the job succeeds (and in lists).
+    #[schema(value_type = Option<JobResult>)]
     pub result: Option<Value>,
+}
+
+/// The result of a job, by its `kind`: `calibrate` gives a result document (Stage 2 or
+/// Stage 1, by `stage`), `plan` the planned poses. Schema only: the stored JSON is served as is.
+#[allow(dead_code)]
+#[derive(Serialize, utoipa::ToSchema)]
+#[serde(untagged)]
+pub enum JobResult {
+    Calibration(Box<crate::docs::ResultDoc>),
+    Plan(Box<crate::planning::PlanResponse>),
 }
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
@@ -66,6 +77,8 @@ pub struct Submitted {
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
 pub struct ListQuery {
     /// Only jobs with this status.
     pub status: Option<JobStatus>,
@@ -150,8 +163,12 @@ fn json_response(body: Bytes) -> Response {
 const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
 
 #[utoipa::path(post, path = "/api/jobs", tag = "jobs",
-    request_body(content = Object, description = "dataset_id, robot (a name or a robot object), stage, params or model, calibrate_tool, solver, bounds, tool_bound, starts, seed, threshold, objective, drop_outliers (Stage 2: refit without the outlier screen's suspects)"),
-    responses((status = 202, body = Submitted), (status = 422), (status = 429)))]
+    request_body = crate::job_request::JobRequestSchema,
+    responses((status = 202, description = "queued", body = Submitted,
+            headers(("location" = String, description = "/api/jobs/{id}"))),
+        (status = 422, description = "a field is wrong, the dataset or robot is unknown, or the job is above --max-job-cost"),
+        (status = 429, description = "the queue is full (--max-queued)"),
+        (status = 507)))]
 pub async fn create_job(
     State(state): State<AppState>,
     Extension(who): Extension<Identity>,

@@ -3,7 +3,7 @@
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult};
 use crate::accounts::Identity;
-use crate::calib::params::{ModelKind, build_model};
+use crate::calib::params::ModelKind;
 use crate::calib::robots::{Robot, RobotSpec, find_preset, presets};
 use crate::db;
 use crate::run::RobotRef;
@@ -62,20 +62,7 @@ fn view(robot: &Robot, source: &'static str, owner: Option<String>) -> RobotView
     let mut models = Vec::new();
     for kind in [ModelKind::DhMinus, ModelKind::DhMinusMinus] {
         for tool in [false, true] {
-            let m = build_model(robot, kind, tool);
-            models.push(ModelView {
-                model: kind.as_str(),
-                calibrate_tool: tool,
-                params: m.selection.names(),
-                frozen: m
-                    .frozen
-                    .iter()
-                    .map(|(k, r)| FrozenParam {
-                        param: k.name(),
-                        reason: r.clone(),
-                    })
-                    .collect(),
-            });
+            models.push(super::models::model_view(robot, kind, tool));
         }
     }
     RobotView {
@@ -143,6 +130,8 @@ pub async fn resolve(pool: &SqlitePool, r: Option<&RobotRef>) -> ApiResult<Robot
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
 pub struct PageQuery {
     /// Only the robots this user saved (presets have no owner).
     pub owner: Option<String>,
@@ -246,8 +235,10 @@ pub async fn get_robot(
 }
 
 #[utoipa::path(post, path = "/api/robots", tag = "robots",
-    request_body(content = Object, description = "a robot description: name, joints [{d,a,alpha,theta}], tool, pulses_per_rev"),
-    responses((status = 201, body = RobotView), (status = 409), (status = 422)))]
+    request_body(content = RobotSpec, description = "a robot description: name, joints [{d,a,alpha,theta}] (mm, degrees), tool, targets, pulses_per_rev, limits"),
+    responses((status = 201, body = RobotView,
+        headers(("location" = String, description = "/api/robots/{name}"))),
+        (status = 409, description = "a preset's or a saved robot's name"), (status = 422)))]
 pub async fn create_robot(
     State(state): State<AppState>,
     Extension(who): Extension<Identity>,
@@ -281,7 +272,7 @@ pub async fn create_robot(
 }
 
 #[utoipa::path(delete, path = "/api/robots/{name}", tag = "robots",
-    responses((status = 204), (status = 404), (status = 409)))]
+    responses((status = 204, description = "deleted"), (status = 404), (status = 409, description = "a preset cannot be deleted")))]
 pub async fn delete_robot(
     State(state): State<AppState>,
     Path(name): Path<String>,

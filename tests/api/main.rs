@@ -7,6 +7,8 @@ mod jobs;
 mod layouts;
 mod limits;
 mod misc;
+mod models;
+mod openapi;
 mod outliers;
 mod plans;
 mod proptests;
