@@ -433,8 +433,14 @@ mod tests {
         );
         // A calibration's document, or a plan job's plan.
         let job_result = schemas["JobResult"].to_string();
-        for want in ["#/components/schemas/ResultDoc", "#/components/schemas/PlanResponse"] {
-            assert!(job_result.contains(want), "JobResult lacks {want}: {job_result}");
+        for want in [
+            "#/components/schemas/ResultDoc",
+            "#/components/schemas/PlanResponse",
+        ] {
+            assert!(
+                job_result.contains(want),
+                "JobResult lacks {want}: {job_result}"
+            );
         }
         let one_of = schemas["ResultDoc"]["oneOf"].as_array().expect("oneOf");
         assert_eq!(one_of.len(), 2, "{one_of:?}");

@@ -23,6 +23,7 @@ pub fn complete(doc: &mut Value) {
                 continue;
             };
             add_statuses(&m, path, op);
+            mark_uuid_ids(path, op);
         }
     }
     add_links(doc);
@@ -46,6 +47,22 @@ fn add_self(doc: &mut Value) {
             "content": { "application/json": { "schema": { "type": "object" } } }
         } }
     } });
+}
+
+/// Datasets and jobs are named by UUIDs in their paths (`{id}`); robots and users by name.
+fn mark_uuid_ids(path: &str, op: &mut Value) {
+    if !(path.starts_with("/api/datasets/{id}") || path.starts_with("/api/jobs/{id}")) {
+        return;
+    }
+    let Some(params) = op["parameters"].as_array_mut() else {
+        return;
+    };
+    for p in params {
+        if p["in"] == "path" && p["name"] == "id" {
+            p["schema"] = json!({ "type": "string", "format": "uuid" });
+            p["description"] = json!("the public id (a UUID) the create operation returned");
+        }
+    }
 }
 
 fn has_param(op: &Value, place: &str) -> bool {
