@@ -394,11 +394,12 @@ mod tests {
                 panic!("{schema} has no enum: {}", schemas[schema]);
             });
             for w in words {
-                let mut body = json!({ "dataset_id": 1, "robot": "HP20D" });
+                let mut body = json!({ "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77", "robot": "HP20D" });
                 body[field] = w.clone();
                 assert!(split(&body).is_ok(), "{field}: {w} is refused");
             }
-            let mut body = json!({ "dataset_id": 1, "robot": "HP20D" });
+            let mut body =
+                json!({ "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77", "robot": "HP20D" });
             body[field] = json!("no-such-word");
             assert!(split(&body).is_err(), "{field}: any word is taken");
         }
