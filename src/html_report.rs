@@ -356,7 +356,7 @@ fn outlier_section(r: &Stage2Doc, out: &mut String) {
 }
 
 /// The calibrated DH table, as a controller would take it.
-fn robot_section(spec: &CalibratedRobot, out: &mut String) {
+fn robot_section(CalibratedRobot(spec): &CalibratedRobot, out: &mut String) {
     out.push_str("<h2>Calibrated DH table</h2><table><tr><th>Link</th><th>d mm</th><th>a mm</th><th>α deg</th><th>θ offset deg</th></tr>");
     for (i, j) in spec.joints.iter().enumerate() {
         let _ = write!(

@@ -10,8 +10,8 @@ use crate::calib::params::Method;
 use crate::calib::robots::{MAX_ANGLE_DEG, MAX_LENGTH_MM, Robot, check_magnitude};
 use crate::dataset::Dataset;
 use crate::docs::{
-    CalibratedRobot, CorrectionDoc, DhTableDoc, PulsesDoc, Stage2Doc, Validation1dDoc,
-    Validation3dDoc, ValidationDoc,
+    CalibratedRobot, CorrectionDoc, PulsesDoc, Stage2Doc, Validation1dDoc, Validation3dDoc,
+    ValidationDoc,
 };
 use nalgebra::Vector3;
 use serde::Deserialize;
@@ -33,12 +33,11 @@ fn invalid(m: impl Into<String>) -> PostError {
 
 /// The calibrated geometry a Stage 2 result describes.
 pub fn calibrated_geometry(result: &Stage2Doc, nominal: &Robot) -> Result<Geometry, PostError> {
-    let spec = result
+    let robot = result
         .calibrated_robot
         .as_ref()
         .ok_or_else(|| invalid("the result has no usable calibrated_robot"))?
-        .to_spec();
-    let robot = spec
+        .0
         .to_robot()
         .map_err(|e| invalid(format!("the result has no usable calibrated_robot: {e}")))?;
     if robot.joints() != nominal.joints() {
@@ -85,7 +84,7 @@ pub fn calibrated_robot(nominal: &Robot, calibrated: &Geometry) -> Option<Calibr
     let mut spec = t.to_robot_spec(nominal.pulses_per_rev.clone());
     // The joint limits are the controller's, on joint readings: calibration keeps them.
     spec.limits = nominal.to_spec().limits;
-    Some(CalibratedRobot::from(&spec))
+    Some(CalibratedRobot(spec))
 }
 
 /// Nominal and calibrated models side by side on a held-out dataset. ISO 9283 groups rows by
@@ -201,7 +200,7 @@ pub fn export(
         serde_json::to_string_pretty(v).unwrap_or_default()
     }
     Ok(match format {
-        ExportFormat::Json => ("application/json", json_text(&DhTableDoc::from(&table))),
+        ExportFormat::Json => ("application/json", json_text(&table)),
         ExportFormat::Csv => ("text/csv", table.to_csv()),
         ExportFormat::Urdf => (
             "application/xml",
@@ -305,7 +304,7 @@ pub fn correct_with(
                 ));
             }
         };
-        out.push((&c).into());
+        out.push(c);
     }
     Ok(CorrectionDoc {
         robot: nominal.name.clone(),

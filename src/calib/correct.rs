@@ -14,7 +14,7 @@ pub use ik::{IkOutcome, IkSettings, Target, solve_ik};
 
 use super::kinematics::{Geometry, tool_pose};
 use ik::matrix_rpy;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// A refusal of correction input.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -29,8 +29,10 @@ pub enum CorrectError {
     NonFinite(&'static str),
 }
 
-/// The joints to command and how well the calibrated model then meets the target.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// The joints to command and how well the calibrated model then meets the target
+/// (`CorrectionRow` in the API document).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[schema(as = CorrectionRow)]
 pub struct Correction {
     /// Joint values to command to the nominal controller, degrees.
     pub q_deg: Vec<f64>,

@@ -35,7 +35,7 @@ pub enum ExportError {
 }
 
 /// One geometry entry: name, unit, and nominal / calibrated / delta in that unit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct ParamRow {
     pub parameter: String,
     /// `"mm"` or `"deg"`.
@@ -46,7 +46,7 @@ pub struct ParamRow {
 }
 
 /// One DH row in user units (mm, degrees; `theta` is the joint offset), with the deltas.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct DhTableRow {
     pub joint: usize,
     pub d: f64,
@@ -59,8 +59,10 @@ pub struct DhTableRow {
     pub delta_theta: f64,
 }
 
-/// The calibrated DH table: joint rows, the tool, and every entry as a `ParamRow`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The calibrated DH table: joint rows, the tool, and every entry as a `ParamRow` (the
+/// `json` export, `DhTableDoc` in the API document).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[schema(as = DhTableDoc)]
 pub struct DhTable {
     pub robot: String,
     pub joints: Vec<DhTableRow>,

@@ -11,8 +11,7 @@ mod post;
 mod validation;
 
 pub use post::{
-    CalibratedRobot, CorrectionDoc, CorrectionRow, DhRowDoc, DhTableDoc, DhTableRowDoc,
-    ParamRowDoc, PulseAxisDoc, PulsesDoc, ToolDoc,
+    CalibratedRobot, CorrectionDoc, CorrectionRow, DhTableDoc, PulseAxisDoc, PulsesDoc,
 };
 pub use validation::{
     AlignmentDoc, ErrorStatsDoc, GroupDeviationDoc, Improvement1dDoc, Improvement3dDoc,

@@ -225,7 +225,13 @@ pub async fn create_job(
         seed: seed as i64,
         owner: who.name(),
     };
-    let size = (request_json.len() + robot_json.len()) as u64;
+    enqueue(&state, new).await
+}
+
+/// Stores a job (unless the database is over its quota or the queue is full) and wakes a
+/// worker: 202 with the job's `Location` and `{id, status}`. Calibrations and plan jobs.
+pub(super) async fn enqueue(state: &AppState, new: db::jobs::NewJob<'_>) -> ApiResult<Response> {
+    let size = (new.request.len() + new.robot.len()) as u64;
     if let Some(msg) =
         db::storage::over_quota(&state.pool, size, state.config.max_db_bytes()).await?
     {

@@ -15,7 +15,7 @@ use crate::calib::plan::Watch;
 use crate::db::{self, jobs::JobKind};
 use crate::planning::{self, PlanRequest};
 use axum::extract::State;
-use axum::http::{StatusCode, header};
+
 use axum::response::{IntoResponse, Response};
 use axum::routing::post;
 use axum::{Extension, Router};
@@ -84,12 +84,6 @@ async fn queue_plan(
     }
     let request_json = serde_json::to_string(req).map_err(anyhow::Error::from)?;
     let robot_json = serde_json::to_string(&robot.to_spec()).map_err(anyhow::Error::from)?;
-    let size = (request_json.len() + robot_json.len()) as u64;
-    if let Some(msg) =
-        db::storage::over_quota(&state.pool, size, state.config.max_db_bytes()).await?
-    {
-        return Ok(audited(ApiError::InsufficientStorage(msg).into_response()));
-    }
     let new = db::jobs::NewJob {
         kind: JobKind::Plan,
         dataset_id: None,
@@ -99,28 +93,8 @@ async fn queue_plan(
         seed: req.seed.unwrap_or(1) as i64,
         owner: who.name(),
     };
-    let uid = match db::jobs::insert(&state.pool, new, state.config.max_queued).await? {
-        db::jobs::Submitted::Queued(_, uid) => uid,
-        db::jobs::Submitted::QueueFull | db::jobs::Submitted::DatasetGone => {
-            let e = ApiError::TooManyRequests(format!(
-                "the queue is full ({} jobs waiting); retry later",
-                state.config.max_queued
-            ));
-            return Ok(audited(e.into_response()));
-        }
-    };
-    state.queue.notify.notify_one();
-    let location = format!("/api/jobs/{uid}");
-    let body = Submitted {
-        id: uid,
-        status: "queued",
-    };
-    Ok(audited(
-        (
-            StatusCode::ACCEPTED,
-            [(header::LOCATION, location)],
-            ApiJson(body),
-        )
-            .into_response(),
-    ))
+    let resp = super::jobs::enqueue(state, new)
+        .await
+        .unwrap_or_else(IntoResponse::into_response);
+    Ok(audited(resp))
 }
