@@ -619,13 +619,20 @@ async function main() {
       const styled = await tab.evaluate(() => getComputedStyle(document.querySelector('table')).borderCollapse);
       assert(styled === 'collapse', `the report opened under accounts, with its stylesheet (border-collapse ${styled})`);
       await tab.close();
-      // Revoked while signed in: the next call is a 401 and the box comes back.
+      // Revoked while signed in: the next call is a 401 and the box comes back. The page's
+      // background GETs (the job list's 3-s refresh) are held meanwhile, so that the click's
+      // submit is the call that meets the revoked token, not a refresh that happens to come first.
+      const held = [];
+      const hold = (route) => (route.request().method() === 'GET' ? held.push(route) : route.continue());
+      await p.route('**/api/**', hold);
       const r = spawnSync(BIN, ['users', 'revoke', 'olga', '--db', db], { encoding: 'utf8', timeout: 30_000 });
       assert(r.status === 0, `revoke: ${r.stderr}`);
       await new Promise((res) => setTimeout(res, 1500));
       await p.click('#run-stage2');
       await p.waitForSelector('#signin-msg:not([hidden])', { timeout: 15_000 });
       assert(await p.isVisible('#token-input'), 'the token box is back after the revoke');
+      await p.unroute('**/api/**', hold);
+      for (const h of held) await h.continue().catch(() => {});
       const audit = spawnSync(BIN, ['audit', '--json', '--db', db], { encoding: 'utf8', timeout: 30_000 });
       const entries = audit.stdout.trim().split('\n').map((l) => JSON.parse(l));
       assert(entries.some((e) => e.action === 'dataset.create' && e.actor === 'olga' && e.outcome === 'ok'), 'the upload is in the audit log');
