@@ -15,6 +15,8 @@ use serde_json::json;
 use std::path::{Path, PathBuf};
 
 mod accounts;
+mod database;
+pub use database::{DbCmd, db_cmd};
 mod files;
 pub use accounts::{AuditArgs, UsersCmd, audit_cmd, users_cmd};
 mod plan;
@@ -70,6 +72,9 @@ pub enum Command {
     Users(UsersCmd),
     /// Show the audit log of a server's database, newest first.
     Audit(AuditArgs),
+    /// Move a service's data: `kincal db copy --from kincal.db --to postgres://...`.
+    #[command(subcommand)]
+    Db(DbCmd),
 }
 
 #[derive(Args, Debug, Clone)]

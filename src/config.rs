@@ -10,9 +10,11 @@ pub struct ServeArgs {
     /// Address to listen on (loopback by default; port 0 picks a free port).
     #[arg(long, env = "KINCAL_ADDR", default_value = "127.0.0.1:8080")]
     pub addr: SocketAddr,
-    /// SQLite database file, created on first start.
+    /// The database: a SQLite file (created on first start) or a PostgreSQL URL
+    /// (postgres://user:password@host:port/database; the database must exist, its tables are
+    /// made on first start). Every node of one service names the same one.
     #[arg(long, env = "KINCAL_DB", default_value = "kincal.db")]
-    pub db: PathBuf,
+    pub db: crate::db::Location,
     /// A bootstrap admin token: when set (or once any account exists, see `kincal users`),
     /// every /api route needs `Authorization: Bearer <token>`.
     #[arg(long, env = "KINCAL_TOKEN", hide_env_values = true)]
@@ -163,9 +165,11 @@ impl ServeArgs {
 /// mean what they mean for `serve`, and read the same environment variables.
 #[derive(clap::Args, Debug, Clone)]
 pub struct WorkerArgs {
-    /// SQLite database file the API nodes use.
+    /// The database: a SQLite file (created on first start) or a PostgreSQL URL
+    /// (postgres://user:password@host:port/database; the database must exist, its tables are
+    /// made on first start). Every node of one service names the same one.
     #[arg(long, env = "KINCAL_DB", default_value = "kincal.db")]
-    pub db: PathBuf,
+    pub db: crate::db::Location,
     /// Jobs run at once; defaults to the number of cores.
     #[arg(long, env = "KINCAL_WORKERS")]
     pub workers: Option<usize>,

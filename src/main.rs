@@ -25,6 +25,7 @@ fn main() -> ExitCode {
         Command::Correct(a) => cli::correct_cmd(a),
         Command::Users(c) => cli::users_cmd(c),
         Command::Audit(a) => cli::audit_cmd(a),
+        Command::Db(c) => cli::db_cmd(c),
         Command::Plan(a) => cli::plan_cmd(a),
         Command::Serve(a) => tokio::runtime::Runtime::new()
             .map_err(anyhow::Error::from)

@@ -49,7 +49,7 @@ impl Application {
         self.port
     }
 
-    pub fn pool(&self) -> sqlx::SqlitePool {
+    pub fn pool(&self) -> crate::db::Db {
         self.state.pool.clone()
     }
 
@@ -169,7 +169,7 @@ pub async fn work(args: WorkerArgs) -> anyhow::Result<()> {
     println!(
         "worker running {} jobs at once on {}",
         serve.worker_count(),
-        serve.db.display()
+        serve.db
     );
     shutdown_signal().await;
     tracing::info!("stopping: running jobs go back to the queue");
@@ -208,7 +208,7 @@ pub fn check_exposure(args: &ServeArgs, has_accounts: bool) -> anyhow::Result<()
     anyhow::bail!(
         "refusing to listen on {} with no account and no token: anyone who can reach that port could read, upload, submit and delete calibrations. Create the first admin with `kincal users add NAME --role admin --db {}` (it prints the admin's token), or give a bootstrap token (--token or KINCAL_TOKEN), or listen on a loopback address (--addr 127.0.0.1:8080), or pass --insecure-open (KINCAL_INSECURE_OPEN=true) on a trusted, isolated network",
         args.addr,
-        args.db.display()
+        args.db
     )
 }
 

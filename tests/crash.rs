@@ -101,7 +101,8 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
         server.0.wait().unwrap().success(),
         "SIGTERM stops the server cleanly"
     );
-    let pool = kincal::db::connect(&db).await.unwrap();
+    let db = kincal::db::connect(&kincal::db::Location::File(db.clone())).await.unwrap();
+    let pool = db.sqlite().unwrap().clone();
     assert_eq!(kincal::db::integrity_check(&pool).await.unwrap(), "ok");
     let (n, attempts): (i64, i64) =
         sqlx::query_as("SELECT COUNT(*), SUM(attempt) FROM jobs WHERE result IS NOT NULL")

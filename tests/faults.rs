@@ -93,7 +93,8 @@ async fn start_long_job(c: &reqwest::Client, url: &str, starts: u32) -> (String,
 
 /// (claims, crashes) of a job, read from the file.
 async fn counts(db: &Path, id: &str) -> (i64, i64) {
-    let pool = kincal::db::connect(db).await.unwrap();
+    let db = kincal::db::connect(&kincal::db::Location::File(db.to_owned())).await.unwrap();
+    let pool = db.sqlite().unwrap().clone();
     let out = sqlx::query_as("SELECT claims, crashes FROM jobs WHERE uid = ?")
         .bind(id)
         .fetch_one(&pool)
@@ -311,7 +312,8 @@ async fn a_full_disk_refuses_new_data_with_507_and_loses_no_result() {
     let list = get(&c, &format!("{url}/api/datasets")).await;
     assert_eq!(list.as_array().unwrap().len(), 2, "{list}");
     server.stop();
-    let pool = kincal::db::connect(&db).await.unwrap();
+    let db = kincal::db::connect(&kincal::db::Location::File(db.clone())).await.unwrap();
+    let pool = db.sqlite().unwrap().clone();
     assert_eq!(kincal::db::integrity_check(&pool).await.unwrap(), "ok");
     pool.close().await;
 }

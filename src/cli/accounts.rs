@@ -5,14 +5,15 @@ use crate::accounts::{self, Role};
 use crate::db;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
-use std::path::PathBuf;
 
 /// The database a command works on (the same default and variable as `kincal serve`).
 #[derive(Args, Debug, Clone)]
 pub struct DbArg {
-    /// SQLite database file of the server.
+    /// The database: a SQLite file (created on first start) or a PostgreSQL URL
+    /// (postgres://user:password@host:port/database; the database must exist, its tables are
+    /// made on first start). Every node of one service names the same one.
     #[arg(long, env = "KINCAL_DB", default_value = "kincal.db")]
-    pub db: PathBuf,
+    pub db: crate::db::Location,
 }
 
 #[derive(Subcommand, Debug)]
@@ -78,7 +79,7 @@ pub struct AuditArgs {
     pub db: DbArg,
 }
 
-fn runtime() -> Result<tokio::runtime::Runtime> {
+pub(super) fn runtime() -> Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -94,7 +95,7 @@ fn cli_actor() -> String {
 }
 
 async fn record(
-    pool: &sqlx::SqlitePool,
+    pool: &crate::db::Db,
     action: &str,
     name: &str,
     outcome: &str,

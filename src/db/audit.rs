@@ -1,7 +1,7 @@
 //! The audit log: one row per write, allowed or refused. Append-only (triggers refuse UPDATE
 //! and DELETE; see migration 0005).
 
-use sqlx::SqlitePool;
+use super::{Db, with_pool};
 
 #[derive(Debug, Clone, Default, serde::Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Entry {
@@ -42,11 +42,11 @@ pub fn outcome(status: u16) -> &'static str {
 }
 
 /// Appends an entry (`id` and `at` are set by the database).
-pub async fn append(pool: &SqlitePool, e: &Entry) -> sqlx::Result<()> {
-    sqlx::query(
+pub async fn append(db: &Db, e: &Entry) -> sqlx::Result<()> {
+    with_pool!(db, p => sqlx::query(
         "INSERT INTO audit (actor, role, action, method, path, resource, status, outcome, remote,
              forwarded, detail)
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)",
     )
     .bind(&e.actor)
     .bind(&e.role)
@@ -59,9 +59,9 @@ pub async fn append(pool: &SqlitePool, e: &Entry) -> sqlx::Result<()> {
     .bind(&e.remote)
     .bind(&e.forwarded)
     .bind(&e.detail)
-    .execute(pool)
+    .execute(p)
     .await
-    .map(|_| ())
+    .map(|_| ()))
 }
 
 /// The outcome words, for filters.
@@ -120,18 +120,19 @@ pub struct Filter {
 }
 
 /// A page of entries, newest first.
-pub async fn list(pool: &SqlitePool, f: &Filter, limit: i64) -> sqlx::Result<Vec<Entry>> {
-    sqlx::query_as(
+pub async fn list(db: &Db, f: &Filter, limit: i64) -> sqlx::Result<Vec<Entry>> {
+    // LIKE ignores ASCII case on SQLite and not on PostgreSQL: both sides are lowered.
+    with_pool!(db, p => sqlx::query_as(
         "SELECT id, at, actor, role, action, method, path, resource, status, outcome, remote,
                 forwarded, detail
          FROM audit
-         WHERE (?1 IS NULL OR actor = ?1 COLLATE NOCASE)
-           AND (?2 IS NULL OR action = ?2 OR action LIKE ?2 || '.%')
-           AND (?3 IS NULL OR outcome = ?3)
-           AND (?4 IS NULL OR at >= ?4)
-           AND (?5 IS NULL OR at < ?5)
-           AND (?6 IS NULL OR id < ?6)
-         ORDER BY id DESC LIMIT ?7",
+         WHERE ($1 IS NULL OR lower(actor) = lower($1))
+           AND ($2 IS NULL OR lower(action) = lower($2) OR lower(action) LIKE lower($2) || '.%')
+           AND ($3 IS NULL OR outcome = $3)
+           AND ($4 IS NULL OR at >= $4)
+           AND ($5 IS NULL OR at < $5)
+           AND ($6 IS NULL OR id < $6)
+         ORDER BY id DESC LIMIT $7",
     )
     .bind(&f.actor)
     .bind(&f.action)
@@ -140,6 +141,6 @@ pub async fn list(pool: &SqlitePool, f: &Filter, limit: i64) -> sqlx::Result<Vec
     .bind(&f.until)
     .bind(f.before)
     .bind(limit)
-    .fetch_all(pool)
-    .await
+    .fetch_all(p)
+    .await)
 }

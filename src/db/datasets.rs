@@ -1,5 +1,5 @@
 use crate::dataset::{ParseOptions, Source};
-use sqlx::SqlitePool;
+use super::{Db, with_pool};
 
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct DatasetRow {
@@ -43,8 +43,8 @@ pub struct NewDataset<'a> {
 }
 
 /// Stores a dataset in kincal's own format (a header, commas, mm and degrees).
-pub async fn insert(pool: &SqlitePool, d: NewDataset<'_>) -> sqlx::Result<DatasetRow> {
-    insert_with(pool, d, &[], &ParseOptions::default(), &[], i64::MAX)
+pub async fn insert(db: &Db, d: NewDataset<'_>) -> sqlx::Result<DatasetRow> {
+    insert_with(db, d, &[], &ParseOptions::default(), &[], i64::MAX)
         .await?
         .ok_or(sqlx::Error::RowNotFound)
 }
@@ -54,90 +54,99 @@ pub async fn insert(pool: &SqlitePool, d: NewDataset<'_>) -> sqlx::Result<Datase
 /// are stored already (`None` then, nothing stored): the count and the insert are one
 /// statement, so two uploads cannot both take the last slot.
 pub async fn insert_with(
-    pool: &SqlitePool,
+    db: &Db,
     d: NewDataset<'_>,
     positions: &[Vec<u8>],
     opts: &ParseOptions,
     targets: &[String],
     max_datasets: i64,
 ) -> sqlx::Result<Option<DatasetRow>> {
-    let mut tx = pool.begin().await?;
-    let row: Option<DatasetRow> = sqlx::query_as(concat!(
+    let sql = concat!(
         "INSERT INTO datasets (uid, name, kind, points, joints, csv, positions_csv, length_unit,
              angle_unit, delimiter, columns, targets, owner)
-         SELECT ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ? WHERE (SELECT COUNT(*) FROM datasets) < ?
+         SELECT $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13
+         WHERE (SELECT COUNT(*) FROM datasets) < $14
          RETURNING ",
         row_columns!()
-    ))
-    .bind(super::new_uid())
-    .bind(d.name)
-    .bind(d.kind)
-    .bind(d.points)
-    .bind(d.joints)
-    .bind(d.csv)
-    .bind(positions.first())
-    .bind(opts.length_unit.as_str())
-    .bind(opts.angle_unit.as_str())
-    .bind(opts.delimiter.map(|d| d.as_str()))
-    .bind(opts.columns.as_ref().map(|c| c.join(",")))
-    .bind((targets.len() > 1).then(|| serde_json::to_string(targets).unwrap_or_default()))
-    .bind(d.owner)
-    .bind(max_datasets)
-    // `fetch_all`: see `db::jobs::first` (a commit error must not be lost).
-    .fetch_all(&mut *tx)
-    .await
-    .map(super::jobs::first)?;
-    let Some(row) = row else {
-        tx.rollback().await?;
-        return Ok(None);
-    };
-    for (k, p) in positions.iter().enumerate().skip(1) {
-        sqlx::query("INSERT INTO dataset_positions (dataset_id, target, csv) VALUES (?, ?, ?)")
-            .bind(row.id)
-            .bind(k as i64 + 1)
-            .bind(p)
-            .execute(&mut *tx)
-            .await?;
-    }
-    tx.commit().await?;
-    Ok(Some(row))
+    );
+    let uid = super::new_uid();
+    let targets = (targets.len() > 1).then(|| serde_json::to_string(targets).unwrap_or_default());
+    with_pool!(db, p => {
+        let mut tx = p.begin_with(db.begin_write()).await?;
+        if let Some(lock) = db.quota_lock() {
+            sqlx::query(lock).execute(&mut *tx).await?;
+        }
+        let row: Option<DatasetRow> = sqlx::query_as(sql)
+            .bind(&uid)
+            .bind(d.name)
+            .bind(d.kind)
+            .bind(d.points)
+            .bind(d.joints)
+            .bind(d.csv)
+            .bind(positions.first())
+            .bind(opts.length_unit.as_str())
+            .bind(opts.angle_unit.as_str())
+            .bind(opts.delimiter.map(|d| d.as_str()))
+            .bind(opts.columns.as_ref().map(|c| c.join(",")))
+            .bind(&targets)
+            .bind(d.owner)
+            .bind(max_datasets)
+            // `fetch_all`: see `db::jobs::first` (a commit error must not be lost).
+            .fetch_all(&mut *tx)
+            .await
+            .map(super::jobs::first)?;
+        let Some(row) = row else {
+            tx.rollback().await?;
+            return Ok(None);
+        };
+        for (k, csv) in positions.iter().enumerate().skip(1) {
+            sqlx::query("INSERT INTO dataset_positions (dataset_id, target, csv) VALUES ($1, $2, $3)")
+                .bind(row.id)
+                .bind(k as i64 + 1)
+                .bind(csv)
+                .execute(&mut *tx)
+                .await?;
+        }
+        tx.commit().await?;
+        Ok(Some(row))
+    })
 }
 
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<DatasetRow>> {
-    sqlx::query_as(concat!(
+pub async fn list(db: &Db) -> sqlx::Result<Vec<DatasetRow>> {
+    with_pool!(db, p => sqlx::query_as(concat!(
         "SELECT ",
         row_columns!(),
         " FROM datasets ORDER BY uid DESC"
     ))
-    .fetch_all(pool)
-    .await
+    .fetch_all(p)
+    .await)
 }
 
 /// The row id of the dataset with public id `uid`.
-pub async fn id_of(pool: &SqlitePool, uid: &str) -> sqlx::Result<Option<i64>> {
-    sqlx::query_scalar("SELECT id FROM datasets WHERE uid = ?")
+pub async fn id_of(db: &Db, uid: &str) -> sqlx::Result<Option<i64>> {
+    with_pool!(db, p => sqlx::query_scalar("SELECT id FROM datasets WHERE uid = $1")
         .bind(uid)
-        .fetch_optional(pool)
-        .await
+        .fetch_optional(p)
+        .await)
 }
 
-pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<DatasetRow>> {
-    sqlx::query_as(concat!(
+pub async fn get(db: &Db, id: i64) -> sqlx::Result<Option<DatasetRow>> {
+    with_pool!(db, p => sqlx::query_as(concat!(
         "SELECT ",
         row_columns!(),
-        " FROM datasets WHERE id = ?"
+        " FROM datasets WHERE id = $1"
     ))
     .bind(id)
-    .fetch_optional(pool)
-    .await
+    .fetch_optional(p)
+    .await)
 }
 
 /// The bytes that were sent (the joints file of a pair).
-pub async fn csv(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<Vec<u8>>> {
-    sqlx::query_scalar("SELECT csv FROM datasets WHERE id = ?")
+pub async fn csv(db: &Db, id: i64) -> sqlx::Result<Option<Vec<u8>>> {
+    with_pool!(db, p => sqlx::query_scalar("SELECT csv FROM datasets WHERE id = $1")
         .bind(id)
-        .fetch_optional(pool)
-        .await
+        .fetch_optional(p)
+        .await)
 }
 
 #[derive(sqlx::FromRow)]
@@ -155,14 +164,14 @@ fn decode(e: String) -> sqlx::Error {
 }
 
 /// The file(s) of a dataset and how to read them.
-pub async fn source(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<Source>> {
-    let row: Option<SourceRow> = sqlx::query_as(
+pub async fn source(db: &Db, id: i64) -> sqlx::Result<Option<Source>> {
+    let row: Option<SourceRow> = with_pool!(db, p => sqlx::query_as(
         "SELECT csv, positions_csv, length_unit, angle_unit, delimiter, columns
-         FROM datasets WHERE id = ?",
+         FROM datasets WHERE id = $1",
     )
     .bind(id)
-    .fetch_optional(pool)
-    .await?;
+    .fetch_optional(p)
+    .await)?;
     let Some(r) = row else { return Ok(None) };
     let options = ParseOptions {
         length_unit: r.length_unit.parse().map_err(decode)?,
@@ -176,12 +185,12 @@ pub async fn source(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<Source>> 
     };
     let mut positions: Vec<Vec<u8>> = r.positions_csv.into_iter().collect();
     if !positions.is_empty() {
-        let more: Vec<Vec<u8>> = sqlx::query_scalar(
-            "SELECT csv FROM dataset_positions WHERE dataset_id = ? ORDER BY target",
+        let more: Vec<Vec<u8>> = with_pool!(db, p => sqlx::query_scalar(
+            "SELECT csv FROM dataset_positions WHERE dataset_id = $1 ORDER BY target",
         )
         .bind(id)
-        .fetch_all(pool)
-        .await?;
+        .fetch_all(p)
+        .await)?;
         positions.extend(more);
     }
     Ok(Some(Source {
@@ -199,19 +208,29 @@ pub enum Deleted {
 
 /// Deletes a dataset unless a queued or running job uses it; one statement, so no job can slip
 /// in between the check and the delete.
-pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<Deleted> {
-    let done = sqlx::query(
-        "DELETE FROM datasets WHERE id = ?1 AND NOT EXISTS (
-             SELECT 1 FROM jobs WHERE (dataset_id = ?1 OR validation_dataset_id = ?1)
-             AND status IN ('queued', 'running'))",
-    )
-    .bind(id)
-    .execute(pool)
-    .await?;
-    if done.rows_affected() > 0 {
+pub async fn delete(db: &Db, id: i64) -> sqlx::Result<Deleted> {
+    // On PostgreSQL the quota lock serialises this with job inserts, so no job can be queued
+    // for the dataset between the check and the delete (READ COMMITTED would let one in).
+    let done: u64 = with_pool!(db, p => {
+        let mut tx = p.begin_with(db.begin_write()).await?;
+        if let Some(lock) = db.quota_lock() {
+            sqlx::query(lock).execute(&mut *tx).await?;
+        }
+        let done = sqlx::query(
+            "DELETE FROM datasets WHERE id = $1 AND NOT EXISTS (
+                 SELECT 1 FROM jobs WHERE (dataset_id = $1 OR validation_dataset_id = $1)
+                 AND status IN ('queued', 'running'))",
+        )
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        done.rows_affected()
+    });
+    if done > 0 {
         return Ok(Deleted::Yes);
     }
-    Ok(match get(pool, id).await? {
+    Ok(match get(db, id).await? {
         Some(_) => Deleted::InUse,
         None => Deleted::NotFound,
     })
@@ -220,20 +239,20 @@ pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<Deleted> {
 /// One page of datasets, newest first: at most `limit` with a public id below `before` (ids
 /// sort by age), only `owner`'s when given.
 pub async fn list_page(
-    pool: &SqlitePool,
+    db: &Db,
     owner: Option<&str>,
     before: Option<&str>,
     limit: i64,
 ) -> sqlx::Result<Vec<DatasetRow>> {
-    sqlx::query_as(concat!(
+    with_pool!(db, p => sqlx::query_as(concat!(
         "SELECT ",
         row_columns!(),
-        " FROM datasets WHERE (?1 IS NULL OR uid < ?1) AND (?3 IS NULL OR owner = ?3 COLLATE NOCASE)
-         ORDER BY uid DESC LIMIT ?2"
+        " FROM datasets WHERE ($1 IS NULL OR uid < $1) AND ($3 IS NULL OR lower(owner) = lower($3))
+         ORDER BY uid DESC LIMIT $2"
     ))
     .bind(before)
     .bind(limit)
     .bind(owner)
-    .fetch_all(pool)
-    .await
+    .fetch_all(p)
+    .await)
 }

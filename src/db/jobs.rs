@@ -10,7 +10,7 @@
 //! them pays; each is retried alone, the innocent ones finish, and the one that kills its process
 //! dies alone and is charged each time, until it fails.
 
-use sqlx::SqlitePool;
+use super::{Db, with_pool};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Counts the writes to `jobs` this process has made. Each write bumps it once it has returned,
@@ -35,8 +35,6 @@ pub(crate) fn wrote<T>(outcome: T) -> T {
 pub(crate) fn first<T>(rows: Vec<T>) -> Option<T> {
     rows.into_iter().next()
 }
-
-const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
 
 /// Where a job is in its life: queued -> running -> succeeded | failed | cancelled (a queued
 /// job may also be cancelled; a running one may go back to queued when its lease expires or
@@ -168,38 +166,48 @@ pub enum Submitted {
 }
 
 /// Queues a job if its datasets still exist and fewer than `max_queued` jobs wait.
-pub async fn insert(pool: &SqlitePool, j: NewJob<'_>, max_queued: i64) -> sqlx::Result<Submitted> {
+pub async fn insert(db: &Db, j: NewJob<'_>, max_queued: i64) -> sqlx::Result<Submitted> {
     let uid = super::new_uid();
-    let id: sqlx::Result<Option<i64>> = sqlx::query_scalar(
-        "INSERT INTO jobs (uid, kind, dataset_id, dataset_uid, validation_dataset_id,
-                           validation_dataset_uid, request, robot, seed, owner)
-         SELECT ?8, ?9, ?1, (SELECT uid FROM datasets WHERE id = ?1), ?2,
-                (SELECT uid FROM datasets WHERE id = ?2), ?3, ?4, ?5, ?7
-         WHERE (?1 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = ?1))
-           AND (?2 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = ?2))
-           AND (SELECT COUNT(*) FROM jobs WHERE status = 'queued') < ?6
-         RETURNING id",
-    )
-    .bind(j.dataset_id)
-    .bind(j.validation_dataset_id)
-    .bind(j.request)
-    .bind(j.robot)
-    .bind(j.seed)
-    .bind(max_queued)
-    .bind(j.owner)
-    .bind(&uid)
-    .bind(j.kind)
-    .fetch_all(pool)
-    .await
-    .map(first);
+    let id: sqlx::Result<Option<i64>> = with_pool!(db, p => async {
+        let mut tx = p.begin_with(db.begin_write()).await?;
+        if let Some(lock) = db.quota_lock() {
+            sqlx::query(lock).execute(&mut *tx).await?;
+        }
+        let id = sqlx::query_scalar(
+            "INSERT INTO jobs (uid, kind, dataset_id, dataset_uid, validation_dataset_id,
+                               validation_dataset_uid, request, robot, seed, owner)
+             SELECT $8, $9, $1, (SELECT uid FROM datasets WHERE id = $1), $2,
+                    (SELECT uid FROM datasets WHERE id = $2), $3, $4, $5, $7
+             WHERE ($1 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = $1))
+               AND ($2 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = $2))
+               AND (SELECT COUNT(*) FROM jobs WHERE status = 'queued') < $6
+             RETURNING id",
+        )
+        .bind(j.dataset_id)
+        .bind(j.validation_dataset_id)
+        .bind(j.request)
+        .bind(j.robot)
+        .bind(j.seed)
+        .bind(max_queued)
+        .bind(j.owner)
+        .bind(&uid)
+        .bind(j.kind)
+        .fetch_all(&mut *tx)
+        .await
+        .map(first)?;
+        tx.commit().await?;
+        Ok(id)
+    }
+    .await);
     if let Some(id) = wrote(id)? {
         return Ok(Submitted::Queued(id, uid));
     }
-    let full: bool =
-        sqlx::query_scalar("SELECT (SELECT COUNT(*) FROM jobs WHERE status = 'queued') >= ?")
-            .bind(max_queued)
-            .fetch_one(pool)
-            .await?;
+    let full: bool = with_pool!(db, p => sqlx::query_scalar(
+        "SELECT (SELECT COUNT(*) FROM jobs WHERE status = 'queued') >= $1",
+    )
+    .bind(max_queued)
+    .fetch_one(p)
+    .await)?;
     Ok(if full {
         Submitted::QueueFull
     } else {
@@ -208,48 +216,42 @@ pub async fn insert(pool: &SqlitePool, j: NewJob<'_>, max_queued: i64) -> sqlx::
 }
 
 /// The row id of the job with public id `uid`.
-pub async fn id_of(pool: &SqlitePool, uid: &str) -> sqlx::Result<Option<i64>> {
-    sqlx::query_scalar("SELECT id FROM jobs WHERE uid = ?")
+pub async fn id_of(db: &Db, uid: &str) -> sqlx::Result<Option<i64>> {
+    with_pool!(db, p => sqlx::query_scalar("SELECT id FROM jobs WHERE uid = $1")
         .bind(uid)
-        .fetch_optional(pool)
-        .await
+        .fetch_optional(p)
+        .await)
 }
 
 /// The job with public id `uid`.
-pub async fn get_by_uid(pool: &SqlitePool, uid: &str) -> sqlx::Result<Option<JobRow>> {
-    sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM jobs WHERE uid = ?"
-    )))
-    .bind(uid)
-    .fetch_optional(pool)
-    .await
+pub async fn get_by_uid(db: &Db, uid: &str) -> sqlx::Result<Option<JobRow>> {
+    let sql = format!("SELECT {COLUMNS} FROM jobs WHERE uid = $1");
+    with_pool!(db, p => sqlx::query_as(sqlx::AssertSqlSafe(sql))
+        .bind(uid)
+        .fetch_optional(p)
+        .await)
 }
 
-pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<JobRow>> {
-    sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM jobs WHERE id = ?"
-    )))
-    .bind(id)
-    .fetch_optional(pool)
-    .await
+pub async fn get(db: &Db, id: i64) -> sqlx::Result<Option<JobRow>> {
+    let sql = format!("SELECT {COLUMNS} FROM jobs WHERE id = $1");
+    with_pool!(db, p => sqlx::query_as(sqlx::AssertSqlSafe(sql))
+        .bind(id)
+        .fetch_optional(p)
+        .await)
 }
 
 /// Newest first, optionally only one status; results are left out of the listing.
-pub async fn list(
-    pool: &SqlitePool,
-    status: Option<&str>,
-    limit: i64,
-) -> sqlx::Result<Vec<JobRow>> {
-    sqlx::query_as(
+pub async fn list(db: &Db, status: Option<&str>, limit: i64) -> sqlx::Result<Vec<JobRow>> {
+    with_pool!(db, p => sqlx::query_as(
         "SELECT id, uid, kind, dataset_uid, validation_dataset_uid, status, request, seed,
                 attempt, progress, cancel_requested, error, NULL AS result, created_at,
                 started_at, finished_at, owner
-         FROM jobs WHERE (?1 IS NULL OR status = ?1) ORDER BY uid DESC LIMIT ?2",
+         FROM jobs WHERE ($1 IS NULL OR status = $1) ORDER BY uid DESC LIMIT $2",
     )
     .bind(status)
     .bind(limit)
-    .fetch_all(pool)
-    .await
+    .fetch_all(p)
+    .await)
 }
 
 pub enum Cancel {
@@ -261,22 +263,23 @@ pub enum Cancel {
     NotFound,
 }
 
-pub async fn request_cancel(pool: &SqlitePool, id: i64) -> sqlx::Result<Cancel> {
-    let status: sqlx::Result<Option<String>> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
-        "UPDATE jobs SET cancel_requested = 1,
+pub async fn request_cancel(db: &Db, id: i64) -> sqlx::Result<Cancel> {
+    let sql = db.sql(
+        "UPDATE jobs SET cancel_requested = TRUE,
              status = CASE WHEN status = 'queued' THEN 'cancelled' ELSE status END,
              finished_at = CASE WHEN status = 'queued' THEN {NOW} ELSE finished_at END
-         WHERE id = ? AND status IN ('queued', 'running') RETURNING status"
-    )))
-    .bind(id)
-    .fetch_all(pool)
-    .await
-    .map(first);
+         WHERE id = $1 AND status IN ('queued', 'running') RETURNING status",
+    );
+    let status: sqlx::Result<Option<String>> = with_pool!(db, p => sqlx::query_scalar(sql)
+        .bind(id)
+        .fetch_all(p)
+        .await
+        .map(first));
     let status = wrote(status)?;
     Ok(match status.as_deref() {
         Some("running") => Cancel::Requested,
         Some(_) => Cancel::Cancelled,
-        None if get(pool, id).await?.is_some() => Cancel::Finished,
+        None if get(db, id).await?.is_some() => Cancel::Finished,
         None => Cancel::NotFound,
     })
 }
@@ -288,84 +291,95 @@ pub enum Deleted {
 }
 
 /// Deletes a finished job; a queued or running one must be cancelled first.
-pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<Deleted> {
-    let done = sqlx::query("DELETE FROM jobs WHERE id = ? AND status NOT IN ('queued', 'running')")
-        .bind(id)
-        .execute(pool)
-        .await;
-    let done = wrote(done)?;
-    if done.rows_affected() > 0 {
+pub async fn delete(db: &Db, id: i64) -> sqlx::Result<Deleted> {
+    let done = with_pool!(db, p => sqlx::query(
+        "DELETE FROM jobs WHERE id = $1 AND status NOT IN ('queued', 'running')",
+    )
+    .bind(id)
+    .execute(p)
+    .await
+    .map(|d| d.rows_affected()));
+    if wrote(done)? > 0 {
         return Ok(Deleted::Yes);
     }
-    Ok(match get(pool, id).await? {
+    Ok(match get(db, id).await? {
         Some(_) => Deleted::Active,
         None => Deleted::NotFound,
     })
 }
 
-/// Claims the oldest queued job for `owner` until `lease_until` (ms). `alone` says the caller
-/// runs no other job: a `solo` job at the head of the queue is claimed only then (it waits,
-/// first in line, until its process is idle), and the caller must claim nothing beside it.
+/// The row a claim picks: the oldest queued job. On PostgreSQL it is locked and rows other
+/// claims hold are skipped (`FOR UPDATE SKIP LOCKED`), so workers on many nodes never wait for
+/// each other nor take one job twice. SQLite has one writer at a time and no row locks: there
+/// the `status = 'queued'` check of the same statement is the guard.
+const CLAIM_HEAD_SQLITE: &str = "SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1";
+const CLAIM_HEAD_POSTGRES: &str =
+    "SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1 FOR UPDATE SKIP LOCKED";
+
+/// Claims the oldest queued job for `owner` until `lease_until` (ms), in one statement. `alone`
+/// says the caller runs no other job: a `solo` job at the head of the queue is claimed only
+/// then (it waits, first in line, until its process is idle), and the caller must claim nothing
+/// beside it.
 pub async fn claim(
-    pool: &SqlitePool,
+    db: &Db,
     owner: &str,
     lease_until: i64,
     alone: bool,
 ) -> sqlx::Result<Option<Claimed>> {
-    let claimed = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+    let head = match db {
+        Db::Sqlite(_) => CLAIM_HEAD_SQLITE,
+        Db::Postgres(_) => CLAIM_HEAD_POSTGRES,
+    };
+    let sql = db.sql(&format!(
         "UPDATE jobs SET status = 'running', attempt = attempt + 1, claims = claims + 1,
-             lease_owner = ?1, lease_expires_at = ?2, progress = 0, started_at = {NOW}
-         WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1)
-           AND status = 'queued' AND (solo = 0 OR ?3)
+             lease_owner = $1, lease_expires_at = $2, progress = 0, started_at = {{NOW}}
+         WHERE id = ({head}) AND status = 'queued' AND (NOT solo OR $3)
          RETURNING id, uid, claims AS claim, attempt, solo, kind, dataset_id, validation_dataset_id,
                    request, robot, cancel_requested"
-    )))
-    .bind(owner)
-    .bind(lease_until)
-    .bind(alone)
-    .fetch_all(pool)
-    .await
-    .map(first);
+    ));
+    let claimed = with_pool!(db, p => sqlx::query_as(sql)
+        .bind(owner)
+        .bind(lease_until)
+        .bind(alone)
+        .fetch_all(p)
+        .await
+        .map(first));
     wrote(claimed)
 }
 
 /// Extends the lease; `None` if this claim no longer holds the job, else its cancel flag.
 pub async fn heartbeat(
-    pool: &SqlitePool,
+    db: &Db,
     id: i64,
     claim: i64,
     lease_until: i64,
     progress: f64,
 ) -> sqlx::Result<Option<bool>> {
-    let beat = sqlx::query_scalar(
-        "UPDATE jobs SET lease_expires_at = ?3, progress = ?4
-         WHERE id = ?1 AND claims = ?2 AND status = 'running' RETURNING cancel_requested",
+    let beat = with_pool!(db, p => sqlx::query_scalar(
+        "UPDATE jobs SET lease_expires_at = $3, progress = $4
+         WHERE id = $1 AND claims = $2 AND status = 'running' RETURNING cancel_requested",
     )
     .bind(id)
     .bind(claim)
     .bind(lease_until)
     .bind(progress)
-    .fetch_all(pool)
+    .fetch_all(p)
     .await
-    .map(first);
+    .map(first));
     wrote(beat)
 }
 
-pub async fn set_progress(
-    pool: &SqlitePool,
-    id: i64,
-    claim: i64,
-    progress: f64,
-) -> sqlx::Result<bool> {
-    let done = sqlx::query(
-        "UPDATE jobs SET progress = ?3 WHERE id = ?1 AND claims = ?2 AND status = 'running'",
+pub async fn set_progress(db: &Db, id: i64, claim: i64, progress: f64) -> sqlx::Result<bool> {
+    let done = with_pool!(db, p => sqlx::query(
+        "UPDATE jobs SET progress = $3 WHERE id = $1 AND claims = $2 AND status = 'running'",
     )
     .bind(id)
     .bind(claim)
     .bind(progress)
-    .execute(pool)
-    .await;
-    Ok(wrote(done)?.rows_affected() == 1)
+    .execute(p)
+    .await
+    .map(|d| d.rows_affected()));
+    Ok(wrote(done)? == 1)
 }
 
 /// How a run ended, as the worker saw it.
@@ -377,58 +391,51 @@ pub enum Outcome<'a> {
     Stopped,
 }
 
-const FINISH_SUCCEEDED: &str = "UPDATE jobs SET status = 'succeeded', result = ?3, progress = 1,
+const FINISH_SUCCEEDED: &str = "UPDATE jobs SET status = 'succeeded', result = $3, progress = 1,
          error = NULL, lease_owner = NULL, lease_expires_at = NULL, finished_at = {NOW}
-     WHERE id = ?1 AND claims = ?2 AND status = 'running'";
-const FINISH_FAILED: &str = "UPDATE jobs SET status = 'failed', error = ?3,
+     WHERE id = $1 AND claims = $2 AND status = 'running'";
+const FINISH_FAILED: &str = "UPDATE jobs SET status = 'failed', error = $3,
          lease_owner = NULL, lease_expires_at = NULL, finished_at = {NOW}
-     WHERE id = ?1 AND claims = ?2 AND status = 'running'";
-// ?3 is NULL here; every variant binds the same three values. A hand-back gives the attempt
+     WHERE id = $1 AND claims = $2 AND status = 'running'";
+// $3 is NULL here; every variant binds the same three values. A hand-back gives the attempt
 // back: a graceful stop is not a try.
 const FINISH_STOPPED: &str = "UPDATE jobs SET
-         status = CASE WHEN cancel_requested = 1 THEN 'cancelled' ELSE 'queued' END,
-         attempt = CASE WHEN cancel_requested = 1 THEN attempt ELSE MAX(attempt - 1, 0) END,
-         finished_at = CASE WHEN cancel_requested = 1 THEN {NOW} ELSE NULL END,
-         error = COALESCE(?3, error), lease_owner = NULL, lease_expires_at = NULL
-     WHERE id = ?1 AND claims = ?2 AND status = 'running'";
+         status = CASE WHEN cancel_requested THEN 'cancelled' ELSE 'queued' END,
+         attempt = CASE WHEN cancel_requested OR attempt = 0 THEN attempt ELSE attempt - 1 END,
+         finished_at = CASE WHEN cancel_requested THEN {NOW} ELSE NULL END,
+         error = COALESCE($3, error), lease_owner = NULL, lease_expires_at = NULL
+     WHERE id = $1 AND claims = $2 AND status = 'running'";
 
 /// Records the end of a run; `false` if the claim had lost the job (nothing written).
-pub async fn finish(
-    pool: &SqlitePool,
-    id: i64,
-    claim: i64,
-    outcome: Outcome<'_>,
-) -> sqlx::Result<bool> {
+pub async fn finish(db: &Db, id: i64, claim: i64, outcome: Outcome<'_>) -> sqlx::Result<bool> {
     let (sql, text) = match outcome {
         Outcome::Succeeded(result) => (FINISH_SUCCEEDED, Some(result)),
         Outcome::Failed(error) => (FINISH_FAILED, Some(error)),
         Outcome::Stopped => (FINISH_STOPPED, None),
     };
-    let done = sqlx::query(sqlx::AssertSqlSafe(sql.replace("{NOW}", NOW)))
+    let sql = db.sql(sql);
+    let done = with_pool!(db, p => sqlx::query(sql)
         .bind(id)
         .bind(claim)
         .bind(text)
-        .execute(pool)
-        .await;
-    Ok(wrote(done)?.rows_affected() == 1)
+        .execute(p)
+        .await
+        .map(|d| d.rows_affected()));
+    Ok(wrote(done)? == 1)
 }
 
 /// Extends the lease of a run that still holds the job (used while its final write is retried).
-pub async fn extend_lease(
-    pool: &SqlitePool,
-    id: i64,
-    claim: i64,
-    lease_until: i64,
-) -> sqlx::Result<bool> {
-    let done = sqlx::query(
-        "UPDATE jobs SET lease_expires_at = ?3 WHERE id = ?1 AND claims = ?2 AND status = 'running'",
+pub async fn extend_lease(db: &Db, id: i64, claim: i64, lease_until: i64) -> sqlx::Result<bool> {
+    let done = with_pool!(db, p => sqlx::query(
+        "UPDATE jobs SET lease_expires_at = $3 WHERE id = $1 AND claims = $2 AND status = 'running'",
     )
     .bind(id)
     .bind(claim)
     .bind(lease_until)
-    .execute(pool)
-    .await;
-    Ok(wrote(done)?.rows_affected() == 1)
+    .execute(p)
+    .await
+    .map(|d| d.rows_affected()));
+    Ok(wrote(done)? == 1)
 }
 
 #[derive(sqlx::FromRow)]
@@ -456,51 +463,49 @@ pub struct Recovered {
 /// otherwise it is marked `solo` and runs alone next time (see the module comment). A job whose
 /// crashes reach `max_attempts` is failed; one a user asked to cancel is cancelled.
 pub async fn recover(
-    pool: &SqlitePool,
+    db: &Db,
     now_ms: i64,
     max_attempts: i64,
     held: &[i64],
 ) -> sqlx::Result<Recovered> {
-    let held = serde_json::to_string(held).unwrap_or_else(|_| "[]".into());
-    let expired: Vec<Expired> = sqlx::query_as(
+    let expired: Vec<Expired> = with_pool!(db, p => sqlx::query_as(
         "SELECT id, claims, (SELECT COUNT(*) FROM jobs o WHERE o.status = 'running'
-                             AND o.lease_owner IS j.lease_owner) > 1 AS shared
-         FROM jobs j WHERE status = 'running' AND lease_expires_at < ?1
-           AND id NOT IN (SELECT value FROM json_each(?2))",
+                             AND o.lease_owner IS NOT DISTINCT FROM j.lease_owner) > 1 AS shared
+         FROM jobs j WHERE status = 'running' AND lease_expires_at < $1",
     )
     .bind(now_ms)
-    .bind(&held)
-    .fetch_all(pool)
-    .await?;
+    .fetch_all(p)
+    .await)?;
+    let sql = db.sql(
+        "UPDATE jobs SET
+             crashes = crashes + $3,
+             solo = (solo OR $4),
+             status = CASE WHEN cancel_requested THEN 'cancelled'
+                           WHEN crashes + $3 >= $5 THEN 'failed' ELSE 'queued' END,
+             error = CASE WHEN NOT cancel_requested AND crashes + $3 >= $5
+                          THEN 'the process running this job died (or lost its lease) ' ||
+                               (crashes + $3) || ' times while it ran alone; giving up ' ||
+                               '(--max-attempts ' || $5 || ')' ELSE error END,
+             finished_at = CASE WHEN cancel_requested OR crashes + $3 >= $5
+                                THEN {NOW} ELSE NULL END,
+             lease_owner = NULL, lease_expires_at = NULL
+         WHERE id = $1 AND claims = $2 AND status = 'running' RETURNING status",
+    );
     let mut out = Recovered::default();
-    for e in expired {
+    for e in expired.into_iter().filter(|e| !held.contains(&e.id)) {
         // Each row on its own, fenced on its claim: a sweep racing another process's sweep (or
         // the job's own late write) changes a row at most once.
         let charge = i64::from(!e.shared);
-        let status: sqlx::Result<Option<String>> =
-            sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
-                "UPDATE jobs SET
-                 crashes = crashes + ?3,
-                 solo = MAX(solo, ?4),
-                 status = CASE WHEN cancel_requested = 1 THEN 'cancelled'
-                               WHEN crashes + ?3 >= ?5 THEN 'failed' ELSE 'queued' END,
-                 error = CASE WHEN cancel_requested = 0 AND crashes + ?3 >= ?5
-                              THEN 'the process running this job died (or lost its lease) ' ||
-                                   (crashes + ?3) || ' times while it ran alone; giving up ' ||
-                                   '(--max-attempts ' || ?5 || ')' ELSE error END,
-                 finished_at = CASE WHEN cancel_requested = 1 OR crashes + ?3 >= ?5
-                                    THEN {NOW} ELSE NULL END,
-                 lease_owner = NULL, lease_expires_at = NULL
-             WHERE id = ?1 AND claims = ?2 AND status = 'running' RETURNING status"
-            )))
+        let sql = sqlx::AssertSqlSafe(sql.0.clone());
+        let status: sqlx::Result<Option<String>> = with_pool!(db, p => sqlx::query_scalar(sql)
             .bind(e.id)
             .bind(e.claims)
             .bind(charge)
             .bind(e.shared)
             .bind(max_attempts)
-            .fetch_all(pool)
+            .fetch_all(p)
             .await
-            .map(first);
+            .map(first));
         match wrote(status)?.as_deref() {
             Some("failed") => out.failed += 1,
             Some(_) => out.requeued += 1,
@@ -511,28 +516,28 @@ pub async fn recover(
 }
 
 /// One page of jobs, newest first: at most `limit` with a public id below `before` (all when
-/// none; ids sort by age), only of one status and one owner when given.
+/// none; ids sort by age), only of one status and one owner (any case) when given.
 pub async fn list_page(
-    pool: &SqlitePool,
+    db: &Db,
     status: Option<JobStatus>,
     owner: Option<&str>,
     before: Option<&str>,
     limit: i64,
 ) -> sqlx::Result<Vec<JobRow>> {
-    sqlx::query_as(
+    with_pool!(db, p => sqlx::query_as(
         "SELECT id, uid, kind, dataset_uid, validation_dataset_uid, status, request, seed,
                 attempt, progress, cancel_requested, error, NULL AS result, created_at,
                 started_at, finished_at, owner
-         FROM jobs WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR uid < ?2)
-           AND (?4 IS NULL OR owner = ?4 COLLATE NOCASE)
-         ORDER BY uid DESC LIMIT ?3",
+         FROM jobs WHERE ($1 IS NULL OR status = $1) AND ($2 IS NULL OR uid < $2)
+           AND ($4 IS NULL OR lower(owner) = lower($4))
+         ORDER BY uid DESC LIMIT $3",
     )
     .bind(status)
     .bind(before)
     .bind(limit)
     .bind(owner)
-    .fetch_all(pool)
-    .await
+    .fetch_all(p)
+    .await)
 }
 
 #[cfg(test)]
@@ -551,7 +556,7 @@ mod tests {
     #[tokio::test]
     async fn every_job_write_moves_the_write_counter() {
         let dir = tempfile::tempdir().unwrap();
-        let pool = db::connect(&dir.path().join("t.db")).await.unwrap();
+        let pool = db::connect(&db::Location::File(dir.path().join("t.db"))).await.unwrap();
         let csv = b"q1,q2,q3,q4,q5,q6,r\n";
         let ds = datasets::NewDataset {
             name: "d",

@@ -1,18 +1,166 @@
-//! All SQL of the service, as free async functions over the pool.
+//! All SQL of the service, as free async functions over a [`Db`]: the embedded SQLite file
+//! (the default) or a PostgreSQL server shared by many nodes (issue 14).
+//!
+//! Each query is one text for both dialects where they agree (`$1` parameters, `TRUE`/`FALSE`,
+//! `lower(name)` for names compared without case); [`with_pool!`] compiles the code around it
+//! once per driver. Where they differ, the module says so beside the two texts. The schemas
+//! are `migrations/sqlite` and `migrations/postgres`; see the latter's header for the mapping.
 
 pub mod audit;
+pub mod copy;
 pub mod datasets;
 pub mod jobs;
+pub mod notify;
 pub mod reports;
 pub mod robots;
 pub mod storage;
 pub mod users;
 
-use sqlx::SqlitePool;
+use anyhow::Context;
+use sqlx::postgres::{PgConnectOptions, PgPoolOptions};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use std::path::Path;
+use sqlx::{PgPool, SqlitePool};
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicI64, Ordering};
 use std::time::Duration;
+
+/// The database of a service: both pools are cheap handles, cloned into every task.
+#[derive(Clone, Debug)]
+pub enum Db {
+    Sqlite(SqlitePool),
+    Postgres(PgPool),
+}
+
+/// Runs `$body` with `$p` bound to the pool of whichever database `$db` is. The body is compiled
+/// once per driver, so one SQL text (and one row type) serves both where the dialects agree.
+/// Exported for the tests' own SQL.
+#[macro_export]
+macro_rules! with_pool {
+    ($db:expr, $p:ident => $body:expr) => {
+        match $db {
+            $crate::db::Db::Sqlite($p) => $body,
+            $crate::db::Db::Postgres($p) => $body,
+        }
+    };
+}
+pub use crate::with_pool;
+
+/// SQLite's current UTC time, as the ISO-8601 text with milliseconds every table stores.
+const NOW_SQLITE: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
+/// The same text on PostgreSQL (a function of migration 0001).
+const NOW_POSTGRES: &str = "kincal_now()";
+
+impl Db {
+    /// `text` with `{NOW}` replaced by this dialect's current time (the one spelling that
+    /// differs in most statements).
+    pub(crate) fn sql(&self, text: &str) -> sqlx::AssertSqlSafe<String> {
+        let now = match self {
+            Db::Sqlite(_) => NOW_SQLITE,
+            Db::Postgres(_) => NOW_POSTGRES,
+        };
+        sqlx::AssertSqlSafe(text.replace("{NOW}", now))
+    }
+
+    /// How a transaction that writes begins: SQLite takes its one write lock at once (waiting
+    /// out the busy timeout), so a read in it cannot go stale before the write.
+    pub(crate) fn begin_write(&self) -> &'static str {
+        match self {
+            Db::Sqlite(_) => "BEGIN IMMEDIATE",
+            Db::Postgres(_) => "BEGIN",
+        }
+    }
+
+    /// PostgreSQL only: the lock that serialises the writes whose checks read other rows (the
+    /// dataset and queue quotas, a job's dataset against its deletion), held to the end of the
+    /// transaction. Under READ COMMITTED two such inserts could otherwise both see room for one.
+    /// SQLite has one writer at a time already.
+    pub(crate) fn quota_lock(&self) -> Option<&'static str> {
+        match self {
+            Db::Sqlite(_) => None,
+            Db::Postgres(_) => Some("SELECT pg_advisory_xact_lock(7243001)"),
+        }
+    }
+
+    /// The SQLite pool, for what only SQLite has (its pragmas, its file).
+    pub fn sqlite(&self) -> Option<&SqlitePool> {
+        match self {
+            Db::Sqlite(p) => Some(p),
+            Db::Postgres(_) => None,
+        }
+    }
+
+    pub fn is_postgres(&self) -> bool {
+        matches!(self, Db::Postgres(_))
+    }
+
+    pub async fn close(&self) {
+        with_pool!(self, p => p.close().await)
+    }
+}
+
+/// Where the database is: `--db` takes a file path (SQLite) or a `postgres://` URL.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Location {
+    File(PathBuf),
+    Postgres(String),
+}
+
+impl std::str::FromStr for Location {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let t = s.trim();
+        if t.starts_with("postgres://") || t.starts_with("postgresql://") {
+            t.parse::<PgConnectOptions>()
+                .map_err(|e| format!("not a PostgreSQL URL ({e}): {}", mask(t)))?;
+            Ok(Location::Postgres(t.to_owned()))
+        } else if t.contains("://") {
+            Err(format!(
+                "unknown database URL scheme in {}: give a file path (SQLite) or a postgres:// URL",
+                mask(t)
+            ))
+        } else if t.is_empty() {
+            Err("the database path is empty".into())
+        } else {
+            Ok(Location::File(PathBuf::from(s)))
+        }
+    }
+}
+
+impl std::fmt::Display for Location {
+    /// The path, or the URL with its password masked (this text goes to logs).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Location::File(p) => write!(f, "{}", p.display()),
+            Location::Postgres(url) => f.write_str(&mask(url)),
+        }
+    }
+}
+
+impl Location {
+    /// Whether the database may already hold data: a file that exists, or any server.
+    pub fn exists(&self) -> bool {
+        match self {
+            Location::File(p) => p.exists(),
+            Location::Postgres(_) => true,
+        }
+    }
+}
+
+/// A URL with the password of its user part replaced by `***`.
+fn mask(url: &str) -> String {
+    let Some((scheme, rest)) = url.split_once("://") else {
+        return url.to_owned();
+    };
+    let (auth, host) = match rest.rsplit_once('@') {
+        Some(parts) => parts,
+        None => return url.to_owned(),
+    };
+    match auth.split_once(':') {
+        Some((user, _)) => format!("{scheme}://{user}:***@{host}"),
+        None => url.to_owned(),
+    }
+}
 
 /// When (ms) a write was last refused because the database was read-only.
 static READONLY_SEEN_MS: AtomicI64 = AtomicI64::new(i64::MIN / 2);
@@ -42,12 +190,18 @@ const SQLITE_IOERR: i64 = 10;
 const SQLITE_FULL: i64 = 13;
 const SQLITE_CANTOPEN: i64 = 14;
 
-/// Classifies a database error by its SQLite result code. A read-only refusal is remembered,
-/// so the pool replaces its connections (see `connect`).
+/// Classifies a database error: by its SQLite result code, or by PostgreSQL's SQLSTATE. A
+/// read-only refusal of SQLite is remembered, so the pool replaces its connections (see
+/// `connect_sqlite`).
 pub fn fault(e: &sqlx::Error) -> Fault {
     match e {
-        sqlx::Error::PoolTimedOut => Fault::Unavailable,
+        sqlx::Error::PoolTimedOut | sqlx::Error::PoolClosed | sqlx::Error::Io(_) => {
+            Fault::Unavailable
+        }
         sqlx::Error::Database(db) => {
+            if let Some(pg) = db.try_downcast_ref::<sqlx::postgres::PgDatabaseError>() {
+                return pg_fault(pg.code());
+            }
             let code = db.code().and_then(|c| c.parse::<i64>().ok()).unwrap_or(-1);
             match code & 0xff {
                 SQLITE_FULL => Fault::Full,
@@ -63,11 +217,56 @@ pub fn fault(e: &sqlx::Error) -> Fault {
     }
 }
 
-/// Opens (creating if missing) and migrates the database.
+/// PostgreSQL's SQLSTATE classes: `53100` disk full is `Full`; the rest of class 53
+/// (insufficient resources), 08 (connection), 57P (shutdown, cannot connect now), 40001/40P01
+/// (serialization, deadlock), 55P03 (lock not available) and 25006 (a read-only transaction, a
+/// standby) pass by themselves.
+fn pg_fault(code: &str) -> Fault {
+    match code {
+        "53100" => Fault::Full,
+        "40001" | "40P01" | "55P03" | "25006" => Fault::Unavailable,
+        c if c.starts_with("53") || c.starts_with("08") || c.starts_with("57P") => {
+            Fault::Unavailable
+        }
+        _ => Fault::Other,
+    }
+}
+
+/// Opens and migrates the database `--db` names: a SQLite file (created if missing) or a
+/// PostgreSQL database (which must exist; the schema is made on first start). Migrations are
+/// checked by sqlx at every start: a changed one is refused.
+pub async fn connect(at: &Location) -> anyhow::Result<Db> {
+    match at {
+        Location::File(path) => connect_sqlite(path).await.map(Db::Sqlite),
+        Location::Postgres(url) => connect_postgres(url)
+            .await
+            .with_context(|| format!("opening the PostgreSQL database {}", mask(url)))
+            .map(Db::Postgres),
+    }
+}
+
+/// Connections one process keeps to PostgreSQL at most (an API node's requests and its worker's
+/// writes share them; LISTEN takes one more).
+const PG_CONNECTIONS: u32 = 16;
+
+async fn connect_postgres(url: &str) -> anyhow::Result<PgPool> {
+    let opts: PgConnectOptions = url.parse()?;
+    let pool = PgPoolOptions::new()
+        .max_connections(PG_CONNECTIONS)
+        .min_connections(0)
+        .acquire_timeout(Duration::from_secs(10))
+        .connect_with(opts)
+        .await?;
+    // Nodes starting together: sqlx holds an advisory lock while it migrates.
+    sqlx::migrate!("./migrations/postgres").run(&pool).await?;
+    Ok(pool)
+}
+
+/// Opens (creating if missing) and migrates a SQLite file.
 ///
 /// WAL is set explicitly; `synchronous = FULL` so that a 201/202 means the row survives a power
 /// cut, not only a process crash (NORMAL in WAL mode may lose the last commits on power loss).
-pub async fn connect(path: &Path) -> anyhow::Result<SqlitePool> {
+async fn connect_sqlite(path: &Path) -> anyhow::Result<SqlitePool> {
     let opts = SqliteConnectOptions::new()
         .filename(path)
         .create_if_missing(true)
@@ -98,19 +297,20 @@ pub async fn connect(path: &Path) -> anyhow::Result<SqlitePool> {
         })
         .connect_with(opts)
         .await?;
-    sqlx::migrate!("./migrations").run(&pool).await?;
+    sqlx::migrate!("./migrations/sqlite").run(&pool).await?;
     Ok(pool)
 }
 
-/// `PRAGMA integrity_check`; "ok" when the file is sound.
+/// `PRAGMA integrity_check` of a SQLite file: "ok" when it is sound. (PostgreSQL checks its
+/// own pages with its checksums; nothing here stands for that.)
 pub async fn integrity_check(pool: &SqlitePool) -> sqlx::Result<String> {
     sqlx::query_scalar("PRAGMA integrity_check")
         .fetch_one(pool)
         .await
 }
 
-pub async fn ping(pool: &SqlitePool) -> sqlx::Result<()> {
-    sqlx::query("SELECT 1").execute(pool).await.map(|_| ())
+pub async fn ping(db: &Db) -> sqlx::Result<()> {
+    with_pool!(db, p => sqlx::query("SELECT 1").execute(p).await.map(|_| ()))
 }
 
 /// A new public id: a UUIDv7 (time-ordered; within this process strictly increasing), as the
@@ -142,7 +342,7 @@ mod tests {
             .filename(&path)
             .create_if_missing(true);
         let old = SqlitePoolOptions::new().connect_with(opts).await.unwrap();
-        let mut before: Migrator = sqlx::migrate!("./migrations");
+        let mut before: Migrator = sqlx::migrate!("./migrations/sqlite");
         before.migrations = before
             .migrations
             .iter()
@@ -189,7 +389,10 @@ mod tests {
             .unwrap();
         old.close().await;
 
-        let pool = connect(&path).await.unwrap();
+        let db = connect(&Location::File(path.clone())).await.unwrap();
+        let Db::Sqlite(pool) = db.clone() else {
+            unreachable!("a file is SQLite")
+        };
         let uid: String = sqlx::query_scalar("SELECT uid FROM datasets WHERE id = 1")
             .fetch_one(&pool)
             .await
@@ -222,7 +425,7 @@ mod tests {
 
         // The counter: a new job gets id 4, not 3.
         let ds = datasets::insert(
-            &pool,
+            &db,
             datasets::NewDataset {
                 name: "c",
                 kind: "3d",
@@ -244,7 +447,7 @@ mod tests {
             seed: 1,
             owner: None,
         };
-        let jobs::Submitted::Queued(id, _) = jobs::insert(&pool, new, 10).await.unwrap() else {
+        let jobs::Submitted::Queued(id, _) = jobs::insert(&db, new, 10).await.unwrap() else {
             panic!("not queued");
         };
         assert_eq!(id, 4);

@@ -1,4 +1,4 @@
-use sqlx::SqlitePool;
+use super::{Db, with_pool};
 
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct RobotRow {
@@ -11,60 +11,67 @@ pub struct RobotRow {
 
 /// Saves a robot; `false` if one of that name (any case) exists.
 pub async fn insert(
-    pool: &SqlitePool,
+    db: &Db,
     name: &str,
     spec_json: &str,
     owner: Option<&str>,
 ) -> sqlx::Result<bool> {
-    let done = sqlx::query(
-        "INSERT INTO robots (name, spec, owner) VALUES (?, ?, ?) ON CONFLICT DO NOTHING",
+    let done = with_pool!(db, p => sqlx::query(
+        "INSERT INTO robots (name, spec, owner) VALUES ($1, $2, $3) ON CONFLICT DO NOTHING",
     )
     .bind(name)
     .bind(spec_json)
     .bind(owner)
-    .execute(pool)
-    .await?;
-    Ok(done.rows_affected() == 1)
+    .execute(p)
+    .await
+    .map(|d| d.rows_affected()))?;
+    Ok(done == 1)
 }
 
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<RobotRow>> {
-    sqlx::query_as("SELECT name, spec, created_at, owner FROM robots ORDER BY name")
-        .fetch_all(pool)
-        .await
+pub async fn list(db: &Db) -> sqlx::Result<Vec<RobotRow>> {
+    with_pool!(db, p => sqlx::query_as(
+        "SELECT name, spec, created_at, owner FROM robots ORDER BY lower(name)",
+    )
+    .fetch_all(p)
+    .await)
 }
 
 /// Finds a saved robot, ignoring letter case.
-pub async fn get(pool: &SqlitePool, name: &str) -> sqlx::Result<Option<RobotRow>> {
-    sqlx::query_as("SELECT name, spec, created_at, owner FROM robots WHERE name = ?")
-        .bind(name.trim())
-        .fetch_optional(pool)
-        .await
+pub async fn get(db: &Db, name: &str) -> sqlx::Result<Option<RobotRow>> {
+    with_pool!(db, p => sqlx::query_as(
+        "SELECT name, spec, created_at, owner FROM robots WHERE lower(name) = lower($1)",
+    )
+    .bind(name.trim())
+    .fetch_optional(p)
+    .await)
 }
 
-pub async fn delete(pool: &SqlitePool, name: &str) -> sqlx::Result<bool> {
-    let done = sqlx::query("DELETE FROM robots WHERE name = ?")
+pub async fn delete(db: &Db, name: &str) -> sqlx::Result<bool> {
+    let done = with_pool!(db, p => sqlx::query("DELETE FROM robots WHERE lower(name) = lower($1)")
         .bind(name.trim())
-        .execute(pool)
-        .await?;
-    Ok(done.rows_affected() == 1)
+        .execute(p)
+        .await
+        .map(|d| d.rows_affected()))?;
+    Ok(done == 1)
 }
 
 /// One page of saved robots by name: at most `limit` named after `after`, only `owner`'s
 /// when given.
 pub async fn list_page(
-    pool: &SqlitePool,
+    db: &Db,
     owner: Option<&str>,
     after: Option<&str>,
     limit: i64,
 ) -> sqlx::Result<Vec<RobotRow>> {
-    sqlx::query_as(
-        "SELECT name, spec, created_at, owner FROM robots WHERE (?1 IS NULL OR name > ?1)
-           AND (?3 IS NULL OR owner = ?3 COLLATE NOCASE)
-         ORDER BY name LIMIT ?2",
+    with_pool!(db, p => sqlx::query_as(
+        "SELECT name, spec, created_at, owner FROM robots
+         WHERE ($1 IS NULL OR lower(name) > lower($1))
+           AND ($3 IS NULL OR lower(owner) = lower($3))
+         ORDER BY lower(name) LIMIT $2",
     )
     .bind(after)
     .bind(limit)
     .bind(owner)
-    .fetch_all(pool)
-    .await
+    .fetch_all(p)
+    .await)
 }

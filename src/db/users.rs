@@ -2,7 +2,7 @@
 
 use super::jobs::first;
 use crate::accounts::Role;
-use sqlx::SqlitePool;
+use super::{Db, with_pool};
 
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct UserRow {
@@ -30,69 +30,77 @@ pub enum Added {
 
 /// Adds an account with the hash of its first token. A revoked account of the same name comes
 /// back with the new role and token (its past stays in the audit log under that name).
-pub async fn add(pool: &SqlitePool, name: &str, role: Role, hash: &[u8]) -> sqlx::Result<Added> {
-    let row: Option<UserRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "INSERT INTO users (name, role, token_hash) VALUES (?1, ?2, ?3)
-         ON CONFLICT (name) DO UPDATE SET role = ?2, token_hash = ?3, revoked_at = NULL,
-             rotated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+pub async fn add(db: &Db, name: &str, role: Role, hash: &[u8]) -> sqlx::Result<Added> {
+    // The conflict target differs: SQLite's name column is UNIQUE COLLATE NOCASE, PostgreSQL's
+    // unique index is on lower(name).
+    let target = match db {
+        Db::Sqlite(_) => "(name)",
+        Db::Postgres(_) => "(lower(name))",
+    };
+    let sql = db.sql(&format!(
+        "INSERT INTO users (name, role, token_hash) VALUES ($1, $2, $3)
+         ON CONFLICT {target} DO UPDATE SET role = $2, token_hash = $3, revoked_at = NULL,
+             rotated_at = {{NOW}}
          WHERE users.revoked_at IS NOT NULL
          RETURNING {COLUMNS}"
-    )))
-    .bind(name)
-    .bind(role.as_str())
-    .bind(hash)
-    .fetch_all(pool)
-    .await
-    .map(first)?;
+    ));
+    let row: Option<UserRow> = with_pool!(db, p => sqlx::query_as(sql)
+        .bind(name)
+        .bind(role.as_str())
+        .bind(hash)
+        .fetch_all(p)
+        .await
+        .map(first))?;
     Ok(row.map_or(Added::Exists, Added::Yes))
 }
 
 /// Every account, active and revoked, by name.
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<UserRow>> {
-    sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM users ORDER BY name"
-    )))
-    .fetch_all(pool)
-    .await
+pub async fn list(db: &Db) -> sqlx::Result<Vec<UserRow>> {
+    let sql = format!("SELECT {COLUMNS} FROM users ORDER BY lower(name)");
+    with_pool!(db, p => sqlx::query_as(sqlx::AssertSqlSafe(sql))
+        .fetch_all(p)
+        .await)
 }
 
-pub async fn get(pool: &SqlitePool, name: &str) -> sqlx::Result<Option<UserRow>> {
-    sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM users WHERE name = ?"
-    )))
-    .bind(name.trim())
-    .fetch_optional(pool)
-    .await
+pub async fn get(db: &Db, name: &str) -> sqlx::Result<Option<UserRow>> {
+    let sql = format!("SELECT {COLUMNS} FROM users WHERE lower(name) = lower($1)");
+    with_pool!(db, p => sqlx::query_as(sqlx::AssertSqlSafe(sql))
+        .bind(name.trim())
+        .fetch_optional(p)
+        .await)
 }
 
 /// The active account a token hash belongs to.
-pub async fn by_token(pool: &SqlitePool, hash: &[u8]) -> sqlx::Result<Option<UserRow>> {
-    sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM users WHERE token_hash = ? AND revoked_at IS NULL"
-    )))
-    .bind(hash)
-    .fetch_optional(pool)
-    .await
+pub async fn by_token(db: &Db, hash: &[u8]) -> sqlx::Result<Option<UserRow>> {
+    let sql = format!("SELECT {COLUMNS} FROM users WHERE token_hash = $1 AND revoked_at IS NULL");
+    with_pool!(db, p => sqlx::query_as(sqlx::AssertSqlSafe(sql))
+        .bind(hash)
+        .fetch_optional(p)
+        .await)
 }
 
 /// Whether any active account exists (accounts are on then).
-pub async fn any_active(pool: &SqlitePool) -> sqlx::Result<bool> {
-    sqlx::query_scalar("SELECT EXISTS (SELECT 1 FROM users WHERE revoked_at IS NULL)")
-        .fetch_one(pool)
-        .await
+pub async fn any_active(db: &Db) -> sqlx::Result<bool> {
+    with_pool!(db, p => sqlx::query_scalar(
+        "SELECT EXISTS (SELECT 1 FROM users WHERE revoked_at IS NULL)",
+    )
+    .fetch_one(p)
+    .await)
 }
 
 /// Replaces an active account's token; `false` if there is no such active account.
-pub async fn rotate(pool: &SqlitePool, name: &str, hash: &[u8]) -> sqlx::Result<bool> {
-    let done = sqlx::query(
-        "UPDATE users SET token_hash = ?2, rotated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
-         WHERE name = ?1 AND revoked_at IS NULL",
-    )
-    .bind(name.trim())
-    .bind(hash)
-    .execute(pool)
-    .await?;
-    Ok(done.rows_affected() == 1)
+pub async fn rotate(db: &Db, name: &str, hash: &[u8]) -> sqlx::Result<bool> {
+    let sql = db.sql(
+        "UPDATE users SET token_hash = $2, rotated_at = {NOW}
+         WHERE lower(name) = lower($1) AND revoked_at IS NULL",
+    );
+    let done = with_pool!(db, p => sqlx::query(sql)
+        .bind(name.trim())
+        .bind(hash)
+        .execute(p)
+        .await
+        .map(|d| d.rows_affected()))?;
+    Ok(done == 1)
 }
 
 pub enum Revoked {
@@ -105,25 +113,29 @@ pub enum Revoked {
 /// Revokes an active account: its token stops working at once. The last active admin is kept
 /// unless `allow_last_admin` (the CLI, which can always add another).
 pub async fn revoke(
-    pool: &SqlitePool,
+    db: &Db,
     name: &str,
     allow_last_admin: bool,
 ) -> sqlx::Result<Revoked> {
-    let done = sqlx::query(
-        "UPDATE users SET revoked_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now'),
-             token_hash = randomblob(32)
-         WHERE name = ?1 AND revoked_at IS NULL
-           AND (?2 OR role <> 'admin'
+    // The old hash is replaced by random bytes no token hashes to (and the column stays unique).
+    let filler: [u8; 32] = rand::random();
+    let sql = db.sql(
+        "UPDATE users SET revoked_at = {NOW}, token_hash = $3
+         WHERE lower(name) = lower($1) AND revoked_at IS NULL
+           AND ($2 OR role <> 'admin'
                 OR (SELECT COUNT(*) FROM users WHERE role = 'admin' AND revoked_at IS NULL) > 1)",
-    )
-    .bind(name.trim())
-    .bind(allow_last_admin)
-    .execute(pool)
-    .await?;
-    if done.rows_affected() == 1 {
+    );
+    let done = with_pool!(db, p => sqlx::query(sql)
+        .bind(name.trim())
+        .bind(allow_last_admin)
+        .bind(&filler[..])
+        .execute(p)
+        .await
+        .map(|d| d.rows_affected()))?;
+    if done == 1 {
         return Ok(Revoked::Yes);
     }
-    Ok(match get(pool, name).await? {
+    Ok(match get(db, name).await? {
         Some(u) if u.revoked_at.is_none() => Revoked::LastAdmin,
         _ => Revoked::NotFound,
     })

@@ -15,7 +15,6 @@ use axum::extract::{ConnectInfo, MatchedPath, Request, State};
 use axum::http::{Method, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use sqlx::SqlitePool;
 use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::sync::Mutex;
@@ -106,7 +105,7 @@ impl AuthCache {
         *c = CacheInner::default();
     }
 
-    async fn accounts_on(&self, pool: &SqlitePool) -> Result<bool, ApiError> {
+    async fn accounts_on(&self, pool: &crate::db::Db) -> Result<bool, ApiError> {
         let now = Instant::now();
         {
             let c = self.inner.lock().unwrap_or_else(|e| e.into_inner());
@@ -124,7 +123,7 @@ impl AuthCache {
 
     async fn user(
         &self,
-        pool: &SqlitePool,
+        pool: &crate::db::Db,
         token: &str,
     ) -> Result<Option<(String, Role)>, ApiError> {
         let hash = token_hash(token);
@@ -301,7 +300,7 @@ const DETAIL_BODY_CAP: usize = 64 * 1024;
 
 /// Completes the entry from the response (status, a created resource's id, the error) and
 /// appends it; the response goes out unchanged.
-async fn audit(pool: &SqlitePool, mut e: db::audit::Entry, resp: Response) -> Response {
+async fn audit(pool: &crate::db::Db, mut e: db::audit::Entry, resp: Response) -> Response {
     let status = resp.status();
     e.status = i64::from(status.as_u16());
     e.outcome = db::audit::outcome(status.as_u16()).to_owned();

@@ -27,7 +27,6 @@ use axum::http::{HeaderName, HeaderValue, Method, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::Response;
 use error::ApiError;
-use sqlx::SqlitePool;
 use std::sync::Arc;
 use std::time::Duration;
 use tower_http::cors::CorsLayer;
@@ -37,7 +36,7 @@ use tower_http::trace::TraceLayer;
 
 #[derive(Clone)]
 pub struct AppState {
-    pub pool: SqlitePool,
+    pub pool: crate::db::Db,
     pub config: Arc<ServeArgs>,
     pub queue: Arc<Queue>,
     /// Rendered job views, so that polling costs no database round trip.

@@ -13,7 +13,6 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Extension, Router};
 use serde::{Deserialize, Serialize};
-use sqlx::SqlitePool;
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct RobotSummary {
@@ -90,7 +89,7 @@ pub struct Found {
 }
 
 /// Finds a robot by name: presets first, then saved robots, ignoring letter case.
-pub async fn find_robot(pool: &SqlitePool, name: &str) -> ApiResult<Option<Found>> {
+pub async fn find_robot(pool: &crate::db::Db, name: &str) -> ApiResult<Option<Found>> {
     if let Some(robot) = find_preset(name) {
         return Ok(Some(Found {
             robot,
@@ -109,7 +108,7 @@ pub async fn find_robot(pool: &SqlitePool, name: &str) -> ApiResult<Option<Found
 }
 
 /// Resolves a job's `robot` (a name or a full description) to a robot; 422 if it names nothing.
-pub async fn resolve(pool: &SqlitePool, r: Option<&RobotRef>) -> ApiResult<Robot> {
+pub async fn resolve(pool: &crate::db::Db, r: Option<&RobotRef>) -> ApiResult<Robot> {
     let Some(r) = r else {
         return Err(ApiError::unprocessable(
             "missing field `robot`: a preset or saved robot's name, or a robot description object",

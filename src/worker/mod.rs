@@ -6,7 +6,6 @@ pub mod request;
 use crate::config::ServeArgs;
 use crate::db;
 use rand::Rng;
-use sqlx::SqlitePool;
 use std::collections::{HashMap, HashSet};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -53,7 +52,7 @@ impl Queue {
 
 #[derive(Clone)]
 struct Ctx {
-    pool: SqlitePool,
+    pool: crate::db::Db,
     queue: Arc<Queue>,
     owner: Arc<str>,
     lease: Duration,
@@ -69,6 +68,8 @@ struct Ctx {
 pub struct Worker {
     stop: watch::Sender<bool>,
     task: tokio::task::JoinHandle<()>,
+    /// PostgreSQL: the LISTEN task (wake-ups and view invalidation; see `db::notify`).
+    listener: Option<tokio::task::JoinHandle<()>>,
 }
 
 impl Worker {
@@ -76,7 +77,7 @@ impl Worker {
     /// of another process on the same database are left alone; a dead process's jobs come back
     /// once their lease ends (within `--lease-secs`).
     pub async fn start(
-        pool: SqlitePool,
+        pool: crate::db::Db,
         queue: Arc<Queue>,
         cfg: &ServeArgs,
     ) -> anyhow::Result<Self> {
@@ -97,6 +98,10 @@ impl Worker {
             time_limit: cfg.job_time_limit(),
         };
         init_compute_pool();
+        // Every node listens, API-only ones too: their cached job views must see other nodes'
+        // writes.
+        let wake = ctx.queue.clone();
+        let listener = db::notify::listen(&ctx.pool, move || wake.notify.notify_one());
         // A failure here (a read-only or full database) is not fatal: the sweep tries again.
         sweep_expired(&ctx).await;
         let workers = cfg.worker_count();
@@ -106,12 +111,19 @@ impl Worker {
             tracing::info!(workers, lease_s = ctx.lease.as_secs_f64(), "worker started");
         }
         let task = tokio::spawn(dispatch(ctx, workers, stop_rx));
-        Ok(Worker { stop, task })
+        Ok(Worker {
+            stop,
+            task,
+            listener,
+        })
     }
 
     pub async fn stop(self) {
         let _ = self.stop.send(true);
         let _ = self.task.await;
+        if let Some(l) = self.listener {
+            l.abort();
+        }
     }
 }
 
@@ -171,7 +183,7 @@ async fn dispatch(ctx: Ctx, workers: usize, mut stop: watch::Receiver<bool>) {
         // one of ours ending.
         tokio::select! {
             _ = ctx.queue.notify.notified() => {}
-            _ = tokio::time::sleep(IDLE_POLL) => {}
+            _ = tokio::time::sleep(idle_poll(&ctx.pool)) => {}
             Some(done) = jobs.join_next(), if !jobs.is_empty() => {
                 if done.unwrap_or(false) {
                     solo_running = false;
@@ -188,8 +200,15 @@ async fn dispatch(ctx: Ctx, workers: usize, mut stop: watch::Receiver<bool>) {
     let _ = sweeper.await;
 }
 
-/// How often an idle worker looks for jobs another process (or a sweep) queued.
-const IDLE_POLL: Duration = Duration::from_millis(500);
+/// How often an idle worker looks for jobs another process (or a sweep) queued. On SQLite that
+/// poll is how jobs queued by another process are found. On PostgreSQL a NOTIFY wakes the
+/// worker instead (`db::notify`), and the poll is only a backstop.
+fn idle_poll(db: &db::Db) -> Duration {
+    match db {
+        db::Db::Sqlite(_) => Duration::from_millis(500),
+        db::Db::Postgres(_) => Duration::from_secs(10),
+    }
+}
 
 async fn sweep_loop(ctx: Ctx, mut stop: watch::Receiver<bool>) {
     let mut tick = tokio::time::interval((ctx.lease / 2).max(Duration::from_millis(100)));

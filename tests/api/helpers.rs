@@ -1,4 +1,7 @@
-//! `spawn_app`: the real server on port 0 with a fresh SQLite file, plus CSV generators.
+//! `spawn_app`: the real server on port 0 with a fresh database, plus CSV generators.
+//!
+//! The database is a SQLite file, or with `KINCAL_TEST_BACKEND=postgres` a new PostgreSQL
+//! database on the server `KINCAL_TEST_PG` names (`scripts/test` runs this suite both ways).
 
 use kincal::calib::kinematics::tool_point;
 use kincal::calib::robots::find_preset;
@@ -11,7 +14,7 @@ use serde_json::{Value, json};
 pub struct TestApp {
     pub address: String,
     pub client: Client,
-    pub pool: sqlx::SqlitePool,
+    pub pool: kincal::db::Db,
     pub token: Option<String>,
     _dir: tempfile::TempDir,
 }
@@ -28,7 +31,7 @@ pub async fn spawn_app_with(tweak: impl FnOnce(&mut ServeArgs)) -> TestApp {
     let dir = tempfile::tempdir().expect("temp dir");
     let mut args = ServeArgs::defaults();
     args.addr = "127.0.0.1:0".parse().unwrap();
-    args.db = dir.path().join("kincal.db");
+    args.db = fresh_db(dir.path()).await;
     args.static_dir = dir.path().join("static");
     args.workers = Some(2);
     tweak(&mut args);
@@ -44,6 +47,31 @@ pub async fn spawn_app_with(tweak: impl FnOnce(&mut ServeArgs)) -> TestApp {
         token,
         _dir: dir,
     }
+}
+
+/// Whether this run of the suite is on PostgreSQL.
+pub fn on_postgres() -> bool {
+    std::env::var("KINCAL_TEST_BACKEND").is_ok_and(|b| b == "postgres")
+}
+
+/// A new, empty database: a file in `dir`, or on PostgreSQL a database of its own.
+pub async fn fresh_db(dir: &std::path::Path) -> kincal::db::Location {
+    if !on_postgres() {
+        return kincal::db::Location::File(dir.join("kincal.db"));
+    }
+    let server = std::env::var("KINCAL_TEST_PG")
+        .expect("KINCAL_TEST_BACKEND=postgres needs KINCAL_TEST_PG, a server URL (scripts/pg.sh)");
+    let server = server.trim_end_matches('/');
+    let name = format!("kt_{}", uuid::Uuid::now_v7().simple());
+    let admin = sqlx::PgPool::connect(&format!("{server}/postgres"))
+        .await
+        .expect("the test PostgreSQL server answers");
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+        .execute(&admin)
+        .await
+        .expect("CREATE DATABASE");
+    admin.close().await;
+    format!("{server}/{name}").parse().expect("a postgres URL")
 }
 
 impl TestApp {

@@ -114,7 +114,16 @@ async fn the_static_directory_never_serves_dotfiles_or_database_files() {
 
 #[tokio::test]
 async fn the_servers_own_database_is_not_served_when_the_static_dir_holds_it() {
-    let app = spawn_app_with(|a| a.static_dir = a.db.parent().unwrap().to_owned()).await;
+    if crate::helpers::on_postgres() {
+        return; // no database file to serve
+    }
+    let app = spawn_app_with(|a| {
+        let kincal::db::Location::File(db) = &a.db else {
+            unreachable!("SQLite")
+        };
+        a.static_dir = db.parent().unwrap().to_owned();
+    })
+    .await;
     app.dataset(&csv_3d(30)).await;
     for path in ["/kincal.db", "/kincal.db-wal", "/kincal.db-shm"] {
         assert_eq!(app.get(path).await.status(), 404, "GET {path}");

@@ -1,12 +1,14 @@
 //! The queue's SQL on its own: claims, fencing on (id, claims), lease recovery and crash
 //! charging, graceful hand-backs, retention, quotas and the mapping of storage faults.
 
-use kincal::db::{self, jobs::Outcome};
+use crate::helpers::fresh_db;
+use kincal::db::{self, Db, jobs::Outcome};
+use kincal::with_pool;
 use std::time::Duration;
 
-async fn pool_with_jobs(n: usize) -> (tempfile::TempDir, sqlx::SqlitePool, Vec<i64>) {
+async fn pool_with_jobs(n: usize) -> (tempfile::TempDir, Db, Vec<i64>) {
     let dir = tempfile::tempdir().unwrap();
-    let pool = db::connect(&dir.path().join("q.db")).await.unwrap();
+    let pool = db::connect(&fresh_db(dir.path()).await).await.unwrap();
     let ds = db::datasets::insert(
         &pool,
         db::datasets::NewDataset {
@@ -40,35 +42,35 @@ async fn pool_with_jobs(n: usize) -> (tempfile::TempDir, sqlx::SqlitePool, Vec<i
     (dir, pool, ids)
 }
 
-async fn pool_with_job() -> (tempfile::TempDir, sqlx::SqlitePool, i64) {
+async fn pool_with_job() -> (tempfile::TempDir, Db, i64) {
     let (d, p, ids) = pool_with_jobs(1).await;
     (d, p, ids[0])
 }
 
 /// Claims the oldest queued job for `owner` (running nothing else), its lease ending
 /// `lease_ms` from now.
-async fn claim(pool: &sqlx::SqlitePool, owner: &str, lease_ms: i64) -> Option<db::jobs::Claimed> {
+async fn claim(pool: &Db, owner: &str, lease_ms: i64) -> Option<db::jobs::Claimed> {
     db::jobs::claim(pool, owner, db::now_ms() + lease_ms, true)
         .await
         .unwrap()
 }
 
-async fn recover(pool: &sqlx::SqlitePool) -> db::jobs::Recovered {
+async fn recover(pool: &Db) -> db::jobs::Recovered {
     db::jobs::recover(pool, db::now_ms(), 3, &[]).await.unwrap()
 }
 
-async fn status(pool: &sqlx::SqlitePool, id: i64) -> (String, i64) {
+async fn status(pool: &Db, id: i64) -> (String, i64) {
     let j = db::jobs::get(pool, id).await.unwrap().unwrap();
     (j.status.to_string(), j.attempt)
 }
 
 /// (crashes, solo) of a job.
-async fn charged(pool: &sqlx::SqlitePool, id: i64) -> (i64, bool) {
-    sqlx::query_as("SELECT crashes, solo FROM jobs WHERE id = ?")
+async fn charged(pool: &Db, id: i64) -> (i64, bool) {
+    with_pool!(pool, p => sqlx::query_as("SELECT crashes, solo FROM jobs WHERE id = $1")
         .bind(id)
-        .fetch_one(pool)
+        .fetch_one(p)
         .await
-        .unwrap()
+        .unwrap())
 }
 
 #[tokio::test]
@@ -271,11 +273,12 @@ async fn retention_deletes_only_finished_jobs_past_their_age_with_their_results(
             .unwrap();
     }
     // The first finished two days ago; the second just now; the third is still queued.
-    sqlx::query("UPDATE jobs SET finished_at = '2000-01-01T00:00:00.000Z', created_at = '2000-01-01T00:00:00.000Z' WHERE id = ?")
+    with_pool!(&pool, p => sqlx::query("UPDATE jobs SET finished_at = '2000-01-01T00:00:00.000Z', created_at = '2000-01-01T00:00:00.000Z' WHERE id = $1")
         .bind(ids[0])
-        .execute(&pool)
+        .execute(p)
         .await
-        .unwrap();
+        .map(|_| ())
+        .unwrap());
     let day = Duration::from_secs(86_400);
     assert_eq!(
         db::storage::delete_finished_before(&pool, day)
@@ -289,11 +292,12 @@ async fn retention_deletes_only_finished_jobs_past_their_age_with_their_results(
     assert_eq!(status(&pool, ids[2]).await.0, "queued");
     // A queued job, however old, is never swept.
     tokio::time::sleep(Duration::from_millis(20)).await;
-    sqlx::query("UPDATE jobs SET created_at = '2000-01-01T00:00:00.000Z' WHERE id = ?")
+    with_pool!(&pool, p => sqlx::query("UPDATE jobs SET created_at = '2000-01-01T00:00:00.000Z' WHERE id = $1")
         .bind(ids[2])
-        .execute(&pool)
+        .execute(p)
         .await
-        .unwrap();
+        .map(|_| ())
+        .unwrap());
     assert_eq!(
         db::storage::delete_finished_before(&pool, Duration::from_millis(1))
             .await
@@ -355,6 +359,10 @@ async fn storage_faults_map_to_507_and_503() {
     use axum::response::IntoResponse;
     use kincal::http::error::ApiError;
     let (d, pool, _) = pool_with_jobs(0).await;
+    let pool = match pool {
+        Db::Sqlite(p) => p,
+        Db::Postgres(p) => return postgres_faults_map_to_503(p).await,
+    };
     let mut conn = pool.acquire().await.unwrap();
     let pages: i64 = sqlx::query_scalar("PRAGMA page_count")
         .fetch_one(&mut *conn)
@@ -389,6 +397,34 @@ async fn storage_faults_map_to_507_and_503() {
     assert_eq!(resp.status(), 503);
     assert_eq!(resp.headers()["retry-after"], "5");
 
+    let other = sqlx::query("SELECT * FROM no_such_table")
+        .execute(&pool)
+        .await
+        .unwrap_err();
+    assert_eq!(db::fault(&other), db::Fault::Other);
+    assert_eq!(ApiError::Db(other).into_response().status(), 500);
+}
+
+/// PostgreSQL's side of the mapping: a write refused by a read-only transaction (a standby, a
+/// server put in read-only mode: SQLSTATE 25006) is a 503 with Retry-After; other errors stay
+/// 500. (A full disk, 53100, cannot be made here; `db::tests` checks its code maps to 507.)
+async fn postgres_faults_map_to_503(pool: sqlx::PgPool) {
+    use axum::response::IntoResponse;
+    use kincal::http::error::ApiError;
+    let mut conn = pool.acquire().await.unwrap();
+    sqlx::query("SET default_transaction_read_only = on")
+        .execute(&mut *conn)
+        .await
+        .unwrap();
+    let refused = sqlx::query("INSERT INTO robots (name, spec) VALUES ('r', '{}')")
+        .execute(&mut *conn)
+        .await
+        .unwrap_err();
+    assert_eq!(db::fault(&refused), db::Fault::Unavailable, "{refused}");
+    let resp = ApiError::Db(refused).into_response();
+    assert_eq!(resp.status(), 503);
+    assert_eq!(resp.headers()["retry-after"], "5");
+    drop(conn);
     let other = sqlx::query("SELECT * FROM no_such_table")
         .execute(&pool)
         .await
