@@ -8,7 +8,7 @@ COPY Cargo.toml Cargo.lock build.rs ./
 COPY src src
 # Embedded into the binary at compile time (sqlx::migrate!): the app migrates at start-up.
 COPY migrations migrations
-# Cargo.toml declares the benches ([[bench]]): cargo refuses a manifest whose targets are missing.
+# Cargo.toml declares the benches ([[bench]]): copied so that every target it names exists.
 COPY benches benches
 COPY examples examples
 RUN cargo build --release --locked --bin kincal

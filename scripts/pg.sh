@@ -27,7 +27,7 @@ PG_BIN=""
 _pg_find_bin() {
   local d best="" bestv=-1 v
   for d in /usr/lib/postgresql/*/bin; do
-    [ -x "$d/initdb" ] && [ -x "$d/pg_ctl" ] || continue
+    if [ ! -x "$d/initdb" ] || [ ! -x "$d/pg_ctl" ]; then continue; fi
     v="${d#/usr/lib/postgresql/}"
     v="${v%/bin}"
     [[ "$v" =~ ^[0-9]+$ ]] || continue
