@@ -101,7 +101,9 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
         server.0.wait().unwrap().success(),
         "SIGTERM stops the server cleanly"
     );
-    let db = kincal::db::connect(&kincal::db::Location::File(db.clone())).await.unwrap();
+    let db = kincal::db::connect(&kincal::db::Location::File(db.clone()))
+        .await
+        .unwrap();
     let pool = db.sqlite().unwrap().clone();
     assert_eq!(kincal::db::integrity_check(&pool).await.unwrap(), "ok");
     let (n, attempts): (i64, i64) =

@@ -5,7 +5,7 @@
 mod server;
 
 use serde_json::{Value, json};
-use server::{csv_3d, finished, get, start_server, start_worker, wait_until};
+use server::{csv_3d, finished, get, start_server, start_worker, submit, upload, wait_until};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -44,23 +44,6 @@ impl Drop for Tmpfs {
     }
 }
 
-async fn upload(c: &reqwest::Client, url: &str, csv: &str) -> reqwest::Response {
-    c.post(format!("{url}/api/datasets?name=cell"))
-        .header("content-type", "text/csv")
-        .body(csv.to_owned())
-        .send()
-        .await
-        .unwrap()
-}
-
-async fn submit(c: &reqwest::Client, url: &str, body: Value) -> reqwest::Response {
-    c.post(format!("{url}/api/jobs"))
-        .json(&body)
-        .send()
-        .await
-        .unwrap()
-}
-
 /// A Stage 1 job long enough (seconds) for a fault to land while it runs.
 fn long_job(ds: &str, starts: u32) -> Value {
     json!({ "dataset_id": ds, "robot": "HP20D", "model": "dh-", "stage": "assess",
@@ -79,7 +62,7 @@ async fn start_long_job(c: &reqwest::Client, url: &str, starts: u32) -> (String,
         .as_str()
         .unwrap()
         .to_owned();
-    let r = submit(c, url, long_job(&ds, starts)).await;
+    let r = submit(c, url, &long_job(&ds, starts)).await;
     assert_eq!(r.status(), 202);
     let id = r.json::<Value>().await.unwrap()["id"]
         .as_str()
@@ -93,7 +76,9 @@ async fn start_long_job(c: &reqwest::Client, url: &str, starts: u32) -> (String,
 
 /// (claims, crashes) of a job, read from the file.
 async fn counts(db: &Path, id: &str) -> (i64, i64) {
-    let db = kincal::db::connect(&kincal::db::Location::File(db.to_owned())).await.unwrap();
+    let db = kincal::db::connect(&kincal::db::Location::File(db.to_owned()))
+        .await
+        .unwrap();
     let pool = db.sqlite().unwrap().clone();
     let out = sqlx::query_as("SELECT claims, crashes FROM jobs WHERE uid = ?")
         .bind(id)
@@ -160,7 +145,7 @@ async fn an_api_only_node_and_worker_processes_share_one_database() {
         .as_str()
         .unwrap()
         .to_owned();
-    let r = submit(&c, &url, long_job(&ds, 1000)).await;
+    let r = submit(&c, &url, &long_job(&ds, 1000)).await;
     assert_eq!(r.status(), 202);
     let job = format!("{url}{}", r.headers()["location"].to_str().unwrap());
     tokio::time::sleep(Duration::from_millis(1500)).await;
@@ -197,7 +182,7 @@ async fn an_api_only_node_and_worker_processes_share_one_database() {
     let r = submit(
         &c,
         &url,
-        json!({ "dataset_id": ds, "robot": "HP20D", "model": "dh-" }),
+        &json!({ "dataset_id": ds, "robot": "HP20D", "model": "dh-" }),
     )
     .await;
     assert_eq!(r.status(), 202);
@@ -279,7 +264,7 @@ async fn a_full_disk_refuses_new_data_with_507_and_loses_no_result() {
         body["error"].as_str().unwrap().contains("disk is full"),
         "{body}"
     );
-    let r = submit(&c, &url, long_job(&ds, 10)).await;
+    let r = submit(&c, &url, &long_job(&ds, 10)).await;
     assert_eq!(r.status(), 507, "a job submitted to a full disk");
 
     // The job finishes computing; its result cannot be written and is kept, the write retried.
@@ -312,7 +297,9 @@ async fn a_full_disk_refuses_new_data_with_507_and_loses_no_result() {
     let list = get(&c, &format!("{url}/api/datasets")).await;
     assert_eq!(list.as_array().unwrap().len(), 2, "{list}");
     server.stop();
-    let db = kincal::db::connect(&kincal::db::Location::File(db.clone())).await.unwrap();
+    let db = kincal::db::connect(&kincal::db::Location::File(db.clone()))
+        .await
+        .unwrap();
     let pool = db.sqlite().unwrap().clone();
     assert_eq!(kincal::db::integrity_check(&pool).await.unwrap(), "ok");
     pool.close().await;
@@ -346,7 +333,7 @@ async fn a_read_only_database_answers_503_and_writes_again_once_writable() {
     let r = submit(
         &c,
         &url,
-        json!({ "dataset_id": ds, "robot": "HP20D", "model": "dh-" }),
+        &json!({ "dataset_id": ds, "robot": "HP20D", "model": "dh-" }),
     )
     .await;
     assert_eq!(r.status(), 503, "a job submitted to a read-only database");
@@ -368,7 +355,7 @@ async fn a_read_only_database_answers_503_and_writes_again_once_writable() {
     let r = submit(
         &c,
         &url,
-        json!({ "dataset_id": ds, "robot": "HP20D", "model": "dh-" }),
+        &json!({ "dataset_id": ds, "robot": "HP20D", "model": "dh-" }),
     )
     .await;
     assert_eq!(r.status(), 202);

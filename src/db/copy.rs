@@ -29,11 +29,10 @@ pub async fn sqlite_to_postgres(from: &Db, to: &Db) -> anyhow::Result<Counts> {
     };
     let mut tx = dst.begin().await?;
     for (table, _) in TABLES {
-        let rows: i64 = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
-            "SELECT COUNT(*) FROM {table}"
-        )))
-        .fetch_one(&mut *tx)
-        .await?;
+        let rows: i64 =
+            sqlx::query_scalar(sqlx::AssertSqlSafe(format!("SELECT COUNT(*) FROM {table}")))
+                .fetch_one(&mut *tx)
+                .await?;
         if rows > 0 {
             bail!(
                 "the PostgreSQL database already holds {rows} rows in {table}: copy only into a new, empty database"

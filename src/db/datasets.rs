@@ -1,5 +1,5 @@
-use crate::dataset::{ParseOptions, Source};
 use super::{Db, with_pool};
+use crate::dataset::{ParseOptions, Source};
 
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct DatasetRow {

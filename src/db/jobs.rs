@@ -556,7 +556,9 @@ mod tests {
     #[tokio::test]
     async fn every_job_write_moves_the_write_counter() {
         let dir = tempfile::tempdir().unwrap();
-        let pool = db::connect(&db::Location::File(dir.path().join("t.db"))).await.unwrap();
+        let pool = db::connect(&db::Location::File(dir.path().join("t.db")))
+            .await
+            .unwrap();
         let csv = b"q1,q2,q3,q4,q5,q6,r\n";
         let ds = datasets::NewDataset {
             name: "d",

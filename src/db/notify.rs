@@ -18,7 +18,10 @@ const RETRY: Duration = Duration::from_secs(1);
 /// On PostgreSQL, starts the listener: `wake` is called when a job became queued (and after any
 /// gap in listening, when one may have been missed), and every job change counts as a job write
 /// of this process (`jobs::writes`), which retires cached views. `None` on SQLite.
-pub fn listen(db: &Db, wake: impl Fn() + Send + Sync + 'static) -> Option<tokio::task::JoinHandle<()>> {
+pub fn listen(
+    db: &Db,
+    wake: impl Fn() + Send + Sync + 'static,
+) -> Option<tokio::task::JoinHandle<()>> {
     let Db::Postgres(pool) = db else { return None };
     let pool = pool.clone();
     Some(tokio::spawn(async move {
@@ -47,7 +50,9 @@ pub fn listen(db: &Db, wake: impl Fn() + Send + Sync + 'static) -> Option<tokio:
                         }
                     }
                 }
-                Err(e) => tracing::warn!(error = %e, "cannot connect to listen for job changes; retrying"),
+                Err(e) => {
+                    tracing::warn!(error = %e, "cannot connect to listen for job changes; retrying")
+                }
             }
             missed(&wake);
             tokio::time::sleep(RETRY).await;

@@ -1,8 +1,8 @@
 //! Accounts: a name, a role and the hash of its current token.
 
 use super::jobs::first;
-use crate::accounts::Role;
 use super::{Db, with_pool};
+use crate::accounts::Role;
 
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct UserRow {
@@ -112,11 +112,7 @@ pub enum Revoked {
 
 /// Revokes an active account: its token stops working at once. The last active admin is kept
 /// unless `allow_last_admin` (the CLI, which can always add another).
-pub async fn revoke(
-    db: &Db,
-    name: &str,
-    allow_last_admin: bool,
-) -> sqlx::Result<Revoked> {
+pub async fn revoke(db: &Db, name: &str, allow_last_admin: bool) -> sqlx::Result<Revoked> {
     // The old hash is replaced by random bytes no token hashes to (and the column stays unique).
     let filler: [u8; 32] = rand::random();
     let sql = db.sql(

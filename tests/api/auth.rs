@@ -823,6 +823,9 @@ async fn the_audit_log_records_allowed_and_refused_writes_and_cannot_be_changed(
             .execute(p)
             .await
             .map(|_| ()));
-        assert!(refused.unwrap_err().to_string().contains("append-only"), "{sql}");
+        assert!(
+            refused.unwrap_err().to_string().contains("append-only"),
+            "{sql}"
+        );
     }
 }

@@ -385,7 +385,7 @@ async fn storage_faults_map_to_507_and_503() {
     drop(conn);
 
     let ro = sqlx::sqlite::SqliteConnectOptions::new()
-        .filename(d.path().join("q.db"))
+        .filename(d.path().join("kincal.db"))
         .read_only(true);
     let ro = sqlx::SqlitePool::connect_with(ro).await.unwrap();
     let refused = sqlx::query("INSERT INTO robots (name, spec) VALUES ('r', '{}')")

@@ -137,6 +137,48 @@ pub async fn wait_until(c: &reqwest::Client, url: &str, done: impl Fn(&Value) ->
     panic!("{url} never reached the expected state");
 }
 
+pub async fn upload(c: &reqwest::Client, url: &str, csv: &str) -> reqwest::Response {
+    c.post(format!("{url}/api/datasets?name=cell"))
+        .header("content-type", "text/csv")
+        .body(csv.to_owned())
+        .send()
+        .await
+        .unwrap()
+}
+
+pub async fn submit(c: &reqwest::Client, url: &str, body: &Value) -> reqwest::Response {
+    c.post(format!("{url}/api/jobs"))
+        .json(body)
+        .send()
+        .await
+        .unwrap()
+}
+
+/// A new, empty PostgreSQL database on the test server `KINCAL_TEST_PG` names (scripts/test
+/// starts one), as a URL; `None` when there is none, unless `KINCAL_REQUIRE_PG=1`, which makes
+/// that a failure rather than a skip.
+pub async fn pg_database() -> Option<String> {
+    let Ok(server) = std::env::var("KINCAL_TEST_PG") else {
+        assert!(
+            std::env::var("KINCAL_REQUIRE_PG").as_deref() != Ok("1"),
+            "KINCAL_REQUIRE_PG=1 but no KINCAL_TEST_PG: start one with scripts/pg.sh"
+        );
+        eprintln!("skipped: no PostgreSQL server (set KINCAL_TEST_PG, or run scripts/test)");
+        return None;
+    };
+    let server = server.trim_end_matches('/').to_owned();
+    let name = format!("kt_{}", uuid::Uuid::now_v7().simple());
+    let admin = sqlx::PgPool::connect(&format!("{server}/postgres"))
+        .await
+        .expect("the test PostgreSQL server answers");
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+        .execute(&admin)
+        .await
+        .expect("CREATE DATABASE");
+    admin.close().await;
+    Some(format!("{server}/{name}"))
+}
+
 pub fn finished(j: &Value) -> bool {
     !matches!(j["status"].as_str(), Some("queued" | "running"))
 }

@@ -1,0 +1,403 @@
+//! Scale-out on PostgreSQL (issue 14), against the release binary: two API nodes and two worker
+//! processes on one database with a worker killed mid-run, a poll on one node after a write on
+//! another, and `kincal db copy` from a SQLite file. They need a PostgreSQL server
+//! (`KINCAL_TEST_PG`; scripts/test starts one, and with `KINCAL_REQUIRE_PG=1` its absence fails).
+
+mod server;
+
+use serde_json::{Value, json};
+use server::{
+    csv_3d, finished, get, pg_database, start_server, start_worker, submit, upload, wait_until,
+};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// Job `i` of a run: Stage 2 over three datasets, two models, with and without the tool, by
+/// trust region and LM (24 kinds, so results repeat and each run is checked against another).
+fn request(i: usize, datasets: &[String]) -> Value {
+    let model = ["dh-", "dh--"][(i / 3) % 2];
+    let solver = ["tr", "lm"][(i / 12) % 2];
+    json!({
+        "dataset_id": datasets[i % datasets.len()],
+        "robot": "HP20D",
+        "model": model,
+        "calibrate_tool": (i / 6) % 2 == 0,
+        "solver": solver,
+        "seed": i,
+    })
+}
+
+async fn upload_datasets(c: &reqwest::Client, url: &str) -> Vec<String> {
+    let mut ids = Vec::new();
+    for (rows, seed) in [(30, 11), (40, 12), (50, 13)] {
+        let r = upload(c, url, &csv_3d(rows, seed)).await;
+        assert_eq!(r.status(), 201);
+        ids.push(
+            r.json::<Value>().await.unwrap()["id"]
+                .as_str()
+                .unwrap()
+                .to_owned(),
+        );
+    }
+    ids
+}
+
+/// Submits jobs `0..n`, job `i` through API node `i % urls.len()`, two per node at a time (a
+/// node checks a request on its bounded compute slots, and answers 503 with Retry-After when
+/// they are taken, which is honoured here); returns each job's URL on the node that took it.
+async fn submit_all(
+    c: &reqwest::Client,
+    urls: &[String],
+    datasets: &[String],
+    n: usize,
+) -> Vec<String> {
+    let mut out = Vec::with_capacity(n);
+    for chunk in (0..n).collect::<Vec<_>>().chunks(2 * urls.len()) {
+        let sent = chunk.iter().map(|&i| {
+            let url = &urls[i % urls.len()];
+            let body = request(i, datasets);
+            async move {
+                loop {
+                    let r = submit(c, url, &body).await;
+                    if r.status() == 503 {
+                        let wait = r
+                            .headers()
+                            .get("retry-after")
+                            .and_then(|v| v.to_str().ok()?.parse().ok());
+                        tokio::time::sleep(Duration::from_secs(wait.unwrap_or(1))).await;
+                        continue;
+                    }
+                    let location = r.headers().get("location").cloned();
+                    assert_eq!(r.status(), 202, "job {i}: {}", r.text().await.unwrap());
+                    return format!("{url}{}", location.unwrap().to_str().unwrap());
+                }
+            }
+        });
+        out.extend(futures_join(sent).await);
+    }
+    out
+}
+
+async fn futures_join<F: std::future::Future>(fs: impl Iterator<Item = F>) -> Vec<F::Output> {
+    let handles: Vec<_> = fs.collect();
+    let mut out = Vec::with_capacity(handles.len());
+    // Polled together on this task: the requests overlap on the wire.
+    let mut pinned: Vec<_> = handles.into_iter().map(Box::pin).collect();
+    let mut done: Vec<Option<F::Output>> = (0..pinned.len()).map(|_| None).collect();
+    std::future::poll_fn(|cx| {
+        let mut pending = false;
+        for (k, f) in pinned.iter_mut().enumerate() {
+            if done[k].is_none() {
+                match f.as_mut().poll(cx) {
+                    std::task::Poll::Ready(v) => done[k] = Some(v),
+                    std::task::Poll::Pending => pending = true,
+                }
+            }
+        }
+        if pending {
+            std::task::Poll::Pending
+        } else {
+            std::task::Poll::Ready(())
+        }
+    })
+    .await;
+    out.extend(done.into_iter().map(|v| v.expect("every future finished")));
+    out
+}
+
+/// A result without what differs from run to run by design (its wall-clock time).
+fn comparable(mut v: Value) -> Value {
+    fn strip(v: &mut Value) {
+        match v {
+            Value::Object(m) => {
+                m.remove("elapsed_ms");
+                m.values_mut().for_each(strip);
+            }
+            Value::Array(a) => a.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    strip(&mut v);
+    v
+}
+
+/// How many jobs have succeeded, from one node's listing (paged by its `next-cursor`).
+async fn succeeded(c: &reqwest::Client, url: &str) -> usize {
+    let mut n = 0;
+    let mut cursor: Option<String> = None;
+    loop {
+        let mut page = format!("{url}/api/jobs?status=succeeded&limit=1000");
+        if let Some(k) = &cursor {
+            page += &format!("&cursor={k}");
+        }
+        let r = c.get(&page).send().await.unwrap();
+        cursor = r
+            .headers()
+            .get("next-cursor")
+            .and_then(|v| v.to_str().ok())
+            .map(str::to_owned);
+        let rows: Value = r.json().await.unwrap();
+        n += rows.as_array().map_or(0, |a| a.len());
+        if cursor.is_none() {
+            return n;
+        }
+    }
+}
+
+const JOBS: usize = 300;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn three_hundred_jobs_on_two_api_nodes_and_two_workers_one_killed_succeed_once_as_on_sqlite()
+{
+    let Some(pg) = pg_database().await else {
+        return;
+    };
+    let c = reqwest::Client::new();
+    let db = Path::new(&pg);
+    let node = ["--workers", "0", "--lease-secs", "1"];
+    let (api_a, url_a) = start_server(db, &node, false);
+    let (api_b, url_b) = start_server(db, &node, false);
+    let urls = [url_a.clone(), url_b.clone()];
+    let datasets = upload_datasets(&c, &url_a).await;
+    // All queued first, so that the kill lands with most of the queue still to run.
+    let jobs = submit_all(&c, &urls, &datasets, JOBS).await;
+    let lease = ["--workers", "2", "--lease-secs", "1"];
+    let doomed = start_worker(db, &lease);
+    let survivor = start_worker(db, &lease);
+
+    // Kill one worker mid-run: once a fifth of the jobs are done and most are still to do.
+    let t = Instant::now();
+    let mut done = succeeded(&c, &url_b).await;
+    while done < JOBS / 5 {
+        assert!(
+            t.elapsed() < Duration::from_secs(300),
+            "only {done} jobs done"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        done = succeeded(&c, &url_b).await;
+    }
+    doomed.crash();
+    let killed_at = succeeded(&c, &url_b).await;
+    assert!(
+        killed_at < JOBS * 4 / 5,
+        "the kill came too late: {killed_at} done"
+    );
+
+    let mut views = Vec::new();
+    for (i, job) in jobs.iter().enumerate() {
+        // Polled on the other node than the one that took it.
+        let other = job.replace(&urls[i % 2], &urls[(i + 1) % 2]);
+        views.push(wait_until(&c, &other, finished).await);
+    }
+    let mut rerun = 0;
+    for (i, v) in views.iter().enumerate() {
+        assert_eq!(v["status"], "succeeded", "job {i}: {v}");
+        let attempt = v["attempt"].as_i64().unwrap();
+        assert!(
+            (1..=2).contains(&attempt),
+            "job {i} ran {attempt} times: {v}"
+        );
+        rerun += usize::from(attempt == 2);
+    }
+    // The killed worker ran two jobs at a time: those, and only those, ran again.
+    assert!(
+        (1..=2).contains(&rerun),
+        "{rerun} jobs ran twice; the killed worker held at most 2"
+    );
+    // Exactly once: each job was claimed once per attempt (no claim was lost or doubled), and
+    // its one result was written by the claim that held it.
+    let pool = sqlx::PgPool::connect(&pg).await.unwrap();
+    let (claims, attempts, results): (i64, i64, i64) =
+        sqlx::query_as("SELECT SUM(claims)::bigint, SUM(attempt)::bigint, COUNT(result) FROM jobs")
+            .fetch_one(&pool)
+            .await
+            .unwrap();
+    assert_eq!(
+        (claims, attempts, results),
+        ((JOBS + rerun) as i64, (JOBS + rerun) as i64, JOBS as i64)
+    );
+    pool.close().await;
+    survivor.stop();
+    api_a.stop();
+    api_b.stop();
+    eprintln!("{JOBS} jobs on PostgreSQL: worker killed after {killed_at} done, {rerun} ran again");
+
+    // The same jobs on one SQLite node give the same results, bit for bit.
+    let dir = tempfile::tempdir().unwrap();
+    let (sqlite, url) = start_server(&dir.path().join("kincal.db"), &["--workers", "2"], false);
+    let datasets = upload_datasets(&c, &url).await;
+    let jobs = submit_all(&c, std::slice::from_ref(&url), &datasets, JOBS).await;
+    for (i, job) in jobs.iter().enumerate() {
+        let v = wait_until(&c, job, finished).await;
+        assert_eq!(v["status"], "succeeded", "SQLite job {i}: {v}");
+        assert_eq!(
+            comparable(v["result"].clone()),
+            comparable(views[i]["result"].clone()),
+            "job {i}: PostgreSQL and SQLite results differ"
+        );
+    }
+    sqlite.stop();
+}
+
+/// A write answered by node A (a cancel) shows in a poll of node B at once: B's cached view of
+/// the job is retired by the NOTIFY, not by its 50-ms lifetime.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_poll_on_one_node_sees_a_write_on_another() {
+    let Some(pg) = pg_database().await else {
+        return;
+    };
+    let c = reqwest::Client::new();
+    let db = Path::new(&pg);
+    let (api_a, url_a) = start_server(db, &["--workers", "0"], false);
+    let (api_b, url_b) = start_server(db, &["--workers", "0"], false);
+    let datasets = upload_datasets(&c, &url_a).await;
+    let mut worst = Duration::ZERO;
+    for i in 0..20 {
+        let r = submit(&c, &url_a, &request(i, &datasets)).await;
+        assert_eq!(r.status(), 202);
+        let path = r.headers()["location"].to_str().unwrap().to_owned();
+        // B reads (and caches) the queued job, then A cancels it.
+        assert_eq!(get(&c, &format!("{url_b}{path}")).await["status"], "queued");
+        let r = c
+            .post(format!("{url_a}{path}/cancel"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200);
+        let t = Instant::now();
+        let seen = wait_until(&c, &format!("{url_b}{path}"), finished).await;
+        worst = worst.max(t.elapsed());
+        assert_eq!(seen["status"], "cancelled");
+    }
+    eprintln!("a cancel on node A seen on node B within {worst:?} (worst of 20)");
+    // Generous: a poll loop of 20 ms steps, on a loaded 2-core machine. Without NOTIFY the
+    // bound is the view cache's 50 ms lifetime, which this does not tell apart; the benchmark
+    // (benches/scale.rs) measures the latency itself.
+    assert!(worst < Duration::from_secs(2), "{worst:?}");
+    api_a.stop();
+    api_b.stop();
+}
+
+/// `kincal db copy` moves a SQLite service to PostgreSQL: every dataset, job (with its result),
+/// robot, account and audit entry, with the same public ids, and new rows get new ids.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn db_copy_moves_a_sqlite_service_to_postgresql_unchanged() {
+    let Some(pg) = pg_database().await else {
+        return;
+    };
+    let c = reqwest::Client::new();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("kincal.db");
+    let (sqlite, url) = start_server(&file, &["--workers", "1"], false);
+    let datasets = upload_datasets(&c, &url).await;
+    let jobs = submit_all(&c, std::slice::from_ref(&url), &datasets, 6).await;
+    for job in &jobs {
+        assert_eq!(wait_until(&c, job, finished).await["status"], "succeeded");
+    }
+    // A deleted job: its id is not handed out again after the move.
+    let r = c.delete(&jobs[5]).send().await.unwrap();
+    assert_eq!(r.status(), 204);
+    let robot = json!({ "name": "cell-7", "joints": [
+        {"d": 400, "a": 150, "alpha": -90, "theta": 0},
+        {"d": 0, "a": 610, "alpha": 0, "theta": -90},
+        {"d": 0, "a": 200, "alpha": -90, "theta": 0},
+        {"d": 640, "a": 0, "alpha": 90, "theta": 0},
+        {"d": 0, "a": 0, "alpha": -90, "theta": 0},
+        {"d": 100, "a": 0, "alpha": 0, "theta": 0}]});
+    let r = c
+        .post(format!("{url}/api/robots"))
+        .json(&robot)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201, "{}", r.text().await.unwrap());
+    let lists = ["/api/datasets", "/api/jobs", "/api/robots"];
+    let mut before = Vec::new();
+    for l in lists {
+        before.push(get(&c, &format!("{url}{l}")).await);
+    }
+    let results: Vec<Value> = futures_join(jobs[..5].iter().map(|j| get(&c, j))).await;
+    sqlite.stop();
+    let users = std::process::Command::new(env!("CARGO_BIN_EXE_kincal"))
+        .args(["users", "add", "olga", "--role", "operator", "--db"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(users.status.success());
+    let token = String::from_utf8(users.stdout)
+        .unwrap()
+        .trim()
+        .lines()
+        .last()
+        .unwrap()
+        .to_owned();
+
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_kincal"))
+        .args(["db", "copy", "--from"])
+        .arg(&file)
+        .args(["--to", &pg])
+        .output()
+        .unwrap();
+    let printed = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{printed}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for (table, n) in [("datasets", 3), ("jobs", 5), ("robots", 1), ("users", 1)] {
+        assert!(
+            printed.lines().any(
+                |l| l.split_whitespace().collect::<Vec<_>>() == [table, &n.to_string(), "rows"]
+            ),
+            "{table}: {n} rows in\n{printed}"
+        );
+    }
+    // A second copy into the same database is refused.
+    let again = std::process::Command::new(env!("CARGO_BIN_EXE_kincal"))
+        .args(["db", "copy", "--from"])
+        .arg(&file)
+        .args(["--to", &pg])
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("already holds"));
+
+    let (server, url) = start_server(Path::new(&pg), &["--workers", "1"], false);
+    let authed = |path: &str| c.get(format!("{url}{path}")).bearer_auth(&token);
+    for (l, want) in lists.iter().zip(&before) {
+        let got: Value = authed(l).send().await.unwrap().json().await.unwrap();
+        assert_eq!(&got, want, "{l} after the move");
+    }
+    for (j, want) in jobs.iter().zip(&results) {
+        let path = &j[j.find("/api/").unwrap()..];
+        let got: Value = authed(path).send().await.unwrap().json().await.unwrap();
+        assert_eq!(&got, want, "{path} after the move");
+    }
+    // The audit log came along (the robot's creation), and new jobs get new internal ids.
+    let r = c
+        .post(format!("{url}/api/jobs"))
+        .bearer_auth(&token)
+        .json(&request(0, &datasets))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let pool = sqlx::PgPool::connect(&pg).await.unwrap();
+    let ids: Vec<i64> = sqlx::query_scalar("SELECT id FROM jobs ORDER BY id")
+        .fetch_all(&pool)
+        .await
+        .unwrap();
+    assert_eq!(
+        ids,
+        vec![1, 2, 3, 4, 5, 7],
+        "job 6 was deleted before the move: its id is not reused"
+    );
+    let entries: i64 =
+        sqlx::query_scalar("SELECT COUNT(*) FROM audit WHERE action = 'robot.create'")
+            .fetch_one(&pool)
+            .await
+            .unwrap();
+    assert_eq!(entries, 1);
+    pool.close().await;
+    server.stop();
+}
