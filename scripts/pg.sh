@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # A throwaway PostgreSQL cluster for the tests: its own temporary directory, a free port on
-# 127.0.0.1, the superuser role `kincal` with trust auth, fsync off (the data is thrown away).
+# 127.0.0.1, the superuser role `kincal` with trust auth, fsync off (the data is thrown away;
+# PG_FSYNC=on keeps it on, as benches/scale.rs wants for a fair comparison with SQLite).
 # The Debian cluster service (pg_ctlcluster, systemd) is not used, so nothing on the machine is
 # touched but that directory (and, as root, a system user `kincal-pg`).
 #
@@ -125,7 +126,7 @@ pg_start() {
     # writable by kincal-pg).
     rm -f "$PG_DIR/log"
     if _pg_as "$PG_BIN/pg_ctl" -D "$PG_DIR/data" \
-      -o "-p $port -k $PG_DIR -c listen_addresses=127.0.0.1 -c fsync=off -c max_connections=300" \
+      -o "-p $port -k $PG_DIR -c listen_addresses=127.0.0.1 -c fsync=${PG_FSYNC:-off} -c max_connections=300" \
       -l "$PG_DIR/log" -w -t 60 start >/dev/null 2>&1; then
       break
     fi

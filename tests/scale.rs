@@ -278,6 +278,40 @@ async fn a_poll_on_one_node_sees_a_write_on_another() {
     api_b.stop();
 }
 
+/// An idle worker claims a job submitted on an API node at once: the NOTIFY wakes it, where its
+/// idle poll on PostgreSQL comes only every 10 s.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_idle_worker_is_woken_by_a_submit_on_another_node() {
+    let Some(pg) = pg_database().await else {
+        return;
+    };
+    let c = reqwest::Client::new();
+    let db = Path::new(&pg);
+    let (api, url) = start_server(db, &["--workers", "0"], false);
+    let datasets = upload_datasets(&c, &url).await;
+    let worker = start_worker(db, &["--workers", "1"]);
+    // Past its first look at the (empty) queue: it sleeps now.
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let mut worst = Duration::ZERO;
+    for i in 0..5 {
+        let t = Instant::now();
+        let r = submit(&c, &url, &request(i, &datasets)).await;
+        assert_eq!(r.status(), 202);
+        let job = format!("{url}{}", r.headers()["location"].to_str().unwrap());
+        let done = wait_until(&c, &job, finished).await;
+        assert_eq!(done["status"], "succeeded");
+        worst = worst.max(t.elapsed());
+        tokio::time::sleep(Duration::from_millis(300)).await;
+    }
+    eprintln!("submitted to succeeded, with an idle worker: {worst:?} at worst of 5");
+    assert!(
+        worst < Duration::from_secs(5),
+        "the worker waited for its poll: {worst:?}"
+    );
+    worker.stop();
+    api.stop();
+}
+
 /// `kincal db copy` moves a SQLite service to PostgreSQL: every dataset, job (with its result),
 /// robot, account and audit entry, with the same public ids, and new rows get new ids.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -99,7 +99,7 @@ impl Db {
 }
 
 /// Where the database is: `--db` takes a file path (SQLite) or a `postgres://` URL.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, PartialEq, Eq)]
 pub enum Location {
     File(PathBuf),
     Postgres(String),
@@ -134,6 +134,13 @@ impl std::fmt::Display for Location {
             Location::File(p) => write!(f, "{}", p.display()),
             Location::Postgres(url) => f.write_str(&mask(url)),
         }
+    }
+}
+
+impl std::fmt::Debug for Location {
+    /// As `Display`: the password stays out of debug output too.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Location({self})")
     }
 }
 
@@ -330,6 +337,43 @@ pub fn now_ms() -> i64 {
 mod tests {
     use super::*;
     use sqlx::migrate::Migrator;
+
+    #[test]
+    fn postgres_error_codes_map_to_the_faults_sqlite_codes_do() {
+        assert_eq!(pg_fault("53100"), Fault::Full, "disk full: 507");
+        for transient in [
+            "53200", "53300", "08006", "57P01", "57P03", "40001", "40P01", "55P03", "25006",
+        ] {
+            assert_eq!(pg_fault(transient), Fault::Unavailable, "{transient}");
+        }
+        for bug in ["42P01", "23505", "22P02", "XX000"] {
+            assert_eq!(pg_fault(bug), Fault::Other, "{bug}");
+        }
+    }
+
+    #[test]
+    fn db_takes_a_file_or_a_postgres_url_and_never_prints_a_password() {
+        assert_eq!(
+            "kincal.db".parse::<Location>().unwrap(),
+            Location::File("kincal.db".into())
+        );
+        let url: Location = "postgres://kincal:s3cret@db.plant:5432/kincal"
+            .parse()
+            .unwrap();
+        assert!(matches!(url, Location::Postgres(_)));
+        assert_eq!(
+            url.to_string(),
+            "postgres://kincal:***@db.plant:5432/kincal"
+        );
+        assert!(!format!("{url:?}").contains("s3cret"));
+        let e = "mysql://x@y/z".parse::<Location>().unwrap_err();
+        assert!(e.contains("postgres://"), "{e}");
+        let e = "postgres://u:pw@h:notaport/d"
+            .parse::<Location>()
+            .unwrap_err();
+        assert!(!e.contains("pw"), "{e}");
+        assert!("".parse::<Location>().is_err());
+    }
 
     /// A database made by the migrations before 0006 gets public ids: UUIDv7s whose time is
     /// the row's `created_at`, the stored requests of jobs whose dataset exists name it by its
