@@ -21,7 +21,7 @@ fn request(i: usize, datasets: &[String]) -> Value {
         "dataset_id": datasets[i % datasets.len()],
         "robot": "HP20D",
         "model": model,
-        "calibrate_tool": (i / 6) % 2 == 0,
+        "calibrate_tool": (i / 6).is_multiple_of(2),
         "solver": solver,
         "seed": i,
     })
@@ -73,35 +73,8 @@ async fn submit_all(
                 }
             }
         });
-        out.extend(futures_join(sent).await);
+        out.extend(futures::future::join_all(sent).await);
     }
-    out
-}
-
-async fn futures_join<F: std::future::Future>(fs: impl Iterator<Item = F>) -> Vec<F::Output> {
-    let handles: Vec<_> = fs.collect();
-    let mut out = Vec::with_capacity(handles.len());
-    // Polled together on this task: the requests overlap on the wire.
-    let mut pinned: Vec<_> = handles.into_iter().map(Box::pin).collect();
-    let mut done: Vec<Option<F::Output>> = (0..pinned.len()).map(|_| None).collect();
-    std::future::poll_fn(|cx| {
-        let mut pending = false;
-        for (k, f) in pinned.iter_mut().enumerate() {
-            if done[k].is_none() {
-                match f.as_mut().poll(cx) {
-                    std::task::Poll::Ready(v) => done[k] = Some(v),
-                    std::task::Poll::Pending => pending = true,
-                }
-            }
-        }
-        if pending {
-            std::task::Poll::Pending
-        } else {
-            std::task::Poll::Ready(())
-        }
-    })
-    .await;
-    out.extend(done.into_iter().map(|v| v.expect("every future finished")));
     out
 }
 
@@ -328,9 +301,24 @@ async fn db_copy_moves_a_sqlite_service_to_postgresql_unchanged() {
     for job in &jobs {
         assert_eq!(wait_until(&c, job, finished).await["status"], "succeeded");
     }
-    // A deleted job: its id is not handed out again after the move.
-    let r = c.delete(&jobs[5]).send().await.unwrap();
+    // The newest job (internal id 6) is deleted: that id is not handed out again after the move.
+    let sqlite_pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", file.display()))
+        .await
+        .unwrap();
+    let newest: String = sqlx::query_scalar("SELECT uid FROM jobs WHERE id = 6")
+        .fetch_one(&sqlite_pool)
+        .await
+        .unwrap();
+    sqlite_pool.close().await;
+    let newest = jobs.iter().position(|j| j.ends_with(&newest)).unwrap();
+    let r = c.delete(&jobs[newest]).send().await.unwrap();
     assert_eq!(r.status(), 204);
+    let jobs: Vec<String> = jobs
+        .iter()
+        .enumerate()
+        .filter(|&(k, _)| k != newest)
+        .map(|(_, j)| j.clone())
+        .collect();
     let robot = json!({ "name": "cell-7", "joints": [
         {"d": 400, "a": 150, "alpha": -90, "theta": 0},
         {"d": 0, "a": 610, "alpha": 0, "theta": -90},
@@ -350,7 +338,7 @@ async fn db_copy_moves_a_sqlite_service_to_postgresql_unchanged() {
     for l in lists {
         before.push(get(&c, &format!("{url}{l}")).await);
     }
-    let results: Vec<Value> = futures_join(jobs[..5].iter().map(|j| get(&c, j))).await;
+    let results: Vec<Value> = futures::future::join_all(jobs.iter().map(|j| get(&c, j))).await;
     sqlite.stop();
     let users = std::process::Command::new(env!("CARGO_BIN_EXE_kincal"))
         .args(["users", "add", "olga", "--role", "operator", "--db"])
