@@ -28,6 +28,12 @@ fi
 
 export KINCAL_BIN="${KINCAL_BIN:-target/debug/kincal}"
 node tests/browser/e2e.mjs
+# The same GUI flow on PostgreSQL when a server is at hand (scripts/test starts one): the page
+# must behave the same on both backends.
+if [ -n "${KINCAL_TEST_PG:-}" ] && [ "${KINCAL_MOCK:-}" != "1" ]; then
+  echo "browser-test: the GUI flow again, on PostgreSQL" >&2
+  KINCAL_E2E_PG="$KINCAL_TEST_PG" node tests/browser/e2e.mjs
+fi
 # The "Plan poses" panel and the DH editor's joint limits (a real server, not the mock).
 if [ "${KINCAL_MOCK:-}" != "1" ]; then
   node tests/browser/plan.mjs

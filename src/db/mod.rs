@@ -71,8 +71,8 @@ impl Db {
     }
 
     /// PostgreSQL only: the lock that serialises the writes whose checks read other rows (the
-    /// dataset and queue quotas, a job's dataset against its deletion), held to the end of the
-    /// transaction. Under READ COMMITTED two such inserts could otherwise both see room for one.
+    /// dataset and queue quotas, a job's dataset against its deletion, the last active admin),
+    /// held to the end of the transaction. Under READ COMMITTED two such inserts could otherwise both see room for one.
     /// SQLite has one writer at a time already.
     pub(crate) fn quota_lock(&self) -> Option<&'static str> {
         match self {

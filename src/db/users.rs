@@ -121,13 +121,23 @@ pub async fn revoke(db: &Db, name: &str, allow_last_admin: bool) -> sqlx::Result
            AND ($2 OR role <> 'admin'
                 OR (SELECT COUNT(*) FROM users WHERE role = 'admin' AND revoked_at IS NULL) > 1)",
     );
-    let done = with_pool!(db, p => sqlx::query(sql)
-        .bind(name.trim())
-        .bind(allow_last_admin)
-        .bind(&filler[..])
-        .execute(p)
-        .await
-        .map(|d| d.rows_affected()))?;
+    // Under the quota lock on PostgreSQL: two admins revoking each other at once must not both
+    // see another admin left (SQLite has one writer at a time).
+    let done: u64 = with_pool!(db, p => {
+        let mut tx = p.begin_with(db.begin_write()).await?;
+        if let Some(lock) = db.quota_lock() {
+            sqlx::query(lock).execute(&mut *tx).await?;
+        }
+        let done = sqlx::query(sql)
+            .bind(name.trim())
+            .bind(allow_last_admin)
+            .bind(&filler[..])
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+        tx.commit().await?;
+        done
+    });
     if done == 1 {
         return Ok(Revoked::Yes);
     }

@@ -28,6 +28,19 @@ const STAGE1_PARAMS = ['a1', 'a2', 'a3', 'd4', 'd6', 'theta1', 'theta2', 'theta3
 const TABLE_3_2 = ['a1', 'a2', 'theta2', 'a3', 'theta3', 'd4', 'theta4', 'theta5', 'tool_x', 'tool_y', 'tool_z'];
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'kincal-e2e-'));
+
+// KINCAL_E2E_PG=postgres://USER@HOST:PORT (a server on which USER may CREATE DATABASE) runs every
+// server of this test on a PostgreSQL database of its own instead of a SQLite file.
+const PG = process.env.KINCAL_E2E_PG ? process.env.KINCAL_E2E_PG.replace(/\/+$/, '') : '';
+
+/** The `--db` of a server of this test: a file in `tmp`, or a new PostgreSQL database. */
+function dbFor(file) {
+  if (!PG) return path.join(tmp, file);
+  const name = `e2e_${file.replace(/\W/g, '_')}_${process.pid}_${Date.now()}`;
+  const r = spawnSync('psql', [`${PG}/postgres`, '-qc', `CREATE DATABASE ${name}`], { encoding: 'utf8', timeout: 30_000 });
+  if (r.status !== 0) throw new Error(`CREATE DATABASE ${name}: ${r.stderr}`);
+  return `${PG}/${name}`;
+}
 const results = [];
 let server = null;
 let serverLog = '';
@@ -100,7 +113,7 @@ async function startServer() {
     if (r.status === 0 && /--db\b/.test(r.stdout)) { h = r.stdout; sub = []; }
     else throw new Error(`${BIN} has no serve subcommand (and is not a server binary)`);
   }
-  const args = [...sub, '--addr', `127.0.0.1:${port}`, '--db', path.join(tmp, 'e2e.db')];
+  const args = [...sub, '--addr', `127.0.0.1:${port}`, '--db', dbFor('e2e.db')];
   if (/--static-dir/.test(h)) args.push('--static-dir', path.join(root, 'static'));
   else if (/--static\b/.test(h)) args.push('--static', path.join(root, 'static'));
   log(`starting ${BIN} ${args.join(' ')}`);
@@ -557,7 +570,7 @@ async function main() {
 
   await test('with a server token: the page asks for it, and signed in as the bootstrap admin the upload goes through', async () => {
     const token = 'e2e-token-0123456789abcdef';
-    const { url, proc } = await extraServer(path.join(tmp, 'token.db'), ['--token', token]);
+    const { url, proc } = await extraServer(dbFor('token.db'), ['--token', token]);
     try {
       const p = await signedOutPage(url);
       const msg = await p.textContent('#signin-msg');
@@ -578,7 +591,7 @@ async function main() {
   });
 
   await test('with accounts: a viewer sees its role and cannot upload, run or save; an operator uploads and runs; a 401 brings sign-in back', async () => {
-    const db = path.join(tmp, 'accounts.db');
+    const db = dbFor('accounts.db');
     const add = (name, role) => {
       const r = spawnSync(BIN, ['users', 'add', name, '--role', role, '--db', db], { encoding: 'utf8', timeout: 30_000 });
       if (r.status !== 0) throw new Error(`users add ${name}: ${r.stderr}`);
