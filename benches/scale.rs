@@ -10,35 +10,11 @@
 mod server;
 
 use serde_json::{Value, json};
-use server::{csv_3d, get, pg_database, start_server, start_worker, submit, upload};
+use server::{
+    get, pg_database, stage2_request, start_server, start_worker, submit, upload_datasets,
+};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-
-fn request(i: usize, datasets: &[String]) -> Value {
-    let model = ["dh-", "dh--"][(i / 3) % 2];
-    json!({
-        "dataset_id": datasets[i % datasets.len()],
-        "robot": "HP20D",
-        "model": model,
-        "calibrate_tool": true,
-        "seed": i,
-    })
-}
-
-async fn datasets(c: &reqwest::Client, url: &str) -> Vec<String> {
-    let mut ids = Vec::new();
-    for (rows, seed) in [(30, 11), (40, 12), (50, 13)] {
-        let r = upload(c, url, &csv_3d(rows, seed)).await;
-        assert_eq!(r.status(), 201);
-        ids.push(
-            r.json::<Value>().await.unwrap()["id"]
-                .as_str()
-                .unwrap()
-                .to_owned(),
-        );
-    }
-    ids
-}
 
 /// Submits one job, honouring a 503's Retry-After; its path.
 async fn submit_one(c: &reqwest::Client, url: &str, body: &Value) -> String {
@@ -70,9 +46,9 @@ async fn fresh(backend: &str, dir: &Path, k: usize) -> PathBuf {
 /// `jobs` queued Stage 2 jobs succeeded.
 async fn drain(c: &reqwest::Client, db: &Path, workers: usize, jobs: usize) -> f64 {
     let (api, url) = start_server(db, &["--workers", "0"], false);
-    let ds = datasets(c, &url).await;
+    let ds = upload_datasets(c, &url).await;
     for i in 0..jobs {
-        submit_one(c, &url, &request(i, &ds)).await;
+        submit_one(c, &url, &stage2_request(i, &ds)).await;
     }
     let t = Instant::now();
     let procs: Vec<_> = (0..workers)
@@ -103,10 +79,10 @@ async fn drain(c: &reqwest::Client, db: &Path, workers: usize, jobs: usize) -> f
 async fn cross_node(c: &reqwest::Client, db: &Path, samples: usize) -> Vec<f64> {
     let (a, url_a) = start_server(db, &["--workers", "0"], false);
     let (b, url_b) = start_server(db, &["--workers", "0"], false);
-    let ds = datasets(c, &url_a).await;
+    let ds = upload_datasets(c, &url_a).await;
     let mut out = Vec::with_capacity(samples);
     for i in 0..samples {
-        let path = submit_one(c, &url_a, &request(i, &ds)).await;
+        let path = submit_one(c, &url_a, &stage2_request(i, &ds)).await;
         // B has the queued view in its cache when A writes.
         assert_eq!(get(c, &format!("{url_b}{path}")).await["status"], "queued");
         let r = c

@@ -7,40 +7,11 @@ mod server;
 
 use serde_json::{Value, json};
 use server::{
-    csv_3d, finished, get, pg_database, start_server, start_worker, submit, upload, wait_until,
+    finished, get, pg_database, stage2_request, start_server, start_worker, submit,
+    upload_datasets, wait_until,
 };
 use std::path::Path;
 use std::time::{Duration, Instant};
-
-/// Job `i` of a run: Stage 2 over three datasets, two models, with and without the tool, by
-/// trust region and LM (24 kinds, so results repeat and each run is checked against another).
-fn request(i: usize, datasets: &[String]) -> Value {
-    let model = ["dh-", "dh--"][(i / 3) % 2];
-    let solver = ["tr", "lm"][(i / 12) % 2];
-    json!({
-        "dataset_id": datasets[i % datasets.len()],
-        "robot": "HP20D",
-        "model": model,
-        "calibrate_tool": (i / 6).is_multiple_of(2),
-        "solver": solver,
-        "seed": i,
-    })
-}
-
-async fn upload_datasets(c: &reqwest::Client, url: &str) -> Vec<String> {
-    let mut ids = Vec::new();
-    for (rows, seed) in [(30, 11), (40, 12), (50, 13)] {
-        let r = upload(c, url, &csv_3d(rows, seed)).await;
-        assert_eq!(r.status(), 201);
-        ids.push(
-            r.json::<Value>().await.unwrap()["id"]
-                .as_str()
-                .unwrap()
-                .to_owned(),
-        );
-    }
-    ids
-}
 
 /// Submits jobs `0..n`, job `i` through API node `i % urls.len()`, two per node at a time (a
 /// node checks a request on its bounded compute slots, and answers 503 with Retry-After when
@@ -55,7 +26,7 @@ async fn submit_all(
     for chunk in (0..n).collect::<Vec<_>>().chunks(2 * urls.len()) {
         let sent = chunk.iter().map(|&i| {
             let url = &urls[i % urls.len()];
-            let body = request(i, datasets);
+            let body = stage2_request(i, datasets);
             async move {
                 loop {
                     let r = submit(c, url, &body).await;
@@ -138,10 +109,10 @@ async fn three_hundred_jobs_on_two_api_nodes_and_two_workers_one_killed_succeed_
     let doomed = start_worker(db, &lease);
     let survivor = start_worker(db, &lease);
 
-    // Kill one worker mid-run: once a fifth of the jobs are done and most are still to do.
+    // Kill one worker mid-run: once a tenth of the jobs are done, while it holds a job.
     let t = Instant::now();
     let mut done = succeeded(&c, &url_b).await;
-    while done < JOBS / 5 {
+    while done < JOBS / 10 {
         assert!(
             t.elapsed() < Duration::from_secs(300),
             "only {done} jobs done"
@@ -149,12 +120,40 @@ async fn three_hundred_jobs_on_two_api_nodes_and_two_workers_one_killed_succeed_
         tokio::time::sleep(Duration::from_millis(20)).await;
         done = succeeded(&c, &url_b).await;
     }
+    // Frozen first (SIGSTOP), so that what it holds can be read and cannot change; the kill
+    // comes once it holds a job (it may be between two jobs: then it runs on a moment).
+    // A lease only ends 1 s after its last heartbeat, so nothing is recovered meanwhile.
+    let pool = sqlx::PgPool::connect(&pg).await.unwrap();
+    let pid = doomed.0.id().to_string();
+    let signal = |sig: &str| {
+        let ok = std::process::Command::new("kill")
+            .args([sig, &pid])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "kill {sig} {pid}");
+    };
+    let held: Vec<String> = loop {
+        signal("-STOP");
+        // A statement it sent before it froze (a claim, a result) still lands: let it, well
+        // within the 1-s lease, before reading.
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let held: Vec<String> = sqlx::query_scalar(
+            "SELECT uid FROM jobs WHERE status = 'running' AND lease_owner LIKE $1 || '-%'",
+        )
+        .bind(&pid)
+        .fetch_all(&pool)
+        .await
+        .unwrap();
+        if !held.is_empty() {
+            break held;
+        }
+        signal("-CONT");
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    };
     doomed.crash();
     let killed_at = succeeded(&c, &url_b).await;
-    assert!(
-        killed_at < JOBS * 4 / 5,
-        "the kill came too late: {killed_at} done"
-    );
+    assert!(killed_at < JOBS, "the kill came too late: {killed_at} done");
 
     let mut views = Vec::new();
     for (i, job) in jobs.iter().enumerate() {
@@ -162,24 +161,20 @@ async fn three_hundred_jobs_on_two_api_nodes_and_two_workers_one_killed_succeed_
         let other = job.replace(&urls[i % 2], &urls[(i + 1) % 2]);
         views.push(wait_until(&c, &other, finished).await);
     }
-    let mut rerun = 0;
+    // The jobs the killed worker held (it ran two at a time) ran again, and no other did.
+    assert!((1..=2).contains(&held.len()), "{held:?}");
     for (i, v) in views.iter().enumerate() {
         assert_eq!(v["status"], "succeeded", "job {i}: {v}");
-        let attempt = v["attempt"].as_i64().unwrap();
-        assert!(
-            (1..=2).contains(&attempt),
-            "job {i} ran {attempt} times: {v}"
+        let again = held.iter().any(|h| v["id"] == h.as_str());
+        assert_eq!(
+            v["attempt"].as_i64(),
+            Some(if again { 2 } else { 1 }),
+            "job {i} (held by the killed worker: {again}): {v}"
         );
-        rerun += usize::from(attempt == 2);
     }
-    // The killed worker ran two jobs at a time: those, and only those, ran again.
-    assert!(
-        (1..=2).contains(&rerun),
-        "{rerun} jobs ran twice; the killed worker held at most 2"
-    );
+    let rerun = held.len();
     // Exactly once: each job was claimed once per attempt (no claim was lost or doubled), and
     // its one result was written by the claim that held it.
-    let pool = sqlx::PgPool::connect(&pg).await.unwrap();
     let (claims, attempts, results): (i64, i64, i64) =
         sqlx::query_as("SELECT SUM(claims)::bigint, SUM(attempt)::bigint, COUNT(result) FROM jobs")
             .fetch_one(&pool)
@@ -226,7 +221,7 @@ async fn a_poll_on_one_node_sees_a_write_on_another() {
     let datasets = upload_datasets(&c, &url_a).await;
     let mut worst = Duration::ZERO;
     for i in 0..20 {
-        let r = submit(&c, &url_a, &request(i, &datasets)).await;
+        let r = submit(&c, &url_a, &stage2_request(i, &datasets)).await;
         assert_eq!(r.status(), 202);
         let path = r.headers()["location"].to_str().unwrap().to_owned();
         // B reads (and caches) the queued job, then A cancels it.
@@ -268,7 +263,7 @@ async fn an_idle_worker_is_woken_by_a_submit_on_another_node() {
     let mut worst = Duration::ZERO;
     for i in 0..5 {
         let t = Instant::now();
-        let r = submit(&c, &url, &request(i, &datasets)).await;
+        let r = submit(&c, &url, &stage2_request(i, &datasets)).await;
         assert_eq!(r.status(), 202);
         let job = format!("{url}{}", r.headers()["location"].to_str().unwrap());
         let done = wait_until(&c, &job, finished).await;
@@ -399,7 +394,7 @@ async fn db_copy_moves_a_sqlite_service_to_postgresql_unchanged() {
     let r = c
         .post(format!("{url}/api/jobs"))
         .bearer_auth(&token)
-        .json(&request(0, &datasets))
+        .json(&stage2_request(0, &datasets))
         .send()
         .await
         .unwrap();

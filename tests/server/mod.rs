@@ -2,7 +2,7 @@
 //! faults.rs): start and stop `kincal serve`, a simulated CSV, polling.
 #![allow(dead_code)]
 
-use serde_json::Value;
+use serde_json::{Value, json};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -152,6 +152,36 @@ pub async fn submit(c: &reqwest::Client, url: &str, body: &Value) -> reqwest::Re
         .send()
         .await
         .unwrap()
+}
+
+/// Job `i` of a run: Stage 2 over three datasets, two models, with and without the tool, by
+/// trust region and LM (24 kinds, so results repeat and each run is checked against another).
+pub fn stage2_request(i: usize, datasets: &[String]) -> Value {
+    let model = ["dh-", "dh--"][(i / 3) % 2];
+    let solver = ["tr", "lm"][(i / 12) % 2];
+    json!({
+        "dataset_id": datasets[i % datasets.len()],
+        "robot": "HP20D",
+        "model": model,
+        "calibrate_tool": (i / 6).is_multiple_of(2),
+        "solver": solver,
+        "seed": i,
+    })
+}
+
+pub async fn upload_datasets(c: &reqwest::Client, url: &str) -> Vec<String> {
+    let mut ids = Vec::new();
+    for (rows, seed) in [(30, 11), (40, 12), (50, 13)] {
+        let r = upload(c, url, &csv_3d(rows, seed)).await;
+        assert_eq!(r.status(), 201);
+        ids.push(
+            r.json::<Value>().await.unwrap()["id"]
+                .as_str()
+                .unwrap()
+                .to_owned(),
+        );
+    }
+    ids
 }
 
 /// A new, empty PostgreSQL database on the test server `KINCAL_TEST_PG` names (scripts/test
