@@ -7,7 +7,7 @@ mod server;
 
 use serde_json::{Value, json};
 use server::{
-    finished, get, pg_database, stage2_request, start_server, start_worker, submit,
+    csv_3d, finished, get, pg_database, stage2_request, start_server, start_worker, submit, upload,
     upload_datasets, wait_until,
 };
 use std::path::Path;
@@ -275,6 +275,48 @@ async fn an_idle_worker_is_woken_by_a_submit_on_another_node() {
     assert!(
         worst < Duration::from_secs(5),
         "the worker waited for its poll: {worst:?}"
+    );
+    worker.stop();
+    api.stop();
+}
+
+/// A cancel sent to an API node stops a job running in a worker process at once: the NOTIFY
+/// reaches the worker, where on SQLite it waits for the job's next heartbeat (a third of the
+/// lease: 10 s with the default 30-s lease used here).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancel_through_an_api_node_stops_a_job_in_a_worker_at_once() {
+    let Some(pg) = pg_database().await else {
+        return;
+    };
+    let c = reqwest::Client::new();
+    let db = Path::new(&pg);
+    let (api, url) = start_server(db, &["--workers", "0"], false);
+    let r = upload(&c, &url, &csv_3d(60, 3)).await;
+    let ds = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_owned();
+    let worker = start_worker(db, &["--workers", "1"]);
+    let long = json!({ "dataset_id": ds, "robot": "HP20D", "model": "dh-", "stage": "assess",
+                       "starts": 1000, "seed": 1 });
+    let r = submit(&c, &url, &long).await;
+    assert_eq!(r.status(), 202);
+    let job = format!("{url}{}", r.headers()["location"].to_str().unwrap());
+    let running = wait_until(&c, &job, |j| {
+        finished(j) || (j["status"] == "running" && j["progress"].as_f64() > Some(0.0))
+    })
+    .await;
+    assert_eq!(running["status"], "running", "{running}");
+    let t = Instant::now();
+    let r = c.post(format!("{job}/cancel")).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    let done = wait_until(&c, &job, finished).await;
+    let took = t.elapsed();
+    assert_eq!(done["status"], "cancelled", "{done}");
+    eprintln!("cancelled through the API node, stopped in the worker process after {took:?}");
+    assert!(
+        took < Duration::from_secs(5),
+        "the cancel waited for a heartbeat: {took:?}"
     );
     worker.stop();
     api.stop();

@@ -128,14 +128,20 @@ CREATE TRIGGER audit_no_truncate BEFORE TRUNCATE ON audit
     FOR EACH STATEMENT EXECUTE FUNCTION audit_append_only();
 
 -- Wake-ups across nodes (LISTEN in `db::notify`): every committed change of a job is announced
--- on `kincal_jobs`, so each API node drops its cached job views, and a job that becomes queued
+-- on `kincal_jobs`, so each API node drops its cached job views; a job that becomes queued
 -- (submitted, handed back, recovered) is announced on `kincal_queue`, so idle workers claim it at
--- once. Notifications are sent at commit and identical ones in a transaction are sent once.
+-- once; and a cancel asked of a running job is announced on `kincal_cancel` with its id, so the
+-- worker running it stops at once rather than at its next heartbeat. Notifications are sent at
+-- commit and identical ones in a transaction are sent once.
 CREATE FUNCTION jobs_notify() RETURNS trigger LANGUAGE plpgsql AS $$
 BEGIN
     PERFORM pg_notify('kincal_jobs', '');
     IF TG_OP <> 'DELETE' AND NEW.status = 'queued' THEN
         PERFORM pg_notify('kincal_queue', '');
+    END IF;
+    IF TG_OP = 'UPDATE' AND NEW.status = 'running' AND NEW.cancel_requested
+       AND NOT OLD.cancel_requested THEN
+        PERFORM pg_notify('kincal_cancel', NEW.id::text);
     END IF;
     RETURN NULL;
 END

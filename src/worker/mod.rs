@@ -100,8 +100,14 @@ impl Worker {
         init_compute_pool();
         // Every node listens, API-only ones too: their cached job views must see other nodes'
         // writes.
-        let wake = ctx.queue.clone();
-        let listener = db::notify::listen(&ctx.pool, move || wake.notify.notify_one());
+        let (wake, cancel) = (ctx.queue.clone(), ctx.queue.clone());
+        let listener = db::notify::listen(
+            &ctx.pool,
+            db::notify::Handlers {
+                wake: Box::new(move || wake.notify.notify_one()),
+                cancel: Box::new(move |id| cancel.cancel_local(id)),
+            },
+        );
         // A failure here (a read-only or full database) is not fatal: the sweep tries again.
         sweep_expired(&ctx).await;
         let workers = cfg.worker_count();
