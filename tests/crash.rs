@@ -1,22 +1,56 @@
 //! SIGKILL the server while a Stage 1 job runs, start it again on the same database: the job
 //! finishes exactly once, earlier datasets and results are intact, and the file is sound. The
 //! killed run's lease must expire first (startup recovers only expired leases), so it is short.
+//! Run on a SQLite file and on PostgreSQL (`KINCAL_TEST_PG`, see tests/scale.rs).
 
 mod server;
 
 use serde_json::{Value, json};
-use server::{csv_3d, finished, get, start_server, wait_until};
+use server::{csv_3d, finished, get, pg_database, start_server, wait_until};
+use std::path::Path;
 use std::process::Command;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("kincal.db");
+    killed_mid_run(&db).await;
+    let db = kincal::db::connect(&kincal::db::Location::File(db.clone()))
+        .await
+        .unwrap();
+    let pool = db.sqlite().unwrap().clone();
+    assert_eq!(kincal::db::integrity_check(&pool).await.unwrap(), "ok");
+    let (n, attempts): (i64, i64) =
+        sqlx::query_as("SELECT COUNT(*), SUM(attempt) FROM jobs WHERE result IS NOT NULL")
+            .fetch_one(&pool)
+            .await
+            .unwrap();
+    assert_eq!((n, attempts), (2, 3));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart_on_postgresql() {
+    let Some(pg) = pg_database().await else {
+        return;
+    };
+    killed_mid_run(Path::new(&pg)).await;
+    let pool = sqlx::PgPool::connect(&pg).await.unwrap();
+    let (n, attempts): (i64, i64) =
+        sqlx::query_as("SELECT COUNT(*), SUM(attempt)::bigint FROM jobs WHERE result IS NOT NULL")
+            .fetch_one(&pool)
+            .await
+            .unwrap();
+    assert_eq!((n, attempts), (2, 3));
+}
+
+/// The server killed while a Stage 1 job runs on `db`, and started again: everything checked
+/// through the API, and the server stopped gracefully at the end.
+async fn killed_mid_run(db: &Path) {
     let c = reqwest::Client::new();
     // Enough points and starts that Stage 1 runs for seconds, so the kill lands mid-run.
     let csv = csv_3d(60, 3);
 
-    let (mut server, url) = start_server(&db, &["--lease-secs", "2"], false);
+    let (mut server, url) = start_server(db, &["--lease-secs", "2"], false);
     let ds: Value = c
         .post(format!("{url}/api/datasets?name=cell"))
         .header("content-type", "text/csv")
@@ -65,7 +99,7 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     server.0.kill().unwrap(); // SIGKILL
     server.0.wait().unwrap();
 
-    let (mut server, url) = start_server(&db, &["--lease-secs", "1"], false);
+    let (mut server, url) = start_server(db, &["--lease-secs", "1"], false);
     let job_url = format!("{url}/api/jobs/{long}");
     let done = wait_until(&c, &job_url, finished).await;
     assert_eq!(done["status"], "succeeded", "{done}");
@@ -94,22 +128,11 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
         .unwrap();
     assert_eq!(bytes, csv, "dataset intact");
 
-    // Graceful stop (SIGTERM), then check the file.
+    // Graceful stop (SIGTERM); the caller checks the database.
     let pid = server.0.id().to_string();
     Command::new("kill").args(["-TERM", &pid]).status().unwrap();
     assert!(
         server.0.wait().unwrap().success(),
         "SIGTERM stops the server cleanly"
     );
-    let db = kincal::db::connect(&kincal::db::Location::File(db.clone()))
-        .await
-        .unwrap();
-    let pool = db.sqlite().unwrap().clone();
-    assert_eq!(kincal::db::integrity_check(&pool).await.unwrap(), "ok");
-    let (n, attempts): (i64, i64) =
-        sqlx::query_as("SELECT COUNT(*), SUM(attempt) FROM jobs WHERE result IS NOT NULL")
-            .fetch_one(&pool)
-            .await
-            .unwrap();
-    assert_eq!((n, attempts), (2, 3));
 }
