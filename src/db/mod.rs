@@ -252,8 +252,8 @@ pub async fn connect(at: &Location) -> anyhow::Result<Db> {
     }
 }
 
-/// Connections one process keeps to PostgreSQL at most (an API node's requests and its worker's
-/// writes share them; LISTEN takes one more).
+/// Connections one process keeps to PostgreSQL at most: an API node's requests and its worker's
+/// writes share them, and the LISTEN of `db::notify` holds one of them.
 const PG_CONNECTIONS: u32 = 16;
 
 async fn connect_postgres(url: &str) -> anyhow::Result<PgPool> {
