@@ -9,25 +9,13 @@
 #[path = "../tests/server/mod.rs"]
 mod server;
 
-use serde_json::{Value, json};
+use serde_json::json;
 use server::{
-    get, pg_database, stage2_request, start_server, start_worker, submit, upload_datasets,
+    cancel_seen_across, get, pg_database, stage2_request, start_server, start_worker,
+    submit_accepted, upload_datasets,
 };
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-
-/// Submits one job, honouring a 503's Retry-After; its path.
-async fn submit_one(c: &reqwest::Client, url: &str, body: &Value) -> String {
-    loop {
-        let r = submit(c, url, body).await;
-        if r.status() == 503 {
-            tokio::time::sleep(Duration::from_millis(200)).await;
-            continue;
-        }
-        assert_eq!(r.status(), 202);
-        return r.headers()["location"].to_str().unwrap().to_owned();
-    }
-}
 
 async fn count(c: &reqwest::Client, url: &str, status: &str) -> usize {
     let v = get(c, &format!("{url}/api/jobs?status={status}&limit=1000")).await;
@@ -48,7 +36,7 @@ async fn drain(c: &reqwest::Client, db: &Path, workers: usize, jobs: usize) -> f
     let (api, url) = start_server(db, &["--workers", "0"], false);
     let ds = upload_datasets(c, &url).await;
     for i in 0..jobs {
-        submit_one(c, &url, &stage2_request(i, &ds)).await;
+        submit_accepted(c, &url, &stage2_request(i, &ds)).await;
     }
     let t = Instant::now();
     let procs: Vec<_> = (0..workers)
@@ -82,20 +70,10 @@ async fn cross_node(c: &reqwest::Client, db: &Path, samples: usize) -> Vec<f64> 
     let ds = upload_datasets(c, &url_a).await;
     let mut out = Vec::with_capacity(samples);
     for i in 0..samples {
-        let path = submit_one(c, &url_a, &stage2_request(i, &ds)).await;
-        // B has the queued view in its cache when A writes.
-        assert_eq!(get(c, &format!("{url_b}{path}")).await["status"], "queued");
-        let r = c
-            .post(format!("{url_a}{path}/cancel"))
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(r.status(), 200);
-        let t = Instant::now();
-        while get(c, &format!("{url_b}{path}")).await["status"] != "cancelled" {
-            assert!(t.elapsed() < Duration::from_secs(30));
-        }
-        out.push(t.elapsed().as_secs_f64() * 1e3);
+        let path = submit_accepted(c, &url_a, &stage2_request(i, &ds)).await;
+        let (took, seen) = cancel_seen_across(c, &url_a, &url_b, &path).await;
+        assert_eq!(seen["status"], "cancelled");
+        out.push(took.as_secs_f64() * 1e3);
     }
     a.stop();
     b.stop();

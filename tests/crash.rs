@@ -14,18 +14,9 @@ use std::process::Command;
 async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("kincal.db");
-    killed_mid_run(&db).await;
-    let db = kincal::db::connect(&kincal::db::Location::File(db.clone()))
-        .await
-        .unwrap();
-    let pool = db.sqlite().unwrap().clone();
-    assert_eq!(kincal::db::integrity_check(&pool).await.unwrap(), "ok");
-    let (n, attempts): (i64, i64) =
-        sqlx::query_as("SELECT COUNT(*), SUM(attempt) FROM jobs WHERE result IS NOT NULL")
-            .fetch_one(&pool)
-            .await
-            .unwrap();
-    assert_eq!((n, attempts), (2, 3));
+    let db = killed_mid_run(&db).await;
+    let pool = db.sqlite().unwrap();
+    assert_eq!(kincal::db::integrity_check(pool).await.unwrap(), "ok");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -34,18 +25,11 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart_on_postgresq
         return;
     };
     killed_mid_run(Path::new(&pg)).await;
-    let pool = sqlx::PgPool::connect(&pg).await.unwrap();
-    let (n, attempts): (i64, i64) =
-        sqlx::query_as("SELECT COUNT(*), SUM(attempt)::bigint FROM jobs WHERE result IS NOT NULL")
-            .fetch_one(&pool)
-            .await
-            .unwrap();
-    assert_eq!((n, attempts), (2, 3));
 }
 
 /// The server killed while a Stage 1 job runs on `db`, and started again: everything checked
-/// through the API, and the server stopped gracefully at the end.
-async fn killed_mid_run(db: &Path) {
+/// through the API and in the database after a graceful stop; the database, opened.
+async fn killed_mid_run(db: &Path) -> kincal::db::Db {
     let c = reqwest::Client::new();
     // Enough points and starts that Stage 1 runs for seconds, so the kill lands mid-run.
     let csv = csv_3d(60, 3);
@@ -128,11 +112,21 @@ async fn killed_mid_run(db: &Path) {
         .unwrap();
     assert_eq!(bytes, csv, "dataset intact");
 
-    // Graceful stop (SIGTERM); the caller checks the database.
+    // Graceful stop (SIGTERM), then the database.
     let pid = server.0.id().to_string();
     Command::new("kill").args(["-TERM", &pid]).status().unwrap();
     assert!(
         server.0.wait().unwrap().success(),
         "SIGTERM stops the server cleanly"
     );
+    let at: kincal::db::Location = db.to_str().unwrap().parse().unwrap();
+    let db = kincal::db::connect(&at).await.unwrap();
+    let (n, attempts): (i64, i64) = kincal::with_pool!(&db, p => sqlx::query_as(
+        "SELECT COUNT(*), CAST(SUM(attempt) AS BIGINT) FROM jobs WHERE result IS NOT NULL",
+    )
+    .fetch_one(p)
+    .await
+    .unwrap());
+    assert_eq!((n, attempts), (2, 3));
+    db
 }

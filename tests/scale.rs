@@ -7,8 +7,8 @@ mod server;
 
 use serde_json::{Value, json};
 use server::{
-    csv_3d, finished, get, pg_database, stage2_request, start_server, start_worker, submit, upload,
-    upload_datasets, wait_until,
+    cancel_seen_across, csv_3d, finished, get, pg_database, stage2_request, start_server,
+    start_worker, submit, submit_accepted, upload, upload_datasets, wait_until,
 };
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -27,22 +27,7 @@ async fn submit_all(
         let sent = chunk.iter().map(|&i| {
             let url = &urls[i % urls.len()];
             let body = stage2_request(i, datasets);
-            async move {
-                loop {
-                    let r = submit(c, url, &body).await;
-                    if r.status() == 503 {
-                        let wait = r
-                            .headers()
-                            .get("retry-after")
-                            .and_then(|v| v.to_str().ok()?.parse().ok());
-                        tokio::time::sleep(Duration::from_secs(wait.unwrap_or(1))).await;
-                        continue;
-                    }
-                    let location = r.headers().get("location").cloned();
-                    assert_eq!(r.status(), 202, "job {i}: {}", r.text().await.unwrap());
-                    return format!("{url}{}", location.unwrap().to_str().unwrap());
-                }
-            }
+            async move { format!("{url}{}", submit_accepted(c, url, &body).await) }
         });
         out.extend(futures::future::join_all(sent).await);
     }
@@ -224,21 +209,12 @@ async fn a_poll_on_one_node_sees_a_write_on_another() {
         let r = submit(&c, &url_a, &stage2_request(i, &datasets)).await;
         assert_eq!(r.status(), 202);
         let path = r.headers()["location"].to_str().unwrap().to_owned();
-        // B reads (and caches) the queued job, then A cancels it.
-        assert_eq!(get(&c, &format!("{url_b}{path}")).await["status"], "queued");
-        let r = c
-            .post(format!("{url_a}{path}/cancel"))
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(r.status(), 200);
-        let t = Instant::now();
-        let seen = wait_until(&c, &format!("{url_b}{path}"), finished).await;
-        worst = worst.max(t.elapsed());
+        let (took, seen) = cancel_seen_across(&c, &url_a, &url_b, &path).await;
+        worst = worst.max(took);
         assert_eq!(seen["status"], "cancelled");
     }
     eprintln!("a cancel on node A seen on node B within {worst:?} (worst of 20)");
-    // Generous: a poll loop of 20 ms steps, on a loaded 2-core machine. Without NOTIFY the
+    // Generous, on a loaded 2-core machine. Without NOTIFY the
     // bound is the view cache's 50 ms lifetime, which this does not tell apart; the benchmark
     // (benches/scale.rs) measures the latency itself.
     assert!(worst < Duration::from_secs(2), "{worst:?}");

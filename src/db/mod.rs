@@ -89,10 +89,6 @@ impl Db {
         }
     }
 
-    pub fn is_postgres(&self) -> bool {
-        matches!(self, Db::Postgres(_))
-    }
-
     pub async fn close(&self) {
         with_pool!(self, p => p.close().await)
     }

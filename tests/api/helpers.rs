@@ -61,17 +61,10 @@ pub async fn fresh_db(dir: &std::path::Path) -> kincal::db::Location {
     }
     let server = std::env::var("KINCAL_TEST_PG")
         .expect("KINCAL_TEST_BACKEND=postgres needs KINCAL_TEST_PG, a server URL (scripts/pg.sh)");
-    let server = server.trim_end_matches('/');
-    let name = format!("kt_{}", uuid::Uuid::now_v7().simple());
-    let admin = sqlx::PgPool::connect(&format!("{server}/postgres"))
+    crate::server::create_pg_database(&server)
         .await
-        .expect("the test PostgreSQL server answers");
-    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
-        .execute(&admin)
-        .await
-        .expect("CREATE DATABASE");
-    admin.close().await;
-    format!("{server}/{name}").parse().expect("a postgres URL")
+        .parse()
+        .expect("a postgres URL")
 }
 
 impl TestApp {

@@ -16,3 +16,5 @@ mod protect;
 mod queue;
 mod results;
 mod robots;
+#[path = "../server/mod.rs"]
+mod server;

@@ -352,16 +352,34 @@ async fn quotas_refuse_new_data_and_store_nothing() {
     assert!(msg.contains("--max-db-mb"), "{msg}");
 }
 
+/// The answer to a database error, which must be classified as `fault`.
+fn answer(e: sqlx::Error, fault: db::Fault) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    assert_eq!(db::fault(&e), fault, "{e}");
+    kincal::http::error::ApiError::Db(e).into_response()
+}
+
+/// A refusal that passes by itself: 503 with Retry-After.
+fn assert_retry_later(e: sqlx::Error) {
+    let resp = answer(e, db::Fault::Unavailable);
+    assert_eq!(resp.status(), 503);
+    assert_eq!(resp.headers()["retry-after"], "5");
+}
+
 /// A real SQLITE_FULL (a page limit on the connection) and a real SQLITE_READONLY (a read-only
 /// connection) map to 507 and 503 with Retry-After; other errors stay 500.
 #[tokio::test]
 async fn storage_faults_map_to_507_and_503() {
-    use axum::response::IntoResponse;
-    use kincal::http::error::ApiError;
     let (d, pool, _) = pool_with_jobs(0).await;
+    let other = with_pool!(&pool, p => sqlx::query("SELECT * FROM no_such_table")
+        .execute(p)
+        .await
+        .map(|_| ()))
+    .unwrap_err();
+    assert_eq!(answer(other, db::Fault::Other).status(), 500);
     let pool = match pool {
         Db::Sqlite(p) => p,
-        Db::Postgres(p) => return postgres_faults_map_to_503(p).await,
+        Db::Postgres(p) => return postgres_read_only_is_503(p).await,
     };
     let mut conn = pool.acquire().await.unwrap();
     let pages: i64 = sqlx::query_scalar("PRAGMA page_count")
@@ -379,9 +397,7 @@ async fn storage_faults_map_to_507_and_503() {
         .execute(&mut *conn)
         .await
         .unwrap_err();
-    assert_eq!(db::fault(&full), db::Fault::Full, "{full}");
-    let resp = ApiError::Db(full).into_response();
-    assert_eq!(resp.status(), 507);
+    assert_eq!(answer(full, db::Fault::Full).status(), 507);
     drop(conn);
 
     let ro = sqlx::sqlite::SqliteConnectOptions::new()
@@ -392,25 +408,13 @@ async fn storage_faults_map_to_507_and_503() {
         .execute(&ro)
         .await
         .unwrap_err();
-    assert_eq!(db::fault(&refused), db::Fault::Unavailable, "{refused}");
-    let resp = ApiError::Db(refused).into_response();
-    assert_eq!(resp.status(), 503);
-    assert_eq!(resp.headers()["retry-after"], "5");
-
-    let other = sqlx::query("SELECT * FROM no_such_table")
-        .execute(&pool)
-        .await
-        .unwrap_err();
-    assert_eq!(db::fault(&other), db::Fault::Other);
-    assert_eq!(ApiError::Db(other).into_response().status(), 500);
+    assert_retry_later(refused);
 }
 
 /// PostgreSQL's side of the mapping: a write refused by a read-only transaction (a standby, a
-/// server put in read-only mode: SQLSTATE 25006) is a 503 with Retry-After; other errors stay
-/// 500. (A full disk, 53100, cannot be made here; `db::tests` checks its code maps to 507.)
-async fn postgres_faults_map_to_503(pool: sqlx::PgPool) {
-    use axum::response::IntoResponse;
-    use kincal::http::error::ApiError;
+/// server put in read-only mode: SQLSTATE 25006) is a 503 with Retry-After. (A full disk,
+/// 53100, cannot be made here; `db::tests` checks its code maps to 507.)
+async fn postgres_read_only_is_503(pool: sqlx::PgPool) {
     let mut conn = pool.acquire().await.unwrap();
     sqlx::query("SET default_transaction_read_only = on")
         .execute(&mut *conn)
@@ -420,15 +424,5 @@ async fn postgres_faults_map_to_503(pool: sqlx::PgPool) {
         .execute(&mut *conn)
         .await
         .unwrap_err();
-    assert_eq!(db::fault(&refused), db::Fault::Unavailable, "{refused}");
-    let resp = ApiError::Db(refused).into_response();
-    assert_eq!(resp.status(), 503);
-    assert_eq!(resp.headers()["retry-after"], "5");
-    drop(conn);
-    let other = sqlx::query("SELECT * FROM no_such_table")
-        .execute(&pool)
-        .await
-        .unwrap_err();
-    assert_eq!(db::fault(&other), db::Fault::Other);
-    assert_eq!(ApiError::Db(other).into_response().status(), 500);
+    assert_retry_later(refused);
 }

@@ -196,7 +196,13 @@ pub async fn pg_database() -> Option<String> {
         eprintln!("skipped: no PostgreSQL server (set KINCAL_TEST_PG, or run scripts/test)");
         return None;
     };
-    let server = server.trim_end_matches('/').to_owned();
+    Some(create_pg_database(&server).await)
+}
+
+/// Creates a new, empty database on the PostgreSQL server `server` (a URL without a database
+/// name, whose user may CREATE DATABASE); its URL.
+pub async fn create_pg_database(server: &str) -> String {
+    let server = server.trim_end_matches('/');
     let name = format!("kt_{}", uuid::Uuid::now_v7().simple());
     let admin = sqlx::PgPool::connect(&format!("{server}/postgres"))
         .await
@@ -206,7 +212,54 @@ pub async fn pg_database() -> Option<String> {
         .await
         .expect("CREATE DATABASE");
     admin.close().await;
-    Some(format!("{server}/{name}"))
+    format!("{server}/{name}")
+}
+
+/// Submits a job, waiting out a 503 (the node's compute slots that check a request are taken)
+/// for its Retry-After; the job's path (`/api/jobs/<id>`).
+pub async fn submit_accepted(c: &reqwest::Client, url: &str, body: &Value) -> String {
+    loop {
+        let r = submit(c, url, body).await;
+        if r.status() == 503 {
+            let wait = r
+                .headers()
+                .get("retry-after")
+                .and_then(|v| v.to_str().ok()?.parse().ok());
+            tokio::time::sleep(Duration::from_secs(wait.unwrap_or(1))).await;
+            continue;
+        }
+        let location = r.headers().get("location").cloned();
+        assert_eq!(r.status(), 202, "{}", r.text().await.unwrap());
+        return location.unwrap().to_str().unwrap().to_owned();
+    }
+}
+
+/// API node B reads queued job `path` (so that its view is cached), node A cancels it: how long
+/// from A's answer until a poll of B shows the job finished, and B's view then.
+pub async fn cancel_seen_across(
+    c: &reqwest::Client,
+    url_a: &str,
+    url_b: &str,
+    path: &str,
+) -> (Duration, Value) {
+    assert_eq!(get(c, &format!("{url_b}{path}")).await["status"], "queued");
+    let r = c
+        .post(format!("{url_a}{path}/cancel"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    let t = Instant::now();
+    loop {
+        let v = get(c, &format!("{url_b}{path}")).await;
+        if finished(&v) {
+            return (t.elapsed(), v);
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(30),
+            "{path} never showed on node B"
+        );
+    }
 }
 
 pub fn finished(j: &Value) -> bool {
