@@ -46,9 +46,12 @@ db="$tmp/st.db"
 token="$("$BIN" users add "st-admin-$RANDOM$RANDOM" --role admin --db "$db" | tail -n 1)"
 port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')"
 # Cheap jobs: at most 2 Gop each (a Stage 1 of many starts is refused with 422), 20 s each,
-# one worker, a short queue (429 past it), and small synchronous computations.
+# one worker, a short queue (429 past it), and small synchronous computations. The checker's
+# ignored_auth probe sends every operation without a token on purpose, thousands of 401s from
+# one address: the failed-authentication limit (429 past 30 a minute) is off for it.
 "$BIN" serve --addr "127.0.0.1:$port" --db "$db" --static-dir static \
   --max-job-cost 2 --max-job-secs 20 --workers 1 --max-queued 20 --max-targets 50 \
+  --auth-failures-per-minute 0 \
   --max-rows 2000 --upload-limit 1000000 --json-limit 200000 \
   >"$tmp/server.log" 2>&1 &
 pid=$!

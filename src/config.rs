@@ -100,6 +100,11 @@ pub struct ServeArgs {
     /// Most targets one /correct request may carry (about 1 s of work at the default).
     #[arg(long, env = "KINCAL_MAX_TARGETS", default_value_t = crate::post::DEFAULT_MAX_TARGETS)]
     pub max_targets: usize,
+    /// Failed authentications (401) one client address may cause per minute, and at once;
+    /// beyond it such requests get 429 with Retry-After, and the burst is logged once, not
+    /// request by request. Requests with a valid token are never limited. 0: no limit.
+    #[arg(long, env = "KINCAL_AUTH_FAILURES_PER_MINUTE", default_value_t = 30)]
+    pub auth_failures_per_minute: u32,
     /// Largest JSON request body in bytes (413 beyond it); uploads have --upload-limit.
     #[arg(long, env = "KINCAL_JSON_LIMIT", default_value_t = 1024 * 1024)]
     pub json_limit: usize,

@@ -25,6 +25,7 @@ impl Application {
         let queue = Arc::new(Queue::default());
         let worker = Worker::start(pool.clone(), queue.clone(), &args).await?;
         let compute = Arc::new(http::compute::Compute::new(args.sync_compute_slots()));
+        let args_auth_limit = args.auth_failures_per_minute;
         let state = AppState {
             pool,
             config: Arc::new(args),
@@ -32,6 +33,7 @@ impl Application {
             job_views: Default::default(),
             compute,
             auth: Default::default(),
+            auth_limit: Arc::new(http::auth_limit::AuthLimiter::new(args_auth_limit)),
         };
         let router = http::app(state.clone())?;
         let listener = TcpListener::bind(state.config.addr).await?;

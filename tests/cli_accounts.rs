@@ -178,3 +178,39 @@ fn with_an_account_serve_listens_on_the_network_and_asks_for_tokens() {
     assert_eq!(authed["role"], "admin");
     assert_eq!(health, 200);
 }
+
+#[test]
+fn audit_prints_control_characters_of_old_entries_escaped() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("k.db");
+    ok(&db, &["users", "add", "ada", "--role", "admin"]);
+    // An entry as an earlier release stored it: a percent-decoded path with an escape sequence
+    // that clears the screen and forges a line of its own.
+    let forged = "dataset \u{1b}[2J\u{1b}[H\n2026-01-01T00:00:00Z ada admin user.revoke";
+    tokio::runtime::Runtime::new().unwrap().block_on(async {
+        let pool = kincal::db::connect(&kincal::db::Location::File(db.clone()))
+            .await
+            .unwrap();
+        kincal::with_pool!(&pool, p => sqlx::query(
+            "INSERT INTO audit (action, method, path, resource, status, outcome, detail)
+             VALUES ('dataset.delete', 'DELETE', '/api/datasets/x', $1, 401, 'refused', $1)",
+        )
+        .bind(forged)
+        .execute(p)
+        .await
+        .map(|_| ()))
+        .unwrap();
+        pool.close().await;
+    });
+    let table = ok(&db, &["audit"]);
+    assert!(!table.contains('\u{1b}'), "{table:?}");
+    assert_eq!(
+        table.lines().count(),
+        3,
+        "a header and two entries: {table}"
+    );
+    assert!(
+        table.contains("dataset \\u{1b}[2J\\u{1b}[H\\u{a}2026-01-01T00:00:00Z ada"),
+        "{table}"
+    );
+}

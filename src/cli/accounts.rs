@@ -254,18 +254,21 @@ pub fn audit_cmd(a: &AuditArgs) -> Result<()> {
             "{:<24} {:<16} {:<9} {:<16} {:<20} {:>6} {:<8} {:<21} detail",
             "at", "actor", "role", "action", "resource", "status", "outcome", "from"
         );
+        // Entries are stored escaped (db::audit::append), but not those an earlier release wrote.
+        let show = |s: &str| db::audit::printable(s, usize::MAX);
+        let opt = |s: &Option<String>, none: &str| show(s.as_deref().unwrap_or(none));
         for e in &rows {
             println!(
                 "{:<24} {:<16} {:<9} {:<16} {:<20} {:>6} {:<8} {:<21} {}",
-                e.at,
-                e.actor.as_deref().unwrap_or("-"),
-                e.role.as_deref().unwrap_or("-"),
-                e.action,
-                e.resource.as_deref().unwrap_or("-"),
+                show(&e.at),
+                opt(&e.actor, "-"),
+                opt(&e.role, "-"),
+                show(&e.action),
+                opt(&e.resource, "-"),
                 e.status,
-                e.outcome,
-                e.remote.as_deref().unwrap_or("-"),
-                e.detail.as_deref().unwrap_or("")
+                show(&e.outcome),
+                opt(&e.remote, "-"),
+                opt(&e.detail, "")
             );
         }
         Ok(())

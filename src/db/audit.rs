@@ -41,8 +41,72 @@ pub fn outcome(status: u16) -> &'static str {
     }
 }
 
-/// Appends an entry (`id` and `at` are set by the database).
+/// Longest request path an entry keeps, in characters (a longer one is cut, with a count).
+pub const PATH_CAP: usize = 256;
+/// Longest error message an entry keeps.
+pub const DETAIL_CAP: usize = 500;
+/// Longest of every other text field.
+pub const FIELD_CAP: usize = 120;
+
+/// `s` as a terminal or a log may show it: control characters (C0, DEL, C1) and the bidi
+/// overrides and isolates written as `\u{..}`, the whole cut at `cap` characters with a note
+/// of how many characters of `s` were left out. So a client cannot grow the log by the length
+/// of its path, nor forge or hide a line with an escape sequence. Made for reading, not for
+/// undoing: applying it again with no cap (`usize::MAX`) changes nothing.
+pub fn printable(s: &str, cap: usize) -> String {
+    let mut out = String::with_capacity(s.len().min(cap.saturating_add(32)));
+    let mut shown = 0;
+    for (taken, c) in s.chars().enumerate() {
+        let piece = if c.is_control() || is_bidi_control(c) {
+            format!("\\u{{{:x}}}", c as u32)
+        } else {
+            c.to_string()
+        };
+        let len = piece.chars().count();
+        if shown + len > cap {
+            let left = s.chars().count() - taken;
+            out.push_str(&format!("...(+{left} characters)"));
+            break;
+        }
+        out.push_str(&piece);
+        shown += len;
+    }
+    out
+}
+
+/// The characters that reorder text on screen (Unicode's bidi embeddings, overrides, isolates
+/// and marks): kept in a name, they make a file or an entry read other than it is.
+pub fn is_bidi_control(c: char) -> bool {
+    matches!(c, '\u{200e}' | '\u{200f}' | '\u{061c}' | '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
+}
+
+impl Entry {
+    /// The entry as it is stored: every text field through [`printable`] with its cap.
+    pub fn bounded(&self) -> Entry {
+        let cap = |s: &str, n| printable(s, n);
+        let opt = |s: &Option<String>, n| s.as_deref().map(|s| printable(s, n));
+        Entry {
+            id: self.id,
+            at: cap(&self.at, FIELD_CAP),
+            actor: opt(&self.actor, FIELD_CAP),
+            role: opt(&self.role, FIELD_CAP),
+            action: cap(&self.action, FIELD_CAP),
+            method: cap(&self.method, FIELD_CAP),
+            path: cap(&self.path, PATH_CAP),
+            resource: opt(&self.resource, FIELD_CAP),
+            status: self.status,
+            outcome: cap(&self.outcome, FIELD_CAP),
+            remote: opt(&self.remote, FIELD_CAP),
+            forwarded: opt(&self.forwarded, FIELD_CAP),
+            detail: opt(&self.detail, DETAIL_CAP),
+        }
+    }
+}
+
+/// Appends an entry (`id` and `at` are set by the database), bounded and escaped
+/// ([`Entry::bounded`]) whoever wrote it.
 pub async fn append(db: &Db, e: &Entry) -> sqlx::Result<()> {
+    let e = &e.bounded();
     with_pool!(db, p => sqlx::query(
         "INSERT INTO audit (actor, role, action, method, path, resource, status, outcome, remote,
              forwarded, detail)

@@ -7,12 +7,13 @@
 //! caller as an `Extension<Identity>`.
 
 use super::AppState;
+use super::auth_limit::Verdict;
 use super::error::ApiError;
 use crate::accounts::{Identity, Role, token_hash};
 use crate::db;
 use axum::body::Body;
 use axum::extract::{ConnectInfo, MatchedPath, Request, State};
-use axum::http::{Method, header};
+use axum::http::{HeaderValue, Method, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use std::collections::HashMap;
@@ -248,6 +249,24 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
         ..Default::default()
     };
     let who = identify(&state, bearer(&req)).await;
+    let peer = req
+        .extensions()
+        .get::<ConnectInfo<SocketAddr>>()
+        .map(|c| c.0.ip());
+    let who = match (who, peer) {
+        (Err(ApiError::Unauthorized(msg)), Some(ip)) => {
+            match state.auth_limit.failed(ip, Instant::now()) {
+                Verdict::Allow => Err(ApiError::Unauthorized(msg)),
+                Verdict::BurstStarts { retry_after_secs } => {
+                    entry.action = "auth.limited".into();
+                    let resp = limited(retry_after_secs);
+                    return audit(&state.pool, entry, resp).await;
+                }
+                Verdict::Limited { retry_after_secs } => return limited(retry_after_secs),
+            }
+        }
+        (who, _) => who,
+    };
     let cors = state.config.cors_origin.as_deref();
     let decided = who.and_then(|who| {
         entry.actor = who.name().map(str::to_owned);
@@ -273,6 +292,18 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
         }
         None => resp,
     }
+}
+
+/// The answer to a client past its allowance of failed authentications.
+fn limited(retry_after_secs: u64) -> Response {
+    let mut resp = ApiError::TooManyRequests(format!(
+        "too many failed authentications from this address; try again in {retry_after_secs} s \
+         with a valid token (--auth-failures-per-minute)"
+    ))
+    .into_response();
+    resp.headers_mut()
+        .insert(header::RETRY_AFTER, HeaderValue::from(retry_after_secs));
+    resp
 }
 
 /// Marks the response of a read route whose request became a write (a plan too large to answer

@@ -3,6 +3,7 @@
 
 pub mod access;
 pub mod audit;
+pub mod auth_limit;
 pub mod compute;
 pub mod contract;
 pub mod datasets;
@@ -45,6 +46,8 @@ pub struct AppState {
     pub compute: Arc<compute::Compute>,
     /// Token lookups of the access check.
     pub auth: Arc<access::AuthCache>,
+    /// The rate limit on failed authentication, per client address.
+    pub auth_limit: Arc<auth_limit::AuthLimiter>,
 }
 
 pub fn app(state: AppState) -> anyhow::Result<Router> {

@@ -33,7 +33,15 @@ pub(crate) async fn add_user(app: &TestApp, token: &str, name: &str, role: &str)
 }
 
 async fn accounts() -> Accounts {
-    let app = spawn_app_with(|a| a.token = Some(BOOT.into())).await;
+    accounts_with(|_| {}).await
+}
+
+async fn accounts_with(tweak: impl FnOnce(&mut kincal::config::ServeArgs)) -> Accounts {
+    let app = spawn_app_with(|a| {
+        a.token = Some(BOOT.into());
+        tweak(a);
+    })
+    .await;
     let viewer = add_user(&app, BOOT, "vera", "viewer").await;
     let op = add_user(&app, BOOT, "olga", "operator").await;
     let op2 = add_user(&app, BOOT, "otto", "operator").await;
@@ -125,7 +133,9 @@ async fn page(app: &TestApp, token: &str, path: &str) -> (Vec<Value>, Option<Str
 
 #[tokio::test]
 async fn every_route_answers_each_caller_as_the_access_table_says() {
-    let acc = accounts().await;
+    // The table sends more failed authentications than a minute's allowance; the limit has
+    // tests of its own (audit_bounds.rs).
+    let acc = accounts_with(|a| a.auth_failures_per_minute = 0).await;
     let app = &acc.app;
     let ds = {
         let r = call(

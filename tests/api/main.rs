@@ -1,3 +1,4 @@
+mod audit_bounds;
 mod auth;
 mod auto;
 mod cost;
