@@ -98,7 +98,7 @@ pub struct ServeArgs {
     #[arg(long, env = "KINCAL_MAX_SYNC_COMPUTE")]
     pub max_sync_compute: Option<usize>,
     /// Most targets one /correct request may carry (about 1 s of work at the default).
-    #[arg(long, env = "KINCAL_MAX_TARGETS", default_value_t = crate::post::DEFAULT_MAX_TARGETS)]
+    #[arg(long, env = "KINCAL_MAX_TARGETS", default_value_t = crate::job::post::DEFAULT_MAX_TARGETS)]
     pub max_targets: usize,
     /// Failed authentications (401) one client address may cause per minute, and at once;
     /// beyond it such requests get 429 with Retry-After, and the burst is logged once, not

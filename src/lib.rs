@@ -1,5 +1,10 @@
 #![forbid(unsafe_code)]
 //! kincal: kinematic calibration of industrial robots from 3D positions or 1D radial distances.
+//!
+//! `calib` is the numerical core (no web or database code); `job` takes one job from request to
+//! document for the CLI, the worker and HTTP alike; `docs` are the documents that cross a
+//! boundary and their renderings; `dataset` reads files as they come; `db`, `http`, `worker`,
+//! `cli` and `accounts` are the edges.
 
 pub mod accounts;
 pub mod calib;
@@ -8,14 +13,7 @@ pub mod config;
 pub mod dataset;
 pub mod db;
 pub mod docs;
-pub mod html_report;
 pub mod http;
-pub mod job_request;
-pub mod planning;
-pub mod post;
-pub mod report;
-pub mod report_validation;
-pub mod run;
-pub mod screen;
+pub mod job;
 pub mod startup;
 pub mod worker;

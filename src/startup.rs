@@ -33,7 +33,9 @@ impl Application {
             job_views: Default::default(),
             compute,
             auth: Default::default(),
-            auth_limit: Arc::new(http::auth_limit::AuthLimiter::new(args_auth_limit)),
+            auth_limit: Arc::new(http::middleware::auth_limit::AuthLimiter::new(
+                args_auth_limit,
+            )),
         };
         let router = http::app(state.clone())?;
         let listener = TcpListener::bind(state.config.addr).await?;
@@ -186,7 +188,7 @@ async fn refuse(mut tcp: tokio::net::TcpStream) {
     let body = r#"{"error":"too many connections to this server; retry shortly"}"#;
     let resp = format!(
         "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\nretry-after: 1\r\nconnection: close\r\n{}content-length: {}\r\n\r\n{body}",
-        crate::http::protect::RAW_HEADERS,
+        crate::http::middleware::protect::RAW_HEADERS,
         body.len()
     );
     let write = async {

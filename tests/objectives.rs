@@ -123,14 +123,15 @@ fn auto_widens_a_bound_that_holds_a_parameter_and_says_so() {
     // The truth moves a2 by 0.971 mm; a bound of +-0.4 mm pins it. Auto doubles that bound while
     // cross-validation improves, and reports it; the estimate then ends inside the box.
     let data = hp20d_dataset(87, 1);
-    let spec: kincal::run::JobSpec = serde_json::from_value(serde_json::json!({
+    let spec: kincal::job::spec::JobSpec = serde_json::from_value(serde_json::json!({
         "model": "auto", "bound_overrides": {"a2": 0.4}
     }))
     .unwrap();
-    let job = kincal::run::prepare(&spec, robot("HP20D"), &data).unwrap();
-    let doc =
-        serde_json::to_value(kincal::run::execute(&job, kincal::run::Progress::default()).unwrap())
-            .unwrap();
+    let job = kincal::job::prepare::prepare(&spec, robot("HP20D"), &data).unwrap();
+    let doc = serde_json::to_value(
+        kincal::job::execute::execute(&job, kincal::job::execute::Progress::default()).unwrap(),
+    )
+    .unwrap();
     let widened = doc["auto"]["widened_bounds"].as_array().unwrap();
     let a2 = widened
         .iter()
@@ -150,12 +151,13 @@ fn auto_widens_a_bound_that_holds_a_parameter_and_says_so() {
         "{est}"
     );
     // Without the tight bound nothing needs widening.
-    let spec: kincal::run::JobSpec =
+    let spec: kincal::job::spec::JobSpec =
         serde_json::from_value(serde_json::json!({"model": "auto"})).unwrap();
-    let job = kincal::run::prepare(&spec, robot("HP20D"), &data).unwrap();
-    let doc =
-        serde_json::to_value(kincal::run::execute(&job, kincal::run::Progress::default()).unwrap())
-            .unwrap();
+    let job = kincal::job::prepare::prepare(&spec, robot("HP20D"), &data).unwrap();
+    let doc = serde_json::to_value(
+        kincal::job::execute::execute(&job, kincal::job::execute::Progress::default()).unwrap(),
+    )
+    .unwrap();
     assert!(
         doc["auto"]["widened_bounds"].as_array().unwrap().is_empty(),
         "{}",
@@ -168,9 +170,9 @@ fn a_cancelled_auto_job_stops_as_cancelled_and_reports_progress_on_the_way() {
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicBool, Ordering};
     let data = hp20d_dataset(40, 2);
-    let spec: kincal::run::JobSpec =
+    let spec: kincal::job::spec::JobSpec =
         serde_json::from_value(serde_json::json!({"model": "auto"})).unwrap();
-    let job = kincal::run::prepare(&spec, robot("HP20D"), &data).unwrap();
+    let job = kincal::job::prepare::prepare(&spec, robot("HP20D"), &data).unwrap();
     // Cancel as soon as the choice reports its first progress past zero.
     let cancel = AtomicBool::new(false);
     let seen = Mutex::new(Vec::new());
@@ -180,14 +182,14 @@ fn a_cancelled_auto_job_stops_as_cancelled_and_reports_progress_on_the_way() {
             cancel.store(true, Ordering::Relaxed);
         }
     };
-    let out = kincal::run::execute(
+    let out = kincal::job::execute::execute(
         &job,
-        kincal::run::Progress {
+        kincal::job::execute::Progress {
             cancel: Some(&cancel),
             on_progress: Some(&on),
         },
     );
-    assert_eq!(out.unwrap_err(), kincal::run::RunError::Cancelled);
+    assert_eq!(out.unwrap_err(), kincal::job::RunError::Cancelled);
     let seen = seen.into_inner().unwrap();
     assert!(
         seen.len() >= 2 && seen.iter().all(|p| (0.0..0.9).contains(p)),
@@ -196,9 +198,9 @@ fn a_cancelled_auto_job_stops_as_cancelled_and_reports_progress_on_the_way() {
     // Uncancelled, the same job runs to its end with progress rising to 1.
     let last = Mutex::new(0.0);
     let on = |p: f64| *last.lock().unwrap() = p;
-    kincal::run::execute(
+    kincal::job::execute::execute(
         &job,
-        kincal::run::Progress {
+        kincal::job::execute::Progress {
             cancel: None,
             on_progress: Some(&on),
         },

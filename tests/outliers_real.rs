@@ -6,7 +6,9 @@
 
 use kincal::calib::robots::{Robot, RobotSpec};
 use kincal::dataset::{Dataset, parse_csv};
-use kincal::run::{JobSpec, Progress, execute, prepare};
+use kincal::job::execute::{Progress, execute};
+use kincal::job::prepare::prepare;
+use kincal::job::spec::JobSpec;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde_json::{Value, json};

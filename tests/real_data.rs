@@ -9,7 +9,9 @@ use kincal::calib::params::{ModelKind, build_model, invisible_reason};
 use kincal::calib::robots::{Robot, RobotSpec};
 use kincal::calib::stage2;
 use kincal::dataset::{Dataset, parse_csv};
-use kincal::run::{JobSpec, Progress, execute, prepare};
+use kincal::job::execute::{Progress, execute};
+use kincal::job::prepare::prepare;
+use kincal::job::spec::JobSpec;
 use serde_json::Value;
 use std::path::PathBuf;
 

@@ -4,9 +4,9 @@
 //! exports, corrections and validation as that version did (`golden/`, saved with them).
 
 use kincal::calib::robots::{Robot, find_preset};
+use kincal::docs::render::html::{ReportJob, job_report};
 use kincal::docs::{ResultDoc, Stage2Doc};
-use kincal::html_report::{ReportJob, job_report};
-use kincal::post::{self, ExportFormat, TargetSpec};
+use kincal::job::post::{self, ExportFormat, TargetSpec};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 
@@ -82,13 +82,13 @@ fn the_table_summary_and_report_render_as_before_from_a_stored_result() {
     for (name, robot_name, _) in FIXTURES {
         let (_, doc) = load(name);
         assert_eq!(
-            kincal::report::table(&doc),
+            kincal::docs::render::text::table(&doc),
             golden(&format!("{name}.table.txt")),
             "{name}: table"
         );
         if let Some(v) = doc.stage2().and_then(|d| d.validation.as_ref()) {
             assert_eq!(
-                kincal::report_validation::summary(v),
+                kincal::docs::render::text::summary(v),
                 golden(&format!("{name}.summary.txt")),
                 "{name}: validation summary"
             );
@@ -193,7 +193,7 @@ fn a_result_without_the_fields_added_later_still_loads_and_exports() {
         urdf,
         golden("stage2_3d.export.urdf").split_once('\n').unwrap().1
     );
-    let table = kincal::report::table(&doc);
+    let table = kincal::docs::render::text::table(&doc);
     assert!(
         table.starts_with("Stage 2 calibration tr of MH5-Hi (3d method)"),
         "{table}"

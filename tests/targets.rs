@@ -8,7 +8,9 @@
 use kincal::calib::kinematics::{Frames, frames_into_target};
 use kincal::calib::robots::{Robot, RobotSpec, find_preset};
 use kincal::dataset::{Dataset, ParseOptions, parse_csv, parse_paired_targets};
-use kincal::run::{JobSpec, Progress, execute, prepare};
+use kincal::job::execute::{Progress, execute};
+use kincal::job::prepare::prepare;
+use kincal::job::spec::JobSpec;
 use serde_json::{Value, json};
 use std::path::PathBuf;
 

@@ -1,7 +1,7 @@
 //! `kincal plan`: which poses to measure (see `calib::plan`).
 
 use super::RobotArg;
-use crate::planning::{self, PlanRequest};
+use crate::job::plan::{self, PlanRequest};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use std::collections::BTreeMap;
@@ -137,9 +137,9 @@ fn request(a: &PlanArgs) -> Result<PlanRequest> {
 pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     let robot = a.robot.load()?;
     let req = request(a)?;
-    let prepared = planning::prepare(&req, &robot).map_err(anyhow::Error::msg)?;
-    let doc = planning::execute(&prepared, &robot).map_err(anyhow::Error::msg)?;
-    std::fs::write(&a.out, planning::poses_csv(&doc))
+    let prepared = plan::prepare(&req, &robot).map_err(anyhow::Error::msg)?;
+    let doc = plan::execute(&prepared, &robot).map_err(anyhow::Error::msg)?;
+    std::fs::write(&a.out, plan::poses_csv(&doc))
         .with_context(|| format!("cannot write {}", a.out.display()))?;
     for w in &doc.warnings {
         eprintln!("warning: {w}");
@@ -147,7 +147,7 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     if a.json {
         println!("{}", serde_json::to_string(&doc)?);
     } else {
-        print!("{}", planning::text(&doc));
+        print!("{}", plan::text(&doc));
     }
     eprintln!(
         "wrote {} ({} poses, q1..q{} in degrees)",

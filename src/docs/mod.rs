@@ -1,16 +1,18 @@
 //! The documents kincal writes: a job's result (Stage 2 `identify` or Stage 1 `assess`), its
 //! validation, the calibrated model, the exports and the target corrections. Each is one type,
-//! built once (`crate::report`, `crate::post`) and rendered at the edge: the CLI's `--json`, the
+//! built once (`build`, `crate::job::post`) and rendered at the edge: the CLI's `--json`, the
 //! stored job result, the text table, the HTML report and the OpenAPI schema all read these.
 //!
 //! The JSON shape is the one kincal has always written (same field names, `null` where a number
 //! is not finite); fields added over time default when an older stored result lacks them.
 //! Units: mm and degrees.
 
-mod post;
+pub mod build;
+mod calibrated;
+pub mod render;
 mod validation;
 
-pub use post::{
+pub use calibrated::{
     CalibratedRobot, CorrectionDoc, CorrectionRow, DhTableDoc, PulseAxisDoc, PulsesDoc,
 };
 pub use validation::{

@@ -424,7 +424,8 @@ pub async fn get_dataset_csv(
             .map_err(ApiError::Csv)?
             .into_bytes()
     };
-    let disposition = super::protect::attachment(&name, &format!("dataset-{uid}"), "csv");
+    let disposition =
+        super::middleware::protect::attachment(&name, &format!("dataset-{uid}"), "csv");
     Ok((
         [
             (header::CONTENT_TYPE, HeaderValue::from_static("text/csv")),
@@ -447,7 +448,11 @@ pub async fn delete_dataset(
     if !who.may_change(None)
         && let Some(row) = db::datasets::get(&state.pool, id).await?
     {
-        super::access::check_owner(&who, &format!("dataset {uid}"), row.owner.as_deref())?;
+        super::middleware::access::check_owner(
+            &who,
+            &format!("dataset {uid}"),
+            row.owner.as_deref(),
+        )?;
     }
     match db::datasets::delete(&state.pool, id).await? {
         db::datasets::Deleted::Yes => Ok(StatusCode::NO_CONTENT),

@@ -5,8 +5,7 @@ use super::error::{ApiError, ApiJson, ApiResult, parse_id};
 use super::{page, robots};
 use crate::accounts::Identity;
 use crate::db::{self, jobs::JobKind, jobs::JobRow, jobs::JobStatus};
-use crate::job_request::JobRequest;
-use crate::worker::request;
+use crate::job::request::JobRequest;
 use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
@@ -39,7 +38,7 @@ pub struct JobView {
 #[serde(untagged)]
 pub enum JobResult {
     Calibration(Box<crate::docs::ResultDoc>),
-    Plan(Box<crate::planning::PlanResponse>),
+    Plan(Box<crate::job::plan::PlanResponse>),
 }
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
@@ -163,7 +162,7 @@ fn json_response(body: Bytes) -> Response {
 const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
 
 #[utoipa::path(post, path = "/api/jobs", tag = "jobs",
-    request_body = crate::job_request::JobRequestSchema,
+    request_body = crate::job::request::JobRequestSchema,
     responses((status = 202, description = "queued", body = Submitted,
             headers(("location" = String, description = "/api/jobs/{id}"))),
         (status = 422, description = "a field is wrong, the dataset or robot is unknown, or the job is above --max-job-cost"),
@@ -206,7 +205,7 @@ pub async fn create_job(
     state
         .compute
         .run("validating the job", move |_| -> Result<(), String> {
-            request::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
+            crate::job::prepare::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
                 .and_then(|job| job.check_cost(max_cost))
                 .map(|_| ())
                 .map_err(|e| e.to_string())
@@ -329,9 +328,11 @@ async fn check_job_owner(state: &AppState, who: &Identity, id: i64) -> ApiResult
         return Ok(());
     }
     match db::jobs::get(&state.pool, id).await? {
-        Some(row) => {
-            super::access::check_owner(who, &format!("job {}", row.uid), row.owner.as_deref())
-        }
+        Some(row) => super::middleware::access::check_owner(
+            who,
+            &format!("job {}", row.uid),
+            row.owner.as_deref(),
+        ),
         None => Ok(()),
     }
 }

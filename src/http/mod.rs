@@ -1,21 +1,18 @@
 //! The HTTP side: one router per resource, merged here with access control and audit
 //! (`access`), timeouts, CORS and static files.
 
-pub mod access;
 pub mod audit;
-pub mod auth_limit;
 pub mod compute;
-pub mod contract;
 pub mod datasets;
 pub mod error;
 pub mod health;
 pub mod job_views;
 pub mod jobs;
+pub mod middleware;
 pub mod models;
 pub mod openapi;
 pub mod page;
 pub mod plans;
-pub mod protect;
 pub mod results;
 pub mod robots;
 pub mod users;
@@ -25,7 +22,7 @@ use crate::worker::Queue;
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::{HeaderName, HeaderValue, Method, StatusCode, header};
-use axum::middleware::{self, Next};
+use axum::middleware::{Next, from_fn, from_fn_with_state};
 use axum::response::Response;
 use error::ApiError;
 use std::sync::Arc;
@@ -45,9 +42,9 @@ pub struct AppState {
     /// The bounded low-priority pool of the synchronous computations.
     pub compute: Arc<compute::Compute>,
     /// Token lookups of the access check.
-    pub auth: Arc<access::AuthCache>,
+    pub auth: Arc<middleware::access::AuthCache>,
     /// The rate limit on failed authentication, per client address.
-    pub auth_limit: Arc<auth_limit::AuthLimiter>,
+    pub auth_limit: Arc<middleware::auth_limit::AuthLimiter>,
 }
 
 pub fn app(state: AppState) -> anyhow::Result<Router> {
@@ -66,7 +63,7 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
         .merge(audit::router())
         .route("/api/{*rest}", axum::routing::any(api_not_found))
         .layer(DefaultBodyLimit::max(cfg.json_limit))
-        .layer(middleware::from_fn_with_state(state.clone(), json_limit))
+        .layer(from_fn_with_state(state.clone(), json_limit))
         .layer(TimeoutLayer::with_status_code(
             StatusCode::REQUEST_TIMEOUT,
             timeout,
@@ -77,12 +74,14 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
                 cfg.upload_timeout(),
             )),
         )
-        .layer(middleware::from_fn_with_state(state.clone(), access::guard));
+        .layer(from_fn_with_state(state.clone(), middleware::access::guard));
     let mut app = api
-        .fallback_service(protect::guard_static(ServeDir::new(&cfg.static_dir)))
-        .layer(middleware::from_fn_with_state(
+        .fallback_service(middleware::protect::guard_static(ServeDir::new(
+            &cfg.static_dir,
+        )))
+        .layer(from_fn_with_state(
             state.clone(),
-            protect::same_origin_writes,
+            middleware::protect::same_origin_writes,
         ))
         .layer(TraceLayer::new_for_http())
         .with_state(state);
@@ -103,7 +102,7 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
         );
     }
     // Outermost, so that CORS preflight answers carry the headers too.
-    Ok(app.layer(middleware::from_fn(protect::headers)))
+    Ok(app.layer(from_fn(middleware::protect::headers)))
 }
 
 /// A body announced larger than `--json-limit` is refused before it is read, naming the cap

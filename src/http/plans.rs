@@ -6,14 +6,14 @@
 //! `plan.create`; a plan answered at once stores nothing and is a read.
 
 use super::AppState;
-use super::access::AuditAs;
 use super::error::{ApiError, ApiJson, ApiResult};
 use super::jobs::Submitted;
+use super::middleware::access::AuditAs;
 use super::robots::resolve;
 use crate::accounts::{Identity, Role};
 use crate::calib::plan::Watch;
 use crate::db::{self, jobs::JobKind};
-use crate::planning::{self, PlanRequest};
+use crate::job::plan::{self, PlanRequest};
 use axum::extract::State;
 
 use axum::response::{IntoResponse, Response};
@@ -25,7 +25,7 @@ use std::sync::atomic::Ordering;
 /// larger plan runs as a job.
 pub const SYNC_PLAN_WORK: usize = 400_000;
 
-pub use crate::planning::PlanResponse;
+pub use crate::job::plan::PlanResponse;
 
 pub fn router() -> Router<AppState> {
     Router::new().route("/api/plans", post(create_plan))
@@ -42,8 +42,8 @@ pub async fn create_plan(
     ApiJson(req): ApiJson<PlanRequest>,
 ) -> ApiResult<Response> {
     let robot = resolve(&state.pool, req.robot.as_ref()).await?;
-    let prepared = planning::prepare(&req, &robot).map_err(ApiError::unprocessable)?;
-    let work = planning::work(&prepared);
+    let prepared = plan::prepare(&req, &robot).map_err(ApiError::unprocessable)?;
+    let work = plan::work(&prepared);
     if work > SYNC_PLAN_WORK {
         return queue_plan(&state, &who, &req, &robot, work).await;
     }
@@ -55,7 +55,7 @@ pub async fn create_plan(
                 stop: &stop,
                 progress: &|_| {},
             };
-            planning::execute_watched(&prepared, &robot, &watch)
+            plan::execute_watched(&prepared, &robot, &watch)
         })
         .await?
         .map_err(ApiError::unprocessable)?;

@@ -1,12 +1,12 @@
 //! After a job: `/api/jobs/{id}/export`, `/correct`, `/validate` and `/report`, computed from the
-//! stored Stage 2 result and the robot the job was submitted with (see `crate::post`).
+//! stored Stage 2 result and the robot the job was submitted with (see `crate::job::post`).
 
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult};
 use crate::calib::robots::{Robot, RobotSpec};
 use crate::db;
 use crate::docs::{CorrectionDoc, ResultDoc, Stage2Doc, ValidationDoc};
-use crate::post::{self, ExportFormat, PostError, TargetSpec};
+use crate::job::post::{self, ExportFormat, PostError, TargetSpec};
 use axum::Router;
 use axum::extract::{Path, Query, State};
 use axum::http::header;
@@ -201,7 +201,7 @@ pub async fn report_css() -> Response {
             (header::CONTENT_TYPE, "text/css; charset=utf-8"),
             (header::CACHE_CONTROL, "public, max-age=3600"),
         ],
-        crate::html_report::REPORT_CSS,
+        crate::docs::render::html::REPORT_CSS,
     )
         .into_response()
 }
@@ -224,7 +224,8 @@ pub async fn job_report(
     let html = state
         .compute
         .run("the report", move |_| {
-            let request = serde_json::from_str::<crate::job_request::JobRequest>(&row.request).ok();
+            let request =
+                serde_json::from_str::<crate::job::request::JobRequest>(&row.request).ok();
             let spec = request.as_ref().map(|r| &r.spec);
             // A result this version cannot read is reported as no result, with the reason.
             let (result, unreadable) = match row.result.as_deref().map(ResultDoc::from_json) {
@@ -232,7 +233,7 @@ pub async fn job_report(
                 Some(Err(e)) => (None, Some(format!("the stored result cannot be read: {e}"))),
                 None => (None, None),
             };
-            let job = crate::html_report::ReportJob {
+            let job = crate::docs::render::html::ReportJob {
                 id: row.uid.clone(),
                 status: row.status.to_string(),
                 created_at: Some(row.created_at),
@@ -242,7 +243,7 @@ pub async fn job_report(
                 params: spec.and_then(|s| s.params.clone()),
                 result,
             };
-            crate::html_report::job_report(&job)
+            crate::docs::render::html::job_report(&job)
         })
         .await?;
     Ok(Html(html))

@@ -6,7 +6,7 @@ use crate::accounts::Identity;
 use crate::calib::params::ModelKind;
 use crate::calib::robots::{Robot, RobotSpec, find_preset, presets};
 use crate::db;
-use crate::run::RobotRef;
+use crate::job::spec::RobotRef;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};

@@ -1,11 +1,12 @@
 //! One attempt at one job: load inputs, run `prepare` + `execute` on the blocking pool, keep the
 //! lease alive, write progress (throttled) and the outcome, all fenced on (id, claim).
 
-use super::{Ctx, lease_until, request};
+use super::{Ctx, lease_until};
 use crate::calib::robots::RobotSpec;
 use crate::dataset::Source;
 use crate::db::{self, jobs::JobKind, jobs::Outcome};
-use crate::run::{Progress, RunError, execute};
+use crate::job::RunError;
+use crate::job::execute::{Progress, execute};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
@@ -97,7 +98,7 @@ async fn solve(
     time_limit: Option<Duration>,
 ) -> Ended {
     let work = move || -> Result<crate::docs::ResultDoc, RunError> {
-        let req: crate::job_request::JobRequest = serde_json::from_str(&request)
+        let req: crate::job::request::JobRequest = serde_json::from_str(&request)
             .map_err(|e| RunError::Invalid(format!("the stored request: {e}")))?;
         let robot = inputs
             .robot
@@ -106,7 +107,7 @@ async fn solve(
         let validation = inputs.validation_csv.as_ref();
         // The time limit runs from here: past it the solve stops wherever it is (the same
         // checks as a cancel) and the job fails with "time limit", freeing this worker.
-        let prepared = request::prepare_job(&req.spec, robot, &inputs.csv, validation)?
+        let prepared = crate::job::prepare::prepare_job(&req.spec, robot, &inputs.csv, validation)?
             .with_time_limit(time_limit);
         let report = |p: f64| progress.store(p.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
         execute(
@@ -143,7 +144,7 @@ async fn plan(
     time_limit: Option<Duration>,
 ) -> Ended {
     let work = move || -> Ended {
-        let req: crate::planning::PlanRequest = match serde_json::from_str(&request) {
+        let req: crate::job::plan::PlanRequest = match serde_json::from_str(&request) {
             Ok(r) => r,
             Err(e) => return Ended::Failed(format!("the stored plan request: {e}")),
         };
@@ -154,7 +155,7 @@ async fn plan(
             Ok(r) => r,
             Err(e) => return Ended::Failed(e),
         };
-        let prepared = match crate::planning::prepare(&req, &robot) {
+        let prepared = match crate::job::plan::prepare(&req, &robot) {
             Ok(p) => p,
             Err(e) => return Ended::Failed(e),
         };
@@ -166,8 +167,8 @@ async fn plan(
             stop: &stop,
             progress: &report,
         };
-        match crate::planning::execute_watched(&prepared, &robot, &watch) {
-            Ok(doc) => match serde_json::to_string(&crate::planning::PlanResponse::new(doc)) {
+        match crate::job::plan::execute_watched(&prepared, &robot, &watch) {
+            Ok(doc) => match serde_json::to_string(&crate::job::plan::PlanResponse::new(doc)) {
                 Ok(s) => Ended::Done(s),
                 Err(e) => Ended::Failed(format!("the plan could not be serialised: {e}")),
             },

@@ -1,7 +1,6 @@
 //! The job queue's worker: claim, run on `spawn_blocking`, heartbeat, persist, recover.
 
 mod job;
-pub mod request;
 
 use crate::config::ServeArgs;
 use crate::db;

@@ -3,7 +3,9 @@ use crate::helpers::{
 };
 use kincal::calib::robots::find_preset;
 use kincal::dataset::parse_csv;
-use kincal::run::{JobSpec, Progress, execute, prepare};
+use kincal::job::execute::{Progress, execute};
+use kincal::job::prepare::prepare;
+use kincal::job::spec::JobSpec;
 use serde_json::{Value, json};
 
 /// What `kincal calibrate --json` prints for this request: the same core calls, in process.

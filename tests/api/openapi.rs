@@ -3,7 +3,7 @@
 
 use crate::helpers::{spawn_app, spawn_app_with};
 use kincal::accounts::Role;
-use kincal::http::access::{Need, rule};
+use kincal::http::middleware::access::{Need, rule};
 use reqwest::Method;
 use serde_json::Value;
 use std::collections::BTreeSet;

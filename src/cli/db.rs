@@ -21,7 +21,7 @@ pub enum DbCmd {
 
 pub fn db_cmd(cmd: &DbCmd) -> Result<()> {
     match cmd {
-        DbCmd::Copy { from, to } => super::accounts::runtime()?.block_on(async {
+        DbCmd::Copy { from, to } => super::db_arg::runtime()?.block_on(async {
             let (Location::File(path), Location::Postgres(_)) = (from, to) else {
                 bail!("--from takes a SQLite file and --to a postgres:// URL");
             };

@@ -3,7 +3,7 @@
 //! body. The API handler takes it whole; the worker reads the stored one back the same way.
 
 use crate::calib::robots::short_number;
-use crate::run::{JobSpec, RobotRef};
+use crate::job::spec::{JobSpec, RobotRef};
 use serde_json::{Map, Value};
 
 /// Longest robot name or parameter name, in characters (the keywords model, solver, bounds,

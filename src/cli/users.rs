@@ -1,20 +1,11 @@
-//! `kincal users` and `kincal audit`: accounts and the audit log, run on the server's machine
-//! against its database file (they need no running server and no token).
+//! `kincal users`: the accounts of a server's database, run on its machine (the server need not
+//! run). Every change is written to the audit log as the command line's.
 
+use super::db_arg::{DbArg, runtime};
 use crate::accounts::{self, Role};
 use crate::db;
-use anyhow::{Context, Result, bail};
-use clap::{Args, Subcommand};
-
-/// The database a command works on (the same default and variable as `kincal serve`).
-#[derive(Args, Debug, Clone)]
-pub struct DbArg {
-    /// The database: a SQLite file (created on first start) or a PostgreSQL URL
-    /// (postgres://user:password@host:port/database; the database must exist, its tables are
-    /// made on first start). Every node of one service names the same one.
-    #[arg(long, env = "KINCAL_DB", default_value = "kincal.db")]
-    pub db: crate::db::Location,
-}
+use anyhow::{Result, bail};
+use clap::Subcommand;
 
 #[derive(Subcommand, Debug)]
 pub enum UsersCmd {
@@ -50,40 +41,6 @@ pub enum UsersCmd {
 
 fn parse_role(s: &str) -> Result<Role, String> {
     s.parse()
-}
-
-#[derive(Args, Debug)]
-pub struct AuditArgs {
-    /// Only this actor's entries.
-    #[arg(long)]
-    pub actor: Option<String>,
-    /// Only this action (job.create), or every action on a kind (job).
-    #[arg(long)]
-    pub action: Option<String>,
-    /// ok, refused, rejected or error.
-    #[arg(long)]
-    pub outcome: Option<String>,
-    /// Entries at or after this UTC time (2026-12-13 or 2026-12-13T08:00).
-    #[arg(long)]
-    pub since: Option<String>,
-    /// Entries before this UTC time.
-    #[arg(long)]
-    pub until: Option<String>,
-    /// Most entries shown, newest first.
-    #[arg(long, default_value_t = 100)]
-    pub limit: i64,
-    /// One JSON object per line instead of a table.
-    #[arg(long)]
-    pub json: bool,
-    #[command(flatten)]
-    pub db: DbArg,
-}
-
-pub(super) fn runtime() -> Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("starting the runtime")
 }
 
 /// The actor a command on the server's machine is recorded as.
@@ -229,48 +186,4 @@ async fn users(cmd: &UsersCmd) -> Result<()> {
             Ok(())
         }
     }
-}
-
-pub fn audit_cmd(a: &AuditArgs) -> Result<()> {
-    runtime()?.block_on(async {
-        let filter = db::audit::Filter {
-            actor: a.actor.clone(),
-            action: a.action.clone(),
-            outcome: db::audit::check_outcome(a.outcome.clone()).map_err(anyhow::Error::msg)?,
-            since: db::audit::check_time("--since", a.since.clone()).map_err(anyhow::Error::msg)?,
-            until: db::audit::check_time("--until", a.until.clone()).map_err(anyhow::Error::msg)?,
-            before: None,
-        };
-        let pool = db::connect(&a.db.db).await?;
-        let rows = db::audit::list(&pool, &filter, a.limit.max(1)).await?;
-        pool.close().await;
-        if a.json {
-            for e in &rows {
-                println!("{}", serde_json::to_string(e)?);
-            }
-            return Ok(());
-        }
-        println!(
-            "{:<24} {:<16} {:<9} {:<16} {:<20} {:>6} {:<8} {:<21} detail",
-            "at", "actor", "role", "action", "resource", "status", "outcome", "from"
-        );
-        // Entries are stored escaped (db::audit::append), but not those an earlier release wrote.
-        let show = |s: &str| db::audit::printable(s, usize::MAX);
-        let opt = |s: &Option<String>, none: &str| show(s.as_deref().unwrap_or(none));
-        for e in &rows {
-            println!(
-                "{:<24} {:<16} {:<9} {:<16} {:<20} {:>6} {:<8} {:<21} {}",
-                show(&e.at),
-                opt(&e.actor, "-"),
-                opt(&e.role, "-"),
-                show(&e.action),
-                opt(&e.resource, "-"),
-                e.status,
-                show(&e.outcome),
-                opt(&e.remote, "-"),
-                opt(&e.detail, "")
-            );
-        }
-        Ok(())
-    })
 }

@@ -4,8 +4,8 @@
 //! `Origin` (or, without one, `Sec-Fetch-Site`), so that a token-less server on loopback cannot
 //! be driven by a cross-site form post or fetch.
 
-use super::AppState;
-use super::error::ApiError;
+use crate::http::AppState;
+use crate::http::error::ApiError;
 use axum::Router;
 use axum::extract::{Request, State};
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
@@ -134,7 +134,7 @@ pub fn attachment(name: &str, fallback: &str, ext: &str) -> HeaderValue {
         .collect();
     let value = format!(
         "attachment; filename=\"{ascii}{suffix}\"; filename*=UTF-8''{}{suffix}",
-        super::path_escape(&stem)
+        crate::http::path_escape(&stem)
     );
     HeaderValue::from_str(&value).unwrap_or(HeaderValue::from_static("attachment"))
 }

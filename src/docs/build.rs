@@ -1,5 +1,4 @@
-//! Building the result documents (`crate::docs`) from the core's results, and the tables
-//! printed without `--json`, in the manner of Tables 3.6 and 4.1. Units: mm and degrees.
+//! Building the result documents (`crate::docs`) from the core's results. Units: mm and degrees.
 
 use crate::calib::auto::AutoChoice;
 use crate::calib::identify::Identifiability;
@@ -12,10 +11,9 @@ use crate::calib::stage1::{AssessResult, AssessSpec};
 use crate::calib::stage2::Stage2Result;
 use crate::docs::{
     Agreement, AutoCandidate, AutoDoc, BelowPointsRule, EncoderDoc, Estimate, FrameDoc, FrameValue,
-    IdentifiabilityDoc, OutlierScreen, ResultDoc, Spread, Stage1Doc, Stage1Solution, Stage2Doc,
-    TargetDoc, WidenedBound, Xyz, finite,
+    IdentifiabilityDoc, Spread, Stage1Doc, Stage1Solution, Stage2Doc, TargetDoc, WidenedBound, Xyz,
+    finite,
 };
-use std::fmt::Write;
 
 fn unit(k: ParamKind) -> &'static str {
     if k.is_angle() { "deg" } else { "mm" }
@@ -125,7 +123,7 @@ pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
             .iter()
             .map(|row| row.iter().map(|v| finite(*v)).collect())
             .collect(),
-        calibrated_robot: crate::post::calibrated_robot(job.robot, &r.calibrated),
+        calibrated_robot: crate::job::post::calibrated_robot(job.robot, &r.calibrated),
         point_residuals_before_mm: r.point_residuals_before.clone(),
         point_residuals_after_mm: r.point_residuals_after.clone(),
         elapsed_ms: r.elapsed_ms,
@@ -328,236 +326,5 @@ pub fn stage1_doc(job: &JobContext<'_>, r: &AssessResult) -> Stage1Doc {
         agreement: agreement(job, r),
         elapsed_ms: r.elapsed_ms,
         warnings: Vec::new(),
-    }
-}
-
-fn f(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:.3}")
-    } else {
-        "-".into()
-    }
-}
-
-fn fo(v: Option<f64>, digits: usize) -> String {
-    match v {
-        Some(x) if x.is_finite() => format!("{x:.digits$}"),
-        _ => "-".into(),
-    }
-}
-
-/// A list of names as JSON (`["a1","a2"]`), as the table has always shown it.
-fn names<T: serde::Serialize>(v: &T) -> String {
-    serde_json::to_string(v).unwrap_or_default()
-}
-
-/// A readable table of a result document (either stage).
-pub fn table(doc: &ResultDoc) -> String {
-    let mut s = String::new();
-    match doc {
-        ResultDoc::Assess(d) => stage1_table(d, &mut s),
-        ResultDoc::Identify(d) => stage2_table(d, &mut s),
-    }
-    s
-}
-
-fn stage1_table(d: &Stage1Doc, s: &mut String) {
-    let _ = writeln!(
-        s,
-        "Stage 1 assessment SA-TR of {} ({} method)",
-        d.robot, d.method
-    );
-    let _ = writeln!(
-        s,
-        "{:<10} {:>12} {:>12} {:>10}  flag",
-        "parameter", "nominal", "mean", "variance"
-    );
-    for p in &d.parameters {
-        let _ = writeln!(
-            s,
-            "{:<10} {:>12} {:>12} {:>10}  {}",
-            format!("{} {}", p.name, p.unit),
-            f(p.nominal),
-            f(p.mean),
-            f(p.variance),
-            if p.flagged { "FLAGGED" } else { "" }
-        );
-    }
-    let id = &d.identifiability;
-    let _ = writeln!(s, "dependent groups: {}", names(&id.dependent_groups));
-    let _ = writeln!(s, "unidentifiable:   {}", names(&id.unidentifiable));
-    let _ = writeln!(s, "recommended:      {}", names(&id.recommended));
-    let _ = writeln!(s, "elapsed {} ms", f(d.elapsed_ms));
-}
-
-fn stage2_table(d: &Stage2Doc, s: &mut String) {
-    let _ = writeln!(
-        s,
-        "Stage 2 calibration {} of {} ({} method)",
-        d.solver, d.robot, d.method
-    );
-    let _ = writeln!(
-        s,
-        "{:<14} {:>11} {:>11} {:>9} {:>9}",
-        "parameter", "nominal", "estimate", "delta", "std err"
-    );
-    for p in &d.parameters {
-        let _ = writeln!(
-            s,
-            "{:<14} {:>11} {:>11} {:>9} {:>9}{}",
-            format!("{} in {}", p.name, p.unit),
-            f(p.nominal),
-            f(p.estimate),
-            f(p.delta),
-            fo(p.std_error, 4),
-            if p.at_bound { "  at bound" } else { "" }
-        );
-    }
-    if let Some(fr) = &d.frame {
-        let vals: Vec<String> = fr
-            .values
-            .iter()
-            .map(|v| format!("{} {}", v.name, f(v.value)))
-            .collect();
-        let _ = writeln!(s, "device frame: {} (mm, deg)", vals.join(", "));
-    }
-    if let Some(a) = &d.auto {
-        let _ = writeln!(s, "model auto: {}", a.reason);
-        let _ = writeln!(
-            s,
-            "  {:<14} {:>8} {:>12}",
-            "candidate", "unknowns", "cv RMS mm"
-        );
-        for c in &a.candidates {
-            let _ = writeln!(
-                s,
-                "  {:<14} {:>8} {:>12}{}",
-                c.name,
-                c.unknowns,
-                fo(c.cv_rms_mm, 4),
-                c.note
-                    .as_deref()
-                    .map(|n| format!("  ({n})"))
-                    .unwrap_or_default()
-            );
-        }
-        for w in &a.widened_bounds {
-            let _ = writeln!(
-                s,
-                "  widened the bound of {}: +-{} -> +-{} {}",
-                w.name,
-                f(w.from),
-                f(w.to),
-                w.unit
-            );
-        }
-        if let Some(b) = &a.below_points_rule {
-            let _ = writeln!(
-                s,
-                "  {} poses for {} unknowns: {} short of the twice-the-unknowns rule, accepted by cross-validation",
-                b.poses, b.unknowns, b.short_by
-            );
-        }
-    }
-    if let Some(e) = &d.encoder {
-        let _ = writeln!(s, "encoder at ({}, {}, {}) mm", f(e.x), f(e.y), f(e.z));
-    }
-    outlier_lines(d, s);
-    let _ = writeln!(
-        s,
-        "residual RMS {} -> {} mm, max {} -> {} mm; {} iterations, {} ({})",
-        f(d.rms_before_mm),
-        f(d.rms_after_mm),
-        f(d.max_before_mm),
-        f(d.max_after_mm),
-        d.iterations,
-        d.termination,
-        if d.converged {
-            "converged"
-        } else {
-            "NOT converged"
-        }
-    );
-    let _ = writeln!(s, "elapsed {} ms", f(d.elapsed_ms));
-}
-
-/// The outlier screen's suspects and, after `--drop-outliers`, the fit before and after.
-fn outlier_lines(d: &Stage2Doc, s: &mut String) {
-    let Some(scr) = &d.outlier_screen else {
-        return;
-    };
-    outlier_screen_lines(d, scr, s);
-}
-
-fn outlier_screen_lines(d: &Stage2Doc, scr: &OutlierScreen, s: &mut String) {
-    let list = &d.outliers;
-    if list.is_empty() {
-        let _ = writeln!(
-            s,
-            "outliers: none (threshold {} mm)",
-            fo(scr.threshold_mm, 3)
-        );
-        return;
-    }
-    let _ = writeln!(
-        s,
-        "outliers: {} suspected rows, residual above {} mm (median {} + {} x robust sigma {}):",
-        list.len(),
-        fo(scr.threshold_mm, 3),
-        fo(scr.median_mm, 3),
-        names(&scr.k),
-        fo(scr.scale_mm, 3)
-    );
-    for o in list {
-        let target = match &o.target {
-            Some(t) => format!("  target {t}"),
-            None => String::new(),
-        };
-        let _ = writeln!(
-            s,
-            "  line {:>6}{target}  residual {} mm{}",
-            o.line.to_string(),
-            f(o.residual_mm),
-            if o.whole_pose {
-                "  (every reading of this pose)"
-            } else {
-                ""
-            }
-        );
-    }
-    let Some(first) = &scr.first_fit else {
-        let _ = writeln!(s, "  (--drop-outliers refits without them)");
-        return;
-    };
-    let _ = writeln!(
-        s,
-        "dropped lines {}: residual RMS {} mm on {} points -> {} mm on {}",
-        names(&d.dropped_lines),
-        f(first.rms_after_mm),
-        first.points,
-        f(d.rms_after_mm),
-        d.points
-    );
-    if let (Some(a), Some(b)) = (
-        first.validation_rms_mm,
-        d.validation.as_ref().map(|v| v.calibrated_rms()),
-    ) {
-        let _ = writeln!(s, "validation RMS {a:.4} -> {b:.4} mm");
-    }
-    let _ = writeln!(
-        s,
-        "  {:<14} {:>11} {:>11} {:>9} {:>8}",
-        "parameter", "first fit", "refit", "change", "in SE"
-    );
-    for c in &first.changes {
-        let _ = writeln!(
-            s,
-            "  {:<14} {:>11} {:>11} {:>9} {:>8}",
-            format!("{} {}", c.name, c.unit),
-            f(c.first_fit),
-            f(c.refit),
-            fo(Some(c.change), 4),
-            fo(c.change_in_std_errors, 2),
-        );
     }
 }

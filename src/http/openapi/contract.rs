@@ -3,8 +3,8 @@
 //! JSON extractor, the body limit, the timeout and the database), each with the `ErrorBody`,
 //! and the links from each create operation to the operations that use what it made.
 
-use super::access::{self, Need};
 use crate::accounts::Role;
+use crate::http::middleware::access::{self, Need};
 use axum::http::Method;
 use serde_json::{Map, Value, json};
 

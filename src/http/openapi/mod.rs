@@ -1,4 +1,8 @@
-use super::{AppState, audit, datasets, health, jobs, models, plans, results, robots, users};
+//! The OpenAPI document: utoipa derives it from the handlers and types, `contract` completes it.
+
+pub mod contract;
+
+use crate::http::{AppState, audit, datasets, health, jobs, models, plans, results, robots, users};
 use axum::Router;
 use axum::routing::get;
 use serde_json::Value;
@@ -65,8 +69,8 @@ use utoipa::OpenApi;
         crate::accounts::Role,
         crate::db::audit::Entry,
         plans::PlanResponse,
-        crate::planning::PlanRequest,
-        crate::planning::PlanDoc,
+        crate::job::plan::PlanRequest,
+        crate::job::plan::PlanDoc,
         ErrorBody,
         crate::docs::ResultDoc,
         crate::docs::Stage2Doc,
@@ -77,14 +81,14 @@ use utoipa::OpenApi;
         crate::docs::PulsesDoc,
         crate::docs::CorrectionDoc,
         health::Health,
-        crate::job_request::JobRequestSchema,
-        crate::job_request::RobotRefSchema,
-        crate::job_request::StageSchema,
-        crate::job_request::ModelSchema,
-        crate::job_request::SolverSchema,
-        crate::job_request::BoundsSchema,
-        crate::job_request::ObjectiveSchema,
-        crate::job_request::StartsFromSchema,
+        crate::job::request::JobRequestSchema,
+        crate::job::request::RobotRefSchema,
+        crate::job::request::StageSchema,
+        crate::job::request::ModelSchema,
+        crate::job::request::SolverSchema,
+        crate::job::request::BoundsSchema,
+        crate::job::request::ObjectiveSchema,
+        crate::job::request::StartsFromSchema,
         crate::calib::robots::RobotSpec,
         crate::calib::robots::DhRowSpec,
         crate::calib::robots::ToolSpec,
@@ -139,7 +143,7 @@ pub enum ExportFormatName {
 /// operation can return and the links from each create operation.
 pub fn document() -> Value {
     let mut doc = serde_json::to_value(ApiDoc::openapi()).expect("OpenAPI document serialises");
-    super::contract::complete(&mut doc);
+    contract::complete(&mut doc);
     doc
 }
 

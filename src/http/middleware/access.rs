@@ -6,11 +6,11 @@
 //! operator may cancel or delete only its own work) is checked by the handlers, which get the
 //! caller as an `Extension<Identity>`.
 
-use super::AppState;
 use super::auth_limit::Verdict;
-use super::error::ApiError;
 use crate::accounts::{Identity, Role, token_hash};
 use crate::db;
+use crate::http::AppState;
+use crate::http::error::ApiError;
 use axum::body::Body;
 use axum::extract::{ConnectInfo, MatchedPath, Request, State};
 use axum::http::{HeaderValue, Method, header};

@@ -6,7 +6,7 @@ use crate::calib::objective::Objective;
 use crate::calib::params::{Method, ModelKind, build_model, parse_selection};
 use crate::calib::plan::{self, Goal, PlanResult, PlanSpec};
 use crate::calib::robots::Robot;
-use crate::run::RobotRef;
+use crate::job::spec::RobotRef;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

@@ -1,0 +1,141 @@
+//! The report's plots as inline SVG (no scripts, no inline style).
+
+use super::esc;
+use std::fmt::Write;
+
+const W: f64 = 560.0;
+
+const H: f64 = 200.0;
+
+const PAD: f64 = 40.0;
+
+/// A polyline plot of one or two series; `log` plots log10 of positive values.
+pub fn svg_lines(title: &str, series: &[(&str, &str, Vec<f64>)], log: bool) -> String {
+    let tr = |v: f64| if log { v.max(1e-300).log10() } else { v };
+    let all: Vec<f64> = series
+        .iter()
+        .flat_map(|s| s.2.iter().map(|v| tr(*v)))
+        .filter(|v| v.is_finite())
+        .collect();
+    let n = series.iter().map(|s| s.2.len()).max().unwrap_or(0);
+    let mut out = format!(
+        "<figure><svg viewBox=\"0 0 {W} {H}\" width=\"{W}\" height=\"{H}\" role=\"img\" aria-label=\"{}\">",
+        esc(title)
+    );
+    if all.is_empty() || n == 0 {
+        out += "<text x=\"20\" y=\"100\">no data</text></svg></figure>";
+        return out;
+    }
+    let (lo, hi) = all
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    let span = if hi > lo { hi - lo } else { 1.0 };
+    let x = |i: usize| PAD + (W - 2.0 * PAD) * i as f64 / (n.max(2) - 1) as f64;
+    let y = |v: f64| H - PAD + -(H - 2.0 * PAD) * (tr(v) - lo) / span;
+    let _ = write!(
+        out,
+        "<line x1=\"{PAD}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#888\"/>",
+        H - PAD,
+        W - PAD,
+        H - PAD
+    );
+    let _ = write!(
+        out,
+        "<line x1=\"{PAD}\" y1=\"{PAD}\" x2=\"{PAD}\" y2=\"{}\" stroke=\"#888\"/>",
+        H - PAD
+    );
+    let label = |v: f64| {
+        if log {
+            format!("1e{v:.0}")
+        } else {
+            format!("{v:.3}")
+        }
+    };
+    let _ = write!(
+        out,
+        "<text x=\"2\" y=\"{}\" font-size=\"10\">{}</text>",
+        PAD,
+        label(hi)
+    );
+    let _ = write!(
+        out,
+        "<text x=\"2\" y=\"{}\" font-size=\"10\">{}</text>",
+        H - PAD,
+        label(lo)
+    );
+    for (name, colour, vals) in series {
+        let pts: Vec<String> = vals
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| tr(**v).is_finite())
+            .map(|(i, v)| format!("{:.1},{:.1}", x(i), y(*v)))
+            .collect();
+        let _ = write!(
+            out,
+            "<polyline fill=\"none\" stroke=\"{colour}\" stroke-width=\"1.5\" points=\"{}\"><title>{}</title></polyline>",
+            pts.join(" "),
+            esc(name)
+        );
+    }
+    let legend: Vec<String> = series
+        .iter()
+        .map(|(n, c, _)| format!("<tspan fill=\"{c}\">■ {}</tspan>", esc(n)))
+        .collect();
+    let _ = write!(
+        out,
+        "<text x=\"{PAD}\" y=\"16\" font-size=\"12\">{} {}</text></svg><figcaption>{}</figcaption></figure>",
+        esc(title),
+        legend.join(" "),
+        esc(title)
+    );
+    out
+}
+
+/// A bar chart of labelled values (log scale), marking `flagged` bars.
+pub fn svg_bars(title: &str, bars: &[(String, f64, bool)]) -> String {
+    let mut out = format!(
+        "<figure><svg viewBox=\"0 0 {W} {H}\" width=\"{W}\" height=\"{H}\" role=\"img\" aria-label=\"{}\">",
+        esc(title)
+    );
+    let vals: Vec<f64> = bars.iter().map(|b| b.1.max(1e-12).log10()).collect();
+    let lo = vals.iter().cloned().fold(f64::INFINITY, f64::min).min(-6.0);
+    let hi = vals
+        .iter()
+        .cloned()
+        .fold(f64::NEG_INFINITY, f64::max)
+        .max(lo + 1.0);
+    let bw = (W - 2.0 * PAD) / bars.len().max(1) as f64;
+    for (i, (name, _, flagged)) in bars.iter().enumerate() {
+        let h = (H - 2.0 * PAD) * (vals[i] - lo) / (hi - lo);
+        let colour = if *flagged { "#c0392b" } else { "#2e86c1" };
+        let x = PAD + bw * i as f64;
+        let _ = write!(
+            out,
+            "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{colour}\"><title>{}: {:.3e}</title></rect>",
+            x + 2.0,
+            H - PAD - h,
+            bw - 4.0,
+            h,
+            esc(name),
+            bars[i].1
+        );
+        let _ = write!(
+            out,
+            "<text x=\"{:.1}\" y=\"{}\" font-size=\"9\" transform=\"rotate(45 {:.1} {})\">{}</text>",
+            x + 4.0,
+            H - PAD + 10.0,
+            x + 4.0,
+            H - PAD + 10.0,
+            esc(name)
+        );
+    }
+    let _ = write!(
+        out,
+        "<text x=\"{PAD}\" y=\"16\" font-size=\"12\">{} (log10 scale)</text></svg><figcaption>{}</figcaption></figure>",
+        esc(title),
+        esc(title)
+    );
+    out
+}

@@ -1,0 +1,394 @@
+//! The documents as text: the tables printed without `--json`, in the manner of Tables 3.6
+//! and 4.1, and the validation summary of `--validate` (nominal against calibrated on the
+//! held-out set, one row per test as in Table 4.3). Units: mm and degrees.
+
+use crate::docs::{ErrorStatsDoc, TestStatsDoc, ValidationDoc};
+use crate::docs::{OutlierScreen, ResultDoc, Stage1Doc, Stage2Doc};
+use std::fmt::Write;
+
+fn f(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.3}")
+    } else {
+        "-".into()
+    }
+}
+
+fn fo(v: Option<f64>, digits: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.digits$}"),
+        _ => "-".into(),
+    }
+}
+
+/// A list of names as JSON (`["a1","a2"]`), as the table has always shown it.
+fn names<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v).unwrap_or_default()
+}
+
+/// A readable table of a result document (either stage).
+pub fn table(doc: &ResultDoc) -> String {
+    let mut s = String::new();
+    match doc {
+        ResultDoc::Assess(d) => stage1_table(d, &mut s),
+        ResultDoc::Identify(d) => stage2_table(d, &mut s),
+    }
+    s
+}
+
+fn stage1_table(d: &Stage1Doc, s: &mut String) {
+    let _ = writeln!(
+        s,
+        "Stage 1 assessment SA-TR of {} ({} method)",
+        d.robot, d.method
+    );
+    let _ = writeln!(
+        s,
+        "{:<10} {:>12} {:>12} {:>10}  flag",
+        "parameter", "nominal", "mean", "variance"
+    );
+    for p in &d.parameters {
+        let _ = writeln!(
+            s,
+            "{:<10} {:>12} {:>12} {:>10}  {}",
+            format!("{} {}", p.name, p.unit),
+            f(p.nominal),
+            f(p.mean),
+            f(p.variance),
+            if p.flagged { "FLAGGED" } else { "" }
+        );
+    }
+    let id = &d.identifiability;
+    let _ = writeln!(s, "dependent groups: {}", names(&id.dependent_groups));
+    let _ = writeln!(s, "unidentifiable:   {}", names(&id.unidentifiable));
+    let _ = writeln!(s, "recommended:      {}", names(&id.recommended));
+    let _ = writeln!(s, "elapsed {} ms", f(d.elapsed_ms));
+}
+
+fn stage2_table(d: &Stage2Doc, s: &mut String) {
+    let _ = writeln!(
+        s,
+        "Stage 2 calibration {} of {} ({} method)",
+        d.solver, d.robot, d.method
+    );
+    let _ = writeln!(
+        s,
+        "{:<14} {:>11} {:>11} {:>9} {:>9}",
+        "parameter", "nominal", "estimate", "delta", "std err"
+    );
+    for p in &d.parameters {
+        let _ = writeln!(
+            s,
+            "{:<14} {:>11} {:>11} {:>9} {:>9}{}",
+            format!("{} in {}", p.name, p.unit),
+            f(p.nominal),
+            f(p.estimate),
+            f(p.delta),
+            fo(p.std_error, 4),
+            if p.at_bound { "  at bound" } else { "" }
+        );
+    }
+    if let Some(fr) = &d.frame {
+        let vals: Vec<String> = fr
+            .values
+            .iter()
+            .map(|v| format!("{} {}", v.name, f(v.value)))
+            .collect();
+        let _ = writeln!(s, "device frame: {} (mm, deg)", vals.join(", "));
+    }
+    if let Some(a) = &d.auto {
+        let _ = writeln!(s, "model auto: {}", a.reason);
+        let _ = writeln!(
+            s,
+            "  {:<14} {:>8} {:>12}",
+            "candidate", "unknowns", "cv RMS mm"
+        );
+        for c in &a.candidates {
+            let _ = writeln!(
+                s,
+                "  {:<14} {:>8} {:>12}{}",
+                c.name,
+                c.unknowns,
+                fo(c.cv_rms_mm, 4),
+                c.note
+                    .as_deref()
+                    .map(|n| format!("  ({n})"))
+                    .unwrap_or_default()
+            );
+        }
+        for w in &a.widened_bounds {
+            let _ = writeln!(
+                s,
+                "  widened the bound of {}: +-{} -> +-{} {}",
+                w.name,
+                f(w.from),
+                f(w.to),
+                w.unit
+            );
+        }
+        if let Some(b) = &a.below_points_rule {
+            let _ = writeln!(
+                s,
+                "  {} poses for {} unknowns: {} short of the twice-the-unknowns rule, accepted by cross-validation",
+                b.poses, b.unknowns, b.short_by
+            );
+        }
+    }
+    if let Some(e) = &d.encoder {
+        let _ = writeln!(s, "encoder at ({}, {}, {}) mm", f(e.x), f(e.y), f(e.z));
+    }
+    outlier_lines(d, s);
+    let _ = writeln!(
+        s,
+        "residual RMS {} -> {} mm, max {} -> {} mm; {} iterations, {} ({})",
+        f(d.rms_before_mm),
+        f(d.rms_after_mm),
+        f(d.max_before_mm),
+        f(d.max_after_mm),
+        d.iterations,
+        d.termination,
+        if d.converged {
+            "converged"
+        } else {
+            "NOT converged"
+        }
+    );
+    let _ = writeln!(s, "elapsed {} ms", f(d.elapsed_ms));
+}
+
+/// The outlier screen's suspects and, after `--drop-outliers`, the fit before and after.
+fn outlier_lines(d: &Stage2Doc, s: &mut String) {
+    let Some(scr) = &d.outlier_screen else {
+        return;
+    };
+    outlier_screen_lines(d, scr, s);
+}
+
+fn outlier_screen_lines(d: &Stage2Doc, scr: &OutlierScreen, s: &mut String) {
+    let list = &d.outliers;
+    if list.is_empty() {
+        let _ = writeln!(
+            s,
+            "outliers: none (threshold {} mm)",
+            fo(scr.threshold_mm, 3)
+        );
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "outliers: {} suspected rows, residual above {} mm (median {} + {} x robust sigma {}):",
+        list.len(),
+        fo(scr.threshold_mm, 3),
+        fo(scr.median_mm, 3),
+        names(&scr.k),
+        fo(scr.scale_mm, 3)
+    );
+    for o in list {
+        let target = match &o.target {
+            Some(t) => format!("  target {t}"),
+            None => String::new(),
+        };
+        let _ = writeln!(
+            s,
+            "  line {:>6}{target}  residual {} mm{}",
+            o.line.to_string(),
+            f(o.residual_mm),
+            if o.whole_pose {
+                "  (every reading of this pose)"
+            } else {
+                ""
+            }
+        );
+    }
+    let Some(first) = &scr.first_fit else {
+        let _ = writeln!(s, "  (--drop-outliers refits without them)");
+        return;
+    };
+    let _ = writeln!(
+        s,
+        "dropped lines {}: residual RMS {} mm on {} points -> {} mm on {}",
+        names(&d.dropped_lines),
+        f(first.rms_after_mm),
+        first.points,
+        f(d.rms_after_mm),
+        d.points
+    );
+    if let (Some(a), Some(b)) = (
+        first.validation_rms_mm,
+        d.validation.as_ref().map(|v| v.calibrated_rms()),
+    ) {
+        let _ = writeln!(s, "validation RMS {a:.4} -> {b:.4} mm");
+    }
+    let _ = writeln!(
+        s,
+        "  {:<14} {:>11} {:>11} {:>9} {:>8}",
+        "parameter", "first fit", "refit", "change", "in SE"
+    );
+    for c in &first.changes {
+        let _ = writeln!(
+            s,
+            "  {:<14} {:>11} {:>11} {:>9} {:>8}",
+            format!("{} {}", c.name, c.unit),
+            f(c.first_fit),
+            f(c.refit),
+            fo(Some(c.change), 4),
+            fo(c.change_in_std_errors, 2),
+        );
+    }
+}
+
+fn num(v: Option<f64>, digits: usize) -> String {
+    v.map(|x| format!("{x:.digits$}"))
+        .unwrap_or_else(|| "-".into())
+}
+
+fn pct(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.1} %")).unwrap_or_else(|| "-".into())
+}
+
+/// The summary of a result's `validation` document.
+pub fn summary(v: &ValidationDoc) -> String {
+    let mut s = String::new();
+    let three_d = matches!(v, ValidationDoc::ThreeD(_));
+    let _ = writeln!(
+        s,
+        "\nvalidation on {} held-out points ({})",
+        v.points(),
+        if three_d {
+            "3D, position error after a rigid alignment fit"
+        } else {
+            "1D, radial residual"
+        }
+    );
+    let _ = writeln!(
+        s,
+        "{:<18} {:>10} {:>11} {:>12}",
+        "", "nominal", "calibrated", "improvement"
+    );
+    type Row = (&'static str, Option<f64>, Option<f64>, Option<f64>);
+    let rows: Vec<Row> = match v {
+        ValidationDoc::ThreeD(v) => {
+            let (n, c, imp) = (&v.nominal, &v.calibrated, &v.improvement);
+            vec![
+                ("RMS mm", Some(n.rms), Some(c.rms), imp.rms),
+                ("mean mm", Some(n.stats.mean), Some(c.stats.mean), imp.mean),
+                ("max mm", Some(n.stats.max), Some(c.stats.max), imp.max),
+                (
+                    "std dev mm",
+                    Some(n.stats.std_dev),
+                    Some(c.stats.std_dev),
+                    imp.std_dev,
+                ),
+            ]
+        }
+        ValidationDoc::OneD(v) => {
+            let (n, c, imp) = (&v.nominal, &v.calibrated, &v.improvement);
+            vec![
+                ("RMS mm", Some(n.rms), Some(c.rms), imp.rms),
+                ("mean |res| mm", Some(n.mean_abs), Some(c.mean_abs), None),
+                (
+                    "max |res| mm",
+                    Some(n.max_abs),
+                    Some(c.max_abs),
+                    imp.max_abs,
+                ),
+                ("deviation mm", n.deviation, c.deviation, imp.deviation),
+            ]
+        }
+    };
+    for (label, a, b, p) in rows {
+        // A number written as null (not finite) reads back as NaN: shown as "-", as before.
+        let (a, b) = (a.filter(|x| x.is_finite()), b.filter(|x| x.is_finite()));
+        if a.is_none() && b.is_none() {
+            continue;
+        }
+        let _ = writeln!(
+            s,
+            "{label:<18} {:>10} {:>11} {:>12}",
+            num(a, 4),
+            num(b, 4),
+            pct(p)
+        );
+    }
+    if let ValidationDoc::ThreeD(d) = v
+        && let Some(iso) = &d.iso9283
+    {
+        let _ = writeln!(
+            s,
+            "ISO 9283 over {} repeated poses ({}): AP mean {} -> {} mm ({}), RP max {} mm",
+            iso.calibrated.poses.len(),
+            d.iso9283_poses_from.as_deref().unwrap_or("the pose column"),
+            num(Some(iso.nominal.ap_mean), 4),
+            num(Some(iso.calibrated.ap_mean), 4),
+            pct(iso.ap_mean_improvement),
+            num(Some(iso.calibrated.rp_max), 4),
+        );
+    }
+    per_test(v.per_test(), &mut s);
+    s
+}
+
+fn per_test(tests: &[TestStatsDoc], s: &mut String) {
+    if tests.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "per test (mm)      points  nominal mean   min    max spread    std  calibrated mean   min    max spread    std  mean better by"
+    );
+    for t in tests {
+        let cols = |m: &ErrorStatsDoc| {
+            [m.mean, m.min, m.max, m.spread, m.std_dev]
+                .map(|x| num(Some(x), 3))
+                .join(" ")
+        };
+        let _ = writeln!(
+            s,
+            "{:<18} {:>6}  {:>31}  {:>34}  {:>14}",
+            t.test,
+            t.points,
+            cols(&t.nominal),
+            cols(&t.calibrated),
+            pct(t.improvement.mean)
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn the_summary_shows_both_models_and_one_row_per_test() {
+        let stats = |m: f64| json!({"count": 9, "mean": m, "min": 0.1, "max": 2.0 * m, "spread": 1.0, "std_dev": 0.2, "rms": m});
+        let align = |rms: f64, m: f64| {
+            json!({"transform": {"rotation": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+                "translation": [0.0, 0.0, 0.0]}, "axis_rms": [rms, rms, rms],
+                "axis_rms_base": [rms, rms, rms], "rms": rms, "errors": [], "stats": stats(m)})
+        };
+        let v: ValidationDoc = serde_json::from_value(json!({
+            "kind": "3d", "points": 40,
+            "nominal": align(0.9, 0.8),
+            "calibrated": align(0.2, 0.185),
+            "improvement": {"axis_rms": [null, null, null], "rms": 77.8, "mean": 76.9,
+                "max": 76.9, "std_dev": 0.0, "formula": "f"},
+            "iso9283": null,
+            "per_test": [{"test": "cube", "points": 9, "nominal": stats(0.819),
+                          "calibrated": stats(0.185), "improvement": {"rms": null,
+                          "mean": 77.41, "max": null, "std_dev": null, "formula": "f"}}],
+        }))
+        .unwrap();
+        let s = summary(&v);
+        assert!(s.contains("validation on 40 held-out points"), "{s}");
+        assert!(
+            s.contains("RMS mm") && s.contains("0.9000") && s.contains("77.8 %"),
+            "{s}"
+        );
+        let cube = s.lines().find(|l| l.starts_with("cube")).expect(&s);
+        assert!(
+            cube.contains("0.819") && cube.contains("0.185") && cube.contains("77.4 %"),
+            "{cube}"
+        );
+    }
+}

@@ -1,0 +1,6 @@
+//! The layers around the routes: who may do what and the audit (`access`), the limit on failed
+//! authentication (`auth_limit`), and the browser protections (`protect`).
+
+pub mod access;
+pub mod auth_limit;
+pub mod protect;

@@ -1,0 +1,395 @@
+//! `prepare`: checks everything a person could get wrong in a job (before anything is queued)
+//! and gives the validated job, ready to run.
+
+use super::spec::{JobSpec, ModelChoice, Stage};
+use super::{RunError, invalid};
+use crate::calib::cost::{self, CostSpec, CostStage, JobCost};
+use crate::calib::kinematics::ParamKind;
+use crate::calib::objective::{Measurements, Objective};
+use crate::calib::params::{
+    BoundSettings, ModelKind, Scenario, Selection, build_model, parse_selection,
+};
+use crate::calib::robots::Robot;
+use crate::calib::solve::SolverKind;
+use crate::calib::stage1::{self, AssessSpec, StartsFrom};
+use crate::calib::stage2::{self};
+use crate::dataset::Dataset;
+use crate::dataset::Source;
+use crate::docs::build::JobContext;
+use crate::docs::build::TargetStart;
+use std::time::Duration;
+
+/// A validated job, ready to run.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub stage: Stage,
+    pub robot: Robot,
+    pub dataset: Dataset,
+    pub selection: Selection,
+    pub model: Option<ModelKind>,
+    /// `model: auto`: the selection is chosen by cross-validation when the job runs.
+    pub auto: bool,
+    pub objective: Objective,
+    pub calibrate_tool: bool,
+    pub bounds: BoundSettings,
+    pub solver: SolverKind,
+    pub assess: AssessSpec,
+    /// Held-out data to validate a Stage 2 result on.
+    pub validation: Option<Dataset>,
+    /// Refit without the outlier screen's suspects.
+    pub drop_outliers: bool,
+    /// The data's targets (reflectors), in order: label and where the start offset came from.
+    pub targets: Vec<TargetStart>,
+    /// Past this much time the job stops and fails with "time limit" (`--max-job-secs`).
+    pub time_limit: Option<Duration>,
+}
+
+/// Gives `robot` one extra target per extra target of `data`: the robot file's `targets`
+/// where given, else an offset placed from the data through the nominal model.
+fn fit_targets(
+    mut robot: Robot,
+    data: &Dataset,
+    meas: &Measurements,
+) -> Result<(Robot, Vec<TargetStart>), RunError> {
+    let labels = data.target_labels();
+    let extra = labels.len() - 1;
+    if robot.targets.len() > extra {
+        robot.targets.truncate(extra);
+    }
+    let declared = robot.targets.len();
+    if extra > declared {
+        let known: Vec<Option<[f64; 3]>> = robot.targets.iter().copied().map(Some).collect();
+        let mut base = robot.clone();
+        base.targets.clear();
+        let offsets =
+            crate::calib::targets::starting_offsets(&base.geometry(), meas, &known)
+                .ok_or_else(|| {
+                    invalid(format!(
+                        "the data's {} targets could not be placed on the tool (each needs rows of its own beside the first target's)",
+                        labels.len()
+                    ))
+                })?;
+        robot.targets = offsets;
+    }
+    let t = &robot.tool;
+    let starts = labels
+        .into_iter()
+        .enumerate()
+        .map(|(k, label)| TargetStart {
+            label,
+            offset: if k == 0 {
+                [t.x, t.y, t.z]
+            } else {
+                robot.targets[k - 1]
+            },
+            from: if k <= declared { "robot" } else { "data" },
+        })
+        .collect();
+    Ok((robot, starts))
+}
+
+/// Refuses parameters of targets the data does not have.
+fn check_targets<'a>(
+    kinds: impl IntoIterator<Item = &'a ParamKind>,
+    targets: usize,
+) -> Result<(), RunError> {
+    for k in kinds {
+        if let ParamKind::Target(t, _) = k
+            && *t >= targets
+        {
+            return Err(invalid(format!(
+                "parameter '{}' is the offset of target {}, but the data has {targets} target{} (a target column names them)",
+                k.name(),
+                t + 1,
+                if targets == 1 { "" } else { "s" }
+            )));
+        }
+    }
+    Ok(())
+}
+
+impl Prepared {
+    /// What the result documents say about this job (`crate::report`).
+    pub fn context(&self) -> JobContext<'_> {
+        JobContext {
+            robot: &self.robot,
+            model: self.model,
+            calibrate_tool: self.calibrate_tool,
+            solver: self.solver,
+            bounds: &self.bounds,
+            points: self.dataset.points(),
+            method: self.dataset.kind,
+            selection: &self.selection,
+            targets: &self.targets,
+            assess: &self.assess,
+        }
+    }
+
+    /// Stops the job once it has run for `limit` (see `execute`).
+    pub fn with_time_limit(mut self, limit: Option<Duration>) -> Self {
+        self.time_limit = limit;
+        self
+    }
+
+    /// What the job is expected to cost (`calib::cost`), from its points, parameters, starts
+    /// and options.
+    pub fn cost_spec(&self) -> CostSpec {
+        let meas_rows = self.dataset.points();
+        let (distinct, pairs) = {
+            let meas = self.dataset.measurements();
+            (meas.distinct_poses(), meas.residual_count())
+        };
+        let full_model = if self.auto {
+            Some(
+                build_model(&self.robot, ModelKind::Dh, true)
+                    .selection
+                    .len(),
+            )
+        } else {
+            None
+        };
+        CostSpec {
+            method: self.dataset.kind,
+            rows: meas_rows,
+            poses: distinct,
+            pairs,
+            params: self.selection.len(),
+            objective: self.objective,
+            stage: match self.stage {
+                Stage::Identify => CostStage::Identify,
+                Stage::Assess => CostStage::Assess {
+                    starts: self.assess.starts,
+                    objective: self.assess.objective,
+                    annealing: match self.assess.starts_from {
+                        StartsFrom::Sa => self.assess.sa.iterations,
+                        StartsFrom::Uniform => 0,
+                    },
+                    tr_iterations: self.assess.tr_iterations,
+                },
+            },
+            auto: full_model,
+            drop_outliers: self.drop_outliers,
+            validation_rows: self.validation.as_ref().map_or(0, |v| v.points()),
+        }
+    }
+
+    /// Refuses a job whose estimated cost is above `limit` (work units, see `calib::cost`),
+    /// naming the cheaper ways to run it.
+    pub fn check_cost(&self, limit: f64) -> Result<JobCost, RunError> {
+        cost::check(&self.cost_spec(), limit).map_err(RunError::Invalid)
+    }
+    /// Adds a held-out validation dataset (same robot, same kind of measurement).
+    pub fn with_validation(mut self, data: Dataset) -> Result<Self, RunError> {
+        if self.stage != Stage::Identify {
+            return Err(invalid("validation needs a Stage 2 (identify) job"));
+        }
+        // Either kind validates either: the calibrated geometry is what is judged (a 1D
+        // calibration on held-out 3D points, or 3D on radii with the encoder located anew).
+        if data.joints != self.robot.joints() {
+            return Err(invalid(format!(
+                "the validation data has {} joint columns but robot {} has {} joints",
+                data.joints,
+                self.robot.name,
+                self.robot.joints()
+            )));
+        }
+        self.validation = Some(data);
+        Ok(self)
+    }
+}
+
+/// Largest number of Stage 1 starts a job may ask for.
+pub const MAX_STARTS: usize = 1000;
+
+/// Checks a request against its robot and data.
+pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared, RunError> {
+    if data.joints != robot.joints() {
+        return Err(invalid(format!(
+            "the dataset has {} joint columns (q1..q{}) but robot {} has {} joints",
+            data.joints,
+            data.joints,
+            robot.name,
+            robot.joints()
+        )));
+    }
+    let meas = data.measurements();
+    let (robot, targets) = fit_targets(robot, data, &meas)?;
+    let auto = spec.model == Some(ModelChoice::Auto);
+    let (selection, model) = match (&spec.params, &spec.model) {
+        (Some(_), Some(_)) => return Err(invalid("give either params or model, not both")),
+        (None, None) => {
+            return Err(invalid(
+                "give params (a list of parameter names) or model (auto, dh, dh- or dh--)",
+            ));
+        }
+        (None, Some(ModelChoice::Auto)) => (Selection::new(Vec::new(), robot.joints()), None),
+        (Some(p), None) => (
+            parse_selection(p, robot.joints()).map_err(|e| invalid(e.to_string()))?,
+            None,
+        ),
+        (None, Some(ModelChoice::Kind(kind))) => {
+            let kind = *kind;
+            let mut sel = build_model(&robot, kind, spec.calibrate_tool).selection;
+            // Offsets placed from the data are estimates, never known: fitted even when the
+            // tool is taken as known.
+            for (k, t) in targets.iter().enumerate().skip(1) {
+                for axis in 0..3 {
+                    let kind = ParamKind::Target(k, axis);
+                    if t.from == "data" && !sel.kinds.contains(&kind) {
+                        sel.kinds.push(kind);
+                    }
+                }
+            }
+            (Selection::new(sel.kinds, robot.joints()), Some(kind))
+        }
+    };
+    let solver = spec.solver.unwrap_or(SolverKind::TrustRegion);
+    let scenario = spec.bounds.unwrap_or(Scenario::Repaired);
+    let mut overrides = Vec::new();
+    for (name, v) in spec.bound_overrides.iter().flatten() {
+        let k = ParamKind::parse(name, robot.joints())
+            .ok_or_else(|| invalid(format!("bound_overrides: unknown parameter '{name}'")))?;
+        overrides.push((k, *v));
+    }
+    check_targets(
+        selection
+            .kinds
+            .iter()
+            .chain(overrides.iter().map(|(k, _)| k)),
+        targets.len(),
+    )?;
+    let bounds = BoundSettings::new(scenario, spec.tool_bound.unwrap_or(10.0), overrides)
+        .map_err(|e| invalid(e.to_string()))?;
+    let objective = match spec.objective {
+        None if auto && data.kind == crate::calib::params::Method::ThreeD => Objective::Positions,
+        None => Objective::Distances,
+        Some(o) => o,
+    };
+    if objective == Objective::Positions && data.kind == crate::calib::params::Method::OneD {
+        return Err(invalid(
+            "objective positions needs 3D data (x,y,z); 1D data always fits radial distances",
+        ));
+    }
+    let mut assess = assess_spec(spec)?;
+    assess.objective = match &spec.objective {
+        Some(_) => objective,
+        None => stage1::default_objective(&meas),
+    };
+    match (spec.stage, auto) {
+        (Stage::Assess, true) => {
+            return Err(invalid(
+                "model auto runs Stage 2 (identify): it chooses the parameters itself; Stage 1 (assess) takes params or a model dh, dh- or dh--",
+            ));
+        }
+        (Stage::Identify, true) => {
+            stage2::check_minimum(&robot, &meas, &selection, Objective::Positions)?
+        }
+        (Stage::Identify, false) => stage2::check_selection(&robot, &meas, &selection)?,
+        (Stage::Assess, false) => stage1::check(&robot, &meas, &selection, &assess)?,
+    }
+    if spec.drop_outliers && spec.stage == Stage::Assess {
+        return Err(invalid(
+            "drop_outliers needs a Stage 2 (identify) job: Stage 1 (assess) screens no residuals",
+        ));
+    }
+    Ok(Prepared {
+        stage: spec.stage,
+        robot,
+        dataset: data.clone(),
+        selection,
+        model,
+        auto,
+        objective,
+        calibrate_tool: spec.calibrate_tool || auto,
+        bounds,
+        solver,
+        assess,
+        validation: None,
+        drop_outliers: spec.drop_outliers,
+        targets,
+        time_limit: None,
+    })
+}
+
+fn assess_spec(spec: &JobSpec) -> Result<AssessSpec, RunError> {
+    let mut a = AssessSpec::default();
+    if let Some(s) = spec.starts {
+        if !(1..=MAX_STARTS).contains(&s) {
+            return Err(invalid(format!(
+                "starts must be 1 to {MAX_STARTS}, got {s}"
+            )));
+        }
+        a.starts = s;
+    }
+    if let Some(seed) = spec.seed {
+        a.seed = seed;
+    }
+    if let Some(t) = spec.threshold {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(invalid(format!(
+                "threshold must be a positive variance, got {t}"
+            )));
+        }
+        a.threshold = t;
+    }
+    if let Some(s) = spec.starts_from {
+        a.starts_from = s;
+    }
+    Ok(a)
+}
+
+/// Most rows outside the joint limits named one by one in the warnings.
+const LIMIT_WARNINGS_LISTED: usize = 10;
+
+/// Warnings (not refusals) for rows of `data` whose joint readings lie outside the robot's
+/// limits: line, joint, reading and the range, in degrees.
+pub fn limit_warnings(robot: &Robot, data: &Dataset, what: &str) -> Vec<String> {
+    let Some(lim) = &robot.limits else {
+        return Vec::new();
+    };
+    let q: Vec<f64> = data.q_deg.iter().map(|v| v.to_radians()).collect();
+    let rows = robot.outside_limits(&q);
+    let mut out: Vec<String> = rows
+        .iter()
+        .take(LIMIT_WARNINGS_LISTED)
+        .map(|&(row, j)| {
+            let [lo, hi] = lim[j].map(f64::to_degrees);
+            format!(
+                "{what} line {}: joint {} reads {} deg, outside robot {}'s limits [{lo:.1}, {hi:.1}] deg",
+                data.lines.get(row).copied().unwrap_or(row as u64 + 1),
+                j + 1,
+                data.q_row(row)[j],
+                robot.name
+            )
+        })
+        .collect();
+    if rows.len() > LIMIT_WARNINGS_LISTED {
+        out.push(format!(
+            "{what}: {} more rows outside the joint limits ({} in all)",
+            rows.len() - LIMIT_WARNINGS_LISTED,
+            rows.len()
+        ));
+    }
+    out
+}
+
+/// Parses the stored datasets and runs `prepare` (plus the validation set, if any): the same
+/// checks at submission and in the worker.
+pub fn prepare_job(
+    spec: &JobSpec,
+    robot: Robot,
+    data: &Source,
+    validation: Option<&Source>,
+) -> Result<Prepared, RunError> {
+    let data = data
+        .parse(usize::MAX)
+        .map_err(|e| RunError::Invalid(format!("dataset: {e}")))?;
+    let mut prepared = prepare(spec, robot, &data)?;
+    if let Some(v) = validation {
+        let v = v
+            .parse(usize::MAX)
+            .map_err(|e| RunError::Invalid(format!("validation dataset: {e}")))?;
+        prepared = prepared.with_validation(v)?;
+    }
+    Ok(prepared)
+}
