@@ -1,5 +1,5 @@
 //! The HTTP side: one router per resource, merged here with access control and audit
-//! (`access`), timeouts, CORS and static files.
+//! (`access`), timeouts, CORS, the help pages (`help`) and static files.
 
 pub mod access;
 pub mod audit;
@@ -8,6 +8,7 @@ pub mod contract;
 pub mod datasets;
 pub mod error;
 pub mod health;
+pub mod help;
 pub mod job_views;
 pub mod jobs;
 pub mod models;
@@ -75,7 +76,10 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
             )),
         )
         .layer(middleware::from_fn_with_state(state.clone(), access::guard));
+    // The help pages: merged after the access guard and the JSON limits, so they are open like
+    // the GUI's files; as routes they come before the static fallback.
     let mut app = api
+        .merge(help::router())
         .fallback_service(protect::guard_static(ServeDir::new(&cfg.static_dir)))
         .layer(middleware::from_fn_with_state(
             state.clone(),
