@@ -2,6 +2,7 @@ mod auth;
 mod auto;
 mod cost;
 mod datasets;
+mod help;
 mod helpers;
 mod jobs;
 mod layouts;
