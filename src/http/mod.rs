@@ -1,11 +1,12 @@
 //! The HTTP side: one router per resource, merged here with access control and audit
-//! (`access`), timeouts, CORS and static files.
+//! (`access`), timeouts, CORS, the help pages (`help`) and static files.
 
 pub mod audit;
 pub mod compute;
 pub mod datasets;
 pub mod error;
 pub mod health;
+pub mod help;
 pub mod job_views;
 pub mod jobs;
 pub mod middleware;
@@ -75,7 +76,10 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
             )),
         )
         .layer(from_fn_with_state(state.clone(), middleware::access::guard));
+    // The help pages: merged after the access guard and the JSON limits, so they are open like
+    // the GUI's files; as routes they come before the static fallback.
     let mut app = api
+        .merge(help::router())
         .fallback_service(middleware::protect::guard_static(ServeDir::new(
             &cfg.static_dir,
         )))
