@@ -23,6 +23,15 @@ pub struct ServeArgs {
     /// the port may read, upload, submit and delete. Without it `serve` refuses such an address.
     #[arg(long, env = "KINCAL_INSECURE_OPEN")]
     pub insecure_open: bool,
+    /// A host name this server is reached by, besides loopback names and IP addresses (repeat
+    /// for several). A server with no account and no token answers only requests whose Host
+    /// is one of these, so a web page cannot reach it through DNS rebinding.
+    #[arg(
+        long = "public-host",
+        env = "KINCAL_PUBLIC_HOST",
+        value_delimiter = ','
+    )]
+    pub public_hosts: Vec<String>,
     /// Directory served at `/` (the browser GUI); nothing outside it is served.
     #[arg(long, env = "KINCAL_STATIC_DIR", default_value = "static")]
     pub static_dir: PathBuf,
@@ -93,6 +102,12 @@ pub struct ServeArgs {
     /// Connections served at once; one more is answered 503 and closed.
     #[arg(long, env = "KINCAL_MAX_CONNECTIONS", default_value_t = 512)]
     pub max_connections: usize,
+    /// Connections one client address (an IPv6 /64) may hold at once, so that one client
+    /// cannot take every slot; one more is answered 503 and closed. Defaults to a quarter of
+    /// --max-connections. Behind a reverse proxy every client has the proxy's address: raise
+    /// it to --max-connections there (0: no per-client cap).
+    #[arg(long, env = "KINCAL_MAX_CONNECTIONS_PER_CLIENT")]
+    pub max_connections_per_client: Option<usize>,
     /// Synchronous computations (/correct, /validate, exports, reports) run at once (503 beyond
     /// it); defaults to the number of cores.
     #[arg(long, env = "KINCAL_MAX_SYNC_COMPUTE")]
@@ -150,6 +165,12 @@ impl ServeArgs {
         self.max_sync_compute
             .filter(|&n| n > 0)
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }
+
+    /// `--max-connections-per-client`, defaulting to a quarter of `--max-connections`.
+    pub fn connections_per_client(&self) -> usize {
+        self.max_connections_per_client
+            .unwrap_or_else(|| (self.max_connections / 4).max(1))
     }
 
     pub fn header_read_timeout(&self) -> Duration {

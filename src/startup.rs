@@ -1,6 +1,7 @@
 //! Builds and runs the service: database, worker, router, graceful shutdown.
 
 use crate::config::{ServeArgs, WorkerArgs};
+use crate::http::middleware::peers::{BurstLog, PeerShare};
 use crate::http::{self, AppState};
 use crate::worker::{Queue, Worker};
 use hyper_util::rt::TokioIo;
@@ -64,6 +65,7 @@ impl Application {
         let limits = ConnLimits {
             header_read_timeout: self.state.config.header_read_timeout(),
             max_connections: self.state.config.max_connections.max(1),
+            per_client: self.state.config.connections_per_client(),
         };
         serve_connections(self.listener, self.router, limits, shutdown_signal()).await;
         tracing::info!("shutting down");
@@ -77,11 +79,14 @@ impl Application {
 struct ConnLimits {
     header_read_timeout: Duration,
     max_connections: usize,
+    /// Of those, the most one client address may hold (0: no cap).
+    per_client: usize,
 }
 
 /// The accept loop (axum::serve has no header-read timer and no connection cap): HTTP/1.1 with
-/// hyper's header-read timeout, at most `max_connections` at once (one more gets a 503 and is
-/// closed), and a graceful drain once `stop` resolves.
+/// hyper's header-read timeout, at most `max_connections` at once and `per_client` from one
+/// address (one more gets a 503 and is closed; refusals are logged once per burst), and a
+/// graceful drain once `stop` resolves.
 async fn serve_connections(
     listener: TcpListener,
     router: axum::Router,
@@ -89,6 +94,12 @@ async fn serve_connections(
     stop: impl std::future::Future<Output = ()>,
 ) {
     let slots = Arc::new(Semaphore::new(limits.max_connections));
+    let share = PeerShare::new(limits.per_client);
+    let full_log = BurstLog::new("connection cap reached", REFUSAL_LOG_WINDOW);
+    let share_log = BurstLog::new(
+        "a client holds its share of the connections",
+        REFUSAL_LOG_WINDOW,
+    );
     let mut builder = hyper::server::conn::http1::Builder::new();
     builder
         .timer(hyper_util::rt::TokioTimer::new())
@@ -115,11 +126,17 @@ async fn serve_connections(
         if let Err(e) = tcp.set_nodelay(true) {
             tracing::debug!(error = %e, "could not set TCP_NODELAY");
         }
-        let Ok(permit) = slots.clone().try_acquire_owned() else {
-            tracing::warn!(%peer, cap = limits.max_connections, "connection cap reached");
+        let Some(peer_slot) = share.take(peer.ip()) else {
+            share_log.refused(peer.ip(), std::time::Instant::now());
             tokio::spawn(refuse(tcp));
             continue;
         };
+        let Ok(permit) = slots.clone().try_acquire_owned() else {
+            full_log.refused(peer.ip(), std::time::Instant::now());
+            tokio::spawn(refuse(tcp));
+            continue;
+        };
+        let permit = (permit, peer_slot);
         // The peer address, for the audit log's "from where".
         let with_peer = tower::ServiceExt::map_request(
             router.clone(),
@@ -159,6 +176,9 @@ async fn serve_connections(
         tracing::warn!("connections still open after {DRAIN:?}; stopping anyway");
     }
 }
+
+/// At most one log line per this long for each kind of refused connection.
+const REFUSAL_LOG_WINDOW: Duration = Duration::from_secs(10);
 
 /// How long a shutdown waits for open requests to finish.
 const DRAIN: Duration = Duration::from_secs(60);

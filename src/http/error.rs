@@ -37,7 +37,8 @@ pub enum ApiError {
     /// A storage quota (`--max-datasets`, `--max-db-mb`) refuses new data: 507.
     #[error("{0}")]
     InsufficientStorage(String),
-    /// A write from another site's page (`Origin`, `Sec-Fetch-Site`): 403.
+    /// A write from another site's page (`Origin`, `Sec-Fetch-Site`), or on a server without
+    /// accounts a request by a name it does not answer to (DNS rebinding): 403.
     #[error("{0}")]
     CrossOrigin(String),
     #[error("database error")]

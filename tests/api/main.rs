@@ -3,6 +3,7 @@ mod auth;
 mod auto;
 mod cost;
 mod datasets;
+mod hardening;
 mod help;
 mod helpers;
 mod jobs;

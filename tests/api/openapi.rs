@@ -10,10 +10,24 @@ use std::collections::BTreeSet;
 
 /// (METHOD, path) of every `.route(...)` in src/http/, read from the source.
 fn served_routes() -> BTreeSet<(String, String)> {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/src/http");
+    let mut dirs = vec![std::path::PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/src/http"
+    ))];
+    let mut files = Vec::new();
+    while let Some(dir) = dirs.pop() {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                dirs.push(path);
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                files.push(path);
+            }
+        }
+    }
     let mut out = BTreeSet::new();
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let text = std::fs::read_to_string(entry.unwrap().path()).unwrap();
+    for file in files {
+        let text = std::fs::read_to_string(file).unwrap();
         for piece in text.split(".route(").skip(1) {
             let Some(start) = piece.find('"') else {
                 continue;
@@ -36,6 +50,9 @@ fn served_routes() -> BTreeSet<(String, String)> {
                 .collect();
             if path == "/api/{*rest}" {
                 continue; // the JSON 404 of every unknown /api path
+            }
+            if path.starts_with("/help") {
+                continue; // the user guide's HTML pages, not the API
             }
             let methods: Vec<&str> = ["get", "post", "delete", "put", "patch"]
                 .into_iter()

@@ -273,6 +273,9 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
         entry.role = (who != Identity::Open).then(|| who.role().to_string());
         // A cross-site write is refused whoever sends it (see `protect::same_origin_writes`).
         super::protect::check_origin(&req, cors)?;
+        if who == Identity::Open {
+            super::protect::check_host(req.headers(), &state.config.public_hosts)?;
+        }
         authorize(&who, rule.need, &method, req.uri().path()).map(|()| who)
     });
     let resp = match decided {

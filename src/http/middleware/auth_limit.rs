@@ -59,10 +59,10 @@ impl AuthLimiter {
         let cap = f64::from(self.per_minute);
         let rate = cap / 60.0;
         let mut buckets = self.buckets.lock().unwrap_or_else(|e| e.into_inner());
-        if buckets.len() >= TRACKED_CAP && !buckets.contains_key(&key(addr)) {
+        if buckets.len() >= TRACKED_CAP && !buckets.contains_key(&client_key(addr)) {
             forget_idle(&mut buckets, now, cap / rate);
         }
-        let b = buckets.entry(key(addr)).or_insert(Bucket {
+        let b = buckets.entry(client_key(addr)).or_insert(Bucket {
             tokens: cap,
             at: now,
             burst: None,
@@ -72,7 +72,7 @@ impl AuthLimiter {
         if b.tokens >= 1.0 {
             b.tokens -= 1.0;
             if let Some((since, refused)) = b.burst.take() {
-                tracing::warn!(client = %key(addr), refused,
+                tracing::warn!(client = %client_key(addr), refused,
                     seconds = now.saturating_duration_since(since).as_secs(),
                     "a burst of failed authentications ended");
             }
@@ -86,7 +86,7 @@ impl AuthLimiter {
             }
             None => {
                 b.burst = Some((now, 1));
-                tracing::warn!(client = %key(addr), per_minute = self.per_minute,
+                tracing::warn!(client = %client_key(addr), per_minute = self.per_minute,
                     "too many failed authentications: answering 429 until the rate falls");
                 Verdict::BurstStarts { retry_after_secs }
             }
@@ -94,8 +94,8 @@ impl AuthLimiter {
     }
 }
 
-/// The bucket's key: the address, or an IPv6 address's /64.
-fn key(addr: IpAddr) -> IpAddr {
+/// A client's key: the address, or an IPv6 address's /64 (what one host usually holds).
+pub fn client_key(addr: IpAddr) -> IpAddr {
     match addr {
         IpAddr::V6(v6) if v6.to_ipv4_mapped().is_none() => {
             let s = v6.segments();

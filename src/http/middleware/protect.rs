@@ -289,9 +289,81 @@ fn split_host(s: &str, default: u16) -> Option<(&str, Option<u16>)> {
     Some((host, port))
 }
 
+/// DNS rebinding: a page on `evil.example` whose name the attacker re-points at 127.0.0.1 can
+/// send same-origin requests to a server on loopback, with `Host: evil.example`. A server with
+/// no account and no token therefore answers only a Host that is a loopback name
+/// (`localhost`, `*.localhost`), an IP address (a rebinding page always sends its own name) or
+/// one of `--public-host`; a request without a Host (not a browser's) passes.
+pub fn check_host(headers: &HeaderMap, public_hosts: &[String]) -> Result<(), ApiError> {
+    let Some(raw) = headers.get(header::HOST) else {
+        return Ok(());
+    };
+    let host = raw.to_str().unwrap_or("");
+    let name = host_name(host);
+    let ok = name.eq_ignore_ascii_case("localhost")
+        || name.to_ascii_lowercase().ends_with(".localhost")
+        || name.parse::<std::net::IpAddr>().is_ok()
+        || public_hosts
+            .iter()
+            .any(|h| host_name(h.trim()).eq_ignore_ascii_case(name));
+    if ok {
+        return Ok(());
+    }
+    Err(ApiError::CrossOrigin(format!(
+        "this server has no accounts and answers only requests addressed to it by a loopback \
+         name, an IP address or a --public-host name, not '{}' (a page that re-points its own \
+         name at this server is refused); add the name with --public-host, or turn accounts on",
+        crate::db::audit::printable(host, 100)
+    )))
+}
+
+/// The name of a Host header's value: without the port, and an IPv6 literal without brackets.
+fn host_name(host: &str) -> &str {
+    if let Some(rest) = host.strip_prefix('[') {
+        return rest.split(']').next().unwrap_or(rest);
+    }
+    match host.rsplit_once(':') {
+        Some((name, port)) if port.bytes().all(|b| b.is_ascii_digit()) => name,
+        _ => host,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_open_server_answers_loopback_names_ip_addresses_and_its_public_hosts_only() {
+        let with_host = |h: &str| {
+            let mut m = HeaderMap::new();
+            m.insert(header::HOST, HeaderValue::from_str(h).unwrap());
+            m
+        };
+        let public = vec!["kincal.plant.example".to_string()];
+        for ok in [
+            "localhost",
+            "LOCALHOST:8080",
+            "gui.localhost:3000",
+            "127.0.0.1:8080",
+            "10.1.2.3",
+            "[::1]:8080",
+            "kincal.plant.example:443",
+            "Kincal.Plant.Example",
+        ] {
+            assert!(check_host(&with_host(ok), &public).is_ok(), "{ok}");
+        }
+        for bad in [
+            "rebind.evil.example",
+            "rebind.evil.example:8080",
+            "localhost.evil.example",
+            "127.0.0.1.nip.io",
+            "kincal.plant.example.evil.example",
+        ] {
+            let e = check_host(&with_host(bad), &public).unwrap_err();
+            assert!(e.to_string().contains("--public-host"), "{bad}: {e}");
+        }
+        assert!(check_host(&HeaderMap::new(), &[]).is_ok());
+    }
 
     #[test]
     fn dotfiles_and_database_files_are_private_also_when_percent_encoded() {
