@@ -14,8 +14,8 @@ mod paired;
 mod rows;
 
 pub use options::{
-    AngleUnit, ConvertedFrom, Delimiter, LABEL_COLUMNS, LengthUnit, ParseOptions, SKIP,
-    VALUE_COLUMNS, parse_columns,
+    AngleUnit, ConvertedFrom, Delimiter, LABEL_COLUMNS, LengthUnit, OptionError, ParseOptions,
+    SKIP, VALUE_COLUMNS, parse_columns,
 };
 pub use paired::{parse_paired, parse_paired_targets};
 

@@ -4,6 +4,22 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
+/// A reading option that names nothing kincal knows: the value as given, and the choices.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum OptionError {
+    #[error("unknown length unit '{0}': use mm, m or in")]
+    LengthUnit(String),
+    #[error("unknown angle unit '{0}': use deg or rad")]
+    AngleUnit(String),
+    #[error("unknown delimiter '{0}': use comma, semicolon, tab or whitespace")]
+    Delimiter(String),
+    /// A `columns` list with an empty entry (`entry` counts from 1).
+    #[error(
+        "columns '{list}': entry {entry} is empty; name every column (q1..qn, x, y, z, r, group, pose, test) or skip it with '-'"
+    )]
+    EmptyColumn { list: String, entry: usize },
+}
+
 /// The length unit of the positions (x, y, z) or radial distances (r) in a file.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -34,13 +50,13 @@ impl LengthUnit {
 }
 
 impl FromStr for LengthUnit {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = OptionError;
+    fn from_str(s: &str) -> Result<Self, OptionError> {
         match s.trim().to_ascii_lowercase().as_str() {
             "mm" => Ok(LengthUnit::Mm),
             "m" => Ok(LengthUnit::M),
             "in" => Ok(LengthUnit::In),
-            _ => Err(format!("unknown length unit '{s}': use mm, m or in")),
+            _ => Err(OptionError::LengthUnit(s.to_owned())),
         }
     }
 }
@@ -88,12 +104,12 @@ impl AngleUnit {
 }
 
 impl FromStr for AngleUnit {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = OptionError;
+    fn from_str(s: &str) -> Result<Self, OptionError> {
         match s.trim().to_ascii_lowercase().as_str() {
             "deg" => Ok(AngleUnit::Deg),
             "rad" => Ok(AngleUnit::Rad),
-            _ => Err(format!("unknown angle unit '{s}': use deg or rad")),
+            _ => Err(OptionError::AngleUnit(s.to_owned())),
         }
     }
 }
@@ -161,16 +177,14 @@ impl fmt::Display for Delimiter {
 }
 
 impl FromStr for Delimiter {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = OptionError;
+    fn from_str(s: &str) -> Result<Self, OptionError> {
         match s.trim().to_ascii_lowercase().as_str() {
             "comma" | "," => Ok(Delimiter::Comma),
             "semicolon" | ";" => Ok(Delimiter::Semicolon),
             "tab" | "\\t" | "\t" => Ok(Delimiter::Tab),
             "whitespace" | "space" => Ok(Delimiter::Whitespace),
-            _ => Err(format!(
-                "unknown delimiter '{s}': use comma, semicolon, tab or whitespace"
-            )),
+            _ => Err(OptionError::Delimiter(s.to_owned())),
         }
     }
 }
@@ -184,16 +198,16 @@ pub const SKIP: &str = "-";
 
 /// Parses a `columns` list (`q1,...,q6,x,y,z,-,-,-`): names are checked when the layout is
 /// built, so this only splits and lowercases.
-pub fn parse_columns(s: &str) -> Result<Vec<String>, String> {
+pub fn parse_columns(s: &str) -> Result<Vec<String>, OptionError> {
     let cols: Vec<String> = s
         .split(',')
         .map(|c| c.trim().to_ascii_lowercase())
         .collect();
     if let Some(i) = cols.iter().position(String::is_empty) {
-        return Err(format!(
-            "columns '{s}': entry {} is empty; name every column (q1..qn, x, y, z, r, group, pose, test) or skip it with '-'",
-            i + 1
-        ));
+        return Err(OptionError::EmptyColumn {
+            list: s.to_owned(),
+            entry: i + 1,
+        });
     }
     Ok(cols)
 }
@@ -247,15 +261,16 @@ mod tests {
         assert_eq!("M".parse::<LengthUnit>().unwrap().mm_per_unit(), 1000.0);
         assert_eq!("in".parse::<LengthUnit>().unwrap().mm_per_unit(), 25.4);
         assert_eq!("rad".parse::<AngleUnit>().unwrap(), AngleUnit::Rad);
-        assert!("ft".parse::<LengthUnit>().unwrap_err().contains("'ft'"));
-        assert!("grad".parse::<AngleUnit>().unwrap_err().contains("'grad'"));
-        assert!("pipe".parse::<Delimiter>().unwrap_err().contains("'pipe'"));
+        let named = |e: OptionError, what: &str| e.to_string().contains(what);
+        assert!(named("ft".parse::<LengthUnit>().unwrap_err(), "'ft'"));
+        assert!(named("grad".parse::<AngleUnit>().unwrap_err(), "'grad'"));
+        assert!(named("pipe".parse::<Delimiter>().unwrap_err(), "'pipe'"));
         assert_eq!(Delimiter::detect("1 \t3"), Delimiter::Tab);
         assert_eq!(Delimiter::detect("1 2\t3"), Delimiter::Whitespace);
         assert_eq!(Delimiter::detect("1;2"), Delimiter::Semicolon);
         assert_eq!(Delimiter::detect("1,  2"), Delimiter::Comma);
         assert_eq!(Delimiter::detect("1  2"), Delimiter::Whitespace);
         assert_eq!(parse_columns("Q1, x,-").unwrap(), ["q1", "x", "-"]);
-        assert!(parse_columns("q1,,x").unwrap_err().contains("entry 2"));
+        assert!(named(parse_columns("q1,,x").unwrap_err(), "entry 2"));
     }
 }

@@ -1,5 +1,5 @@
 use super::{Db, with_pool};
-use crate::dataset::{ParseOptions, Source};
+use crate::dataset::{OptionError, ParseOptions, Source};
 
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct DatasetRow {
@@ -159,7 +159,7 @@ struct SourceRow {
     columns: Option<String>,
 }
 
-fn decode(e: String) -> sqlx::Error {
+fn decode(e: OptionError) -> sqlx::Error {
     sqlx::Error::Decode(e.into())
 }
 

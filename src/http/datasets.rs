@@ -4,7 +4,7 @@
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult, parse_id};
 use crate::accounts::Identity;
-use crate::dataset::{ConvertedFrom, ParseOptions, Source, parse_columns};
+use crate::dataset::{ConvertedFrom, OptionError, ParseOptions, Source, parse_columns};
 use crate::db;
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, FromRequest, Multipart, Path, Query, Request, State};
@@ -105,7 +105,7 @@ pub struct UploadQuery {
 
 impl UploadQuery {
     fn options(&self) -> ApiResult<ParseOptions> {
-        let bad = |what: &str, e: String| ApiError::Unprocessable(format!("{what}: {e}"));
+        let bad = |what: &str, e: OptionError| ApiError::Unprocessable(format!("{what}: {e}"));
         let mut o = ParseOptions::default();
         if let Some(u) = &self.length_unit {
             o.length_unit = u.parse().map_err(|e| bad("length_unit", e))?;
