@@ -5,7 +5,7 @@
 
 use super::options::ParseOptions;
 use super::rows::{Row, Rows, check_width, read_rows};
-use super::{Cell, Dataset, DatasetError, LayoutError, build, err_in, layout};
+use super::{Cell, Dataset, DatasetError, Layout, LayoutError, build, err_in, layout};
 use crate::calib::kinematics::MAX_TARGETS;
 
 /// One file of the pair, read, with its names and data rows.
@@ -30,11 +30,36 @@ fn has_header(rows: &Rows) -> bool {
         .is_some_and(|f| f.trim().parse::<f64>().is_err())
 }
 
+/// Which file of the pair: a file without a header gets its side's column names.
+#[derive(Clone, Copy)]
+enum Side {
+    Joints,
+    Positions,
+}
+
+/// A positions file without a header whose first row is neither `x,y,z` nor `r`.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "a positions file without a header needs 3 fields per row (x,y,z) or 1 (r), this row has {0}; or give it a header line"
+)]
+struct HeaderlessWidth(usize);
+
+impl Side {
+    /// The names of a file without a header whose rows have `width` fields.
+    fn headerless_names(self, width: usize) -> Result<Vec<String>, HeaderlessWidth> {
+        match (self, width) {
+            (Side::Joints, w) => Ok((1..=w).map(|i| format!("q{i}")).collect()),
+            (Side::Positions, 3) => Ok(vec!["x".into(), "y".into(), "z".into()]),
+            (Side::Positions, 1) => Ok(vec!["r".into()]),
+            (Side::Positions, w) => Err(HeaderlessWidth(w)),
+        }
+    }
+}
+
 fn part<'a>(
-    file: &'a str,
-    bytes: &[u8],
+    (file, bytes): (&'a str, &[u8]),
     opts: &ParseOptions,
-    names: impl Fn(usize) -> Result<Vec<String>, String>,
+    side: Side,
 ) -> Result<Part<'a>, DatasetError> {
     let rows = read_rows(bytes, opts.delimiter, Some(file))?;
     let Some(first) = rows.rows.first() else {
@@ -48,8 +73,9 @@ fn part<'a>(
             .collect();
         (n, Some(first.line), 1)
     } else {
-        let n =
-            names(first.fields.len()).map_err(|m| err_in(Some(file), Some(first.line), None, m))?;
+        let n = side
+            .headerless_names(first.fields.len())
+            .map_err(|e| err_in(Some(file), Some(first.line), None, e.to_string()))?;
         (n, None, 0)
     };
     Ok(Part {
@@ -77,59 +103,12 @@ pub fn parse_paired(
             "columns apply to a single file; a joints file and a positions file each have a header line or none (then q1..qn, and x,y,z or r)",
         ));
     }
-    let j = part(joints.0, joints.1, opts, |w| {
-        Ok((1..=w).map(|i| format!("q{i}")).collect())
-    })?;
-    let p = part(positions.0, positions.1, opts, |w| match w {
-        3 => Ok(vec!["x".into(), "y".into(), "z".into()]),
-        1 => Ok(vec!["r".into()]),
-        _ => Err(format!(
-            "a positions file without a header needs 3 fields per row (x,y,z) or 1 (r), this row has {w}; or give it a header line"
-        )),
-    })?;
-    let (jb, pb) = (j.body(), p.body());
-    if jb.len() != pb.len() {
-        let (long, short) = if jb.len() > pb.len() {
-            (&j, &p)
-        } else {
-            (&p, &j)
-        };
-        let extra = &long.body()[short.body().len()];
-        return Err(err_in(
-            Some(long.file),
-            Some(extra.line),
-            None,
-            format!(
-                "this row has no partner: {} has {} data rows but {} has {} (rows are paired in order)",
-                long.file,
-                long.body().len(),
-                short.file,
-                short.body().len()
-            ),
-        ));
-    }
-    let jw = j.names.len();
+    let j = part(joints, opts, Side::Joints)?;
+    let p = part(positions, opts, Side::Positions)?;
+    check_partners(&j, &p)?;
     let names: Vec<String> = j.names.iter().chain(&p.names).cloned().collect();
-    let lay = layout(&names).map_err(|LayoutError(col, m)| {
-        let (pt, c) = match col {
-            Some(c) if c >= jw => (&p, Some(c - jw + 1)),
-            Some(c) => (&j, Some(c + 1)),
-            None => (&j, None),
-        };
-        let m = match pt.header_line {
-            Some(_) => m,
-            None => format!(
-                "{m} (the file has no header; its columns are {})",
-                pt.names.join(",")
-            ),
-        };
-        err_in(
-            Some(pt.file),
-            pt.header_line,
-            c.filter(|_| pt.header_line.is_some()),
-            m,
-        )
-    })?;
+    let lay = layout(&names).map_err(|e| layout_error(&j, &p, e))?;
+    let jb = j.body();
     if jb.len() > max_rows {
         return Err(err_in(
             Some(j.file),
@@ -150,17 +129,75 @@ pub fn parse_paired(
             )?;
         }
     }
+    build_pair(&j, &p, &names, &lay, opts)
+}
+
+/// Refuses a pair whose files have not the same number of data rows, at the first row of the
+/// longer one that has no partner.
+fn check_partners(j: &Part, p: &Part) -> Result<(), DatasetError> {
+    let (jb, pb) = (j.body(), p.body());
+    if jb.len() == pb.len() {
+        return Ok(());
+    }
+    let (long, short) = if jb.len() > pb.len() { (j, p) } else { (p, j) };
+    let extra = &long.body()[short.body().len()];
+    Err(err_in(
+        Some(long.file),
+        Some(extra.line),
+        None,
+        format!(
+            "this row has no partner: {} has {} data rows but {} has {} (rows are paired in order)",
+            long.file,
+            long.body().len(),
+            short.file,
+            short.body().len()
+        ),
+    ))
+}
+
+/// A layout refusal of the pair's joined names, placed in the file its column is in.
+fn layout_error(j: &Part, p: &Part, LayoutError(col, m): LayoutError) -> DatasetError {
+    let jw = j.names.len();
+    let (pt, c) = match col {
+        Some(c) if c >= jw => (p, Some(c - jw + 1)),
+        Some(c) => (j, Some(c + 1)),
+        None => (j, None),
+    };
+    let m = match pt.header_line {
+        Some(_) => m,
+        None => format!(
+            "{m} (the file has no header; its columns are {})",
+            pt.names.join(",")
+        ),
+    };
+    err_in(
+        Some(pt.file),
+        pt.header_line,
+        c.filter(|_| pt.header_line.is_some()),
+        m,
+    )
+}
+
+/// The dataset of a checked pair: each cell read from the file its column is in.
+fn build_pair(
+    j: &Part,
+    p: &Part,
+    names: &[String],
+    lay: &Layout,
+    opts: &ParseOptions,
+) -> Result<Dataset, DatasetError> {
+    let (jb, pb, jw) = (j.body(), p.body(), j.names.len());
     build(
-        &names,
-        &lay,
+        names,
+        lay,
         jb.len(),
         opts,
         "",
         |i, c| {
             let (pt, row, c) = if c < jw {
-                (&j, &jb[i], c)
+                (j, &jb[i], c)
             } else {
-                (&p, &pb[i], c - jw)
+                (p, &pb[i], c - jw)
             };
             Cell {
                 text: &row.fields[c],
@@ -191,16 +228,27 @@ pub fn parse_paired_targets(
     opts: &ParseOptions,
     max_rows: usize,
 ) -> Result<Dataset, DatasetError> {
-    let parts = positions
+    let mut parts = positions
         .iter()
         .map(|&p| parse_paired(joints, p, opts, max_rows))
         .collect::<Result<Vec<Dataset>, _>>()?;
-    let Some(first) = parts.first() else {
-        return Err(err_in(None, None, None, "give at least one positions file"));
-    };
-    if parts.len() == 1 {
-        return Ok(parts.into_iter().next().expect("one part"));
+    match parts.len() {
+        0 => Err(err_in(None, None, None, "give at least one positions file")),
+        1 => Ok(parts.remove(0)),
+        _ => {
+            check_targets(positions, &parts, max_rows)?;
+            Ok(interleave(&parts))
+        }
     }
+}
+
+/// The checks of several targets' datasets (two or more), each parsed from its positions file.
+fn check_targets(
+    positions: &[(&str, &[u8])],
+    parts: &[Dataset],
+    max_rows: usize,
+) -> Result<(), DatasetError> {
+    let first = &parts[0];
     if parts.len() > MAX_TARGETS {
         return Err(err_in(
             None,
@@ -214,7 +262,7 @@ pub fn parse_paired_targets(
     }
     if let Some((p, d)) = positions
         .iter()
-        .zip(&parts)
+        .zip(parts)
         .find(|(_, d)| d.kind != first.kind)
     {
         return Err(err_in(
@@ -249,6 +297,14 @@ pub fn parse_paired_targets(
             ),
         ));
     }
+    Ok(())
+}
+
+/// One dataset of the targets' datasets, pose by pose, the targets of a pose in order, each row
+/// labelled with its target (`1, 2, ..`) and the first dataset's labels.
+fn interleave(parts: &[Dataset]) -> Dataset {
+    let first = &parts[0];
+    let (n, t) = (first.points(), parts.len());
     let labels = |v: &Option<Vec<String>>, i: usize| v.as_ref().map(|l| l[i].clone());
     let mut out = Dataset {
         kind: first.kind,
@@ -280,5 +336,5 @@ pub fn parse_paired_targets(
             out.lines.push(d.lines[i]);
         }
     }
-    Ok(out)
+    out
 }

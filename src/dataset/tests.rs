@@ -14,6 +14,16 @@ fn opts(f: impl FnOnce(&mut ParseOptions)) -> ParseOptions {
     o
 }
 
+/// A joints file and a positions file, `(name, text)` each, read as a pair with default options.
+fn pair(joints: (&str, &str), positions: (&str, &str)) -> Result<Dataset, DatasetError> {
+    parse_paired(
+        (joints.0, joints.1.as_bytes()),
+        (positions.0, positions.1.as_bytes()),
+        &ParseOptions::default(),
+        100,
+    )
+}
+
 #[test]
 fn reads_3d_with_bom_and_crlf() {
     let text = format!("\u{feff}{}", rows3(6).replace('\n', "\r\n"));
@@ -140,44 +150,20 @@ fn mixed_delimiters_and_missing_columns_name_line_and_column() {
 fn a_pair_of_files_is_read_row_by_row_and_a_row_count_mismatch_is_refused() {
     let joints = "1 2 3\n4 5 6\n7 8 9\n10 11 12\n";
     let pos = "100 200 300\n101 201 301\n102 202 302\n103 203 303\n";
-    let d = parse_paired(
-        ("j.txt", joints.as_bytes()),
-        ("p.txt", pos.as_bytes()),
-        &ParseOptions::default(),
-        100,
-    )
-    .unwrap();
+    let d = pair(("j.txt", joints), ("p.txt", pos)).unwrap();
     assert_eq!((d.joints, d.points(), d.values[4]), (3, 4, 201.0));
     let short = "100 200 300\n101 201 301\n102 202 302\n";
-    let e = parse_paired(
-        ("j.txt", joints.as_bytes()),
-        ("p.txt", short.as_bytes()),
-        &ParseOptions::default(),
-        100,
-    )
-    .unwrap_err();
+    let e = pair(("j.txt", joints), ("p.txt", short)).unwrap_err();
     assert_eq!((e.file.as_deref(), e.line), (Some("j.txt"), Some(4)));
     assert!(e.message.contains("no partner"), "{e}");
     let bad = pos.replace("201 301", "201,301");
-    let e = parse_paired(
-        ("j.txt", joints.as_bytes()),
-        ("p.txt", bad.as_bytes()),
-        &ParseOptions::default(),
-        100,
-    )
-    .unwrap_err();
+    let e = pair(("j.txt", joints), ("p.txt", &bad)).unwrap_err();
     assert_eq!((e.file.as_deref(), e.line), (Some("p.txt"), Some(2)));
     assert!(
         e.to_string().starts_with("p.txt: line 2, column 2: mixed"),
         "{e}"
     );
-    let e = parse_paired(
-        ("j.txt", joints.as_bytes()),
-        ("p.txt", b"1 2\n3 4\n5 6\n"),
-        &ParseOptions::default(),
-        100,
-    )
-    .unwrap_err();
+    let e = pair(("j.txt", joints), ("p.txt", "1 2\n3 4\n5 6\n")).unwrap_err();
     assert!(e.to_string().starts_with("p.txt: line 1:"), "{e}");
 }
 
@@ -185,28 +171,14 @@ fn a_pair_of_files_is_read_row_by_row_and_a_row_count_mismatch_is_refused() {
 fn a_pair_with_headers_may_carry_labels_in_the_joints_file() {
     let joints = "q1,q2,test\n1,2,step\n3,4,step\n5,6,cube\n";
     let pos = "x,y,z\n100,200,300\n101,201,301\n102,202,302\n";
-    let d = parse_paired(
-        ("j", joints.as_bytes()),
-        ("p", pos.as_bytes()),
-        &ParseOptions::default(),
-        100,
-    )
-    .unwrap();
+    let d = pair(("j", joints), ("p", pos)).unwrap();
     assert_eq!(d.test.unwrap(), ["step", "step", "cube"]);
-    let e = parse_paired(
-        ("j", joints.as_bytes()),
-        (
-            "p",
-            pos.replace(",z", "")
-                .replace(",300", "")
-                .replace(",301", "")
-                .replace(",302", "")
-                .as_bytes(),
-        ),
-        &ParseOptions::default(),
-        100,
-    )
-    .unwrap_err();
+    let no_z = pos
+        .replace(",z", "")
+        .replace(",300", "")
+        .replace(",301", "")
+        .replace(",302", "");
+    let e = pair(("j", joints), ("p", &no_z)).unwrap_err();
     assert!(e.to_string().contains("missing column z"), "{e}");
 }
 
