@@ -13,7 +13,7 @@ pub enum UsersCmd {
     Add {
         name: String,
         /// viewer (reads), operator (also uploads, submits, cancels its own), admin (everything).
-        #[arg(long, value_parser = parse_role)]
+        #[arg(long)]
         role: Role,
         #[command(flatten)]
         db: DbArg,
@@ -37,10 +37,6 @@ pub enum UsersCmd {
         #[command(flatten)]
         db: DbArg,
     },
-}
-
-fn parse_role(s: &str) -> Result<Role, String> {
-    s.parse()
 }
 
 /// The actor a command on the server's machine is recorded as.
@@ -81,109 +77,99 @@ pub fn users_cmd(cmd: &UsersCmd) -> Result<()> {
 
 async fn users(cmd: &UsersCmd) -> Result<()> {
     match cmd {
-        UsersCmd::Add { name, role, db } => {
-            let name = accounts::check_name(name).map_err(anyhow::Error::msg)?;
-            let pool = db::connect(&db.db).await?;
-            let token = accounts::new_token();
-            let added = db::users::add(&pool, name, *role, &accounts::token_hash(&token)).await?;
-            match added {
-                db::users::Added::Yes(u) => {
-                    record(
-                        &pool,
-                        "user.create",
-                        &u.name,
-                        "ok",
-                        Some(format!("role {role}")),
-                    )
-                    .await;
-                    pool.close().await;
-                    eprintln!(
-                        "added {} ({}); keep the token below, it is not shown again",
-                        u.name, role
-                    );
-                    println!("{token}");
-                    Ok(())
-                }
-                db::users::Added::Exists => {
-                    record(
-                        &pool,
-                        "user.create",
-                        name,
-                        "rejected",
-                        Some("exists".into()),
-                    )
-                    .await;
-                    pool.close().await;
-                    bail!(
-                        "a user named '{name}' exists; `kincal users rotate {name}` issues a new token, `kincal users revoke {name}` removes it"
-                    )
-                }
-            }
-        }
-        UsersCmd::List { json, db } => {
-            let pool = db::connect(&db.db).await?;
-            let users = db::users::list(&pool).await?;
+        UsersCmd::Add { name, role, db } => add(name, *role, &db.db).await,
+        UsersCmd::List { json, db } => list(*json, &db.db).await,
+        UsersCmd::Rotate { name, db } => rotate(name, &db.db).await,
+        UsersCmd::Revoke { name, db } => revoke(name, &db.db).await,
+    }
+}
+
+async fn add(name: &str, role: Role, at: &db::Location) -> Result<()> {
+    let name = accounts::check_name(name).map_err(anyhow::Error::msg)?;
+    let pool = db::connect(at).await?;
+    let token = accounts::new_token();
+    let added = db::users::add(&pool, name, role, &accounts::token_hash(&token)).await?;
+    match added {
+        db::users::Added::Yes(u) => {
+            let detail = Some(format!("role {role}"));
+            record(&pool, "user.create", &u.name, "ok", detail).await;
             pool.close().await;
-            if *json {
-                let v: Vec<_> = users
-                    .iter()
-                    .map(|u| {
-                        serde_json::json!({"name": u.name, "role": u.role, "created_at": u.created_at,
-                            "rotated_at": u.rotated_at, "revoked_at": u.revoked_at})
-                    })
-                    .collect();
-                println!("{}", serde_json::to_string_pretty(&v)?);
-                return Ok(());
-            }
-            println!("{:<24} {:<9} {:<25} state", "name", "role", "created");
-            for u in &users {
-                let state = match (&u.revoked_at, &u.rotated_at) {
-                    (Some(r), _) => format!("revoked {r}"),
-                    (None, Some(r)) => format!("active, token rotated {r}"),
-                    (None, None) => "active".into(),
-                };
-                println!("{:<24} {:<9} {:<25} {state}", u.name, u.role, u.created_at);
-            }
-            Ok(())
-        }
-        UsersCmd::Rotate { name, db } => {
-            let pool = db::connect(&db.db).await?;
-            let token = accounts::new_token();
-            let done = db::users::rotate(&pool, name, &accounts::token_hash(&token)).await?;
-            record(
-                &pool,
-                "user.rotate",
-                name,
-                if done { "ok" } else { "rejected" },
-                None,
-            )
-            .await;
-            pool.close().await;
-            if !done {
-                bail!("no active user named '{name}'");
-            }
-            eprintln!("new token for {name}; the old one no longer works");
+            eprintln!(
+                "added {} ({}); keep the token below, it is not shown again",
+                u.name, role
+            );
             println!("{token}");
             Ok(())
         }
-        UsersCmd::Revoke { name, db } => {
-            let pool = db::connect(&db.db).await?;
-            let out = db::users::revoke(&pool, name, true).await?;
-            let ok = matches!(out, db::users::Revoked::Yes);
-            record(
-                &pool,
-                "user.revoke",
-                name,
-                if ok { "ok" } else { "rejected" },
-                None,
-            )
-            .await;
+        db::users::Added::Exists => {
+            let detail = Some("exists".into());
+            record(&pool, "user.create", name, "rejected", detail).await;
             pool.close().await;
-            if !ok {
-                bail!("no active user named '{name}'");
-            }
-            eprintln!("revoked {name}");
-            Ok(())
+            bail!(
+                "a user named '{name}' exists; `kincal users rotate {name}` issues a new token, `kincal users revoke {name}` removes it"
+            )
         }
     }
+}
+
+async fn list(json: bool, at: &db::Location) -> Result<()> {
+    let pool = db::connect(at).await?;
+    let users = db::users::list(&pool).await?;
+    pool.close().await;
+    if json {
+        let v: Vec<_> = users
+            .iter()
+            .map(|u| {
+                serde_json::json!({"name": u.name, "role": u.role, "created_at": u.created_at,
+                    "rotated_at": u.rotated_at, "revoked_at": u.revoked_at})
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!("{:<24} {:<9} {:<25} state", "name", "role", "created");
+    for u in &users {
+        let state = match (&u.revoked_at, &u.rotated_at) {
+            (Some(r), _) => format!("revoked {r}"),
+            (None, Some(r)) => format!("active, token rotated {r}"),
+            (None, None) => "active".into(),
+        };
+        println!("{:<24} {:<9} {:<25} {state}", u.name, u.role, u.created_at);
+    }
+    Ok(())
+}
+
+async fn rotate(name: &str, at: &db::Location) -> Result<()> {
+    let pool = db::connect(at).await?;
+    let token = accounts::new_token();
+    let done = db::users::rotate(&pool, name, &accounts::token_hash(&token)).await?;
+    let outcome = if done { "ok" } else { "rejected" };
+    record(&pool, "user.rotate", name, outcome, None).await;
+    pool.close().await;
+    if !done {
+        bail!("no active user named '{name}'");
+    }
+    eprintln!("new token for {name}; the old one no longer works");
+    println!("{token}");
+    Ok(())
+}
+
+async fn revoke(name: &str, at: &db::Location) -> Result<()> {
+    let pool = db::connect(at).await?;
+    let out = db::users::revoke(&pool, name, true).await?;
+    let ok = matches!(out, db::users::Revoked::Yes);
+    record(
+        &pool,
+        "user.revoke",
+        name,
+        if ok { "ok" } else { "rejected" },
+        None,
+    )
+    .await;
+    pool.close().await;
+    if !ok {
+        bail!("no active user named '{name}'");
+    }
+    eprintln!("revoked {name}");
+    Ok(())
 }
