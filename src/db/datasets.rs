@@ -1,4 +1,5 @@
-use super::{Db, with_pool};
+use super::dialect::begin_checked_write;
+use super::{Db, first, with_pool};
 use crate::dataset::{OptionError, ParseOptions, Source};
 
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -72,10 +73,7 @@ pub async fn insert_with(
     let uid = super::new_uid();
     let targets = (targets.len() > 1).then(|| serde_json::to_string(targets).unwrap_or_default());
     with_pool!(db, p => {
-        let mut tx = p.begin_with(db.begin_write()).await?;
-        if let Some(lock) = db.quota_lock() {
-            sqlx::query(lock).execute(&mut *tx).await?;
-        }
+        let mut tx = begin_checked_write(db.dialect(), p).await?;
         let row: Option<DatasetRow> = sqlx::query_as(sql)
             .bind(&uid)
             .bind(d.name)
@@ -91,10 +89,10 @@ pub async fn insert_with(
             .bind(&targets)
             .bind(d.owner)
             .bind(max_datasets)
-            // `fetch_all`: see `db::jobs::first` (a commit error must not be lost).
+            // `fetch_all`: see `db::first` (a commit error must not be lost).
             .fetch_all(&mut *tx)
             .await
-            .map(super::jobs::first)?;
+            .map(first)?;
         let Some(row) = row else {
             tx.rollback().await?;
             return Ok(None);
@@ -212,10 +210,7 @@ pub async fn delete(db: &Db, id: i64) -> sqlx::Result<Deleted> {
     // On PostgreSQL the quota lock serialises this with job inserts, so no job can be queued
     // for the dataset between the check and the delete (READ COMMITTED would let one in).
     let done: u64 = with_pool!(db, p => {
-        let mut tx = p.begin_with(db.begin_write()).await?;
-        if let Some(lock) = db.quota_lock() {
-            sqlx::query(lock).execute(&mut *tx).await?;
-        }
+        let mut tx = begin_checked_write(db.dialect(), p).await?;
         let done = sqlx::query(
             "DELETE FROM datasets WHERE id = $1 AND NOT EXISTS (
                  SELECT 1 FROM jobs WHERE (dataset_id = $1 OR validation_dataset_id = $1)

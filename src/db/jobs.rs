@@ -10,7 +10,8 @@
 //! them pays; each is retried alone, the innocent ones finish, and the one that kills its process
 //! dies alone and is charged each time, until it fails.
 
-use super::{Db, with_pool};
+use super::dialect::begin_checked_write;
+use super::{Db, first, with_pool};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Counts the writes to `jobs` this process has made. Each write bumps it once it has returned,
@@ -26,14 +27,6 @@ pub fn writes() -> u64 {
 pub(crate) fn wrote<T>(outcome: T) -> T {
     WRITES.fetch_add(1, Ordering::AcqRel);
     outcome
-}
-
-/// The first row of a `RETURNING` statement. Such statements are read with `fetch_all`, never
-/// `fetch_one`/`fetch_optional`: SQLite commits an autocommit statement only when it steps to
-/// its end, and a statement dropped after its first row loses the commit's error. Seen on a
-/// full disk: `INSERT ... RETURNING` answered a new id while the row was rolled back.
-pub(crate) fn first<T>(rows: Vec<T>) -> Option<T> {
-    rows.into_iter().next()
 }
 
 /// Where a job is in its life: queued -> running -> succeeded | failed | cancelled (a queued
@@ -169,10 +162,7 @@ pub enum Submitted {
 pub async fn insert(db: &Db, j: NewJob<'_>, max_queued: i64) -> sqlx::Result<Submitted> {
     let uid = super::new_uid();
     let id: sqlx::Result<Option<i64>> = with_pool!(db, p => async {
-        let mut tx = p.begin_with(db.begin_write()).await?;
-        if let Some(lock) = db.quota_lock() {
-            sqlx::query(lock).execute(&mut *tx).await?;
-        }
+        let mut tx = begin_checked_write(db.dialect(), p).await?;
         let id = sqlx::query_scalar(
             "INSERT INTO jobs (uid, kind, dataset_id, dataset_uid, validation_dataset_id,
                                validation_dataset_uid, request, robot, seed, owner)
@@ -308,14 +298,6 @@ pub async fn delete(db: &Db, id: i64) -> sqlx::Result<Deleted> {
     })
 }
 
-/// The row a claim picks: the oldest queued job. On PostgreSQL it is locked and rows other
-/// claims hold are skipped (`FOR UPDATE SKIP LOCKED`), so workers on many nodes never wait for
-/// each other nor take one job twice. SQLite has one writer at a time and no row locks: there
-/// the `status = 'queued'` check of the same statement is the guard.
-const CLAIM_HEAD_SQLITE: &str = "SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1";
-const CLAIM_HEAD_POSTGRES: &str =
-    "SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1 FOR UPDATE SKIP LOCKED";
-
 /// Claims the oldest queued job for `owner` until `lease_until` (ms), in one statement. `alone`
 /// says the caller runs no other job: a `solo` job at the head of the queue is claimed only
 /// then (it waits, first in line, until its process is idle), and the caller must claim nothing
@@ -326,10 +308,7 @@ pub async fn claim(
     lease_until: i64,
     alone: bool,
 ) -> sqlx::Result<Option<Claimed>> {
-    let head = match db {
-        Db::Sqlite(_) => CLAIM_HEAD_SQLITE,
-        Db::Postgres(_) => CLAIM_HEAD_POSTGRES,
-    };
+    let head = db.dialect().claim_head();
     let sql = db.sql(&format!(
         "UPDATE jobs SET status = 'running', attempt = attempt + 1, claims = claims + 1,
              lease_owner = $1, lease_expires_at = $2, progress = 0, started_at = {{NOW}}

@@ -1,14 +1,15 @@
 //! All SQL of the service, as free async functions over a [`Db`]: the embedded SQLite file
 //! (the default) or a PostgreSQL server shared by many nodes (issue 14).
 //!
-//! Each query is one text for both dialects where they agree (`$1` parameters, `TRUE`/`FALSE`,
-//! `lower(name)` for names compared without case); [`with_pool!`] compiles the code around it
-//! once per driver. Where they differ, the module says so beside the two texts. The schemas
-//! are `migrations/sqlite` and `migrations/postgres`; see the latter's header for the mapping.
+//! Each query is one text for both dialects (`$1` parameters, `TRUE`/`FALSE`, `lower(name)` for
+//! names compared without case); [`with_pool!`] compiles the code around it once per driver.
+//! Where they differ, [`dialect`] holds the two spellings. The schemas are `migrations/sqlite`
+//! and `migrations/postgres`; see the latter's header for the mapping.
 
 pub mod audit;
 pub mod copy;
 pub mod datasets;
+pub mod dialect;
 pub mod jobs;
 pub mod notify;
 pub mod reports;
@@ -45,42 +46,15 @@ macro_rules! with_pool {
 }
 pub use crate::with_pool;
 
-/// SQLite's current UTC time, as the ISO-8601 text with milliseconds every table stores.
-const NOW_SQLITE: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
-/// The same text on PostgreSQL (a function of migration 0001).
-const NOW_POSTGRES: &str = "kincal_now()";
+/// The first row of a `RETURNING` statement. Such statements are read with `fetch_all`, never
+/// `fetch_one`/`fetch_optional`: SQLite commits an autocommit statement only when it steps to
+/// its end, and a statement dropped after its first row loses the commit's error. Seen on a
+/// full disk: `INSERT ... RETURNING` answered a new id while the row was rolled back.
+pub(crate) fn first<T>(rows: Vec<T>) -> Option<T> {
+    rows.into_iter().next()
+}
 
 impl Db {
-    /// `text` with `{NOW}` replaced by this dialect's current time (the one spelling that
-    /// differs in most statements).
-    pub(crate) fn sql(&self, text: &str) -> sqlx::AssertSqlSafe<String> {
-        let now = match self {
-            Db::Sqlite(_) => NOW_SQLITE,
-            Db::Postgres(_) => NOW_POSTGRES,
-        };
-        sqlx::AssertSqlSafe(text.replace("{NOW}", now))
-    }
-
-    /// How a transaction that writes begins: SQLite takes its one write lock at once (waiting
-    /// out the busy timeout), so a read in it cannot go stale before the write.
-    pub(crate) fn begin_write(&self) -> &'static str {
-        match self {
-            Db::Sqlite(_) => "BEGIN IMMEDIATE",
-            Db::Postgres(_) => "BEGIN",
-        }
-    }
-
-    /// PostgreSQL only: the lock that serialises the writes whose checks read other rows (the
-    /// dataset and queue quotas, a job's dataset against its deletion, the last active admin),
-    /// held to the end of the transaction. Under READ COMMITTED two such inserts could otherwise both see room for one.
-    /// SQLite has one writer at a time already.
-    pub(crate) fn quota_lock(&self) -> Option<&'static str> {
-        match self {
-            Db::Sqlite(_) => None,
-            Db::Postgres(_) => Some("SELECT pg_advisory_xact_lock(7243001)"),
-        }
-    }
-
     /// The SQLite pool, for what only SQLite has (its pragmas, its file).
     pub fn sqlite(&self) -> Option<&SqlitePool> {
         match self {

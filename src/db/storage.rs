@@ -1,31 +1,13 @@
 //! Storage quotas and retention: how much the database holds, and the sweep of old jobs.
 
-use super::Db;
+use super::{Db, with_pool};
 use std::time::Duration;
 
-/// Bytes the database holds. SQLite: its live pages (`page_count - freelist_count`), so
-/// deleted rows stop counting at once. PostgreSQL: `pg_database_size`, the files of the whole
-/// database; rows deleted there count until autovacuum frees their space for reuse (it does not
-/// shrink the files), so a quota on PostgreSQL is best set with that headroom.
+/// Bytes the database holds (how each dialect counts them: [`Dialect::used_bytes`](super::dialect::Dialect::used_bytes)).
 pub async fn used_bytes(db: &Db) -> sqlx::Result<u64> {
-    match db {
-        Db::Sqlite(p) => {
-            let (pages, free, size): (i64, i64, i64) = sqlx::query_as(
-                "SELECT (SELECT page_count FROM pragma_page_count()),
-                        (SELECT freelist_count FROM pragma_freelist_count()),
-                        (SELECT page_size FROM pragma_page_size())",
-            )
-            .fetch_one(p)
-            .await?;
-            Ok(((pages - free).max(0) as u64) * size.max(0) as u64)
-        }
-        Db::Postgres(p) => {
-            let bytes: i64 = sqlx::query_scalar("SELECT pg_database_size(current_database())")
-                .fetch_one(p)
-                .await?;
-            Ok(bytes.max(0) as u64)
-        }
-    }
+    let sql = db.dialect().used_bytes();
+    let bytes: i64 = with_pool!(db, p => sqlx::query_scalar(sql).fetch_one(p).await)?;
+    Ok(bytes.max(0) as u64)
 }
 
 /// `Some(reason)` when storing `incoming` more bytes would take the database past
@@ -53,28 +35,15 @@ pub async fn over_quota(
 /// Deletes finished jobs (succeeded, failed, cancelled) that finished more than `age` ago,
 /// with their results; returns how many.
 pub async fn delete_finished_before(db: &Db, age: Duration) -> sqlx::Result<u64> {
-    // The cut-off is the stored text of now minus `age`, as each dialect spells it.
-    let done = match db {
-        Db::Sqlite(p) => sqlx::query(
-            "DELETE FROM jobs WHERE status IN ('succeeded', 'failed', 'cancelled')
-               AND finished_at IS NOT NULL
-               AND finished_at < strftime('%Y-%m-%dT%H:%M:%fZ', 'now', $1)",
-        )
-        .bind(format!("-{:.3} seconds", age.as_secs_f64()))
-        .execute(p)
-        .await
-        .map(|d| d.rows_affected()),
-        Db::Postgres(p) => sqlx::query(
-            "DELETE FROM jobs WHERE status IN ('succeeded', 'failed', 'cancelled')
-               AND finished_at IS NOT NULL
-               AND finished_at < to_char(clock_timestamp() AT TIME ZONE 'UTC'
-                                         - make_interval(secs => $1),
-                                         'YYYY-MM-DD\"T\"HH24:MI:SS.MS\"Z\"')",
-        )
+    let sql = format!(
+        "DELETE FROM jobs WHERE status IN ('succeeded', 'failed', 'cancelled')
+           AND finished_at IS NOT NULL AND finished_at < {}",
+        db.dialect().seconds_ago()
+    );
+    let done = with_pool!(db, p => sqlx::query(sqlx::AssertSqlSafe(sql))
         .bind(age.as_secs_f64())
         .execute(p)
         .await
-        .map(|d| d.rows_affected()),
-    };
+        .map(|d| d.rows_affected()));
     super::jobs::wrote(done)
 }

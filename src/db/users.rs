@@ -1,7 +1,7 @@
 //! Accounts: a name, a role and the hash of its current token.
 
-use super::jobs::first;
-use super::{Db, with_pool};
+use super::dialect::begin_checked_write;
+use super::{Db, first, with_pool};
 use crate::accounts::Role;
 
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -31,12 +31,7 @@ pub enum Added {
 /// Adds an account with the hash of its first token. A revoked account of the same name comes
 /// back with the new role and token (its past stays in the audit log under that name).
 pub async fn add(db: &Db, name: &str, role: Role, hash: &[u8]) -> sqlx::Result<Added> {
-    // The conflict target differs: SQLite's name column is UNIQUE COLLATE NOCASE, PostgreSQL's
-    // unique index is on lower(name).
-    let target = match db {
-        Db::Sqlite(_) => "(name)",
-        Db::Postgres(_) => "(lower(name))",
-    };
+    let target = db.dialect().user_name_conflict();
     let sql = db.sql(&format!(
         "INSERT INTO users (name, role, token_hash) VALUES ($1, $2, $3)
          ON CONFLICT {target} DO UPDATE SET role = $2, token_hash = $3, revoked_at = NULL,
@@ -124,10 +119,7 @@ pub async fn revoke(db: &Db, name: &str, allow_last_admin: bool) -> sqlx::Result
     // Under the quota lock on PostgreSQL: two admins revoking each other at once must not both
     // see another admin left (SQLite has one writer at a time).
     let done: u64 = with_pool!(db, p => {
-        let mut tx = p.begin_with(db.begin_write()).await?;
-        if let Some(lock) = db.quota_lock() {
-            sqlx::query(lock).execute(&mut *tx).await?;
-        }
+        let mut tx = begin_checked_write(db.dialect(), p).await?;
         let done = sqlx::query(sql)
             .bind(name.trim())
             .bind(allow_last_admin)

@@ -209,9 +209,10 @@ async fn dispatch(ctx: Ctx, workers: usize, mut stop: watch::Receiver<bool>) {
 /// poll is how jobs queued by another process are found. On PostgreSQL a NOTIFY wakes the
 /// worker instead (`db::notify`), and the poll is only a backstop.
 fn idle_poll(db: &db::Db) -> Duration {
-    match db {
-        db::Db::Sqlite(_) => Duration::from_millis(500),
-        db::Db::Postgres(_) => Duration::from_secs(10),
+    if db.dialect().notifies() {
+        Duration::from_secs(10)
+    } else {
+        Duration::from_millis(500)
     }
 }
 
