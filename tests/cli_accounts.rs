@@ -191,15 +191,19 @@ fn audit_prints_control_characters_of_old_entries_escaped() {
         let pool = kincal::db::connect(&kincal::db::Location::File(db.clone()))
             .await
             .unwrap();
-        kincal::with_pool!(&pool, p => sqlx::query(
-            "INSERT INTO audit (action, method, path, resource, status, outcome, detail)
-             VALUES ('dataset.delete', 'DELETE', '/api/datasets/x', $1, 401, 'refused', $1)",
-        )
-        .bind(forged)
-        .execute(p)
-        .await
-        .map(|_| ()))
-        .unwrap();
+        let entry = kincal::db::audit::Entry {
+            action: "dataset.delete".into(),
+            method: "DELETE".into(),
+            path: "/api/datasets/x".into(),
+            resource: Some(forged.into()),
+            status: 401,
+            outcome: "refused".into(),
+            detail: Some(forged.into()),
+            ..Default::default()
+        };
+        kincal::db::testing::append_unescaped(&pool, &entry)
+            .await
+            .unwrap();
         pool.close().await;
     });
     let table = ok(&db, &["audit"]);

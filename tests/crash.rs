@@ -15,8 +15,8 @@ async fn a_job_killed_mid_run_finishes_exactly_once_after_a_restart() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("kincal.db");
     let db = killed_mid_run(&db).await;
-    let pool = db.sqlite().unwrap();
-    assert_eq!(kincal::db::integrity_check(pool).await.unwrap(), "ok");
+    let ok = kincal::db::integrity_check(&db).await.unwrap();
+    assert_eq!(ok.as_deref(), Some("ok"));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -121,12 +121,7 @@ async fn killed_mid_run(db: &Path) -> kincal::db::Db {
     );
     let at: kincal::db::Location = db.to_str().unwrap().parse().unwrap();
     let db = kincal::db::connect(&at).await.unwrap();
-    let (n, attempts): (i64, i64) = kincal::with_pool!(&db, p => sqlx::query_as(
-        "SELECT COUNT(*), CAST(SUM(attempt) AS BIGINT) FROM jobs WHERE result IS NOT NULL",
-    )
-    .fetch_one(p)
-    .await
-    .unwrap());
-    assert_eq!((n, attempts), (2, 3));
+    let t = kincal::db::jobs::tally(&db).await.unwrap();
+    assert_eq!((t.jobs, t.results, t.attempts), (2, 2, 3));
     db
 }

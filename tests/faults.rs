@@ -79,14 +79,10 @@ async fn counts(db: &Path, id: &str) -> (i64, i64) {
     let db = kincal::db::connect(&kincal::db::Location::File(db.to_owned()))
         .await
         .unwrap();
-    let pool = db.sqlite().unwrap().clone();
-    let out = sqlx::query_as("SELECT claims, crashes FROM jobs WHERE uid = ?")
-        .bind(id)
-        .fetch_one(&pool)
-        .await
-        .unwrap();
-    pool.close().await;
-    out
+    let row = kincal::db::jobs::id_of(&db, id).await.unwrap().unwrap();
+    let tries = kincal::db::jobs::tries(&db, row).await.unwrap().unwrap();
+    db.close().await;
+    (tries.claims, tries.crashes)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -300,9 +296,9 @@ async fn a_full_disk_refuses_new_data_with_507_and_loses_no_result() {
     let db = kincal::db::connect(&kincal::db::Location::File(db.clone()))
         .await
         .unwrap();
-    let pool = db.sqlite().unwrap().clone();
-    assert_eq!(kincal::db::integrity_check(&pool).await.unwrap(), "ok");
-    pool.close().await;
+    let ok = kincal::db::integrity_check(&db).await.unwrap();
+    assert_eq!(ok.as_deref(), Some("ok"));
+    db.close().await;
 }
 
 fn chmod(path: &Path, mode: u32) {

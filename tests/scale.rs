@@ -108,11 +108,11 @@ async fn three_hundred_jobs_on_two_api_nodes_and_two_workers_one_killed_succeed_
     // Frozen first (SIGSTOP), so that what it holds can be read and cannot change; the kill
     // comes once it holds a job (it may be between two jobs: then it runs on a moment).
     // A lease only ends 1 s after its last heartbeat, so nothing is recovered meanwhile.
-    let pool = sqlx::PgPool::connect(&pg).await.unwrap();
-    let pid = doomed.0.id().to_string();
+    let pool = kincal::db::connect(&pg.parse().unwrap()).await.unwrap();
+    let pid = doomed.0.id();
     let signal = |sig: &str| {
         let ok = std::process::Command::new("kill")
-            .args([sig, &pid])
+            .args([sig, &pid.to_string()])
             .status()
             .unwrap()
             .success();
@@ -123,13 +123,9 @@ async fn three_hundred_jobs_on_two_api_nodes_and_two_workers_one_killed_succeed_
         // A statement it sent before it froze (a claim, a result) still lands: let it, well
         // within the 1-s lease, before reading.
         tokio::time::sleep(Duration::from_millis(100)).await;
-        let held: Vec<String> = sqlx::query_scalar(
-            "SELECT uid FROM jobs WHERE status = 'running' AND lease_owner LIKE $1 || '-%'",
-        )
-        .bind(&pid)
-        .fetch_all(&pool)
-        .await
-        .unwrap();
+        let held = kincal::db::jobs::running_in_process(&pool, pid)
+            .await
+            .unwrap();
         if !held.is_empty() {
             break held;
         }
@@ -160,13 +156,9 @@ async fn three_hundred_jobs_on_two_api_nodes_and_two_workers_one_killed_succeed_
     let rerun = held.len();
     // Exactly once: each job was claimed once per attempt (no claim was lost or doubled), and
     // its one result was written by the claim that held it.
-    let (claims, attempts, results): (i64, i64, i64) =
-        sqlx::query_as("SELECT SUM(claims)::bigint, SUM(attempt)::bigint, COUNT(result) FROM jobs")
-            .fetch_one(&pool)
-            .await
-            .unwrap();
+    let t = kincal::db::jobs::tally(&pool).await.unwrap();
     assert_eq!(
-        (claims, attempts, results),
+        (t.claims, t.attempts, t.results),
         ((JOBS + rerun) as i64, (JOBS + rerun) as i64, JOBS as i64)
     );
     pool.close().await;
@@ -315,14 +307,15 @@ async fn db_copy_moves_a_sqlite_service_to_postgresql_unchanged() {
         assert_eq!(wait_until(&c, job, finished).await["status"], "succeeded");
     }
     // The newest job (internal id 6) is deleted: that id is not handed out again after the move.
-    let sqlite_pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", file.display()))
+    let sqlite_db = kincal::db::connect(&kincal::db::Location::File(file.clone()))
         .await
         .unwrap();
-    let newest: String = sqlx::query_scalar("SELECT uid FROM jobs WHERE id = 6")
-        .fetch_one(&sqlite_pool)
+    let newest = kincal::db::jobs::get(&sqlite_db, 6)
         .await
-        .unwrap();
-    sqlite_pool.close().await;
+        .unwrap()
+        .unwrap()
+        .uid;
+    sqlite_db.close().await;
     let newest = jobs.iter().position(|j| j.ends_with(&newest)).unwrap();
     let r = c.delete(&jobs[newest]).send().await.unwrap();
     assert_eq!(r.status(), 204);
@@ -417,22 +410,27 @@ async fn db_copy_moves_a_sqlite_service_to_postgresql_unchanged() {
         .await
         .unwrap();
     assert_eq!(r.status(), 202);
-    let pool = sqlx::PgPool::connect(&pg).await.unwrap();
-    let ids: Vec<i64> = sqlx::query_scalar("SELECT id FROM jobs ORDER BY id")
-        .fetch_all(&pool)
+    let pool = kincal::db::connect(&pg.parse().unwrap()).await.unwrap();
+    let mut ids: Vec<i64> = kincal::db::jobs::list(&pool, None, 100)
         .await
-        .unwrap();
+        .unwrap()
+        .iter()
+        .map(|j| j.id)
+        .collect();
+    ids.sort();
     assert_eq!(
         ids,
         vec![1, 2, 3, 4, 5, 7],
         "job 6 was deleted before the move: its id is not reused"
     );
-    let entries: i64 =
-        sqlx::query_scalar("SELECT COUNT(*) FROM audit WHERE action = 'robot.create'")
-            .fetch_one(&pool)
-            .await
-            .unwrap();
-    assert_eq!(entries, 1);
+    let robot_created = kincal::db::audit::Filter {
+        action: Some("robot.create".into()),
+        ..Default::default()
+    };
+    let entries = kincal::db::audit::list(&pool, &robot_created, 100)
+        .await
+        .unwrap();
+    assert_eq!(entries.len(), 1);
     pool.close().await;
     server.stop();
 }

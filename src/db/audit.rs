@@ -106,7 +106,11 @@ impl Entry {
 /// Appends an entry (`id` and `at` are set by the database), bounded and escaped
 /// ([`Entry::bounded`]) whoever wrote it.
 pub async fn append(db: &Db, e: &Entry) -> sqlx::Result<()> {
-    let e = &e.bounded();
+    insert(db, &e.bounded()).await
+}
+
+/// Stores an entry as it is.
+pub(super) async fn insert(db: &Db, e: &Entry) -> sqlx::Result<()> {
     with_pool!(db, p => sqlx::query(
         "INSERT INTO audit (actor, role, action, method, path, resource, status, outcome, remote,
              forwarded, detail)

@@ -132,3 +132,27 @@ where
     }
     Ok(tx)
 }
+
+/// `PRAGMA integrity_check` of a SQLite file: "ok" when it is sound. `None` on PostgreSQL,
+/// which checks its own pages with its checksums; nothing here stands for that.
+pub async fn integrity_check(db: &Db) -> sqlx::Result<Option<String>> {
+    match db {
+        Db::Sqlite(p) => sqlx::query_scalar("PRAGMA integrity_check")
+            .fetch_one(p)
+            .await
+            .map(Some),
+        Db::Postgres(_) => Ok(None),
+    }
+}
+
+/// SQLite's journal mode (`wal`, set by `connect`). `None` on PostgreSQL, whose durability is
+/// the server's (fsync, its own WAL).
+pub async fn journal_mode(db: &Db) -> sqlx::Result<Option<String>> {
+    match db {
+        Db::Sqlite(p) => sqlx::query_scalar("PRAGMA journal_mode")
+            .fetch_one(p)
+            .await
+            .map(Some),
+        Db::Postgres(_) => Ok(None),
+    }
+}

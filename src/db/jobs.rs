@@ -519,6 +519,55 @@ pub async fn list_page(
     .await)
 }
 
+/// How often a job was claimed, tried and charged with a crash (see the module comment).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, sqlx::FromRow)]
+pub struct Tries {
+    pub claims: i64,
+    pub attempt: i64,
+    pub crashes: i64,
+    /// It must run alone in its process.
+    pub solo: bool,
+}
+
+pub async fn tries(db: &Db, id: i64) -> sqlx::Result<Option<Tries>> {
+    with_pool!(db, p => sqlx::query_as(
+        "SELECT claims, attempt, crashes, solo FROM jobs WHERE id = $1",
+    )
+    .bind(id)
+    .fetch_optional(p)
+    .await)
+}
+
+/// The queue's totals: its jobs, their claims and attempts, and the results stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, sqlx::FromRow)]
+pub struct Tally {
+    pub jobs: i64,
+    pub claims: i64,
+    pub attempts: i64,
+    pub results: i64,
+}
+
+pub async fn tally(db: &Db) -> sqlx::Result<Tally> {
+    with_pool!(db, p => sqlx::query_as(
+        "SELECT COUNT(*) AS jobs, CAST(COALESCE(SUM(claims), 0) AS BIGINT) AS claims,
+                CAST(COALESCE(SUM(attempt), 0) AS BIGINT) AS attempts, COUNT(result) AS results
+         FROM jobs",
+    )
+    .fetch_one(p)
+    .await)
+}
+
+/// The public ids of the jobs process `pid` runs now: its worker's lease owner is
+/// `PID-random` (`worker::Worker::start`).
+pub async fn running_in_process(db: &Db, pid: u32) -> sqlx::Result<Vec<String>> {
+    with_pool!(db, p => sqlx::query_scalar(
+        "SELECT uid FROM jobs WHERE status = 'running' AND lease_owner LIKE $1 || '-%'",
+    )
+    .bind(pid.to_string())
+    .fetch_all(p)
+    .await)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

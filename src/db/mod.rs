@@ -15,6 +15,8 @@ pub mod notify;
 pub mod reports;
 pub mod robots;
 pub mod storage;
+#[doc(hidden)]
+pub mod testing;
 pub mod users;
 
 use anyhow::Context;
@@ -33,9 +35,7 @@ pub enum Db {
 }
 
 /// Runs `$body` with `$p` bound to the pool of whichever database `$db` is. The body is compiled
-/// once per driver, so one SQL text (and one row type) serves both where the dialects agree.
-/// Exported for the tests' own SQL.
-#[macro_export]
+/// once per driver, so one SQL text (and one row type) serves both.
 macro_rules! with_pool {
     ($db:expr, $p:ident => $body:expr) => {
         match $db {
@@ -44,7 +44,7 @@ macro_rules! with_pool {
         }
     };
 }
-pub use crate::with_pool;
+pub(crate) use with_pool;
 
 /// The first row of a `RETURNING` statement. Such statements are read with `fetch_all`, never
 /// `fetch_one`/`fetch_optional`: SQLite commits an autocommit statement only when it steps to
@@ -55,14 +55,6 @@ pub(crate) fn first<T>(rows: Vec<T>) -> Option<T> {
 }
 
 impl Db {
-    /// The SQLite pool, for what only SQLite has (its pragmas, its file).
-    pub fn sqlite(&self) -> Option<&SqlitePool> {
-        match self {
-            Db::Sqlite(p) => Some(p),
-            Db::Postgres(_) => None,
-        }
-    }
-
     pub async fn close(&self) {
         with_pool!(self, p => p.close().await)
     }
@@ -278,17 +270,11 @@ async fn connect_sqlite(path: &Path) -> anyhow::Result<SqlitePool> {
     Ok(pool)
 }
 
-/// `PRAGMA integrity_check` of a SQLite file: "ok" when it is sound. (PostgreSQL checks its
-/// own pages with its checksums; nothing here stands for that.)
-pub async fn integrity_check(pool: &SqlitePool) -> sqlx::Result<String> {
-    sqlx::query_scalar("PRAGMA integrity_check")
-        .fetch_one(pool)
-        .await
-}
-
 pub async fn ping(db: &Db) -> sqlx::Result<()> {
     with_pool!(db, p => sqlx::query("SELECT 1").execute(p).await.map(|_| ()))
 }
+
+pub use dialect::{integrity_check, journal_mode};
 
 /// A new public id: a UUIDv7 (time-ordered; within this process strictly increasing), as the
 /// lowercase hyphenated text the tables store.

@@ -608,12 +608,7 @@ async fn rotated_and_revoked_tokens_stop_working_at_once() {
     .await;
     assert_eq!(resp.status(), 409, "names are unique regardless of case");
     // The database holds hashes, not tokens.
-    let hashes: Vec<Vec<u8>> = kincal::with_pool!(&app.pool, p => sqlx::query_scalar(
-        "SELECT token_hash FROM users",
-    )
-    .fetch_all(p)
-    .await
-    .unwrap());
+    let hashes = kincal::db::testing::token_hashes(&app.pool).await.unwrap();
     for h in &hashes {
         assert_eq!(h.len(), 32);
         assert!(!String::from_utf8_lossy(h).contains("kct_"));
@@ -828,11 +823,11 @@ async fn the_audit_log_records_allowed_and_refused_writes_and_cannot_be_changed(
         let r = call(app, Some(&acc.admin), m.clone(), "/api/audit", &Body::None).await;
         assert_eq!(r.status(), 405, "{m} /api/audit");
     }
-    for sql in ["UPDATE audit SET actor = 'x'", "DELETE FROM audit"] {
-        let refused = kincal::with_pool!(&app.pool, p => sqlx::query(sql)
-            .execute(p)
-            .await
-            .map(|_| ()));
+    use kincal::db::testing::{erase_audit, rewrite_audit};
+    for (sql, refused) in [
+        ("UPDATE", rewrite_audit(&app.pool).await),
+        ("DELETE", erase_audit(&app.pool).await),
+    ] {
         assert!(
             refused.unwrap_err().to_string().contains("append-only"),
             "{sql}"

@@ -69,15 +69,11 @@ async fn cors_is_off_unless_an_origin_is_configured() {
 #[tokio::test]
 async fn the_database_is_in_wal_mode_with_full_sync() {
     let app = spawn_app().await;
-    let kincal::db::Db::Sqlite(pool) = &app.pool else {
+    let Some(mode) = kincal::db::journal_mode(&app.pool).await.unwrap() else {
         // A SQLite setting: PostgreSQL's durability is the server's (fsync, its WAL).
         return;
     };
-    let mode: String = sqlx::query_scalar("PRAGMA journal_mode")
-        .fetch_one(pool)
-        .await
-        .unwrap();
     assert_eq!(mode, "wal");
-    let ok = kincal::db::integrity_check(pool).await.unwrap();
-    assert_eq!(ok, "ok");
+    let ok = kincal::db::integrity_check(&app.pool).await.unwrap();
+    assert_eq!(ok.as_deref(), Some("ok"));
 }

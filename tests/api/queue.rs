@@ -3,7 +3,6 @@
 
 use crate::helpers::fresh_db;
 use kincal::db::{self, Db, jobs::Outcome};
-use kincal::with_pool;
 use std::time::Duration;
 
 async fn pool_with_jobs(n: usize) -> (tempfile::TempDir, Db, Vec<i64>) {
@@ -66,11 +65,8 @@ async fn status(pool: &Db, id: i64) -> (String, i64) {
 
 /// (crashes, solo) of a job.
 async fn charged(pool: &Db, id: i64) -> (i64, bool) {
-    with_pool!(pool, p => sqlx::query_as("SELECT crashes, solo FROM jobs WHERE id = $1")
-        .bind(id)
-        .fetch_one(p)
-        .await
-        .unwrap())
+    let t = db::jobs::tries(pool, id).await.unwrap().unwrap();
+    (t.crashes, t.solo)
 }
 
 #[tokio::test]
@@ -273,12 +269,10 @@ async fn retention_deletes_only_finished_jobs_past_their_age_with_their_results(
             .unwrap();
     }
     // The first finished two days ago; the second just now; the third is still queued.
-    with_pool!(&pool, p => sqlx::query("UPDATE jobs SET finished_at = '2000-01-01T00:00:00.000Z', created_at = '2000-01-01T00:00:00.000Z' WHERE id = $1")
-        .bind(ids[0])
-        .execute(p)
+    let long_ago = "2000-01-01T00:00:00.000Z";
+    db::testing::backdate_job(&pool, ids[0], long_ago)
         .await
-        .map(|_| ())
-        .unwrap());
+        .unwrap();
     let day = Duration::from_secs(86_400);
     assert_eq!(
         db::storage::delete_finished_before(&pool, day)
@@ -292,12 +286,9 @@ async fn retention_deletes_only_finished_jobs_past_their_age_with_their_results(
     assert_eq!(status(&pool, ids[2]).await.0, "queued");
     // A queued job, however old, is never swept.
     tokio::time::sleep(Duration::from_millis(20)).await;
-    with_pool!(&pool, p => sqlx::query("UPDATE jobs SET created_at = '2000-01-01T00:00:00.000Z' WHERE id = $1")
-        .bind(ids[2])
-        .execute(p)
+    db::testing::backdate_job(&pool, ids[2], long_ago)
         .await
-        .map(|_| ())
-        .unwrap());
+        .unwrap();
     assert_eq!(
         db::storage::delete_finished_before(&pool, Duration::from_millis(1))
             .await
@@ -367,62 +358,18 @@ fn assert_retry_later(e: sqlx::Error) {
 }
 
 /// A real SQLITE_FULL (a page limit on the connection) and a real SQLITE_READONLY (a read-only
-/// connection) map to 507 and 503 with Retry-After; other errors stay 500.
+/// connection) map to 507 and 503 with Retry-After; other errors stay 500. PostgreSQL's side:
+/// a write refused by a read-only transaction (a standby, a server put in read-only mode:
+/// SQLSTATE 25006) is a 503 with Retry-After. (A full disk, 53100, cannot be made there;
+/// `db::tests` checks its code maps to 507.)
 #[tokio::test]
 async fn storage_faults_map_to_507_and_503() {
-    let (d, pool, _) = pool_with_jobs(0).await;
-    let other = with_pool!(&pool, p => sqlx::query("SELECT * FROM no_such_table")
-        .execute(p)
-        .await
-        .map(|_| ()))
-    .unwrap_err();
+    let (_d, pool, _) = pool_with_jobs(0).await;
+    let other = db::testing::unknown_table_error(&pool).await;
     assert_eq!(answer(other, db::Fault::Other).status(), 500);
-    let pool = match pool {
-        Db::Sqlite(p) => p,
-        Db::Postgres(p) => return postgres_read_only_is_503(p).await,
-    };
-    let mut conn = pool.acquire().await.unwrap();
-    let pages: i64 = sqlx::query_scalar("PRAGMA page_count")
-        .fetch_one(&mut *conn)
-        .await
-        .unwrap();
-    sqlx::query(sqlx::AssertSqlSafe(format!(
-        "PRAGMA max_page_count = {pages}"
-    )))
-    .execute(&mut *conn)
-    .await
-    .unwrap();
-    let full = sqlx::query("INSERT INTO robots (name, spec) VALUES ('big', ?)")
-        .bind("x".repeat(200_000))
-        .execute(&mut *conn)
-        .await
-        .unwrap_err();
-    assert_eq!(answer(full, db::Fault::Full).status(), 507);
-    drop(conn);
-
-    let ro = sqlx::sqlite::SqliteConnectOptions::new()
-        .filename(d.path().join("kincal.db"))
-        .read_only(true);
-    let ro = sqlx::SqlitePool::connect_with(ro).await.unwrap();
-    let refused = sqlx::query("INSERT INTO robots (name, spec) VALUES ('r', '{}')")
-        .execute(&ro)
-        .await
-        .unwrap_err();
-    assert_retry_later(refused);
-}
-
-/// PostgreSQL's side of the mapping: a write refused by a read-only transaction (a standby, a
-/// server put in read-only mode: SQLSTATE 25006) is a 503 with Retry-After. (A full disk,
-/// 53100, cannot be made here; `db::tests` checks its code maps to 507.)
-async fn postgres_read_only_is_503(pool: sqlx::PgPool) {
-    let mut conn = pool.acquire().await.unwrap();
-    sqlx::query("SET default_transaction_read_only = on")
-        .execute(&mut *conn)
-        .await
-        .unwrap();
-    let refused = sqlx::query("INSERT INTO robots (name, spec) VALUES ('r', '{}')")
-        .execute(&mut *conn)
-        .await
-        .unwrap_err();
-    assert_retry_later(refused);
+    match db::testing::full_error(&pool).await {
+        Some(full) => assert_eq!(answer(full, db::Fault::Full).status(), 507),
+        None => assert_eq!(pool.dialect(), db::dialect::Dialect::Postgres),
+    }
+    assert_retry_later(db::testing::read_only_error(&pool).await);
 }

@@ -202,17 +202,9 @@ pub async fn pg_database() -> Option<String> {
 /// Creates a new, empty database on the PostgreSQL server `server` (a URL without a database
 /// name, whose user may CREATE DATABASE); its URL.
 pub async fn create_pg_database(server: &str) -> String {
-    let server = server.trim_end_matches('/');
-    let name = format!("kt_{}", uuid::Uuid::now_v7().simple());
-    let admin = sqlx::PgPool::connect(&format!("{server}/postgres"))
+    kincal::db::testing::create_postgres_database(server)
         .await
-        .expect("the test PostgreSQL server answers");
-    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
-        .execute(&admin)
-        .await
-        .expect("CREATE DATABASE");
-    admin.close().await;
-    format!("{server}/{name}")
+        .expect("the test PostgreSQL server answers and makes a database")
 }
 
 /// Submits a job, waiting out a 503 (the node's compute slots that check a request are taken)
