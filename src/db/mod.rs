@@ -67,22 +67,33 @@ pub enum Location {
     Postgres(String),
 }
 
-impl std::str::FromStr for Location {
-    type Err = String;
+/// A `--db` that names no database; the URL in it is masked.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LocationError {
+    #[error("not a PostgreSQL URL ({reason}): {url}")]
+    NotPostgres { reason: String, url: String },
+    #[error("unknown database URL scheme in {0}: give a file path (SQLite) or a postgres:// URL")]
+    UnknownScheme(String),
+    #[error("the database path is empty")]
+    Empty,
+}
 
-    fn from_str(s: &str) -> Result<Self, String> {
+impl std::str::FromStr for Location {
+    type Err = LocationError;
+
+    fn from_str(s: &str) -> Result<Self, LocationError> {
         let t = s.trim();
         if t.starts_with("postgres://") || t.starts_with("postgresql://") {
             t.parse::<PgConnectOptions>()
-                .map_err(|e| format!("not a PostgreSQL URL ({e}): {}", mask(t)))?;
+                .map_err(|e| LocationError::NotPostgres {
+                    reason: e.to_string(),
+                    url: mask(t),
+                })?;
             Ok(Location::Postgres(t.to_owned()))
         } else if t.contains("://") {
-            Err(format!(
-                "unknown database URL scheme in {}: give a file path (SQLite) or a postgres:// URL",
-                mask(t)
-            ))
+            Err(LocationError::UnknownScheme(mask(t)))
         } else if t.is_empty() {
-            Err("the database path is empty".into())
+            Err(LocationError::Empty)
         } else {
             Ok(Location::File(PathBuf::from(s)))
         }
@@ -322,11 +333,12 @@ mod tests {
             "postgres://kincal:***@db.plant:5432/kincal"
         );
         assert!(!format!("{url:?}").contains("s3cret"));
-        let e = "mysql://x@y/z".parse::<Location>().unwrap_err();
+        let e = "mysql://x@y/z".parse::<Location>().unwrap_err().to_string();
         assert!(e.contains("postgres://"), "{e}");
         let e = "postgres://u:pw@h:notaport/d"
             .parse::<Location>()
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(!e.contains("pw"), "{e}");
         assert!("".parse::<Location>().is_err());
     }
