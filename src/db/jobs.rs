@@ -29,66 +29,63 @@ pub(crate) fn wrote<T>(outcome: T) -> T {
     outcome
 }
 
-/// Where a job is in its life: queued -> running -> succeeded | failed | cancelled (a queued
-/// job may also be cancelled; a running one may go back to queued when its lease expires or
-/// its process stops).
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    sqlx::Type,
-    serde::Serialize,
-    serde::Deserialize,
-    utoipa::ToSchema,
-)]
-#[sqlx(type_name = "TEXT", rename_all = "lowercase")]
-#[serde(rename_all = "lowercase")]
-pub enum JobStatus {
-    Queued,
-    Running,
-    Succeeded,
-    Failed,
-    Cancelled,
-}
-
-impl JobStatus {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            JobStatus::Queued => "queued",
-            JobStatus::Running => "running",
-            JobStatus::Succeeded => "succeeded",
-            JobStatus::Failed => "failed",
-            JobStatus::Cancelled => "cancelled",
+/// Declares a word of a job row that is stored in a TEXT column and sent in JSON, each word
+/// spelled once: sqlx, serde (and so the OpenAPI schema) and `as_str`/`Display` take it from here.
+macro_rules! job_word {
+    ($(#[$doc:meta])* pub enum $name:ident { $($variant:ident = $word:tt,)+ }) => {
+        $(#[$doc])*
+        #[derive(
+            Debug,
+            Clone,
+            Copy,
+            PartialEq,
+            Eq,
+            sqlx::Type,
+            serde::Serialize,
+            serde::Deserialize,
+            utoipa::ToSchema,
+        )]
+        #[sqlx(type_name = "TEXT")]
+        pub enum $name {
+            $(#[sqlx(rename = $word)] #[serde(rename = $word)] $variant,)+
         }
+
+        impl $name {
+            pub fn as_str(self) -> &'static str {
+                match self {
+                    $($name::$variant => $word,)+
+                }
+            }
+        }
+
+        impl std::fmt::Display for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+    };
+}
+
+job_word! {
+    /// Where a job is in its life: queued -> running -> succeeded | failed | cancelled (a queued
+    /// job may also be cancelled; a running one may go back to queued when its lease expires or
+    /// its process stops).
+    pub enum JobStatus {
+        Queued = "queued",
+        Running = "running",
+        Succeeded = "succeeded",
+        Failed = "failed",
+        Cancelled = "cancelled",
     }
 }
 
-impl std::fmt::Display for JobStatus {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
+job_word! {
+    /// What a job does: calibrate a robot from a dataset, or plan the poses to measure (a plan too
+    /// large to answer at once; it has no dataset).
+    pub enum JobKind {
+        Calibrate = "calibrate",
+        Plan = "plan",
     }
-}
-
-/// What a job does: calibrate a robot from a dataset, or plan the poses to measure (a plan too
-/// large to answer at once; it has no dataset).
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    sqlx::Type,
-    serde::Serialize,
-    serde::Deserialize,
-    utoipa::ToSchema,
-)]
-#[sqlx(type_name = "TEXT", rename_all = "lowercase")]
-#[serde(rename_all = "lowercase")]
-pub enum JobKind {
-    Calibrate,
-    Plan,
 }
 
 #[derive(Debug, Clone, sqlx::FromRow)]
