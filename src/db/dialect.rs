@@ -1,6 +1,6 @@
 //! Every place where SQLite and PostgreSQL spell a statement differently, each once. The rest
 //! of `db/` is one text for both (`$1` parameters, `TRUE`/`FALSE`, `lower(name)` for names
-//! compared without case), compiled once per driver by [`with_pool!`](super::with_pool).
+//! compared without case), compiled once per driver by `with_pool!`.
 //!
 //! Beside these: `connect` opens either engine, `notify` is PostgreSQL's alone (SQLite has no
 //! channel between processes), and `copy` reads a SQLite file into a PostgreSQL database.

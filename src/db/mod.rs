@@ -2,7 +2,7 @@
 //! (the default) or a PostgreSQL server shared by many nodes (issue 14).
 //!
 //! Each query is one text for both dialects (`$1` parameters, `TRUE`/`FALSE`, `lower(name)` for
-//! names compared without case); [`with_pool!`] compiles the code around it once per driver.
+//! names compared without case); `with_pool!` compiles the code around it once per driver.
 //! Where they differ, [`dialect`] holds the two spellings. The schemas are `migrations/sqlite`
 //! and `migrations/postgres`; see the latter's header for the mapping.
 
