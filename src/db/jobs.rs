@@ -10,7 +10,8 @@
 //! them pays; each is retried alone, the innocent ones finish, and the one that kills its process
 //! dies alone and is charged each time, until it fails.
 
-use super::{Db, with_pool};
+use super::dialect::begin_checked_write;
+use super::{Db, first, with_pool};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Counts the writes to `jobs` this process has made. Each write bumps it once it has returned,
@@ -28,74 +29,63 @@ pub(crate) fn wrote<T>(outcome: T) -> T {
     outcome
 }
 
-/// The first row of a `RETURNING` statement. Such statements are read with `fetch_all`, never
-/// `fetch_one`/`fetch_optional`: SQLite commits an autocommit statement only when it steps to
-/// its end, and a statement dropped after its first row loses the commit's error. Seen on a
-/// full disk: `INSERT ... RETURNING` answered a new id while the row was rolled back.
-pub(crate) fn first<T>(rows: Vec<T>) -> Option<T> {
-    rows.into_iter().next()
-}
-
-/// Where a job is in its life: queued -> running -> succeeded | failed | cancelled (a queued
-/// job may also be cancelled; a running one may go back to queued when its lease expires or
-/// its process stops).
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    sqlx::Type,
-    serde::Serialize,
-    serde::Deserialize,
-    utoipa::ToSchema,
-)]
-#[sqlx(type_name = "TEXT", rename_all = "lowercase")]
-#[serde(rename_all = "lowercase")]
-pub enum JobStatus {
-    Queued,
-    Running,
-    Succeeded,
-    Failed,
-    Cancelled,
-}
-
-impl JobStatus {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            JobStatus::Queued => "queued",
-            JobStatus::Running => "running",
-            JobStatus::Succeeded => "succeeded",
-            JobStatus::Failed => "failed",
-            JobStatus::Cancelled => "cancelled",
+/// Declares a word of a job row that is stored in a TEXT column and sent in JSON, each word
+/// spelled once: sqlx, serde (and so the OpenAPI schema) and `as_str`/`Display` take it from here.
+macro_rules! job_word {
+    ($(#[$doc:meta])* pub enum $name:ident { $($variant:ident = $word:tt,)+ }) => {
+        $(#[$doc])*
+        #[derive(
+            Debug,
+            Clone,
+            Copy,
+            PartialEq,
+            Eq,
+            sqlx::Type,
+            serde::Serialize,
+            serde::Deserialize,
+            utoipa::ToSchema,
+        )]
+        #[sqlx(type_name = "TEXT")]
+        pub enum $name {
+            $(#[sqlx(rename = $word)] #[serde(rename = $word)] $variant,)+
         }
+
+        impl $name {
+            pub fn as_str(self) -> &'static str {
+                match self {
+                    $($name::$variant => $word,)+
+                }
+            }
+        }
+
+        impl std::fmt::Display for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+    };
+}
+
+job_word! {
+    /// Where a job is in its life: queued -> running -> succeeded | failed | cancelled (a queued
+    /// job may also be cancelled; a running one may go back to queued when its lease expires or
+    /// its process stops).
+    pub enum JobStatus {
+        Queued = "queued",
+        Running = "running",
+        Succeeded = "succeeded",
+        Failed = "failed",
+        Cancelled = "cancelled",
     }
 }
 
-impl std::fmt::Display for JobStatus {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
+job_word! {
+    /// What a job does: calibrate a robot from a dataset, or plan the poses to measure (a plan too
+    /// large to answer at once; it has no dataset).
+    pub enum JobKind {
+        Calibrate = "calibrate",
+        Plan = "plan",
     }
-}
-
-/// What a job does: calibrate a robot from a dataset, or plan the poses to measure (a plan too
-/// large to answer at once; it has no dataset).
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    sqlx::Type,
-    serde::Serialize,
-    serde::Deserialize,
-    utoipa::ToSchema,
-)]
-#[sqlx(type_name = "TEXT", rename_all = "lowercase")]
-#[serde(rename_all = "lowercase")]
-pub enum JobKind {
-    Calibrate,
-    Plan,
 }
 
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -169,10 +159,7 @@ pub enum Submitted {
 pub async fn insert(db: &Db, j: NewJob<'_>, max_queued: i64) -> sqlx::Result<Submitted> {
     let uid = super::new_uid();
     let id: sqlx::Result<Option<i64>> = with_pool!(db, p => async {
-        let mut tx = p.begin_with(db.begin_write()).await?;
-        if let Some(lock) = db.quota_lock() {
-            sqlx::query(lock).execute(&mut *tx).await?;
-        }
+        let mut tx = begin_checked_write(db.dialect(), p).await?;
         let id = sqlx::query_scalar(
             "INSERT INTO jobs (uid, kind, dataset_id, dataset_uid, validation_dataset_id,
                                validation_dataset_uid, request, robot, seed, owner)
@@ -308,14 +295,6 @@ pub async fn delete(db: &Db, id: i64) -> sqlx::Result<Deleted> {
     })
 }
 
-/// The row a claim picks: the oldest queued job. On PostgreSQL it is locked and rows other
-/// claims hold are skipped (`FOR UPDATE SKIP LOCKED`), so workers on many nodes never wait for
-/// each other nor take one job twice. SQLite has one writer at a time and no row locks: there
-/// the `status = 'queued'` check of the same statement is the guard.
-const CLAIM_HEAD_SQLITE: &str = "SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1";
-const CLAIM_HEAD_POSTGRES: &str =
-    "SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1 FOR UPDATE SKIP LOCKED";
-
 /// Claims the oldest queued job for `owner` until `lease_until` (ms), in one statement. `alone`
 /// says the caller runs no other job: a `solo` job at the head of the queue is claimed only
 /// then (it waits, first in line, until its process is idle), and the caller must claim nothing
@@ -326,10 +305,7 @@ pub async fn claim(
     lease_until: i64,
     alone: bool,
 ) -> sqlx::Result<Option<Claimed>> {
-    let head = match db {
-        Db::Sqlite(_) => CLAIM_HEAD_SQLITE,
-        Db::Postgres(_) => CLAIM_HEAD_POSTGRES,
-    };
+    let head = db.dialect().claim_head();
     let sql = db.sql(&format!(
         "UPDATE jobs SET status = 'running', attempt = attempt + 1, claims = claims + 1,
              lease_owner = $1, lease_expires_at = $2, progress = 0, started_at = {{NOW}}
@@ -536,6 +512,55 @@ pub async fn list_page(
     .bind(before)
     .bind(limit)
     .bind(owner)
+    .fetch_all(p)
+    .await)
+}
+
+/// How often a job was claimed, tried and charged with a crash (see the module comment).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, sqlx::FromRow)]
+pub struct Tries {
+    pub claims: i64,
+    pub attempt: i64,
+    pub crashes: i64,
+    /// It must run alone in its process.
+    pub solo: bool,
+}
+
+pub async fn tries(db: &Db, id: i64) -> sqlx::Result<Option<Tries>> {
+    with_pool!(db, p => sqlx::query_as(
+        "SELECT claims, attempt, crashes, solo FROM jobs WHERE id = $1",
+    )
+    .bind(id)
+    .fetch_optional(p)
+    .await)
+}
+
+/// The queue's totals: its jobs, their claims and attempts, and the results stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, sqlx::FromRow)]
+pub struct Tally {
+    pub jobs: i64,
+    pub claims: i64,
+    pub attempts: i64,
+    pub results: i64,
+}
+
+pub async fn tally(db: &Db) -> sqlx::Result<Tally> {
+    with_pool!(db, p => sqlx::query_as(
+        "SELECT COUNT(*) AS jobs, CAST(COALESCE(SUM(claims), 0) AS BIGINT) AS claims,
+                CAST(COALESCE(SUM(attempt), 0) AS BIGINT) AS attempts, COUNT(result) AS results
+         FROM jobs",
+    )
+    .fetch_one(p)
+    .await)
+}
+
+/// The public ids of the jobs process `pid` runs now: its worker's lease owner is
+/// `PID-random` (`worker::Worker::start`).
+pub async fn running_in_process(db: &Db, pid: u32) -> sqlx::Result<Vec<String>> {
+    with_pool!(db, p => sqlx::query_scalar(
+        "SELECT uid FROM jobs WHERE status = 'running' AND lease_owner LIKE $1 || '-%'",
+    )
+    .bind(pid.to_string())
     .fetch_all(p)
     .await)
 }

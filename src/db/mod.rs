@@ -1,19 +1,22 @@
 //! All SQL of the service, as free async functions over a [`Db`]: the embedded SQLite file
 //! (the default) or a PostgreSQL server shared by many nodes (issue 14).
 //!
-//! Each query is one text for both dialects where they agree (`$1` parameters, `TRUE`/`FALSE`,
-//! `lower(name)` for names compared without case); [`with_pool!`] compiles the code around it
-//! once per driver. Where they differ, the module says so beside the two texts. The schemas
-//! are `migrations/sqlite` and `migrations/postgres`; see the latter's header for the mapping.
+//! Each query is one text for both dialects (`$1` parameters, `TRUE`/`FALSE`, `lower(name)` for
+//! names compared without case); `with_pool!` compiles the code around it once per driver.
+//! Where they differ, [`dialect`] holds the two spellings. The schemas are `migrations/sqlite`
+//! and `migrations/postgres`; see the latter's header for the mapping.
 
 pub mod audit;
 pub mod copy;
 pub mod datasets;
+pub mod dialect;
 pub mod jobs;
 pub mod notify;
 pub mod reports;
 pub mod robots;
 pub mod storage;
+#[doc(hidden)]
+pub mod testing;
 pub mod users;
 
 use anyhow::Context;
@@ -32,9 +35,7 @@ pub enum Db {
 }
 
 /// Runs `$body` with `$p` bound to the pool of whichever database `$db` is. The body is compiled
-/// once per driver, so one SQL text (and one row type) serves both where the dialects agree.
-/// Exported for the tests' own SQL.
-#[macro_export]
+/// once per driver, so one SQL text (and one row type) serves both.
 macro_rules! with_pool {
     ($db:expr, $p:ident => $body:expr) => {
         match $db {
@@ -43,52 +44,17 @@ macro_rules! with_pool {
         }
     };
 }
-pub use crate::with_pool;
+pub(crate) use with_pool;
 
-/// SQLite's current UTC time, as the ISO-8601 text with milliseconds every table stores.
-const NOW_SQLITE: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
-/// The same text on PostgreSQL (a function of migration 0001).
-const NOW_POSTGRES: &str = "kincal_now()";
+/// The first row of a `RETURNING` statement. Such statements are read with `fetch_all`, never
+/// `fetch_one`/`fetch_optional`: SQLite commits an autocommit statement only when it steps to
+/// its end, and a statement dropped after its first row loses the commit's error. Seen on a
+/// full disk: `INSERT ... RETURNING` answered a new id while the row was rolled back.
+pub(crate) fn first<T>(rows: Vec<T>) -> Option<T> {
+    rows.into_iter().next()
+}
 
 impl Db {
-    /// `text` with `{NOW}` replaced by this dialect's current time (the one spelling that
-    /// differs in most statements).
-    pub(crate) fn sql(&self, text: &str) -> sqlx::AssertSqlSafe<String> {
-        let now = match self {
-            Db::Sqlite(_) => NOW_SQLITE,
-            Db::Postgres(_) => NOW_POSTGRES,
-        };
-        sqlx::AssertSqlSafe(text.replace("{NOW}", now))
-    }
-
-    /// How a transaction that writes begins: SQLite takes its one write lock at once (waiting
-    /// out the busy timeout), so a read in it cannot go stale before the write.
-    pub(crate) fn begin_write(&self) -> &'static str {
-        match self {
-            Db::Sqlite(_) => "BEGIN IMMEDIATE",
-            Db::Postgres(_) => "BEGIN",
-        }
-    }
-
-    /// PostgreSQL only: the lock that serialises the writes whose checks read other rows (the
-    /// dataset and queue quotas, a job's dataset against its deletion, the last active admin),
-    /// held to the end of the transaction. Under READ COMMITTED two such inserts could otherwise both see room for one.
-    /// SQLite has one writer at a time already.
-    pub(crate) fn quota_lock(&self) -> Option<&'static str> {
-        match self {
-            Db::Sqlite(_) => None,
-            Db::Postgres(_) => Some("SELECT pg_advisory_xact_lock(7243001)"),
-        }
-    }
-
-    /// The SQLite pool, for what only SQLite has (its pragmas, its file).
-    pub fn sqlite(&self) -> Option<&SqlitePool> {
-        match self {
-            Db::Sqlite(p) => Some(p),
-            Db::Postgres(_) => None,
-        }
-    }
-
     pub async fn close(&self) {
         with_pool!(self, p => p.close().await)
     }
@@ -101,22 +67,33 @@ pub enum Location {
     Postgres(String),
 }
 
-impl std::str::FromStr for Location {
-    type Err = String;
+/// A `--db` that names no database; the URL in it is masked.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LocationError {
+    #[error("not a PostgreSQL URL ({reason}): {url}")]
+    NotPostgres { reason: String, url: String },
+    #[error("unknown database URL scheme in {0}: give a file path (SQLite) or a postgres:// URL")]
+    UnknownScheme(String),
+    #[error("the database path is empty")]
+    Empty,
+}
 
-    fn from_str(s: &str) -> Result<Self, String> {
+impl std::str::FromStr for Location {
+    type Err = LocationError;
+
+    fn from_str(s: &str) -> Result<Self, LocationError> {
         let t = s.trim();
         if t.starts_with("postgres://") || t.starts_with("postgresql://") {
             t.parse::<PgConnectOptions>()
-                .map_err(|e| format!("not a PostgreSQL URL ({e}): {}", mask(t)))?;
+                .map_err(|e| LocationError::NotPostgres {
+                    reason: e.to_string(),
+                    url: mask(t),
+                })?;
             Ok(Location::Postgres(t.to_owned()))
         } else if t.contains("://") {
-            Err(format!(
-                "unknown database URL scheme in {}: give a file path (SQLite) or a postgres:// URL",
-                mask(t)
-            ))
+            Err(LocationError::UnknownScheme(mask(t)))
         } else if t.is_empty() {
-            Err("the database path is empty".into())
+            Err(LocationError::Empty)
         } else {
             Ok(Location::File(PathBuf::from(s)))
         }
@@ -304,17 +281,11 @@ async fn connect_sqlite(path: &Path) -> anyhow::Result<SqlitePool> {
     Ok(pool)
 }
 
-/// `PRAGMA integrity_check` of a SQLite file: "ok" when it is sound. (PostgreSQL checks its
-/// own pages with its checksums; nothing here stands for that.)
-pub async fn integrity_check(pool: &SqlitePool) -> sqlx::Result<String> {
-    sqlx::query_scalar("PRAGMA integrity_check")
-        .fetch_one(pool)
-        .await
-}
-
 pub async fn ping(db: &Db) -> sqlx::Result<()> {
     with_pool!(db, p => sqlx::query("SELECT 1").execute(p).await.map(|_| ()))
 }
+
+pub use dialect::{integrity_check, journal_mode};
 
 /// A new public id: a UUIDv7 (time-ordered; within this process strictly increasing), as the
 /// lowercase hyphenated text the tables store.
@@ -362,11 +333,12 @@ mod tests {
             "postgres://kincal:***@db.plant:5432/kincal"
         );
         assert!(!format!("{url:?}").contains("s3cret"));
-        let e = "mysql://x@y/z".parse::<Location>().unwrap_err();
+        let e = "mysql://x@y/z".parse::<Location>().unwrap_err().to_string();
         assert!(e.contains("postgres://"), "{e}");
         let e = "postgres://u:pw@h:notaport/d"
             .parse::<Location>()
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(!e.contains("pw"), "{e}");
         assert!("".parse::<Location>().is_err());
     }
