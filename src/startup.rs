@@ -136,36 +136,16 @@ async fn serve_connections(
             tokio::spawn(refuse(tcp));
             continue;
         };
-        let permit = (permit, peer_slot);
-        // The peer address, for the audit log's "from where".
-        let with_peer = tower::ServiceExt::map_request(
+        let hold = (permit, peer_slot);
+        let conn = serve_one(
+            builder.clone(),
             router.clone(),
-            move |mut req: hyper::Request<hyper::body::Incoming>| {
-                req.extensions_mut()
-                    .insert(axum::extract::ConnectInfo(peer));
-                req
-            },
+            tcp,
+            peer,
+            stop_rx.clone(),
+            hold,
         );
-        let service = TowerToHyperService::new(with_peer);
-        let builder = builder.clone();
-        let mut stop_rx = stop_rx.clone();
-        tokio::spawn(async move {
-            let conn = builder.serve_connection(TokioIo::new(tcp), service);
-            let mut conn = std::pin::pin!(conn);
-            tokio::select! {
-                r = conn.as_mut() => {
-                    if let Err(e) = r {
-                        tracing::debug!(%peer, error = %e, "connection ended");
-                    }
-                    drop(permit);
-                    return;
-                }
-                _ = stop_rx.wait_for(|s| *s) => {}
-            }
-            conn.as_mut().graceful_shutdown();
-            let _ = conn.await;
-            drop(permit);
-        });
+        tokio::spawn(conn);
     }
     drop(listener);
     let _ = stop_tx.send(true);
@@ -175,6 +155,43 @@ async fn serve_connections(
     if drained.is_err() {
         tracing::warn!("connections still open after {DRAIN:?}; stopping anyway");
     }
+}
+
+/// Serves one accepted connection until it ends, or drains it once `stop` turns true; `hold`
+/// (its slots) is given back when it ends.
+async fn serve_one<H: Send>(
+    builder: Arc<hyper::server::conn::http1::Builder>,
+    router: axum::Router,
+    tcp: tokio::net::TcpStream,
+    peer: std::net::SocketAddr,
+    mut stop: watch::Receiver<bool>,
+    hold: H,
+) {
+    // The peer address, for the audit log's "from where".
+    let with_peer = tower::ServiceExt::map_request(
+        router,
+        move |mut req: hyper::Request<hyper::body::Incoming>| {
+            req.extensions_mut()
+                .insert(axum::extract::ConnectInfo(peer));
+            req
+        },
+    );
+    let service = TowerToHyperService::new(with_peer);
+    let conn = builder.serve_connection(TokioIo::new(tcp), service);
+    let mut conn = std::pin::pin!(conn);
+    tokio::select! {
+        r = conn.as_mut() => {
+            if let Err(e) = r {
+                tracing::debug!(%peer, error = %e, "connection ended");
+            }
+            drop(hold);
+            return;
+        }
+        _ = stop.wait_for(|s| *s) => {}
+    }
+    conn.as_mut().graceful_shutdown();
+    let _ = conn.await;
+    drop(hold);
 }
 
 /// At most one log line per this long for each kind of refused connection.
