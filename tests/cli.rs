@@ -72,6 +72,39 @@ fn robots_json_lists_the_three_presets() {
 }
 
 #[test]
+fn simulated_rows_of_both_files_are_within_the_robots_joint_limits() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate(dir.path(), "HP20D", "3d", "5000");
+    for file in ["calibration.csv", "validation.csv"] {
+        let path = dir.path().join(file);
+        let out = kincal(&[
+            "calibrate",
+            "--robot",
+            "HP20D",
+            "--data",
+            path.to_str().unwrap(),
+            "--model",
+            "dh-",
+            "--objective",
+            "positions",
+            "--json",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let doc: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(
+            doc["warnings"],
+            serde_json::json!([]),
+            "{file}: {}",
+            doc["warnings"]
+        );
+    }
+}
+
+#[test]
 fn model_json_gives_table_3_2_with_reasons() {
     let v = ok_json(&[
         "model",

@@ -26,7 +26,8 @@ pub struct SimSpec {
     pub errors: Option<Vec<(ParamKind, f64)>>,
     /// Standard deviation of unmodeled twist errors (radians) and zero-length errors (mm).
     pub unmodeled: Option<(f64, f64)>,
-    /// Half-range of the random joint angles, radians.
+    /// Half-range of the random joint angles, radians, within the robot's limits (see
+    /// [`joint_window`]).
     pub joint_range: f64,
 }
 
@@ -147,8 +148,27 @@ fn random_rotation(rng: &mut impl Rng) -> Matrix3<f64> {
     rot_z(a) * rot_y(b) * rot_z(c)
 }
 
-fn random_q(n: usize, range: f64, rng: &mut impl Rng) -> Vec<f64> {
-    (0..n).map(|_| rng.gen_range(-range..range)).collect()
+/// Where joint `i`'s random readings are drawn (radians): `[-range, range]` within the robot's
+/// limits, so that no simulated row is one the robot could not reach. When the two do not
+/// overlap (limits far from zero), the window of width `2 range` at the limits' centre, within
+/// the limits.
+pub fn joint_window(limits: Option<&[[f64; 2]]>, i: usize, range: f64) -> [f64; 2] {
+    let Some([lo, hi]) = limits.and_then(|l| l.get(i)).copied() else {
+        return [-range, range];
+    };
+    let (a, b) = (lo.max(-range), hi.min(range));
+    if a < b {
+        return [a, b];
+    }
+    let mid = 0.5 * (lo + hi);
+    [lo.max(mid - range), hi.min(mid + range)]
+}
+
+fn random_q(windows: &[[f64; 2]], rng: &mut impl Rng) -> Vec<f64> {
+    windows
+        .iter()
+        .map(|&[a, b]| if a < b { rng.gen_range(a..b) } else { a })
+        .collect()
 }
 
 /// A refusal of a simulation's settings.
@@ -206,13 +226,16 @@ pub fn simulate(robot: &Robot, spec: &SimSpec) -> Result<Simulation, SimError> {
             (None, Some(e))
         }
     };
+    let windows: Vec<[f64; 2]> = (0..n)
+        .map(|i| joint_window(robot.limits.as_deref(), i, spec.joint_range))
+        .collect();
     let rows = |count: usize, rng: &mut ChaCha8Rng| {
         let mut out = SimRows {
             q: Vec::with_capacity(count * n),
             values: Vec::new(),
         };
         for _ in 0..count {
-            let q = random_q(n, spec.joint_range, rng);
+            let q = random_q(&windows, rng);
             let p = tool_point(&truth, &q);
             match (frame, encoder) {
                 (Some((r, t)), _) => {
@@ -275,4 +298,44 @@ pub fn measure_at(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::robots::find_preset;
+
+    #[test]
+    fn simulated_joints_stay_within_the_robots_limits() {
+        for name in ["HP20D", "MH5-Hi", "MH6"] {
+            let robot = find_preset(name).unwrap();
+            let lim = robot.limits.clone().expect("the presets have limits");
+            for method in [Method::ThreeD, Method::OneD] {
+                let mut spec = SimSpec::new(method, 2000, 0.02, 7);
+                spec.validation_points = 2000;
+                let sim = simulate(&robot, &spec).unwrap();
+                assert!(
+                    robot.outside_limits(&sim.calibration.q).is_empty(),
+                    "{name}"
+                );
+                assert!(robot.outside_limits(&sim.validation.q).is_empty(), "{name}");
+                // Every joint still spans its window (no joint is pinned to one value).
+                let n = robot.joints();
+                for i in 0..n {
+                    let [a, b] = joint_window(Some(&lim), i, spec.joint_range);
+                    let qi = sim.calibration.q.iter().skip(i).step_by(n);
+                    let (lo, hi) = qi.fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+                    assert!(lo - a < 0.05 && b - hi < 0.05, "{name} joint {}", i + 1);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_window_outside_zero_is_centred_on_the_limits() {
+        let lim = [[100f64.to_radians(), 200f64.to_radians()]];
+        let [a, b] = joint_window(Some(&lim), 0, 30f64.to_radians());
+        assert!((a.to_degrees() - 120.0).abs() < 1e-9 && (b.to_degrees() - 180.0).abs() < 1e-9);
+        assert_eq!(joint_window(None, 0, 1.0), [-1.0, 1.0]);
+    }
 }

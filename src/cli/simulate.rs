@@ -31,7 +31,7 @@ pub struct SimulateArgs {
     /// Standard deviation of unmodeled errors in zero-valued lengths, mm.
     #[arg(long, default_value_t = 0.0)]
     pub unmodeled_mm: f64,
-    /// Half-range of the random joint angles, degrees.
+    /// Half-range of the random joint angles, degrees, within the robot's joint limits.
     #[arg(long, default_value_t = 75.0)]
     pub joint_range: f64,
     #[arg(long)]
