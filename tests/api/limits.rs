@@ -83,7 +83,7 @@ async fn a_trickled_upload_is_cut_off_by_the_upload_deadline_and_nothing_is_stor
     let app = spawn_app_with(|a| a.upload_timeout_secs = 1.0).await;
     let mut tcp = connect(&app).await;
     tcp.write_all(
-        b"POST /api/datasets?name=slow HTTP/1.1\r\nHost: kincal\r\nContent-Type: text/csv\r\nContent-Length: 100000\r\n\r\nq1,q2,q3,q4,q5,q6,x,y,z\n",
+        b"POST /api/datasets?name=slow HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: text/csv\r\nContent-Length: 100000\r\n\r\nq1,q2,q3,q4,q5,q6,x,y,z\n",
     )
     .await
     .unwrap();
