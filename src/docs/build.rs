@@ -12,7 +12,6 @@ use crate::calib::stage2::Stage2Result;
 use crate::docs::{
     Agreement, AutoCandidate, AutoDoc, BelowPointsRule, EncoderDoc, Estimate, FrameDoc, FrameValue,
     IdentifiabilityDoc, Spread, Stage1Doc, Stage1Solution, Stage2Doc, TargetDoc, WidenedBound, Xyz,
-    finite,
 };
 
 fn unit(k: ParamKind) -> &'static str {
@@ -52,46 +51,7 @@ pub struct JobContext<'a> {
 /// The Stage 2 document (`kincal calibrate --json`), before the outlier screen, validation and
 /// warnings are added.
 pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
-    let parameters = r
-        .estimates
-        .iter()
-        .map(|e| {
-            let k = e.kind;
-            Estimate {
-                name: k.name(),
-                unit: unit(k).into(),
-                nominal: user(k, e.nominal),
-                estimate: user(k, e.nominal + e.delta),
-                delta: user(k, e.delta),
-                std_error: finite(user(k, e.std_error)),
-                at_bound: e.at_bound,
-            }
-        })
-        .collect();
     let count = r.residual_count.max(1) as f64;
-    let frame = r.frame.as_ref().map(|(v, se)| {
-        let shown = |k: usize, x: f64| if k < 3 { x } else { x.to_degrees() };
-        FrameDoc {
-            note: "the measuring device's frame in the robot base frame: base point = R m + t, R = Rz(rz) Ry(ry) Rx(rx); mm and degrees".into(),
-            values: FRAME_NAMES
-                .iter()
-                .enumerate()
-                .map(|(k, n)| FrameValue {
-                    name: n.to_string(),
-                    unit: if k < 3 { "mm" } else { "deg" }.into(),
-                    value: shown(k, v[k]),
-                    std_error: finite(shown(k, se[k])),
-                })
-                .collect(),
-        }
-    });
-    let encoder = r.encoder.as_ref().map(|(e, s, at_bound)| EncoderDoc {
-        x: e.x,
-        y: e.y,
-        z: e.z,
-        std_error: [finite(s.x), finite(s.y), finite(s.z)],
-        at_bound: *at_bound,
-    });
     Stage2Doc {
         method: r.method.as_str().into(),
         robot: job.robot.name.clone(),
@@ -102,12 +62,12 @@ pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
         objective: r.objective.as_str().into(),
         points: job.points,
         residuals: r.residual_count,
-        parameters,
+        parameters: estimates(r),
         rms_before_mm: r.rms_before,
         rms_after_mm: r.rms_after,
         max_before_mm: r.max_before,
         max_after_mm: r.max_after,
-        sigma_mm: finite(r.sigma),
+        sigma_mm: r.sigma,
         iterations: r.report.iterations,
         evaluations: r.report.evaluations,
         termination: r.report.termination.as_str().into(),
@@ -118,18 +78,20 @@ pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
             .iter()
             .map(|c| 2.0 * c / count)
             .collect(),
-        correlation: r
-            .correlation
-            .iter()
-            .map(|row| row.iter().map(|v| finite(*v)).collect())
-            .collect(),
+        correlation: r.correlation.clone(),
         calibrated_robot: crate::job::post::calibrated_robot(job.robot, &r.calibrated),
         point_residuals_before_mm: r.point_residuals_before.clone(),
         point_residuals_after_mm: r.point_residuals_after.clone(),
         elapsed_ms: r.elapsed_ms,
         targets: targets_doc(job.targets, Some(&r.calibrated)),
-        frame,
-        encoder,
+        frame: frame_doc(r),
+        encoder: r.encoder.as_ref().map(|(e, s, at_bound)| EncoderDoc {
+            x: e.x,
+            y: e.y,
+            z: e.z,
+            std_error: [s.x, s.y, s.z],
+            at_bound: *at_bound,
+        }),
         validation: None,
         outlier_screen: None,
         outliers: Vec::new(),
@@ -138,6 +100,44 @@ pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
         auto: None,
         warnings: Vec::new(),
     }
+}
+
+/// The estimates in their units (mm, degrees).
+fn estimates(r: &Stage2Result) -> Vec<Estimate> {
+    r.estimates
+        .iter()
+        .map(|e| {
+            let k = e.kind;
+            Estimate {
+                name: k.name(),
+                unit: unit(k).into(),
+                nominal: user(k, e.nominal),
+                estimate: user(k, e.nominal + e.delta),
+                delta: user(k, e.delta),
+                std_error: user(k, e.std_error),
+                at_bound: e.at_bound,
+            }
+        })
+        .collect()
+}
+
+/// The measuring device's frame (positions objective), mm and degrees.
+fn frame_doc(r: &Stage2Result) -> Option<FrameDoc> {
+    let (v, se) = r.frame.as_ref()?;
+    let shown = |k: usize, x: f64| if k < 3 { x } else { x.to_degrees() };
+    Some(FrameDoc {
+        note: "the measuring device's frame in the robot base frame: base point = R m + t, R = Rz(rz) Ry(ry) Rx(rx); mm and degrees".into(),
+        values: FRAME_NAMES
+            .iter()
+            .enumerate()
+            .map(|(k, n)| FrameValue {
+                name: n.to_string(),
+                unit: if k < 3 { "mm" } else { "deg" }.into(),
+                value: shown(k, v[k]),
+                std_error: shown(k, se[k]),
+            })
+            .collect(),
+    })
 }
 
 /// The data's targets: label, parameter names, the starting offset and where it came from, and
@@ -195,7 +195,7 @@ pub fn auto_doc(c: &AutoChoice) -> AutoDoc {
         reason: c.reason.clone(),
         folds: c.folds,
         poses: c.poses,
-        cv_rms_mm: finite(c.cv_rms),
+        cv_rms_mm: c.cv_rms,
         rule: format!(
             "{}-fold cross-validation over poses (repeated readings kept together); the smallest candidate within {:.0}% of the best held-out RMS wins, and none that predicts worse than the nominal robot; a bound that holds a parameter is doubled (at most {} times) while cross-validation improves by more than {:.0}%",
             c.folds,
@@ -210,7 +210,7 @@ pub fn auto_doc(c: &AutoChoice) -> AutoDoc {
                 name: k.name.clone(),
                 parameters: k.selection.names(),
                 unknowns: k.unknowns,
-                cv_rms_mm: k.cv_rms.and_then(finite),
+                cv_rms_mm: k.cv_rms,
                 fold_rms_mm: k.fold_rms.clone(),
                 note: k.note.clone(),
             })
@@ -239,7 +239,7 @@ fn identifiability_doc(job: &JobContext<'_>, id: &Identifiability) -> Identifiab
     let names = |v: &[usize]| v.iter().map(|&k| var_name(job, k)).collect::<Vec<_>>();
     IdentifiabilityDoc {
         rank: id.rank,
-        condition_number: finite(id.condition_number),
+        condition_number: id.condition_number,
         singular_values: id.singular_values.clone(),
         unidentifiable: names(&id.unidentifiable),
         dependent_groups: id.dependent_groups.iter().map(|g| names(g)).collect(),

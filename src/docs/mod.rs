@@ -4,11 +4,12 @@
 //! stored job result, the text table, the HTML report and the OpenAPI schema all read these.
 //!
 //! The JSON shape is the one kincal has always written (same field names, `null` where a number
-//! is not finite); fields added over time default when an older stored result lacks them.
-//! Units: mm and degrees.
+//! is not finite: `finite`); fields added over time default when an older stored result lacks
+//! them. Units: mm and degrees.
 
 pub mod build;
 mod calibrated;
+pub mod finite;
 pub mod render;
 mod validation;
 
@@ -16,17 +17,30 @@ pub use calibrated::{
     CalibratedRobot, CorrectionDoc, CorrectionRow, DhTableDoc, PulseAxisDoc, PulsesDoc,
 };
 pub use validation::{
-    AlignmentDoc, ErrorStatsDoc, GroupDeviationDoc, Improvement1dDoc, Improvement3dDoc,
-    IsoComparisonDoc, IsoPoseDoc, IsoReportDoc, Radial1dDoc, RigidTransformDoc, TestImprovementDoc,
-    TestStatsDoc, Validation1dDoc, Validation3dDoc, ValidationDoc,
+    AlignmentDoc, ErrorStatsDoc, GroupDeviationDoc, Improvement1dDoc, ImprovementDoc,
+    IsoComparisonDoc, IsoPoseDoc, IsoReportDoc, Radial1dDoc, RigidTransformDoc, TestStatsDoc,
+    Validation1dDoc, Validation3dDoc, ValidationDoc,
 };
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-/// `Some(v)` for a finite number, `None` (written as `null`) otherwise.
-pub fn finite(v: f64) -> Option<f64> {
-    v.is_finite().then_some(v)
+/// A refusal to read a result document, naming the field and its place where there is one.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// Not JSON (or not an object).
+    #[error("{0}")]
+    Json(#[from] serde_json::Error),
+    /// A field of the wrong shape: its path, e.g. `calibrated_robot.joints[0].alpha`.
+    #[error("{path}: {source}")]
+    Field {
+        path: String,
+        source: serde_json::Error,
+    },
+    #[error("stage: unknown stage '{0}': a result is identify (Stage 2) or assess (Stage 1)")]
+    UnknownStage(String),
+    #[error("stage: missing (identify or assess)")]
+    MissingStage,
 }
 
 /// A finished job's result; `stage` tells which document it is.
@@ -43,32 +57,36 @@ impl ResultDoc {
     /// Reads a stored result or a `--json` file. Unlike plain `serde_json::from_str` (which
     /// buffers a tagged document and loses the place), a refusal names the field and its line
     /// and column, e.g. "calibrated_robot.joints: invalid type: ... at line 1 column 812".
-    pub fn from_json(text: &str) -> Result<ResultDoc, String> {
+    pub fn from_json(text: &str) -> Result<ResultDoc, ReadError> {
         #[derive(Deserialize)]
         struct Tag {
             stage: Option<String>,
         }
-        let tag: Tag = serde_json::from_str(text).map_err(|e| e.to_string())?;
-        fn read<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+        let tag: Tag = serde_json::from_str(text)?;
+        fn read<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ReadError> {
             let de = &mut serde_json::Deserializer::from_str(text);
             serde_path_to_error::deserialize(de).map_err(|e| {
                 let path = e.path().to_string();
-                let inner = e.into_inner();
+                let source = e.into_inner();
                 if path == "." {
-                    inner.to_string()
+                    ReadError::Json(source)
                 } else {
-                    format!("{path}: {inner}")
+                    ReadError::Field { path, source }
                 }
             })
         }
         match tag.stage.as_deref() {
             Some("identify") => read(text).map(|d| ResultDoc::Identify(Box::new(d))),
             Some("assess") => read(text).map(|d| ResultDoc::Assess(Box::new(d))),
-            Some(other) => Err(format!(
-                "stage: unknown stage '{}': a result is identify (Stage 2) or assess (Stage 1)",
-                other.chars().take(40).collect::<String>().escape_debug()
+            Some(other) => Err(ReadError::UnknownStage(
+                other
+                    .chars()
+                    .take(40)
+                    .collect::<String>()
+                    .escape_debug()
+                    .to_string(),
             )),
-            None => Err("stage: missing (identify or assess)".into()),
+            None => Err(ReadError::MissingStage),
         }
     }
 
@@ -131,7 +149,10 @@ pub struct Stage2Doc {
     pub rms_after_mm: f64,
     pub max_before_mm: f64,
     pub max_after_mm: f64,
-    pub sigma_mm: Option<f64>,
+    /// `null` when not finite (no degrees of freedom left).
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub sigma_mm: f64,
     pub iterations: usize,
     pub evaluations: usize,
     pub termination: String,
@@ -140,8 +161,9 @@ pub struct Stage2Doc {
     #[serde(default)]
     pub cost_history: Vec<f64>,
     /// Correlation of the estimates (and the device frame or encoder), `null` where undefined.
-    #[serde(default)]
-    pub correlation: Vec<Vec<Option<f64>>>,
+    #[serde(default, with = "finite")]
+    #[schema(value_type = Vec<Vec<Option<f64>>>)]
+    pub correlation: Vec<Vec<f64>>,
     /// The calibrated robot as a robot file; `null` when it could not be tabulated.
     #[serde(default)]
     pub calibrated_robot: Option<CalibratedRobot>,
@@ -189,7 +211,10 @@ pub struct Estimate {
     pub nominal: f64,
     pub estimate: f64,
     pub delta: f64,
-    pub std_error: Option<f64>,
+    /// `null` when not finite (the data does not determine the parameter).
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub std_error: f64,
     pub at_bound: bool,
 }
 
@@ -224,7 +249,9 @@ pub struct FrameValue {
     pub name: String,
     pub unit: String,
     pub value: f64,
-    pub std_error: Option<f64>,
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub std_error: f64,
 }
 
 /// The encoder's position (mm, robot base frame), 1D data.
@@ -233,7 +260,9 @@ pub struct EncoderDoc {
     pub x: f64,
     pub y: f64,
     pub z: f64,
-    pub std_error: [Option<f64>; 3],
+    #[serde(with = "finite")]
+    #[schema(value_type = [Option<f64>; 3])]
+    pub std_error: [f64; 3],
     pub at_bound: bool,
 }
 
@@ -267,7 +296,9 @@ pub struct FirstFit {
     pub rms_before_mm: f64,
     pub rms_after_mm: f64,
     pub max_after_mm: f64,
-    pub sigma_mm: Option<f64>,
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub sigma_mm: f64,
     pub parameters: Vec<Estimate>,
     pub changes: Vec<EstimateChange>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -303,7 +334,10 @@ pub struct AutoDoc {
     pub reason: String,
     pub folds: usize,
     pub poses: usize,
-    pub cv_rms_mm: Option<f64>,
+    /// The chosen candidate's; `null` when not finite.
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub cv_rms_mm: f64,
     pub rule: String,
     pub candidates: Vec<AutoCandidate>,
     pub widened_bounds: Vec<WidenedBound>,
@@ -315,6 +349,8 @@ pub struct AutoCandidate {
     pub name: String,
     pub parameters: Vec<String>,
     pub unknowns: usize,
+    /// `null` when a fold failed (`note` says why).
+    #[serde(with = "finite", default)]
     pub cv_rms_mm: Option<f64>,
     pub fold_rms_mm: Vec<f64>,
     pub note: Option<String>,
@@ -389,7 +425,10 @@ pub struct Stage1Solution {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct IdentifiabilityDoc {
     pub rank: usize,
-    pub condition_number: Option<f64>,
+    /// `null` when infinite (a rank-deficient Jacobian).
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub condition_number: f64,
     pub singular_values: Vec<f64>,
     pub unidentifiable: Vec<String>,
     pub dependent_groups: Vec<Vec<String>>,
@@ -473,23 +512,26 @@ mod tests {
         let doc = ResultDoc::from_json(&text).unwrap();
         assert_eq!(doc.robot(), "MH5-Hi");
         let broken = text.replacen("\"rms_after_mm\":", "\"rms_after_mm\":\"x\",\"_\":", 1);
-        let e = ResultDoc::from_json(&broken).unwrap_err();
+        let e = ResultDoc::from_json(&broken).unwrap_err().to_string();
         assert!(
             e.starts_with("outlier_screen.first_fit.rms_after_mm: invalid type: string \"x\"")
                 && e.contains("at line 1 column"),
             "{e}"
         );
         let nested = text.replacen("\"alpha\":", "\"alpha\":\"ninety\",\"_\":", 1);
-        let e = ResultDoc::from_json(&nested).unwrap_err();
+        let e = ResultDoc::from_json(&nested).unwrap_err().to_string();
         assert!(
             e.starts_with("calibrated_robot.joints[0].alpha: invalid type"),
             "{e}"
         );
-        let e = ResultDoc::from_json(r#"{"stage": "plan"}"#).unwrap_err();
+        let e = ResultDoc::from_json(r#"{"stage": "plan"}"#)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("unknown stage 'plan'"), "{e}");
         assert!(
             ResultDoc::from_json("{}")
                 .unwrap_err()
+                .to_string()
                 .contains("stage: missing")
         );
         assert!(ResultDoc::from_json("[1,").is_err());

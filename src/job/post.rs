@@ -9,10 +9,7 @@ use crate::calib::metrics::{per_test, validate_1d, validate_3d};
 use crate::calib::params::Method;
 use crate::calib::robots::{MAX_ANGLE_DEG, MAX_LENGTH_MM, Robot, check_magnitude};
 use crate::dataset::Dataset;
-use crate::docs::{
-    CalibratedRobot, CorrectionDoc, PulsesDoc, Stage2Doc, Validation1dDoc, Validation3dDoc,
-    ValidationDoc,
-};
+use crate::docs::{CalibratedRobot, CorrectionDoc, PulsesDoc, Stage2Doc, ValidationDoc};
 use nalgebra::Vector3;
 use serde::Deserialize;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -126,30 +123,29 @@ pub fn validate(
                     *p = format!("{p} @ {}", labels[t]);
                 }
             }
-            let v = validate_3d(&nom, &cal, &q, &pts, &target, Some(&poses))
+            let mut v = validate_3d(&nom, &cal, &q, &pts, &target, Some(&poses))
                 .map_err(|e| invalid(e.to_string()))?;
-            let tests = match &data.test {
-                Some(t) => per_test(&v.nominal.errors, &v.calibrated.errors, t)
-                    .map_err(|e| invalid(e.to_string()))?,
-                None => Vec::new(),
-            };
+            if let Some(t) = &data.test {
+                v.per_test = per_test(&v.nominal.errors, &v.calibrated.errors, t)
+                    .map_err(|e| invalid(e.to_string()))?;
+            }
             let from = if data.pose.is_some() {
                 "the pose column"
             } else {
                 "repeated joint readings (identical q1..qn)"
             };
-            ValidationDoc::ThreeD(Box::new(Validation3dDoc::new(&v, &tests, from)))
+            v.iso9283_poses_from = Some(from.into());
+            ValidationDoc::ThreeD(Box::new(v))
         }
         Method::OneD => {
             let seed = result.encoder.as_ref().map(|e| Vector3::new(e.x, e.y, e.z));
-            let v = validate_1d(&nom, &cal, &q, &data.values, data.group.as_deref(), seed)
+            let mut v = validate_1d(&nom, &cal, &q, &data.values, data.group.as_deref(), seed)
                 .map_err(|e| invalid(e.to_string()))?;
-            let tests = match &data.test {
-                Some(t) => per_test(&v.nominal.residuals, &v.calibrated.residuals, t)
-                    .map_err(|e| invalid(e.to_string()))?,
-                None => Vec::new(),
-            };
-            ValidationDoc::OneD(Box::new(Validation1dDoc::new(&v, &tests)))
+            if let Some(t) = &data.test {
+                v.per_test = per_test(&v.nominal.residuals, &v.calibrated.residuals, t)
+                    .map_err(|e| invalid(e.to_string()))?;
+            }
+            ValidationDoc::OneD(Box::new(v))
         }
     })
 }

@@ -88,7 +88,9 @@ pub fn first_fit(first: &Stage2Doc, refit: &Stage2Doc) -> FirstFit {
                 first_fit: a,
                 refit: b,
                 change: b - a,
-                change_in_std_errors: p.std_error.filter(|s| *s > 0.0).map(|s| (b - a) / s),
+                change_in_std_errors: Some(p.std_error)
+                    .filter(|s| s.is_finite() && *s > 0.0)
+                    .map(|s| (b - a) / s),
             })
         })
         .collect();

@@ -10,13 +10,16 @@
 //! `|e_i|`, summarised by `ErrorStats`.
 
 use super::iso::{IsoComparison, iso_comparison};
-use super::{ErrorStats, IMPROVEMENT_FORMULA, MetricsError, error_stats, improvement_percent, rms};
+use super::per_test::TestStats;
+use super::{ErrorStats, Improvement, MetricsError, error_stats, improvement_percent, rms};
 use crate::calib::kinematics::{Frames, Geometry, frames_into_target};
 use nalgebra::{Matrix3, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
 /// A rigid transform `x -> R x + t` (mm); `rotation` is row-major.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = RigidTransformDoc)]
 pub struct RigidTransform {
     pub rotation: [[f64; 3]; 3],
     pub translation: [f64; 3],
@@ -97,8 +100,9 @@ fn check_points(from: &[Vector3<f64>], to: &[Vector3<f64>]) -> Result<(), Metric
     Ok(())
 }
 
-/// The outcome of the alignment test for one model.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// The outcome of the alignment test for one model (mm).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = AlignmentDoc)]
 pub struct Alignment {
     /// Maps model points (robot base frame) into the measuring frame.
     pub transform: RigidTransform,
@@ -142,26 +146,25 @@ pub fn align(
     })
 }
 
-/// Improvement percents, calibrated over nominal, `None` where the nominal value is 0.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Improvement3d {
-    pub axis_rms: [Option<f64>; 3],
-    pub rms: Option<f64>,
-    pub mean: Option<f64>,
-    pub max: Option<f64>,
-    pub std_dev: Option<f64>,
-    pub formula: &'static str,
-}
-
 /// 3D validation: the nominal and calibrated models side by side.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = Validation3dDoc)]
 pub struct Validation3d {
     pub points: usize,
     pub nominal: Alignment,
     pub calibrated: Alignment,
-    pub improvement: Improvement3d,
-    /// ISO 9283 over rows sharing a `pose` label, when there are repeats.
+    pub improvement: Improvement,
+    /// ISO 9283 over rows sharing a `pose` label; `null` when no pose repeats.
+    #[serde(default)]
     pub iso9283: Option<IsoComparison>,
+    /// Table 4.3: one entry per value of the data's `test` column (`per_test`, which the
+    /// caller runs on the errors when the data has that column).
+    #[serde(default)]
+    pub per_test: Vec<TestStats>,
+    /// Where the pose labels came from, as the caller that made them says: `the pose column`
+    /// or `repeated joint readings (identical q1..qn)`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iso9283_poses_from: Option<String>,
 }
 
 /// Tool points of every configuration; `q` is row-major `points x joints`, radians.
@@ -235,13 +238,10 @@ pub fn validate_3d(
         None => None,
     };
     let imp = |b: f64, a: f64| improvement_percent(b, a);
-    let improvement = Improvement3d {
-        axis_rms: [0, 1, 2].map(|k| imp(an.axis_rms[k], ac.axis_rms[k])),
+    let improvement = Improvement {
+        axis_rms: Some([0, 1, 2].map(|k| imp(an.axis_rms[k], ac.axis_rms[k]))),
         rms: imp(an.rms, ac.rms),
-        mean: imp(an.stats.mean, ac.stats.mean),
-        max: imp(an.stats.max, ac.stats.max),
-        std_dev: imp(an.stats.std_dev, ac.stats.std_dev),
-        formula: IMPROVEMENT_FORMULA,
+        ..Improvement::of(&an.stats, &ac.stats)
     };
     Ok(Validation3d {
         points: measured.len(),
@@ -249,6 +249,8 @@ pub fn validate_3d(
         calibrated: ac,
         improvement,
         iso9283,
+        per_test: Vec::new(),
+        iso9283_poses_from: None,
     })
 }
 

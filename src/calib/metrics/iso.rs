@@ -10,7 +10,8 @@
 use super::align::{Alignment, RigidTransform};
 use super::{IMPROVEMENT_FORMULA, MetricsError, group_rows, improvement_percent};
 use nalgebra::Vector3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
 /// The accuracy formula, as named in the output.
 pub const AP_FORMULA: &str = "AP_p = sqrt((x_bar - x_c)^2 + (y_bar - y_c)^2 + (z_bar - z_c)^2): \
@@ -21,7 +22,8 @@ pub const RP_FORMULA: &str = "RP_l = l_bar + 3 S_l, l_j = |attained_j - barycent
     S_l = sqrt(sum_j (l_j - l_bar)^2 / (n - 1))";
 
 /// ISO 9283 figures of one repeated pose (mm).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = IsoPoseDoc)]
 pub struct IsoPose {
     pub pose: String,
     pub repeats: usize,
@@ -34,24 +36,26 @@ pub struct IsoPose {
 }
 
 /// ISO 9283 figures of one model over every repeated pose.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = IsoReportDoc)]
 pub struct IsoReport {
     pub poses: Vec<IsoPose>,
     pub ap_mean: f64,
     pub ap_max: f64,
     pub rp_max: f64,
-    pub ap_formula: &'static str,
-    pub rp_formula: &'static str,
+    pub ap_formula: String,
+    pub rp_formula: String,
 }
 
 /// ISO 9283 for the nominal and calibrated models side by side.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = IsoComparisonDoc)]
 pub struct IsoComparison {
     pub nominal: IsoReport,
     pub calibrated: IsoReport,
     pub ap_mean_improvement: Option<f64>,
     pub ap_max_improvement: Option<f64>,
-    pub formula: &'static str,
+    pub formula: String,
 }
 
 /// ISO 9283 over rows sharing a `pose` label (blank labels and single rows are skipped);
@@ -89,8 +93,8 @@ pub fn iso9283(
         ap_max: max(|p| p.ap),
         rp_max: max(|p| p.rp),
         poses,
-        ap_formula: AP_FORMULA,
-        rp_formula: RP_FORMULA,
+        ap_formula: AP_FORMULA.into(),
+        rp_formula: RP_FORMULA.into(),
     }))
 }
 
@@ -137,7 +141,7 @@ pub(crate) fn iso_comparison(
         ap_max_improvement: improvement_percent(nominal.ap_max, calibrated.ap_max),
         nominal,
         calibrated,
-        formula: IMPROVEMENT_FORMULA,
+        formula: IMPROVEMENT_FORMULA.into(),
     }))
 }
 

@@ -16,14 +16,16 @@ pub mod per_test;
 pub mod radial;
 
 pub use align::{
-    Alignment, Improvement3d, RigidTransform, Validation3d, align, fit_rigid, model_points,
-    validate_3d,
+    Alignment, RigidTransform, Validation3d, align, fit_rigid, model_points, validate_3d,
 };
-pub use iso::{IsoPose, IsoReport, iso9283};
-pub use per_test::{TestImprovement, TestStats, per_test};
-pub use radial::{Improvement1d, Radial1d, Validation1d, fit_encoder, radial_metrics, validate_1d};
+pub use iso::{IsoComparison, IsoPose, IsoReport, iso9283};
+pub use per_test::{TestStats, per_test};
+pub use radial::{
+    GroupDeviation, Improvement1d, Radial1d, Validation1d, fit_encoder, radial_metrics, validate_1d,
+};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
 /// A refusal of validation input; the message says what to change.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -44,8 +46,10 @@ pub enum MetricsError {
     NonFinite(&'static str),
 }
 
-/// Statistics of a set of errors (Table 4.3); `std_dev` is the sample standard deviation (n - 1).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// Statistics of a set of errors (Table 4.3), mm; `std_dev` is the sample standard deviation
+/// (n - 1).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = ErrorStatsDoc)]
 pub struct ErrorStats {
     pub count: usize,
     pub mean: f64,
@@ -94,6 +98,36 @@ pub fn improvement_percent(before: f64, after: f64) -> Option<f64> {
 
 /// The formula `improvement_percent` applies, for outputs that name it.
 pub const IMPROVEMENT_FORMULA: &str = "improvement % = (before - after) / before * 100";
+
+/// Improvement percents of the calibrated model over the nominal one (`improvement_percent`;
+/// `null` where the nominal figure is 0): of the error statistics and, in a 3D validation, of
+/// the alignment's `dX, dY, dZ`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = ImprovementDoc)]
+pub struct Improvement {
+    /// 3D validation only: `dX, dY, dZ` (Table 4.1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis_rms: Option<[Option<f64>; 3]>,
+    pub rms: Option<f64>,
+    pub mean: Option<f64>,
+    pub max: Option<f64>,
+    pub std_dev: Option<f64>,
+    pub formula: String,
+}
+
+impl Improvement {
+    /// The improvement of the statistics `calibrated` over `nominal` (no `axis_rms`).
+    pub fn of(nominal: &ErrorStats, calibrated: &ErrorStats) -> Self {
+        Improvement {
+            axis_rms: None,
+            rms: improvement_percent(nominal.rms, calibrated.rms),
+            mean: improvement_percent(nominal.mean, calibrated.mean),
+            max: improvement_percent(nominal.max, calibrated.max),
+            std_dev: improvement_percent(nominal.std_dev, calibrated.std_dev),
+            formula: IMPROVEMENT_FORMULA.into(),
+        }
+    }
+}
 
 /// Root mean square of `values` (0 for none).
 pub(crate) fn rms(values: impl Iterator<Item = f64>) -> f64 {

@@ -4,28 +4,19 @@
 //! `ErrorStats` for the nominal and the calibrated model. For 1D data the errors are the
 //! radial residuals `|r_hat_i - r_i|`.
 
-use super::improvement_percent;
-use super::{ErrorStats, IMPROVEMENT_FORMULA, MetricsError, error_stats, group_rows};
-use serde::Serialize;
-
-/// Improvement percents of one test, calibrated over nominal.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct TestImprovement {
-    pub rms: Option<f64>,
-    pub mean: Option<f64>,
-    pub max: Option<f64>,
-    pub std_dev: Option<f64>,
-    pub formula: &'static str,
-}
+use super::{ErrorStats, Improvement, MetricsError, error_stats, group_rows};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
 /// One test's rows, both models.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = TestStatsDoc)]
 pub struct TestStats {
     pub test: String,
     pub points: usize,
     pub nominal: ErrorStats,
     pub calibrated: ErrorStats,
-    pub improvement: TestImprovement,
+    pub improvement: Improvement,
 }
 
 /// Statistics of each test (in order of first appearance; blank labels are skipped) from the
@@ -57,13 +48,7 @@ pub fn per_test(
         out.push(TestStats {
             test,
             points: rows.len(),
-            improvement: TestImprovement {
-                rms: improvement_percent(n.rms, c.rms),
-                mean: improvement_percent(n.mean, c.mean),
-                max: improvement_percent(n.max, c.max),
-                std_dev: improvement_percent(n.std_dev, c.std_dev),
-                formula: IMPROVEMENT_FORMULA,
-            },
+            improvement: Improvement::of(&n, &c),
             nominal: n,
             calibrated: c,
         });

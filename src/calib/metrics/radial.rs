@@ -12,17 +12,20 @@
 //! of `2 p_i . p_e - |p_e|^2 = |p_i|^2 - r_i^2` (or a seed) refined by Gauss-Newton on eq. (3.11).
 
 use super::align::{check_q, model_points};
+use super::per_test::TestStats;
 use super::{IMPROVEMENT_FORMULA, MetricsError, group_rows, improvement_percent, rms};
 use crate::calib::kinematics::Geometry;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
 /// The deviation formula, as named in the output.
 pub const DEVIATION_FORMULA: &str = "deviation = max over groups of (max - min of r_hat_i - r_i \
     over the group's rows), r_hat_i = |p_e - p_i| of the model, r_i measured";
 
 /// Deviation of one group of rows sharing a commanded position (mm).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = GroupDeviationDoc)]
 pub struct GroupDeviation {
     pub group: String,
     pub rows: usize,
@@ -32,7 +35,8 @@ pub struct GroupDeviation {
 }
 
 /// Radial validation of one model (mm).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = Radial1dDoc)]
 pub struct Radial1d {
     pub encoder: [f64; 3],
     /// `r_hat_i - r_i`, in input order.
@@ -45,25 +49,30 @@ pub struct Radial1d {
     pub groups: Vec<GroupDeviation>,
     /// The largest group deviation, `None` without groups.
     pub deviation: Option<f64>,
-    pub deviation_formula: &'static str,
+    pub deviation_formula: String,
 }
 
-/// Improvement percents, calibrated over nominal.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// Improvement percents of the radial figures, calibrated over nominal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = Improvement1dDoc)]
 pub struct Improvement1d {
     pub deviation: Option<f64>,
     pub rms: Option<f64>,
     pub max_abs: Option<f64>,
-    pub formula: &'static str,
+    pub formula: String,
 }
 
 /// 1D validation: the nominal and calibrated models side by side.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = Validation1dDoc)]
 pub struct Validation1d {
     pub points: usize,
     pub nominal: Radial1d,
     pub calibrated: Radial1d,
     pub improvement: Improvement1d,
+    /// One entry per value of the data's `test` column (`per_test`, run by the caller).
+    #[serde(default)]
+    pub per_test: Vec<TestStats>,
 }
 
 /// Radial residuals and deviation of `geo` with a given encoder location (`q` row-major radians).
@@ -135,7 +144,7 @@ fn radial_from_points(
         deviation: groups.iter().map(|g| g.deviation).reduce(f64::max),
         groups,
         residuals: res,
-        deviation_formula: DEVIATION_FORMULA,
+        deviation_formula: DEVIATION_FORMULA.into(),
     }
 }
 
@@ -252,13 +261,14 @@ pub fn validate_1d(
             .and_then(|(b, a)| improvement_percent(b, a)),
         rms: improvement_percent(n.rms, c.rms),
         max_abs: improvement_percent(n.max_abs, c.max_abs),
-        formula: IMPROVEMENT_FORMULA,
+        formula: IMPROVEMENT_FORMULA.into(),
     };
     Ok(Validation1d {
         points: radii.len(),
         nominal: n,
         calibrated: c,
         improvement,
+        per_test: Vec::new(),
     })
 }
 

@@ -103,7 +103,7 @@ fn stage2_section(r: &Stage2Doc, out: &mut String) {
             num(p.nominal, 3),
             num(p.estimate, 3),
             num(p.delta, 3),
-            num_opt(p.std_error, 4),
+            num(p.std_error, 4),
             if p.at_bound { "at bound" } else { "" }
         );
     }
@@ -269,7 +269,7 @@ fn validation_section(v: &ValidationDoc, out: &mut String) {
                     "<tr><td>{axis} RMS (alignment) mm</td><td>{}</td><td>{}</td><td>{} %</td></tr>",
                     num(v.nominal.axis_rms[k], 4),
                     num(v.calibrated.axis_rms[k], 4),
-                    num_opt(imp.axis_rms[k], 2)
+                    num_opt(imp.axis_rms.and_then(|a| a[k]), 2)
                 );
             }
             let (n, c) = (&v.nominal.stats, &v.calibrated.stats);
@@ -384,7 +384,7 @@ fn stage1_section(r: &Stage1Doc, out: &mut String) {
         num(r.threshold, 3),
         list(&r.flagged),
         id.rank,
-        num_opt(id.condition_number, 1),
+        num(id.condition_number, 1),
         list(&id.unidentifiable),
         list(&id.dependent_groups),
         list(&id.recommended)
@@ -489,7 +489,7 @@ mod tests {
             reason: "dh- <is> the smallest".into(),
             folds: 5,
             poses: 24,
-            cv_rms_mm: Some(0.1126),
+            cv_rms_mm: 0.1126,
             rule: String::new(),
             candidates: vec![
                 AutoCandidate {
@@ -543,7 +543,7 @@ mod tests {
             nominal: 150.0,
             estimate: 149.9,
             delta: -0.1,
-            std_error: Some(0.01),
+            std_error: 0.01,
             at_bound: false,
         }];
         d.cost_history = vec![10.0, 0.1, 0.001];
@@ -614,7 +614,7 @@ mod tests {
             rms_before_mm: 1.0,
             rms_after_mm: 0.19,
             max_after_mm: 1.0,
-            sigma_mm: None,
+            sigma_mm: f64::NAN,
             parameters: vec![],
             changes: vec![EstimateChange {
                 name: "a2".into(),

@@ -84,7 +84,7 @@ fn stage2_table(d: &Stage2Doc, s: &mut String) {
             f(p.nominal),
             f(p.estimate),
             f(p.delta),
-            fo(p.std_error, 4),
+            fo(Some(p.std_error), 4),
             if p.at_bound { "  at bound" } else { "" }
         );
     }
