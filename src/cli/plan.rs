@@ -139,7 +139,7 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     let req = request(a)?;
     let prepared = plan::prepare(&req, &robot).map_err(anyhow::Error::msg)?;
     let doc = plan::execute(&prepared, &robot).map_err(anyhow::Error::msg)?;
-    std::fs::write(&a.out, plan::poses_csv(&doc))
+    std::fs::write(&a.out, crate::docs::plan::poses_csv(&doc))
         .with_context(|| format!("cannot write {}", a.out.display()))?;
     for w in &doc.warnings {
         eprintln!("warning: {w}");
@@ -147,7 +147,7 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     if a.json {
         println!("{}", serde_json::to_string(&doc)?);
     } else {
-        print!("{}", plan::text(&doc));
+        print!("{}", crate::docs::render::text::plan(&doc));
     }
     eprintln!(
         "wrote {} ({} poses, q1..q{} in degrees)",

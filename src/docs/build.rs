@@ -1,14 +1,17 @@
-//! Building the result documents (`crate::docs`) from the core's results. Units: mm and degrees.
+//! Building the documents (`crate::docs`) from the core's results: Stage 2, Stage 1 and the
+//! pose plan. Units: mm and degrees.
 
 use crate::calib::auto::AutoChoice;
 use crate::calib::identify::Identifiability;
 use crate::calib::kinematics::{Geometry, ParamKind};
-use crate::calib::objective::FRAME_NAMES;
+use crate::calib::objective::{FRAME_NAMES, Objective};
 use crate::calib::params::{BoundSettings, Method, ModelKind, Selection};
+use crate::calib::plan::{PlanResult, PlanSpec};
 use crate::calib::robots::Robot;
 use crate::calib::solve::SolverKind;
 use crate::calib::stage1::{AssessResult, AssessSpec};
 use crate::calib::stage2::Stage2Result;
+use crate::docs::plan::{CurveView, EncoderView, ParamView, PlanDoc};
 use crate::docs::{
     Agreement, AutoCandidate, AutoDoc, BelowPointsRule, EncoderDoc, Estimate, FrameDoc, FrameValue,
     IdentifiabilityDoc, Spread, Stage1Doc, Stage1Solution, Stage2Doc, TargetDoc, WidenedBound, Xyz,
@@ -326,5 +329,101 @@ pub fn stage1_doc(job: &JobContext<'_>, r: &AssessResult) -> Stage1Doc {
         agreement: agreement(job, r),
         elapsed_ms: r.elapsed_ms,
         warnings: Vec::new(),
+    }
+}
+
+/// What a plan document says besides the planner's result (`job::plan::PreparedPlan` gives it).
+#[derive(Debug, Clone, Copy)]
+pub struct PlanContext<'a> {
+    pub robot: &'a Robot,
+    pub spec: &'a PlanSpec,
+    /// The model as planned, e.g. `dh-`, `params` or `auto (planned for dh- with the tool)`.
+    pub model: &'a str,
+    pub target_mm: Option<f64>,
+    pub warnings: &'a [String],
+}
+
+fn criterion_text(spec: &PlanSpec) -> String {
+    let model = match (spec.method, spec.objective) {
+        (Method::OneD, _) => "sigma^2 H^-1 of the radial fit (encoder estimated)",
+        (Method::ThreeD, Objective::Positions) => {
+            "sigma^2 H^-1 of the positions fit (device frame estimated)"
+        }
+        (Method::ThreeD, Objective::Distances) => {
+            "the pair-distance fit's sandwich sigma^2 H^-1 (J^T B)(J^T B)^T H^-1 (poses chosen by the positions information)"
+        }
+    };
+    format!(
+        "I-optimal: mean squared position error over {} validation poses in the same limits and box, after the best rigid alignment, from {model}, linearised at the nominal robot",
+        crate::calib::plan::VALIDATION_POSES
+    )
+}
+
+/// The plan document (`kincal plan --json`) of the planner's result.
+pub fn plan_doc(p: &PlanContext<'_>, r: &PlanResult) -> PlanDoc {
+    let robot = p.robot;
+    let n = robot.joints();
+    let mut warnings = p.warnings.to_vec();
+    if r.target_reached == Some(false) {
+        warnings.push(format!(
+            "the target is not reached within {} poses: the plan holds the most poses tried",
+            r.points
+        ));
+    }
+    PlanDoc {
+        robot: robot.name.clone(),
+        kind: p.spec.method.as_str().to_string(),
+        model: p.model.into(),
+        objective: p.spec.objective.as_str().to_string(),
+        points: r.points,
+        poses: r
+            .q
+            .chunks_exact(n)
+            .map(|c| c.iter().map(|v| v.to_degrees()).collect())
+            .collect(),
+        tool_points: r.tool_points.iter().map(|t| [t.x, t.y, t.z]).collect(),
+        params: r
+            .params
+            .iter()
+            .map(|x| ParamView {
+                name: x.name.clone(),
+                unit: x.unit.to_string(),
+                planned: x.planned,
+                random: x.random,
+            })
+            .collect(),
+        predicted_rms_mm: r.predicted_rms_mm,
+        random_rms_mm: r.random_rms_mm,
+        random_designs: r.random_designs,
+        noise_mm: p.spec.noise_mm,
+        encoder: r.encoder.map(|e| EncoderView {
+            x: e.x,
+            y: e.y,
+            z: e.z,
+            proposed: r.encoder_proposed,
+        }),
+        curve: r
+            .curve
+            .iter()
+            .map(|c| CurveView {
+                points: c.points,
+                planned_mm: c.planned_mm,
+                random_mm: c.random_mm,
+            })
+            .collect(),
+        target_mm: p.target_mm,
+        target_reached: r.target_reached,
+        min_points: r.min_points,
+        candidates: r.candidates,
+        seed: p.spec.seed,
+        limits: p
+            .spec
+            .limits
+            .iter()
+            .map(|l| l.map(|v| (v.to_degrees() * 1e9).round() / 1e9))
+            .collect(),
+        workspace: p.spec.workspace,
+        criterion: criterion_text(p.spec),
+        warnings,
     }
 }

@@ -1,7 +1,8 @@
 //! The documents kincal writes: a job's result (Stage 2 `identify` or Stage 1 `assess`), its
-//! validation, the calibrated model, the exports and the target corrections. Each is one type,
-//! built once (`build`, `crate::job::post`) and rendered at the edge: the CLI's `--json`, the
-//! stored job result, the text table, the HTML report and the OpenAPI schema all read these.
+//! validation, the calibrated model, the exports, the target corrections and the pose plan.
+//! Each is one type, built once (`build`, `crate::job::post`) and rendered at the edge: the
+//! CLI's `--json`, the stored job result, the text tables, the HTML report and the OpenAPI
+//! schema all read these.
 //!
 //! The JSON shape is the one kincal has always written (same field names, `null` where a number
 //! is not finite: `finite`); fields added over time default when an older stored result lacks
@@ -10,6 +11,7 @@
 pub mod build;
 mod calibrated;
 pub mod finite;
+pub mod plan;
 pub mod render;
 mod validation;
 

@@ -38,7 +38,7 @@ pub struct JobView {
 #[serde(untagged)]
 pub enum JobResult {
     Calibration(Box<crate::docs::ResultDoc>),
-    Plan(Box<crate::job::plan::PlanResponse>),
+    Plan(Box<crate::docs::plan::PlanResponse>),
 }
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]

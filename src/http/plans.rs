@@ -25,7 +25,7 @@ use std::sync::atomic::Ordering;
 /// larger plan runs as a job.
 pub const SYNC_PLAN_WORK: usize = 400_000;
 
-pub use crate::job::plan::PlanResponse;
+pub use crate::docs::plan::PlanResponse;
 
 pub fn router() -> Router<AppState> {
     Router::new().route("/api/plans", post(create_plan))

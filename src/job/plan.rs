@@ -1,11 +1,14 @@
 //! A plan request (the CLI's `kincal plan` flags, the API's `POST /api/plans` body) checked into
-//! a `calib::plan::PlanSpec`, and the plan rendered as a document. Millimetres and degrees
-//! throughout, except the two micrometre inputs the issue names (`noise_um`, `target_um`).
+//! a `calib::plan::PlanSpec`, and run into a plan document (`docs::plan`). Millimetres and
+//! degrees throughout, except the two micrometre inputs the issue names (`noise_um`,
+//! `target_um`).
 
 use crate::calib::objective::Objective;
 use crate::calib::params::{Method, ModelKind, build_model, parse_selection};
 use crate::calib::plan::{self, Goal, PlanResult, PlanSpec};
 use crate::calib::robots::Robot;
+use crate::docs::build::{PlanContext, plan_doc};
+use crate::docs::plan::PlanDoc;
 use crate::job::spec::RobotRef;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -49,68 +52,6 @@ pub struct PlanRequest {
     /// Also predict the error against N (planned and random), for a plot.
     #[serde(default)]
     pub curve: bool,
-}
-
-/// One parameter's predicted standard error.
-#[derive(Debug, Clone, Serialize, Deserialize, utoipa::ToSchema)]
-pub struct ParamView {
-    pub name: String,
-    /// `mm` or `deg`.
-    pub unit: String,
-    pub planned: f64,
-    pub random: f64,
-}
-
-/// A point of the predicted-error-against-N curve.
-#[derive(Debug, Clone, Serialize, Deserialize, utoipa::ToSchema)]
-pub struct CurveView {
-    pub points: usize,
-    pub planned_mm: f64,
-    pub random_mm: f64,
-}
-
-/// The encoder location (1D), mm, and whether the planner proposed it.
-#[derive(Debug, Clone, Serialize, Deserialize, utoipa::ToSchema)]
-pub struct EncoderView {
-    pub x: f64,
-    pub y: f64,
-    pub z: f64,
-    pub proposed: bool,
-}
-
-/// The plan: poses (degrees), predictions (mm, degrees) and what they assume.
-#[derive(Debug, Clone, Serialize, Deserialize, utoipa::ToSchema)]
-pub struct PlanDoc {
-    pub robot: String,
-    pub kind: String,
-    pub model: String,
-    pub objective: String,
-    pub points: usize,
-    /// Joint values `q1..qn` of each pose, degrees.
-    pub poses: Vec<Vec<f64>>,
-    /// Nominal tool point of each pose, mm.
-    pub tool_points: Vec<[f64; 3]>,
-    pub params: Vec<ParamView>,
-    /// Predicted RMS position error of the calibrated robot over the workspace (after the best
-    /// rigid alignment), mm.
-    pub predicted_rms_mm: f64,
-    /// The same for random poses in the same limits and box (mean over `random_designs`).
-    pub random_rms_mm: f64,
-    pub random_designs: usize,
-    pub noise_mm: f64,
-    pub encoder: Option<EncoderView>,
-    pub curve: Vec<CurveView>,
-    pub target_mm: Option<f64>,
-    pub target_reached: Option<bool>,
-    pub min_points: usize,
-    pub candidates: usize,
-    pub seed: u64,
-    /// Joint limits used, degrees.
-    pub limits: Vec<[f64; 2]>,
-    pub workspace: Option<[[f64; 2]; 3]>,
-    /// How the prediction is made, in words.
-    pub criterion: String,
-    pub warnings: Vec<String>,
 }
 
 /// A checked request: the spec and what the document needs to describe it.
@@ -288,21 +229,6 @@ pub fn execute(p: &PreparedPlan, robot: &Robot) -> Result<PlanDoc, String> {
     Ok(render(p, robot, &r))
 }
 
-/// The plan and its poses as CSV (`q1..qn` in degrees, as `kincal plan --out` writes them):
-/// the body of `POST /api/plans` and the result of a plan job.
-#[derive(Debug, Serialize, Deserialize, utoipa::ToSchema)]
-pub struct PlanResponse {
-    pub plan: PlanDoc,
-    pub csv: String,
-}
-
-impl PlanResponse {
-    pub fn new(plan: PlanDoc) -> Self {
-        let csv = poses_csv(&plan);
-        PlanResponse { plan, csv }
-    }
-}
-
 /// `execute`, followed and stopped by `watch` (a plan job).
 pub fn execute_watched(
     p: &PreparedPlan,
@@ -322,168 +248,14 @@ pub fn work(p: &PreparedPlan) -> usize {
     points.saturating_mul(p.spec.candidates)
 }
 
-fn criterion_text(p: &PreparedPlan) -> String {
-    let model = match (p.spec.method, p.spec.objective) {
-        (Method::OneD, _) => "sigma^2 H^-1 of the radial fit (encoder estimated)",
-        (Method::ThreeD, Objective::Positions) => {
-            "sigma^2 H^-1 of the positions fit (device frame estimated)"
-        }
-        (Method::ThreeD, Objective::Distances) => {
-            "the pair-distance fit's sandwich sigma^2 H^-1 (J^T B)(J^T B)^T H^-1 (poses chosen by the positions information)"
-        }
-    };
-    format!(
-        "I-optimal: mean squared position error over {} validation poses in the same limits and box, after the best rigid alignment, from {model}, linearised at the nominal robot",
-        plan::VALIDATION_POSES
-    )
-}
-
+/// The document of a plan's result.
 fn render(p: &PreparedPlan, robot: &Robot, r: &PlanResult) -> PlanDoc {
-    let n = robot.joints();
-    let mut warnings = p.warnings.clone();
-    if r.target_reached == Some(false) {
-        warnings.push(format!(
-            "the target is not reached within {} poses: the plan holds the most poses tried",
-            r.points
-        ));
-    }
-    PlanDoc {
-        robot: robot.name.clone(),
-        kind: p.spec.method.as_str().to_string(),
-        model: p.model.clone(),
-        objective: p.spec.objective.as_str().to_string(),
-        points: r.points,
-        poses: r
-            .q
-            .chunks_exact(n)
-            .map(|c| c.iter().map(|v| v.to_degrees()).collect())
-            .collect(),
-        tool_points: r.tool_points.iter().map(|t| [t.x, t.y, t.z]).collect(),
-        params: r
-            .params
-            .iter()
-            .map(|x| ParamView {
-                name: x.name.clone(),
-                unit: x.unit.to_string(),
-                planned: x.planned,
-                random: x.random,
-            })
-            .collect(),
-        predicted_rms_mm: r.predicted_rms_mm,
-        random_rms_mm: r.random_rms_mm,
-        random_designs: r.random_designs,
-        noise_mm: p.spec.noise_mm,
-        encoder: r.encoder.map(|e| EncoderView {
-            x: e.x,
-            y: e.y,
-            z: e.z,
-            proposed: r.encoder_proposed,
-        }),
-        curve: r
-            .curve
-            .iter()
-            .map(|c| CurveView {
-                points: c.points,
-                planned_mm: c.planned_mm,
-                random_mm: c.random_mm,
-            })
-            .collect(),
+    let context = PlanContext {
+        robot,
+        spec: &p.spec,
+        model: &p.model,
         target_mm: p.target_mm,
-        target_reached: r.target_reached,
-        min_points: r.min_points,
-        candidates: r.candidates,
-        seed: p.spec.seed,
-        limits: p
-            .spec
-            .limits
-            .iter()
-            .map(|l| l.map(|v| (v.to_degrees() * 1e9).round() / 1e9))
-            .collect(),
-        workspace: p.spec.workspace,
-        criterion: criterion_text(p),
-        warnings,
-    }
-}
-
-/// The poses as CSV: `q1..qn` in degrees, one pose a line.
-pub fn poses_csv(doc: &PlanDoc) -> String {
-    let n = doc.poses.first().map_or(0, Vec::len);
-    let mut out: String = (1..=n)
-        .map(|j| format!("q{j}"))
-        .collect::<Vec<_>>()
-        .join(",");
-    out.push('\n');
-    for q in &doc.poses {
-        let row: Vec<String> = q.iter().map(|v| format!("{v:.6}")).collect();
-        out.push_str(&row.join(","));
-        out.push('\n');
-    }
-    out
-}
-
-/// The plan as text for the CLI.
-pub fn text(doc: &PlanDoc) -> String {
-    let um = |mm: f64| mm * 1000.0;
-    let mut s = format!(
-        "plan for {} ({}, model {}, objective {}): {} poses from {} candidates (seed {})\n",
-        doc.robot, doc.kind, doc.model, doc.objective, doc.points, doc.candidates, doc.seed
-    );
-    s += &format!(
-        "noise {:.1} um ({}); criterion: {}\n",
-        um(doc.noise_mm),
-        if doc.kind == "3d" {
-            "per axis"
-        } else {
-            "radial"
-        },
-        doc.criterion
-    );
-    s += &format!(
-        "predicted validation error (RMS): planned {:.1} um, random poses {:.1} um (mean of {} random designs), ratio {:.2}\n",
-        um(doc.predicted_rms_mm),
-        um(doc.random_rms_mm),
-        doc.random_designs,
-        doc.predicted_rms_mm / doc.random_rms_mm
-    );
-    if let Some(t) = doc.target_mm {
-        s += &format!(
-            "target {:.1} um: {} with {} poses (at least {} are needed for the unknowns)\n",
-            um(t),
-            if doc.target_reached == Some(true) {
-                "reached"
-            } else {
-                "NOT reached"
-            },
-            doc.points,
-            doc.min_points
-        );
-    }
-    if let Some(e) = &doc.encoder {
-        s += &format!(
-            "encoder at x {:.0} y {:.0} z {:.0} mm (base frame){}\n",
-            e.x,
-            e.y,
-            e.z,
-            if e.proposed { ", proposed" } else { ", given" }
-        );
-    }
-    s += "predicted standard errors   planned      random\n";
-    for p in &doc.params {
-        s += &format!(
-            "  {:<12} {:>12.5} {:>11.5} {}\n",
-            p.name, p.planned, p.random, p.unit
-        );
-    }
-    if !doc.curve.is_empty() {
-        s += "predicted error against N (um)\n      N  planned   random\n";
-        for c in &doc.curve {
-            s += &format!(
-                "  {:>5} {:>8.1} {:>8.1}\n",
-                c.points,
-                um(c.planned_mm),
-                um(c.random_mm)
-            );
-        }
-    }
-    s
+        warnings: &p.warnings,
+    };
+    plan_doc(&context, r)
 }

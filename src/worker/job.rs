@@ -168,7 +168,7 @@ async fn plan(
             progress: &report,
         };
         match crate::job::plan::execute_watched(&prepared, &robot, &watch) {
-            Ok(doc) => match serde_json::to_string(&crate::job::plan::PlanResponse::new(doc)) {
+            Ok(doc) => match serde_json::to_string(&crate::docs::plan::PlanResponse::new(doc)) {
                 Ok(s) => Ended::Done(s),
                 Err(e) => Ended::Failed(format!("the plan could not be serialised: {e}")),
             },

@@ -1,7 +1,8 @@
 //! The documents as text: the tables printed without `--json`, in the manner of Tables 3.6
 //! and 4.1, and the validation summary of `--validate` (nominal against calibrated on the
-//! held-out set, one row per test as in Table 4.3). Units: mm and degrees.
+//! held-out set, one row per test as in Table 4.3), and the pose plan. Units: mm and degrees.
 
+use crate::docs::plan::PlanDoc;
 use crate::docs::{ErrorStatsDoc, TestStatsDoc, ValidationDoc};
 use crate::docs::{OutlierScreen, ResultDoc, Stage1Doc, Stage2Doc};
 use std::fmt::Write;
@@ -352,6 +353,73 @@ fn per_test(tests: &[TestStatsDoc], s: &mut String) {
             pct(t.improvement.mean)
         );
     }
+}
+
+/// The plan as text (`kincal plan` without `--json`).
+pub fn plan(doc: &PlanDoc) -> String {
+    let um = |mm: f64| mm * 1000.0;
+    let mut s = format!(
+        "plan for {} ({}, model {}, objective {}): {} poses from {} candidates (seed {})\n",
+        doc.robot, doc.kind, doc.model, doc.objective, doc.points, doc.candidates, doc.seed
+    );
+    s += &format!(
+        "noise {:.1} um ({}); criterion: {}\n",
+        um(doc.noise_mm),
+        if doc.kind == "3d" {
+            "per axis"
+        } else {
+            "radial"
+        },
+        doc.criterion
+    );
+    s += &format!(
+        "predicted validation error (RMS): planned {:.1} um, random poses {:.1} um (mean of {} random designs), ratio {:.2}\n",
+        um(doc.predicted_rms_mm),
+        um(doc.random_rms_mm),
+        doc.random_designs,
+        doc.predicted_rms_mm / doc.random_rms_mm
+    );
+    if let Some(t) = doc.target_mm {
+        s += &format!(
+            "target {:.1} um: {} with {} poses (at least {} are needed for the unknowns)\n",
+            um(t),
+            if doc.target_reached == Some(true) {
+                "reached"
+            } else {
+                "NOT reached"
+            },
+            doc.points,
+            doc.min_points
+        );
+    }
+    if let Some(e) = &doc.encoder {
+        s += &format!(
+            "encoder at x {:.0} y {:.0} z {:.0} mm (base frame){}\n",
+            e.x,
+            e.y,
+            e.z,
+            if e.proposed { ", proposed" } else { ", given" }
+        );
+    }
+    s += "predicted standard errors   planned      random\n";
+    for p in &doc.params {
+        s += &format!(
+            "  {:<12} {:>12.5} {:>11.5} {}\n",
+            p.name, p.planned, p.random, p.unit
+        );
+    }
+    if !doc.curve.is_empty() {
+        s += "predicted error against N (um)\n      N  planned   random\n";
+        for c in &doc.curve {
+            s += &format!(
+                "  {:>5} {:>8.1} {:>8.1}\n",
+                c.points,
+                um(c.planned_mm),
+                um(c.random_mm)
+            );
+        }
+    }
+    s
 }
 
 #[cfg(test)]

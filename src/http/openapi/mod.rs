@@ -70,7 +70,7 @@ use utoipa::OpenApi;
         crate::db::audit::Entry,
         plans::PlanResponse,
         crate::job::plan::PlanRequest,
-        crate::job::plan::PlanDoc,
+        crate::docs::plan::PlanDoc,
         ErrorBody,
         crate::docs::ResultDoc,
         crate::docs::Stage2Doc,
