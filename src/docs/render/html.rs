@@ -4,6 +4,7 @@
 
 use super::esc;
 use super::svg::{svg_bars, svg_lines};
+use crate::docs::table::{self as docs_table, Cell, Flag, Stat, StatKind, Table};
 use crate::docs::{
     AutoDoc, CalibratedRobot, ResultDoc, Stage1Doc, Stage2Doc, TestStatsDoc, ValidationDoc,
 };
@@ -53,26 +54,52 @@ pub struct ReportJob {
     pub result: Option<ResultDoc>,
 }
 
-/// What `model: auto` tried: each candidate's cross-validated RMS, the choice and why.
-fn auto_section(a: &AutoDoc, out: &mut String) {
-    let _ = write!(
-        out,
-        "<h3>Model auto</h3><p>{}</p><table id=\"auto\"><tr><th>Candidate</th><th>Unknowns</th><th>CV RMS mm</th><th>Note</th></tr>",
-        esc(&a.reason)
-    );
-    for c in &a.candidates {
-        let chosen = c.name == a.chosen;
-        let _ = write!(
-            out,
-            "<tr><td>{}{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            esc(&c.name),
-            if chosen { " (chosen)" } else { "" },
-            c.unknowns,
-            num_opt(c.cv_rms_mm, 4),
-            c.note.as_deref().map(esc).unwrap_or_default()
-        );
+/// A cell of the report: a number with its decimals, `—` where there is none.
+fn cell(c: &Cell) -> String {
+    match c {
+        Cell::Text(t) => esc(t),
+        Cell::Param { name, unit } => format!("{} in {}", esc(name), esc(unit)),
+        Cell::Count(n) => n.to_string(),
+        Cell::Num(v, digits) => num_opt(*v, *digits),
+        Cell::Blank => String::new(),
+    }
+}
+
+/// A table of `docs::table`: a flagged row is marked by its class, the chosen candidate in its
+/// first cell.
+fn table(t: &Table, out: &mut String) {
+    out.push_str("<table");
+    if let Some(name) = t.name {
+        let _ = write!(out, " id=\"{name}\"");
+    }
+    out.push_str("><tr>");
+    for h in t.header {
+        let _ = write!(out, "<th>{h}</th>");
+    }
+    out.push_str("</tr>");
+    for r in &t.rows {
+        out.push_str(match r.flag {
+            Some(Flag::Flagged) => "<tr class=\"flagged\">",
+            _ => "<tr>",
+        });
+        for (k, c) in r.cells.iter().enumerate() {
+            let chosen = k == 0 && r.flag == Some(Flag::Chosen);
+            let _ = write!(
+                out,
+                "<td>{}{}</td>",
+                cell(c),
+                if chosen { " (chosen)" } else { "" }
+            );
+        }
+        out.push_str("</tr>");
     }
     out.push_str("</table>");
+}
+
+/// What `model: auto` tried: each candidate's cross-validated RMS, the choice and why.
+fn auto_section(a: &AutoDoc, out: &mut String) {
+    let _ = write!(out, "<h3>Model auto</h3><p>{}</p>", esc(&a.reason));
+    table(&docs_table::candidates(a), out);
     for w in &a.widened_bounds {
         let _ = write!(
             out,
@@ -93,21 +120,8 @@ fn auto_section(a: &AutoDoc, out: &mut String) {
 }
 
 fn stage2_section(r: &Stage2Doc, out: &mut String) {
-    out.push_str("<h2>Stage 2: identified parameters</h2><table><tr><th>Parameter</th><th>Nominal</th><th>Estimate</th><th>Delta</th><th>Std. error</th><th>Bound</th></tr>");
-    for p in &r.parameters {
-        let _ = write!(
-            out,
-            "<tr><td>{} in {}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            esc(&p.name),
-            esc(&p.unit),
-            num(p.nominal, 3),
-            num(p.estimate, 3),
-            num(p.delta, 3),
-            num(p.std_error, 4),
-            if p.at_bound { "at bound" } else { "" }
-        );
-    }
-    out.push_str("</table>");
+    out.push_str("<h2>Stage 2: identified parameters</h2>");
+    table(&docs_table::estimates(r), out);
     if let Some(a) = &r.auto {
         auto_section(a, out);
     }
@@ -158,34 +172,17 @@ fn outlier_section(r: &Stage2Doc, out: &mut String) {
     let Some(scr) = &r.outlier_screen else {
         return;
     };
-    let rows = &r.outliers;
     let _ = write!(
         out,
         "<h2>Outliers</h2><p>{}. Threshold {} mm.</p>",
         esc(&scr.rule),
         num_opt(scr.threshold_mm, 4)
     );
-    if rows.is_empty() {
+    if r.outliers.is_empty() {
         out.push_str("<p>No row is suspect.</p>");
         return;
     }
-    out.push_str(
-        "<table id=\"outliers\"><tr><th>Line</th><th>Residual, mm</th><th>Extent</th></tr>",
-    );
-    for o in rows {
-        let _ = write!(
-            out,
-            "<tr><td>{}</td><td>{}</td><td>{}</td></tr>",
-            o.line,
-            num(o.residual_mm, 4),
-            if o.whole_pose {
-                "every reading of its pose"
-            } else {
-                ""
-            }
-        );
-    }
-    out.push_str("</table>");
+    table(&docs_table::outliers(r), out);
     if let Some(first) = &scr.first_fit {
         let _ = write!(
             out,
@@ -198,41 +195,19 @@ fn outlier_section(r: &Stage2Doc, out: &mut String) {
             num_opt(first.validation_rms_mm, 4),
             num_opt(r.validation.as_ref().map(|v| v.calibrated_rms()), 4)
         );
-        out.push_str("<table><tr><th>Parameter</th><th>First fit</th><th>Refit</th><th>Change</th><th>In std. errors</th></tr>");
-        for c in &first.changes {
-            let _ = write!(
-                out,
-                "<tr><td>{} in {}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                esc(&c.name),
-                esc(&c.unit),
-                num(c.first_fit, 4),
-                num(c.refit, 4),
-                num(c.change, 4),
-                num_opt(c.change_in_std_errors, 2)
-            );
-        }
-        out.push_str("</table>");
+        table(&docs_table::changes(first), out);
     }
 }
 
 /// The calibrated DH table, as a controller would take it.
-fn robot_section(CalibratedRobot(spec): &CalibratedRobot, out: &mut String) {
-    out.push_str("<h2>Calibrated DH table</h2><table><tr><th>Link</th><th>d mm</th><th>a mm</th><th>α deg</th><th>θ offset deg</th></tr>");
-    for (i, j) in spec.joints.iter().enumerate() {
-        let _ = write!(
-            out,
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            i + 1,
-            num(j.d, 3),
-            num(j.a, 3),
-            num(j.alpha, 3),
-            num(j.theta, 3)
-        );
-    }
+fn robot_section(robot: &CalibratedRobot, out: &mut String) {
+    out.push_str("<h2>Calibrated DH table</h2>");
+    table(&docs_table::dh(robot), out);
+    let CalibratedRobot(spec) = robot;
     let t = &spec.tool;
     let _ = write!(
         out,
-        "</table><p>Tool x {} y {} z {} mm, rx {} ry {} rz {} deg.</p>",
+        "<p>Tool x {} y {} z {} mm, rx {} ry {} rz {} deg.</p>",
         num(t.x, 3),
         num(t.y, 3),
         num(t.z, 3),
@@ -255,69 +230,60 @@ fn robot_section(CalibratedRobot(spec): &CalibratedRobot, out: &mut String) {
     }
 }
 
+/// The report's name of a validation statistic; `None` for those only the CLI's summary shows.
+fn stat_label(kind: StatKind) -> Option<&'static str> {
+    Some(match kind {
+        StatKind::AxisRms(k) => [
+            "ΔX RMS (alignment)",
+            "ΔY RMS (alignment)",
+            "ΔZ RMS (alignment)",
+        ][k],
+        StatKind::Mean => "Mean error",
+        StatKind::Min => "Minimum error",
+        StatKind::Max => "Maximum error",
+        StatKind::Spread => "Spread",
+        StatKind::StdDev => "Standard deviation",
+        StatKind::Deviation => "Deviation",
+        StatKind::RadialRms => "Radial RMS",
+        StatKind::MaxAbs => "Largest radial residual",
+        StatKind::Rms | StatKind::MeanAbs => return None,
+    })
+}
+
+/// A statistic's row: both models with `digits` decimals and the improvement as given.
+fn stat_row(label: &str, st: &Stat, digits: usize, improvement: &str, out: &mut String) {
+    let _ = write!(
+        out,
+        "<tr><td>{label} mm</td><td>{}</td><td>{}</td><td>{improvement}</td></tr>",
+        num_opt(st.nominal, digits),
+        num_opt(st.calibrated, digits),
+    );
+}
+
+/// A table of statistics, opened with its headings (`first` names the rows).
+fn stat_table(first: &str, out: &mut String) {
+    let _ = write!(
+        out,
+        "<table><tr><th>{first}</th><th>Nominal</th><th>Calibrated</th><th>Improvement</th></tr>"
+    );
+}
+
 fn validation_section(v: &ValidationDoc, out: &mut String) {
     let _ = write!(out, "<h2>Validation on {} held-out points</h2>", v.points());
-    out.push_str(
-        "<table><tr><th>Statistic</th><th>Nominal</th><th>Calibrated</th><th>Improvement</th></tr>",
-    );
+    stat_table("Statistic", out);
+    for st in docs_table::validation(v) {
+        if let Some(label) = stat_label(st.kind) {
+            // An undefined improvement is "— %"; a statistic without one leaves it blank.
+            let imp = st
+                .improvement
+                .map(|p| format!("{} %", num_opt(p, 2)))
+                .unwrap_or_default();
+            stat_row(label, &st, 4, &imp, out);
+        }
+    }
     let formula = match v {
-        ValidationDoc::ThreeD(v) => {
-            let imp = &v.improvement;
-            for (k, axis) in ["ΔX", "ΔY", "ΔZ"].iter().enumerate() {
-                let _ = write!(
-                    out,
-                    "<tr><td>{axis} RMS (alignment) mm</td><td>{}</td><td>{}</td><td>{} %</td></tr>",
-                    num(v.nominal.axis_rms[k], 4),
-                    num(v.calibrated.axis_rms[k], 4),
-                    num_opt(imp.axis_rms.and_then(|a| a[k]), 2)
-                );
-            }
-            let (n, c) = (&v.nominal.stats, &v.calibrated.stats);
-            for (label, a, b, p) in [
-                ("Mean error", n.mean, c.mean, Some(imp.mean)),
-                ("Minimum error", n.min, c.min, None),
-                ("Maximum error", n.max, c.max, Some(imp.max)),
-                ("Spread", n.spread, c.spread, None),
-                (
-                    "Standard deviation",
-                    n.std_dev,
-                    c.std_dev,
-                    Some(imp.std_dev),
-                ),
-            ] {
-                let _ = write!(
-                    out,
-                    "<tr><td>{label} mm</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                    num(a, 4),
-                    num(b, 4),
-                    p.map(|x| format!("{} %", num_opt(x, 2)))
-                        .unwrap_or_default()
-                );
-            }
-            &imp.formula
-        }
-        ValidationDoc::OneD(v) => {
-            let (n, c, imp) = (&v.nominal, &v.calibrated, &v.improvement);
-            for (label, a, b, p) in [
-                ("Deviation", n.deviation, c.deviation, imp.deviation),
-                ("Radial RMS", Some(n.rms), Some(c.rms), imp.rms),
-                (
-                    "Largest radial residual",
-                    Some(n.max_abs),
-                    Some(c.max_abs),
-                    imp.max_abs,
-                ),
-            ] {
-                let _ = write!(
-                    out,
-                    "<tr><td>{label} mm</td><td>{}</td><td>{}</td><td>{} %</td></tr>",
-                    num_opt(a, 4),
-                    num_opt(b, 4),
-                    num_opt(p, 2)
-                );
-            }
-            &imp.formula
-        }
+        ValidationDoc::ThreeD(v) => &v.improvement.formula,
+        ValidationDoc::OneD(v) => &v.improvement.formula,
     };
     let _ = write!(out, "</table><p class=\"note\">{}</p>", esc(formula));
     per_test_section(v.per_test(), out);
@@ -328,9 +294,8 @@ fn per_test_section(tests: &[TestStatsDoc], out: &mut String) {
     if tests.is_empty() {
         return;
     }
-    out.push_str(
-        "<h3>Validation per test</h3><table><tr><th>Test</th><th>Nominal</th><th>Calibrated</th><th>Improvement</th></tr>",
-    );
+    out.push_str("<h3>Validation per test</h3>");
+    stat_table("Test", out);
     for t in tests {
         let _ = write!(
             out,
@@ -338,45 +303,27 @@ fn per_test_section(tests: &[TestStatsDoc], out: &mut String) {
             esc(&t.test),
             t.points
         );
-        let (n, c, i) = (&t.nominal, &t.calibrated, &t.improvement);
-        for (label, a, b, p) in [
-            ("Mean error", n.mean, c.mean, i.mean),
-            ("Minimum error", n.min, c.min, None),
-            ("Maximum error", n.max, c.max, i.max),
-            ("Spread", n.spread, c.spread, None),
-            ("Standard deviation", n.std_dev, c.std_dev, i.std_dev),
-        ] {
-            let imp = p.map(|x| format!("{} %", num(x, 2))).unwrap_or_default();
-            let _ = write!(
-                out,
-                "<tr><td>{label} mm</td><td>{}</td><td>{}</td><td>{imp}</td></tr>",
-                num(a, 3),
-                num(b, 3),
-            );
+        for st in docs_table::test_stats(t) {
+            let label = stat_label(st.kind).unwrap_or_default();
+            let imp = st
+                .improvement
+                .flatten()
+                .map(|x| format!("{} %", num(x, 2)))
+                .unwrap_or_default();
+            stat_row(label, &st, 3, &imp, out);
         }
     }
     out.push_str("</table>");
 }
 
 fn stage1_section(r: &Stage1Doc, out: &mut String) {
-    out.push_str("<h2>Stage 1: relevance assessment</h2><table><tr><th>Parameter</th><th>Nominal</th><th>Mean</th><th>Variance</th><th>Min</th><th>Max</th></tr>");
-    let mut bars = Vec::new();
-    for p in &r.parameters {
-        let _ = write!(
-            out,
-            "<tr{}><td>{} in {}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            if p.flagged { " class=\"flagged\"" } else { "" },
-            esc(&p.name),
-            esc(&p.unit),
-            num(p.nominal, 3),
-            num(p.mean, 3),
-            num(p.variance, 3),
-            num(p.min, 3),
-            num(p.max, 3)
-        );
-        bars.push((p.name.clone(), p.variance, p.flagged));
-    }
-    out.push_str("</table>");
+    out.push_str("<h2>Stage 1: relevance assessment</h2>");
+    table(&docs_table::spreads(r), out);
+    let bars: Vec<(String, f64, bool)> = r
+        .parameters
+        .iter()
+        .map(|p| (p.name.clone(), p.variance, p.flagged))
+        .collect();
     let id = &r.identifiability;
     let _ = write!(
         out,

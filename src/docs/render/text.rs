@@ -1,18 +1,17 @@
 //! The documents as text: the tables printed without `--json`, in the manner of Tables 3.6
-//! and 4.1, and the validation summary of `--validate` (nominal against calibrated on the
-//! held-out set, one row per test as in Table 4.3), and the pose plan. Units: mm and degrees.
+//! and 4.1, the validation summary of `--validate` (nominal against calibrated on the held-out
+//! set, one row per test as in Table 4.3), and the pose plan. The tables come from
+//! `docs::table`; this file lays them out in columns, more tersely than the report (fewer
+//! decimals in places, a subset of the statistics). Units: mm and degrees.
 
 use crate::docs::plan::PlanDoc;
-use crate::docs::{ErrorStatsDoc, TestStatsDoc, ValidationDoc};
-use crate::docs::{OutlierScreen, ResultDoc, Stage1Doc, Stage2Doc};
+use crate::docs::table::{self, Cell, Flag, StatKind, Table};
+use crate::docs::{AutoDoc, OutlierScreen, ResultDoc, Stage1Doc, Stage2Doc, TestStatsDoc};
+use crate::docs::{FirstFit, ValidationDoc};
 use std::fmt::Write;
 
 fn f(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:.3}")
-    } else {
-        "-".into()
-    }
+    fo(Some(v), 3)
 }
 
 fn fo(v: Option<f64>, digits: usize) -> String {
@@ -25,6 +24,42 @@ fn fo(v: Option<f64>, digits: usize) -> String {
 /// A list of names as JSON (`["a1","a2"]`), as the table has always shown it.
 fn names<T: serde::Serialize>(v: &T) -> String {
     serde_json::to_string(v).unwrap_or_default()
+}
+
+/// A cell as text; a number with the report's decimals, `-` where there is none.
+fn cell(c: &Cell) -> String {
+    match c {
+        Cell::Text(t) => t.clone(),
+        Cell::Param { name, unit } => format!("{name} in {unit}"),
+        Cell::Count(n) => n.to_string(),
+        Cell::Num(v, digits) => fo(*v, *digits),
+        Cell::Blank => String::new(),
+    }
+}
+
+/// A number cell with `digits` decimals instead of the report's.
+fn cell_at(c: &Cell, digits: usize) -> String {
+    match c {
+        Cell::Num(v, _) => fo(*v, digits),
+        c => cell(c),
+    }
+}
+
+/// A parameter cell as `a1 mm`.
+fn short_param(c: &Cell) -> String {
+    match c {
+        Cell::Param { name, unit } => format!("{name} {unit}"),
+        c => cell(c),
+    }
+}
+
+/// A trailing cell: `  (text)` (`paren`) or `  text`, nothing when blank.
+fn tail(c: &Cell, paren: bool) -> String {
+    match (c, paren) {
+        (Cell::Blank, _) => String::new(),
+        (c, true) => format!("  ({})", cell(c)),
+        (c, false) => format!("  {}", cell(c)),
+    }
 }
 
 /// A readable table of a result document (either stage).
@@ -48,15 +83,20 @@ fn stage1_table(d: &Stage1Doc, s: &mut String) {
         "{:<10} {:>12} {:>12} {:>10}  flag",
         "parameter", "nominal", "mean", "variance"
     );
-    for p in &d.parameters {
+    for r in table::spreads(d).rows {
+        let c = &r.cells;
         let _ = writeln!(
             s,
             "{:<10} {:>12} {:>12} {:>10}  {}",
-            format!("{} {}", p.name, p.unit),
-            f(p.nominal),
-            f(p.mean),
-            f(p.variance),
-            if p.flagged { "FLAGGED" } else { "" }
+            short_param(&c[0]),
+            cell(&c[1]),
+            cell(&c[2]),
+            cell(&c[3]),
+            if r.flag == Some(Flag::Flagged) {
+                "FLAGGED"
+            } else {
+                ""
+            }
         );
     }
     let id = &d.identifiability;
@@ -72,23 +112,7 @@ fn stage2_table(d: &Stage2Doc, s: &mut String) {
         "Stage 2 calibration {} of {} ({} method)",
         d.solver, d.robot, d.method
     );
-    let _ = writeln!(
-        s,
-        "{:<14} {:>11} {:>11} {:>9} {:>9}",
-        "parameter", "nominal", "estimate", "delta", "std err"
-    );
-    for p in &d.parameters {
-        let _ = writeln!(
-            s,
-            "{:<14} {:>11} {:>11} {:>9} {:>9}{}",
-            format!("{} in {}", p.name, p.unit),
-            f(p.nominal),
-            f(p.estimate),
-            f(p.delta),
-            fo(Some(p.std_error), 4),
-            if p.at_bound { "  at bound" } else { "" }
-        );
-    }
+    estimates(&table::estimates(d), s);
     if let Some(fr) = &d.frame {
         let vals: Vec<String> = fr
             .values
@@ -98,47 +122,14 @@ fn stage2_table(d: &Stage2Doc, s: &mut String) {
         let _ = writeln!(s, "device frame: {} (mm, deg)", vals.join(", "));
     }
     if let Some(a) = &d.auto {
-        let _ = writeln!(s, "model auto: {}", a.reason);
-        let _ = writeln!(
-            s,
-            "  {:<14} {:>8} {:>12}",
-            "candidate", "unknowns", "cv RMS mm"
-        );
-        for c in &a.candidates {
-            let _ = writeln!(
-                s,
-                "  {:<14} {:>8} {:>12}{}",
-                c.name,
-                c.unknowns,
-                fo(c.cv_rms_mm, 4),
-                c.note
-                    .as_deref()
-                    .map(|n| format!("  ({n})"))
-                    .unwrap_or_default()
-            );
-        }
-        for w in &a.widened_bounds {
-            let _ = writeln!(
-                s,
-                "  widened the bound of {}: +-{} -> +-{} {}",
-                w.name,
-                f(w.from),
-                f(w.to),
-                w.unit
-            );
-        }
-        if let Some(b) = &a.below_points_rule {
-            let _ = writeln!(
-                s,
-                "  {} poses for {} unknowns: {} short of the twice-the-unknowns rule, accepted by cross-validation",
-                b.poses, b.unknowns, b.short_by
-            );
-        }
+        auto_lines(a, s);
     }
     if let Some(e) = &d.encoder {
         let _ = writeln!(s, "encoder at ({}, {}, {}) mm", f(e.x), f(e.y), f(e.z));
     }
-    outlier_lines(d, s);
+    if let Some(scr) = &d.outlier_screen {
+        outlier_lines(d, scr, s);
+    }
     let _ = writeln!(
         s,
         "residual RMS {} -> {} mm, max {} -> {} mm; {} iterations, {} ({})",
@@ -157,15 +148,67 @@ fn stage2_table(d: &Stage2Doc, s: &mut String) {
     let _ = writeln!(s, "elapsed {} ms", f(d.elapsed_ms));
 }
 
-/// The outlier screen's suspects and, after `--drop-outliers`, the fit before and after.
-fn outlier_lines(d: &Stage2Doc, s: &mut String) {
-    let Some(scr) = &d.outlier_screen else {
-        return;
-    };
-    outlier_screen_lines(d, scr, s);
+fn estimates(t: &Table, s: &mut String) {
+    let _ = writeln!(
+        s,
+        "{:<14} {:>11} {:>11} {:>9} {:>9}",
+        "parameter", "nominal", "estimate", "delta", "std err"
+    );
+    for r in &t.rows {
+        let c = &r.cells;
+        let _ = writeln!(
+            s,
+            "{:<14} {:>11} {:>11} {:>9} {:>9}{}",
+            cell(&c[0]),
+            cell(&c[1]),
+            cell(&c[2]),
+            cell(&c[3]),
+            cell(&c[4]),
+            tail(&c[5], false)
+        );
+    }
 }
 
-fn outlier_screen_lines(d: &Stage2Doc, scr: &OutlierScreen, s: &mut String) {
+/// What `model: auto` tried: the candidates, widened bounds and the points rule.
+fn auto_lines(a: &AutoDoc, s: &mut String) {
+    let _ = writeln!(s, "model auto: {}", a.reason);
+    let _ = writeln!(
+        s,
+        "  {:<14} {:>8} {:>12}",
+        "candidate", "unknowns", "cv RMS mm"
+    );
+    for r in table::candidates(a).rows {
+        let c = &r.cells;
+        let _ = writeln!(
+            s,
+            "  {:<14} {:>8} {:>12}{}",
+            cell(&c[0]),
+            cell(&c[1]),
+            cell(&c[2]),
+            tail(&c[3], true)
+        );
+    }
+    for w in &a.widened_bounds {
+        let _ = writeln!(
+            s,
+            "  widened the bound of {}: +-{} -> +-{} {}",
+            w.name,
+            f(w.from),
+            f(w.to),
+            w.unit
+        );
+    }
+    if let Some(b) = &a.below_points_rule {
+        let _ = writeln!(
+            s,
+            "  {} poses for {} unknowns: {} short of the twice-the-unknowns rule, accepted by cross-validation",
+            b.poses, b.unknowns, b.short_by
+        );
+    }
+}
+
+/// The outlier screen's suspects and, after `--drop-outliers`, the fit before and after.
+fn outlier_lines(d: &Stage2Doc, scr: &OutlierScreen, s: &mut String) {
     let list = &d.outliers;
     if list.is_empty() {
         let _ = writeln!(
@@ -201,10 +244,16 @@ fn outlier_screen_lines(d: &Stage2Doc, scr: &OutlierScreen, s: &mut String) {
             }
         );
     }
-    let Some(first) = &scr.first_fit else {
-        let _ = writeln!(s, "  (--drop-outliers refits without them)");
-        return;
-    };
+    match &scr.first_fit {
+        Some(first) => refit_lines(d, first, s),
+        None => {
+            let _ = writeln!(s, "  (--drop-outliers refits without them)");
+        }
+    }
+}
+
+/// After `--drop-outliers`: the fit with every row against the refit, and what moved.
+fn refit_lines(d: &Stage2Doc, first: &FirstFit, s: &mut String) {
     let _ = writeln!(
         s,
         "dropped lines {}: residual RMS {} mm on {} points -> {} mm on {}",
@@ -225,15 +274,16 @@ fn outlier_screen_lines(d: &Stage2Doc, scr: &OutlierScreen, s: &mut String) {
         "  {:<14} {:>11} {:>11} {:>9} {:>8}",
         "parameter", "first fit", "refit", "change", "in SE"
     );
-    for c in &first.changes {
+    for r in table::changes(first).rows {
+        let c = &r.cells;
         let _ = writeln!(
             s,
             "  {:<14} {:>11} {:>11} {:>9} {:>8}",
-            format!("{} {}", c.name, c.unit),
-            f(c.first_fit),
-            f(c.refit),
-            fo(Some(c.change), 4),
-            fo(c.change_in_std_errors, 2),
+            short_param(&c[0]),
+            cell_at(&c[1], 3),
+            cell_at(&c[2], 3),
+            cell(&c[3]),
+            cell(&c[4]),
         );
     }
 }
@@ -245,6 +295,20 @@ fn num(v: Option<f64>, digits: usize) -> String {
 
 fn pct(v: Option<f64>) -> String {
     v.map(|x| format!("{x:.1} %")).unwrap_or_else(|| "-".into())
+}
+
+/// The summary's rows: which statistics it shows, in what order, under what label.
+fn summary_row(kind: StatKind) -> Option<(u8, &'static str)> {
+    Some(match kind {
+        StatKind::Rms | StatKind::RadialRms => (0, "RMS mm"),
+        StatKind::Mean => (1, "mean mm"),
+        StatKind::MeanAbs => (1, "mean |res| mm"),
+        StatKind::Max => (2, "max mm"),
+        StatKind::MaxAbs => (2, "max |res| mm"),
+        StatKind::StdDev => (3, "std dev mm"),
+        StatKind::Deviation => (4, "deviation mm"),
+        StatKind::AxisRms(_) | StatKind::Min | StatKind::Spread => return None,
+    })
 }
 
 /// The summary of a result's `validation` document.
@@ -266,40 +330,15 @@ pub fn summary(v: &ValidationDoc) -> String {
         "{:<18} {:>10} {:>11} {:>12}",
         "", "nominal", "calibrated", "improvement"
     );
-    type Row = (&'static str, Option<f64>, Option<f64>, Option<f64>);
-    let rows: Vec<Row> = match v {
-        ValidationDoc::ThreeD(v) => {
-            let (n, c, imp) = (&v.nominal, &v.calibrated, &v.improvement);
-            vec![
-                ("RMS mm", Some(n.rms), Some(c.rms), imp.rms),
-                ("mean mm", Some(n.stats.mean), Some(c.stats.mean), imp.mean),
-                ("max mm", Some(n.stats.max), Some(c.stats.max), imp.max),
-                (
-                    "std dev mm",
-                    Some(n.stats.std_dev),
-                    Some(c.stats.std_dev),
-                    imp.std_dev,
-                ),
-            ]
-        }
-        ValidationDoc::OneD(v) => {
-            let (n, c, imp) = (&v.nominal, &v.calibrated, &v.improvement);
-            vec![
-                ("RMS mm", Some(n.rms), Some(c.rms), imp.rms),
-                ("mean |res| mm", Some(n.mean_abs), Some(c.mean_abs), None),
-                (
-                    "max |res| mm",
-                    Some(n.max_abs),
-                    Some(c.max_abs),
-                    imp.max_abs,
-                ),
-                ("deviation mm", n.deviation, c.deviation, imp.deviation),
-            ]
-        }
-    };
-    for (label, a, b, p) in rows {
-        // A number written as null (not finite) reads back as NaN: shown as "-", as before.
-        let (a, b) = (a.filter(|x| x.is_finite()), b.filter(|x| x.is_finite()));
+    let mut rows: Vec<_> = table::validation(v)
+        .into_iter()
+        .filter_map(|st| summary_row(st.kind).map(|(order, label)| (order, label, st)))
+        .collect();
+    rows.sort_by_key(|r| r.0);
+    for (_, label, st) in rows {
+        // A number that is not finite is shown as "-", and a row with neither is left out.
+        let finite = |x: &f64| x.is_finite();
+        let (a, b) = (st.nominal.filter(finite), st.calibrated.filter(finite));
         if a.is_none() && b.is_none() {
             continue;
         }
@@ -308,7 +347,7 @@ pub fn summary(v: &ValidationDoc) -> String {
             "{label:<18} {:>10} {:>11} {:>12}",
             num(a, 4),
             num(b, 4),
-            pct(p)
+            pct(st.improvement.flatten())
         );
     }
     if let ValidationDoc::ThreeD(d) = v
@@ -338,19 +377,23 @@ fn per_test(tests: &[TestStatsDoc], s: &mut String) {
         "per test (mm)      points  nominal mean   min    max spread    std  calibrated mean   min    max spread    std  mean better by"
     );
     for t in tests {
-        let cols = |m: &ErrorStatsDoc| {
-            [m.mean, m.min, m.max, m.spread, m.std_dev]
-                .map(|x| num(Some(x), 3))
+        let stats = table::test_stats(t);
+        let cols = |side: fn(&table::Stat) -> Option<f64>| {
+            stats
+                .iter()
+                .map(|st| num(side(st), 3))
+                .collect::<Vec<_>>()
                 .join(" ")
         };
+        let mean = stats.iter().find(|st| st.kind == StatKind::Mean);
         let _ = writeln!(
             s,
             "{:<18} {:>6}  {:>31}  {:>34}  {:>14}",
             t.test,
             t.points,
-            cols(&t.nominal),
-            cols(&t.calibrated),
-            pct(t.improvement.mean)
+            cols(|st| st.nominal),
+            cols(|st| st.calibrated),
+            pct(mean.and_then(|st| st.improvement.flatten()))
         );
     }
 }
