@@ -9,6 +9,7 @@ use kincal::docs::{ResultDoc, Stage2Doc};
 use kincal::job::post::{self, ExportFormat, TargetSpec};
 use serde_json::{Value, json};
 use std::path::PathBuf;
+use utoipa::OpenApi;
 
 const FIXTURES: [(&str, &str, Option<&str>); 4] = [
     ("stage2_3d", "MH5-Hi", Some("validation_3d.csv")),
@@ -219,4 +220,53 @@ fn a_document_that_is_not_a_result_is_refused_with_the_field_named() {
         doc.stage2().is_none(),
         "a Stage 1 document is no Stage 2 one"
     );
+}
+
+/// The job result the API declares is a result document (either stage) or a plan.
+#[test]
+fn the_openapi_document_declares_a_job_result_as_one_of_the_two_stages() {
+    let doc = serde_json::to_value(kincal::http::openapi::ApiDoc::openapi()).unwrap();
+    let schemas = &doc["components"]["schemas"];
+    // `JobView` flattens its metadata, so its own properties sit in an `allOf` part.
+    let view = &schemas["JobView"];
+    let own = view["allOf"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .chain([view])
+        .find_map(|part| part["properties"].get("result"))
+        .unwrap_or_else(|| panic!("JobView has no result property: {view}"));
+    assert!(
+        own.to_string().contains("#/components/schemas/JobResult"),
+        "JobView.result: {own}"
+    );
+    // A calibration's document, or a plan job's plan.
+    let job_result = schemas["JobResult"].to_string();
+    for want in [
+        "#/components/schemas/ResultDoc",
+        "#/components/schemas/PlanResponse",
+    ] {
+        assert!(
+            job_result.contains(want),
+            "JobResult lacks {want}: {job_result}"
+        );
+    }
+    let one_of = schemas["ResultDoc"]["oneOf"].as_array().expect("oneOf");
+    assert_eq!(one_of.len(), 2, "{one_of:?}");
+    let text = schemas["ResultDoc"].to_string();
+    for want in ["Stage2Doc", "Stage1Doc", "\"identify\"", "\"assess\""] {
+        assert!(text.contains(want), "ResultDoc lacks {want}: {text}");
+    }
+    for name in [
+        "ValidationDoc",
+        "Validation3dDoc",
+        "CalibratedRobot",
+        "DhTableDoc",
+        "PulsesDoc",
+        "CorrectionDoc",
+        "OutlierScreen",
+        "AutoDoc",
+    ] {
+        assert!(schemas.get(name).is_some(), "no schema {name}");
+    }
 }

@@ -453,56 +453,13 @@ mod tests {
     use serde_json::Value;
     use utoipa::OpenApi;
 
-    fn openapi() -> Value {
-        serde_json::to_value(crate::http::openapi::ApiDoc::openapi()).unwrap()
-    }
-
-    #[test]
-    fn the_openapi_document_declares_a_job_result_as_one_of_the_two_stages() {
-        let doc = openapi();
-        let schemas = &doc["components"]["schemas"];
-        // `JobView` flattens its metadata, so its own properties sit in an `allOf` part.
-        let view = &schemas["JobView"];
-        let own = view["allOf"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .chain([view])
-            .find_map(|part| part["properties"].get("result"))
-            .unwrap_or_else(|| panic!("JobView has no result property: {view}"));
-        assert!(
-            own.to_string().contains("#/components/schemas/JobResult"),
-            "JobView.result: {own}"
-        );
-        // A calibration's document, or a plan job's plan.
-        let job_result = schemas["JobResult"].to_string();
-        for want in [
-            "#/components/schemas/ResultDoc",
-            "#/components/schemas/PlanResponse",
-        ] {
-            assert!(
-                job_result.contains(want),
-                "JobResult lacks {want}: {job_result}"
-            );
-        }
-        let one_of = schemas["ResultDoc"]["oneOf"].as_array().expect("oneOf");
-        assert_eq!(one_of.len(), 2, "{one_of:?}");
-        let text = schemas["ResultDoc"].to_string();
-        for want in ["Stage2Doc", "Stage1Doc", "\"identify\"", "\"assess\""] {
-            assert!(text.contains(want), "ResultDoc lacks {want}: {text}");
-        }
-        for name in [
-            "ValidationDoc",
-            "Validation3dDoc",
-            "CalibratedRobot",
-            "DhTableDoc",
-            "PulsesDoc",
-            "CorrectionDoc",
-            "OutlierScreen",
-            "AutoDoc",
-        ] {
-            assert!(schemas.get(name).is_some(), "no schema {name}");
-        }
+    /// The schemas of the result documents, as the OpenAPI document derives them.
+    fn schemas() -> Value {
+        #[derive(OpenApi)]
+        #[openapi(components(schemas(ResultDoc)))]
+        struct Documents;
+        let mut doc = serde_json::to_value(Documents::openapi()).unwrap();
+        doc["components"]["schemas"].take()
     }
 
     #[test]
@@ -543,8 +500,7 @@ mod tests {
     /// Every field a stored result has is a property of its schema, so the schema is the shape.
     #[test]
     fn the_schemas_name_every_field_of_a_stored_result() {
-        let doc = openapi();
-        let schemas = &doc["components"]["schemas"];
+        let schemas = schemas();
         for (file, schema) in [("stage2_3d", "Stage2Doc"), ("stage1", "Stage1Doc")] {
             let path = format!(
                 "{}/tests/fixtures/results/{file}.json",

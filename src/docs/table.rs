@@ -83,6 +83,23 @@ pub struct Table {
     pub rows: Vec<Row>,
 }
 
+impl Table {
+    fn new(header: &'static [&'static str], rows: impl Iterator<Item = Row>) -> Table {
+        Table {
+            name: None,
+            header,
+            rows: rows.collect(),
+        }
+    }
+
+    fn named(self, name: &'static str) -> Table {
+        Table {
+            name: Some(name),
+            ..self
+        }
+    }
+}
+
 /// Stage 2: each estimate against its nominal value, with its standard error.
 pub fn estimates(d: &Stage2Doc) -> Table {
     let rows = d.parameters.iter().map(|p| {
@@ -95,18 +112,15 @@ pub fn estimates(d: &Stage2Doc) -> Table {
             Cell::text_if(p.at_bound, "at bound"),
         ])
     });
-    Table {
-        name: None,
-        header: &[
-            "Parameter",
-            "Nominal",
-            "Estimate",
-            "Delta",
-            "Std. error",
-            "Bound",
-        ],
-        rows: rows.collect(),
-    }
+    const HEADER: &[&str] = &[
+        "Parameter",
+        "Nominal",
+        "Estimate",
+        "Delta",
+        "Std. error",
+        "Bound",
+    ];
+    Table::new(HEADER, rows)
 }
 
 /// What `model: auto` tried: each candidate's cross-validated RMS; the choice is flagged.
@@ -120,11 +134,8 @@ pub fn candidates(a: &AutoDoc) -> Table {
         ])
         .flagged(c.name == a.chosen, Flag::Chosen)
     });
-    Table {
-        name: Some("auto"),
-        header: &["Candidate", "Unknowns", "CV RMS mm", "Note"],
-        rows: rows.collect(),
-    }
+    const HEADER: &[&str] = &["Candidate", "Unknowns", "CV RMS mm", "Note"];
+    Table::new(HEADER, rows).named("auto")
 }
 
 /// The rows the outlier screen suspects: file line, residual and whether its whole pose is.
@@ -136,11 +147,8 @@ pub fn outliers(d: &Stage2Doc) -> Table {
             Cell::text_if(o.whole_pose, "every reading of its pose"),
         ])
     });
-    Table {
-        name: Some("outliers"),
-        header: &["Line", "Residual, mm", "Extent"],
-        rows: rows.collect(),
-    }
+    const HEADER: &[&str] = &["Line", "Residual, mm", "Extent"];
+    Table::new(HEADER, rows).named("outliers")
 }
 
 /// After `drop_outliers`: how each estimate moved from the first fit to the refit.
@@ -154,17 +162,14 @@ pub fn changes(first: &FirstFit) -> Table {
             Cell::Num(c.change_in_std_errors, 2),
         ])
     });
-    Table {
-        name: None,
-        header: &[
-            "Parameter",
-            "First fit",
-            "Refit",
-            "Change",
-            "In std. errors",
-        ],
-        rows: rows.collect(),
-    }
+    const HEADER: &[&str] = &[
+        "Parameter",
+        "First fit",
+        "Refit",
+        "Change",
+        "In std. errors",
+    ];
+    Table::new(HEADER, rows)
 }
 
 /// The calibrated DH table, one row a link (mm, degrees).
@@ -178,11 +183,8 @@ pub fn dh(CalibratedRobot(spec): &CalibratedRobot) -> Table {
             Cell::num(j.theta, 3),
         ])
     });
-    Table {
-        name: None,
-        header: &["Link", "d mm", "a mm", "α deg", "θ offset deg"],
-        rows: rows.collect(),
-    }
+    const HEADER: &[&str] = &["Link", "d mm", "a mm", "α deg", "θ offset deg"];
+    Table::new(HEADER, rows)
 }
 
 /// Stage 1: each parameter over the starts; the variance test's suspects are flagged.
@@ -198,11 +200,8 @@ pub fn spreads(d: &Stage1Doc) -> Table {
         ])
         .flagged(p.flagged, Flag::Flagged)
     });
-    Table {
-        name: None,
-        header: &["Parameter", "Nominal", "Mean", "Variance", "Min", "Max"],
-        rows: rows.collect(),
-    }
+    const HEADER: &[&str] = &["Parameter", "Nominal", "Mean", "Variance", "Min", "Max"];
+    Table::new(HEADER, rows)
 }
 
 /// Which statistic of a validation a row gives.

@@ -9,31 +9,16 @@ const H: f64 = 200.0;
 
 const PAD: f64 = 40.0;
 
-/// A polyline plot of one or two series; `log` plots log10 of positive values.
-pub fn svg_lines(title: &str, series: &[(&str, &str, Vec<f64>)], log: bool) -> String {
-    let tr = |v: f64| if log { v.max(1e-300).log10() } else { v };
-    let all: Vec<f64> = series
-        .iter()
-        .flat_map(|s| s.2.iter().map(|v| tr(*v)))
-        .filter(|v| v.is_finite())
-        .collect();
-    let n = series.iter().map(|s| s.2.len()).max().unwrap_or(0);
-    let mut out = format!(
+/// The opening of a figure: the SVG element, labelled by `title`.
+fn figure(title: &str) -> String {
+    format!(
         "<figure><svg viewBox=\"0 0 {W} {H}\" width=\"{W}\" height=\"{H}\" role=\"img\" aria-label=\"{}\">",
         esc(title)
-    );
-    if all.is_empty() || n == 0 {
-        out += "<text x=\"20\" y=\"100\">no data</text></svg></figure>";
-        return out;
-    }
-    let (lo, hi) = all
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(*v), b.max(*v))
-        });
-    let span = if hi > lo { hi - lo } else { 1.0 };
-    let x = |i: usize| PAD + (W - 2.0 * PAD) * i as f64 / (n.max(2) - 1) as f64;
-    let y = |v: f64| H - PAD + -(H - 2.0 * PAD) * (tr(v) - lo) / span;
+    )
+}
+
+/// The two axes and the labels of the range `lo..hi` (powers of ten when `log`).
+fn axes(lo: f64, hi: f64, log: bool, out: &mut String) {
     let _ = write!(
         out,
         "<line x1=\"{PAD}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#888\"/>",
@@ -65,6 +50,31 @@ pub fn svg_lines(title: &str, series: &[(&str, &str, Vec<f64>)], log: bool) -> S
         H - PAD,
         label(lo)
     );
+}
+
+/// A polyline plot of one or two series; `log` plots log10 of positive values.
+pub fn svg_lines(title: &str, series: &[(&str, &str, Vec<f64>)], log: bool) -> String {
+    let tr = |v: f64| if log { v.max(1e-300).log10() } else { v };
+    let all: Vec<f64> = series
+        .iter()
+        .flat_map(|s| s.2.iter().map(|v| tr(*v)))
+        .filter(|v| v.is_finite())
+        .collect();
+    let n = series.iter().map(|s| s.2.len()).max().unwrap_or(0);
+    let mut out = figure(title);
+    if all.is_empty() || n == 0 {
+        out += "<text x=\"20\" y=\"100\">no data</text></svg></figure>";
+        return out;
+    }
+    let (lo, hi) = all
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    let span = if hi > lo { hi - lo } else { 1.0 };
+    let x = |i: usize| PAD + (W - 2.0 * PAD) * i as f64 / (n.max(2) - 1) as f64;
+    let y = |v: f64| H - PAD + -(H - 2.0 * PAD) * (tr(v) - lo) / span;
+    axes(lo, hi, log, &mut out);
     for (name, colour, vals) in series {
         let pts: Vec<String> = vals
             .iter()
@@ -95,10 +105,7 @@ pub fn svg_lines(title: &str, series: &[(&str, &str, Vec<f64>)], log: bool) -> S
 
 /// A bar chart of labelled values (log scale), marking `flagged` bars.
 pub fn svg_bars(title: &str, bars: &[(String, f64, bool)]) -> String {
-    let mut out = format!(
-        "<figure><svg viewBox=\"0 0 {W} {H}\" width=\"{W}\" height=\"{H}\" role=\"img\" aria-label=\"{}\">",
-        esc(title)
-    );
+    let mut out = figure(title);
     let vals: Vec<f64> = bars.iter().map(|b| b.1.max(1e-12).log10()).collect();
     let lo = vals.iter().cloned().fold(f64::INFINITY, f64::min).min(-6.0);
     let hi = vals
