@@ -1,18 +1,20 @@
-//! Building the result documents (`crate::docs`) from the core's results. Units: mm and degrees.
+//! Building the documents (`crate::docs`) from the core's results: Stage 2, Stage 1 and the
+//! pose plan. Units: mm and degrees.
 
 use crate::calib::auto::AutoChoice;
 use crate::calib::identify::Identifiability;
 use crate::calib::kinematics::{Geometry, ParamKind};
-use crate::calib::objective::FRAME_NAMES;
+use crate::calib::objective::{FRAME_NAMES, Objective};
 use crate::calib::params::{BoundSettings, Method, ModelKind, Selection};
+use crate::calib::plan::{PlanResult, PlanSpec};
 use crate::calib::robots::Robot;
 use crate::calib::solve::SolverKind;
 use crate::calib::stage1::{AssessResult, AssessSpec};
 use crate::calib::stage2::Stage2Result;
+use crate::docs::plan::{CurveView, EncoderView, ParamView, PlanDoc};
 use crate::docs::{
     Agreement, AutoCandidate, AutoDoc, BelowPointsRule, EncoderDoc, Estimate, FrameDoc, FrameValue,
     IdentifiabilityDoc, Spread, Stage1Doc, Stage1Solution, Stage2Doc, TargetDoc, WidenedBound, Xyz,
-    finite,
 };
 
 fn unit(k: ParamKind) -> &'static str {
@@ -52,46 +54,7 @@ pub struct JobContext<'a> {
 /// The Stage 2 document (`kincal calibrate --json`), before the outlier screen, validation and
 /// warnings are added.
 pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
-    let parameters = r
-        .estimates
-        .iter()
-        .map(|e| {
-            let k = e.kind;
-            Estimate {
-                name: k.name(),
-                unit: unit(k).into(),
-                nominal: user(k, e.nominal),
-                estimate: user(k, e.nominal + e.delta),
-                delta: user(k, e.delta),
-                std_error: finite(user(k, e.std_error)),
-                at_bound: e.at_bound,
-            }
-        })
-        .collect();
     let count = r.residual_count.max(1) as f64;
-    let frame = r.frame.as_ref().map(|(v, se)| {
-        let shown = |k: usize, x: f64| if k < 3 { x } else { x.to_degrees() };
-        FrameDoc {
-            note: "the measuring device's frame in the robot base frame: base point = R m + t, R = Rz(rz) Ry(ry) Rx(rx); mm and degrees".into(),
-            values: FRAME_NAMES
-                .iter()
-                .enumerate()
-                .map(|(k, n)| FrameValue {
-                    name: n.to_string(),
-                    unit: if k < 3 { "mm" } else { "deg" }.into(),
-                    value: shown(k, v[k]),
-                    std_error: finite(shown(k, se[k])),
-                })
-                .collect(),
-        }
-    });
-    let encoder = r.encoder.as_ref().map(|(e, s, at_bound)| EncoderDoc {
-        x: e.x,
-        y: e.y,
-        z: e.z,
-        std_error: [finite(s.x), finite(s.y), finite(s.z)],
-        at_bound: *at_bound,
-    });
     Stage2Doc {
         method: r.method.as_str().into(),
         robot: job.robot.name.clone(),
@@ -102,12 +65,12 @@ pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
         objective: r.objective.as_str().into(),
         points: job.points,
         residuals: r.residual_count,
-        parameters,
+        parameters: estimates(r),
         rms_before_mm: r.rms_before,
         rms_after_mm: r.rms_after,
         max_before_mm: r.max_before,
         max_after_mm: r.max_after,
-        sigma_mm: finite(r.sigma),
+        sigma_mm: r.sigma,
         iterations: r.report.iterations,
         evaluations: r.report.evaluations,
         termination: r.report.termination.as_str().into(),
@@ -118,18 +81,20 @@ pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
             .iter()
             .map(|c| 2.0 * c / count)
             .collect(),
-        correlation: r
-            .correlation
-            .iter()
-            .map(|row| row.iter().map(|v| finite(*v)).collect())
-            .collect(),
+        correlation: r.correlation.clone(),
         calibrated_robot: crate::job::post::calibrated_robot(job.robot, &r.calibrated),
         point_residuals_before_mm: r.point_residuals_before.clone(),
         point_residuals_after_mm: r.point_residuals_after.clone(),
         elapsed_ms: r.elapsed_ms,
         targets: targets_doc(job.targets, Some(&r.calibrated)),
-        frame,
-        encoder,
+        frame: frame_doc(r),
+        encoder: r.encoder.as_ref().map(|(e, s, at_bound)| EncoderDoc {
+            x: e.x,
+            y: e.y,
+            z: e.z,
+            std_error: [s.x, s.y, s.z],
+            at_bound: *at_bound,
+        }),
         validation: None,
         outlier_screen: None,
         outliers: Vec::new(),
@@ -138,6 +103,44 @@ pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
         auto: None,
         warnings: Vec::new(),
     }
+}
+
+/// The estimates in their units (mm, degrees).
+fn estimates(r: &Stage2Result) -> Vec<Estimate> {
+    r.estimates
+        .iter()
+        .map(|e| {
+            let k = e.kind;
+            Estimate {
+                name: k.name(),
+                unit: unit(k).into(),
+                nominal: user(k, e.nominal),
+                estimate: user(k, e.nominal + e.delta),
+                delta: user(k, e.delta),
+                std_error: user(k, e.std_error),
+                at_bound: e.at_bound,
+            }
+        })
+        .collect()
+}
+
+/// The measuring device's frame (positions objective), mm and degrees.
+fn frame_doc(r: &Stage2Result) -> Option<FrameDoc> {
+    let (v, se) = r.frame.as_ref()?;
+    let shown = |k: usize, x: f64| if k < 3 { x } else { x.to_degrees() };
+    Some(FrameDoc {
+        note: "the measuring device's frame in the robot base frame: base point = R m + t, R = Rz(rz) Ry(ry) Rx(rx); mm and degrees".into(),
+        values: FRAME_NAMES
+            .iter()
+            .enumerate()
+            .map(|(k, n)| FrameValue {
+                name: n.to_string(),
+                unit: if k < 3 { "mm" } else { "deg" }.into(),
+                value: shown(k, v[k]),
+                std_error: shown(k, se[k]),
+            })
+            .collect(),
+    })
 }
 
 /// The data's targets: label, parameter names, the starting offset and where it came from, and
@@ -195,7 +198,7 @@ pub fn auto_doc(c: &AutoChoice) -> AutoDoc {
         reason: c.reason.clone(),
         folds: c.folds,
         poses: c.poses,
-        cv_rms_mm: finite(c.cv_rms),
+        cv_rms_mm: c.cv_rms,
         rule: format!(
             "{}-fold cross-validation over poses (repeated readings kept together); the smallest candidate within {:.0}% of the best held-out RMS wins, and none that predicts worse than the nominal robot; a bound that holds a parameter is doubled (at most {} times) while cross-validation improves by more than {:.0}%",
             c.folds,
@@ -210,7 +213,7 @@ pub fn auto_doc(c: &AutoChoice) -> AutoDoc {
                 name: k.name.clone(),
                 parameters: k.selection.names(),
                 unknowns: k.unknowns,
-                cv_rms_mm: k.cv_rms.and_then(finite),
+                cv_rms_mm: k.cv_rms,
                 fold_rms_mm: k.fold_rms.clone(),
                 note: k.note.clone(),
             })
@@ -239,7 +242,7 @@ fn identifiability_doc(job: &JobContext<'_>, id: &Identifiability) -> Identifiab
     let names = |v: &[usize]| v.iter().map(|&k| var_name(job, k)).collect::<Vec<_>>();
     IdentifiabilityDoc {
         rank: id.rank,
-        condition_number: finite(id.condition_number),
+        condition_number: id.condition_number,
         singular_values: id.singular_values.clone(),
         unidentifiable: names(&id.unidentifiable),
         dependent_groups: id.dependent_groups.iter().map(|g| names(g)).collect(),
@@ -326,5 +329,101 @@ pub fn stage1_doc(job: &JobContext<'_>, r: &AssessResult) -> Stage1Doc {
         agreement: agreement(job, r),
         elapsed_ms: r.elapsed_ms,
         warnings: Vec::new(),
+    }
+}
+
+/// What a plan document says besides the planner's result (`job::plan::PreparedPlan` gives it).
+#[derive(Debug, Clone, Copy)]
+pub struct PlanContext<'a> {
+    pub robot: &'a Robot,
+    pub spec: &'a PlanSpec,
+    /// The model as planned, e.g. `dh-`, `params` or `auto (planned for dh- with the tool)`.
+    pub model: &'a str,
+    pub target_mm: Option<f64>,
+    pub warnings: &'a [String],
+}
+
+fn criterion_text(spec: &PlanSpec) -> String {
+    let model = match (spec.method, spec.objective) {
+        (Method::OneD, _) => "sigma^2 H^-1 of the radial fit (encoder estimated)",
+        (Method::ThreeD, Objective::Positions) => {
+            "sigma^2 H^-1 of the positions fit (device frame estimated)"
+        }
+        (Method::ThreeD, Objective::Distances) => {
+            "the pair-distance fit's sandwich sigma^2 H^-1 (J^T B)(J^T B)^T H^-1 (poses chosen by the positions information)"
+        }
+    };
+    format!(
+        "I-optimal: mean squared position error over {} validation poses in the same limits and box, after the best rigid alignment, from {model}, linearised at the nominal robot",
+        crate::calib::plan::VALIDATION_POSES
+    )
+}
+
+/// The plan document (`kincal plan --json`) of the planner's result.
+pub fn plan_doc(p: &PlanContext<'_>, r: &PlanResult) -> PlanDoc {
+    let robot = p.robot;
+    let n = robot.joints();
+    let mut warnings = p.warnings.to_vec();
+    if r.target_reached == Some(false) {
+        warnings.push(format!(
+            "the target is not reached within {} poses: the plan holds the most poses tried",
+            r.points
+        ));
+    }
+    PlanDoc {
+        robot: robot.name.clone(),
+        kind: p.spec.method.as_str().to_string(),
+        model: p.model.into(),
+        objective: p.spec.objective.as_str().to_string(),
+        points: r.points,
+        poses: r
+            .q
+            .chunks_exact(n)
+            .map(|c| c.iter().map(|v| v.to_degrees()).collect())
+            .collect(),
+        tool_points: r.tool_points.iter().map(|t| [t.x, t.y, t.z]).collect(),
+        params: r
+            .params
+            .iter()
+            .map(|x| ParamView {
+                name: x.name.clone(),
+                unit: x.unit.to_string(),
+                planned: x.planned,
+                random: x.random,
+            })
+            .collect(),
+        predicted_rms_mm: r.predicted_rms_mm,
+        random_rms_mm: r.random_rms_mm,
+        random_designs: r.random_designs,
+        noise_mm: p.spec.noise_mm,
+        encoder: r.encoder.map(|e| EncoderView {
+            x: e.x,
+            y: e.y,
+            z: e.z,
+            proposed: r.encoder_proposed,
+        }),
+        curve: r
+            .curve
+            .iter()
+            .map(|c| CurveView {
+                points: c.points,
+                planned_mm: c.planned_mm,
+                random_mm: c.random_mm,
+            })
+            .collect(),
+        target_mm: p.target_mm,
+        target_reached: r.target_reached,
+        min_points: r.min_points,
+        candidates: r.candidates,
+        seed: p.spec.seed,
+        limits: p
+            .spec
+            .limits
+            .iter()
+            .map(|l| l.map(|v| (v.to_degrees() * 1e9).round() / 1e9))
+            .collect(),
+        workspace: p.spec.workspace,
+        criterion: criterion_text(p.spec),
+        warnings,
     }
 }

@@ -1,32 +1,49 @@
 //! The documents kincal writes: a job's result (Stage 2 `identify` or Stage 1 `assess`), its
-//! validation, the calibrated model, the exports and the target corrections. Each is one type,
-//! built once (`build`, `crate::job::post`) and rendered at the edge: the CLI's `--json`, the
-//! stored job result, the text table, the HTML report and the OpenAPI schema all read these.
+//! validation, the calibrated model, the exports, the target corrections and the pose plan.
+//! Each is one type, built once (`build`, `crate::job::post`) and rendered at the edge: the
+//! CLI's `--json`, the stored job result, the text tables, the HTML report and the OpenAPI
+//! schema all read these.
 //!
 //! The JSON shape is the one kincal has always written (same field names, `null` where a number
-//! is not finite); fields added over time default when an older stored result lacks them.
-//! Units: mm and degrees.
+//! is not finite: `finite`); fields added over time default when an older stored result lacks
+//! them. Units: mm and degrees.
 
 pub mod build;
 mod calibrated;
+pub mod finite;
+pub mod plan;
 pub mod render;
+pub mod table;
 mod validation;
 
 pub use calibrated::{
     CalibratedRobot, CorrectionDoc, CorrectionRow, DhTableDoc, PulseAxisDoc, PulsesDoc,
 };
 pub use validation::{
-    AlignmentDoc, ErrorStatsDoc, GroupDeviationDoc, Improvement1dDoc, Improvement3dDoc,
-    IsoComparisonDoc, IsoPoseDoc, IsoReportDoc, Radial1dDoc, RigidTransformDoc, TestImprovementDoc,
-    TestStatsDoc, Validation1dDoc, Validation3dDoc, ValidationDoc,
+    AlignmentDoc, ErrorStatsDoc, GroupDeviationDoc, Improvement1dDoc, ImprovementDoc,
+    IsoComparisonDoc, IsoPoseDoc, IsoReportDoc, Radial1dDoc, RigidTransformDoc, TestStatsDoc,
+    Validation1dDoc, Validation3dDoc, ValidationDoc,
 };
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-/// `Some(v)` for a finite number, `None` (written as `null`) otherwise.
-pub fn finite(v: f64) -> Option<f64> {
-    v.is_finite().then_some(v)
+/// A refusal to read a result document, naming the field and its place where there is one.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// Not JSON (or not an object).
+    #[error("{0}")]
+    Json(#[from] serde_json::Error),
+    /// A field of the wrong shape: its path, e.g. `calibrated_robot.joints[0].alpha`.
+    #[error("{path}: {source}")]
+    Field {
+        path: String,
+        source: serde_json::Error,
+    },
+    #[error("stage: unknown stage '{0}': a result is identify (Stage 2) or assess (Stage 1)")]
+    UnknownStage(String),
+    #[error("stage: missing (identify or assess)")]
+    MissingStage,
 }
 
 /// A finished job's result; `stage` tells which document it is.
@@ -43,32 +60,36 @@ impl ResultDoc {
     /// Reads a stored result or a `--json` file. Unlike plain `serde_json::from_str` (which
     /// buffers a tagged document and loses the place), a refusal names the field and its line
     /// and column, e.g. "calibrated_robot.joints: invalid type: ... at line 1 column 812".
-    pub fn from_json(text: &str) -> Result<ResultDoc, String> {
+    pub fn from_json(text: &str) -> Result<ResultDoc, ReadError> {
         #[derive(Deserialize)]
         struct Tag {
             stage: Option<String>,
         }
-        let tag: Tag = serde_json::from_str(text).map_err(|e| e.to_string())?;
-        fn read<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+        let tag: Tag = serde_json::from_str(text)?;
+        fn read<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ReadError> {
             let de = &mut serde_json::Deserializer::from_str(text);
             serde_path_to_error::deserialize(de).map_err(|e| {
                 let path = e.path().to_string();
-                let inner = e.into_inner();
+                let source = e.into_inner();
                 if path == "." {
-                    inner.to_string()
+                    ReadError::Json(source)
                 } else {
-                    format!("{path}: {inner}")
+                    ReadError::Field { path, source }
                 }
             })
         }
         match tag.stage.as_deref() {
             Some("identify") => read(text).map(|d| ResultDoc::Identify(Box::new(d))),
             Some("assess") => read(text).map(|d| ResultDoc::Assess(Box::new(d))),
-            Some(other) => Err(format!(
-                "stage: unknown stage '{}': a result is identify (Stage 2) or assess (Stage 1)",
-                other.chars().take(40).collect::<String>().escape_debug()
+            Some(other) => Err(ReadError::UnknownStage(
+                other
+                    .chars()
+                    .take(40)
+                    .collect::<String>()
+                    .escape_debug()
+                    .to_string(),
             )),
-            None => Err("stage: missing (identify or assess)".into()),
+            None => Err(ReadError::MissingStage),
         }
     }
 
@@ -131,7 +152,10 @@ pub struct Stage2Doc {
     pub rms_after_mm: f64,
     pub max_before_mm: f64,
     pub max_after_mm: f64,
-    pub sigma_mm: Option<f64>,
+    /// `null` when not finite (no degrees of freedom left).
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub sigma_mm: f64,
     pub iterations: usize,
     pub evaluations: usize,
     pub termination: String,
@@ -140,8 +164,9 @@ pub struct Stage2Doc {
     #[serde(default)]
     pub cost_history: Vec<f64>,
     /// Correlation of the estimates (and the device frame or encoder), `null` where undefined.
-    #[serde(default)]
-    pub correlation: Vec<Vec<Option<f64>>>,
+    #[serde(default, with = "finite")]
+    #[schema(value_type = Vec<Vec<Option<f64>>>)]
+    pub correlation: Vec<Vec<f64>>,
     /// The calibrated robot as a robot file; `null` when it could not be tabulated.
     #[serde(default)]
     pub calibrated_robot: Option<CalibratedRobot>,
@@ -189,7 +214,10 @@ pub struct Estimate {
     pub nominal: f64,
     pub estimate: f64,
     pub delta: f64,
-    pub std_error: Option<f64>,
+    /// `null` when not finite (the data does not determine the parameter).
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub std_error: f64,
     pub at_bound: bool,
 }
 
@@ -224,7 +252,9 @@ pub struct FrameValue {
     pub name: String,
     pub unit: String,
     pub value: f64,
-    pub std_error: Option<f64>,
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub std_error: f64,
 }
 
 /// The encoder's position (mm, robot base frame), 1D data.
@@ -233,7 +263,9 @@ pub struct EncoderDoc {
     pub x: f64,
     pub y: f64,
     pub z: f64,
-    pub std_error: [Option<f64>; 3],
+    #[serde(with = "finite")]
+    #[schema(value_type = [Option<f64>; 3])]
+    pub std_error: [f64; 3],
     pub at_bound: bool,
 }
 
@@ -267,7 +299,9 @@ pub struct FirstFit {
     pub rms_before_mm: f64,
     pub rms_after_mm: f64,
     pub max_after_mm: f64,
-    pub sigma_mm: Option<f64>,
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub sigma_mm: f64,
     pub parameters: Vec<Estimate>,
     pub changes: Vec<EstimateChange>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -303,7 +337,10 @@ pub struct AutoDoc {
     pub reason: String,
     pub folds: usize,
     pub poses: usize,
-    pub cv_rms_mm: Option<f64>,
+    /// The chosen candidate's; `null` when not finite.
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub cv_rms_mm: f64,
     pub rule: String,
     pub candidates: Vec<AutoCandidate>,
     pub widened_bounds: Vec<WidenedBound>,
@@ -315,6 +352,8 @@ pub struct AutoCandidate {
     pub name: String,
     pub parameters: Vec<String>,
     pub unknowns: usize,
+    /// `null` when a fold failed (`note` says why).
+    #[serde(with = "finite", default)]
     pub cv_rms_mm: Option<f64>,
     pub fold_rms_mm: Vec<f64>,
     pub note: Option<String>,
@@ -389,7 +428,10 @@ pub struct Stage1Solution {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct IdentifiabilityDoc {
     pub rank: usize,
-    pub condition_number: Option<f64>,
+    /// `null` when infinite (a rank-deficient Jacobian).
+    #[serde(with = "finite", default = "finite::nan")]
+    #[schema(nullable)]
+    pub condition_number: f64,
     pub singular_values: Vec<f64>,
     pub unidentifiable: Vec<String>,
     pub dependent_groups: Vec<Vec<String>>,
@@ -411,56 +453,13 @@ mod tests {
     use serde_json::Value;
     use utoipa::OpenApi;
 
-    fn openapi() -> Value {
-        serde_json::to_value(crate::http::openapi::ApiDoc::openapi()).unwrap()
-    }
-
-    #[test]
-    fn the_openapi_document_declares_a_job_result_as_one_of_the_two_stages() {
-        let doc = openapi();
-        let schemas = &doc["components"]["schemas"];
-        // `JobView` flattens its metadata, so its own properties sit in an `allOf` part.
-        let view = &schemas["JobView"];
-        let own = view["allOf"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .chain([view])
-            .find_map(|part| part["properties"].get("result"))
-            .unwrap_or_else(|| panic!("JobView has no result property: {view}"));
-        assert!(
-            own.to_string().contains("#/components/schemas/JobResult"),
-            "JobView.result: {own}"
-        );
-        // A calibration's document, or a plan job's plan.
-        let job_result = schemas["JobResult"].to_string();
-        for want in [
-            "#/components/schemas/ResultDoc",
-            "#/components/schemas/PlanResponse",
-        ] {
-            assert!(
-                job_result.contains(want),
-                "JobResult lacks {want}: {job_result}"
-            );
-        }
-        let one_of = schemas["ResultDoc"]["oneOf"].as_array().expect("oneOf");
-        assert_eq!(one_of.len(), 2, "{one_of:?}");
-        let text = schemas["ResultDoc"].to_string();
-        for want in ["Stage2Doc", "Stage1Doc", "\"identify\"", "\"assess\""] {
-            assert!(text.contains(want), "ResultDoc lacks {want}: {text}");
-        }
-        for name in [
-            "ValidationDoc",
-            "Validation3dDoc",
-            "CalibratedRobot",
-            "DhTableDoc",
-            "PulsesDoc",
-            "CorrectionDoc",
-            "OutlierScreen",
-            "AutoDoc",
-        ] {
-            assert!(schemas.get(name).is_some(), "no schema {name}");
-        }
+    /// The schemas of the result documents, as the OpenAPI document derives them.
+    fn schemas() -> Value {
+        #[derive(OpenApi)]
+        #[openapi(components(schemas(ResultDoc)))]
+        struct Documents;
+        let mut doc = serde_json::to_value(Documents::openapi()).unwrap();
+        doc["components"]["schemas"].take()
     }
 
     #[test]
@@ -473,23 +472,26 @@ mod tests {
         let doc = ResultDoc::from_json(&text).unwrap();
         assert_eq!(doc.robot(), "MH5-Hi");
         let broken = text.replacen("\"rms_after_mm\":", "\"rms_after_mm\":\"x\",\"_\":", 1);
-        let e = ResultDoc::from_json(&broken).unwrap_err();
+        let e = ResultDoc::from_json(&broken).unwrap_err().to_string();
         assert!(
             e.starts_with("outlier_screen.first_fit.rms_after_mm: invalid type: string \"x\"")
                 && e.contains("at line 1 column"),
             "{e}"
         );
         let nested = text.replacen("\"alpha\":", "\"alpha\":\"ninety\",\"_\":", 1);
-        let e = ResultDoc::from_json(&nested).unwrap_err();
+        let e = ResultDoc::from_json(&nested).unwrap_err().to_string();
         assert!(
             e.starts_with("calibrated_robot.joints[0].alpha: invalid type"),
             "{e}"
         );
-        let e = ResultDoc::from_json(r#"{"stage": "plan"}"#).unwrap_err();
+        let e = ResultDoc::from_json(r#"{"stage": "plan"}"#)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("unknown stage 'plan'"), "{e}");
         assert!(
             ResultDoc::from_json("{}")
                 .unwrap_err()
+                .to_string()
                 .contains("stage: missing")
         );
         assert!(ResultDoc::from_json("[1,").is_err());
@@ -498,8 +500,7 @@ mod tests {
     /// Every field a stored result has is a property of its schema, so the schema is the shape.
     #[test]
     fn the_schemas_name_every_field_of_a_stored_result() {
-        let doc = openapi();
-        let schemas = &doc["components"]["schemas"];
+        let schemas = schemas();
         for (file, schema) in [("stage2_3d", "Stage2Doc"), ("stage1", "Stage1Doc")] {
             let path = format!(
                 "{}/tests/fixtures/results/{file}.json",
