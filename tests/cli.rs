@@ -95,15 +95,12 @@ fn simulated_rows_of_both_files_are_within_the_robots_joint_limits() {
             String::from_utf8_lossy(&out.stderr)
         );
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!err.contains("outside robot HP20D's limits"), "{file}: {err}");
+        assert!(
+            !err.contains("outside robot HP20D's limits"),
+            "{file}: {err}"
+        );
         let doc: Value = serde_json::from_slice(&out.stdout).unwrap();
         assert!(doc.get("warnings").is_none(), "{file}: {}", doc["warnings"]);
-        assert_eq!(
-            doc["warnings"],
-            serde_json::json!([]),
-            "{file}: {}",
-            doc["warnings"]
-        );
     }
 }
 
