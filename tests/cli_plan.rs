@@ -254,7 +254,8 @@ fn plan_refuses_what_it_cannot_do_with_a_reason() {
 fn calibrate_warns_about_rows_outside_the_joint_limits_but_calibrates() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path().to_str().unwrap();
-    // +-120 degrees on every joint: HP20D's joint 5 stops at -50.
+    // simulate keeps every joint within the limits; one reading is then moved past
+    // HP20D's joint 5 stop at -50 degrees, as a controller log with a wrong column would be.
     let o = kincal(&[
         "simulate",
         "--robot",
@@ -263,13 +264,21 @@ fn calibrate_warns_about_rows_outside_the_joint_limits_but_calibrates() {
         "3d",
         "--points",
         "40",
-        "--joint-range",
-        "120",
         "--out",
         d,
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let data = dir.path().join("calibration.csv");
+    let text = std::fs::read_to_string(&data).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let row = lines
+        .iter()
+        .position(|l| l.split(',').next().is_some_and(|f| f.trim().parse::<f64>().is_ok()))
+        .expect("a data row");
+    let mut fields: Vec<String> = lines[row].split(',').map(str::to_string).collect();
+    fields[4] = "-80".to_string();
+    lines[row] = fields.join(",");
+    std::fs::write(&data, lines.join("\n") + "\n").unwrap();
     let o = kincal(&[
         "calibrate",
         "--robot",
