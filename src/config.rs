@@ -44,6 +44,10 @@ pub struct ServeArgs {
     /// Most jobs that may wait in the queue (429 beyond it).
     #[arg(long, env = "KINCAL_MAX_QUEUED", default_value_t = 1000)]
     pub max_queued: i64,
+    /// Most jobs one account may have waiting in the queue (429 beyond it); defaults to a
+    /// quarter of --max-queued. Jobs submitted while accounts are off count only in the total.
+    #[arg(long, env = "KINCAL_MAX_QUEUED_PER_USER")]
+    pub max_queued_per_user: Option<i64>,
     /// Jobs run at once; defaults to the number of cores. 0: an API-only node that runs no job
     /// (`kincal worker` processes on the same database run them).
     #[arg(long, env = "KINCAL_WORKERS")]
@@ -159,6 +163,16 @@ impl ServeArgs {
     pub fn job_time_limit(&self) -> Option<Duration> {
         (self.max_job_secs > 0.0 && self.max_job_secs.is_finite())
             .then(|| Duration::from_secs_f64(self.max_job_secs.min(1e9)))
+    }
+
+    /// `--max-queued` and `--max-queued-per-user` (a quarter of the total by default).
+    pub fn queue_quota(&self) -> crate::db::jobs::QueueQuota {
+        crate::db::jobs::QueueQuota {
+            total: self.max_queued,
+            per_user: self
+                .max_queued_per_user
+                .unwrap_or((self.max_queued / 4).max(1)),
+        }
     }
 
     pub fn sync_compute_slots(&self) -> usize {

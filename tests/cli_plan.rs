@@ -257,15 +257,7 @@ fn calibrate_warns_about_rows_outside_the_joint_limits_but_calibrates() {
     // simulate keeps every joint within the limits; one reading is then moved past
     // HP20D's joint 5 stop at -50 degrees, as a controller log with a wrong column would be.
     let o = kincal(&[
-        "simulate",
-        "--robot",
-        "HP20D",
-        "--kind",
-        "3d",
-        "--points",
-        "40",
-        "--out",
-        d,
+        "simulate", "--robot", "HP20D", "--kind", "3d", "--points", "40", "--out", d,
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let data = dir.path().join("calibration.csv");
@@ -273,7 +265,11 @@ fn calibrate_warns_about_rows_outside_the_joint_limits_but_calibrates() {
     let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
     let row = lines
         .iter()
-        .position(|l| l.split(',').next().is_some_and(|f| f.trim().parse::<f64>().is_ok()))
+        .position(|l| {
+            l.split(',')
+                .next()
+                .is_some_and(|f| f.trim().parse::<f64>().is_ok())
+        })
         .expect("a data row");
     let mut fields: Vec<String> = lines[row].split(',').map(str::to_string).collect();
     fields[4] = "-80".to_string();

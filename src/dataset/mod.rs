@@ -12,6 +12,7 @@
 mod options;
 mod paired;
 mod rows;
+pub mod text;
 
 pub use options::{
     AngleUnit, ConvertedFrom, Delimiter, LABEL_COLUMNS, LengthUnit, OptionError, ParseOptions,
@@ -130,7 +131,8 @@ impl Dataset {
     }
 
     /// The dataset in kincal's own format (header, commas, degrees, mm); numbers are written
-    /// as the shortest text that reads back to the same value.
+    /// as the shortest text that reads back to the same value, and a label a spreadsheet would
+    /// run as a formula gets a leading `'` ([`text::spreadsheet_safe`]).
     pub fn to_csv(&self) -> String {
         let mut head: Vec<String> = (1..=self.joints).map(|i| format!("q{i}")).collect();
         let vals: &[&str] = if self.kind == Method::ThreeD {
@@ -159,7 +161,11 @@ impl Dataset {
                     .iter()
                     .map(|v| v.to_string()),
             );
-            rec.extend(labels.iter().map(|(_, v)| v[i].clone()));
+            rec.extend(
+                labels
+                    .iter()
+                    .map(|(_, v)| text::spreadsheet_safe(&v[i]).into_owned()),
+            );
             let _ = w.write_record(&rec);
         }
         String::from_utf8(w.into_inner().unwrap_or_default()).unwrap_or_default()

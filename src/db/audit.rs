@@ -74,11 +74,7 @@ pub fn printable(s: &str, cap: usize) -> String {
     out
 }
 
-/// The characters that reorder text on screen (Unicode's bidi embeddings, overrides, isolates
-/// and marks): kept in a name, they make a file or an entry read other than it is.
-pub fn is_bidi_control(c: char) -> bool {
-    matches!(c, '\u{200e}' | '\u{200f}' | '\u{061c}' | '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
-}
+pub use crate::dataset::text::is_bidi_control;
 
 impl Entry {
     /// The entry as it is stored: every text field through [`printable`] with its cap.

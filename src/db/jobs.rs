@@ -152,11 +152,22 @@ pub enum Submitted {
     /// Its row id and public id.
     Queued(i64, String),
     QueueFull,
+    /// The submitter already has `per_user` jobs waiting.
+    UserQuotaFull,
     DatasetGone,
 }
 
-/// Queues a job if its datasets still exist and fewer than `max_queued` jobs wait.
-pub async fn insert(db: &Db, j: NewJob<'_>, max_queued: i64) -> sqlx::Result<Submitted> {
+/// How many jobs may wait: in all, and of one owner (jobs without an owner, made while
+/// accounts are off, count only towards the total).
+#[derive(Clone, Copy, Debug)]
+pub struct QueueQuota {
+    pub total: i64,
+    pub per_user: i64,
+}
+
+/// Queues a job if its datasets still exist, fewer than `quota.total` jobs wait, and fewer
+/// than `quota.per_user` of its owner's.
+pub async fn insert(db: &Db, j: NewJob<'_>, quota: QueueQuota) -> sqlx::Result<Submitted> {
     let uid = super::new_uid();
     let id: sqlx::Result<Option<i64>> = with_pool!(db, p => async {
         let mut tx = begin_checked_write(db.dialect(), p).await?;
@@ -168,6 +179,8 @@ pub async fn insert(db: &Db, j: NewJob<'_>, max_queued: i64) -> sqlx::Result<Sub
              WHERE ($1 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = $1))
                AND ($2 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = $2))
                AND (SELECT COUNT(*) FROM jobs WHERE status = 'queued') < $6
+               AND ($7 IS NULL OR (SELECT COUNT(*) FROM jobs
+                                   WHERE status = 'queued' AND lower(owner) = lower($7)) < $10)
              RETURNING id",
         )
         .bind(j.dataset_id)
@@ -175,10 +188,11 @@ pub async fn insert(db: &Db, j: NewJob<'_>, max_queued: i64) -> sqlx::Result<Sub
         .bind(j.request)
         .bind(j.robot)
         .bind(j.seed)
-        .bind(max_queued)
+        .bind(quota.total)
         .bind(j.owner)
         .bind(&uid)
         .bind(j.kind)
+        .bind(quota.per_user)
         .fetch_all(&mut *tx)
         .await
         .map(first)?;
@@ -189,14 +203,20 @@ pub async fn insert(db: &Db, j: NewJob<'_>, max_queued: i64) -> sqlx::Result<Sub
     if let Some(id) = wrote(id)? {
         return Ok(Submitted::Queued(id, uid));
     }
-    let full: bool = with_pool!(db, p => sqlx::query_scalar(
-        "SELECT (SELECT COUNT(*) FROM jobs WHERE status = 'queued') >= $1",
+    let (full, mine): (bool, bool) = with_pool!(db, p => sqlx::query_as(
+        "SELECT (SELECT COUNT(*) FROM jobs WHERE status = 'queued') >= $1,
+                ($3 IS NOT NULL AND (SELECT COUNT(*) FROM jobs
+                                     WHERE status = 'queued' AND lower(owner) = lower($3)) >= $2)",
     )
-    .bind(max_queued)
+    .bind(quota.total)
+    .bind(quota.per_user)
+    .bind(j.owner)
     .fetch_one(p)
     .await)?;
     Ok(if full {
         Submitted::QueueFull
+    } else if mine {
+        Submitted::UserQuotaFull
     } else {
         Submitted::DatasetGone
     })
@@ -578,6 +598,11 @@ mod tests {
         out
     }
 
+    const QUOTA: QueueQuota = QueueQuota {
+        total: 10,
+        per_user: 10,
+    };
+
     #[tokio::test]
     async fn every_job_write_moves_the_write_counter() {
         let dir = tempfile::tempdir().unwrap();
@@ -603,10 +628,10 @@ mod tests {
             seed,
             owner: None,
         };
-        let Submitted::Queued(a, _) = moves(insert(&pool, new(1), 10)).await else {
+        let Submitted::Queued(a, _) = moves(insert(&pool, new(1), QUOTA)).await else {
             panic!("not queued")
         };
-        let Submitted::Queued(b, _) = moves(insert(&pool, new(2), 10)).await else {
+        let Submitted::Queued(b, _) = moves(insert(&pool, new(2), QUOTA)).await else {
             panic!("not queued")
         };
         let lease = db::now_ms() + 60_000;

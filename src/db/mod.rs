@@ -459,7 +459,16 @@ mod tests {
             seed: 1,
             owner: None,
         };
-        let jobs::Submitted::Queued(id, _) = jobs::insert(&db, new, 10).await.unwrap() else {
+        let jobs::Submitted::Queued(id, _) = jobs::insert(
+            &db,
+            new,
+            jobs::QueueQuota {
+                total: 10,
+                per_user: 10,
+            },
+        )
+        .await
+        .unwrap() else {
             panic!("not queued");
         };
         assert_eq!(id, 4);

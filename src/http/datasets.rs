@@ -171,6 +171,7 @@ pub async fn create_dataset(
     headers: HeaderMap,
     req: Request,
 ) -> ApiResult<Response> {
+    super::refuse_declared_length(&headers, state.config.upload_limit, "(--upload-limit)")?;
     let Query(q) = q?;
     let opts = q.options()?;
     let ctype = headers
@@ -211,7 +212,7 @@ pub async fn create_dataset(
     let positions = source.positions.clone();
     let data = state
         .compute
-        .run("the CSV parser", move |_| source.parse(max_rows))
+        .run(&who, "the CSV parser", move |_| source.parse(max_rows))
         .await?
         .map_err(ApiError::Csv)?;
     let size = (up.data.len() + up.positions.iter().map(|p| p.len()).sum::<usize>()) as u64;
@@ -335,18 +336,10 @@ async fn read_multipart(
     })
 }
 
+/// The name stored: control and bidi characters removed; 422 for NUL or a name too long.
 fn clean_name(name: Option<String>) -> ApiResult<String> {
-    let name = name.as_deref().map(str::trim).unwrap_or("");
-    if name.chars().count() > 200 {
-        return Err(ApiError::unprocessable(
-            "a dataset name may have at most 200 characters",
-        ));
-    }
-    Ok(if name.is_empty() {
-        "dataset".into()
-    } else {
-        name.into()
-    })
+    crate::dataset::text::clean_name(name.as_deref().unwrap_or(""), "dataset")
+        .map_err(|e| ApiError::unprocessable(e.to_string()))
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
@@ -401,6 +394,7 @@ pub async fn get_dataset(
     responses((status = 200, content_type = "text/csv", body = String), (status = 404)))]
 pub async fn get_dataset_csv(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     Path(id): Path<String>,
 ) -> ApiResult<Response> {
     let (id, uid) = row_id(&state, &id).await?;
@@ -412,12 +406,17 @@ pub async fn get_dataset_csv(
     let source = db::datasets::source(&state.pool, id)
         .await?
         .ok_or_else(missing)?;
-    let csv = if source.positions.is_empty() && source.options.is_default() {
+    // The bytes as sent, unless a cell would run in a spreadsheet: then the converted rows,
+    // whose labels are quoted (uploads keep what was sent; downloads neutralise).
+    let as_sent = source.positions.is_empty()
+        && source.options.is_default()
+        && !crate::dataset::text::has_formula_cell(&String::from_utf8_lossy(&source.data));
+    let csv = if as_sent {
         source.data
     } else {
         state
             .compute
-            .run("the CSV conversion", move |_| {
+            .run(&who, "the CSV conversion", move |_| {
                 source.parse(usize::MAX).map(|d| d.to_csv())
             })
             .await?

@@ -165,8 +165,9 @@ const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
     request_body = crate::job::request::JobRequestSchema,
     responses((status = 202, description = "queued", body = Submitted,
             headers(("location" = String, description = "/api/jobs/{id}"))),
+        (status = 403, description = "an operator names another owner's dataset"),
         (status = 422, description = "a field is wrong, the dataset or robot is unknown, or the job is above --max-job-cost"),
-        (status = 429, description = "the queue is full (--max-queued)"),
+        (status = 429, description = "the queue is full (--max-queued), or the caller's share of it (--max-queued-per-user)"),
         (status = 507)))]
 pub async fn create_job(
     State(state): State<AppState>,
@@ -181,9 +182,9 @@ pub async fn create_job(
             s
         }
     };
-    let dataset_id = dataset_row(&state, "dataset_id", req.dataset_id).await?;
+    let dataset_id = dataset_row(&state, &who, "dataset_id", req.dataset_id).await?;
     let validation_dataset_id = match req.validation_dataset_id {
-        Some(v) => Some(dataset_row(&state, "validation_dataset_id", v).await?),
+        Some(v) => Some(dataset_row(&state, &who, "validation_dataset_id", v).await?),
         None => None,
     };
     let gone = |uid| ApiError::unprocessable(format!("no dataset with id {uid}"));
@@ -204,7 +205,7 @@ pub async fn create_job(
     let max_cost = state.config.max_job_cost;
     state
         .compute
-        .run("validating the job", move |_| -> Result<(), String> {
+        .run(&who, "validating the job", move |_| -> Result<(), String> {
             crate::job::prepare::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
                 .and_then(|job| job.check_cost(max_cost))
                 .map(|_| ())
@@ -236,12 +237,20 @@ pub(super) async fn enqueue(state: &AppState, new: db::jobs::NewJob<'_>) -> ApiR
     {
         return Err(ApiError::InsufficientStorage(msg));
     }
-    let uid = match db::jobs::insert(&state.pool, new, state.config.max_queued).await? {
+    let quota = state.config.queue_quota();
+    let uid = match db::jobs::insert(&state.pool, new, quota).await? {
         db::jobs::Submitted::Queued(_, uid) => uid,
         db::jobs::Submitted::QueueFull => {
             return Err(ApiError::TooManyRequests(format!(
                 "the queue is full ({} jobs waiting); retry later",
-                state.config.max_queued
+                quota.total
+            )));
+        }
+        db::jobs::Submitted::UserQuotaFull => {
+            return Err(ApiError::TooManyRequests(format!(
+                "you already have {} jobs waiting, your share of the queue \
+                 (--max-queued-per-user); retry once some have started",
+                quota.per_user
             )));
         }
         db::jobs::Submitted::DatasetGone => {
@@ -298,10 +307,30 @@ pub(super) async fn row_id(state: &AppState, raw: &str) -> ApiResult<(i64, Strin
 }
 
 /// The row id of a dataset a job request names (422 when none has that id).
-async fn dataset_row(state: &AppState, field: &str, uid: uuid::Uuid) -> ApiResult<i64> {
-    db::datasets::id_of(&state.pool, &uid.to_string())
+/// The row id of the dataset a job names in `field`; an operator may queue jobs only on its
+/// own datasets (a queued job keeps its dataset from being deleted), admins on any.
+async fn dataset_row(
+    state: &AppState,
+    who: &Identity,
+    field: &str,
+    uid: uuid::Uuid,
+) -> ApiResult<i64> {
+    let missing = || ApiError::unprocessable(format!("{field}: no dataset with id {uid}"));
+    let id = db::datasets::id_of(&state.pool, &uid.to_string())
         .await?
-        .ok_or_else(|| ApiError::unprocessable(format!("{field}: no dataset with id {uid}")))
+        .ok_or_else(missing)?;
+    if !who.may_change(None) {
+        let row = db::datasets::get(&state.pool, id)
+            .await?
+            .ok_or_else(missing)?;
+        super::middleware::access::check_owner_to(
+            who,
+            &format!("{field} {uid}"),
+            row.owner.as_deref(),
+            "queue jobs only on its own datasets",
+        )?;
+    }
+    Ok(id)
 }
 
 #[utoipa::path(get, path = "/api/jobs/{id}", tag = "jobs",

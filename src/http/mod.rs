@@ -116,17 +116,30 @@ async fn json_limit(
     req: Request,
     next: Next,
 ) -> Result<Response, ApiError> {
-    let len = req
-        .headers()
+    refuse_declared_length(
+        req.headers(),
+        state.config.json_limit,
+        "for JSON bodies (--json-limit)",
+    )?;
+    Ok(next.run(req).await)
+}
+
+/// 413 at once for a request whose `Content-Length` is above `limit`, before a byte of its
+/// body is read (`which` names the limit in the message).
+pub fn refuse_declared_length(
+    headers: &axum::http::HeaderMap,
+    limit: usize,
+    which: &str,
+) -> Result<(), ApiError> {
+    let len = headers
         .get(header::CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.parse::<u64>().ok());
-    let limit = state.config.json_limit;
+        .and_then(|v| v.trim().parse::<u64>().ok());
     match len {
         Some(n) if n > limit as u64 => Err(ApiError::PayloadTooLarge(format!(
-            "the request body has {n} bytes, more than this server's limit of {limit} bytes for JSON bodies (--json-limit)"
+            "the request body has {n} bytes, more than this server's limit of {limit} bytes {which}"
         ))),
-        _ => Ok(next.run(req).await),
+        _ => Ok(()),
     }
 }
 

@@ -49,7 +49,7 @@ pub async fn create_plan(
     }
     let doc = state
         .compute
-        .run("plan", move |cancel| {
+        .run(&who, "plan", move |cancel| {
             let stop = || cancel.load(Ordering::Relaxed);
             let watch = Watch {
                 stop: &stop,

@@ -3,15 +3,16 @@
 
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult};
+use crate::accounts::Identity;
 use crate::calib::robots::{Robot, RobotSpec};
 use crate::db;
 use crate::docs::{CorrectionDoc, ResultDoc, Stage2Doc, ValidationDoc};
 use crate::job::post::{self, ExportFormat, PostError, TargetSpec};
-use axum::Router;
 use axum::extract::{Path, Query, State};
 use axum::http::header;
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
+use axum::{Extension, Router};
 use serde::Deserialize;
 
 pub fn router() -> Router<AppState> {
@@ -86,6 +87,7 @@ pub struct ExportQuery {
         (status = 404), (status = 409, description = "the job has not succeeded (or is a Stage 1 job)"), (status = 422)))]
 pub async fn export_job(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     Path(id): Path<String>,
     q: Result<Query<ExportQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Response> {
@@ -107,7 +109,9 @@ pub async fn export_job(
     let (result, robot) = finished(&state, &id).await?;
     let (mime, body) = state
         .compute
-        .run("the export", move |_| post::export(&result, &robot, format))
+        .run(&who, "the export", move |_| {
+            post::export(&result, &robot, format)
+        })
         .await?
         .map_err(run_err)?;
     let ext = match format {
@@ -139,6 +143,7 @@ pub struct CorrectRequest {
     responses((status = 200, description = "joint values to command"), (status = 404), (status = 409), (status = 413), (status = 422), (status = 503)))]
 pub async fn correct_targets(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     Path(id): Path<String>,
     ApiJson(body): ApiJson<CorrectRequest>,
 ) -> ApiResult<ApiJson<CorrectionDoc>> {
@@ -152,7 +157,7 @@ pub async fn correct_targets(
     }
     let out = state
         .compute
-        .run("target correction", move |cancel| {
+        .run(&who, "target correction", move |cancel| {
             post::correct_with(&result, &robot, &body.targets, max, cancel)
         })
         .await?
@@ -171,6 +176,7 @@ pub struct ValidateRequest {
     responses((status = 200, description = "nominal and calibrated models on the dataset"), (status = 404), (status = 409), (status = 422)))]
 pub async fn validate_job(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     Path(id): Path<String>,
     ApiJson(body): ApiJson<ValidateRequest>,
 ) -> ApiResult<ApiJson<ValidationDoc>> {
@@ -184,10 +190,14 @@ pub async fn validate_job(
         .ok_or_else(gone)?;
     let out = state
         .compute
-        .run("validation", move |_| -> Result<ValidationDoc, ApiError> {
-            let data = csv.parse(usize::MAX).map_err(ApiError::Csv)?;
-            post::validate(&result, &robot, &data).map_err(run_err)
-        })
+        .run(
+            &who,
+            "validation",
+            move |_| -> Result<ValidationDoc, ApiError> {
+                let data = csv.parse(usize::MAX).map_err(ApiError::Csv)?;
+                post::validate(&result, &robot, &data).map_err(run_err)
+            },
+        )
         .await??;
     Ok(ApiJson(out))
 }
@@ -210,6 +220,7 @@ pub async fn report_css() -> Response {
     responses((status = 200, description = "a printable HTML report", content_type = "text/html", body = String), (status = 404)))]
 pub async fn job_report(
     State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
     Path(id): Path<String>,
 ) -> ApiResult<Html<String>> {
     let (row_id, id) = super::jobs::row_id(&state, &id).await?;
@@ -223,7 +234,7 @@ pub async fn job_report(
     }
     let html = state
         .compute
-        .run("the report", move |_| {
+        .run(&who, "the report", move |_| {
             let request =
                 serde_json::from_str::<crate::job::request::JobRequest>(&row.request).ok();
             let spec = request.as_ref().map(|r| &r.spec);

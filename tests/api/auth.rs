@@ -643,7 +643,8 @@ async fn lists_show_and_filter_the_owner() {
         1,
         "owner filters ignore case"
     );
-    let ds = olga[0]["id"].as_str().unwrap().to_owned();
+    let otto = page(app, &acc.viewer, "/api/datasets?owner=otto").await.0;
+    let ds = otto[0]["id"].as_str().unwrap().to_owned();
     let r = call(
         app,
         Some(&acc.op2),
@@ -833,4 +834,91 @@ async fn the_audit_log_records_allowed_and_refused_writes_and_cannot_be_changed(
             "{sql}"
         );
     }
+}
+
+/// `token`'s upload of a small 3D dataset: its id.
+async fn upload_as(app: &TestApp, token: &str) -> String {
+    let r = call(
+        app,
+        Some(token),
+        Method::POST,
+        "/api/datasets",
+        &Body::Csv(csv_3d(30)),
+    )
+    .await;
+    assert_eq!(r.status(), 201);
+    r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_owned()
+}
+
+#[tokio::test]
+async fn an_operator_queues_jobs_only_on_its_own_datasets_and_only_its_share_of_the_queue() {
+    // No workers: every accepted job stays queued.
+    let acc = accounts_with(|a| {
+        a.workers = Some(0);
+        a.max_queued = 10;
+        a.max_queued_per_user = Some(2);
+    })
+    .await;
+    let app = &acc.app;
+    let olgas = upload_as(app, &acc.op).await;
+    let ottos = upload_as(app, &acc.op2).await;
+    // Another operator's dataset, as the job's data or its validation data: 403, nothing queued.
+    let r = submit(app, &acc.op2, job(&olgas, json!({}))).await;
+    assert_eq!(r.status(), 403);
+    let e = error_of(r).await;
+    assert!(
+        e.contains("belongs to 'olga'") && e.contains("own datasets"),
+        "{e}"
+    );
+    let r = submit(
+        app,
+        &acc.op2,
+        job(&ottos, json!({ "validation_dataset_id": olgas })),
+    )
+    .await;
+    assert_eq!(r.status(), 403);
+    assert!(error_of(r).await.contains("validation_dataset_id"));
+    assert_eq!(app.job_count().await, 0);
+    // The owner and an admin may.
+    assert_eq!(
+        submit(app, &acc.op, job(&olgas, json!({}))).await.status(),
+        202
+    );
+    assert_eq!(
+        submit(app, &acc.admin, job(&olgas, json!({})))
+            .await
+            .status(),
+        202
+    );
+    // olga's share is two waiting jobs; otto's share is his own.
+    assert_eq!(
+        submit(app, &acc.op, job(&olgas, json!({}))).await.status(),
+        202
+    );
+    let r = submit(app, &acc.op, job(&olgas, json!({}))).await;
+    assert_eq!(r.status(), 429);
+    let e = error_of(r).await;
+    assert!(
+        e.contains("2 jobs waiting") && e.contains("--max-queued-per-user"),
+        "{e}"
+    );
+    assert_eq!(
+        submit(app, &acc.op2, job(&ottos, json!({}))).await.status(),
+        202
+    );
+    assert_eq!(app.job_count().await, 4);
+}
+
+async fn submit(app: &TestApp, token: &str, body: Value) -> reqwest::Response {
+    call(
+        app,
+        Some(token),
+        Method::POST,
+        "/api/jobs",
+        &Body::Json(body),
+    )
+    .await
 }

@@ -32,8 +32,16 @@ async fn pool_with_jobs(n: usize) -> (tempfile::TempDir, Db, Vec<i64>) {
             seed: seed as i64,
             owner: None,
         };
-        let db::jobs::Submitted::Queued(id, _) = db::jobs::insert(&pool, new, 10).await.unwrap()
-        else {
+        let db::jobs::Submitted::Queued(id, _) = db::jobs::insert(
+            &pool,
+            new,
+            db::jobs::QueueQuota {
+                total: 10,
+                per_user: 10,
+            },
+        )
+        .await
+        .unwrap() else {
             panic!("not queued");
         };
         ids.push(id);

@@ -205,6 +205,16 @@ fn authorize(who: &Identity, need: Need, method: &Method, path: &str) -> Result<
 
 /// Refuses an operator who cancels or deletes what someone else made (`what`: "job 12").
 pub fn check_owner(who: &Identity, what: &str, owner: Option<&str>) -> Result<(), ApiError> {
+    check_owner_to(who, what, owner, "cancel or delete only its own work")
+}
+
+/// Like [`check_owner`], for `may`, what an operator may do only to its own things.
+pub fn check_owner_to(
+    who: &Identity,
+    what: &str,
+    owner: Option<&str>,
+    may: &str,
+) -> Result<(), ApiError> {
     if who.may_change(owner) {
         return Ok(());
     }
@@ -213,7 +223,7 @@ pub fn check_owner(who: &Identity, what: &str, owner: Option<&str>) -> Result<()
         |o| format!("'{o}'"),
     );
     Err(ApiError::Forbidden(format!(
-        "{what} belongs to {whose}; an {} may cancel or delete only its own work (ask an admin)",
+        "{what} belongs to {whose}; an {} may {may} (ask its owner or an admin)",
         who.role()
     )))
 }

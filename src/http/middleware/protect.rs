@@ -111,7 +111,7 @@ pub(crate) fn percent_decode(s: &str) -> Vec<u8> {
 pub fn attachment(name: &str, fallback: &str, ext: &str) -> HeaderValue {
     let clean: String = name
         .chars()
-        .filter(|c| !c.is_control())
+        .filter(|&c| !crate::dataset::text::is_hidden(c))
         .map(|c| if matches!(c, '/' | '\\') { '_' } else { c })
         .collect();
     let clean = clean.trim().trim_start_matches('.');
