@@ -1,5 +1,9 @@
 //! The `kincal` binary as scripts call it: exact spellings, JSON shapes, refusals on stderr.
 
+#[macro_use]
+#[path = "support/shared_data.rs"]
+mod shared_data;
+
 use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Output};

@@ -1,6 +1,10 @@
 //! `kincal calibrate --drop-outliers` as a script calls it: the Meca500 set with three readings
 //! of distinct poses moved by 2 mm; the text output names their lines, `--json` drops them.
 
+#[macro_use]
+#[path = "support/shared_data.rs"]
+mod shared_data;
+
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -39,6 +43,7 @@ fn corrupted(dir: &Path, rows: &[usize]) -> String {
 
 #[test]
 fn calibrate_prints_the_outliers_and_drop_outliers_refits_without_them() {
+    need_shared_data!();
     let dir = tempfile::tempdir().unwrap();
     // Rows 10, 200, 400: one reading each of three different poses (three readings a pose).
     let data = corrupted(dir.path(), &[10, 200, 400]);
@@ -111,6 +116,7 @@ fn calibrate_prints_the_outliers_and_drop_outliers_refits_without_them() {
 
 #[test]
 fn drop_outliers_is_refused_for_stage_1() {
+    need_shared_data!();
     let out = kincal(&[
         "calibrate",
         "--robot-file",

@@ -4,6 +4,10 @@
 //! come back to within their standard errors of the fit of the clean file. The clean files of
 //! both sets must flag nothing.
 
+#[macro_use]
+#[path = "support/shared_data.rs"]
+mod shared_data;
+
 use kincal::calib::robots::{Robot, RobotSpec};
 use kincal::dataset::{Dataset, parse_csv};
 use kincal::job::execute::{Progress, execute};
@@ -110,6 +114,7 @@ fn corrupt(text: &str, rows: &[usize], mm: &[f64], rng: &mut StdRng) -> String {
 
 #[test]
 fn five_corrupted_meca500_readings_are_found_dropped_and_the_refit_returns_to_the_clean_fit() {
+    need_shared_data!();
     let dir = "meca500-faro-2023-06";
     let robot = robot(&format!("{dir}/robot.json"));
     let text = std::fs::read_to_string(real(&format!("{dir}/data.csv"))).unwrap();
@@ -299,6 +304,7 @@ fn worst_clean_sigmas(doc: &Value) -> f64 {
 
 #[test]
 fn clean_meca500_flags_no_row_and_the_irb120_flags_only_poses_every_reflector_misses() {
+    need_shared_data!();
     let mut irb: Vec<Vec<u64>> = Vec::new();
     let mut irb_worst: Vec<u64> = Vec::new();
     for (dir, robot_file, cal, request) in [

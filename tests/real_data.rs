@@ -3,6 +3,10 @@
 //! 1DCAL on a virtual encoder must never validate worse than the nominal robot; the positions
 //! objective must calibrate as well as distances; Stage 1 runs on the positions objective.
 
+#[macro_use]
+#[path = "support/shared_data.rs"]
+mod shared_data;
+
 use kincal::calib::kinematics::ParamKind;
 use kincal::calib::objective::{Objective, Problem};
 use kincal::calib::params::{ModelKind, build_model, invisible_reason};
@@ -106,6 +110,7 @@ fn auto_against_reference(dir: &str, robot_file: &str, cal: &str, val: &str) -> 
 
 #[test]
 fn auto_on_the_meca500_comes_within_10_percent_of_the_identifiable_set() {
+    need_shared_data!();
     auto_against_reference(
         "meca500-faro-2023-06",
         "robot.json",
@@ -116,6 +121,7 @@ fn auto_on_the_meca500_comes_within_10_percent_of_the_identifiable_set() {
 
 #[test]
 fn auto_on_each_irb120_reflector_comes_within_10_percent_of_the_identifiable_set() {
+    need_shared_data!();
     for k in 1..=3 {
         auto_against_reference(
             "abb-irb120-faro",
@@ -128,6 +134,7 @@ fn auto_on_each_irb120_reflector_comes_within_10_percent_of_the_identifiable_set
 
 #[test]
 fn auto_on_few_real_poses_may_go_below_the_points_rule_and_says_so() {
+    need_shared_data!();
     // 24 poses of the IRB120: the explicit full model is refused by the twice-the-unknowns
     // rule; auto fits what cross-validation supports and still beats nominal on 782 poses.
     let dir = "abb-irb120-faro";
@@ -202,6 +209,7 @@ fn virtual_1d(cal: &Dataset) -> Dataset {
 
 #[test]
 fn auto_1dcal_on_a_virtual_encoder_never_validates_worse_than_nominal() {
+    need_shared_data!();
     for (dir, robot_file, cal, val) in [
         (
             "abb-irb120-faro",
@@ -236,6 +244,7 @@ fn auto_1dcal_on_a_virtual_encoder_never_validates_worse_than_nominal() {
 
 #[test]
 fn positions_and_distances_calibrate_real_data_alike() {
+    need_shared_data!();
     let dir = "abb-irb120-faro";
     let robot = robot(&format!("{dir}/robot_smr1.json"));
     let cal = data(&format!("{dir}/smr1_data.csv"));
@@ -267,6 +276,7 @@ fn positions_and_distances_calibrate_real_data_alike() {
 
 #[test]
 fn stage1_on_the_meca500_uses_positions_and_flags_what_distances_cannot_see() {
+    need_shared_data!();
     let dir = "meca500-faro-2023-06";
     let robot = robot(&format!("{dir}/robot.json"));
     let cal = data(&format!("{dir}/data.csv"));

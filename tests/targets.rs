@@ -5,6 +5,10 @@
 //! Real (ABB IRB120, three reflectors on the tool): the three together are judged against each
 //! single reflector on the same 782 held-out poses of the whole tool.
 
+#[macro_use]
+#[path = "support/shared_data.rs"]
+mod shared_data;
+
 use kincal::calib::kinematics::{Frames, frames_into_target};
 use kincal::calib::robots::{Robot, RobotSpec, find_preset};
 use kincal::dataset::{Dataset, ParseOptions, parse_csv, parse_paired_targets};
@@ -105,6 +109,7 @@ fn with_test_column(d: &Dataset) -> Dataset {
 
 #[test]
 fn three_reflectors_together_calibrate_the_tool_at_least_as_well_as_the_best_single_one() {
+    need_shared_data!();
     let base = robot_file("robot_smr1.json");
     // All three together, model auto: one DH geometry, three offsets, one tracker frame.
     let all = run(
@@ -179,6 +184,7 @@ fn three_reflectors_together_calibrate_the_tool_at_least_as_well_as_the_best_sin
 
 #[test]
 fn the_raw_tracker_files_read_as_one_joints_file_and_three_positions_files() {
+    need_shared_data!();
     let names = [
         "4-DataProcess__Input__measured_SMR_1.txt",
         "4-DataProcess__Input__measured_SMR_2.txt",

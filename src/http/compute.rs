@@ -136,6 +136,35 @@ impl Compute {
         self.capacity - self.slots.available_permits()
     }
 
+    /// Like [`Compute::run`], but waits up to `patience` for a slot instead of answering 503
+    /// at once: for work that is part of accepting a request (a job submission's checks), not
+    /// a computation the caller asked for.
+    pub async fn run_waiting<T, F>(
+        &self,
+        who: &Identity,
+        what: &str,
+        patience: std::time::Duration,
+        work: F,
+    ) -> ApiResult<T>
+    where
+        T: Send + 'static,
+        F: FnOnce(&AtomicBool) -> T + Send + 'static,
+    {
+        let deadline = tokio::time::Instant::now() + patience;
+        let mut pause = std::time::Duration::from_millis(1);
+        let slot = loop {
+            match self.acquire(who) {
+                Ok(slot) => break slot,
+                Err(e) if tokio::time::Instant::now() + pause > deadline => return Err(e),
+                Err(_) => {
+                    tokio::time::sleep(pause).await;
+                    pause = (pause * 2).min(std::time::Duration::from_millis(20));
+                }
+            }
+        };
+        self.spawn(slot, what, work).await
+    }
+
     /// Runs `work` for `who` with a cancel flag that is set once this future is dropped (the
     /// request ended); the slot is held until `work` returns, so a stopped computation frees
     /// it only when it has really stopped.
@@ -144,13 +173,22 @@ impl Compute {
         T: Send + 'static,
         F: FnOnce(&AtomicBool) -> T + Send + 'static,
     {
-        let permit = self.acquire(who)?;
+        let slot = self.acquire(who)?;
+        self.spawn(slot, what, work).await
+    }
+
+    /// Runs `work` on the pool while `slot` is held.
+    async fn spawn<T, F>(&self, slot: Slot, what: &str, work: F) -> ApiResult<T>
+    where
+        T: Send + 'static,
+        F: FnOnce(&AtomicBool) -> T + Send + 'static,
+    {
         let cancel = Arc::new(AtomicBool::new(false));
         let _guard = CancelOnDrop(cancel.clone());
         let (tx, rx) = oneshot::channel();
         let job = move || {
             let out = std::panic::catch_unwind(AssertUnwindSafe(|| work(&cancel)));
-            drop(permit);
+            drop(slot);
             let _ = tx.send(out);
         };
         match &self.pool {

@@ -158,6 +158,10 @@ fn json_response(body: Bytes) -> Response {
     ([(header::CONTENT_TYPE, "application/json")], body).into_response()
 }
 
+/// How long a submission's checks wait for a compute slot: a submission is not a computation
+/// the caller asked for, and the queue exists to absorb bursts, so it is not refused at once.
+const SUBMIT_PATIENCE: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// Largest seed chosen by the server: exact in JSON's doubles.
 const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
 
@@ -205,12 +209,17 @@ pub async fn create_job(
     let max_cost = state.config.max_job_cost;
     state
         .compute
-        .run(&who, "validating the job", move |_| -> Result<(), String> {
-            crate::job::prepare::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
-                .and_then(|job| job.check_cost(max_cost))
-                .map(|_| ())
-                .map_err(|e| e.to_string())
-        })
+        .run_waiting(
+            &who,
+            "validating the job",
+            SUBMIT_PATIENCE,
+            move |_| -> Result<(), String> {
+                crate::job::prepare::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
+                    .and_then(|job| job.check_cost(max_cost))
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+            },
+        )
         .await?
         .map_err(ApiError::Unprocessable)?;
 

@@ -922,3 +922,59 @@ async fn submit(app: &TestApp, token: &str, body: Value) -> reqwest::Response {
     )
     .await
 }
+
+#[tokio::test]
+async fn viewers_busy_with_corrections_leave_a_compute_slot_for_an_operators_uploads() {
+    let acc = accounts_with(|a| a.max_sync_compute = Some(2)).await;
+    let app = &acc.app;
+    let ds = upload_as(app, &acc.op).await;
+    let jid = finished_job(app, &ds, &acc.op).await;
+    let viewers = [
+        acc.viewer.clone(),
+        add_user(app, BOOT, "vicky", "viewer").await,
+        add_user(app, BOOT, "viktor", "viewer").await,
+    ];
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let busy = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut load = Vec::new();
+    for token in viewers {
+        let (app_url, client) = (
+            app.url(&format!("/api/jobs/{jid}/correct")),
+            app.client.clone(),
+        );
+        let (stop, busy) = (stop.clone(), busy.clone());
+        load.push(tokio::spawn(async move {
+            let body = crate::limits::unreachable_targets(1000);
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let r = client
+                    .post(&app_url)
+                    .bearer_auth(&token)
+                    .json(&body)
+                    .send()
+                    .await;
+                if r.is_ok_and(|r| r.status() == 503) {
+                    busy.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                }
+            }
+        }));
+    }
+    // While three viewers keep the pool busy, every upload of an operator finds its slot.
+    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+    for _ in 0..10 {
+        let r = call(
+            app,
+            Some(&acc.op),
+            Method::POST,
+            "/api/datasets",
+            &Body::Csv(csv_3d(30)),
+        )
+        .await;
+        assert_eq!(r.status(), 201, "{}", r.text().await.unwrap());
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    for l in load {
+        l.await.unwrap();
+    }
+    // The viewers were really contending: beyond their share, they were told to retry.
+    assert!(busy.load(std::sync::atomic::Ordering::Relaxed) > 0);
+}

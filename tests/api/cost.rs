@@ -96,6 +96,7 @@ async fn a_job_above_the_cost_limit_is_refused_with_the_cheaper_ways_and_each_of
 
 #[tokio::test]
 async fn the_real_data_sets_pass_the_default_cost_limit_with_default_jobs() {
+    need_shared_data!();
     let dir = std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/real"));
     let sets = [
         (

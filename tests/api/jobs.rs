@@ -365,3 +365,19 @@ async fn a_validation_dataset_is_checked_at_submission_and_reported_in_the_resul
     assert_eq!(done["validation_dataset_id"], val);
     assert!(done["result"]["validation"].is_object());
 }
+
+#[tokio::test]
+async fn sixteen_clients_submitting_at_once_are_all_queued_while_the_queue_has_room() {
+    // One compute slot: the submissions' checks take turns for it instead of getting 503.
+    let app = spawn_app_with(|a| a.max_sync_compute = Some(1)).await;
+    let ds = app.dataset(&csv_3d(87)).await;
+    let body = job(&ds, json!({}));
+    let sends = (0..16).map(|_| app.client.post(app.url("/api/jobs")).json(&body).send());
+    let answers = futures::future::join_all(sends).await;
+    let statuses: Vec<u16> = answers
+        .iter()
+        .map(|r| r.as_ref().unwrap().status().as_u16())
+        .collect();
+    assert!(statuses.iter().all(|&s| s == 202), "{statuses:?}");
+    assert_eq!(app.job_count().await, 16);
+}

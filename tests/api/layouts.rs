@@ -41,6 +41,7 @@ async fn robot_job(app: &TestApp, dataset: &str) -> Value {
 
 #[tokio::test]
 async fn a_raw_file_in_metres_without_a_header_is_stored_with_what_it_was_converted_from() {
+    need_shared_data!();
     let app = spawn_app().await;
     let q = format!("name=raw&length_unit=m&columns={MECA_COLUMNS}");
     let resp = upload(&app, &q, &meca_large()).await;
@@ -85,6 +86,7 @@ async fn a_raw_file_in_metres_without_a_header_is_stored_with_what_it_was_conver
 
 #[tokio::test]
 async fn a_joints_file_and_a_positions_file_upload_as_one_dataset() {
+    need_shared_data!();
     let app = spawn_app().await;
     let form = reqwest::multipart::Form::new()
         .part(
@@ -143,6 +145,7 @@ fn pair(joints: &str, positions: &str) -> reqwest::multipart::Form {
 
 #[tokio::test]
 async fn inconsistent_layouts_return_422_naming_file_line_and_column_and_store_nothing() {
+    need_shared_data!();
     let app = spawn_app().await;
     let joints: String = (0..20)
         .map(|i| format!("{} 20 -30 {i} 40 5\n", i * 7))
@@ -250,6 +253,7 @@ async fn a_job_validated_on_a_file_with_a_test_column_reports_each_test() {
 
 #[tokio::test]
 async fn a_joints_file_with_one_positions_file_per_reflector_calibrates_every_target() {
+    need_shared_data!();
     let app = spawn_app().await;
     let raw = |f: &str| {
         real(&format!(

@@ -279,7 +279,7 @@ async fn finished_stage2(app: &TestApp) -> String {
 }
 
 /// `n` targets the robot cannot reach, each costing the solver its whole iteration budget.
-fn unreachable_targets(n: usize) -> Value {
+pub(crate) fn unreachable_targets(n: usize) -> Value {
     let t: Vec<Value> = (0..n)
         .map(|i| json!({ "x": 5000.0 + i as f64, "y": 0.0, "z": 700.0, "rx": 10, "ry": 20, "rz": 30 }))
         .collect();

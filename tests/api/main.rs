@@ -1,3 +1,7 @@
+#[macro_use]
+#[path = "../support/shared_data.rs"]
+mod shared_data;
+
 mod audit_bounds;
 mod auth;
 mod auto;

@@ -56,6 +56,7 @@ fn assert_same_row(a: &Dataset, i: usize, b: &Dataset, j: usize, tol_mm: f64, to
 
 #[test]
 fn meca500_raw_files_in_metres_without_a_header_give_the_points_of_the_converted_csvs() {
+    need_shared_data!();
     for (files, csv) in [
         (
             ["CAL00004_Right_Large160", "CAL00005_Left_Large160"],
@@ -126,6 +127,7 @@ fn assert_same_calibration(a: &Value, b: &Value, tol: f64) {
 
 #[test]
 fn meca500_calibration_on_the_raw_files_equals_the_one_on_the_converted_csvs() {
+    need_shared_data!();
     let dir = tempfile::tempdir().unwrap();
     let data = concat(
         dir.path(),
@@ -230,6 +232,7 @@ fn matching_rows(raw: &Dataset, conv: &Dataset) -> Vec<usize> {
 
 #[test]
 fn irb120_raw_joints_and_reflector_files_paired_give_the_points_of_the_converted_csvs() {
+    need_shared_data!();
     let joints = read(IRB_JOINTS);
     for k in 1..=3 {
         let smr = irb_smr(k);
@@ -273,6 +276,7 @@ fn lines_of(rel: &str, rows: &[usize]) -> String {
 
 #[test]
 fn irb120_calibration_on_the_paired_raw_files_equals_the_one_on_the_converted_csvs() {
+    need_shared_data!();
     let dir = tempfile::tempdir().unwrap();
     let joints = read(IRB_JOINTS);
     let raw = parse_paired(
@@ -386,6 +390,7 @@ fn simulated_files_in_metres_and_radians_calibrate_as_the_ones_in_mm_and_degrees
 
 #[test]
 fn a_validation_file_in_other_units_than_the_data_has_its_own_flags() {
+    need_shared_data!();
     let data = real(&meca_raw("CAL00004_Right_Large160"));
     let val = real("meca500-faro-2023-06/validate_pose.csv");
     let robot = real("meca500-faro-2023-06/robot.json");
