@@ -168,7 +168,9 @@ function download(name, type, content) {
 
 function showJob(job) {
   state.shownJob = job.id;
-  if (location.hash !== `#job=${job.id}`) history.replaceState(null, '', `#job=${job.id}`);
+  // The address names the shown job, so a reload or a copied link opens it again.
+  const link = `?job=${encodeURIComponent(job.id)}`;
+  if (location.search !== link || location.hash) history.replaceState(null, '', link);
   const req = job.request || {};
   $('result-title').textContent = `job ${job.id} · ${jobRobot(req)} · ${job.status}${job.finished_at ? ` · ${when(job.finished_at)}` : ''}`;
   const root = $('results');
@@ -293,8 +295,11 @@ async function main() {
     refreshJobs();
     applyRole();
   });
+  // A link opens a job: /?job=ID (to share) or /#job=ID (what the page itself writes).
+  const linked = new URLSearchParams(location.search).get('job');
   const m = /^#job=(.+)$/.exec(location.hash);
-  if (m) openJob(decodeURIComponent(m[1]));
+  if (linked) openJob(linked);
+  else if (m) openJob(decodeURIComponent(m[1]));
   else if (jobs[0] && !TERMINAL.has(jobs[0].status)) openJob(jobs[0].id);
   window.addEventListener('hashchange', () => {
     const h = /^#job=(.+)$/.exec(location.hash);

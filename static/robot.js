@@ -69,7 +69,8 @@ export async function setupRobot({ state, $, applyModel, renderGrid }) {
       renderDh();
       renderGrid();
       markEdited();
-      await applyModel('dh-');
+      // A new calibration starts on Auto (the recipe for real data); a model the user chose stays.
+      await applyModel(state.modelKind || 'auto');
       $('robot-card').dataset.loaded = robot.name;
     } catch (e) {
       say(`Cannot load robot ${name}: ${e.message}`, true);

@@ -105,11 +105,14 @@ fn the_table_summary_and_report_render_as_before_from_a_stored_result() {
             params: None,
             result: Some(doc),
         };
-        assert_eq!(
-            job_report(&job),
-            golden(&format!("{name}.report.html")),
-            "{name}: report ({robot_name})"
-        );
+        let report = job_report(&job);
+        let file = format!("{name}.report.html");
+        // The report is the one rendering that changes on purpose (a better layout): with
+        // KINCAL_BLESS_REPORTS=1 the goldens are rewritten, to be reviewed in the diff.
+        if std::env::var_os("KINCAL_BLESS_REPORTS").is_some() {
+            std::fs::write(dir().join("golden").join(&file), &report).unwrap();
+        }
+        assert_eq!(report, golden(&file), "{name}: report ({robot_name})");
     }
 }
 

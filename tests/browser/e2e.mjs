@@ -249,6 +249,9 @@ async function main() {
     await page.waitForSelector('#robot-card[data-loaded="HP20D"]');
     const n = await page.$$eval('#param-grid input[data-param]', (xs) => xs.length);
     assert(n === 30, `grid has ${n} checkboxes, expected 30`);
+    // A new calibration starts on Auto, the recipe for real data.
+    await page.waitForSelector('#model-auto[aria-pressed="true"]');
+    assert(!(await page.$eval('#auto-note', (e) => e.hidden)), 'the Auto note is hidden on a new calibration');
   });
 
   await test('a malformed CSV dropped on the page is refused with its line number shown', async () => {
@@ -451,8 +454,10 @@ async function main() {
     assert(ids.includes(String(stage1Id)) && ids.includes(String(stage2Id)), `jobs list: ${ids}`);
     const phone = await context.newPage();
     await phone.setViewportSize({ width: 390, height: 844 });
-    await phone.goto(`${base}/#job=${stage1Id}`, { waitUntil: 'load' });
+    // A shared link: /?job=ID opens that job.
+    await phone.goto(`${base}/?job=${stage1Id}`, { waitUntil: 'load' });
     await phone.waitForSelector('body[data-ready="true"]');
+    await phone.waitForFunction((id) => document.getElementById('results').dataset.jobId === id, String(stage1Id), { timeout: 15_000 });
     await phone.click(`#jobs tbody tr[data-job-id="${stage1Id}"]`);
     await phone.waitForSelector('#assess-table');
     const overflow = await phone.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
@@ -466,6 +471,8 @@ async function main() {
   });
 
   await test('a long Stage 1 shows progress and can be cancelled', async () => {
+    // The reload left the page on Auto, which Stage 1 does not take: it assesses a chosen set.
+    await pickModel(page, '#model-dh-');
     await page.fill('#starts', process.env.KINCAL_E2E_LONG_STARTS || '1000');
     await page.click('#run-stage1');
     await page.waitForFunction(() => /running/.test(document.getElementById('job-status').textContent) || !document.getElementById('run-error').hidden, null, { timeout: JOB_TIMEOUT });

@@ -32,6 +32,26 @@ fn list<T: serde::Serialize>(v: &T) -> String {
     esc(&serde_json::to_string(v).unwrap_or_default())
 }
 
+/// The header's parameters: the request's list, else those the result estimated (named as
+/// chosen by model auto when it chose them), else a dash.
+fn parameter_names(asked: Option<&Vec<String>>, s2: Option<&Stage2Doc>) -> String {
+    if let Some(p) = asked {
+        return list(p);
+    }
+    match s2 {
+        Some(d) if !d.parameters.is_empty() => {
+            let names: Vec<&str> = d.parameters.iter().map(|e| e.name.as_str()).collect();
+            let how = if d.auto.is_some() {
+                "chosen by auto"
+            } else {
+                "of the model"
+            };
+            format!("{} ({}, {how})", esc(&names.join(", ")), names.len())
+        }
+        _ => "—".into(),
+    }
+}
+
 /// The report's stylesheet (served at `/api/report.css`).
 pub const REPORT_CSS: &str = "body{font:14px/1.45 system-ui,sans-serif;max-width:900px;margin:2em auto;padding:0 1em;color:#222}\
 table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}\
@@ -377,7 +397,7 @@ pub fn job_report(job: &ReportJob) -> String {
         text(method),
         text(points.as_deref()),
         text(job.model.as_deref()),
-        job.params.as_ref().map_or_else(|| "—".into(), list),
+        parameter_names(job.params.as_ref(), s2),
         text(s2.map(|d| d.solver.as_str())),
         text(s2.map(|d| d.bounds.as_str()))
     );

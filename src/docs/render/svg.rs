@@ -33,7 +33,7 @@ fn axes(lo: f64, hi: f64, log: bool, out: &mut String) {
     );
     let label = |v: f64| {
         if log {
-            format!("1e{v:.0}")
+            tick(10f64.powf(v))
         } else {
             format!("{v:.3}")
         }
@@ -51,6 +51,25 @@ fn axes(lo: f64, hi: f64, log: bool, out: &mut String) {
         label(lo)
     );
 }
+
+/// A log axis' tick: the value itself with two significant digits (`0.12`, `3.4`, `250`),
+/// in exponent form outside 0.001..10 000 (`4.2e-5`), so two ticks never read alike.
+fn tick(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let exp = v.abs().log10().floor();
+    if (-3.0..4.0).contains(&exp) {
+        let decimals = (1.0 - exp).max(0.0) as usize;
+        format!("{v:.decimals$}")
+    } else {
+        format!("{v:.1e}")
+    }
+}
+
+/// Decades a log plot shows below its largest value: an exact zero (a residual of 1e-300)
+/// would otherwise squash every other value against the top.
+const LOG_DECADES: f64 = 6.0;
 
 /// A polyline plot of one or two series; `log` plots log10 of positive values.
 pub fn svg_lines(title: &str, series: &[(&str, &str, Vec<f64>)], log: bool) -> String {
@@ -71,9 +90,10 @@ pub fn svg_lines(title: &str, series: &[(&str, &str, Vec<f64>)], log: bool) -> S
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
             (a.min(*v), b.max(*v))
         });
+    let lo = if log { lo.max(hi - LOG_DECADES) } else { lo };
     let span = if hi > lo { hi - lo } else { 1.0 };
     let x = |i: usize| PAD + (W - 2.0 * PAD) * i as f64 / (n.max(2) - 1) as f64;
-    let y = |v: f64| H - PAD + -(H - 2.0 * PAD) * (tr(v) - lo) / span;
+    let y = |v: f64| H - PAD + -(H - 2.0 * PAD) * (tr(v).max(lo) - lo) / span;
     axes(lo, hi, log, &mut out);
     for (name, colour, vals) in series {
         let pts: Vec<String> = vals
@@ -145,4 +165,23 @@ pub fn svg_bars(title: &str, bars: &[(String, f64, bool)]) -> String {
         esc(title)
     );
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_ticks_within_one_decade_read_apart() {
+        assert_eq!(tick(0.1234), "0.12");
+        assert_eq!(tick(0.25), "0.25");
+        assert_eq!(tick(3.456), "3.5");
+        assert_eq!(tick(250.0), "250");
+        assert_eq!(tick(4.2e-5), "4.2e-5");
+        let svg = svg_lines("c", &[("cost", "#000", vec![0.25, 0.13, 0.12])], true);
+        assert!(svg.contains(">0.25<") && svg.contains(">0.12<"), "{svg}");
+        // An exact zero does not stretch the axis to 1e-300.
+        let svg = svg_lines("r", &[("r", "#000", vec![1.0, 0.0, 0.5])], true);
+        assert!(svg.contains(">1.0e-6<") && !svg.contains("e-300"), "{svg}");
+    }
 }
