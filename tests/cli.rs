@@ -460,3 +460,29 @@ fn serve_refuses_a_network_address_without_a_token() {
         );
     }
 }
+
+#[test]
+fn calibrate_takes_5000_points_with_distances() {
+    // 12.5 million pair distances a pass: once refused as a pass too long to stop, now a
+    // stop (Ctrl-C, --max-job-secs) is seen inside a pass and the CLI does the work.
+    let dir = tempfile::tempdir().unwrap();
+    let data = simulate(dir.path(), "HP20D", "3d", "5000");
+    let v = ok_json(&[
+        "calibrate",
+        "--robot",
+        "HP20D",
+        "--data",
+        &data,
+        "--model",
+        "dh-",
+        "--objective",
+        "distances",
+        "--json",
+    ]);
+    assert_eq!(v["objective"], "distances");
+    assert_eq!(v["points"], 5000);
+    assert!(
+        v["rms_after_mm"].as_f64().unwrap() < 0.2 * v["rms_before_mm"].as_f64().unwrap(),
+        "{v}"
+    );
+}

@@ -208,3 +208,46 @@ fn a_cancelled_auto_job_stops_as_cancelled_and_reports_progress_on_the_way() {
     .unwrap();
     assert_eq!(*last.lock().unwrap(), 1.0);
 }
+
+#[test]
+fn a_cancel_during_one_long_pass_is_seen_within_200_ms() {
+    use kincal::calib::objective::Problem;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::time::{Duration, Instant};
+    // 5,000 points: 12.5 million pair distances, a pass of about a second or more here.
+    let r = robot("HP20D");
+    let s = sim(&r, Method::ThreeD, 5000, 0.0, 21);
+    let m = measurements(&r, &s, Method::ThreeD);
+    let sel = dh_minus(&r);
+    let problem = Problem::new(r.geometry(), sel.indices.clone(), m);
+    let dim = problem.dim();
+    let x = vec![0.0; dim];
+    let cancel = AtomicBool::new(false);
+    let (mut jtj, mut jtr) = (vec![0.0; dim * dim], vec![0.0; dim]);
+    let (cost, seen_after) = std::thread::scope(|sc| {
+        let cancelled_at = sc.spawn(|| {
+            std::thread::sleep(Duration::from_millis(150));
+            cancel.store(true, Ordering::Relaxed);
+            Instant::now()
+        });
+        let (cost, returned) = Control::new(Some(&cancel), None).watch(|c| {
+            let mut p = problem.clone().with_interrupt(c.interrupt());
+            let cost = p.normal(&x, &mut jtj, &mut jtr);
+            (cost, Instant::now())
+        });
+        (
+            cost,
+            returned.saturating_duration_since(cancelled_at.join().unwrap()),
+        )
+    });
+    // The pass was cut (its result is not finite), not finished, and soon after the cancel.
+    assert!(cost.is_nan(), "the pass ran to its end: cost {cost}");
+    println!(
+        "cancel seen {:.1} ms after it was set, inside a 12.5 M-pair pass",
+        seen_after.as_secs_f64() * 1e3
+    );
+    assert!(
+        seen_after < Duration::from_millis(200),
+        "seen after {seen_after:?}"
+    );
+}

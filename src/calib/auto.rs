@@ -264,7 +264,8 @@ fn candidates(
         Method::OneD => Objective::Distances,
     };
     let mut problem = Problem::new(robot.geometry(), full.indices.clone(), meas.clone())
-        .with_objective(objective);
+        .with_objective(objective)
+        .with_interrupt(control.interrupt());
     let mut x0 = vec![0.0; problem.dim()];
     if meas.method() == Method::OneD {
         let (c, _) = stage2::locate_encoder(robot, meas)?;

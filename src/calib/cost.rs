@@ -7,9 +7,9 @@
 //! well before its iteration limit): the estimate ranks jobs and refuses the absurd; the time
 //! limit (`--max-job-secs`) is what bounds the rest.
 //!
-//! Two limits: the whole job (`limit`, the service's `--max-job-cost`), and one pass over the
-//! data (`MAX_PASS_GOP`), since a stop (cancel, time limit) is seen between passes: a pass must
-//! stay well under a second for a cancel to be seen within one.
+//! One limit: the whole job (`limit`, `--max-job-cost`). A single pass over the data has none:
+//! a stop (cancel, time limit) is seen inside a pass, every block of rows (`solve::Control::
+//! watch`), so a pass of any size stops within a block. `pass_gop` is still estimated and shown.
 
 use super::objective::Objective;
 use super::params::Method;
@@ -33,8 +33,6 @@ const AUTO_WIDEN_SCORES: f64 = super::auto::WIDEN_STEPS as f64;
 /// Operations this machine class does per second on one core in these passes (measured with
 /// `examples/peak_mem.rs --rate`, see the README); only used to show seconds next to Gop.
 pub const OPS_PER_CORE_SECOND: f64 = 1.5e9;
-/// Largest single pass, Gop (about 0.4 s on one core): a stop is seen between passes.
-pub const MAX_PASS_GOP: f64 = 0.6;
 /// Default `--max-job-cost`, Gop: about an hour of one core. The largest real data sets in
 /// `shared/data/real` with any default job (Stage 2, Stage 1 with 50 starts, model auto) cost
 /// at most a tenth of it.
@@ -238,26 +236,15 @@ fn most_rows(s: &CostSpec, fits: impl Fn(&CostSpec) -> bool) -> Option<usize> {
 /// numbers: the positions objective (3D distances), fewer starts (Stage 1), fewer points.
 pub fn check(s: &CostSpec, limit: f64) -> Result<JobCost, String> {
     let c = estimate(s);
-    let ok = |s: &CostSpec| {
-        let c = estimate(s);
-        c.total_gop <= limit && c.pass_gop <= MAX_PASS_GOP
-    };
+    let ok = |s: &CostSpec| estimate(s).total_gop <= limit;
     if ok(s) {
         return Ok(c);
     }
-    let mut why = if c.pass_gop > MAX_PASS_GOP {
-        format!(
-            "one pass over this data costs {} Gop, more than the {} Gop that keeps a job stoppable within a second",
-            fmt_gop(c.pass_gop),
-            fmt_gop(MAX_PASS_GOP)
-        )
-    } else {
-        format!(
-            "the job's estimated cost is {}, above the limit of {} Gop (--max-job-cost)",
-            c.describe(),
-            fmt_gop(limit)
-        )
-    };
+    let mut why = format!(
+        "the job's estimated cost is {}, above the limit of {} Gop (--max-job-cost)",
+        c.describe(),
+        fmt_gop(limit)
+    );
     let mut ways: Vec<String> = Vec::new();
     let distances = |o: Objective| s.method == Method::ThreeD && o == Objective::Distances;
     let uses_distances = match s.stage {

@@ -25,6 +25,7 @@ use super::kinematics::{
 };
 use super::metrics::align::fit_rigid;
 use super::params::Method;
+use super::solve::Interrupt;
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -293,6 +294,9 @@ pub struct Problem {
     /// Positions objective: `cost` uses the best rigid frame for the errors given, whatever
     /// the frame variables say (for global searches over the errors alone).
     profile_frame: bool,
+    /// A stop seen inside a pass (see `solve::Control::watch`): `sum` reads it every batch of
+    /// tasks, `jt_b` and `jtb_gram` every point, and return a non-finite result when set.
+    interrupt: Interrupt,
 }
 
 /// A memoised `normal` result: point, cost, `J^T J`, `J^T r`.
@@ -406,7 +410,15 @@ impl Problem {
             objective: Objective::Distances,
             frame: None,
             profile_frame: false,
+            interrupt: Interrupt::default(),
         }
+    }
+
+    /// Passes over the data stop midway once `interrupt` is set (their result is then not
+    /// finite, and the caller's `Control` reports why).
+    pub fn with_interrupt(mut self, interrupt: Interrupt) -> Self {
+        self.interrupt = interrupt;
+        self
     }
 
     /// Switches a 3D problem to the positions objective, its frame referenced by a rigid fit of
@@ -625,7 +637,9 @@ impl Problem {
             }
         }
         jtr.copy_from_slice(&acc.jtr);
-        self.last_normal = Some((x.to_vec(), cost, jtj.to_vec(), jtr.to_vec()));
+        if cost.is_finite() {
+            self.last_normal = Some((x.to_vec(), cost, jtj.to_vec(), jtr.to_vec()));
+        }
         cost
     }
 
@@ -783,6 +797,9 @@ impl Problem {
         let mut cost = 0.0;
         let mut acc = acc;
         for batch in tasks.chunks(TASK_BATCH) {
+            if self.interrupt.is_set() {
+                return f64::NAN;
+            }
             let parts: Vec<Partial> = if self.parallel && batch.len() > 1 {
                 batch.par_iter().map(run).collect()
             } else {
@@ -960,12 +977,15 @@ impl Problem {
         let pose = &self.point;
         let n = self.meas.points();
         let m = self.selection.len();
-        let (pts, jac) = (&self.pts, &self.jac);
+        let (pts, jac, stop) = (&self.pts, &self.jac, &self.interrupt);
         let run = |&(lo, hi): &(usize, usize)| {
             let mut out = vec![0.0; m * 3 * n];
             let mut g = vec![0.0; m];
             let mut acc = vec![0.0; 3 * m];
             for i in lo..hi {
+                if stop.is_set() {
+                    break;
+                }
                 let ji = &jac[i * 3 * m..(i + 1) * 3 * m];
                 acc.iter_mut().for_each(|v| *v = 0.0);
                 for j in i + 1..n {
@@ -1004,6 +1024,9 @@ impl Problem {
         } else {
             chunks.iter().map(run).collect()
         };
+        if self.interrupt.is_set() {
+            return None;
+        }
         // Parts hold per-point blocks (point, parameter, axis); return parameter rows.
         let mut total = vec![0.0; m * 3 * n];
         for p in parts {
@@ -1034,12 +1057,15 @@ impl Problem {
         let pose = &self.point;
         let n = self.meas.points();
         let m = self.selection.len();
-        let (pts, jac) = (&self.pts, &self.jac);
+        let (pts, jac, stop) = (&self.pts, &self.jac, &self.interrupt);
         let run = |&(lo, hi): &(usize, usize)| {
             let mut c = vec![0.0; m * m];
             let mut g = vec![0.0; m];
             let mut b = vec![0.0; 3 * m];
             for i in lo..hi {
+                if stop.is_set() {
+                    break;
+                }
                 let ji = &jac[i * 3 * m..(i + 1) * 3 * m];
                 b.iter_mut().for_each(|v| *v = 0.0);
                 for j in 0..n {
@@ -1079,6 +1105,9 @@ impl Problem {
         } else {
             chunks.iter().map(run).collect()
         };
+        if self.interrupt.is_set() {
+            return None;
+        }
         let mut total = vec![0.0; m * m];
         for p in parts {
             total.iter_mut().zip(p).for_each(|(t, v)| *t += v);
@@ -1109,6 +1138,42 @@ pub fn encoder(x: &[f64], m: usize) -> Vector3<f64> {
 mod tests {
     use super::*;
     use crate::calib::robots::find_preset;
+    use crate::calib::solve::Control;
+
+    #[test]
+    fn an_interrupted_pass_returns_no_finite_result_and_is_not_remembered() {
+        let x = vec![0.0; sample(Method::ThreeD).dim()];
+        let (mut jtj, mut jtr) = (vec![0.0; x.len() * x.len()], vec![0.0; x.len()]);
+        // A deadline already past: the interrupt is set before the first block of rows.
+        let past = Control::new(None, Some(std::time::Instant::now()));
+        past.watch(|c| {
+            let mut p = sample(Method::ThreeD).with_interrupt(c.interrupt());
+            assert!(p.cost(&x).is_nan());
+            assert!(p.normal(&x, &mut jtj, &mut jtr).is_nan());
+            assert!(p.last_normal.is_none(), "an interrupted pass was cached");
+            assert!(p.jtb_gram(&x).is_none() && p.jt_b(&x).is_none());
+        });
+        // Outside a watch, or with a stop not yet due, the same passes are whole.
+        let later = Control::new(
+            None,
+            Some(std::time::Instant::now() + std::time::Duration::from_secs(3600)),
+        );
+        later.watch(|c| {
+            let mut p = sample(Method::ThreeD).with_interrupt(c.interrupt());
+            assert!(p.normal(&x, &mut jtj, &mut jtr).is_finite());
+            assert!(p.jtb_gram(&x).is_some());
+        });
+        let flag = std::sync::atomic::AtomicBool::new(true);
+        Control::new(Some(&flag), None).watch(|c| {
+            let mut p = sample(Method::ThreeD).with_interrupt(c.interrupt());
+            // The watcher sees the cancel flag within its period.
+            let t = std::time::Instant::now();
+            while p.cost(&x).is_finite() {
+                assert!(t.elapsed().as_secs() < 10, "the cancel was never seen");
+                std::thread::yield_now();
+            }
+        });
+    }
 
     fn sample(method: Method) -> Problem {
         let robot = find_preset("HP20D").unwrap();

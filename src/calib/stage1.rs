@@ -177,8 +177,21 @@ pub fn assess_until(
     control: AssessControl<'_>,
     deadline: Option<Instant>,
 ) -> Result<AssessResult, CalibError> {
+    Control::new(control.cancel, deadline)
+        .watch(|ctl| assess_watched(robot, meas, selection, bounds, spec, control, ctl))
+}
+
+/// `assess_until` under a watch: `ctl` carries the interrupt every start's problem reads.
+fn assess_watched(
+    robot: &Robot,
+    meas: &Measurements,
+    selection: &Selection,
+    bounds: &BoundSettings,
+    spec: &AssessSpec,
+    control: AssessControl<'_>,
+    ctl: Control<'_>,
+) -> Result<AssessResult, CalibError> {
     let start = Instant::now();
-    let ctl = Control::new(control.cancel, deadline);
     check(robot, meas, selection, spec)?;
     let method = meas.method();
     let m = selection.len();
@@ -191,7 +204,8 @@ pub fn assess_until(
     };
     let base = Problem::new(robot.geometry(), selection.indices.clone(), meas.clone())
         .single_threaded()
-        .with_objective(spec.objective);
+        .with_objective(spec.objective)
+        .with_interrupt(ctl.interrupt());
     let vb = stage2::problem_bounds(&base, selection, bounds, encoder);
     let positions = base.objective() == Objective::Positions;
     // The annealing searches the errors only; the frame follows by a rigid fit.

@@ -303,7 +303,8 @@ pub fn fit(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Fitted, Cali
         sel.indices.clone(),
         input.meas.clone(),
     )
-    .with_objective(input.objective);
+    .with_objective(input.objective)
+    .with_interrupt(control.interrupt());
     let bounds = problem_bounds(&problem, sel, input.bounds, encoder0);
     let mut x0 = vec![0.0; problem.dim()];
     if let Some((c, _)) = encoder0 {

@@ -94,8 +94,23 @@ fn execute_until(
     progress: Progress<'_>,
     deadline: Option<Instant>,
 ) -> Result<ResultDoc, RunError> {
+    // Under a watch, every pass over the data sees a cancel or the deadline within a block of
+    // rows; whatever a stopped pass made fail is reported as the stop.
+    Control::new(progress.cancel, deadline).watch(|control| {
+        execute_watched(job, progress, deadline, control).or_else(|e| {
+            checkpoint(control)?;
+            Err(e)
+        })
+    })
+}
+
+fn execute_watched(
+    job: &Prepared,
+    progress: Progress<'_>,
+    deadline: Option<Instant>,
+    control: Control<'_>,
+) -> Result<ResultDoc, RunError> {
     let meas = job.dataset.measurements();
-    let control = Control::new(progress.cancel, deadline);
     let out = match job.stage {
         Stage::Identify => {
             let choice: Option<AutoChoice> = if job.auto {

@@ -258,3 +258,23 @@ fn cancel_is_seen_promptly_in_every_phase_of_a_stage_2_job() {
         "only {cut} of 7 runs were cut (whole run {whole:?})"
     );
 }
+
+#[tokio::test]
+async fn a_5000_point_distances_job_is_queued_and_its_time_limit_stops_it_inside_a_pass() {
+    // 12.5 million pairs: a pass over them once was refused as too long to stop; now a stop is
+    // seen inside a pass, so the job is taken and the time limit ends it wherever it is.
+    let app = spawn_app_with(|a| {
+        a.workers = Some(1);
+        a.max_job_secs = 0.2;
+    })
+    .await;
+    let ds = app.dataset(&csv_3d(5000)).await;
+    let id = app
+        .submit(job(&ds, json!({ "objective": "distances" })))
+        .await;
+    let done = app.wait_finished(&id).await;
+    assert_eq!(done["status"], "failed", "{done}");
+    let err = done["error"].as_str().unwrap();
+    assert!(err.starts_with("time limit"), "{err}");
+    assert!(done["result"].is_null());
+}

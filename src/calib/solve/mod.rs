@@ -16,8 +16,9 @@ mod state;
 mod step;
 pub mod tr;
 
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 pub(crate) use state::Linearised;
 
@@ -208,13 +209,40 @@ impl Bounds {
 
 /// Cooperative cancellation and the job's time limit, checked once per iteration of every
 /// solver and between the passes over the data that follow a solve (rank check, summaries,
-/// covariance, validation), so a stop is seen within about one pass.
+/// covariance, validation), and, under [`Control::watch`], inside each pass too: the objective
+/// reads its [`Interrupt`] every block of rows, so a stop is seen within a block (tens of
+/// milliseconds) however large the data.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct Control<'a> {
     pub cancel: Option<&'a AtomicBool>,
     /// Past this instant the work stops as if cancelled, and reports `Stop::TimeLimit`.
     pub deadline: Option<Instant>,
+    /// Set while a [`Control::watch`] runs: what the passes over the data read.
+    pub interrupt: Option<&'a Interrupt>,
 }
+
+/// A stop as a pass over the data sees it: the deadline, and a flag that a watcher sets once
+/// the caller's cancel flag is (the cancel flag is borrowed by the caller; the flag is shared
+/// with the objective, which outlives no borrow). Cloned into every `Problem` of the work.
+#[derive(Debug, Default, Clone)]
+pub struct Interrupt {
+    flag: Option<Arc<AtomicBool>>,
+    deadline: Option<Instant>,
+}
+
+impl Interrupt {
+    /// Whether the pass must stop: it then returns at once with a non-finite result, and the
+    /// caller's next check of its `Control` reports the stop.
+    pub fn is_set(&self) -> bool {
+        self.flag
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::Relaxed))
+            || self.deadline.is_some_and(|d| Instant::now() >= d)
+    }
+}
+
+/// How often a watcher looks at the caller's cancel flag.
+const WATCH_PERIOD: Duration = Duration::from_millis(5);
 
 /// Why work was stopped from outside.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -225,7 +253,60 @@ pub enum Stop {
 
 impl<'a> Control<'a> {
     pub fn new(cancel: Option<&'a AtomicBool>, deadline: Option<Instant>) -> Self {
-        Control { cancel, deadline }
+        Control {
+            cancel,
+            deadline,
+            interrupt: None,
+        }
+    }
+
+    /// The interrupt the passes over the data read (one that never fires outside a watch).
+    pub fn interrupt(&self) -> Interrupt {
+        self.interrupt.cloned().unwrap_or_default()
+    }
+
+    /// Runs `work` with this control and an [`Interrupt`] that fires once it says stop: the
+    /// deadline directly, a cancel by a scoped watcher thread that polls the flag every
+    /// `WATCH_PERIOD` (only when there is a cancel flag, and ended with `work`). Inside a watch
+    /// already, `work` runs with this control as it is.
+    pub fn watch<R>(self, work: impl FnOnce(Control<'_>) -> R) -> R {
+        if self.interrupt.is_some() {
+            return work(self);
+        }
+        let Some(cancel) = self.cancel else {
+            let interrupt = Interrupt {
+                flag: None,
+                deadline: self.deadline,
+            };
+            return work(Control {
+                interrupt: Some(&interrupt),
+                ..self
+            });
+        };
+        let flag = Arc::new(AtomicBool::new(false));
+        let interrupt = Interrupt {
+            flag: Some(flag.clone()),
+            deadline: self.deadline,
+        };
+        let done = AtomicBool::new(false);
+        std::thread::scope(|s| {
+            let watcher = s.spawn(|| {
+                while !done.load(Ordering::Relaxed) {
+                    if cancel.load(Ordering::Relaxed) {
+                        flag.store(true, Ordering::Relaxed);
+                        return;
+                    }
+                    std::thread::park_timeout(WATCH_PERIOD);
+                }
+            });
+            let out = work(Control {
+                interrupt: Some(&interrupt),
+                ..self
+            });
+            done.store(true, Ordering::Relaxed);
+            watcher.thread().unpark();
+            out
+        })
     }
 
     /// Whether the work must stop (cancelled, or past the deadline).
