@@ -67,6 +67,16 @@ pub struct ServeArgs {
     /// sweep. Off by default (kept forever).
     #[arg(long, env = "KINCAL_KEEP_DAYS")]
     pub keep_days: Option<f64>,
+    /// Days the audit log keeps an entry. At start and then every hour, the entries from
+    /// before midnight (UTC) N days ago are moved to `kincal-audit-before-DATE.jsonl` in
+    /// --audit-archive-dir and removed from the log, as `kincal audit archive` does. Off by
+    /// default (the log is kept whole).
+    #[arg(long, env = "KINCAL_AUDIT_KEEP_DAYS", value_parser = clap::value_parser!(u32).range(1..))]
+    pub audit_keep_days: Option<u32>,
+    /// Where --audit-keep-days writes its archives: by default the SQLite file's directory;
+    /// with PostgreSQL it must be given.
+    #[arg(long, env = "KINCAL_AUDIT_ARCHIVE_DIR")]
+    pub audit_archive_dir: Option<PathBuf>,
     /// Origin allowed by CORS (none by default).
     #[arg(long, env = "KINCAL_CORS_ORIGIN")]
     pub cors_origin: Option<String>,
@@ -155,6 +165,26 @@ impl ServeArgs {
             .map(|d| Duration::from_secs_f64((d * 86_400.0).min(1e12)))
     }
 
+    /// `--audit-keep-days` and where its archives go (made if missing); `None` when it is off.
+    pub fn audit_retention(&self) -> Result<Option<AuditRetention>, ConfigError> {
+        let Some(keep_days) = self.audit_keep_days else {
+            return Ok(None);
+        };
+        let dir = match (&self.audit_archive_dir, &self.db) {
+            (Some(dir), _) => dir.clone(),
+            (None, crate::db::Location::File(path)) => path
+                .parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .map_or_else(|| PathBuf::from("."), PathBuf::from),
+            (None, crate::db::Location::Postgres(_)) => return Err(ConfigError::ArchiveDir),
+        };
+        std::fs::create_dir_all(&dir).map_err(|source| ConfigError::Unwritable {
+            dir: dir.clone(),
+            source,
+        })?;
+        Ok(Some(AuditRetention { keep_days, dir }))
+    }
+
     /// The time limit of one job (`--max-job-secs`; 0 or less means none).
     pub fn job_time_limit(&self) -> Option<Duration> {
         (self.max_job_secs > 0.0 && self.max_job_secs.is_finite())
@@ -184,6 +214,27 @@ impl ServeArgs {
     pub fn lease(&self) -> Duration {
         Duration::from_secs_f64(self.lease_secs.clamp(0.2, 86_400.0))
     }
+}
+
+/// `--audit-keep-days` with the directory its archives go to.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AuditRetention {
+    pub keep_days: u32,
+    pub dir: PathBuf,
+}
+
+/// Settings that cannot be served.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error(
+        "--audit-keep-days with a PostgreSQL database needs --audit-archive-dir (where the archives go)"
+    )]
+    ArchiveDir,
+    #[error("--audit-archive-dir {}: {source}", dir.display())]
+    Unwritable {
+        dir: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// Flags of `kincal worker`: a process with no HTTP that claims and runs the jobs of a database

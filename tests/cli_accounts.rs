@@ -218,3 +218,78 @@ fn audit_prints_control_characters_of_old_entries_escaped() {
         "{table}"
     );
 }
+
+#[test]
+fn audit_archive_moves_the_entries_before_a_date_to_a_new_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("k.db");
+    ok(&db, &["users", "add", "ada", "--role", "admin"]);
+    tokio::runtime::Runtime::new().unwrap().block_on(async {
+        let pool = kincal::db::connect(&kincal::db::Location::File(db.clone()))
+            .await
+            .unwrap();
+        for day in 1..=3 {
+            let entry = kincal::db::audit::Entry {
+                actor: Some("olga".into()),
+                action: "job.create".into(),
+                method: "POST".into(),
+                path: "/api/jobs".into(),
+                status: 202,
+                outcome: "ok".into(),
+                ..Default::default()
+            };
+            let at = format!("2019-03-0{day}T10:00:00.000Z");
+            kincal::db::testing::append_at(&pool, &entry, &at)
+                .await
+                .unwrap();
+        }
+        pool.close().await;
+    });
+    let file = dir.path().join("2019.jsonl");
+    let to = file.to_str().unwrap();
+    let out = ok(
+        &db,
+        &["audit", "archive", "--before", "2020-01-01", "--to", to],
+    );
+    assert!(
+        out.contains("archived 3 entries before 2020-01-01"),
+        "{out}"
+    );
+    let archived: Vec<Value> = std::fs::read_to_string(&file)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(archived.len(), 3);
+    assert!(archived.iter().all(|e| e["actor"] == "olga"));
+    let log: Vec<Value> = ok(&db, &["audit", "--json"])
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let actions: Vec<&str> = log.iter().map(|e| e["action"].as_str().unwrap()).collect();
+    assert_eq!(actions, ["audit.archive", "user.create"], "newest first");
+    assert!(log[0]["actor"].as_str().unwrap().starts_with("cli:"));
+    assert!(log[0]["detail"].as_str().unwrap().contains("2019.jsonl"));
+    // Never over a file, never the future.
+    let again = kincal(
+        &db,
+        &["audit", "archive", "--before", "2021-01-01", "--to", to],
+    );
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("exists"));
+    let future = dir.path().join("future.jsonl");
+    let later = kincal(
+        &db,
+        &[
+            "audit",
+            "archive",
+            "--before",
+            "2999-01-01",
+            "--to",
+            future.to_str().unwrap(),
+        ],
+    );
+    assert!(!later.status.success());
+    assert!(String::from_utf8_lossy(&later.stderr).contains("later than now"));
+    assert!(!future.exists());
+}

@@ -6,7 +6,10 @@ use anyhow::Result;
 use clap::Args;
 
 #[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct AuditArgs {
+    #[command(subcommand)]
+    pub command: Option<super::audit_archive::AuditCmd>,
     /// Only this actor's entries.
     #[arg(long)]
     pub actor: Option<String>,
@@ -33,6 +36,9 @@ pub struct AuditArgs {
 }
 
 pub fn audit_cmd(a: &AuditArgs) -> Result<()> {
+    if let Some(cmd) = &a.command {
+        return super::audit_archive::run(cmd);
+    }
     runtime()?.block_on(async {
         let filter = db::audit::Filter {
             actor: a.actor.clone(),

@@ -1,6 +1,7 @@
 //! The `kincal` command line: one file per command; `run` dispatches.
 
 mod audit;
+mod audit_archive;
 mod calibrate;
 mod correct;
 mod db;
@@ -74,9 +75,10 @@ pub enum Command {
     /// Manage the accounts of a server's database (the server need not run).
     #[command(subcommand)]
     Users(UsersCmd),
-    /// Show the audit log of a server's database, newest first.
+    /// Show the audit log of a server's database, newest first; `kincal audit archive` moves
+    /// old entries to a file.
     Audit(AuditArgs),
-    /// Move a service's data: `kincal db copy --from kincal.db --to postgres://...`.
+    /// A service's data: `kincal db copy` to PostgreSQL, `kincal db backup`, `kincal db restore`.
     #[command(subcommand)]
     Db(DbCmd),
 }

@@ -40,7 +40,7 @@ pub enum UsersCmd {
 }
 
 /// The actor a command on the server's machine is recorded as.
-fn cli_actor() -> String {
+pub(super) fn cli_actor() -> String {
     let user = std::env::var("USER")
         .or_else(|_| std::env::var("LOGNAME"))
         .unwrap_or_else(|_| "unknown".into());

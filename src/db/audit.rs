@@ -1,5 +1,5 @@
-//! The audit log: one row per write, allowed or refused. Append-only (triggers refuse UPDATE
-//! and DELETE; see migration 0005).
+//! The audit log: one row per write, allowed or refused. Append-only: triggers refuse UPDATE,
+//! and DELETE but for the archive's (migrations 0005 and 0007, `db::archive`).
 
 use super::{Db, with_pool};
 
@@ -109,27 +109,34 @@ pub async fn append(db: &Db, e: &Entry) -> sqlx::Result<()> {
     insert(db, &e.bounded()).await
 }
 
+/// The INSERT of one entry (`id` and `at` set by the database), to execute on a pool or in a
+/// transaction (the archive appends its own record in its transaction).
+macro_rules! insert_entry {
+    ($e:expr) => {{
+        let e: &$crate::db::audit::Entry = $e;
+        sqlx::query(
+            "INSERT INTO audit (actor, role, action, method, path, resource, status, outcome,
+                 remote, forwarded, detail)
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)",
+        )
+        .bind(&e.actor)
+        .bind(&e.role)
+        .bind(&e.action)
+        .bind(&e.method)
+        .bind(&e.path)
+        .bind(&e.resource)
+        .bind(e.status)
+        .bind(&e.outcome)
+        .bind(&e.remote)
+        .bind(&e.forwarded)
+        .bind(&e.detail)
+    }};
+}
+pub(crate) use insert_entry;
+
 /// Stores an entry as it is.
 pub(super) async fn insert(db: &Db, e: &Entry) -> sqlx::Result<()> {
-    with_pool!(db, p => sqlx::query(
-        "INSERT INTO audit (actor, role, action, method, path, resource, status, outcome, remote,
-             forwarded, detail)
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)",
-    )
-    .bind(&e.actor)
-    .bind(&e.role)
-    .bind(&e.action)
-    .bind(&e.method)
-    .bind(&e.path)
-    .bind(&e.resource)
-    .bind(e.status)
-    .bind(&e.outcome)
-    .bind(&e.remote)
-    .bind(&e.forwarded)
-    .bind(&e.detail)
-    .execute(p)
-    .await
-    .map(|_| ()))
+    with_pool!(db, p => insert_entry!(e).execute(p).await.map(|_| ()))
 }
 
 /// The outcome words, for filters.

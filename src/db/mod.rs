@@ -6,6 +6,7 @@
 //! Where they differ, [`dialect`] holds the two spellings. The schemas are `migrations/sqlite`
 //! and `migrations/postgres`; see the latter's header for the mapping.
 
+pub mod archive;
 pub mod audit;
 pub mod copy;
 pub mod datasets;

@@ -1,6 +1,6 @@
-//! What the tests do to a database and no product code may: store an entry unescaped, read
-//! every token hash, rewrite a job's past, try to change the append-only audit log, provoke
-//! the storage faults, make a PostgreSQL database. Public, and hidden from the docs, only
+//! What the tests do to a database and no product code may: store an entry unescaped or
+//! backdated, read every token hash, rewrite a job's past, try to change the append-only audit
+//! log, provoke the storage faults, make a PostgreSQL database. Public, and hidden from the docs, only
 //! because the integration tests are crates of their own; nothing in `src/` calls it.
 
 use super::audit::{self, Entry};
@@ -126,4 +126,30 @@ pub async fn create_postgres_database(server: &str) -> sqlx::Result<String> {
         .await;
     admin.close().await;
     made.map(|_| format!("{server}/{name}"))
+}
+
+/// Stores an audit entry written at `at` (stored text, e.g. `2000-01-01T00:00:00.000Z`), as if
+/// it were that old: entries cannot be backdated once stored.
+pub async fn append_at(db: &Db, e: &Entry, at: &str) -> sqlx::Result<()> {
+    with_pool!(db, p => sqlx::query(
+        "INSERT INTO audit (at, actor, action, method, path, status, outcome)
+         VALUES ($1, $2, $3, $4, $5, $6, $7)",
+    )
+    .bind(at)
+    .bind(&e.actor)
+    .bind(&e.action)
+    .bind(&e.method)
+    .bind(&e.path)
+    .bind(e.status)
+    .bind(&e.outcome)
+    .execute(p)
+    .await
+    .map(|_| ()))
+}
+
+/// Rows in the archive's guard (migration 0007): none outside an archive's transaction.
+pub async fn archive_guard_rows(db: &Db) -> sqlx::Result<i64> {
+    with_pool!(db, p => sqlx::query_scalar("SELECT COUNT(*) FROM audit_archive_guard")
+        .fetch_one(p)
+        .await)
 }

@@ -36,6 +36,7 @@ const PAGES: &[(&str, &str)] = pages![
     "operations/limits.md",
     "operations/faults.md",
     "operations/scaling.md",
+    "operations/maintenance.md",
     "api.md",
 ];
 

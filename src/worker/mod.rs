@@ -1,5 +1,6 @@
 //! The job queue's worker: claim, run on `spawn_blocking`, heartbeat, persist, recover.
 
+mod audit;
 mod job;
 
 use crate::config::ServeArgs;
@@ -61,6 +62,8 @@ struct Ctx {
     stop: watch::Receiver<bool>,
     /// `--max-job-secs`.
     time_limit: Option<Duration>,
+    /// `--audit-keep-days`: older audit entries are archived.
+    audit: Option<crate::config::AuditRetention>,
 }
 
 /// A running worker; `stop` ends it after in-flight jobs stop (they go back to the queue).
@@ -95,6 +98,7 @@ impl Worker {
             keep: cfg.keep(),
             stop: stop_rx.clone(),
             time_limit: cfg.job_time_limit(),
+            audit: cfg.audit_retention()?,
         };
         init_compute_pool();
         // Every node listens, API-only ones too: their cached job views must see other nodes'
@@ -222,9 +226,15 @@ async fn sweep_loop(ctx: Ctx, mut stop: watch::Receiver<bool>) {
         // Often enough that a job outlives its retention by at most a twentieth of it.
         tokio::time::interval((keep / 20).clamp(Duration::from_millis(200), RETENTION_EVERY))
     });
+    let mut audit = ctx
+        .audit
+        .is_some()
+        .then(|| tokio::time::interval(audit::SWEEP_EVERY));
     loop {
         tokio::select! {
             _ = tick.tick() => sweep_expired(&ctx).await,
+            _ = async { audit.as_mut().expect("guarded").tick().await },
+                if audit.is_some() => audit::sweep(&ctx).await,
             _ = async { retention.as_mut().expect("guarded").tick().await },
                 if retention.is_some() => sweep_retention(&ctx).await,
             _ = stop.changed() => break,

@@ -18,6 +18,7 @@ mod proptests;
 mod protect;
 mod queue;
 mod results;
+mod retention;
 mod robots;
 #[path = "../server/mod.rs"]
 mod server;
