@@ -8,6 +8,7 @@
 
 pub mod archive;
 pub mod audit;
+pub mod backup;
 pub mod copy;
 pub mod datasets;
 pub mod dialect;
