@@ -77,6 +77,10 @@ pub struct ServeArgs {
     /// with PostgreSQL it must be given.
     #[arg(long, env = "KINCAL_AUDIT_ARCHIVE_DIR")]
     pub audit_archive_dir: Option<PathBuf>,
+    /// A token that may read `GET /metrics` (as `Authorization: Bearer`) and nothing else, for
+    /// a Prometheus scraper; an admin's token reads it too.
+    #[arg(long, env = "KINCAL_METRICS_TOKEN", hide_env_values = true)]
+    pub metrics_token: Option<String>,
     /// Origin allowed by CORS (none by default).
     #[arg(long, env = "KINCAL_CORS_ORIGIN")]
     pub cors_origin: Option<String>,

@@ -34,6 +34,7 @@ impl Application {
             job_views: Default::default(),
             compute,
             auth: Default::default(),
+            http_stats: Default::default(),
             auth_limit: Arc::new(http::middleware::auth_limit::AuthLimiter::new(
                 args_auth_limit,
             )),

@@ -293,3 +293,35 @@ fn audit_archive_moves_the_entries_before_a_date_to_a_new_file() {
     assert!(String::from_utf8_lossy(&later.stderr).contains("later than now"));
     assert!(!future.exists());
 }
+
+#[test]
+fn log_format_json_writes_one_json_object_a_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kincal"))
+        .args([
+            "--log-format",
+            "json",
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--db",
+        ])
+        .arg(dir.path().join("k.db"))
+        .env_remove("KINCAL_TOKEN")
+        .env_remove("RUST_LOG")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+    let first = lines.next().unwrap().unwrap();
+    let _ = child.kill();
+    let _ = child.wait();
+    let line: Value = serde_json::from_str(&first).expect(&first);
+    assert_eq!(line["level"], "INFO", "{line}");
+    assert!(
+        line["timestamp"].is_string() && line["target"].is_string(),
+        "{line}"
+    );
+    assert!(line["fields"]["message"].is_string(), "{line}");
+}

@@ -51,6 +51,16 @@ impl Dialect {
         }
     }
 
+    /// The seconds (a float) from the stored time in column `from` to the one in `to`.
+    pub fn seconds_between(self, from: &str, to: &str) -> String {
+        match self {
+            Dialect::Sqlite => format!("((julianday({to}) - julianday({from})) * 86400.0)"),
+            Dialect::Postgres => format!(
+                "CAST(EXTRACT(EPOCH FROM (CAST({to} AS timestamptz) - CAST({from} AS timestamptz))) AS DOUBLE PRECISION)"
+            ),
+        }
+    }
+
     /// How a transaction that writes begins: SQLite takes its one write lock at once (waiting
     /// out the busy timeout), so a read in it cannot go stale before the write.
     pub fn begin_write(self) -> &'static str {

@@ -13,6 +13,7 @@ pub mod copy;
 pub mod datasets;
 pub mod dialect;
 pub mod jobs;
+pub mod metrics;
 pub mod notify;
 pub mod reports;
 pub mod robots;

@@ -9,6 +9,7 @@ pub mod health;
 pub mod help;
 pub mod job_views;
 pub mod jobs;
+pub mod metrics;
 pub mod middleware;
 pub mod models;
 pub mod openapi;
@@ -46,6 +47,8 @@ pub struct AppState {
     pub auth: Arc<middleware::access::AuthCache>,
     /// The rate limit on failed authentication, per client address.
     pub auth_limit: Arc<middleware::auth_limit::AuthLimiter>,
+    /// The HTTP requests `GET /metrics` reports.
+    pub http_stats: Arc<metrics::HttpStats>,
 }
 
 pub fn app(state: AppState) -> anyhow::Result<Router> {
@@ -62,6 +65,7 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
         .merge(openapi::router())
         .merge(users::router())
         .merge(audit::router())
+        .merge(metrics::router())
         .route("/api/{*rest}", axum::routing::any(api_not_found))
         .layer(DefaultBodyLimit::max(cfg.json_limit))
         .layer(from_fn_with_state(state.clone(), json_limit))
@@ -87,6 +91,7 @@ pub fn app(state: AppState) -> anyhow::Result<Router> {
             state.clone(),
             middleware::protect::same_origin_writes,
         ))
+        .layer(from_fn_with_state(state.clone(), metrics::track))
         .layer(TraceLayer::new_for_http())
         .with_state(state);
     if let Some(origin) = &cfg.cors_origin {

@@ -9,6 +9,7 @@ mod helpers;
 mod jobs;
 mod layouts;
 mod limits;
+mod metrics;
 mod misc;
 mod models;
 mod openapi;

@@ -56,7 +56,9 @@ pub fn rule(method: &Method, route: &str) -> Rule {
             need: Need::Open,
             action: None,
         },
-        (false, _, r) if r.starts_with("/api/users") || r == "/api/audit" => rule_of(Admin, None),
+        (false, _, r) if r.starts_with("/api/users") || r == "/api/audit" || r == "/metrics" => {
+            rule_of(Admin, None)
+        }
         (false, _, _) => rule_of(Viewer, None),
         (true, "POST", "/api/datasets") => rule_of(Operator, Some("dataset.create")),
         (true, "DELETE", "/api/datasets/{id}") => rule_of(Operator, Some("dataset.delete")),
@@ -228,6 +230,11 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
     let method = req.method().clone();
     let rule = rule(&method, &route);
     if rule.need == Need::Open {
+        return next.run(req).await;
+    }
+    if route == "/metrics"
+        && crate::http::metrics::is_metrics_token(&state, bearer(&req).as_deref())
+    {
         return next.run(req).await;
     }
     // Every guarded request gets an entry; it is appended when the route is a write, or when

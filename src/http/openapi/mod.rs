@@ -2,7 +2,9 @@
 
 pub mod contract;
 
-use crate::http::{AppState, audit, datasets, health, jobs, models, plans, results, robots, users};
+use crate::http::{
+    AppState, audit, datasets, health, jobs, metrics, models, plans, results, robots, users,
+};
 use axum::Router;
 use axum::routing::get;
 use serde_json::Value;
@@ -44,6 +46,7 @@ use utoipa::OpenApi;
         plans::create_plan,
         models::build_models,
         results::report_css,
+        metrics::metrics,
     ),
     components(schemas(
         robots::RobotSummary,
