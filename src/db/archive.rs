@@ -63,18 +63,7 @@ pub async fn archive(
     to: &Path,
     by: &Archivist,
 ) -> Result<Option<Archived>, ArchiveError> {
-    if to.exists() {
-        return Err(ArchiveError::Exists(to.to_owned()));
-    }
-    let now: String = with_pool!(db, p => sqlx::query_scalar(db.sql("SELECT {NOW}"))
-        .fetch_one(p)
-        .await)?;
-    if before > now.as_str() {
-        return Err(ArchiveError::Future {
-            before: before.to_owned(),
-            now,
-        });
-    }
+    refuse(db, before, to).await?;
     let mut created = false;
     let done: Result<Option<u64>, ArchiveError> = with_pool!(db, p => async {
         let mut tx = begin_checked_write(db.dialect(), p).await?;
@@ -137,6 +126,23 @@ pub async fn archive(
             Err(e)
         }
     }
+}
+
+/// Refuses an existing file and a date in the future.
+async fn refuse(db: &Db, before: &str, to: &Path) -> Result<(), ArchiveError> {
+    if to.exists() {
+        return Err(ArchiveError::Exists(to.to_owned()));
+    }
+    let now: String = with_pool!(db, p => sqlx::query_scalar(db.sql("SELECT {NOW}"))
+        .fetch_one(p)
+        .await)?;
+    if before > now.as_str() {
+        return Err(ArchiveError::Future {
+            before: before.to_owned(),
+            now,
+        });
+    }
+    Ok(())
 }
 
 /// The entry the archive leaves: who, when (its `at`), how many, up to which date, the file.

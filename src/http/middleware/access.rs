@@ -151,6 +151,11 @@ impl AuthCache {
     }
 }
 
+/// `GET /metrics` with the `--metrics-token`: let through without an account.
+fn scraper(state: &AppState, route: &str, req: &Request) -> bool {
+    route == "/metrics" && crate::http::metrics::is_metrics_token(state, bearer(req).as_deref())
+}
+
 fn bearer(req: &Request) -> Option<String> {
     let v = req.headers().get(header::AUTHORIZATION)?.to_str().ok()?;
     let (scheme, token) = v.split_once(' ')?;
@@ -229,12 +234,7 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
         .unwrap_or_else(|| req.uri().path().to_owned());
     let method = req.method().clone();
     let rule = rule(&method, &route);
-    if rule.need == Need::Open {
-        return next.run(req).await;
-    }
-    if route == "/metrics"
-        && crate::http::metrics::is_metrics_token(&state, bearer(&req).as_deref())
-    {
+    if rule.need == Need::Open || scraper(&state, &route, &req) {
         return next.run(req).await;
     }
     // Every guarded request gets an entry; it is appended when the route is a write, or when
