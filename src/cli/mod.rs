@@ -1,6 +1,7 @@
 //! The `kincal` command line: one file per command; `run` dispatches.
 
 mod audit;
+mod audit_archive;
 mod calibrate;
 mod correct;
 mod db;
@@ -36,6 +37,17 @@ use std::path::{Path, PathBuf};
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// How log lines (on stderr) are written: `text` for people, `json` (one object a line:
+    /// timestamp, level, target, fields) for log shippers.
+    #[arg(long, global = true, env = "KINCAL_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
+}
+
+/// `--log-format`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LogFormat {
+    Text,
+    Json,
 }
 
 #[derive(Subcommand, Debug)]
@@ -74,9 +86,10 @@ pub enum Command {
     /// Manage the accounts of a server's database (the server need not run).
     #[command(subcommand)]
     Users(UsersCmd),
-    /// Show the audit log of a server's database, newest first.
+    /// Show the audit log of a server's database, newest first; `kincal audit archive` moves
+    /// old entries to a file.
     Audit(AuditArgs),
-    /// Move a service's data: `kincal db copy --from kincal.db --to postgres://...`.
+    /// A service's data: `kincal db copy` to PostgreSQL, `kincal db backup`, `kincal db restore`.
     #[command(subcommand)]
     Db(DbCmd),
 }

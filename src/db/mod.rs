@@ -6,11 +6,14 @@
 //! Where they differ, [`dialect`] holds the two spellings. The schemas are `migrations/sqlite`
 //! and `migrations/postgres`; see the latter's header for the mapping.
 
+pub mod archive;
 pub mod audit;
+pub mod backup;
 pub mod copy;
 pub mod datasets;
 pub mod dialect;
 pub mod jobs;
+pub mod metrics;
 pub mod notify;
 pub mod reports;
 pub mod robots;

@@ -13,6 +13,7 @@ mod helpers;
 mod jobs;
 mod layouts;
 mod limits;
+mod metrics;
 mod misc;
 mod models;
 mod openapi;
@@ -22,6 +23,7 @@ mod proptests;
 mod protect;
 mod queue;
 mod results;
+mod retention;
 mod robots;
 #[path = "../server/mod.rs"]
 mod server;
