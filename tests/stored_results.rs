@@ -104,6 +104,7 @@ fn the_table_summary_and_report_render_as_before_from_a_stored_result() {
             model: Some("dh-".into()),
             params: None,
             result: Some(doc),
+            joints: None,
         };
         let report = job_report(&job);
         let file = format!("{name}.report.html");

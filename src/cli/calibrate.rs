@@ -177,12 +177,31 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
     if a.json {
         println!("{}", serde_json::to_string(&doc)?);
     } else {
+        if let Some(d) = doc.stage2() {
+            print!("{}", verdict_text(&job, d));
+        }
         print!("{}", crate::docs::render::text::table(&doc));
         if let Some(v) = doc.stage2().and_then(|d| d.validation.as_ref()) {
             print!("{}", crate::docs::render::text::summary(v));
         }
     }
     Ok(())
+}
+
+/// The verdict lines: the errors of the held-out rows against their joints when validated,
+/// else the calibration rows' (when none was dropped).
+fn verdict_text(job: &crate::job::prepare::Prepared, d: &crate::docs::Stage2Doc) -> String {
+    use crate::docs::render::verdict::{PointJoints, text};
+    let data = match (&job.validation, &d.validation) {
+        (Some(v), Some(_)) => Some(v),
+        (_, None) if d.dropped_lines.is_empty() => Some(&job.dataset),
+        _ => None,
+    };
+    let joints = data.map(|v| PointJoints {
+        joints: v.joints,
+        q_deg: v.q_deg.clone(),
+    });
+    text(d, d.model.as_deref(), joints.as_ref())
 }
 
 /// A progress bar on stderr that appears only once a run has taken more than a second.

@@ -38,6 +38,23 @@ impl ValidationDoc {
         }
     }
 
+    /// The nominal model's RMS on the held-out data, mm.
+    pub fn nominal_rms(&self) -> f64 {
+        match self {
+            ValidationDoc::ThreeD(v) => v.nominal.rms,
+            ValidationDoc::OneD(v) => v.nominal.rms,
+        }
+    }
+
+    /// The calibrated model's error at each held-out point, in input order: the position
+    /// error after the alignment (3D), the radial residual (1D).
+    pub fn calibrated_errors(&self) -> &[f64] {
+        match self {
+            ValidationDoc::ThreeD(v) => &v.calibrated.errors,
+            ValidationDoc::OneD(v) => &v.calibrated.residuals,
+        }
+    }
+
     pub fn per_test(&self) -> &[TestStatsDoc] {
         match self {
             ValidationDoc::ThreeD(v) => &v.per_test,

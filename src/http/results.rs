@@ -232,6 +232,19 @@ pub async fn job_report(
             "job {id} is a pose plan: its poses are the job's result; a report is made of a calibration"
         )));
     }
+    // The verdict reads the errors against the joints: the held-out data's readings when the
+    // job was validated, else the calibration data's. Gone or unreadable data: no such part.
+    let joints_of = match row
+        .validation_dataset_uid
+        .as_ref()
+        .or(row.dataset_uid.as_ref())
+    {
+        Some(uid) => match db::datasets::id_of(&state.pool, uid).await? {
+            Some(ds) => db::datasets::source(&state.pool, ds).await?,
+            None => None,
+        },
+        None => None,
+    };
     let html = state
         .compute
         .run(&who, "the report", move |_| {
@@ -252,10 +265,31 @@ pub async fn job_report(
                 error: row.error.or(unreadable),
                 model: spec.and_then(|s| s.model).map(|m| m.as_str().to_string()),
                 params: spec.and_then(|s| s.params.clone()),
+                joints: report_joints(joints_of, result.as_ref()),
                 result,
             };
             crate::docs::render::html::job_report(&job)
         })
         .await?;
     Ok(Html(html))
+}
+
+/// The readings of the points whose errors the verdict reads: the validation data's when the
+/// result holds a validation, else the calibration data's unless rows were dropped (their
+/// errors then cover fewer rows than the file).
+fn report_joints(
+    source: Option<crate::dataset::Source>,
+    result: Option<&ResultDoc>,
+) -> Option<crate::docs::render::verdict::PointJoints> {
+    let Some(ResultDoc::Identify(d)) = result else {
+        return None;
+    };
+    if d.validation.is_none() && !d.dropped_lines.is_empty() {
+        return None;
+    }
+    let data = source?.parse(usize::MAX).ok()?;
+    Some(crate::docs::render::verdict::PointJoints {
+        joints: data.joints,
+        q_deg: data.q_deg,
+    })
 }

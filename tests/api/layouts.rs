@@ -249,6 +249,17 @@ async fn a_job_validated_on_a_file_with_a_test_column_reports_each_test() {
         .await
         .unwrap();
     assert!(html.contains("Validation per test") && html.contains("roll (8 points)"));
+    // The verdict comes first and reads the 24 held-out rows against their six joints.
+    let verdict = html.split("<h2>Stage 2").next().unwrap();
+    assert!(
+        verdict.contains("<h2>Verdict</h2>") && verdict.contains("on 24 held-out points"),
+        "{verdict}"
+    );
+    assert_eq!(
+        verdict.matches("<figure class=\"small\">").count(),
+        6,
+        "{verdict}"
+    );
 }
 
 #[tokio::test]

@@ -14,6 +14,7 @@ pub mod align;
 pub mod iso;
 pub mod per_test;
 pub mod radial;
+pub mod trend;
 
 pub use align::{
     Alignment, RigidTransform, Validation3d, align, fit_rigid, model_points, validate_3d,

@@ -57,7 +57,7 @@ pub const REPORT_CSS: &str = "body{font:14px/1.45 system-ui,sans-serif;max-width
 table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}\
 td:first-child,th:first-child{text-align:left}tr.flagged{background:#fde2e0}figure{margin:1em 0}\
 svg{width:100%;max-width:560px;height:auto;border:1px solid #eee}.note{color:#666;font-size:12px}\
-@media print{body{margin:0}figure{break-inside:avoid}}\n";
+@media print{body{margin:0}figure{break-inside:avoid}}\n.verdict{border:2px solid #2e86c1;border-radius:6px;padding:.4em 1em;margin:1em 0;break-inside:avoid}.verdict h2{margin-top:.3em}.verdict .headline{font-size:1.15em}.verdict .warn{color:#a04000}.joint-plots{display:flex;flex-wrap:wrap;gap:.5em}.joint-plots figure.small{margin:0}figure,table{break-inside:avoid}";
 
 /// What the report says about the job itself, besides its result.
 #[derive(Debug, Clone, Default)]
@@ -72,6 +72,8 @@ pub struct ReportJob {
     pub params: Option<Vec<String>>,
     /// `None` until the job has succeeded.
     pub result: Option<ResultDoc>,
+    /// The joint readings of the points the verdict reads (see `verdict::PointJoints`).
+    pub joints: Option<super::verdict::PointJoints>,
 }
 
 /// A cell of the report: a number with its decimals, `—` where there is none.
@@ -403,7 +405,11 @@ pub fn job_report(job: &ReportJob) -> String {
     );
     match r {
         Some(ResultDoc::Assess(d)) => stage1_section(d, &mut out),
-        Some(ResultDoc::Identify(d)) => stage2_section(d, &mut out),
+        Some(ResultDoc::Identify(d)) => {
+            let model = d.model.as_deref().or(job.model.as_deref());
+            out.push_str(&super::verdict::verdict(d, model, job.joints.as_ref()));
+            stage2_section(d, &mut out)
+        }
         None => {
             let _ = write!(out, "<p>No result yet. {}</p>", text(job.error.as_deref()));
         }
@@ -607,6 +613,61 @@ mod tests {
         assert!(html.contains("<td>74</td><td>2.5000</td>"));
         assert!(html.contains("Dropped lines [74]: residual RMS 0.1900 mm on 564 points before, 0.0800 mm on 559 after"));
         assert!(html.contains("<td>a2 in mm</td><td>1.0000</td><td>1.1000</td>"));
+    }
+
+    #[test]
+    fn the_report_opens_with_a_verdict_that_names_the_joint_the_error_follows() {
+        let d = stage2();
+        let v = d.validation.as_ref().expect("the fixture is validated");
+        let n = v.points();
+        // Joint 3's angle made up so that the held-out errors follow its cosine exactly.
+        let errs = v.calibrated_errors().to_vec();
+        let (lo, hi) = errs
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), e| (a.min(*e), b.max(*e)));
+        let mut q = vec![0.0; n * 6];
+        for (i, e) in errs.iter().enumerate() {
+            let c = if hi > lo {
+                2.0 * (e - lo) / (hi - lo) - 1.0
+            } else {
+                0.0
+            };
+            q[i * 6 + 2] = c.clamp(-1.0, 1.0).acos().to_degrees();
+            q[i * 6] = 10.0 * i as f64;
+            q[i * 6 + 4] = 37.0 * ((i * 7) % 5) as f64;
+        }
+        let mut j = job("5", ResultDoc::Identify(Box::new(d.clone())));
+        j.joints = Some(super::super::verdict::PointJoints {
+            joints: 6,
+            q_deg: q,
+        });
+        let html = job_report(&j);
+        let verdict = html.split("<h2>Stage 2").next().unwrap();
+        assert!(verdict.contains("<h2>Verdict</h2>"), "{html}");
+        let want = format!(
+            "Error {:.3} → <strong>{:.3} mm</strong> RMS on {n} held-out points",
+            v.nominal_rms(),
+            v.calibrated_rms()
+        );
+        assert!(verdict.contains(&want), "{verdict}");
+        assert!(verdict.contains("% better"), "{verdict}");
+        assert!(
+            verdict.contains("follows <strong>joint 3</strong>"),
+            "{verdict}"
+        );
+        assert_eq!(
+            verdict.matches("<figure class=\"small\">").count(),
+            6,
+            "one plot per joint"
+        );
+        // Without held-out data the figures are the fit's, with a warning.
+        let mut fit_only = d;
+        fit_only.validation = None;
+        let html = job_report(&job("6", ResultDoc::Identify(Box::new(fit_only))));
+        assert!(
+            html.contains("calibration points") && html.contains("No held-out data"),
+            "{html}"
+        );
     }
 
     #[test]

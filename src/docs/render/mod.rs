@@ -4,6 +4,7 @@
 pub mod html;
 pub mod svg;
 pub mod text;
+pub mod verdict;
 
 /// Text escaped for HTML and SVG (element content and attribute values).
 pub fn esc(s: &str) -> String {

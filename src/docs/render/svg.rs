@@ -167,6 +167,75 @@ pub fn svg_bars(title: &str, bars: &[(String, f64, bool)]) -> String {
     out
 }
 
+/// A small scatter plot (one of several side by side): `ys` (mm) against `xs`, with the
+/// ranges' ends as ticks and `x_label` under the axis.
+pub fn svg_scatter(title: &str, xs: &[f64], ys: &[f64], x_label: &str) -> String {
+    const SW: f64 = 260.0;
+    const SH: f64 = 170.0;
+    const SP: f64 = 34.0;
+    let mut out = format!(
+        "<figure class=\"small\"><svg viewBox=\"0 0 {SW} {SH}\" width=\"{SW}\" height=\"{SH}\" role=\"img\" aria-label=\"{}\">",
+        esc(title)
+    );
+    let finite = |v: &&f64| v.is_finite();
+    let range = |v: &[f64]| {
+        v.iter()
+            .filter(finite)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(*x), b.max(*x))
+            })
+    };
+    let ((x0, x1), (y0, y1)) = (range(xs), range(ys));
+    if !(x0.is_finite() && y0.is_finite()) {
+        out += "<text x=\"20\" y=\"80\">no data</text></svg></figure>";
+        return out;
+    }
+    let (y0, y1) = (y0.min(0.0), if y1 > y0 { y1 } else { y0 + 1.0 });
+    let xspan = if x1 > x0 { x1 - x0 } else { 1.0 };
+    let px = |x: f64| SP + (SW - 1.5 * SP) * (x - x0) / xspan;
+    let py = |y: f64| SH - SP - (SH - 1.8 * SP) * (y - y0) / (y1 - y0);
+    let _ = write!(
+        out,
+        "<line x1=\"{SP}\" y1=\"{b}\" x2=\"{r}\" y2=\"{b}\" stroke=\"#888\"/><line x1=\"{SP}\" y1=\"{t}\" x2=\"{SP}\" y2=\"{b}\" stroke=\"#888\"/>",
+        b = SH - SP,
+        r = SW - 0.5 * SP,
+        t = 0.8 * SP
+    );
+    for (x, y) in xs
+        .iter()
+        .zip(ys)
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+    {
+        let _ = write!(
+            out,
+            "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"1.6\" fill=\"#2e86c1\"/>",
+            px(*x),
+            py(*y)
+        );
+    }
+    let _ = write!(
+        out,
+        "<text x=\"2\" y=\"{:.0}\" font-size=\"9\">{}</text><text x=\"2\" y=\"{:.0}\" font-size=\"9\">{}</text>\
+         <text x=\"{SP}\" y=\"{:.0}\" font-size=\"9\">{}</text><text x=\"{:.0}\" y=\"{:.0}\" font-size=\"9\" text-anchor=\"end\">{}</text>\
+         <text x=\"{:.0}\" y=\"{:.0}\" font-size=\"9\" text-anchor=\"middle\">{}</text>\
+         <text x=\"{SP}\" y=\"12\" font-size=\"10\">{}</text></svg></figure>",
+        0.8 * SP + 4.0,
+        tick(y1),
+        SH - SP,
+        tick(y0),
+        SH - SP + 12.0,
+        tick(x0),
+        SW - 0.5 * SP,
+        SH - SP + 12.0,
+        tick(x1),
+        SW / 2.0,
+        SH - 6.0,
+        esc(x_label),
+        esc(title)
+    );
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
