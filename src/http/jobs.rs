@@ -317,7 +317,8 @@ pub(super) async fn row_id(state: &AppState, raw: &str) -> ApiResult<(i64, Strin
 
 /// The row id of a dataset a job request names (422 when none has that id).
 /// The row id of the dataset a job names in `field`; an operator may queue jobs only on its
-/// own datasets (a queued job keeps its dataset from being deleted), admins on any.
+/// own datasets (a queued job keeps its dataset from being deleted) and on those made while
+/// accounts were off (they have no owner to pin them against), admins on any.
 async fn dataset_row(
     state: &AppState,
     who: &Identity,
@@ -332,6 +333,9 @@ async fn dataset_row(
         let row = db::datasets::get(&state.pool, id)
             .await?
             .ok_or_else(missing)?;
+        if row.owner.is_none() {
+            return Ok(id);
+        }
         super::middleware::access::check_owner_to(
             who,
             &format!("{field} {uid}"),
