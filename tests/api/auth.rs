@@ -137,21 +137,7 @@ async fn every_route_answers_each_caller_as_the_access_table_says() {
     // tests of its own (audit_bounds.rs).
     let acc = accounts_with(|a| a.auth_failures_per_minute = 0).await;
     let app = &acc.app;
-    let ds = {
-        let r = call(
-            app,
-            Some(&acc.op),
-            Method::POST,
-            "/api/datasets",
-            &Body::Csv(csv_3d(30)),
-        )
-        .await;
-        assert_eq!(r.status(), 201);
-        r.json::<Value>().await.unwrap()["id"]
-            .as_str()
-            .unwrap()
-            .to_owned()
-    };
+    let ds = upload_as(app, &acc.op).await;
     let jid = {
         let body = job(&ds, json!({}));
         let r = call(

@@ -28,6 +28,31 @@ struct Figures<'a> {
     errors: &'a [f64],
 }
 
+impl Figures<'_> {
+    /// `(before - after) / before` in percent, as the tables.
+    fn better(&self) -> f64 {
+        if self.before > 0.0 {
+            100.0 * (self.before - self.after) / self.before
+        } else {
+            0.0
+        }
+    }
+
+    fn word(&self) -> &'static str {
+        if self.better() >= 0.0 {
+            "better"
+        } else {
+            "worse"
+        }
+    }
+
+    /// The joints strongest first, when `joints` are the readings of these errors' points.
+    fn trends(&self, joints: Option<&PointJoints>) -> Option<Vec<JointTrend>> {
+        let j = joints.filter(|j| j.q_deg.len() == j.joints * self.errors.len())?;
+        Some(ranked(joint_trends(&j.q_deg, j.joints, self.errors)))
+    }
+}
+
 fn figures(d: &Stage2Doc) -> Figures<'_> {
     match &d.validation {
         Some(v) => Figures {
@@ -89,11 +114,6 @@ fn left_line(ranked: &[JointTrend], held_out: bool) -> String {
 /// model and joint as the report's box.
 pub fn text(d: &Stage2Doc, asked_model: Option<&str>, joints: Option<&PointJoints>) -> String {
     let f = figures(d);
-    let better = if f.before > 0.0 {
-        100.0 * (f.before - f.after) / f.before
-    } else {
-        0.0
-    };
     let on = if f.held_out {
         format!("{} held-out points", f.points)
     } else {
@@ -111,19 +131,15 @@ pub fn text(d: &Stage2Doc, asked_model: Option<&str>, joints: Option<&PointJoint
             .replace("&amp;", "&")
     };
     let mut out = format!(
-        "verdict: error {:.3} -> {:.3} mm RMS on {on}: {better:.0}% {}\n",
+        "verdict: error {:.3} -> {:.3} mm RMS on {on}: {:.0}% {}\n",
         f.before,
         f.after,
-        if better >= 0.0 { "better" } else { "worse" }
+        f.better(),
+        f.word()
     );
     out += &format!("         {}\n", strip(model_line(d, asked_model)));
-    if let Some(j) = joints.filter(|j| j.q_deg.len() == j.joints * f.errors.len()) {
-        let trends = ranked(joint_trends(&j.q_deg, j.joints, f.errors));
-        let line = strip(left_line(&trends, f.held_out));
-        out += &format!(
-            "         {}\n",
-            line.replace(": see the plots", " (GET /api/jobs/ID/report plots it)")
-        );
+    if let Some(trends) = f.trends(joints) {
+        out += &format!("         {}\n", strip(left_line(&trends, f.held_out)));
     }
     out
 }
@@ -132,11 +148,6 @@ pub fn text(d: &Stage2Doc, asked_model: Option<&str>, joints: Option<&PointJoint
 /// come from (none: no per-joint analysis).
 pub fn verdict(d: &Stage2Doc, asked_model: Option<&str>, joints: Option<&PointJoints>) -> String {
     let f = figures(d);
-    let better = if f.before > 0.0 {
-        100.0 * (f.before - f.after) / f.before
-    } else {
-        0.0
-    };
     let on = if f.held_out {
         format!("on {} held-out points", f.points)
     } else {
@@ -146,17 +157,17 @@ pub fn verdict(d: &Stage2Doc, asked_model: Option<&str>, joints: Option<&PointJo
         String::from("<section class=\"verdict\" aria-label=\"Verdict\"><h2>Verdict</h2>");
     let _ = write!(
         out,
-        "<p class=\"headline\">Error {:.3} → <strong>{:.3} mm</strong> RMS {on}: <strong>{better:.0}% {}</strong>.</p>",
+        "<p class=\"headline\">Error {:.3} → <strong>{:.3} mm</strong> RMS {on}: <strong>{:.0}% {}</strong>.</p>",
         f.before,
         f.after,
-        if better >= 0.0 { "better" } else { "worse" }
+        f.better(),
+        f.word()
     );
     if !f.held_out {
         out.push_str("<p class=\"warn\">No held-out data was given: these figures are on the points the model was fitted to and flatter it. Validate on poses not used for the fit.</p>");
     }
     let _ = write!(out, "<p>{}</p>", model_line(d, asked_model));
-    if let Some(j) = joints.filter(|j| j.q_deg.len() == j.joints * f.errors.len()) {
-        let trends = ranked(joint_trends(&j.q_deg, j.joints, f.errors));
+    if let (Some(j), Some(trends)) = (joints, f.trends(joints)) {
         let _ = write!(
             out,
             "<p>{} One plot per joint below: the remaining error against the angle.</p>",
