@@ -225,7 +225,12 @@ async fn heartbeat(
     let beat_every = (ctx.lease / 3).max(PROGRESS_EVERY);
     let mut tick = tokio::time::interval(PROGRESS_EVERY);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let mut last_beat = tokio::time::Instant::now();
+    // The first beat runs at once: a cancel requested between the claim and the registration
+    // of this job's local flag (which `cancel_local` then missed) is read from the database
+    // now, not a lease third later.
+    let mut last_beat = tokio::time::Instant::now()
+        .checked_sub(beat_every)
+        .unwrap_or_else(tokio::time::Instant::now);
     let mut written = 0f64.to_bits();
     loop {
         tick.tick().await;
