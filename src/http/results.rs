@@ -233,12 +233,14 @@ pub async fn job_report(
         )));
     }
     // The verdict reads the errors against the joints: the held-out data's readings when the
-    // job was validated, else the calibration data's. Gone or unreadable data: no such part.
-    let joints_of = match row
-        .validation_dataset_uid
-        .as_ref()
-        .or(row.dataset_uid.as_ref())
-    {
+    // job was validated, else the calibration data's, read only once there is a result. Gone
+    // or unreadable data: no such part.
+    let data_uid = row.result.as_ref().and(
+        row.validation_dataset_uid
+            .as_ref()
+            .or(row.dataset_uid.as_ref()),
+    );
+    let joints_of = match data_uid {
         Some(uid) => match db::datasets::id_of(&state.pool, uid).await? {
             Some(ds) => db::datasets::source(&state.pool, ds).await?,
             None => None,
