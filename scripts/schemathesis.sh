@@ -1,25 +1,26 @@
 #!/usr/bin/env bash
-# Schemathesis against a live server: the published contract (/api/openapi.json) checked with
-# every check (--checks all), valid and invalid data (-D all) and the stateful phase through
-# the document's links (--stateful=links). Installs schemathesis (pinned) into
-# .venv-schemathesis/ when missing; runs KINCAL_BIN (default target/release/kincal) on a
-# fresh temporary database with accounts on (an admin made by `kincal users add`), and with
-# small job limits so that generated jobs stay cheap (a job above --max-job-cost is refused
-# with 422, as the document says). Exits non-zero on any failure.
-#   scripts/schemathesis.sh                       # ~1-3 minutes on 2 cores
-#   ST_MAX_EXAMPLES=50 scripts/schemathesis.sh    # more examples per operation
+# Schemathesis 4 against a live server: the published contract (/api/openapi.json) checked with
+# every check (--checks all), valid and invalid data (--mode all) and every phase (examples,
+# coverage, fuzzing, and stateful through the document's links). schemathesis.toml (at the root)
+# lists the operations whose rules JSON Schema cannot state and which answer them with 422;
+# scripts/schemathesis_hooks.py keeps the checker signed in as an admin whatever its requests do
+# to accounts. Installs schemathesis (pinned) into .venv-schemathesis/ when missing; runs
+# KINCAL_BIN (default target/release/kincal) on a fresh temporary database with accounts on (an
+# admin made by `kincal users add`), and with small job limits so that generated jobs stay cheap
+# (a job above --max-job-cost is refused with 422, as the document says). Exits non-zero on any
+# failure.
+#   scripts/schemathesis.sh                          # under a minute on 2 cores
+#   ST_MAX_EXAMPLES=100 ST_SEED=3 scripts/schemathesis.sh   # more examples, another seed
+#   ST_KEEP=1 scripts/schemathesis.sh                # keep the server log, database and cassette
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-ST_VERSION=3.39.16
-# Schemathesis 3.39 needs a Hypothesis of its time (6.132+ dropped an internal it uses).
-HYPOTHESIS_VERSION=6.131.0
+ST_VERSION=4.32.5
 VENV=.venv-schemathesis
 BIN="${KINCAL_BIN:-target/release/kincal}"
 MAX_EXAMPLES="${ST_MAX_EXAMPLES:-60}"
 
-if [ ! -x "$VENV/bin/st" ] || ! "$VENV/bin/st" --version 2>/dev/null | grep -q "$ST_VERSION" \
-  || ! "$VENV/bin/python" -c "import hypothesis, sys; sys.exit(hypothesis.__version__ != '$HYPOTHESIS_VERSION')"; then
+if [ ! -x "$VENV/bin/st" ] || ! "$VENV/bin/st" --version 2>/dev/null | grep -q "$ST_VERSION"; then
   if ! python3 -c 'import venv, ensurepip' 2>/dev/null; then
     echo "schemathesis: installing python3-venv" >&2
     SUDO=""
@@ -30,20 +31,20 @@ if [ ! -x "$VENV/bin/st" ] || ! "$VENV/bin/st" --version 2>/dev/null | grep -q "
   echo "schemathesis: installing schemathesis $ST_VERSION into $VENV" >&2
   rm -rf "$VENV"
   python3 -m venv "$VENV"
-  "$VENV/bin/pip" install -q --disable-pip-version-check "schemathesis==$ST_VERSION" \
-    "hypothesis==$HYPOTHESIS_VERSION"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "schemathesis==$ST_VERSION"
 fi
 
 tmp="$(mktemp -d)"
 pid=""
 cleanup() {
   if [ -n "$pid" ]; then kill "$pid" 2>/dev/null || true; wait "$pid" 2>/dev/null || true; fi
-  rm -rf "$tmp"
+  if [ -n "${ST_KEEP:-}" ]; then echo "schemathesis: kept $tmp" >&2; else rm -rf "$tmp"; fi
 }
 trap cleanup EXIT
 
 db="$tmp/st.db"
-token="$("$BIN" users add "st-admin-$RANDOM$RANDOM" --role admin --db "$db" | tail -n 1)"
+admin="st-admin-$RANDOM$RANDOM"
+token="$("$BIN" users add "$admin" --role admin --db "$db" | tail -n 1)"
 port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')"
 # Cheap jobs: at most 2 Gop each (a Stage 1 of many starts is refused with 422), 20 s each,
 # one worker, a short queue (429 past it), and small synchronous computations. The checker's
@@ -68,25 +69,25 @@ else:
 PY
 
 set +e
-PYTHONPATH="$PWD/scripts" SCHEMATHESIS_HOOKS=schemathesis_hooks \
+ST_ADMIN="$admin" ST_TOKEN="$token" ST_DB="$db" KINCAL_BIN="$BIN" \
+  PYTHONPATH="$PWD/scripts" SCHEMATHESIS_HOOKS=schemathesis_hooks \
   "$VENV/bin/st" run "http://127.0.0.1:$port/api/openapi.json" \
-  --experimental=openapi-3.1 \
   --checks all \
-  -D all \
-  --stateful=links \
-  -H "Authorization: Bearer $token" \
-  --hypothesis-max-examples "$MAX_EXAMPLES" \
-  --hypothesis-seed 15 \
-  --hypothesis-database none \
-  --hypothesis-suppress-health-check all \
+  --phases examples,coverage,fuzzing,stateful \
+  --mode all \
+  --max-examples "$MAX_EXAMPLES" \
+  --seed "${ST_SEED:-15}" \
+  --generation-database none \
+  --suppress-health-check all \
   --generation-allow-x00 false \
-  --request-timeout 30000 \
+  --request-timeout 30 \
   --workers 1 \
-  --code-sample-style curl \
-  --cassette-path "$tmp/cassette.yaml" ${ST_EXTRA:-}
+  --report vcr --report-vcr-path "$tmp/cassette.yaml" ${ST_EXTRA:-}
 rc=$?
 set -e
-# What the run did: the statuses of its requests (from the cassette), and what is left.
+# What the run did: the statuses of its requests (from the cassette), and what is left (read
+# with an admin of its own: the run may have rotated or revoked the first one).
+token="$("$BIN" users add "st-report-$RANDOM$RANDOM" --role admin --db "$db" | tail -n 1)"
 python3 - "$tmp/cassette.yaml" "$port" "$token" <<'PY' || true
 import collections, json, re, sys, urllib.request
 codes = collections.Counter(re.findall(r"^\s+code: '?(\d+)", open(sys.argv[1]).read(), re.M))

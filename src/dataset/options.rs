@@ -31,6 +31,9 @@ pub enum LengthUnit {
 }
 
 impl LengthUnit {
+    /// The words `from_str` takes (in any case).
+    pub const WORDS: &[&str] = &["mm", "m", "in"];
+
     /// Millimetres per unit.
     pub fn mm_per_unit(self) -> f64 {
         match self {
@@ -71,6 +74,9 @@ pub enum AngleUnit {
 }
 
 impl AngleUnit {
+    /// The words `from_str` takes (in any case).
+    pub const WORDS: &[&str] = &["deg", "rad"];
+
     /// Degrees per unit.
     pub fn deg_per_unit(self) -> f64 {
         match self {
@@ -126,6 +132,19 @@ pub enum Delimiter {
 }
 
 impl Delimiter {
+    /// The words `from_str` takes (in any case).
+    pub const WORDS: &[&str] = &[
+        "comma",
+        ",",
+        "semicolon",
+        ";",
+        "tab",
+        "\\t",
+        "\t",
+        "whitespace",
+        "space",
+    ];
+
     pub fn as_str(self) -> &'static str {
         match self {
             Delimiter::Comma => "comma",

@@ -140,10 +140,7 @@ pub const OUTCOMES: [&str; 4] = ["ok", "refused", "rejected", "error"];
 
 /// Checks an outcome filter.
 pub fn check_outcome(o: Option<String>) -> Result<Option<String>, String> {
-    match o
-        .map(|o| o.trim().to_ascii_lowercase())
-        .filter(|o| !o.is_empty())
-    {
+    match o.map(|o| o.trim().to_ascii_lowercase()) {
         Some(o) if !OUTCOMES.contains(&o.as_str()) => Err(format!(
             "outcome: unknown '{o}'; use one of {}",
             OUTCOMES.join(", ")
@@ -152,27 +149,121 @@ pub fn check_outcome(o: Option<String>) -> Result<Option<String>, String> {
     }
 }
 
-/// Checks a time filter: it must look like the stored times (`YYYY-MM-DD`, optionally
-/// `THH:MM...`, UTC) to compare as text; a trailing `Z` is dropped.
+/// Checks a time filter and puts it in the stored times' form, to compare as text: a date
+/// `YYYY-MM-DD` stays as it is; an RFC 3339 date-time (`2026-12-13T08:00:00Z`, `T` or a space,
+/// seconds and fraction optional, `Z` or an offset `+01:00`; none means UTC) becomes UTC
+/// `YYYY-MM-DDTHH:MM:SS.fff`.
 pub fn check_time(what: &str, t: Option<String>) -> Result<Option<String>, String> {
-    let Some(t) = t.map(|t| t.trim().to_owned()).filter(|t| !t.is_empty()) else {
+    let Some(t) = t else {
         return Ok(None);
     };
+    utc_text(&t).map(Some).ok_or_else(|| {
+        format!(
+            "{what}: '{}' is not a date (2026-12-13) or an RFC 3339 time such as \
+             2026-12-13T08:00:00Z or 2026-12-13T09:00:00+01:00",
+            t.escape_debug()
+        )
+    })
+}
+
+/// `t` as stored times read (see `check_time`), or None when it is not a valid date or time.
+fn utc_text(t: &str) -> Option<String> {
     let b = t.as_bytes();
-    let date_ok = b.len() >= 10
-        && b[..10].iter().enumerate().all(|(i, c)| {
-            if i == 4 || i == 7 {
-                *c == b'-'
-            } else {
-                c.is_ascii_digit()
-            }
-        });
-    if !date_ok || (b.len() > 10 && b[10] != b'T') {
-        return Err(format!(
-            "{what}: '{t}' is not an ISO 8601 UTC time such as 2026-12-13 or 2026-12-13T08:00:00Z"
-        ));
+    let num = |r: std::ops::Range<usize>| -> Option<i64> {
+        let s = b.get(r)?;
+        s.iter()
+            .all(u8::is_ascii_digit)
+            .then(|| std::str::from_utf8(s).ok()?.parse().ok())?
+    };
+    let (y, mo, d) = (num(0..4)?, num(5..7)?, num(8..10)?);
+    if b.get(4) != Some(&b'-') || b.get(7) != Some(&b'-') || !(1..=12).contains(&mo) {
+        return None;
     }
-    Ok(Some(t.trim_end_matches('Z').to_owned()))
+    if d < 1 || d > days_in_month(y, mo) {
+        return None;
+    }
+    if b.len() == 10 {
+        return Some(t.to_owned());
+    }
+    if !matches!(b[10], b'T' | b't' | b' ') || b.get(13) != Some(&b':') {
+        return None;
+    }
+    let (h, mi) = (num(11..13)?, num(14..16)?);
+    let mut i = 16;
+    let mut sec = 0;
+    let mut millis = 0;
+    if b.get(i) == Some(&b':') {
+        sec = num(i + 1..i + 3)?;
+        i += 3;
+        if b.get(i) == Some(&b'.') {
+            let digits = b[i + 1..].iter().take_while(|c| c.is_ascii_digit()).count();
+            if digits == 0 {
+                return None;
+            }
+            let frac = &t[i + 1..i + 1 + digits.min(3)];
+            millis = format!("{frac:0<3}").parse().ok()?;
+            i += 1 + digits;
+        }
+    }
+    if h > 23 || mi > 59 || sec > 60 {
+        return None;
+    }
+    let offset_min = match &t[i..] {
+        "" | "Z" | "z" => 0,
+        o if o.len() == 6 && matches!(o.as_bytes()[0], b'+' | b'-') && o.as_bytes()[3] == b':' => {
+            let (oh, om) = (num(i + 1..i + 3)?, num(i + 4..i + 6)?);
+            if oh > 23 || om > 59 {
+                return None;
+            }
+            (oh * 60 + om) * if o.as_bytes()[0] == b'-' { -1 } else { 1 }
+        }
+        _ => return None,
+    };
+    // Minutes since 1970 in UTC; a leap second (:60) counts as the last of its minute.
+    let minutes = (days_from_civil(y, mo, d) * 24 + h) * 60 + mi - offset_min;
+    let (days, m) = (minutes.div_euclid(1440), minutes.rem_euclid(1440));
+    let (y, mo, d) = civil_from_days(days);
+    if !(0..=9999).contains(&y) {
+        return None;
+    }
+    Some(format!(
+        "{y:04}-{mo:02}-{d:02}T{:02}:{:02}:{:02}.{millis:03}",
+        m / 60,
+        m % 60,
+        sec.min(59)
+    ))
+}
+
+fn days_in_month(y: i64, m: i64) -> i64 {
+    match m {
+        2 if (y % 4 == 0 && y % 100 != 0) || y % 400 == 0 => 29,
+        2 => 28,
+        4 | 6 | 9 | 11 => 30,
+        _ => 31,
+    }
+}
+
+/// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's algorithm).
+fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let doy = (153 * (m + if m > 2 { -3 } else { 9 }) + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+/// The inverse of `days_from_civil`.
+fn civil_from_days(z: i64) -> (i64, i64, i64) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    (yoe + era * 400 + i64::from(m <= 2), m, d)
 }
 
 /// What to list: every field optional.
@@ -214,4 +305,79 @@ pub async fn list(db: &Db, f: &Filter, limit: i64) -> sqlx::Result<Vec<Entry>> {
     .bind(limit)
     .fetch_all(p)
     .await)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(s: &str) -> Option<String> {
+        check_time("since", Some(s.into())).unwrap()
+    }
+
+    #[test]
+    fn time_filters_take_dates_and_rfc3339_times_in_any_offset() {
+        assert_eq!(t("2026-12-13").as_deref(), Some("2026-12-13"));
+        assert_eq!(
+            t("2026-12-13T08:00").as_deref(),
+            Some("2026-12-13T08:00:00.000")
+        );
+        assert_eq!(
+            t("2026-12-13t08:00:05.5z").as_deref(),
+            Some("2026-12-13T08:00:05.500")
+        );
+        assert_eq!(
+            t("2026-12-13 08:00:05.123456Z").as_deref(),
+            Some("2026-12-13T08:00:05.123")
+        );
+        // Offsets move the time to UTC, across days, months and years.
+        assert_eq!(
+            t("2026-12-13T09:30:00+01:30").as_deref(),
+            Some("2026-12-13T08:00:00.000")
+        );
+        assert_eq!(
+            t("2026-12-31T23:00:00-02:00").as_deref(),
+            Some("2027-01-01T01:00:00.000")
+        );
+        assert_eq!(
+            t("2024-03-01T00:10:00+00:20").as_deref(),
+            Some("2024-02-29T23:50:00.000")
+        );
+        assert_eq!(
+            t("1970-01-01T00:00:00Z").as_deref(),
+            Some("1970-01-01T00:00:00.000")
+        );
+        assert_eq!(
+            t("2016-12-31T23:59:60Z").as_deref(),
+            Some("2016-12-31T23:59:59.000")
+        );
+        for bad in [
+            "yesterday",
+            "2026-13-01",
+            "2026-02-30",
+            "2025-02-29",
+            "2026-12-13T24:00",
+            "2026-12-13T08",
+            "2026-12-13T08:00:00+1",
+            "2026-12-13T08:00:00.Z",
+            "0000-01-01T00:00:00+00:01",
+            "2026-12-13T08:00:00Zjunk",
+            "٢٠٢٦-12-13",
+            "",
+            " 2026-12-13",
+        ] {
+            let e = check_time("since", Some(bad.into())).unwrap_err();
+            assert!(e.starts_with("since: '"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn days_and_civil_dates_are_inverse() {
+        for z in (-800_000..3_000_000).step_by(997) {
+            let (y, m, d) = civil_from_days(z);
+            assert_eq!(days_from_civil(y, m, d), z);
+            assert!((1..=days_in_month(y, m)).contains(&d));
+        }
+        assert_eq!(days_from_civil(2000, 3, 1), 11_017);
+    }
 }

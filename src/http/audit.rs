@@ -24,14 +24,17 @@ pub struct AuditQuery {
     /// Only this action (`job.create`), or every action on a kind (`job`).
     pub action: Option<String>,
     /// ok, refused, rejected or error.
+    #[param(schema_with = super::openapi::params::outcome)]
     pub outcome: Option<String>,
-    /// Entries at or after this time (ISO 8601 UTC, e.g. `2026-12-13` or `2026-12-13T08:00`).
+    /// Entries at or after this time: a date (`2026-12-13`, UTC) or an RFC 3339 time.
+    #[param(schema_with = super::openapi::params::time_filter)]
     pub since: Option<String>,
     /// Entries before this time.
+    #[param(schema_with = super::openapi::params::time_filter)]
     pub until: Option<String>,
     /// At most this many (default 100, at most 1000).
     pub limit: Option<i64>,
-    /// The `next-cursor` header of the previous page.
+    #[param(schema_with = super::openapi::params::id_cursor)]
     pub cursor: Option<String>,
 }
 

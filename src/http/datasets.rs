@@ -93,10 +93,13 @@ pub struct UploadQuery {
     /// A name for the dataset (default: the file name, else "dataset").
     pub name: Option<String>,
     /// Unit of x, y, z or r in the file: mm (default), m or in; converted to mm.
+    #[param(schema_with = super::openapi::params::length_unit)]
     pub length_unit: Option<String>,
     /// Unit of the joint readings: deg (default) or rad; converted to degrees.
+    #[param(schema_with = super::openapi::params::angle_unit)]
     pub angle_unit: Option<String>,
     /// comma, semicolon, tab or whitespace (default: detected from the first non-blank line).
+    #[param(schema_with = super::openapi::params::delimiter)]
     pub delimiter: Option<String>,
     /// Column names of a file without a header, e.g. `q1,q2,q3,q4,q5,q6,x,y,z,-,-,-`
     /// (`-` skips a column).
@@ -113,7 +116,7 @@ impl UploadQuery {
         if let Some(u) = &self.angle_unit {
             o.angle_unit = u.parse().map_err(|e| bad("angle_unit", e))?;
         }
-        if let Some(d) = self.delimiter.as_deref().filter(|d| !d.trim().is_empty()) {
+        if let Some(d) = self.delimiter.as_deref() {
             o.delimiter = Some(d.parse().map_err(|e| bad("delimiter", e))?);
         }
         if let Some(c) = self.columns.as_deref().filter(|c| !c.trim().is_empty()) {
@@ -298,7 +301,13 @@ async fn read_multipart(
                 name = Some(field.text().await.map_err(|e| multipart_error(e, limit))?);
                 continue;
             }
-            _ => continue,
+            other => {
+                let shown: String = other.unwrap_or("").chars().take(40).collect();
+                return Err(ApiError::unprocessable(format!(
+                    "unknown form field '{}': use file, or joints and positions, and name",
+                    shown.escape_debug()
+                )));
+            }
         };
         if file_name.is_none() || field.name() == Some("joints") {
             file_name = field.file_name().map(str::to_owned);
@@ -350,7 +359,7 @@ pub struct PageQuery {
     pub owner: Option<String>,
     /// At most this many (default 100, at most 1000).
     pub limit: Option<i64>,
-    /// The `next-cursor` header of the previous page.
+    #[param(schema_with = super::openapi::params::uuid_cursor)]
     pub cursor: Option<String>,
 }
 

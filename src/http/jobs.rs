@@ -85,7 +85,7 @@ pub struct ListQuery {
     pub owner: Option<String>,
     /// At most this many (default 100, at most 1000).
     pub limit: Option<i64>,
-    /// The `next-cursor` header of the previous page.
+    #[param(schema_with = super::openapi::params::uuid_cursor)]
     pub cursor: Option<String>,
 }
 
@@ -170,7 +170,8 @@ const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
     responses((status = 202, description = "queued", body = Submitted,
             headers(("location" = String, description = "/api/jobs/{id}"))),
         (status = 403, description = "an operator names another owner's dataset"),
-        (status = 422, description = "a field is wrong, the dataset or robot is unknown, or the job is above --max-job-cost"),
+        (status = 404, description = "`dataset_id`, `validation_dataset_id` or `robot` names nothing"),
+        (status = 422, description = "a field is wrong (e.g. a parameter the robot has not, or `params` with `model`), the data do not fit the robot, or the job is above --max-job-cost"),
         (status = 429, description = "the queue is full (--max-queued), or the caller's share of it (--max-queued-per-user)"),
         (status = 507)))]
 pub async fn create_job(
@@ -191,7 +192,7 @@ pub async fn create_job(
         Some(v) => Some(dataset_row(&state, &who, "validation_dataset_id", v).await?),
         None => None,
     };
-    let gone = |uid| ApiError::unprocessable(format!("no dataset with id {uid}"));
+    let gone = |uid| ApiError::not_found(format!("no dataset with id {uid}"));
     let csv = db::datasets::source(&state.pool, dataset_id)
         .await?
         .ok_or_else(|| gone(req.dataset_id))?;
@@ -325,7 +326,7 @@ async fn dataset_row(
     field: &str,
     uid: uuid::Uuid,
 ) -> ApiResult<i64> {
-    let missing = || ApiError::unprocessable(format!("{field}: no dataset with id {uid}"));
+    let missing = || ApiError::not_found(format!("{field}: no dataset with id {uid}"));
     let id = db::datasets::id_of(&state.pool, &uid.to_string())
         .await?
         .ok_or_else(missing)?;

@@ -22,7 +22,10 @@ pub struct ModelsRequest {
     pub robot: RobotRef,
     /// The targets (reflectors) of the data (a dataset's `targets` list): 1, the default, is
     /// the tool point alone; each further one adds an offset `tool{k}_x..z`.
-    #[serde(default = "one_target")]
+    #[serde(
+        default = "one_target",
+        deserialize_with = "crate::job::integral::whole"
+    )]
     #[schema(minimum = 1, maximum = 16, default = 1)]
     pub targets: usize,
 }
@@ -115,7 +118,9 @@ pub fn models_for(robot: &Robot, targets: usize) -> ModelsView {
 /// with this many targets; stores nothing.
 #[utoipa::path(post, path = "/api/models", tag = "robots",
     request_body = ModelsRequest,
-    responses((status = 200, body = ModelsView)))]
+    responses((status = 200, body = ModelsView),
+        (status = 404, description = "`robot` names no preset or saved robot"),
+        (status = 422, description = "the robot description is refused")))]
 pub async fn build_models(
     State(state): State<AppState>,
     ApiJson(req): ApiJson<ModelsRequest>,

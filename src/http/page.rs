@@ -20,16 +20,22 @@ pub fn limit(asked: Option<i64>) -> i64 {
 }
 
 /// An id cursor (the lists by id give the last id of a page).
+/// A cursor given is one a list gave, never empty.
 pub fn id_cursor(cursor: Option<&str>) -> ApiResult<Option<i64>> {
-    match cursor.map(str::trim).filter(|c| !c.is_empty()) {
+    match cursor {
         None => Ok(None),
-        Some(c) => c.parse::<i64>().map(Some).map_err(|_| bad_cursor(c)),
+        Some(c) => c
+            .parse::<u64>()
+            .ok()
+            .and_then(|v| i64::try_from(v).ok())
+            .map(Some)
+            .ok_or_else(|| bad_cursor(c)),
     }
 }
 
 /// A public-id cursor (the lists of datasets and jobs give the last id of a page).
 pub fn uid_cursor(cursor: Option<&str>) -> ApiResult<Option<String>> {
-    match cursor.map(str::trim).filter(|c| !c.is_empty()) {
+    match cursor {
         None => Ok(None),
         Some(c) => uuid::Uuid::parse_str(c)
             .map(|u| Some(u.to_string()))

@@ -35,7 +35,9 @@ pub fn router() -> Router<AppState> {
     responses((status = 200, description = "the planned poses and the predicted errors", body = PlanResponse),
         (status = 202, description = "a plan above the synchronous limit, queued as a job: poll the job at Location; its result is a PlanResponse", body = Submitted),
         (status = 403, description = "a plan that must be queued, asked by a viewer"),
-        (status = 422, description = "a bad request"), (status = 429), (status = 503)))]
+        (status = 404, description = "`robot` names no preset or saved robot"),
+        (status = 422, description = "a field is wrong for this robot (a parameter it has not, a limit for a joint it has not, `points` too few for the model), or `params` with `model`"),
+        (status = 429), (status = 503)))]
 pub async fn create_plan(
     State(state): State<AppState>,
     Extension(who): Extension<Identity>,

@@ -181,7 +181,7 @@ pub async fn validate_job(
     ApiJson(body): ApiJson<ValidateRequest>,
 ) -> ApiResult<ApiJson<ValidationDoc>> {
     let (result, robot) = finished(&state, &id).await?;
-    let gone = || ApiError::unprocessable(format!("no dataset with id {}", body.dataset_id));
+    let gone = || ApiError::not_found(format!("no dataset with id {}", body.dataset_id));
     let dataset = db::datasets::id_of(&state.pool, &body.dataset_id.to_string())
         .await?
         .ok_or_else(gone)?;

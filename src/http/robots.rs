@@ -107,7 +107,8 @@ pub async fn find_robot(pool: &crate::db::Db, name: &str) -> ApiResult<Option<Fo
     }
 }
 
-/// Resolves a job's `robot` (a name or a full description) to a robot; 422 if it names nothing.
+/// Resolves a job's `robot` (a name or a full description) to a robot; 404 if it names no
+/// robot, 422 if the description is refused.
 pub async fn resolve(pool: &crate::db::Db, r: Option<&RobotRef>) -> ApiResult<Robot> {
     let Some(r) = r else {
         return Err(ApiError::unprocessable(
@@ -120,7 +121,7 @@ pub async fn resolve(pool: &crate::db::Db, r: Option<&RobotRef>) -> ApiResult<Ro
             .map_err(|e| ApiError::unprocessable(format!("robot: {e}"))),
         RobotRef::Name(name) => match find_robot(pool, name).await? {
             Some(found) => Ok(found.robot),
-            None => Err(ApiError::unprocessable(format!(
+            None => Err(ApiError::not_found(format!(
                 "unknown robot '{name}'; GET /api/robots lists the presets and saved robots, \
                  or pass a robot description object"
             ))),
@@ -136,7 +137,7 @@ pub struct PageQuery {
     pub owner: Option<String>,
     /// At most this many (default 100, at most 1000).
     pub limit: Option<i64>,
-    /// The `next-cursor` header of the previous page.
+    #[param(schema_with = super::openapi::params::hex_cursor)]
     pub cursor: Option<String>,
 }
 
@@ -146,9 +147,7 @@ fn name_cursor(name: &str) -> String {
 }
 
 fn parse_name_cursor(c: &str) -> ApiResult<String> {
-    let bytes: Option<Vec<u8>> = c
-        .len()
-        .is_multiple_of(2)
+    let bytes: Option<Vec<u8>> = (!c.is_empty() && c.len().is_multiple_of(2))
         .then(|| {
             (0..c.len())
                 .step_by(2)
@@ -156,8 +155,9 @@ fn parse_name_cursor(c: &str) -> ApiResult<String> {
                 .collect()
         })
         .flatten();
+    // Any bytes name a place in the order of names; those that are not UTF-8 are read lossily.
     bytes
-        .and_then(|b| String::from_utf8(b).ok())
+        .map(|b| String::from_utf8_lossy(&b).into_owned())
         .ok_or_else(|| super::page::bad_cursor(c))
 }
 
@@ -172,7 +172,7 @@ pub async fn list_robots(
 ) -> ApiResult<Response> {
     let Query(q) = q?;
     let limit = super::page::limit(q.limit);
-    let after = match q.cursor.as_deref().map(str::trim).filter(|c| !c.is_empty()) {
+    let after = match q.cursor.as_deref() {
         Some(c) => Some(parse_name_cursor(c)?),
         None => None,
     };

@@ -74,8 +74,15 @@ pub struct Issued {
 #[derive(Debug, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewUser {
+    /// Letters, digits, `.`, `_`, `-` or `@`, starting with a letter or digit.
+    #[schema(
+        min_length = 1,
+        max_length = 64,
+        pattern = "^[A-Za-z0-9][A-Za-z0-9._@-]*$"
+    )]
     pub name: String,
-    /// viewer, operator or admin.
+    /// viewer, operator or admin (any case).
+    #[schema(value_type = crate::accounts::Role)]
     pub role: String,
 }
 
@@ -86,13 +93,19 @@ pub async fn list_users(State(state): State<AppState>) -> ApiResult<ApiJson<Vec<
     Ok(ApiJson(rows.into_iter().map(UserView::from).collect()))
 }
 
+/// An active account; a revoked one is gone (404), though `GET /api/users` still lists it
+/// with its `revoked_at` for the record.
 #[utoipa::path(get, path = "/api/users/{name}", tag = "users",
-    responses((status = 200, body = UserView), (status = 401), (status = 403), (status = 404)))]
+    responses((status = 200, body = UserView), (status = 401), (status = 403),
+        (status = 404, description = "no account has this name, or it was revoked")))]
 pub async fn get_user(
     State(state): State<AppState>,
     Path(name): Path<String>,
 ) -> ApiResult<ApiJson<UserView>> {
     match db::users::get(&state.pool, &name).await? {
+        Some(u) if u.revoked_at.is_some() => Err(ApiError::not_found(format!(
+            "user '{name}' was revoked; GET /api/users lists it with revoked_at"
+        ))),
         Some(u) => Ok(ApiJson(u.into())),
         None => Err(ApiError::not_found(format!("no user named '{name}'"))),
     }

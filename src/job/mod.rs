@@ -5,6 +5,7 @@
 //! `plan` (pose planning jobs).
 
 pub mod execute;
+pub mod integral;
 pub mod plan;
 pub mod post;
 pub mod prepare;

@@ -25,10 +25,12 @@ pub struct PlanRequest {
     pub kind: String,
     /// Number of poses; leave out (or `auto` on the CLI) with `target_um` for the fewest
     /// that reach it.
+    #[serde(default, deserialize_with = "crate::job::integral::option")]
     pub points: Option<usize>,
     /// RMS validation error to reach, micrometres (with `points` left out).
     pub target_um: Option<f64>,
     /// Most poses the target search may take (default 500).
+    #[serde(default, deserialize_with = "crate::job::integral::option")]
     pub max_points: Option<usize>,
     /// `auto`, `dh`, `dh-` or `dh--` (or give `params`).
     pub model: Option<String>,
@@ -38,8 +40,10 @@ pub struct PlanRequest {
     pub params: Option<Vec<String>>,
     /// 3D: `distances` (default) or `positions` (the default with `model: auto`).
     pub objective: Option<String>,
+    #[serde(default, deserialize_with = "crate::job::integral::option")]
     pub seed: Option<u64>,
     /// Candidate poses drawn (default 2000).
+    #[serde(default, deserialize_with = "crate::job::integral::option")]
     pub candidates: Option<usize>,
     /// Measurement noise, micrometres per axis (3D) or radially (1D); default 20.
     pub noise_um: Option<f64>,
@@ -48,6 +52,7 @@ pub struct PlanRequest {
     /// Tool-point box in the base frame, mm: `[[xmin, xmax], [ymin, ymax], [zmin, zmax]]`.
     pub workspace: Option<[[f64; 2]; 3]>,
     /// 1D: the encoder location (mm, base frame); proposed when left out.
+    #[schema(min_items = 3, max_items = 3)]
     pub encoder: Option<[f64; 3]>,
     /// Also predict the error against N (planned and random), for a plot.
     #[serde(default)]

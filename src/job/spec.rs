@@ -109,7 +109,9 @@ pub struct JobSpec {
     pub tool_bound: Option<f64>,
     /// Per-parameter half-widths of Omega (mm or degrees).
     pub bound_overrides: Option<std::collections::BTreeMap<String, f64>>,
+    #[serde(default, deserialize_with = "crate::job::integral::option")]
     pub starts: Option<usize>,
+    #[serde(default, deserialize_with = "crate::job::integral::option")]
     pub seed: Option<u64>,
     pub threshold: Option<f64>,
     pub starts_from: Option<StartsFrom>,

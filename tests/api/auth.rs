@@ -532,6 +532,16 @@ async fn rotated_and_revoked_tokens_stop_working_at_once() {
     .await;
     assert_eq!(resp.status(), 204);
     assert_eq!(ok(new.clone()).await, 401, "a revoked token is dead");
+    // The revoked account is gone as a resource; the list keeps it for the record (below).
+    let gone = call(
+        app,
+        Some(&acc.admin),
+        Method::GET,
+        "/api/users/vera",
+        &Body::None,
+    )
+    .await;
+    assert_eq!(gone.status(), 404);
     let users = call(
         app,
         Some(&acc.admin),

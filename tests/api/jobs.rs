@@ -129,11 +129,11 @@ async fn assert_job_refused(app: &TestApp, body: Value, status: u16, needle: &st
 }
 
 #[tokio::test]
-async fn submit_returns_422_for_an_unknown_robot() {
+async fn submit_returns_404_for_an_unknown_robot() {
     let app = spawn_app().await;
     let id = app.dataset(&csv_3d(30)).await;
     let body = json!({ "dataset_id": id, "robot": "R2D2" });
-    assert_job_refused(&app, body, 422, "unknown robot 'R2D2'").await;
+    assert_job_refused(&app, body, 404, "unknown robot 'R2D2'").await;
 }
 
 #[tokio::test]
@@ -167,12 +167,12 @@ async fn submit_returns_422_naming_an_unknown_field() {
 }
 
 #[tokio::test]
-async fn submit_returns_422_for_a_missing_or_unknown_dataset() {
+async fn submit_returns_422_for_a_missing_dataset_and_404_for_an_unknown_one() {
     let app = spawn_app().await;
     assert_job_refused(&app, json!({ "robot": "HP20D" }), 422, "dataset_id").await;
     let unknown = "0190f3a0-0000-7000-8000-000000000041";
     let needle = format!("dataset_id: no dataset with id {unknown}");
-    assert_job_refused(&app, job(unknown, json!({})), 422, &needle).await;
+    assert_job_refused(&app, job(unknown, json!({})), 404, &needle).await;
     // Row ids are internal: an integer names no dataset.
     let body = json!({ "dataset_id": 41, "robot": "HP20D" });
     assert_job_refused(
@@ -356,7 +356,7 @@ async fn a_validation_dataset_is_checked_at_submission_and_reported_in_the_resul
     let unknown = "0190f3a0-0000-7000-8000-000000000077";
     let body = job(&cal, json!({ "validation_dataset_id": unknown }));
     let needle = format!("validation_dataset_id: no dataset with id {unknown}");
-    assert_job_refused(&app, body, 422, &needle).await;
+    assert_job_refused(&app, body, 404, &needle).await;
     let id = app
         .submit(job(&cal, json!({ "validation_dataset_id": val })))
         .await;

@@ -101,7 +101,7 @@ async fn bad_model_requests_say_what_is_wrong() {
     let unknown = app
         .post_json("/api/models", &json!({ "robot": "no such arm" }))
         .await;
-    assert_eq!(unknown.status(), 422);
+    assert_eq!(unknown.status(), 404);
     assert!(
         error_of(unknown)
             .await

@@ -248,3 +248,92 @@ async fn the_readable_view_is_served_and_linked_from_the_gui() {
         "the GUI links the API page"
     );
 }
+
+/// What schemathesis 4 found: the document's rules are the server's. A value the schema
+/// allows is taken, one it refuses is refused, and a reference to nothing is a 404.
+#[tokio::test]
+async fn the_server_takes_what_the_schema_allows_and_refuses_what_it_does_not() {
+    use crate::helpers::{csv_3d, error_of};
+    use serde_json::json;
+    let app = spawn_app().await;
+    let doc = app.get_json("/api/openapi.json").await;
+    let s = &doc["components"]["schemas"];
+    // Keyword and shape rules are in the schema.
+    assert_eq!(s["NewUser"]["properties"]["name"]["minLength"], 1);
+    assert_eq!(s["RobotRef"]["oneOf"][0]["minLength"], 1);
+    assert_eq!(s["PlanRequest"]["properties"]["encoder"]["minItems"], 3);
+    assert_eq!(
+        s["RobotSpec"]["properties"]["limits"]["items"]["maxItems"],
+        2
+    );
+    assert_eq!(s["UploadForm"]["additionalProperties"], false);
+    let targets = &s["CorrectRequest"]["properties"]["targets"]["items"]["oneOf"];
+    assert_eq!(targets.as_array().map(Vec::len), Some(3));
+    let upload = &doc["paths"]["/api/datasets"]["post"]["parameters"];
+    let unit = upload
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "length_unit")
+        .unwrap();
+    assert_eq!(unit["schema"]["enum"], json!(["mm", "m", "in"]));
+    // Empty cursors, times and keywords are not absent ones: each is refused, naming itself.
+    for path in [
+        "/api/jobs?cursor=",
+        "/api/datasets?cursor=",
+        "/api/robots?cursor=",
+        "/api/audit?cursor=",
+        "/api/audit?since=",
+        "/api/audit?outcome=",
+    ] {
+        let resp = app.get(path).await;
+        assert_eq!(resp.status(), 400, "{path}");
+        let field = path.split('?').nth(1).unwrap().trim_end_matches('=');
+        assert!(error_of(resp).await.starts_with(field), "{path}");
+    }
+    assert_eq!(app.get("/api/robots?cursor=ff").await.status(), 200);
+    // RFC 3339 times in any offset, as the schema's date-time format allows.
+    assert_eq!(
+        app.get("/api/audit?since=2026-12-13T09:00:00%2B01:00")
+            .await
+            .status(),
+        200
+    );
+    // JSON Schema's integers include 4.0.
+    let id = app.dataset(&csv_3d(30)).await;
+    let body = json!({ "dataset_id": id, "robot": "HP20D", "model": "dh-", "stage": "assess", "starts": 4.0, "seed": 7.0 });
+    let resp = app.post_json("/api/jobs", &body).await;
+    assert_eq!(resp.status(), 202, "{}", error_of(resp).await);
+    let half = json!({ "dataset_id": id, "robot": "HP20D", "model": "dh-", "stage": "assess", "starts": 4.5 });
+    let resp = app.post_json("/api/jobs", &half).await;
+    assert_eq!(resp.status(), 422);
+    assert!(
+        error_of(resp)
+            .await
+            .contains("starts: 4.5 is not a whole number")
+    );
+    // A robot or dataset that does not exist is a 404, as documented.
+    let nobody = json!({ "dataset_id": id, "robot": "R2D2" });
+    assert_eq!(app.post_json("/api/jobs", &nobody).await.status(), 404);
+    let models = app
+        .post_json("/api/models", &json!({ "robot": "R2D2" }))
+        .await;
+    assert_eq!(models.status(), 404);
+    for (path, op) in [
+        ("/api/jobs", "post"),
+        ("/api/models", "post"),
+        ("/api/plans", "post"),
+    ] {
+        assert!(
+            doc["paths"][path][op]["responses"]["404"].is_object(),
+            "{path}"
+        );
+    }
+    // A form field the schema does not name is refused.
+    let form = reqwest::multipart::Form::new()
+        .text("file", csv_3d(30))
+        .text("colour", "red");
+    let resp = app.upload_form(form).await;
+    assert_eq!(resp.status(), 422);
+    assert!(error_of(resp).await.contains("unknown form field 'colour'"));
+}

@@ -27,6 +27,7 @@ pub fn complete(doc: &mut Value) {
         }
     }
     add_links(doc);
+    super::rules::apply(doc);
     // A real upload (24 simulated HP20D poses), so that a reader, and a tool that follows
     // the links, can start from a dataset that exists.
     let csv = &mut doc["paths"]["/api/datasets"]["post"]["requestBody"]["content"]["text/csv"];
@@ -59,7 +60,8 @@ fn mark_uuid_ids(path: &str, op: &mut Value) {
     };
     for p in params {
         if p["in"] == "path" && p["name"] == "id" {
-            p["schema"] = json!({ "type": "string", "format": "uuid" });
+            p["schema"] =
+                json!({ "type": "string", "format": "uuid", "pattern": super::rules::UUID });
             p["description"] = json!("the public id (a UUID) the create operation returned");
         }
     }

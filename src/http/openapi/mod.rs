@@ -1,6 +1,8 @@
 //! The OpenAPI document: utoipa derives it from the handlers and types, `contract` completes it.
 
 pub mod contract;
+pub mod params;
+pub mod rules;
 
 use crate::http::{
     AppState, audit, datasets, health, jobs, metrics, models, plans, results, robots, users,
