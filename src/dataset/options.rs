@@ -133,16 +133,9 @@ pub enum Delimiter {
 
 impl Delimiter {
     /// The words `from_str` takes (in any case).
+    #[rustfmt::skip]
     pub const WORDS: &[&str] = &[
-        "comma",
-        ",",
-        "semicolon",
-        ";",
-        "tab",
-        "\\t",
-        "\t",
-        "whitespace",
-        "space",
+        "comma", ",", "semicolon", ";", "tab", "\\t", "\t", "whitespace", "space",
     ];
 
     pub fn as_str(self) -> &'static str {
