@@ -119,18 +119,28 @@ pub fn token_hash(token: &str) -> [u8; 32] {
 }
 
 /// Account names: 1 to 64 letters, digits, `.`, `_`, `-` or `@`, starting with a letter or digit.
-pub fn check_name(name: &str) -> Result<&str, String> {
+pub fn check_name(name: &str) -> Result<&str, NameError> {
     let name = name.trim();
     let ok_char = |c: char| c.is_ascii_alphanumeric() || "._-@".contains(c);
     if name.is_empty() || name.len() > 64 {
-        return Err("a user name has 1 to 64 characters".into());
+        return Err(NameError::Length);
     }
     if !name.starts_with(|c: char| c.is_ascii_alphanumeric()) || !name.chars().all(ok_char) {
-        return Err(format!(
-            "invalid user name '{name}': use letters, digits, '.', '_', '-' or '@', starting with a letter or digit"
-        ));
+        return Err(NameError::Characters(name.to_owned()));
     }
     Ok(name)
+}
+
+/// A refused user name.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NameError {
+    #[error("a user name has 1 to 64 characters")]
+    Length,
+    #[error(
+        "invalid user name '{0}': use letters, digits, '.', '_', '-' or '@', starting with a \
+         letter or digit"
+    )]
+    Characters(String),
 }
 
 #[cfg(test)]

@@ -43,9 +43,9 @@ pub fn audit_cmd(a: &AuditArgs) -> Result<()> {
         let filter = db::audit::Filter {
             actor: a.actor.clone(),
             action: a.action.clone(),
-            outcome: db::audit::check_outcome(a.outcome.clone()).map_err(anyhow::Error::msg)?,
-            since: db::audit::check_time("--since", a.since.clone()).map_err(anyhow::Error::msg)?,
-            until: db::audit::check_time("--until", a.until.clone()).map_err(anyhow::Error::msg)?,
+            outcome: db::audit::check_outcome(a.outcome.clone())?,
+            since: db::audit::check_time("--since", a.since.clone())?,
+            until: db::audit::check_time("--until", a.until.clone())?,
             before: None,
         };
         let pool = db::connect(&a.db.db).await?;

@@ -28,8 +28,7 @@ pub enum AuditCmd {
 
 pub fn run(cmd: &AuditCmd) -> Result<()> {
     let AuditCmd::Archive { before, to, db } = cmd;
-    let before = db::audit::check_time("--before", Some(before.clone()))
-        .map_err(anyhow::Error::msg)?
+    let before = db::audit::check_time("--before", Some(before.clone()))?
         .ok_or_else(|| anyhow!("--before: give a date such as 2026-01-01"))?;
     runtime()?.block_on(async {
         let pool = db::connect(&db.db).await?;

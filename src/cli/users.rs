@@ -85,7 +85,7 @@ async fn users(cmd: &UsersCmd) -> Result<()> {
 }
 
 async fn add(name: &str, role: Role, at: &db::Location) -> Result<()> {
-    let name = accounts::check_name(name).map_err(anyhow::Error::msg)?;
+    let name = accounts::check_name(name)?;
     let pool = db::connect(at).await?;
     let token = accounts::new_token();
     let added = db::users::add(&pool, name, role, &accounts::token_hash(&token)).await?;

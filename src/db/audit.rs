@@ -138,13 +138,23 @@ pub(super) async fn insert(db: &Db, e: &Entry) -> sqlx::Result<()> {
 /// The outcome words, for filters.
 pub const OUTCOMES: [&str; 4] = ["ok", "refused", "rejected", "error"];
 
+/// A refused audit filter; the message names it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FilterError {
+    #[error("outcome: unknown '{}'; use one of {}", .0.escape_debug(), OUTCOMES.join(", "))]
+    Outcome(String),
+    #[error(
+        "{what}: '{}' is not a date (2026-12-13) or an RFC 3339 time such as \
+         2026-12-13T08:00:00Z or 2026-12-13T09:00:00+01:00",
+        .given.escape_debug()
+    )]
+    Time { what: String, given: String },
+}
+
 /// Checks an outcome filter.
-pub fn check_outcome(o: Option<String>) -> Result<Option<String>, String> {
+pub fn check_outcome(o: Option<String>) -> Result<Option<String>, FilterError> {
     match o.map(|o| o.trim().to_ascii_lowercase()) {
-        Some(o) if !OUTCOMES.contains(&o.as_str()) => Err(format!(
-            "outcome: unknown '{o}'; use one of {}",
-            OUTCOMES.join(", ")
-        )),
+        Some(o) if !OUTCOMES.contains(&o.as_str()) => Err(FilterError::Outcome(o)),
         o => Ok(o),
     }
 }
@@ -153,16 +163,13 @@ pub fn check_outcome(o: Option<String>) -> Result<Option<String>, String> {
 /// `YYYY-MM-DD` stays as it is; an RFC 3339 date-time (`2026-12-13T08:00:00Z`, `T` or a space,
 /// seconds and fraction optional, `Z` or an offset `+01:00`; none means UTC) becomes UTC
 /// `YYYY-MM-DDTHH:MM:SS.fff`.
-pub fn check_time(what: &str, t: Option<String>) -> Result<Option<String>, String> {
+pub fn check_time(what: &str, t: Option<String>) -> Result<Option<String>, FilterError> {
     let Some(t) = t else {
         return Ok(None);
     };
-    utc_text(&t).map(Some).ok_or_else(|| {
-        format!(
-            "{what}: '{}' is not a date (2026-12-13) or an RFC 3339 time such as \
-             2026-12-13T08:00:00Z or 2026-12-13T09:00:00+01:00",
-            t.escape_debug()
-        )
+    utc_text(&t).map(Some).ok_or_else(|| FilterError::Time {
+        what: what.to_owned(),
+        given: t,
     })
 }
 
@@ -340,7 +347,9 @@ mod tests {
             " 2026-12-13",
         ];
         for bad in bad {
-            let e = check_time("since", Some(bad.into())).unwrap_err();
+            let e = check_time("since", Some(bad.into()))
+                .unwrap_err()
+                .to_string();
             assert!(e.starts_with("since: '"), "{bad}: {e}");
         }
     }

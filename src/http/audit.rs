@@ -47,13 +47,14 @@ pub async fn list_audit(
     q: Result<Query<AuditQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Response> {
     let Query(q) = q?;
+    let bad = |e: db::audit::FilterError| ApiError::BadRequest(e.to_string());
     let limit = page::limit(q.limit);
     let filter = db::audit::Filter {
         actor: q.actor.filter(|a| !a.trim().is_empty()),
         action: q.action.filter(|a| !a.trim().is_empty()),
-        outcome: db::audit::check_outcome(q.outcome).map_err(ApiError::BadRequest)?,
-        since: db::audit::check_time("since", q.since).map_err(ApiError::BadRequest)?,
-        until: db::audit::check_time("until", q.until).map_err(ApiError::BadRequest)?,
+        outcome: db::audit::check_outcome(q.outcome).map_err(bad)?,
+        since: db::audit::check_time("since", q.since).map_err(bad)?,
+        until: db::audit::check_time("until", q.until).map_err(bad)?,
         before: page::id_cursor(q.cursor.as_deref())?,
     };
     let rows = db::audit::list(&state.pool, &filter, limit + 1).await?;

@@ -118,7 +118,8 @@ pub async fn add_user(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<NewUser>,
 ) -> ApiResult<Response> {
-    let name = accounts::check_name(&body.name).map_err(ApiError::Unprocessable)?;
+    let name =
+        accounts::check_name(&body.name).map_err(|e| ApiError::Unprocessable(e.to_string()))?;
     let role: Role = body
         .role
         .parse()

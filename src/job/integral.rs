@@ -79,8 +79,8 @@ mod tests {
         k: u32,
     }
 
-    fn read(s: &str) -> Result<Counts, String> {
-        serde_json::from_str(s).map_err(|e| e.to_string())
+    fn read(s: &str) -> serde_json::Result<Counts> {
+        serde_json::from_str(s)
     }
 
     #[test]
@@ -110,7 +110,7 @@ mod tests {
             (r#"{"k": "3"}"#, "a whole number"),
             (r#"{"k": 3, "n": 1e300}"#, "is not a whole number"),
         ] {
-            let e = read(bad).unwrap_err();
+            let e = read(bad).unwrap_err().to_string();
             assert!(e.contains(says), "{bad}: {e}");
         }
     }

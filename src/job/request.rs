@@ -16,6 +16,33 @@ pub const MAX_TOOL_BOUND_MM: f64 = 1_000.0;
 /// Largest half-width in `bound_overrides`, in mm or degrees.
 pub const MAX_BOUND: f64 = 1_000.0;
 
+/// Why a job request is refused; the message names the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RequestError {
+    #[error("the job request must be a JSON object")]
+    NotAnObject,
+    #[error("missing field `dataset_id` (the id POST /api/datasets returned)")]
+    NoDataset,
+    #[error(
+        "`{field}` must be a dataset id (the UUID string POST /api/datasets returned), found {found}"
+    )]
+    NotAnId { field: &'static str, found: String },
+    /// A field the `JobSpec` reader refused: its path and serde's words.
+    #[error("{0}")]
+    Field(String),
+    #[error("{field}: {given} characters, more than the limit of {MAX_NAME_CHARS}")]
+    TooLong { field: String, given: usize },
+    #[error("{field}: {given} entries, more than the limit of {MAX_PARAMS}")]
+    TooMany { field: &'static str, given: usize },
+    #[error("tool_bound: {} mm is beyond the limit of {MAX_TOOL_BOUND_MM} mm", short_number(*.0))]
+    ToolBound(f64),
+    #[error(
+        "bound_overrides.{name}: {} is beyond the limit of {MAX_BOUND} (mm, or degrees for an angle)",
+        short_number(*.value)
+    )]
+    Bound { name: String, value: f64 },
+}
+
 #[derive(Debug, Clone)]
 pub struct JobRequest {
     /// Public ids (UUIDs), as `POST /api/datasets` returned them.
@@ -34,15 +61,13 @@ impl<'de> serde::Deserialize<'de> for JobRequest {
 
 /// Takes the dataset ids out of a request body and reads the rest as a `JobSpec`; the error
 /// says which field is wrong.
-pub fn split(body: &Value) -> Result<JobRequest, String> {
+pub fn split(body: &Value) -> Result<JobRequest, RequestError> {
     let Value::Object(obj) = body else {
-        return Err("the job request must be a JSON object".into());
+        return Err(RequestError::NotAnObject);
     };
     let mut rest: Map<String, Value> = obj.clone();
     let dataset_id = match rest.remove("dataset_id") {
-        None | Some(Value::Null) => {
-            return Err("missing field `dataset_id` (the id POST /api/datasets returned)".into());
-        }
+        None | Some(Value::Null) => return Err(RequestError::NoDataset),
         Some(v) => id_field("dataset_id", &v)?,
     };
     let validation_dataset_id = match rest.remove("validation_dataset_id") {
@@ -51,11 +76,11 @@ pub fn split(body: &Value) -> Result<JobRequest, String> {
     };
     let spec: JobSpec = serde_path_to_error::deserialize(Value::Object(rest)).map_err(|e| {
         let path = e.path().to_string();
-        if path == "." {
+        RequestError::Field(if path == "." {
             e.into_inner().to_string()
         } else {
             format!("{path}: {}", e.into_inner())
-        }
+        })
     })?;
     let mut spec = spec;
     normalise(&mut spec)?;
@@ -88,7 +113,7 @@ impl JobRequest {
 
 /// Trims every string of the request and checks the caps on strings, lists and bounds; the
 /// error names the field and the cap.
-fn normalise(spec: &mut JobSpec) -> Result<(), String> {
+fn normalise(spec: &mut JobSpec) -> Result<(), RequestError> {
     match &mut spec.robot {
         Some(RobotRef::Name(n)) => trim_field("robot", n)?,
         Some(RobotRef::Spec(r)) => trim_field("robot.name", &mut r.name)?,
@@ -96,10 +121,10 @@ fn normalise(spec: &mut JobSpec) -> Result<(), String> {
     }
     if let Some(p) = &mut spec.params {
         if p.len() > MAX_PARAMS {
-            return Err(format!(
-                "params: {} entries, more than the limit of {MAX_PARAMS}",
-                p.len()
-            ));
+            return Err(RequestError::TooMany {
+                field: "params",
+                given: p.len(),
+            });
         }
         for (i, name) in p.iter_mut().enumerate() {
             trim_field(&format!("params[{i}]"), name)?;
@@ -109,26 +134,20 @@ fn normalise(spec: &mut JobSpec) -> Result<(), String> {
         && t.is_finite()
         && t > MAX_TOOL_BOUND_MM
     {
-        return Err(format!(
-            "tool_bound: {} mm is beyond the limit of {MAX_TOOL_BOUND_MM} mm",
-            short_number(t)
-        ));
+        return Err(RequestError::ToolBound(t));
     }
     if let Some(o) = spec.bound_overrides.take() {
         if o.len() > MAX_PARAMS {
-            return Err(format!(
-                "bound_overrides: {} entries, more than the limit of {MAX_PARAMS}",
-                o.len()
-            ));
+            return Err(RequestError::TooMany {
+                field: "bound_overrides",
+                given: o.len(),
+            });
         }
         let mut trimmed = std::collections::BTreeMap::new();
         for (mut name, v) in o {
             trim_field("bound_overrides", &mut name)?;
             if v.is_finite() && v.abs() > MAX_BOUND {
-                return Err(format!(
-                    "bound_overrides.{name}: {} is beyond the limit of {MAX_BOUND} (mm, or degrees for an angle)",
-                    short_number(v)
-                ));
+                return Err(RequestError::Bound { name, value: v });
             }
             trimmed.insert(name, v);
         }
@@ -138,13 +157,14 @@ fn normalise(spec: &mut JobSpec) -> Result<(), String> {
 }
 
 /// Trims `v` in place; at most `MAX_NAME_CHARS` characters may remain.
-fn trim_field(field: &str, v: &mut String) -> Result<(), String> {
+fn trim_field(field: &str, v: &mut String) -> Result<(), RequestError> {
     let t = v.trim();
     let n = t.chars().count();
     if n > MAX_NAME_CHARS {
-        return Err(format!(
-            "{field}: {n} characters, more than the limit of {MAX_NAME_CHARS}"
-        ));
+        return Err(RequestError::TooLong {
+            field: field.to_owned(),
+            given: n,
+        });
     }
     if t.len() != v.len() {
         *v = t.to_owned();
@@ -152,7 +172,7 @@ fn trim_field(field: &str, v: &mut String) -> Result<(), String> {
     Ok(())
 }
 
-fn id_field(name: &str, v: &Value) -> Result<uuid::Uuid, String> {
+fn id_field(name: &'static str, v: &Value) -> Result<uuid::Uuid, RequestError> {
     let shown = || {
         let s = v.to_string();
         let cut: String = s.chars().take(60).collect();
@@ -164,11 +184,9 @@ fn id_field(name: &str, v: &Value) -> Result<uuid::Uuid, String> {
     };
     v.as_str()
         .and_then(|s| uuid::Uuid::parse_str(s.trim()).ok())
-        .ok_or_else(|| {
-            format!(
-                "`{name}` must be a dataset id (the UUID string POST /api/datasets returned), found {}",
-                shown()
-            )
+        .ok_or_else(|| RequestError::NotAnId {
+            field: name,
+            found: shown(),
         })
 }
 
@@ -358,6 +376,7 @@ mod tests {
         assert!(
             split(&extra)
                 .unwrap_err()
+                .to_string()
                 .contains("unknown field `dataset`")
         );
         // What the schema requires is what a job cannot go without.
@@ -367,7 +386,12 @@ mod tests {
         );
         let mut no_id = body;
         no_id.as_object_mut().unwrap().remove("dataset_id");
-        assert!(split(&no_id).unwrap_err().contains("dataset_id"));
+        assert!(
+            split(&no_id)
+                .unwrap_err()
+                .to_string()
+                .contains("dataset_id")
+        );
     }
 
     #[test]
