@@ -1,7 +1,8 @@
 //! Real laser-tracker measurements (`../shared/data/real`): `--model auto` must come within 10%
 //! of a fit of the identifiable full DH set on the held-out split, computed here from scratch;
-//! 1DCAL on a virtual encoder must never validate worse than the nominal robot; the positions
-//! objective must calibrate as well as distances; Stage 1 runs on the positions objective.
+//! 1DCAL on a virtual encoder must never validate worse than the nominal robot, and auto on it
+//! must come within 25% of the best identifiable 1D fit; the positions objective must calibrate
+//! as well as distances; Stage 1 runs on the positions objective.
 
 #[macro_use]
 #[path = "support/shared_data.rs"]
@@ -183,17 +184,16 @@ fn auto_on_few_real_poses_may_go_below_the_points_rule_and_says_so() {
     }
 }
 
-/// Radial distances from the measured points to a virtual encoder 540 mm from their centroid.
-#[allow(clippy::needless_range_loop)]
-fn virtual_1d(cal: &Dataset) -> Dataset {
+/// Radial distances from the measured points to a virtual encoder at their centroid + `offset`.
+fn virtual_1d_at(cal: &Dataset, offset: [f64; 3]) -> Dataset {
     let n = cal.points();
     let mut c = [0.0; 3];
     for i in 0..n {
-        for k in 0..3 {
-            c[k] += cal.values[3 * i + k] / n as f64;
+        for (k, ck) in c.iter_mut().enumerate() {
+            *ck += cal.values[3 * i + k] / n as f64;
         }
     }
-    let e = c.map(|v| v + 540.0 / 3f64.sqrt());
+    let e: Vec<f64> = c.iter().zip(offset).map(|(c, o)| c + o).collect();
     let mut csv = String::from("q1,q2,q3,q4,q5,q6,r\n");
     for i in 0..n {
         let q = cal.q_row(i);
@@ -207,6 +207,77 @@ fn virtual_1d(cal: &Dataset) -> Dataset {
     parse_csv(csv.as_bytes(), usize::MAX).unwrap()
 }
 
+/// Radial distances from the measured points to a virtual encoder 540 mm from their centroid.
+fn virtual_1d(cal: &Dataset) -> Dataset {
+    virtual_1d_at(cal, [540.0 / 3f64.sqrt(); 3])
+}
+
+/// The parameters of `kind` (with the tool, less what no distance can see) that radial data
+/// identify: the rank analysis of the radial Jacobian at nominal, the encoder located first.
+fn identifiable_1d(robot: &Robot, cal: &Dataset, kind: ModelKind) -> Vec<String> {
+    let kinds: Vec<ParamKind> = build_model(robot, kind, true)
+        .selection
+        .kinds
+        .into_iter()
+        .filter(|k| invisible_reason(*k).is_none())
+        .collect();
+    let sel = kincal::calib::params::Selection::new(kinds, robot.joints());
+    let meas = cal.measurements();
+    let (encoder, _) = stage2::locate_encoder(robot, &meas).unwrap();
+    let mut p = Problem::new(robot.geometry(), sel.indices.clone(), meas);
+    let mut x0 = vec![0.0; p.dim()];
+    x0[sel.len()..].copy_from_slice(encoder.as_slice());
+    let id = stage2::identifiability(&mut p, &x0, &sel.kinds);
+    id.recommended
+        .iter()
+        .filter(|&&k| k < sel.len())
+        .map(|&k| sel.kinds[k].name())
+        .collect()
+}
+
+/// 1D auto on the encoder at the centroid + `offset` against the best identifiable 1D fit: the
+/// parameters the radial data identify of DH(-)(-), DH(-) and the full DH model (each with the
+/// tool), fitted on the radii, the best of the three on the held-out 3D points. Returns
+/// (nominal, best identifiable fit, auto), mm.
+fn auto_1d_against_identifiable(
+    dir: &str,
+    robot_file: &str,
+    cal: &str,
+    val: &str,
+    offset: [f64; 3],
+) -> (f64, f64, f64) {
+    let robot = robot(&format!("{dir}/{robot_file}"));
+    let cal = virtual_1d_at(&data(&format!("{dir}/{cal}")), offset);
+    let val = data(&format!("{dir}/{val}"));
+    let fits: Vec<(&str, usize, f64)> = [
+        ("DH(-)(-)", ModelKind::DhMinusMinus),
+        ("DH(-)", ModelKind::DhMinus),
+        ("DH", ModelKind::Dh),
+    ]
+    .into_iter()
+    .map(|(name, kind)| {
+        let params = identifiable_1d(&robot, &cal, kind);
+        let doc = run(&robot, &cal, &val, serde_json::json!({ "params": params }));
+        (name, params.len(), val_rms(&doc))
+    })
+    .collect();
+    let best = fits.iter().map(|f| f.2).fold(f64::INFINITY, f64::min);
+    let auto = run(&robot, &cal, &val, serde_json::json!({ "model": "auto" }));
+    let nominal = auto["validation"]["nominal"]["rms"].as_f64().unwrap();
+    let a = val_rms(&auto);
+    let listed: Vec<String> = fits
+        .iter()
+        .map(|(name, n, v)| format!("{name} ({n} parameters) {v:.4}"))
+        .collect();
+    eprintln!(
+        "{dir}/{robot_file} 1D, encoder at the centroid + {offset:?} mm: nominal {nominal:.4} mm, identifiable 1D fits {}, auto {} {a:.4} mm ({:.2}x the best)",
+        listed.join(", "),
+        auto["auto"]["chosen"],
+        a / best
+    );
+    (nominal, best, a)
+}
+
 #[test]
 fn auto_1dcal_on_a_virtual_encoder_never_validates_worse_than_nominal() {
     need_shared_data!();
@@ -216,6 +287,18 @@ fn auto_1dcal_on_a_virtual_encoder_never_validates_worse_than_nominal() {
             "robot_smr1.json",
             "smr1_data.csv",
             "smr1_validate.csv",
+        ),
+        (
+            "abb-irb120-faro",
+            "robot_smr2.json",
+            "smr2_data.csv",
+            "smr2_validate.csv",
+        ),
+        (
+            "abb-irb120-faro",
+            "robot_smr3.json",
+            "smr3_data.csv",
+            "smr3_validate.csv",
         ),
         (
             "meca500-faro-2023-06",
@@ -238,6 +321,48 @@ fn auto_1dcal_on_a_virtual_encoder_never_validates_worse_than_nominal() {
             val_rms(&doc) <= nominal * (1.0 + 1e-9),
             "{dir}: 1D auto {} validates worse than nominal {nominal}",
             val_rms(&doc)
+        );
+    }
+}
+
+/// The encoder of issue 25: off the centroid by (400, 300, -200) mm.
+const ENCODER_OFFSET: [f64; 3] = [400.0, 300.0, -200.0];
+
+#[test]
+fn auto_1dcal_on_the_meca500_comes_within_25_percent_of_the_best_identifiable_1d_fit() {
+    need_shared_data!();
+    let (nominal, best, auto) = auto_1d_against_identifiable(
+        "meca500-faro-2023-06",
+        "robot.json",
+        "data.csv",
+        "validate.csv",
+        ENCODER_OFFSET,
+    );
+    assert!(
+        auto <= 1.25 * best,
+        "1D auto {auto:.4} mm is more than 1.25x the best identifiable 1D fit's {best:.4} mm"
+    );
+    assert!(auto < nominal, "1D auto {auto} must beat nominal {nominal}");
+}
+
+#[test]
+fn auto_1dcal_on_each_irb120_reflector_comes_within_25_percent_of_the_best_identifiable_1d_fit() {
+    need_shared_data!();
+    for k in 1..=3 {
+        let (nominal, best, auto) = auto_1d_against_identifiable(
+            "abb-irb120-faro",
+            &format!("robot_smr{k}.json"),
+            &format!("smr{k}_data.csv"),
+            &format!("smr{k}_validate.csv"),
+            ENCODER_OFFSET,
+        );
+        assert!(
+            auto <= 1.25 * best,
+            "reflector {k}: 1D auto {auto:.4} mm is more than 1.25x the best identifiable 1D fit's {best:.4} mm"
+        );
+        assert!(
+            auto < nominal,
+            "reflector {k}: 1D auto {auto} must beat nominal {nominal}"
         );
     }
 }

@@ -1,22 +1,28 @@
 //! `--model auto`: choose the error parameters from the calibration data alone, by K-fold
 //! cross-validation over poses.
 //!
-//! Candidates: DH(-)(-) and DH(-) with the tool, the identifiable set of the full DH model (the
-//! rank analysis' recommendation), the nested sets along its pivot order (largest share of the
-//! residual first, so every prefix has full rank), and the nominal robot itself. Each candidate
-//! is fitted on K-1 folds and scored on the held-out fold: 3D data by the distance of each
-//! held-out point from its prediction through the device frame fitted on the training folds
-//! (the positions objective, O(N) per evaluation), 1D data by the radial residual to the encoder
-//! located on the training folds. Repeated readings of one pose stay in one fold. The
-//! cross-validated error is the RMS over every held-out point.
+//! Candidates: DH(-)(-) and DH(-) with the tool, built from the robot's structure by §3.1's
+//! guidelines; for 3D data also the identifiable set of the full DH model (the rank analysis'
+//! recommendation) and the nested sets along its pivot order (largest share of the residual
+//! first, so every prefix has full rank); and the nominal robot itself. Radial (1D) data see one
+//! direction of each point only, and a set drawn from the data by how much of the radial
+//! residual it explains is drawn for exactly what the cross-validation then scores, the radial
+//! direction, while its motion in the two unmeasured directions is judged by nothing: so for 1D
+//! data the candidates are the structural models alone (each reduced to the part the radial
+//! Jacobian identifies, with the encoder located), as 1DCAL is calibrated in §4.2 (Tables 4.6,
+//! 4.7), and the nominal robot. Each candidate is fitted on K-1 folds and scored on the held-out
+//! fold: 3D data by the distance of each held-out point from its prediction through the device
+//! frame fitted on the training folds (the positions objective, O(N) per evaluation), 1D data by
+//! the radial residual to the encoder located on the training folds. Repeated readings of one
+//! pose stay in one fold. The cross-validated error is the RMS over every held-out point.
 //!
 //! The rule: the smallest candidate whose error is within `PARSIMONY` of the best; the nominal
-//! robot if no candidate beats it. Radial (1D) data see one direction of each point only, so a
-//! 1D candidate must also show that the data saw its correction: the non-rigid part of the
-//! motion it gives the calibration points may be at most `UNSEEN_RATIO` times its radial gain
-//! `sqrt(cv_nominal^2 - cv^2)` (for errors in random directions the ratio is `sqrt(3)`); a
-//! correction moving the points mostly where the encoder cannot see is refused. A parameter that ends on its bound is a finding: its bound
-//! is doubled (up to `WIDEN_STEPS` times) for as long as cross-validation improves by more than
+//! robot if no candidate beats it. A 1D candidate must also show that the data saw its
+//! correction: the non-rigid part of the motion it gives the calibration points may be at most
+//! `UNSEEN_RATIO` times its radial gain `sqrt(cv_nominal^2 - cv^2)` (for errors in random
+//! directions the ratio is `sqrt(3)`); a correction moving the points mostly where the encoder
+//! cannot see is refused. A parameter that ends on its bound is a finding: its bound is doubled
+//! (up to `WIDEN_STEPS` times) for as long as cross-validation improves by more than
 //! `PARSIMONY`. Below §4.3's "twice the unknowns" rule a candidate is kept only if it has full
 //! rank in every fold, and the result says by how much the rule was missed.
 
@@ -222,7 +228,21 @@ impl Cv<'_> {
     }
 }
 
-/// The candidate parameter sets, deduplicated, largest share of the residual first.
+/// Adds `sel` to `out` unless a candidate with the same parameters is there.
+fn push_unique(out: &mut Vec<(String, Selection)>, name: String, sel: Selection) {
+    let key = |s: &Selection| {
+        let mut k = s.indices.clone();
+        k.sort_unstable();
+        k
+    };
+    let k = key(&sel);
+    if !out.iter().any(|(_, s)| key(s) == k) {
+        out.push((name, sel));
+    }
+}
+
+/// The candidate parameter sets, deduplicated: the structural models, then (3D) the sets the
+/// rank analysis and the pivot order draw from the data, then the nominal robot.
 fn candidates(
     robot: &Robot,
     meas: &Measurements,
@@ -230,28 +250,74 @@ fn candidates(
 ) -> Result<Vec<(String, Selection)>, CalibError> {
     let n = robot.joints();
     let mut out: Vec<(String, Selection)> = Vec::new();
-    let push = |name: String, sel: Selection, out: &mut Vec<(String, Selection)>| {
-        let mut key = sel.indices.clone();
-        key.sort_unstable();
-        if !out.iter().any(|(_, s)| {
-            let mut k = s.indices.clone();
-            k.sort_unstable();
-            k == key
-        }) {
-            out.push((name, sel));
-        }
+    // 1D: the encoder located for the nominal robot, where every rank analysis is taken.
+    let encoder = match meas.method() {
+        Method::OneD => Some(stage2::locate_encoder(robot, meas)?.0),
+        Method::ThreeD => None,
     };
     for (name, kind) in [
         ("dh--", ModelKind::DhMinusMinus),
         ("dh-", ModelKind::DhMinus),
     ] {
-        push(
-            name.into(),
-            build_model(robot, kind, true).selection,
-            &mut out,
-        );
+        let sel = build_model(robot, kind, true).selection;
+        let sel = match encoder {
+            // The radial data may not see all of a structural model: keep what it identifies.
+            Some(_) => identifiable_part(robot, meas, &sel, encoder, control)?.0,
+            None => sel,
+        };
+        if !sel.is_empty() {
+            push_unique(&mut out, name.into(), sel);
+        }
     }
-    // The full continuous model, less what no distance can see, through the rank analysis.
+    if encoder.is_none() {
+        for (name, sel) in data_drawn(robot, meas, control)? {
+            push_unique(&mut out, name, sel);
+        }
+    }
+    out.push(("nominal".into(), Selection::new(Vec::new(), n)));
+    Ok(out)
+}
+
+/// The rank analysis of `sel` at nominal (with the encoder at `encoder` for 1D data): the
+/// recommended (full-rank) part of `sel`, the problem it was taken on, and the start point.
+fn identifiable_part(
+    robot: &Robot,
+    meas: &Measurements,
+    sel: &Selection,
+    encoder: Option<nalgebra::Vector3<f64>>,
+    control: Control<'_>,
+) -> Result<(Selection, Problem, Vec<f64>), CalibError> {
+    let objective = match meas.method() {
+        Method::ThreeD => Objective::Positions,
+        Method::OneD => Objective::Distances,
+    };
+    let mut problem = Problem::new(robot.geometry(), sel.indices.clone(), meas.clone())
+        .with_objective(objective)
+        .with_interrupt(control.interrupt());
+    let mut x0 = vec![0.0; problem.dim()];
+    if let Some(c) = encoder {
+        x0[sel.len()..].copy_from_slice(c.as_slice());
+    }
+    stage2::checkpoint(control)?;
+    let id = stage2::identifiability(&mut problem, &x0, &sel.kinds);
+    stage2::checkpoint(control)?;
+    let kinds = id
+        .recommended
+        .iter()
+        .filter(|&&k| k < sel.len())
+        .map(|&k| sel.kinds[k])
+        .collect();
+    Ok((Selection::new(kinds, robot.joints()), problem, x0))
+}
+
+/// 3D only: the identifiable set of the full continuous model (less what no distance can see)
+/// and the nested sets along its pivot order, largest share of the residual first.
+fn data_drawn(
+    robot: &Robot,
+    meas: &Measurements,
+    control: Control<'_>,
+) -> Result<Vec<(String, Selection)>, CalibError> {
+    let n = robot.joints();
     let full: Vec<ParamKind> = build_model(robot, ModelKind::Dh, true)
         .selection
         .kinds
@@ -259,26 +325,11 @@ fn candidates(
         .filter(|k| invisible_reason(*k).is_none())
         .collect();
     let full = Selection::new(full, n);
-    let objective = match meas.method() {
-        Method::ThreeD => Objective::Positions,
-        Method::OneD => Objective::Distances,
-    };
-    let mut problem = Problem::new(robot.geometry(), full.indices.clone(), meas.clone())
-        .with_objective(objective)
-        .with_interrupt(control.interrupt());
-    let mut x0 = vec![0.0; problem.dim()];
-    if meas.method() == Method::OneD {
-        let (c, _) = stage2::locate_encoder(robot, meas)?;
-        x0[full.len()..].copy_from_slice(c.as_slice());
-    }
-    stage2::checkpoint(control)?;
-    let id = stage2::identifiability(&mut problem, &x0, &full.kinds);
-    stage2::checkpoint(control)?;
-    let recommended: Vec<usize> = id
-        .recommended
+    let (ident, mut problem, x0) = identifiable_part(robot, meas, &full, None, control)?;
+    let recommended: Vec<usize> = ident
+        .kinds
         .iter()
-        .copied()
-        .filter(|&k| k < full.len())
+        .filter_map(|k| full.kinds.iter().position(|f| f == k))
         .collect();
     let dim = problem.dim();
     let (mut h, mut g) = (vec![0.0; dim * dim], vec![0.0; dim]);
@@ -286,15 +337,12 @@ fn candidates(
     let forced: Vec<usize> = (full.len()..dim).collect();
     let order = identify::pivot_order(&h, &g, dim, &forced, &recommended);
     let kinds_of = |idx: &[usize]| Selection::new(idx.iter().map(|&k| full.kinds[k]).collect(), n);
-    let mut ident: Vec<usize> = recommended.clone();
-    ident.sort_unstable();
-    push("identifiable".into(), kinds_of(&ident), &mut out);
+    let mut out = vec![("identifiable".to_string(), ident.clone())];
     for k in 1..order.len() {
         let mut prefix = order[..k].to_vec();
         prefix.sort_unstable();
-        push(format!("pivot-{k}"), kinds_of(&prefix), &mut out);
+        out.push((format!("pivot-{k}"), kinds_of(&prefix)));
     }
-    out.push(("nominal".into(), Selection::new(Vec::new(), n)));
     Ok(out)
 }
 

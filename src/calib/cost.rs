@@ -149,9 +149,9 @@ pub fn estimate(s: &CostSpec) -> JobCost {
             let mut t = 0.0;
             let chosen = match s.auto {
                 Some(full) => {
-                    // Candidates: every prefix of the pivot order (1..full parameters), plus
-                    // dh--, dh- and the identifiable set (about full each) and the nominal robot,
-                    // each fitted in every fold on (folds-1)/folds of the data with positions.
+                    // Candidates, each fitted in every fold on (folds-1)/folds of the data with
+                    // positions: dh--, dh- (about full each) and the nominal robot, and for 3D
+                    // data the identifiable set and every prefix of its pivot order.
                     let cv_rows = residual_rows(s.method, Objective::Positions, s.rows, s.pairs)
                         * (AUTO_FOLDS - 1.0)
                         / AUTO_FOLDS;
@@ -159,8 +159,12 @@ pub fn estimate(s: &CostSpec) -> JobCost {
                     let extra = variables(s.method, Objective::Positions, 0);
                     let fit = |k: f64| AUTO_FIT_PASSES * jac_pass(cv_rows, cv_n, k + extra);
                     let f = full as f64;
-                    let mut cands: f64 = (0..=full).map(|k| fit(k as f64)).sum();
-                    cands += 3.0 * fit(f);
+                    let cands = match s.method {
+                        Method::OneD => fit(0.0) + 2.0 * fit(f),
+                        Method::ThreeD => {
+                            (0..=full).map(|k| fit(k as f64)).sum::<f64>() + 3.0 * fit(f)
+                        }
+                    };
                     t += AUTO_FOLDS * (cands + AUTO_WIDEN_SCORES * fit(f));
                     // The rank analysis of the full model on all the data, and the widening's
                     // fits on all of it.
