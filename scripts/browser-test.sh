@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # End-to-end test of the browser GUI in headless Chromium (tests/browser/e2e.mjs, then
-# tests/browser/plan.mjs).
-# Installs what it needs when missing (Debian chromium + chromium-driver, the npm packages),
+# tests/browser/plan.mjs), and the HTML report printed to PDF (tests/browser/print.mjs).
+# Installs what it needs when missing (Debian chromium + chromium-driver and poppler-utils, the
+# npm packages),
 # then runs the test against KINCAL_BIN (default target/debug/kincal; build it first).
 #   scripts/browser-test.sh                     # uses target/debug/kincal
 #   KINCAL_BIN=target/release/kincal scripts/browser-test.sh
@@ -9,12 +10,18 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if [ ! -x /usr/bin/chromium ]; then
-  echo "browser-test: installing chromium and chromium-driver" >&2
+# chromium for the GUI and to print the report to PDF; poppler-utils' pdftoppm turns the PDF's
+# pages into images for tests/browser/print.mjs.
+missing=""
+[ -x /usr/bin/chromium ] || missing=" chromium chromium-driver"
+command -v pdftoppm >/dev/null || missing="$missing poppler-utils"
+if [ -n "$missing" ]; then
+  echo "browser-test: installing$missing" >&2
   SUDO=""
   [ "$(id -u)" -ne 0 ] && SUDO="sudo"
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium chromium-driver >/dev/null
+  # shellcheck disable=SC2086
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq $missing >/dev/null
 fi
 
 if ! command -v node >/dev/null; then
@@ -37,4 +44,6 @@ fi
 # The "Plan poses" panel and the DH editor's joint limits (a real server, not the mock).
 if [ "${KINCAL_MOCK:-}" != "1" ]; then
   node tests/browser/plan.mjs
+  # The report printed to PDF by Chromium: whole tables and plots, no blank page.
+  node tests/browser/print.mjs
 fi

@@ -131,6 +131,8 @@ export const api = {
   jobs: () => request('GET', '/api/jobs'),
   job: (id) => request('GET', `/api/jobs/${encodeURIComponent(id)}`),
   submitJob: (body) => request('POST', '/api/jobs', body),
+  /** Each point's remaining error with its joint readings (a succeeded Stage 2 job). */
+  jointResiduals: (id) => request('GET', `/api/jobs/${encodeURIComponent(id)}/joint-residuals`),
   cancelJob: (id) => request('POST', `/api/jobs/${encodeURIComponent(id)}/cancel`),
   health: () => request('GET', '/healthz'),
   me: () => request('GET', '/api/me'),

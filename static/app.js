@@ -3,6 +3,7 @@
 import { api, fetchAuthed, getToken } from './api.js';
 import { esc, fixed, text, when, DASH } from './format.js';
 import { renderResult, resultCsv, isAssess } from './results.js';
+import { jointPlots } from './plots.js';
 import { robotRef, setupRobot } from './robot.js';
 import { state, $, show } from './state.js';
 import { allParams, applyModel, freezeFlagged, onGridChange, renderGrid, useRecommended } from './grid.js';
@@ -194,6 +195,22 @@ function showJob(job) {
   const dc = $('download-csv');
   if (dc) dc.addEventListener('click', () => download(`${base}.csv`, 'text/csv', resultCsv(job)));
   for (const tr of document.querySelectorAll('#jobs tbody tr[data-job-id]')) tr.classList.toggle('selected', tr.dataset.jobId === String(job.id));
+  fillJointPlots(job.id);
+}
+
+/** The per-joint plots of a finished Stage 2 job, fetched once its result is shown. */
+async function fillJointPlots(id) {
+  const slot = $('joint-plots');
+  if (!slot || slot.dataset.jobId !== String(id)) return;
+  let html;
+  try {
+    html = jointPlots(await api.jointResiduals(id));
+  } catch (e) {
+    html = `<p class="muted small" id="joint-plots-error">No plots against the joints: ${esc(e.message)}</p>`;
+  }
+  // Another job may have been opened meanwhile.
+  const now = $('joint-plots');
+  if (now && now.dataset.jobId === String(id)) now.innerHTML = html;
 }
 
 async function openJob(id) {

@@ -188,3 +188,42 @@ export function errorCurvePlot(curve) {
   const legend = '<div class="legend"><span class="key key-a"></span> planned <span class="key key-b"></span> random poses</div>';
   return frame('plot-plan', title, `${axes(yt, xt, 'poses', 'RMS error (µm)')}${line('random_mm', 'dot-before')}${line('planned_mm', 'dot-after')}`, legend);
 }
+
+// Small per-joint scatters: the remaining error of each point against one joint's angle.
+const SW = 260;
+const SH = 180;
+const SM = { l: 46, r: 8, t: 8, b: 34 };
+
+function jointScatter(k, q, err, r2) {
+  const title = `Error against q${k + 1}${isNum(r2) ? ` (R² ${r2.toFixed(2)})` : ''}`;
+  const pts = q.map((row, i) => [Array.isArray(row) ? row[k] : NaN, err[i]]).filter(([x, y]) => isNum(x) && isNum(y));
+  if (!pts.length) return `<figure class="plot joint-plot" id="plot-joint-${k + 1}" data-points="0"><figcaption>${esc(title)}</figcaption><p class="muted small">no readings of q${k + 1}</p></figure>`;
+  const pw = SW - SM.l - SM.r;
+  const ph = SH - SM.t - SM.b;
+  const xs = niceTicks(Math.min(...pts.map((p) => p[0])), Math.max(...pts.map((p) => p[0])), 4);
+  const ys = niceTicks(Math.min(0, ...pts.map((p) => p[1])), Math.max(...pts.map((p) => p[1])), 4);
+  const xOf = (v) => SM.l + ((v - xs.lo) / ((xs.hi - xs.lo) || 1)) * pw;
+  const yOf = (v) => SM.t + ph - ((v - ys.lo) / ((ys.hi - ys.lo) || 1)) * ph;
+  const yt = ys.ticks.map((t) => `<line class="grid" x1="${SM.l}" y1="${yOf(t).toFixed(1)}" x2="${SM.l + pw}" y2="${yOf(t).toFixed(1)}"/><text x="${SM.l - 4}" y="${(yOf(t) + 4).toFixed(1)}" text-anchor="end">${sig(t, 3)}</text>`).join('');
+  const xt = xs.ticks.map((t) => `<line x1="${xOf(t).toFixed(1)}" y1="${SM.t + ph}" x2="${xOf(t).toFixed(1)}" y2="${SM.t + ph + 3}"/><text x="${xOf(t).toFixed(1)}" y="${SM.t + ph + 14}" text-anchor="middle">${sig(t, 3)}</text>`).join('');
+  const dots = pts.map(([x, y]) => `<circle class="dot-after" cx="${xOf(x).toFixed(1)}" cy="${yOf(y).toFixed(1)}" r="2"/>`).join('');
+  const body = `<g class="axis">${yt}${xt}<line x1="${SM.l}" y1="${SM.t}" x2="${SM.l}" y2="${SM.t + ph}"/><line x1="${SM.l}" y1="${SM.t + ph}" x2="${SM.l + pw}" y2="${SM.t + ph}"/>
+<text x="${SM.l + pw / 2}" y="${SH - 4}" text-anchor="middle" class="axis-label">q${k + 1} (deg)</text></g><g>${dots}</g>`;
+  return `<figure class="plot joint-plot" id="plot-joint-${k + 1}" data-points="${pts.length}"><figcaption>${esc(title)}</figcaption>
+<svg viewBox="0 0 ${SW} ${SH}" role="img" aria-label="${esc(title)}, ${pts.length} points, error in mm" preserveAspectRatio="xMidYMid meet">${body}</svg></figure>`;
+}
+
+/**
+ * One small plot per joint of the remaining error (mm) against the joint's angle, from
+ * `GET /api/jobs/{id}/joint-residuals` (the report draws the same).
+ */
+export function jointPlots(doc) {
+  const err = doc && Array.isArray(doc.residuals_mm) ? doc.residuals_mm : [];
+  const q = doc && Array.isArray(doc.q_deg) ? doc.q_deg : [];
+  const joints = doc && Number.isInteger(doc.joints) ? doc.joints : 0;
+  if (!err.length || q.length !== err.length || joints < 1) return '<p class="muted" id="joint-plots-empty">No per-point errors to plot against the joints.</p>';
+  const r2 = Array.isArray(doc.r2) ? doc.r2 : [];
+  const on = doc.points_from === 'held_out' ? `the ${err.length} held-out points` : `the ${err.length} calibration points (no held-out data)`;
+  const plots = Array.from({ length: joints }, (_, k) => jointScatter(k, q, err, r2[k])).join('');
+  return `<h3 class="joint-plots-title">Remaining error against each joint, on ${esc(on)}</h3><div class="joint-plots">${plots}</div>`;
+}

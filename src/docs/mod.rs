@@ -13,6 +13,7 @@ mod calibrated;
 pub mod finite;
 pub mod plan;
 pub mod render;
+pub mod residuals;
 pub mod table;
 mod validation;
 

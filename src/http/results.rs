@@ -6,6 +6,7 @@ use super::error::{ApiError, ApiJson, ApiResult};
 use crate::accounts::Identity;
 use crate::calib::robots::{Robot, RobotSpec};
 use crate::db;
+use crate::docs::residuals::{JointResidualsDoc, joint_residuals as joint_residuals_doc};
 use crate::docs::{CorrectionDoc, ResultDoc, Stage2Doc, ValidationDoc};
 use crate::job::post::{self, ExportFormat, PostError, TargetSpec};
 use axum::extract::{Path, Query, State};
@@ -21,6 +22,7 @@ pub fn router() -> Router<AppState> {
         .route("/api/jobs/{id}/correct", post(correct_targets))
         .route("/api/jobs/{id}/validate", post(validate_job))
         .route("/api/jobs/{id}/report", get(job_report))
+        .route("/api/jobs/{id}/joint-residuals", get(joint_residuals))
         .route("/api/report.css", get(report_css))
 }
 
@@ -31,8 +33,8 @@ fn run_err(e: PostError) -> ApiError {
     }
 }
 
-/// The job's Stage 2 result and robot; 409 until a Stage 2 result exists.
-async fn finished(state: &AppState, raw: &str) -> ApiResult<(Stage2Doc, Robot)> {
+/// The job's row and Stage 2 result; 409 until a Stage 2 result exists.
+async fn finished_row(state: &AppState, raw: &str) -> ApiResult<(db::jobs::JobRow, Stage2Doc)> {
     let (row_id, id) = super::jobs::row_id(state, raw).await?;
     let row = db::jobs::get(&state.pool, row_id)
         .await?
@@ -61,8 +63,13 @@ async fn finished(state: &AppState, raw: &str) -> ApiResult<(Stage2Doc, Robot)> 
             "job {id} is a Stage 1 assessment: this needs a Stage 2 (identify) result"
         )));
     };
-    let result = *result;
-    let robot_json = db::reports::job_robot(&state.pool, row_id)
+    Ok((row, *result))
+}
+
+/// The job's Stage 2 result and robot; 409 until a Stage 2 result exists.
+async fn finished(state: &AppState, raw: &str) -> ApiResult<(Stage2Doc, Robot)> {
+    let (row, result) = finished_row(state, raw).await?;
+    let robot_json = db::reports::job_robot(&state.pool, row.id)
         .await?
         .unwrap_or_default();
     let spec: RobotSpec = serde_json::from_str(&robot_json).map_err(anyhow::Error::from)?;
@@ -70,6 +77,49 @@ async fn finished(state: &AppState, raw: &str) -> ApiResult<(Stage2Doc, Robot)> 
         .to_robot()
         .map_err(|e| anyhow::anyhow!("stored robot: {e}"))?;
     Ok((result, robot))
+}
+
+/// The remaining error of each point with its joint readings, for the GUI's per-joint plots
+/// (the report draws the same): the held-out points when the job was validated, else the
+/// calibration points.
+#[utoipa::path(get, path = "/api/jobs/{id}/joint-residuals", tag = "results",
+    responses((status = 200, description = "each point's remaining error and joint readings", body = JointResidualsDoc),
+        (status = 404, description = "no such job, or its data was deleted"),
+        (status = 409, description = "the job has not succeeded, is a Stage 1 job or a pose plan, or its errors do not pair with the data's rows (rows dropped and no held-out data)")))]
+pub async fn joint_residuals(
+    State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
+    Path(id): Path<String>,
+) -> ApiResult<ApiJson<JointResidualsDoc>> {
+    let (row, result) = finished_row(&state, &id).await?;
+    let gone = || ApiError::not_found(format!("the data of job {} was deleted", row.uid));
+    let uid = row
+        .validation_dataset_uid
+        .as_ref()
+        .or(row.dataset_uid.as_ref())
+        .ok_or_else(gone)?;
+    let source = match db::datasets::id_of(&state.pool, uid).await? {
+        Some(ds) => db::datasets::source(&state.pool, ds).await?,
+        None => None,
+    }
+    .ok_or_else(gone)?;
+    let job = row.uid.clone();
+    let doc = state
+        .compute
+        .run(
+            &who,
+            "the joint residuals",
+            move |_| -> Result<JointResidualsDoc, ApiError> {
+                let data = source.parse(usize::MAX).map_err(ApiError::Csv)?;
+                joint_residuals_doc(&result, data.joints, &data.q_deg).ok_or_else(|| {
+                    ApiError::Conflict(format!(
+                        "job {job}'s errors do not pair with its data's rows one to one (rows were dropped and no held-out data was given)"
+                    ))
+                })
+            },
+        )
+        .await??;
+    Ok(ApiJson(doc))
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]

@@ -107,3 +107,92 @@ async fn a_stage_one_job_has_a_report_but_no_export() {
     let html = report.text().await.unwrap();
     assert!(html.contains("Stage 1: relevance assessment") && html.contains("<svg"));
 }
+
+/// The joint readings of a CSV made by `csv_3d` (its first six columns), row by row.
+fn joints_of(csv: &str) -> Vec<Vec<f64>> {
+    csv.lines()
+        .skip(1)
+        .map(|l| l.split(',').take(6).map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+#[tokio::test]
+async fn joint_residuals_pair_each_held_out_point_with_its_joint_readings() {
+    let app = spawn_app().await;
+    let (cal, val) = (csv_3d(40), csv_3d(25));
+    let ds = app.dataset(&cal).await;
+    let vs = app.dataset(&val).await;
+    let id = app
+        .submit(job(&ds, json!({ "validation_dataset_id": vs })))
+        .await;
+    let done = app.wait_finished(&id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let r = app
+        .get_json(&format!("/api/jobs/{id}/joint-residuals"))
+        .await;
+    assert_eq!(r["points_from"], "held_out", "{r}");
+    assert_eq!(r["joints"], 6);
+    let held_out = floats(&done["result"]["validation"]["calibrated"]["errors"]);
+    assert_eq!(floats(&r["residuals_mm"]), held_out);
+    let q: Vec<Vec<f64>> = r["q_deg"].as_array().unwrap().iter().map(floats).collect();
+    assert_eq!(q, joints_of(&val));
+    let r2 = floats(&r["r2"]);
+    assert_eq!(r2.len(), 6);
+    assert!(r2.iter().all(|v| (0.0..=1.0).contains(v)), "{r2:?}");
+}
+
+#[tokio::test]
+async fn joint_residuals_without_held_out_data_are_the_calibration_points() {
+    let app = spawn_app().await;
+    let cal = csv_3d(40);
+    let ds = app.dataset(&cal).await;
+    let id = app.submit(job(&ds, json!({}))).await;
+    let done = app.wait_finished(&id).await;
+    let r = app
+        .get_json(&format!("/api/jobs/{id}/joint-residuals"))
+        .await;
+    assert_eq!(r["points_from"], "calibration", "{r}");
+    assert_eq!(
+        floats(&r["residuals_mm"]),
+        floats(&done["result"]["point_residuals_after_mm"])
+    );
+    let q: Vec<Vec<f64>> = r["q_deg"].as_array().unwrap().iter().map(floats).collect();
+    assert_eq!(q, joints_of(&cal));
+    // Once the data is deleted the readings are gone: 404, saying so.
+    assert_eq!(
+        app.delete(&format!("/api/datasets/{ds}")).await.status(),
+        204
+    );
+    let gone = app.get(&format!("/api/jobs/{id}/joint-residuals")).await;
+    assert_eq!(gone.status(), 404);
+    assert!(error_of(gone).await.contains("deleted"));
+}
+
+#[tokio::test]
+async fn joint_residuals_need_a_succeeded_stage_two_job() {
+    let app = spawn_app().await;
+    let ds = app.dataset(&csv_3d(40)).await;
+    let id = app
+        .submit(job(
+            &ds,
+            json!({ "stage": "assess", "starts": 4, "seed": 1 }),
+        ))
+        .await;
+    app.wait_finished(&id).await;
+    let resp = app.get(&format!("/api/jobs/{id}/joint-residuals")).await;
+    assert_eq!(resp.status(), 409);
+    assert!(error_of(resp).await.contains("Stage 1"));
+    let unknown = uuid::Uuid::now_v7();
+    let resp = app
+        .get(&format!("/api/jobs/{unknown}/joint-residuals"))
+        .await;
+    assert_eq!(resp.status(), 404);
+}

@@ -323,6 +323,18 @@ async function main() {
     }
     log(`stage 2 job ${stage2Id}: ${compared} displayed values match the API (rms ${job.result.rms_before_mm} -> ${job.result.rms_after_mm} mm, ${job.result.iterations} iterations)`);
     await page.waitForSelector('#plot-cost svg');
+    if (!MOCK) {
+      // One small plot per joint of the remaining error against the angle, as the report has.
+      await page.waitForSelector('#joint-plots figure.joint-plot svg', { timeout: 15_000 });
+      const jr = await apiJson(`/api/jobs/${stage2Id}/joint-residuals`);
+      const plots = await page.$$eval('#joint-plots figure.joint-plot', (fs) => fs.map((f) => ({ id: f.id, points: Number(f.dataset.points), dots: f.querySelectorAll('circle').length, title: f.querySelector('figcaption').textContent })));
+      assert(plots.length === jr.joints, `${plots.length} joint plots for ${jr.joints} joints`);
+      for (const [k, p] of plots.entries()) {
+        assert(p.id === `plot-joint-${k + 1}` && p.points === jr.residuals_mm.length && p.dots === p.points, `joint plot ${k + 1}: ${JSON.stringify(p)} for ${jr.residuals_mm.length} points`);
+        assert(p.title.includes(`R² ${jr.r2[k].toFixed(2)}`), `joint plot ${k + 1} title ${p.title}, R² ${jr.r2[k]}`);
+      }
+      log(`joint plots: ${plots.length} plots of ${jr.residuals_mm.length} ${jr.points_from} points`);
+    }
     await shoot(page, 'stage2-1280x800.png', false);
     await shoot(page, 'stage2-1280-full.png');
     const [dl] = await Promise.all([page.waitForEvent('download'), page.click('#download-csv')]);

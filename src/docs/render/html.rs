@@ -57,7 +57,7 @@ pub const REPORT_CSS: &str = "body{font:14px/1.45 system-ui,sans-serif;max-width
 table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}\
 td:first-child,th:first-child{text-align:left}tr.flagged{background:#fde2e0}figure{margin:1em 0}\
 svg{width:100%;max-width:560px;height:auto;border:1px solid #eee}.note{color:#666;font-size:12px}\
-@media print{body{margin:0}figure{break-inside:avoid}}\n.verdict{border:2px solid #2e86c1;border-radius:6px;padding:.4em 1em;margin:1em 0;break-inside:avoid}.verdict h2{margin-top:.3em}.verdict .headline{font-size:1.15em}.verdict .warn{color:#a04000}.joint-plots{display:flex;flex-wrap:wrap;gap:.5em}.joint-plots figure.small{margin:0}figure,table{break-inside:avoid}";
+@page{margin:12mm}@media print{body{margin:0;max-width:none;padding:0}figure,table,tr,svg,.verdict{break-inside:avoid}h2,h3{break-after:avoid}thead{display:table-header-group}}\n.verdict{border:2px solid #2e86c1;border-radius:6px;padding:.4em 1em;margin:1em 0;break-inside:avoid}.verdict h2{margin-top:.3em}.verdict .headline{font-size:1.15em}.verdict .warn{color:#a04000}.joint-plots{display:flex;flex-wrap:wrap;gap:.5em}.joint-plots figure.small{margin:0;flex:0 0 calc(33.3% - .5em)}.joint-plots figure.small svg{width:100%}figure,table{break-inside:avoid}";
 
 /// What the report says about the job itself, besides its result.
 #[derive(Debug, Clone, Default)]

@@ -240,6 +240,10 @@ fn add_links(doc: &mut Value) {
             ),
             ("validate_job", "the job's models on held-out data"),
             ("job_report", "the job's HTML report"),
+            (
+                "joint_residuals",
+                "each point's remaining error and joint readings, once the job succeeded",
+            ),
         ],
         "id",
         ID,
