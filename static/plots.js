@@ -192,7 +192,8 @@ export function errorCurvePlot(curve) {
 // Small per-joint scatters: the remaining error of each point against one joint's angle.
 const SW = 260;
 const SH = 180;
-const SM = { l: 46, r: 8, t: 8, b: 34 };
+const SM = { l: 46, r: 16, t: 8, b: 34 };
+const short = (v) => String(Number(v.toPrecision(3)));
 
 function jointScatter(k, q, err, r2) {
   const title = `Error against q${k + 1}${isNum(r2) ? ` (R² ${r2.toFixed(2)})` : ''}`;
@@ -204,8 +205,8 @@ function jointScatter(k, q, err, r2) {
   const ys = niceTicks(Math.min(0, ...pts.map((p) => p[1])), Math.max(...pts.map((p) => p[1])), 4);
   const xOf = (v) => SM.l + ((v - xs.lo) / ((xs.hi - xs.lo) || 1)) * pw;
   const yOf = (v) => SM.t + ph - ((v - ys.lo) / ((ys.hi - ys.lo) || 1)) * ph;
-  const yt = ys.ticks.map((t) => `<line class="grid" x1="${SM.l}" y1="${yOf(t).toFixed(1)}" x2="${SM.l + pw}" y2="${yOf(t).toFixed(1)}"/><text x="${SM.l - 4}" y="${(yOf(t) + 4).toFixed(1)}" text-anchor="end">${sig(t, 3)}</text>`).join('');
-  const xt = xs.ticks.map((t) => `<line x1="${xOf(t).toFixed(1)}" y1="${SM.t + ph}" x2="${xOf(t).toFixed(1)}" y2="${SM.t + ph + 3}"/><text x="${xOf(t).toFixed(1)}" y="${SM.t + ph + 14}" text-anchor="middle">${sig(t, 3)}</text>`).join('');
+  const yt = ys.ticks.map((t) => `<line class="grid" x1="${SM.l}" y1="${yOf(t).toFixed(1)}" x2="${SM.l + pw}" y2="${yOf(t).toFixed(1)}"/><text x="${SM.l - 4}" y="${(yOf(t) + 4).toFixed(1)}" text-anchor="end">${short(t)}</text>`).join('');
+  const xt = xs.ticks.map((t) => `<line x1="${xOf(t).toFixed(1)}" y1="${SM.t + ph}" x2="${xOf(t).toFixed(1)}" y2="${SM.t + ph + 3}"/><text x="${xOf(t).toFixed(1)}" y="${SM.t + ph + 14}" text-anchor="middle">${short(t)}</text>`).join('');
   const dots = pts.map(([x, y]) => `<circle class="dot-after" cx="${xOf(x).toFixed(1)}" cy="${yOf(y).toFixed(1)}" r="2"/>`).join('');
   const body = `<g class="axis">${yt}${xt}<line x1="${SM.l}" y1="${SM.t}" x2="${SM.l}" y2="${SM.t + ph}"/><line x1="${SM.l}" y1="${SM.t + ph}" x2="${SM.l + pw}" y2="${SM.t + ph}"/>
 <text x="${SM.l + pw / 2}" y="${SH - 4}" text-anchor="middle" class="axis-label">q${k + 1} (deg)</text></g><g>${dots}</g>`;
