@@ -30,6 +30,8 @@ use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use std::sync::Arc;
 
+mod gram;
+
 /// Measured data in core units: joint angles in radians (without DH offsets), mm.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Measurements {
@@ -258,7 +260,7 @@ pub fn rotation_angles(r: &Matrix3<f64>) -> [f64; 3] {
 }
 
 /// Rows handled per flush of the gathered Jacobian block.
-const BLOCK_ROWS: usize = 32;
+const BLOCK_ROWS: usize = 128;
 /// Residual rows per parallel work unit (fixed, so sums are thread-count independent).
 const ROWS_PER_TASK: usize = 1 << 11;
 /// Fixed number of chunks for the parallel one-off passes (statistics, covariance).
@@ -267,6 +269,10 @@ const PARALLEL_CHUNKS: usize = 8;
 const CACHE_PAIRS: usize = 1 << 22;
 /// Tasks whose partial sums are held at once (see `Problem::sum`).
 const TASK_BATCH: usize = 64;
+/// Least work (multiply-adds, roughly) of one pass that is spread over threads: below it a pass
+/// takes well under a millisecond on one core, less than waking other threads can save (and the
+/// thread pool is not even started). The tasks are the same either way, so are the sums.
+const PARALLEL_MIN_WORK: usize = 1 << 22;
 
 /// A least-squares calibration problem over the selected error parameters (and, for 1DCAL, the
 /// encoder location appended as the last three variables, in absolute mm).
@@ -320,13 +326,14 @@ impl Partial {
     }
 }
 
-/// Gathered Jacobian rows, column-major (`dim` columns of `BLOCK_ROWS`).
+/// Gathered rows of `[J r]`, row by row (row `k` at `g[k * (dim + 1)..]`: `dim` Jacobian
+/// entries, then the residual), and the running `[J r]^T [J r]` of the rows flushed so far.
 struct Gather {
     dim: usize,
     rows: usize,
     g: Vec<f64>,
-    r: Vec<f64>,
-    tmp: Vec<f64>,
+    /// `(dim + 1)^2`, column-major: `J^T J`, with `J^T r` as its last column.
+    acc: Vec<f64>,
 }
 
 impl Gather {
@@ -334,26 +341,49 @@ impl Gather {
         Gather {
             dim,
             rows: 0,
-            g: vec![0.0; dim * BLOCK_ROWS],
-            r: vec![0.0; BLOCK_ROWS],
-            tmp: vec![0.0; dim],
+            g: vec![0.0; (dim + 1) * BLOCK_ROWS],
+            acc: vec![0.0; (dim + 1) * (dim + 1)],
         }
     }
 
-    fn flush(&mut self, out: &mut Partial) {
-        let (b, m) = (self.rows, self.dim);
-        if b == 0 {
-            return;
+    /// Gathered row `row`: `dim` Jacobian entries, then the residual.
+    #[inline(always)]
+    fn row(&mut self, row: usize) -> &mut [f64] {
+        let w = self.dim + 1;
+        &mut self.g[row * w..(row + 1) * w]
+    }
+
+    /// Counts `k` more gathered rows, flushing when another `k` would not fit.
+    #[inline(always)]
+    fn advance(&mut self, k: usize) {
+        self.rows += k;
+        if self.rows + k > BLOCK_ROWS {
+            self.flush();
         }
-        for a in 0..m {
-            let ga = &self.g[a * BLOCK_ROWS..a * BLOCK_ROWS + b];
-            out.jtr[a] += dot(ga, &self.r[..b]);
-            for c in a..m {
-                let gc = &self.g[c * BLOCK_ROWS..c * BLOCK_ROWS + b];
-                out.jtj[a * m + c] += dot(ga, gc);
-            }
-        }
+    }
+
+    /// Folds the gathered rows into the running sums.
+    fn flush(&mut self) {
+        gram::add_gram(
+            &self.g,
+            self.dim + 1,
+            self.rows,
+            self.dim + 1,
+            &mut self.acc,
+        );
         self.rows = 0;
+    }
+
+    /// Flushes, then writes the sums as `out`'s `J^T J` (upper triangle) and `J^T r`.
+    fn finish(&mut self, out: &mut Partial) {
+        self.flush();
+        let (m, n) = (self.dim, self.dim + 1);
+        for a in 0..m {
+            for c in a..m {
+                out.jtj[a * m + c] = self.acc[c * n + a];
+            }
+            out.jtr[a] = self.acc[m * n + a];
+        }
     }
 }
 
@@ -368,23 +398,6 @@ fn diff_row(ji: &[f64], jj: &[f64], u: &Vector3<f64>, out: &mut [f64]) {
     for c in 0..m {
         out[c] = ux * (i0[c] - j0[c]) + uy * (i1[c] - j1[c]) + uz * (i2[c] - j2[c]);
     }
-}
-
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..4 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
 }
 
 impl Problem {
@@ -494,6 +507,11 @@ impl Problem {
         let rdt = small_rotation(&x[m + 3..m + 6]).transpose();
         let dt = Vector3::new(x[m], x[m + 1], x[m + 2]);
         Some((rdt * f.r0, rdt * (f.t0 - dt)))
+    }
+
+    /// Whether a pass of about `work` multiply-adds is spread over threads.
+    fn parallel_for(&self, work: usize) -> bool {
+        self.parallel && work >= PARALLEL_MIN_WORK
     }
 
     /// Runs the residual sums on one thread (for callers that parallelise across problems).
@@ -731,8 +749,7 @@ impl Problem {
             (sq, max)
         };
         let chunks = self.chunks(PARALLEL_CHUNKS);
-        let parts: Vec<(Vec<f64>, f64)> = if self.parallel && self.residual_count() > ROWS_PER_TASK
-        {
+        let parts: Vec<(Vec<f64>, f64)> = if self.parallel_for(8 * self.residual_count()) {
             chunks.par_iter().map(run).collect()
         } else {
             chunks.iter().map(run).collect()
@@ -796,11 +813,13 @@ impl Problem {
         // (dim x dim each) are held at once, however many rows there are.
         let mut cost = 0.0;
         let mut acc = acc;
+        let per_row = if with_jac { dim * dim / 2 + 3 * dim } else { 8 };
+        let parallel = self.parallel_for(per_row * self.residual_count());
         for batch in tasks.chunks(TASK_BATCH) {
             if self.interrupt.is_set() {
                 return f64::NAN;
             }
-            let parts: Vec<Partial> = if self.parallel && batch.len() > 1 {
+            let parts: Vec<Partial> = if parallel && batch.len() > 1 {
                 batch.par_iter().map(run).collect()
             } else {
                 batch.iter().map(run).collect()
@@ -876,24 +895,19 @@ impl Problem {
                         ];
                         let ji = &self.jac[i * 3 * m..(i + 1) * 3 * m];
                         let row0 = g.rows;
-                        for c in 0..m {
-                            let col = rd * Vector3::new(ji[c], ji[m + c], ji[2 * m + c]);
-                            for k in 0..3 {
-                                g.g[c * BLOCK_ROWS + row0 + k] = col[k];
-                            }
-                        }
                         for k in 0..3 {
-                            let row = row0 + k;
-                            for c in 0..3 {
-                                g.g[(m + c) * BLOCK_ROWS + row] = if c == k { 1.0 } else { 0.0 };
-                                g.g[(m + 3 + c) * BLOCK_ROWS + row] = dr[c][k];
+                            let row = g.row(row0 + k);
+                            let (r0, r1, r2) = (rd[(k, 0)], rd[(k, 1)], rd[(k, 2)]);
+                            for c in 0..m {
+                                row[c] = r0 * ji[c] + r1 * ji[m + c] + r2 * ji[2 * m + c];
                             }
-                            g.r[row] = r[k];
+                            for c in 0..3 {
+                                row[m + c] = if c == k { 1.0 } else { 0.0 };
+                                row[m + 3 + c] = dr[c][k];
+                            }
+                            row[m + 6] = r[k];
                         }
-                        g.rows += 3;
-                        if g.rows + 3 > BLOCK_ROWS {
-                            g.flush(out);
-                        }
+                        g.advance(3);
                     }
                 }
             }
@@ -916,16 +930,10 @@ impl Problem {
                         if let Some(g) = gather.as_mut() {
                             let u = if l > 0.0 { d / l } else { Vector3::zeros() };
                             let jj = &self.jac[j * 3 * m..(j + 1) * 3 * m];
-                            let row = g.rows;
-                            diff_row(ji, jj, &u, &mut g.tmp[..m]);
-                            for c in 0..m {
-                                g.g[c * BLOCK_ROWS + row] = g.tmp[c];
-                            }
-                            g.r[row] = r;
-                            g.rows += 1;
-                            if g.rows == BLOCK_ROWS {
-                                g.flush(out);
-                            }
+                            let row = g.row(g.rows);
+                            diff_row(ji, jj, &u, &mut row[..m]);
+                            row[m] = r;
+                            g.advance(1);
                         }
                     }
                 }
@@ -940,25 +948,21 @@ impl Problem {
                     if let Some(g) = gather.as_mut() {
                         let u = if l > 0.0 { d / l } else { Vector3::zeros() };
                         let ji = &self.jac[i * 3 * m..(i + 1) * 3 * m];
-                        let row = g.rows;
+                        let row = g.row(g.rows);
                         for c in 0..m {
-                            g.g[c * BLOCK_ROWS + row] =
-                                -(u.x * ji[c] + u.y * ji[m + c] + u.z * ji[2 * m + c]);
+                            row[c] = -(u.x * ji[c] + u.y * ji[m + c] + u.z * ji[2 * m + c]);
                         }
                         for k in 0..3 {
-                            g.g[(m + k) * BLOCK_ROWS + row] = u[k];
+                            row[m + k] = u[k];
                         }
-                        g.r[row] = r;
-                        g.rows += 1;
-                        if g.rows == BLOCK_ROWS {
-                            g.flush(out);
-                        }
+                        row[m + 3] = r;
+                        g.advance(1);
                     }
                 }
             }
         }
         if let Some(g) = gather.as_mut() {
-            g.flush(out);
+            g.finish(out);
         }
         out.cost = 0.5 * cost;
     }
@@ -1019,7 +1023,7 @@ impl Problem {
             out
         };
         let chunks = self.chunks(PARALLEL_CHUNKS);
-        let parts: Vec<Vec<f64>> = if self.parallel && self.residual_count() > ROWS_PER_TASK {
+        let parts: Vec<Vec<f64>> = if self.parallel_for(6 * m * self.residual_count()) {
             chunks.par_iter().map(run).collect()
         } else {
             chunks.iter().map(run).collect()
@@ -1058,6 +1062,9 @@ impl Problem {
         let n = self.meas.points();
         let m = self.selection.len();
         let (pts, jac, stop) = (&self.pts, &self.jac, &self.interrupt);
+        if !self.parallel_for(12 * m * self.residual_count()) {
+            return gram_once(pts, jac, meas, pose, m, stop);
+        }
         let run = |&(lo, hi): &(usize, usize)| {
             let mut c = vec![0.0; m * m];
             let mut g = vec![0.0; m];
@@ -1100,7 +1107,7 @@ impl Problem {
         let chunks: Vec<(usize, usize)> = (0..n.div_ceil(per))
             .map(|k| (k * per, ((k + 1) * per).min(n)))
             .collect();
-        let parts: Vec<Vec<f64>> = if self.parallel && self.residual_count() > ROWS_PER_TASK {
+        let parts: Vec<Vec<f64>> = if self.parallel_for(12 * m * self.residual_count()) {
             chunks.par_iter().map(run).collect()
         } else {
             chunks.iter().map(run).collect()
@@ -1119,6 +1126,67 @@ impl Problem {
         }
         Some(total)
     }
+}
+
+/// `Problem::jtb_gram` on one thread, visiting each pair once: pair `(i, j)`'s row
+/// `g = u^T (J_i - J_j)` adds `g um^T` to point `i`'s block of `J^T B` and subtracts it from
+/// point `j`'s (the pair's two entries of `B` are `um^T` and `-um^T`). All `N` blocks are held
+/// (`3 m N` values), so this is for the problems too small to spread over threads.
+fn gram_once(
+    pts: &[Vector3<f64>],
+    jac: &[f64],
+    meas: &[Vector3<f64>],
+    pose: &[usize],
+    m: usize,
+    stop: &Interrupt,
+) -> Option<Vec<f64>> {
+    let n = pts.len();
+    let w = 3 * m;
+    let mut b = vec![0.0; w * n];
+    let mut g = vec![0.0; m];
+    for i in 0..n {
+        if stop.is_set() {
+            return None;
+        }
+        let ji = &jac[i * w..(i + 1) * w];
+        for j in i + 1..n {
+            if pose[i] == pose[j] {
+                continue;
+            }
+            let d = pts[i] - pts[j];
+            let l = d.norm();
+            let u = if l > 0.0 { d / l } else { Vector3::zeros() };
+            diff_row(ji, &jac[j * w..(j + 1) * w], &u, &mut g);
+            let dm = meas[i] - meas[j];
+            let lm = dm.norm();
+            let um = if lm > 0.0 { dm / lm } else { Vector3::zeros() };
+            let (head, tail) = b.split_at_mut(j * w);
+            let (bi, bj) = (&mut head[i * w..(i + 1) * w], &mut tail[..w]);
+            for (k, &gk) in g.iter().enumerate() {
+                for e in 0..3 {
+                    let v = gk * um[e];
+                    bi[3 * k + e] += v;
+                    bj[3 * k + e] -= v;
+                }
+            }
+        }
+    }
+    let mut c = vec![0.0; m * m];
+    for blk in b.chunks_exact(w) {
+        for a in 0..m {
+            let ba = &blk[3 * a..3 * a + 3];
+            for e in a..m {
+                let be = &blk[3 * e..3 * e + 3];
+                c[a * m + e] += ba[0] * be[0] + ba[1] * be[1] + ba[2] * be[2];
+            }
+        }
+    }
+    for a in 0..m {
+        for e in 0..a {
+            c[a * m + e] = c[e * m + a];
+        }
+    }
+    Some(c)
 }
 
 /// Residual statistics of one point in parameter space.
@@ -1228,6 +1296,37 @@ mod tests {
                 "gradient {k}: {fd} vs {}",
                 jtr[k]
             );
+        }
+    }
+
+    #[test]
+    fn the_parallel_gram_matches_the_one_pass_gram() {
+        let robot = find_preset("HP20D").unwrap();
+        let mut spec = crate::calib::synth::SimSpec::new(Method::ThreeD, 260, 0.05, 3);
+        spec.validation_points = 0;
+        let s = crate::calib::synth::simulate(&robot, &spec).unwrap();
+        let meas = Measurements::three_d(6, s.calibration.q, s.calibration.values);
+        let sel = crate::calib::params::build_model(
+            &robot,
+            crate::calib::params::ModelKind::DhMinus,
+            true,
+        )
+        .selection;
+        let mut p = Problem::new(robot.geometry(), sel.indices.clone(), meas);
+        let m = sel.len();
+        assert!(
+            p.parallel_for(12 * m * p.residual_count()),
+            "the threaded path is tested"
+        );
+        let x: Vec<f64> = (0..m).map(|k| 1e-3 * (k as f64 - 3.0)).collect();
+        let threaded = p.jtb_gram(&x).unwrap();
+        let MeasuredValues::Points(v) = &p.meas.values else {
+            unreachable!()
+        };
+        let once = gram_once(&p.pts, &p.jac, v, &p.point, m, &p.interrupt).unwrap();
+        let scale = once.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for (a, b) in threaded.iter().zip(&once) {
+            assert!((a - b).abs() <= 1e-10 * scale, "{a} vs {b}");
         }
     }
 
