@@ -11,7 +11,7 @@
 //! dies alone and is charged each time, until it fails.
 
 use super::dialect::begin_checked_write;
-use super::{Db, first, with_pool};
+use super::{Db, first, with_lax, with_pool};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Counts the writes to `jobs` this process has made. Each write bumps it once it has returned,
@@ -333,7 +333,8 @@ pub async fn claim(
          RETURNING id, uid, claims AS claim, attempt, solo, kind, dataset_id, validation_dataset_id,
                    request, robot, cancel_requested"
     ));
-    let claimed = with_pool!(db, p => sqlx::query_as(sql)
+    // Not synced: a claim lost to a power cut leaves the job queued, to be claimed again.
+    let claimed = with_lax!(db, p => sqlx::query_as(sql)
         .bind(owner)
         .bind(lease_until)
         .bind(alone)
@@ -351,7 +352,7 @@ pub async fn heartbeat(
     lease_until: i64,
     progress: f64,
 ) -> sqlx::Result<Option<bool>> {
-    let beat = with_pool!(db, p => sqlx::query_scalar(
+    let beat = with_lax!(db, p => sqlx::query_scalar(
         "UPDATE jobs SET lease_expires_at = $3, progress = $4
          WHERE id = $1 AND claims = $2 AND status = 'running' RETURNING cancel_requested",
     )
@@ -365,8 +366,19 @@ pub async fn heartbeat(
     wrote(beat)
 }
 
+/// A running job's cancel flag, read without writing; `None` if this claim no longer holds it.
+pub async fn cancel_requested(db: &Db, id: i64, claim: i64) -> sqlx::Result<Option<bool>> {
+    with_pool!(db, p => sqlx::query_scalar(
+        "SELECT cancel_requested FROM jobs WHERE id = $1 AND claims = $2 AND status = 'running'",
+    )
+    .bind(id)
+    .bind(claim)
+    .fetch_optional(p)
+    .await)
+}
+
 pub async fn set_progress(db: &Db, id: i64, claim: i64, progress: f64) -> sqlx::Result<bool> {
-    let done = with_pool!(db, p => sqlx::query(
+    let done = with_lax!(db, p => sqlx::query(
         "UPDATE jobs SET progress = $3 WHERE id = $1 AND claims = $2 AND status = 'running'",
     )
     .bind(id)
@@ -422,7 +434,7 @@ pub async fn finish(db: &Db, id: i64, claim: i64, outcome: Outcome<'_>) -> sqlx:
 
 /// Extends the lease of a run that still holds the job (used while its final write is retried).
 pub async fn extend_lease(db: &Db, id: i64, claim: i64, lease_until: i64) -> sqlx::Result<bool> {
-    let done = with_pool!(db, p => sqlx::query(
+    let done = with_lax!(db, p => sqlx::query(
         "UPDATE jobs SET lease_expires_at = $3 WHERE id = $1 AND claims = $2 AND status = 'running'",
     )
     .bind(id)

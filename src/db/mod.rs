@@ -49,6 +49,71 @@ macro_rules! with_pool {
 }
 pub(crate) use with_pool;
 
+/// Like `with_pool!`, for a write that need not survive a power cut (a claim, a heartbeat,
+/// progress): lost, it leaves the job as it was before it, which recovery already handles. On
+/// SQLite it runs on one connection switched to `synchronous = NORMAL` for it, so it costs no
+/// fsync of its own; the next durable commit (`synchronous = FULL`, every other write) syncs the
+/// log with it. A process crash loses nothing either way, only a power cut may. `$c` is bound
+/// to what the query runs on.
+macro_rules! with_lax {
+    ($db:expr, $c:ident => $body:expr) => {
+        match $db {
+            $crate::db::Db::Sqlite(p) => {
+                let mut lax = $crate::db::Lax::acquire(p).await?;
+                let out = {
+                    let $c = lax.conn();
+                    $body
+                };
+                lax.restore().await;
+                out
+            }
+            $crate::db::Db::Postgres($c) => $body,
+        }
+    };
+}
+pub(crate) use with_lax;
+
+/// A pooled SQLite connection at `synchronous = NORMAL` (see `with_lax!`). Unless `restore` set
+/// it back to FULL, it is closed when dropped instead of going back to the pool, so no durable
+/// write ever runs on it (a dropped future or a failed reset included).
+pub(crate) struct Lax {
+    conn: sqlx::pool::PoolConnection<sqlx::Sqlite>,
+    restored: bool,
+}
+
+impl Lax {
+    pub(crate) async fn acquire(p: &SqlitePool) -> sqlx::Result<Self> {
+        let mut lax = Lax {
+            conn: p.acquire().await?,
+            restored: true,
+        };
+        lax.restored = false;
+        sqlx::query("PRAGMA synchronous = NORMAL")
+            .execute(&mut *lax.conn)
+            .await?;
+        Ok(lax)
+    }
+
+    pub(crate) fn conn(&mut self) -> &mut sqlx::SqliteConnection {
+        &mut self.conn
+    }
+
+    pub(crate) async fn restore(&mut self) {
+        let reset = sqlx::query("PRAGMA synchronous = FULL")
+            .execute(&mut *self.conn)
+            .await;
+        self.restored = reset.is_ok();
+    }
+}
+
+impl Drop for Lax {
+    fn drop(&mut self) {
+        if !self.restored {
+            self.conn.close_on_drop();
+        }
+    }
+}
+
 /// The first row of a `RETURNING` statement. Such statements are read with `fetch_all`, never
 /// `fetch_one`/`fetch_optional`: SQLite commits an autocommit statement only when it steps to
 /// its end, and a statement dropped after its first row loses the commit's error. Seen on a

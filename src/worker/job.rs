@@ -188,11 +188,15 @@ async fn plan(
 }
 
 /// Runs `work` on a pool of its own (see `job_pool`) and waits for it; a panic there is re-raised
-/// here. Where no pool can be built the work runs on this thread, its parallel parts on the
-/// shared low-priority pool.
+/// here (and the pool dropped). Where no pool can be built the work runs on this thread, its
+/// parallel parts on the shared low-priority pool.
 pub(crate) fn on_compute_pool<T: Send>(job: i64, work: impl FnOnce() -> T + Send) -> T {
-    match super::job_pool(job) {
-        Ok(pool) => pool.install(work),
+    match super::job_pool() {
+        Ok(pool) => {
+            let out = pool.install(work);
+            super::return_pool(pool);
+            out
+        }
         Err(e) => {
             tracing::warn!(job, error = %e, "no solver pool of its own; using the shared one");
             work()
@@ -225,12 +229,15 @@ async fn heartbeat(
     let beat_every = (ctx.lease / 3).max(PROGRESS_EVERY);
     let mut tick = tokio::time::interval(PROGRESS_EVERY);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    // The first beat runs at once: a cancel requested between the claim and the registration
-    // of this job's local flag (which `cancel_local` then missed) is read from the database
-    // now, not a lease third later.
-    let mut last_beat = tokio::time::Instant::now()
-        .checked_sub(beat_every)
-        .unwrap_or_else(tokio::time::Instant::now);
+    // A cancel requested between the claim and the registration of this job's local flag
+    // (which `cancel_local` then missed) is read from the database at once, not a lease third
+    // later; a read, so a short job costs no write for it.
+    match db::jobs::cancel_requested(&ctx.pool, id, attempt).await {
+        Ok(Some(false)) => {}
+        Ok(Some(true)) | Ok(None) => cancel.store(true, Ordering::Relaxed),
+        Err(e) => tracing::warn!(job = id, error = %e, "reading the cancel flag failed"),
+    }
+    let mut last_beat = tokio::time::Instant::now();
     let mut written = 0f64.to_bits();
     loop {
         tick.tick().await;

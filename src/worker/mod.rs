@@ -362,12 +362,35 @@ fn init_compute_pool() {
 
 /// A job's own pool: one low-priority thread per core. Jobs running side by side then share the
 /// cores through the kernel's scheduler, so each makes progress and each sees its cancel flag at
-/// once; on one shared pool a second Stage 1 job waited for the first to run out of work.
-fn job_pool(job: i64) -> Result<rayon::ThreadPool, rayon::ThreadPoolBuildError> {
+/// once; on one shared pool a second Stage 1 job waited for the first to run out of work. A
+/// pool is used by one job at a time and kept for the next (`IDLE_POOLS`), so a job does not
+/// start and stop threads of its own.
+fn job_pool() -> Result<rayon::ThreadPool, rayon::ThreadPoolBuildError> {
+    if let Some(pool) = idle_pools().pop() {
+        return Ok(pool);
+    }
+    let n = POOLS_BUILT.fetch_add(1, Ordering::Relaxed);
     rayon::ThreadPoolBuilder::new()
-        .thread_name(move |i| format!("kincal-job{job}-{i}"))
+        .thread_name(move |i| format!("kincal-jobs{n}-{i}"))
         .start_handler(|_| lower_compute_priority())
         .build()
+}
+
+/// Gives a job's pool back for the next job (beyond `MAX_IDLE_POOLS` it is dropped).
+fn return_pool(pool: rayon::ThreadPool) {
+    let mut idle = idle_pools();
+    if idle.len() < MAX_IDLE_POOLS {
+        idle.push(pool);
+    }
+}
+
+/// Job pools kept while no job uses them.
+static IDLE_POOLS: Mutex<Vec<rayon::ThreadPool>> = Mutex::new(Vec::new());
+static POOLS_BUILT: AtomicUsize = AtomicUsize::new(0);
+const MAX_IDLE_POOLS: usize = 16;
+
+fn idle_pools() -> std::sync::MutexGuard<'static, Vec<rayon::ThreadPool>> {
+    IDLE_POOLS.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 fn lease_until(lease: Duration) -> i64 {
