@@ -4,7 +4,9 @@
 scipy: least_squares(method="trf") with an analytic Jacobian (vectorised numpy kinematics),
 the same bounds and tolerances (1e-12) and Jacobian scaling. kincal: the `elapsed_ms` its
 `calibrate --json` reports (solve, covariance and statistics; process start excluded, as
-scipy's timing excludes the interpreter start). Usage: scripts/bench.sh (builds and simulates).
+scipy's timing excludes the interpreter start), a fresh process each time. Stage 2 runs are
+paired, one kincal process then one scipy solve, so both see the same machine; the speed-up
+is the median of the pairs' ratios. Usage: scripts/bench.sh (builds and simulates).
 """
 import json
 import statistics
@@ -166,7 +168,8 @@ def stage2_case(label, robot, kind, csv, model_args, repeats=20):
     sel = np.array([param_index(p, n) for p in names])
     q, vals = load_csv(csv, n)
     lb, ub = bounds_of(names)
-    ours_ms, doc = time_kincal(["calibrate", "--robot", robot, "--data", csv, *model_args], repeats)
+    args = ["calibrate", "--robot", robot, "--data", csv, *model_args, "--json"]
+    doc = kincal_json(*args)
     if kind == "3d":
         fun, jac = problem_3d(geo, q, vals, sel, n)
         x0 = np.zeros(len(sel))
@@ -177,11 +180,17 @@ def stage2_case(label, robot, kind, csv, model_args, repeats=20):
         fun, jac = problem_1d(geo, q, vals[:, 0], sel, n, pe0)
         x0 = np.concatenate([np.zeros(len(sel)), pe0 + 1.0])
         lb, ub = np.concatenate([lb, pe0 - 50]), np.concatenate([ub, pe0 + 50])
-    scipy_ms, res = time_scipy(fun, jac, x0, lb, ub, max(3, repeats // 4))
-    ours = np.array([p["delta"] for p in doc["parameters"]])
-    theirs = np.array([np.degrees(v) if nm.startswith("theta") else v for nm, v in zip(names, res.x[: len(names)])])
-    agree = float(np.max(np.abs(ours - theirs)))
-    print(f"| {label} | {ours_ms:.3f} | {scipy_ms:.1f} | {scipy_ms / ours_ms:.0f}x | {doc['iterations']} / {res.nfev} | {agree:.1e} |")
+    ours, theirs = [], []
+    for _ in range(repeats):
+        ours.append(kincal_json(*args)["elapsed_ms"])
+        theirs.append(time_scipy(fun, jac, x0, lb, ub, 1)[0])
+    res = time_scipy(fun, jac, x0, lb, ub, 1)[1]
+    ours_ms, scipy_ms = statistics.median(ours), statistics.median(theirs)
+    ratio = statistics.median(t / o for o, t in zip(ours, theirs))
+    ours_d = np.array([p["delta"] for p in doc["parameters"]])
+    theirs_d = np.array([np.degrees(v) if nm.startswith("theta") else v for nm, v in zip(names, res.x[: len(names)])])
+    agree = float(np.max(np.abs(ours_d - theirs_d)))
+    print(f"| {label} | {ours_ms:.3f} | {scipy_ms:.1f} | {ratio:.1f}x | {doc['iterations']} / {res.nfev} | {agree:.1e} |")
 
 
 def stage1_case(csv, repeats=5):
