@@ -207,21 +207,26 @@ pub async fn create_job(
     let robot_json = serde_json::to_string(&robot.to_spec()).map_err(anyhow::Error::from)?;
     let spec = req.spec.clone();
     let max_cost = state.config.max_job_cost;
-    state
-        .compute
-        .run_waiting(
-            &who,
-            "validating the job",
-            SUBMIT_PATIENCE,
-            move |_| -> Result<(), String> {
-                crate::job::prepare::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
-                    .and_then(|job| job.check_cost(max_cost))
-                    .map(|_| ())
-                    .map_err(|e| e.to_string())
-            },
-        )
-        .await?
-        .map_err(ApiError::Unprocessable)?;
+    let quick = crate::job::prepare::quick_to_parse(&csv, validation_csv.as_ref());
+    let check = move || -> Result<(), String> {
+        crate::job::prepare::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
+            .and_then(|job| job.check_cost(max_cost))
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    };
+    // Small inputs are checked at once on a blocking thread at normal priority (milliseconds,
+    // see `QUICK_PARSE_BYTES`); large ones take a slot of the low-priority compute pool.
+    let checked = if quick {
+        tokio::task::spawn_blocking(check)
+            .await
+            .map_err(|_| anyhow::anyhow!("validating the job failed (the computation panicked)"))?
+    } else {
+        state
+            .compute
+            .run_waiting(&who, "validating the job", SUBMIT_PATIENCE, move |_| check())
+            .await?
+    };
+    checked.map_err(ApiError::Unprocessable)?;
 
     // The normalised request, not the body as sent (see `JobRequest::to_json`).
     let request_json = serde_json::to_string(&req.to_json()).map_err(anyhow::Error::from)?;

@@ -178,6 +178,11 @@ impl Prepared {
     pub fn check_cost(&self, limit: f64) -> Result<JobCost, RunError> {
         cost::check(&self.cost_spec(), limit).map_err(RunError::Invalid)
     }
+
+    /// Whether the job is estimated to take at most `QUICK_JOB_CORE_SECONDS` (see there).
+    pub fn is_quick(&self) -> bool {
+        cost::estimate(&self.cost_spec()).core_seconds() <= QUICK_JOB_CORE_SECONDS
+    }
     /// Adds a held-out validation dataset (same robot, same kind of measurement).
     pub fn with_validation(mut self, data: Dataset) -> Result<Self, RunError> {
         if self.stage != Stage::Identify {
@@ -196,6 +201,22 @@ impl Prepared {
         self.validation = Some(data);
         Ok(self)
     }
+}
+
+/// A job estimated at most this many core-seconds (the estimate runs several times over the
+/// real cost) is quick: the service runs it on the thread that took it, at normal priority.
+/// Longer ones run on low-priority threads, which every request and every other process on the
+/// machine preempts; for a job of milliseconds that only made it wait behind them.
+pub const QUICK_JOB_CORE_SECONDS: f64 = 0.02;
+
+/// Inputs of at most this many bytes (some thousands of rows, milliseconds to parse) are
+/// parsed on the thread that took them, at normal priority, as `QUICK_JOB_CORE_SECONDS`.
+pub const QUICK_PARSE_BYTES: usize = 256 * 1024;
+
+/// Whether the inputs of a job are small enough to parse at once (`QUICK_PARSE_BYTES`).
+pub fn quick_to_parse(data: &Source, validation: Option<&Source>) -> bool {
+    let bytes = |s: &Source| s.data.len() + s.positions.iter().map(Vec::len).sum::<usize>();
+    bytes(data) + validation.map_or(0, bytes) <= QUICK_PARSE_BYTES
 }
 
 /// Largest number of Stage 1 starts a job may ask for.

@@ -107,21 +107,33 @@ async fn solve(
         let validation = inputs.validation_csv.as_ref();
         // The time limit runs from here: past it the solve stops wherever it is (the same
         // checks as a cancel) and the job fails with "time limit", freeing this worker.
-        let prepared = crate::job::prepare::prepare_job(&req.spec, robot, &inputs.csv, validation)?
-            .with_time_limit(time_limit);
+        let prepare = || {
+            crate::job::prepare::prepare_job(&req.spec, robot, &inputs.csv, validation)
+                .map(|p| p.with_time_limit(time_limit))
+        };
         let report = |p: f64| progress.store(p.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
-        execute(
-            &prepared,
-            Progress {
+        let run = |prepared: &crate::job::prepare::Prepared| {
+            let progress = Progress {
                 cancel: Some(&cancel),
                 on_progress: Some(&report),
-            },
-        )
+            };
+            execute(prepared, progress)
+        };
+        // A quick job (small inputs, a small estimate) runs here at normal priority, any other
+        // on the job's own low-priority pool (see `QUICK_JOB_CORE_SECONDS`).
+        if !crate::job::prepare::quick_to_parse(&inputs.csv, validation) {
+            return on_compute_pool(job, || run(&prepare()?));
+        }
+        let prepared = prepare()?;
+        if prepared.is_quick() {
+            return run(&prepared);
+        }
+        on_compute_pool(job, || run(&prepared))
     };
-    // The solve runs on the job's own low-priority pool; this blocking-pool thread only waits,
-    // so it goes back to tokio at normal priority. A panic is carried back and re-raised here,
-    // where the JoinError below turns it into a failed job.
-    let task = tokio::task::spawn_blocking(move || on_compute_pool(job, work));
+    // A slow solve runs on the job's own low-priority pool; this blocking-pool thread only
+    // waits. A panic is carried back and re-raised here, where the JoinError below turns it
+    // into a failed job.
+    let task = tokio::task::spawn_blocking(work);
     match task.await {
         Ok(Ok(value)) => match serde_json::to_string(&value) {
             Ok(s) => Ended::Done(s),

@@ -1,6 +1,6 @@
 //! The inner kernel of the normal equations: `A += G^T G` for one block of gathered rows.
 //!
-//! `G` is `rows x cols`, stored column by column (column `a` at `g[a * stride..][..rows]`); `A`
+//! `G` is `rows x cols`, stored row by row (row `k` at `g[k * stride..][..cols]`); `A`
 //! is `cols x cols`, column-major. The product is nalgebra's `gemm`, which hands matrices of
 //! this size to matrixmultiply: cache-blocked micro-kernels that use the CPU's vector units
 //! (AVX and FMA where present, detected at run time). Sums over the rows then come in the
@@ -13,8 +13,8 @@ pub fn add_gram(g: &[f64], stride: usize, rows: usize, cols: usize, acc: &mut [f
     if rows == 0 || cols == 0 {
         return;
     }
-    let gm = DMatrixView::from_slice_with_strides(g, rows, cols, 1, stride);
-    let gt = DMatrixView::from_slice_with_strides(g, cols, rows, stride, 1);
+    let gm = DMatrixView::from_slice_with_strides(g, rows, cols, stride, 1);
+    let gt = DMatrixView::from_slice_with_strides(g, cols, rows, 1, stride);
     let mut a = DMatrixViewMut::from_slice(acc, cols, cols);
     a.gemm(1.0, &gt, &gm, 1.0);
 }
@@ -25,8 +25,8 @@ mod tests {
 
     #[test]
     fn the_kernel_adds_g_transpose_g() {
-        let (rows, cols, stride) = (13, 9, 16);
-        let g: Vec<f64> = (0..cols * stride)
+        let (rows, cols, stride) = (13, 9, 11);
+        let g: Vec<f64> = (0..rows * stride)
             .map(|k| ((k * 37 % 101) as f64 - 50.0) / 7.0)
             .collect();
         let mut acc: Vec<f64> = (0..cols * cols).map(|k| k as f64).collect();
@@ -34,7 +34,7 @@ mod tests {
         for a in 0..cols {
             for c in 0..cols {
                 let dot: f64 = (0..rows)
-                    .map(|k| g[a * stride + k] * g[c * stride + k])
+                    .map(|k| g[k * stride + a] * g[k * stride + c])
                     .sum();
                 let want = (c * cols + a) as f64 + dot;
                 let got = acc[c * cols + a];
