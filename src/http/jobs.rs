@@ -223,7 +223,9 @@ pub async fn create_job(
     } else {
         state
             .compute
-            .run_waiting(&who, "validating the job", SUBMIT_PATIENCE, move |_| check())
+            .run_waiting(&who, "validating the job", SUBMIT_PATIENCE, move |_| {
+                check()
+            })
             .await?
     };
     checked.map_err(ApiError::Unprocessable)?;
