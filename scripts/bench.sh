@@ -17,7 +17,8 @@ trap 'kill $SERVER 2>/dev/null || true; rm -rf "$D"' EXIT
 $K simulate --robot HP20D --kind 3d --points 87 --noise 0.02 --seed 1 --out "$D/hp20d" 2>/dev/null
 $K simulate --robot MH6 --kind 1d --points 105 --noise 0.02 --seed 1 --out "$D/mh6" 2>/dev/null
 echo "## kincal vs scipy ($(nproc) cores)"
-python3 scripts/bench_compare.py "$K" "$D"
+# numpy's BLAS on one thread: on two busy cores its threads only slowed scipy down (5-10x).
+OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python3 scripts/bench_compare.py "$K" "$D"
 if command -v valgrind >/dev/null; then
   # Instruction counts are stable where wall time is not (a shared machine).
   valgrind --tool=callgrind --callgrind-out-file="$D/cg.out" $K calibrate --robot HP20D \
