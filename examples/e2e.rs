@@ -5,7 +5,7 @@
 //!
 //! Prints, as CSV lines: the client's own ceiling (`GET /healthz` requests/s with C
 //! connections, and one connection's p50), then one client's job latency (submit to done:
-//! p50 and p95 over N jobs), then jobs/s with C clients for S seconds. The poll pause U (200 µs
+//! p50 and p95 over N jobs), then jobs/s with C clients for S seconds. The poll pause U (500 µs
 //! by default) keeps a spinning client from taking the cores the server needs on a small machine.
 
 use std::sync::Arc;
@@ -39,7 +39,7 @@ fn parse_args() -> Result<Args, Error> {
         jobs: 200,
         clients: 8,
         secs: 5.0,
-        poll: Duration::from_micros(200),
+        poll: Duration::from_micros(500),
     };
     while let Some(flag) = it.next() {
         let v = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
