@@ -107,21 +107,33 @@ async fn solve(
         let validation = inputs.validation_csv.as_ref();
         // The time limit runs from here: past it the solve stops wherever it is (the same
         // checks as a cancel) and the job fails with "time limit", freeing this worker.
-        let prepared = crate::job::prepare::prepare_job(&req.spec, robot, &inputs.csv, validation)?
-            .with_time_limit(time_limit);
+        let prepare = || {
+            crate::job::prepare::prepare_job(&req.spec, robot, &inputs.csv, validation)
+                .map(|p| p.with_time_limit(time_limit))
+        };
         let report = |p: f64| progress.store(p.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
-        execute(
-            &prepared,
-            Progress {
+        let run = |prepared: &crate::job::prepare::Prepared| {
+            let progress = Progress {
                 cancel: Some(&cancel),
                 on_progress: Some(&report),
-            },
-        )
+            };
+            execute(prepared, progress)
+        };
+        // A quick job (small inputs, a small estimate) runs here at normal priority, any other
+        // on the job's own low-priority pool (see `QUICK_JOB_CORE_SECONDS`).
+        if !crate::job::prepare::quick_to_parse(&inputs.csv, validation) {
+            return on_compute_pool(job, || run(&prepare()?));
+        }
+        let prepared = prepare()?;
+        if prepared.is_quick() {
+            return run(&prepared);
+        }
+        on_compute_pool(job, || run(&prepared))
     };
-    // The solve runs on the job's own low-priority pool; this blocking-pool thread only waits,
-    // so it goes back to tokio at normal priority. A panic is carried back and re-raised here,
-    // where the JoinError below turns it into a failed job.
-    let task = tokio::task::spawn_blocking(move || on_compute_pool(job, work));
+    // A slow solve runs on the job's own low-priority pool; this blocking-pool thread only
+    // waits. A panic is carried back and re-raised here, where the JoinError below turns it
+    // into a failed job.
+    let task = tokio::task::spawn_blocking(work);
     match task.await {
         Ok(Ok(value)) => match serde_json::to_string(&value) {
             Ok(s) => Ended::Done(s),
@@ -188,11 +200,15 @@ async fn plan(
 }
 
 /// Runs `work` on a pool of its own (see `job_pool`) and waits for it; a panic there is re-raised
-/// here. Where no pool can be built the work runs on this thread, its parallel parts on the
-/// shared low-priority pool.
+/// here (and the pool dropped). Where no pool can be built the work runs on this thread, its
+/// parallel parts on the shared low-priority pool.
 pub(crate) fn on_compute_pool<T: Send>(job: i64, work: impl FnOnce() -> T + Send) -> T {
-    match super::job_pool(job) {
-        Ok(pool) => pool.install(work),
+    match super::job_pool() {
+        Ok(pool) => {
+            let out = pool.install(work);
+            super::return_pool(pool);
+            out
+        }
         Err(e) => {
             tracing::warn!(job, error = %e, "no solver pool of its own; using the shared one");
             work()
@@ -225,12 +241,15 @@ async fn heartbeat(
     let beat_every = (ctx.lease / 3).max(PROGRESS_EVERY);
     let mut tick = tokio::time::interval(PROGRESS_EVERY);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    // The first beat runs at once: a cancel requested between the claim and the registration
-    // of this job's local flag (which `cancel_local` then missed) is read from the database
-    // now, not a lease third later.
-    let mut last_beat = tokio::time::Instant::now()
-        .checked_sub(beat_every)
-        .unwrap_or_else(tokio::time::Instant::now);
+    // A cancel requested between the claim and the registration of this job's local flag
+    // (which `cancel_local` then missed) is read from the database at once, not a lease third
+    // later; a read, so a short job costs no write for it.
+    match db::jobs::cancel_requested(&ctx.pool, id, attempt).await {
+        Ok(Some(false)) => {}
+        Ok(Some(true)) | Ok(None) => cancel.store(true, Ordering::Relaxed),
+        Err(e) => tracing::warn!(job = id, error = %e, "reading the cancel flag failed"),
+    }
+    let mut last_beat = tokio::time::Instant::now();
     let mut written = 0f64.to_bits();
     loop {
         tick.tick().await;
