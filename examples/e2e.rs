@@ -1,12 +1,14 @@
 //! End-to-end load on a running `kincal serve`: upload one dataset, then submit a Stage 2 job
 //! (`POST /api/jobs`) and poll `GET /api/jobs/{id}` until it is done, over and over:
 //!
-//! `cargo run --release --example e2e -- URL CSV [--jobs N] [--clients C] [--secs S] [--poll-us U]`
+//! `cargo run --release --example e2e -- URL CSV [--jobs N] [--clients C] [--secs S] [--poll-us U] [--wait W]`
 //!
 //! Prints, as CSV lines: the client's own ceiling (`GET /healthz` requests/s with C
 //! connections, and one connection's p50), then one client's job latency (submit to done:
 //! p50 and p95 over N jobs), then jobs/s with C clients for S seconds. The poll pause U (500 µs
 //! by default) keeps a spinning client from taking the cores the server needs on a small machine.
+//! With `--wait W` each poll is `GET /api/jobs/{id}?wait=W`, which answers when the job ends:
+//! no pause, and one poll per job.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -21,6 +23,8 @@ struct Args {
     clients: usize,
     secs: f64,
     poll: Duration,
+    /// `?wait=` seconds on each poll (none: poll and pause).
+    wait: Option<f64>,
 }
 
 fn parse_args() -> Result<Args, Error> {
@@ -29,7 +33,8 @@ fn parse_args() -> Result<Args, Error> {
         (Some(u), Some(c)) => (u.trim_end_matches('/').to_string(), c),
         _ => {
             return Err(
-                "usage: e2e URL CSV [--jobs N] [--clients C] [--secs S] [--poll-us U]".into(),
+                "usage: e2e URL CSV [--jobs N] [--clients C] [--secs S] [--poll-us U] [--wait W]"
+                    .into(),
             );
         }
     };
@@ -40,6 +45,7 @@ fn parse_args() -> Result<Args, Error> {
         clients: 8,
         secs: 5.0,
         poll: Duration::from_micros(500),
+        wait: None,
     };
     while let Some(flag) = it.next() {
         let v = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
@@ -48,6 +54,7 @@ fn parse_args() -> Result<Args, Error> {
             "--clients" => a.clients = v.parse()?,
             "--secs" => a.secs = v.parse()?,
             "--poll-us" => a.poll = Duration::from_micros(v.parse()?),
+            "--wait" => a.wait = Some(v.parse()?),
             _ => return Err(format!("unknown flag {flag}").into()),
         }
     }
@@ -84,6 +91,7 @@ async fn one_job(
     url: &str,
     body: &str,
     poll: Duration,
+    wait: Option<f64>,
 ) -> Result<Duration, Error> {
     let t = Instant::now();
     let resp = c
@@ -97,11 +105,15 @@ async fn one_job(
     if status != reqwest::StatusCode::ACCEPTED {
         return Err(format!("submit: {status} {v}").into());
     }
-    let job = format!("{url}/api/jobs/{}", field(&v, "id")?);
+    let mut job = format!("{url}/api/jobs/{}", field(&v, "id")?);
+    if let Some(w) = wait {
+        job += &format!("?wait={w}");
+    }
     loop {
         let v: serde_json::Value = c.get(&job).send().await?.json().await?;
         match v["status"].as_str() {
             Some("succeeded") => return Ok(t.elapsed()),
+            Some("queued" | "running") if wait.is_some() => {}
             Some("queued" | "running") => std::thread::sleep(poll),
             _ => return Err(format!("job ended {}: {}", v["status"], v["error"]).into()),
         }
@@ -183,16 +195,16 @@ fn main() -> Result<(), Error> {
     println!("healthz_rate,{},{ceiling:.0},requests/s", a.clients);
     let mut lat = Vec::with_capacity(a.jobs);
     for _ in 0..a.jobs {
-        lat.push(rt.block_on(one_job(&c, &a.url, &body, a.poll))?);
+        lat.push(rt.block_on(one_job(&c, &a.url, &body, a.poll, a.wait))?);
     }
     lat.sort();
     println!("job_p50,1,{:.2},ms", percentile(&lat, 0.5));
     println!("job_p95,1,{:.2},ms", percentile(&lat, 0.95));
-    let (url, poll) = (a.url.clone(), a.poll);
+    let (url, poll, wait) = (a.url.clone(), a.poll, a.wait);
     let jobs = rate(
         a.clients,
         a.secs,
-        Arc::new(move |rt, c| rt.block_on(one_job(c, &url, &body, poll)).map(|_| ())),
+        Arc::new(move |rt, c| rt.block_on(one_job(c, &url, &body, poll, wait)).map(|_| ())),
     )?;
     println!("jobs_rate,{},{jobs:.0},jobs/s", a.clients);
     Ok(())

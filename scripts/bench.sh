@@ -52,7 +52,10 @@ $K serve --db "$D/e2e.db" --addr "127.0.0.1:$PORT" 2>"$D/serve.log" &
 SERVER=$!
 for _ in $(seq 100); do curl -sf "http://127.0.0.1:$PORT/healthz" >/dev/null && break; sleep 0.1; done
 echo '```'
+echo "polling every 0.5 ms:"
 target/release/examples/e2e "http://127.0.0.1:$PORT" "$D/hp20d/calibration.csv" --jobs 300 --clients 8 --secs 5 --poll-us 500
+echo "GET /api/jobs/{id}?wait=10 (answers when the job ends):"
+target/release/examples/e2e "http://127.0.0.1:$PORT" "$D/hp20d/calibration.csv" --jobs 300 --clients 8 --secs 5 --wait 10
 echo '```'
 kill $SERVER; wait $SERVER 2>/dev/null || true; SERVER=
 if [ "${1:-}" != "--no-criterion" ]; then

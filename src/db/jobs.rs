@@ -26,7 +26,18 @@ pub fn writes() -> u64 {
 
 pub(crate) fn wrote<T>(outcome: T) -> T {
     WRITES.fetch_add(1, Ordering::AcqRel);
+    CHANGED.notify_waiters();
     outcome
+}
+
+/// Woken at every job write of this process (`GET /api/jobs/{id}?wait=` waits on it).
+static CHANGED: std::sync::LazyLock<tokio::sync::Notify> =
+    std::sync::LazyLock::new(tokio::sync::Notify::new);
+
+/// A future that is ready after the next job write of this process; `enable` it before reading
+/// the state it waits for, so that no write in between is missed.
+pub fn next_write() -> tokio::sync::futures::Notified<'static> {
+    CHANGED.notified()
 }
 
 /// Declares a word of a job row that is stored in a TEXT column and sent in JSON, each word

@@ -354,22 +354,86 @@ async fn dataset_row(
     Ok(id)
 }
 
-#[utoipa::path(get, path = "/api/jobs/{id}", tag = "jobs",
-    responses((status = 200, body = JobView), (status = 404)))]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
+pub struct WaitQuery {
+    /// Seconds to wait for the job to end before answering (0 to 30; default 0, at once). The
+    /// answer is the job as it is then, ended or not: one request instead of a polling loop.
+    #[param(minimum = 0, maximum = 30)]
+    pub wait: Option<f64>,
+}
+
+/// Longest `wait`, in seconds.
+pub const MAX_WAIT_SECS: f64 = 30.0;
+/// How often a waiting request reads the job again when no write of this process woke it
+/// (the job may run on another node of a shared PostgreSQL database).
+const WAIT_BACKSTOP: std::time::Duration = std::time::Duration::from_millis(50);
+
+#[utoipa::path(get, path = "/api/jobs/{id}", tag = "jobs", params(WaitQuery),
+    responses((status = 200, body = JobView), (status = 400), (status = 404)))]
 pub async fn get_job(
     State(state): State<AppState>,
     Path(raw): Path<String>,
+    q: Result<Query<WaitQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Response> {
+    let Query(q) = q?;
     let uid = parse_id("job", &raw)?;
+    let wait = match q.wait {
+        None => 0.0,
+        Some(w) if (0.0..=MAX_WAIT_SECS).contains(&w) => w,
+        Some(w) => {
+            return Err(ApiError::BadRequest(format!(
+                "wait: {w} is not 0 to {MAX_WAIT_SECS} seconds"
+            )));
+        }
+    };
+    // Within the request timeout, with a second to answer in.
+    let most = state.config.request_timeout_secs.saturating_sub(1) as f64;
+    let deadline = tokio::time::Instant::now() + std::time::Duration::from_secs_f64(wait.min(most));
+    loop {
+        let next = db::jobs::next_write();
+        tokio::pin!(next);
+        next.as_mut().enable();
+        let body = job_view(&state, &uid).await?;
+        let now = tokio::time::Instant::now();
+        if now >= deadline || has_ended(&body) {
+            return Ok(json_response(body));
+        }
+        tokio::select! {
+            _ = next => {}
+            _ = tokio::time::sleep(WAIT_BACKSTOP.min(deadline - now)) => {}
+        }
+    }
+}
+
+/// The job's view, from the cache when no job write came since it was made.
+async fn job_view(state: &AppState, uid: &str) -> ApiResult<Bytes> {
     // The write counter is read before the row (see `job_views`).
     let writes = db::jobs::writes();
     let now = std::time::Instant::now();
-    if let Some(body) = state.job_views.get(&uid, writes, now) {
-        return Ok(json_response(body));
+    if let Some(body) = state.job_views.get(uid, writes, now) {
+        return Ok(body);
     }
-    let body = job_body(&state, &uid).await?;
-    state.job_views.put(uid, writes, now, body.clone());
-    Ok(json_response(body))
+    let body = job_body(state, uid).await?;
+    state
+        .job_views
+        .put(uid.to_owned(), writes, now, body.clone());
+    Ok(body)
+}
+
+/// Whether a rendered view is of a job that has ended (succeeded, failed or cancelled).
+fn has_ended(body: &[u8]) -> bool {
+    #[derive(Deserialize)]
+    struct Status {
+        status: JobStatus,
+    }
+    serde_json::from_slice::<Status>(body).is_ok_and(|s| {
+        matches!(
+            s.status,
+            JobStatus::Succeeded | JobStatus::Failed | JobStatus::Cancelled
+        )
+    })
 }
 
 /// An operator may cancel or delete only its own jobs (a missing job is left to the caller's 404).

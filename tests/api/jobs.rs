@@ -381,3 +381,48 @@ async fn sixteen_clients_submitting_at_once_are_all_queued_while_the_queue_has_r
     assert!(statuses.iter().all(|&s| s == 202), "{statuses:?}");
     assert_eq!(app.job_count().await, 16);
 }
+
+/// `?wait=` answers once the job ends (one request instead of a polling loop), or with the job
+/// as it is when the time is up.
+#[tokio::test]
+async fn a_get_with_wait_answers_when_the_job_ends_or_the_time_is_up() {
+    let app = spawn_app().await;
+    let ds = app.dataset(&csv_3d(30)).await;
+    let id = app.submit(job(&ds, json!({}))).await;
+    let done = app.get_json(&format!("/api/jobs/{id}?wait=30")).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert!(done["result"].is_object());
+    // A job that runs until cancelled: the wait ends with the job still going.
+    let heavy = app.dataset(&heavy_csv()).await;
+    let long = app.submit(heavy_job(&heavy)).await;
+    let going = app.get_json(&format!("/api/jobs/{long}?wait=0.3")).await;
+    assert!(
+        going["status"] == "queued" || going["status"] == "running",
+        "{going}"
+    );
+    // A cancel ends the wait.
+    let (cancel_path, wait_path) = (
+        format!("/api/jobs/{long}/cancel"),
+        format!("/api/jobs/{long}?wait=30"),
+    );
+    let empty = json!({});
+    let (waited, cancelled) = tokio::join!(
+        app.get_json(&wait_path),
+        app.post_json(&cancel_path, &empty)
+    );
+    assert!(cancelled.status().is_success());
+    assert!(
+        waited["status"] == "cancelled" || waited["status"] == "running",
+        "{waited}"
+    );
+    let ended = app.get_json(&format!("/api/jobs/{long}?wait=30")).await;
+    assert_eq!(ended["status"], "cancelled", "{ended}");
+    for bad in ["31", "-1", "soon", ""] {
+        let resp = app.get(&format!("/api/jobs/{id}?wait={bad}")).await;
+        assert_eq!(resp.status(), 400, "wait={bad}");
+    }
+    let nothing = app
+        .get("/api/jobs/0190f3a0-0000-7000-8000-000000000041?wait=1")
+        .await;
+    assert_eq!(nothing.status(), 404);
+}
