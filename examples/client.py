@@ -111,18 +111,19 @@ class Client:
         v = self._json("POST", "/api/jobs", body)
         return Job(str(v["id"]), str(v["status"]), 0.0, None, None)
 
-    def job(self, job_id: str) -> Job:
-        return Job.from_json(self._json("GET", f"/api/jobs/{job_id}"))
+    def job(self, job_id: str, wait_s: float = 0.0) -> Job:
+        query = f"?wait={wait_s:g}" if wait_s > 0 else ""
+        return Job.from_json(self._json("GET", f"/api/jobs/{job_id}{query}"))
 
-    def wait(self, job_id: str, poll_s: float = 0.2, give_up_s: float = 600.0) -> Job:
+    def wait(self, job_id: str, give_up_s: float = 600.0) -> Job:
+        """The job once it ends: the server holds each request until then, up to 20 s."""
         deadline = time.monotonic() + give_up_s
         while True:
-            j = self.job(job_id)
+            j = self.job(job_id, wait_s=20.0)
             if j.finished:
                 return j
             if time.monotonic() > deadline:
                 raise TimeoutError(f"job {job_id} still {j.status} after {give_up_s} s")
-            time.sleep(poll_s)
 
     def urdf(self, job_id: str) -> str:
         raw, _ = self._send("GET", f"/api/jobs/{job_id}/export?format=urdf")
