@@ -8,9 +8,8 @@
 #[path = "support/shared_data.rs"]
 mod shared_data;
 
-use kincal::calib::kinematics::ParamKind;
 use kincal::calib::objective::{Objective, Problem};
-use kincal::calib::params::{ModelKind, build_model, invisible_reason};
+use kincal::calib::params::{ModelKind, build_model};
 use kincal::calib::robots::{Robot, RobotSpec};
 use kincal::calib::stage2;
 use kincal::dataset::{Dataset, parse_csv};
@@ -56,25 +55,24 @@ fn val_rms(doc: &Value) -> f64 {
     doc["validation"]["calibrated"]["rms"].as_f64().unwrap()
 }
 
-/// The reference: every DH parameter and the tool position the data can see, reduced to full
-/// rank by the Jacobian analysis at nominal, fitted with the device frame.
-fn identifiable_set(robot: &Robot, cal: &Dataset) -> Vec<String> {
-    let full: Vec<ParamKind> = build_model(robot, ModelKind::Dh, true)
-        .selection
-        .kinds
-        .into_iter()
-        .filter(|k| invisible_reason(*k).is_none())
-        .collect();
-    let sel = kincal::calib::params::Selection::new(full, robot.joints());
-    let mut p = Problem::new(robot.geometry(), sel.indices.clone(), cal.measurements())
-        .with_objective(Objective::Positions);
-    let x0 = vec![0.0; p.dim()];
-    let id = stage2::identifiability(&mut p, &x0, &sel.kinds);
+/// The names of the parameters of `sel` that the rank analysis of `p` at `x0` recommends.
+fn recommended(p: &mut Problem, x0: &[f64], sel: &kincal::calib::params::Selection) -> Vec<String> {
+    let id = stage2::identifiability(p, x0, &sel.kinds);
     id.recommended
         .iter()
         .filter(|&&k| k < sel.len())
         .map(|&k| sel.kinds[k].name())
         .collect()
+}
+
+/// The reference: every DH parameter and the tool position the data can see, reduced to full
+/// rank by the Jacobian analysis at nominal, fitted with the device frame.
+fn identifiable_set(robot: &Robot, cal: &Dataset) -> Vec<String> {
+    let sel = kincal::calib::params::visible_model(robot, ModelKind::Dh);
+    let mut p = Problem::new(robot.geometry(), sel.indices.clone(), cal.measurements())
+        .with_objective(Objective::Positions);
+    let x0 = vec![0.0; p.dim()];
+    recommended(&mut p, &x0, &sel)
 }
 
 fn auto_against_reference(dir: &str, robot_file: &str, cal: &str, val: &str) -> (f64, f64, f64) {
@@ -215,24 +213,13 @@ fn virtual_1d(cal: &Dataset) -> Dataset {
 /// The parameters of `kind` (with the tool, less what no distance can see) that radial data
 /// identify: the rank analysis of the radial Jacobian at nominal, the encoder located first.
 fn identifiable_1d(robot: &Robot, cal: &Dataset, kind: ModelKind) -> Vec<String> {
-    let kinds: Vec<ParamKind> = build_model(robot, kind, true)
-        .selection
-        .kinds
-        .into_iter()
-        .filter(|k| invisible_reason(*k).is_none())
-        .collect();
-    let sel = kincal::calib::params::Selection::new(kinds, robot.joints());
+    let sel = kincal::calib::params::visible_model(robot, kind);
     let meas = cal.measurements();
     let (encoder, _) = stage2::locate_encoder(robot, &meas).unwrap();
     let mut p = Problem::new(robot.geometry(), sel.indices.clone(), meas);
     let mut x0 = vec![0.0; p.dim()];
     x0[sel.len()..].copy_from_slice(encoder.as_slice());
-    let id = stage2::identifiability(&mut p, &x0, &sel.kinds);
-    id.recommended
-        .iter()
-        .filter(|&&k| k < sel.len())
-        .map(|&k| sel.kinds[k].name())
-        .collect()
+    recommended(&mut p, &x0, &sel)
 }
 
 /// 1D auto on the encoder at the centroid + `offset` against the best identifiable 1D fit: the

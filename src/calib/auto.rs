@@ -30,7 +30,7 @@ use super::identify;
 use super::kinematics::{Frames, ParamKind, frames_into_target};
 use super::metrics::align::fit_rigid;
 use super::objective::{MeasuredValues, Measurements, Objective, Problem};
-use super::params::{BoundSettings, Method, ModelKind, Selection, build_model, invisible_reason};
+use super::params::{BoundSettings, Method, ModelKind, Selection, build_model, visible_model};
 use super::robots::Robot;
 use super::solve::{Control, Settings, SolverKind, Termination};
 use super::stage2::{self, CalibError, Stage2Input};
@@ -318,13 +318,7 @@ fn data_drawn(
     control: Control<'_>,
 ) -> Result<Vec<(String, Selection)>, CalibError> {
     let n = robot.joints();
-    let full: Vec<ParamKind> = build_model(robot, ModelKind::Dh, true)
-        .selection
-        .kinds
-        .into_iter()
-        .filter(|k| invisible_reason(*k).is_none())
-        .collect();
-    let full = Selection::new(full, n);
+    let full = visible_model(robot, ModelKind::Dh);
     let (ident, mut problem, x0) = identifiable_part(robot, meas, &full, None, control)?;
     let recommended: Vec<usize> = ident
         .kinds

@@ -237,6 +237,18 @@ pub struct Model {
     pub frozen: Vec<(ParamKind, String)>,
 }
 
+/// The model `kind` with the tool, less the parameters no distance can see
+/// (`invisible_reason`): where a rank analysis of the data starts.
+pub fn visible_model(robot: &Robot, kind: ModelKind) -> Selection {
+    let kinds = build_model(robot, kind, true)
+        .selection
+        .kinds
+        .into_iter()
+        .filter(|k| invisible_reason(*k).is_none())
+        .collect();
+    Selection::new(kinds, robot.joints())
+}
+
 /// Applies chapter 3.1's guidelines to any DH robot.
 pub fn build_model(robot: &Robot, kind: ModelKind, calibrate_tool: bool) -> Model {
     let n = robot.joints();

@@ -88,9 +88,8 @@ async fn correct_and_validate_use_the_stored_result() {
     assert_eq!(missing.status(), 422);
 }
 
-#[tokio::test]
-async fn a_stage_one_job_has_a_report_but_no_export() {
-    let app = spawn_app().await;
+/// A small Stage 1 job, finished; its id.
+async fn finished_stage_one(app: &crate::helpers::TestApp) -> String {
     let ds = app.dataset(&csv_3d(40)).await;
     let id = app
         .submit(job(
@@ -99,6 +98,13 @@ async fn a_stage_one_job_has_a_report_but_no_export() {
         ))
         .await;
     app.wait_finished(&id).await;
+    id
+}
+
+#[tokio::test]
+async fn a_stage_one_job_has_a_report_but_no_export() {
+    let app = spawn_app().await;
+    let id = finished_stage_one(&app).await;
     let resp = app.get(&format!("/api/jobs/{id}/export")).await;
     assert_eq!(resp.status(), 409);
     assert!(error_of(resp).await.contains("Stage 1"));
@@ -179,14 +185,7 @@ async fn joint_residuals_without_held_out_data_are_the_calibration_points() {
 #[tokio::test]
 async fn joint_residuals_need_a_succeeded_stage_two_job() {
     let app = spawn_app().await;
-    let ds = app.dataset(&csv_3d(40)).await;
-    let id = app
-        .submit(job(
-            &ds,
-            json!({ "stage": "assess", "starts": 4, "seed": 1 }),
-        ))
-        .await;
-    app.wait_finished(&id).await;
+    let id = finished_stage_one(&app).await;
     let resp = app.get(&format!("/api/jobs/{id}/joint-residuals")).await;
     assert_eq!(resp.status(), 409);
     assert!(error_of(resp).await.contains("Stage 1"));
