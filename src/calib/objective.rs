@@ -982,46 +982,7 @@ impl Problem {
         let n = self.meas.points();
         let m = self.selection.len();
         let (pts, jac, stop) = (&self.pts, &self.jac, &self.interrupt);
-        let run = |&(lo, hi): &(usize, usize)| {
-            let mut out = vec![0.0; m * 3 * n];
-            let mut g = vec![0.0; m];
-            let mut acc = vec![0.0; 3 * m];
-            for i in lo..hi {
-                if stop.is_set() {
-                    break;
-                }
-                let ji = &jac[i * 3 * m..(i + 1) * 3 * m];
-                acc.iter_mut().for_each(|v| *v = 0.0);
-                for j in i + 1..n {
-                    if pose[i] == pose[j] {
-                        continue;
-                    }
-                    let d = pts[i] - pts[j];
-                    let l = d.norm();
-                    let u = if l > 0.0 { d / l } else { Vector3::zeros() };
-                    let jj = &jac[j * 3 * m..(j + 1) * 3 * m];
-                    diff_row(ji, jj, &u, &mut g);
-                    let dm = meas[i] - meas[j];
-                    let lm = dm.norm();
-                    let um = if lm > 0.0 { dm / lm } else { Vector3::zeros() };
-                    let oj = &mut out[j * 3 * m..(j + 1) * 3 * m];
-                    for (c, &gc) in g.iter().enumerate() {
-                        let (vx, vy, vz) = (gc * um.x, gc * um.y, gc * um.z);
-                        acc[3 * c] += vx;
-                        acc[3 * c + 1] += vy;
-                        acc[3 * c + 2] += vz;
-                        oj[3 * c] -= vx;
-                        oj[3 * c + 1] -= vy;
-                        oj[3 * c + 2] -= vz;
-                    }
-                }
-                out[i * 3 * m..(i + 1) * 3 * m]
-                    .iter_mut()
-                    .zip(&acc)
-                    .for_each(|(o, a)| *o += a);
-            }
-            out
-        };
+        let run = |&r: &(usize, usize)| pair_blocks(pts, jac, meas, pose, m, r, stop);
         let chunks = self.chunks(PARALLEL_CHUNKS);
         let parts: Vec<Vec<f64>> = if self.parallel_for(6 * m * self.residual_count()) {
             chunks.par_iter().map(run).collect()
@@ -1128,25 +1089,26 @@ impl Problem {
     }
 }
 
-/// `Problem::jtb_gram` on one thread, visiting each pair once: pair `(i, j)`'s row
-/// `g = u^T (J_i - J_j)` adds `g um^T` to point `i`'s block of `J^T B` and subtracts it from
-/// point `j`'s (the pair's two entries of `B` are `um^T` and `-um^T`). All `N` blocks are held
-/// (`3 m N` values), so this is for the problems too small to spread over threads.
-fn gram_once(
+/// Point `i`'s block of `J^T B` (point-major: `3 m` values a point, parameter by axis) from the
+/// pairs `(i, j)`, `lo <= i < hi < j` apart from repeated readings of one pose: pair `(i, j)`'s
+/// row `g = u^T (J_i - J_j)` adds `g um^T` to point `i`'s block and subtracts it from point
+/// `j`'s (the pair's two entries of `B` are `um^T` and `-um^T`). Stops early when `stop` is set.
+fn pair_blocks(
     pts: &[Vector3<f64>],
     jac: &[f64],
     meas: &[Vector3<f64>],
     pose: &[usize],
     m: usize,
+    (lo, hi): (usize, usize),
     stop: &Interrupt,
-) -> Option<Vec<f64>> {
+) -> Vec<f64> {
     let n = pts.len();
     let w = 3 * m;
     let mut b = vec![0.0; w * n];
     let mut g = vec![0.0; m];
-    for i in 0..n {
+    for i in lo..hi {
         if stop.is_set() {
-            return None;
+            break;
         }
         let ji = &jac[i * w..(i + 1) * w];
         for j in i + 1..n {
@@ -1171,6 +1133,24 @@ fn gram_once(
             }
         }
     }
+    b
+}
+
+/// `Problem::jtb_gram` on one thread, visiting each pair once (`pair_blocks`). All `N` blocks
+/// are held (`3 m N` values), so this is for the problems too small to spread over threads.
+fn gram_once(
+    pts: &[Vector3<f64>],
+    jac: &[f64],
+    meas: &[Vector3<f64>],
+    pose: &[usize],
+    m: usize,
+    stop: &Interrupt,
+) -> Option<Vec<f64>> {
+    let b = pair_blocks(pts, jac, meas, pose, m, (0, pts.len()), stop);
+    if stop.is_set() {
+        return None;
+    }
+    let w = 3 * m;
     let mut c = vec![0.0; m * m];
     for blk in b.chunks_exact(w) {
         for a in 0..m {
