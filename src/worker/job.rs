@@ -44,7 +44,7 @@ pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphoreP
         }
         JobKind::Calibrate => match load_inputs(&ctx, &job).await {
             Ok(inputs) => solve(id, job.request.clone(), inputs, cancel, progress, limit).await,
-            Err(msg) => Ended::Failed(msg),
+            Err(e) => Ended::Failed(e.to_string()),
         },
     };
     beat.abort();
@@ -64,24 +64,33 @@ struct Inputs {
     robot: RobotSpec,
 }
 
-async fn load_csv(ctx: &Ctx, id: i64) -> Result<Source, String> {
-    db::datasets::source(&ctx.pool, id)
-        .await
-        .map_err(|e| format!("reading the dataset: {e}"))?
-        .ok_or_else(|| "the dataset no longer exists".to_string())
+/// Why a claimed job's inputs could not be loaded (the job then fails with this message).
+#[derive(Debug, thiserror::Error)]
+enum LoadError {
+    #[error("reading the dataset: {0}")]
+    Read(#[from] sqlx::Error),
+    #[error("the dataset no longer exists")]
+    DatasetGone,
+    #[error("this calibration job names no dataset")]
+    NoDataset,
+    #[error("stored robot is unreadable: {0}")]
+    Robot(#[from] serde_json::Error),
 }
 
-async fn load_inputs(ctx: &Ctx, job: &db::jobs::Claimed) -> Result<Inputs, String> {
-    let dataset = job
-        .dataset_id
-        .ok_or("this calibration job names no dataset")?;
+async fn load_csv(ctx: &Ctx, id: i64) -> Result<Source, LoadError> {
+    db::datasets::source(&ctx.pool, id)
+        .await?
+        .ok_or(LoadError::DatasetGone)
+}
+
+async fn load_inputs(ctx: &Ctx, job: &db::jobs::Claimed) -> Result<Inputs, LoadError> {
+    let dataset = job.dataset_id.ok_or(LoadError::NoDataset)?;
     let csv = load_csv(ctx, dataset).await?;
     let validation_csv = match job.validation_dataset_id {
         Some(id) => Some(load_csv(ctx, id).await?),
         None => None,
     };
-    let robot: RobotSpec =
-        serde_json::from_str(&job.robot).map_err(|e| format!("stored robot is unreadable: {e}"))?;
+    let robot: RobotSpec = serde_json::from_str(&job.robot)?;
     Ok(Inputs {
         csv,
         validation_csv,
