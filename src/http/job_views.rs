@@ -1,10 +1,13 @@
 //! Rendered `GET /api/jobs/{id}` bodies, kept so that polling a job costs no database round trip.
 //!
-//! An entry is served only while no job write has finished in this process since it was read
-//! (`db::jobs::writes`) and for at most `FRESH` (the bound on how stale a view can be when another
-//! process shares the database file). Reading the counter before the query makes this safe: a
-//! write that commits after the read bumps the counter after that, so the entry is dead.
+//! An entry is served only while no write of this process that could touch its job has finished
+//! since it was read (`db::jobs::version`: the job's own writes, and writes of no known job) and
+//! for at most `FRESH` (the bound on how stale a view can be when another process shares the
+//! database file). Reading the version before the query makes this safe: a write that commits
+//! after the read bumps the version after that, so the entry is dead. Other jobs' writes leave
+//! it alone, so a busy queue does not empty the cache.
 
+use crate::db::jobs::Version;
 use axum::body::Bytes;
 use std::collections::HashMap;
 use std::sync::Mutex;
@@ -18,7 +21,9 @@ const CAPACITY: usize = 256;
 const BYTES: usize = 32 * 1024 * 1024;
 
 struct View {
-    writes: u64,
+    /// The job's row id, which its version is kept under.
+    id: i64,
+    version: Version,
     read_at: Instant,
     body: Bytes,
 }
@@ -35,27 +40,33 @@ struct Views {
 }
 
 impl JobViews {
-    /// The body of job `id`, if it was read after the `writes`-th job write and within `FRESH`.
-    pub fn get(&self, id: &str, writes: u64, now: Instant) -> Option<Bytes> {
+    /// The body of job `uid`, if it was read at `version` (its version now) and within `FRESH`.
+    pub fn get(&self, uid: &str, version: Version, now: Instant) -> Option<Bytes> {
         let views = self.lock();
-        let v = views.map.get(id)?;
-        (v.writes == writes && now.duration_since(v.read_at) < FRESH).then(|| v.body.clone())
+        let v = views.map.get(uid)?;
+        (v.version == version && now.duration_since(v.read_at) < FRESH).then(|| v.body.clone())
     }
 
-    /// Keeps `body`, read from the database after the `writes`-th job write, at `read_at`.
-    pub fn put(&self, id: String, writes: u64, read_at: Instant, body: Bytes) {
+    /// The row id of job `uid`, if a view of it is kept (alive or not).
+    pub fn id_of(&self, uid: &str) -> Option<i64> {
+        self.lock().map.get(uid).map(|v| v.id)
+    }
+
+    /// Keeps `body` of job `uid` (row `id`), read from the database at `read_at` after its
+    /// version was `version`.
+    pub fn put(&self, uid: String, id: i64, version: Version, read_at: Instant, body: Bytes) {
         if body.len() > BYTES / 16 {
             return;
         }
         let mut guard = self.lock();
         let views = &mut *guard;
-        if let Some(old) = views.map.remove(&id) {
+        if let Some(old) = views.map.remove(&uid) {
             views.bytes -= old.body.len();
         }
         if views.map.len() >= CAPACITY || views.bytes + body.len() > BYTES {
             views
                 .map
-                .retain(|_, v| v.writes == writes && read_at.duration_since(v.read_at) < FRESH);
+                .retain(|_, v| read_at.duration_since(v.read_at) < FRESH);
             views.bytes = views.map.values().map(|v| v.body.len()).sum();
             if views.map.len() >= CAPACITY || views.bytes + body.len() > BYTES {
                 views.map.clear();
@@ -64,9 +75,10 @@ impl JobViews {
         }
         views.bytes += body.len();
         views.map.insert(
-            id,
+            uid,
             View {
-                writes,
+                id,
+                version,
                 read_at,
                 body,
             },
@@ -82,26 +94,41 @@ impl JobViews {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_view_is_served_until_a_job_write_or_its_age_ends_it() {
-        let cache = JobViews::default();
-        let t0 = Instant::now();
-        cache.put("7".into(), 3, t0, Bytes::from_static(b"{\"id\":7}"));
-        assert_eq!(cache.get("7", 3, t0).as_deref(), Some(&b"{\"id\":7}"[..]));
-        assert!(cache.get("8", 3, t0).is_none(), "another job");
-        assert!(cache.get("7", 4, t0).is_none(), "a job write since");
-        assert!(cache.get("7", 3, t0 + FRESH).is_none(), "too old");
+    fn v(n: u64) -> Version {
+        Version::at(0, n)
     }
 
     #[test]
-    fn a_full_cache_drops_dead_views_first() {
+    fn a_view_is_served_until_a_write_to_its_job_or_its_age_ends_it() {
+        let cache = JobViews::default();
+        let t0 = Instant::now();
+        cache.put("7".into(), 7, v(3), t0, Bytes::from_static(b"{\"id\":7}"));
+        assert_eq!(
+            cache.get("7", v(3), t0).as_deref(),
+            Some(&b"{\"id\":7}"[..])
+        );
+        assert!(cache.get("8", v(3), t0).is_none(), "another job");
+        assert!(cache.get("7", v(4), t0).is_none(), "a write to it since");
+        assert!(cache.get("7", v(3), t0 + FRESH).is_none(), "too old");
+        assert_eq!(cache.id_of("7"), Some(7), "its row id is kept");
+        assert_eq!(cache.id_of("8"), None);
+    }
+
+    #[test]
+    fn a_full_cache_drops_old_views_first() {
         let cache = JobViews::default();
         let t0 = Instant::now();
         for id in 0..CAPACITY as i64 {
-            cache.put(id.to_string(), 1, t0, Bytes::from_static(b"old"));
+            cache.put(id.to_string(), id, v(1), t0, Bytes::from_static(b"old"));
         }
-        cache.put("-1".into(), 2, t0, Bytes::from_static(b"new"));
-        assert!(cache.get("-1", 2, t0).is_some());
+        cache.put(
+            "-1".into(),
+            -1,
+            v(2),
+            t0 + FRESH,
+            Bytes::from_static(b"new"),
+        );
+        assert!(cache.get("-1", v(2), t0 + FRESH).is_some());
         assert_eq!(cache.lock().map.len(), 1);
     }
 
@@ -111,7 +138,7 @@ mod tests {
         let t0 = Instant::now();
         let big = Bytes::from(vec![b' '; BYTES / 16]);
         for id in 0..CAPACITY as i64 {
-            cache.put(id.to_string(), 1, t0, big.clone());
+            cache.put(id.to_string(), id, v(1), t0, big.clone());
             assert!(cache.lock().bytes <= BYTES);
         }
         let views = cache.lock();
@@ -121,7 +148,13 @@ mod tests {
             views.map.values().map(|v| v.body.len()).sum::<usize>()
         );
         drop(views);
-        cache.put("-1".into(), 1, t0, Bytes::from(vec![b' '; BYTES / 16 + 1]));
-        assert!(cache.get("-1", 1, t0).is_none(), "too large to keep");
+        cache.put(
+            "-1".into(),
+            -1,
+            v(1),
+            t0,
+            Bytes::from(vec![b' '; BYTES / 16 + 1]),
+        );
+        assert!(cache.get("-1", v(1), t0).is_none(), "too large to keep");
     }
 }

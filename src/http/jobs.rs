@@ -391,34 +391,48 @@ pub async fn get_job(
     // Within the request timeout, with a second to answer in.
     let most = state.config.request_timeout_secs.saturating_sub(1) as f64;
     let deadline = tokio::time::Instant::now() + std::time::Duration::from_secs_f64(wait.min(most));
+    let id = job_row_id(&state, &uid).await?;
     loop {
-        let next = db::jobs::next_write();
-        tokio::pin!(next);
-        next.as_mut().enable();
-        let body = job_view(&state, &uid).await?;
+        // Woken by a write to this job (or one of no known job), not by every job's.
+        let [own, any] = db::jobs::next_write(id);
+        tokio::pin!(own, any);
+        own.as_mut().enable();
+        any.as_mut().enable();
+        let body = job_view(&state, &uid, id).await?;
         let now = tokio::time::Instant::now();
         if now >= deadline || has_ended(&body) {
             return Ok(json_response(body));
         }
         tokio::select! {
-            _ = next => {}
+            _ = own => {}
+            _ = any => {}
             _ = tokio::time::sleep(WAIT_BACKSTOP.min(deadline - now)) => {}
         }
     }
 }
 
-/// The job's view, from the cache when no job write came since it was made.
-async fn job_view(state: &AppState, uid: &str) -> ApiResult<Bytes> {
-    // The write counter is read before the row (see `job_views`).
-    let writes = db::jobs::writes();
+/// The row id of job `uid`: kept with its cached view, else read (404 when there is none).
+async fn job_row_id(state: &AppState, uid: &str) -> ApiResult<i64> {
+    if let Some(id) = state.job_views.id_of(uid) {
+        return Ok(id);
+    }
+    db::jobs::id_of(&state.pool, uid)
+        .await?
+        .ok_or_else(|| ApiError::not_found(format!("no job with id {uid}")))
+}
+
+/// The view of job `uid` (row `id`), from the cache when no write to it came since it was made.
+async fn job_view(state: &AppState, uid: &str, id: i64) -> ApiResult<Bytes> {
+    // The version is read before the row (see `job_views`).
+    let version = db::jobs::version(id);
     let now = std::time::Instant::now();
-    if let Some(body) = state.job_views.get(uid, writes, now) {
+    if let Some(body) = state.job_views.get(uid, version, now) {
         return Ok(body);
     }
     let body = job_body(state, uid).await?;
     state
         .job_views
-        .put(uid.to_owned(), writes, now, body.clone());
+        .put(uid.to_owned(), id, version, now, body.clone());
     Ok(body)
 }
 

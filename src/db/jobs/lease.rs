@@ -3,7 +3,7 @@
 //! `status = 'running'` (see the parent module's comment on counting).
 
 use super::super::{Db, first, with_lax, with_pool};
-use super::{Claimed, wrote};
+use super::{Claimed, wrote, wrote_job};
 
 /// Claims the oldest queued job for `owner` until `lease_until` (ms), in one statement. `alone`
 /// says the caller runs no other job: a `solo` job at the head of the queue is claimed only
@@ -24,14 +24,19 @@ pub async fn claim(
                    request, robot, cancel_requested"
     ));
     // Not synced: a claim lost to a power cut leaves the job queued, to be claimed again.
-    let claimed = with_lax!(db, p => sqlx::query_as(sql)
+    let claimed: sqlx::Result<Option<Claimed>> = with_lax!(db, p => sqlx::query_as(sql)
         .bind(owner)
         .bind(lease_until)
         .bind(alone)
         .fetch_all(p)
         .await
         .map(first));
-    wrote(claimed)
+    match claimed {
+        Ok(Some(c)) => Ok(Some(wrote_job(c.id, c))),
+        // No row matched: nothing changed.
+        Ok(None) => Ok(None),
+        Err(e) => wrote(Err(e)),
+    }
 }
 
 /// Extends the lease; `None` if this claim no longer holds the job, else its cancel flag.
@@ -53,7 +58,7 @@ pub async fn heartbeat(
     .fetch_all(p)
     .await
     .map(first));
-    wrote(beat)
+    wrote_job(id, beat)
 }
 
 /// A running job's cancel flag, read without writing; `None` if this claim no longer holds it.
@@ -77,7 +82,7 @@ pub async fn set_progress(db: &Db, id: i64, claim: i64, progress: f64) -> sqlx::
     .execute(p)
     .await
     .map(|d| d.rows_affected()));
-    Ok(wrote(done)? == 1)
+    Ok(wrote_job(id, done)? == 1)
 }
 
 /// How a run ended, as the worker saw it.
@@ -119,7 +124,7 @@ pub async fn finish(db: &Db, id: i64, claim: i64, outcome: Outcome<'_>) -> sqlx:
         .execute(p)
         .await
         .map(|d| d.rows_affected()));
-    Ok(wrote(done)? == 1)
+    Ok(wrote_job(id, done)? == 1)
 }
 
 /// Extends the lease of a run that still holds the job (used while its final write is retried).
@@ -133,7 +138,7 @@ pub async fn extend_lease(db: &Db, id: i64, claim: i64, lease_until: i64) -> sql
     .execute(p)
     .await
     .map(|d| d.rows_affected()));
-    Ok(wrote(done)? == 1)
+    Ok(wrote_job(id, done)? == 1)
 }
 
 #[derive(sqlx::FromRow)]
@@ -204,7 +209,7 @@ pub async fn recover(
             .fetch_all(p)
             .await
             .map(first));
-        match wrote(status)?.as_deref() {
+        match wrote_job(e.id, status)?.as_deref() {
             Some("failed") => out.failed += 1,
             Some(_) => out.requeued += 1,
             None => {}

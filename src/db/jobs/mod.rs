@@ -18,33 +18,9 @@ pub use lease::{
     Outcome, Recovered, cancel_requested, claim, extend_lease, finish, heartbeat, recover,
     running_in_process, set_progress,
 };
-use std::sync::atomic::{AtomicU64, Ordering};
-
-/// Counts the writes to `jobs` this process has made. Each write bumps it once it has returned,
-/// committed or not, so a view read before a write is known to be stale after it (the job view
-/// cache, `http::job_views`, keys its entries on this).
-static WRITES: AtomicU64 = AtomicU64::new(0);
-
-/// The number of job writes this process has finished so far.
-pub fn writes() -> u64 {
-    WRITES.load(Ordering::Acquire)
-}
-
-pub(crate) fn wrote<T>(outcome: T) -> T {
-    WRITES.fetch_add(1, Ordering::AcqRel);
-    CHANGED.notify_waiters();
-    outcome
-}
-
-/// Woken at every job write of this process (`GET /api/jobs/{id}?wait=` waits on it).
-static CHANGED: std::sync::LazyLock<tokio::sync::Notify> =
-    std::sync::LazyLock::new(tokio::sync::Notify::new);
-
-/// A future that is ready after the next job write of this process; `enable` it before reading
-/// the state it waits for, so that no write in between is missed.
-pub fn next_write() -> tokio::sync::futures::Notified<'static> {
-    CHANGED.notified()
-}
+mod changes;
+pub use changes::{Version, next_write, version, writes};
+pub(crate) use changes::{wrote, wrote_job};
 
 /// Declares a word of a job row that is stored in a TEXT column and sent in JSON, each word
 /// spelled once: sqlx, serde (and so the OpenAPI schema) and `as_str`/`Display` take it from here.
@@ -217,7 +193,9 @@ pub async fn insert(db: &Db, j: NewJob<'_>, quota: QueueQuota) -> sqlx::Result<S
         Ok(id)
     }
     .await);
-    if let Some(id) = wrote(id)? {
+    // A new row: nothing could hold a view of it; an error wrote nothing (one transaction).
+    if let Some(id) = id? {
+        wrote_job(id, ());
         return Ok(Submitted::Queued(id, uid));
     }
     let (full, mine): (bool, bool) = with_pool!(db, p => sqlx::query_as(
@@ -299,7 +277,7 @@ pub async fn request_cancel(db: &Db, id: i64) -> sqlx::Result<Cancel> {
         .fetch_all(p)
         .await
         .map(first));
-    let status = wrote(status)?;
+    let status = wrote_job(id, status)?;
     Ok(match status.as_deref() {
         Some("running") => Cancel::Requested,
         Some(_) => Cancel::Cancelled,
@@ -323,7 +301,7 @@ pub async fn delete(db: &Db, id: i64) -> sqlx::Result<Deleted> {
     .execute(p)
     .await
     .map(|d| d.rows_affected()));
-    if wrote(done)? > 0 {
+    if wrote_job(id, done)? > 0 {
         return Ok(Deleted::Yes);
     }
     Ok(match get(db, id).await? {
