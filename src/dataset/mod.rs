@@ -9,6 +9,7 @@
 //! column). `parse_paired` reads a file of joints beside a file of positions, row by row.
 //! A UTF-8 BOM and CRLF line ends are accepted. Every error names the file, line and column.
 
+pub mod cache;
 mod options;
 mod paired;
 mod rows;

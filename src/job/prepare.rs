@@ -402,15 +402,14 @@ pub fn prepare_job(
     data: &Source,
     validation: Option<&Source>,
 ) -> Result<Prepared, RunError> {
-    let data = data
-        .parse(usize::MAX)
+    // The worker parses what the submission parsed: the second time is a copy (`cache`).
+    let data = crate::dataset::cache::parse(data, usize::MAX)
         .map_err(|e| RunError::Invalid(format!("dataset: {e}")))?;
     let mut prepared = prepare(spec, robot, &data)?;
     if let Some(v) = validation {
-        let v = v
-            .parse(usize::MAX)
+        let v = crate::dataset::cache::parse(v, usize::MAX)
             .map_err(|e| RunError::Invalid(format!("validation dataset: {e}")))?;
-        prepared = prepared.with_validation(v)?;
+        prepared = prepared.with_validation(Dataset::clone(&v))?;
     }
     Ok(prepared)
 }
