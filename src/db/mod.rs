@@ -12,6 +12,7 @@ pub mod backup;
 pub mod copy;
 pub mod datasets;
 pub mod dialect;
+mod durable;
 pub mod jobs;
 pub mod metrics;
 pub mod notify;

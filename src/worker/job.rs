@@ -21,7 +21,7 @@ enum Ended {
     Stopped,
 }
 
-pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphorePermit) {
+pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, slot: OwnedSemaphorePermit) {
     // `attempt` below is this claim's fencing token (`claims`), not the job's attempt count.
     let (id, attempt) = (job.id, job.claim);
     tracing::info!(job = id, uid = %job.uid, attempt, "job started");
@@ -49,6 +49,10 @@ pub(super) async fn run(ctx: Ctx, job: db::jobs::Claimed, _slot: OwnedSemaphoreP
     };
     beat.abort();
     ctx.queue.lock().remove(&id);
+    // The computation is over: its slot may run the next job while this one's outcome is
+    // written (a durable write waits for the disk, not for a core). The job stays held
+    // (`Queue::held`) until `persist` returns, so no sweep takes it meanwhile.
+    drop(slot);
 
     let (outcome, label) = match &ended {
         Ended::Done(result) => (Outcome::Succeeded(result), "succeeded"),

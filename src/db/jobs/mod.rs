@@ -158,43 +158,61 @@ pub struct QueueQuota {
     pub per_user: i64,
 }
 
+const INSERT: &str = "INSERT INTO jobs (uid, kind, dataset_id, dataset_uid, validation_dataset_id,
+                       validation_dataset_uid, request, robot, seed, owner)
+     SELECT $8, $9, $1, (SELECT uid FROM datasets WHERE id = $1), $2,
+            (SELECT uid FROM datasets WHERE id = $2), $3, $4, $5, $7
+     WHERE ($1 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = $1))
+       AND ($2 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = $2))
+       AND (SELECT COUNT(*) FROM jobs WHERE status = 'queued') < $6
+       AND ($7 IS NULL OR (SELECT COUNT(*) FROM jobs
+                           WHERE status = 'queued' AND lower(owner) = lower($7)) < $10)
+     RETURNING id";
+
 /// Queues a job if its datasets still exist, fewer than `quota.total` jobs wait, and fewer
 /// than `quota.per_user` of its owner's.
 pub async fn insert(db: &Db, j: NewJob<'_>, quota: QueueQuota) -> sqlx::Result<Submitted> {
     let uid = super::new_uid();
-    let id: sqlx::Result<Option<i64>> = with_pool!(db, p => async {
-        let mut tx = begin_checked_write(db.dialect(), p).await?;
-        let id = sqlx::query_scalar(
-            "INSERT INTO jobs (uid, kind, dataset_id, dataset_uid, validation_dataset_id,
-                               validation_dataset_uid, request, robot, seed, owner)
-             SELECT $8, $9, $1, (SELECT uid FROM datasets WHERE id = $1), $2,
-                    (SELECT uid FROM datasets WHERE id = $2), $3, $4, $5, $7
-             WHERE ($1 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = $1))
-               AND ($2 IS NULL OR EXISTS (SELECT 1 FROM datasets WHERE id = $2))
-               AND (SELECT COUNT(*) FROM jobs WHERE status = 'queued') < $6
-               AND ($7 IS NULL OR (SELECT COUNT(*) FROM jobs
-                                   WHERE status = 'queued' AND lower(owner) = lower($7)) < $10)
-             RETURNING id",
-        )
-        .bind(j.dataset_id)
-        .bind(j.validation_dataset_id)
-        .bind(j.request)
-        .bind(j.robot)
-        .bind(j.seed)
-        .bind(quota.total)
-        .bind(j.owner)
-        .bind(&uid)
-        .bind(j.kind)
-        .bind(quota.per_user)
-        .fetch_all(&mut *tx)
-        .await
-        .map(first)?;
-        tx.commit().await?;
-        Ok(id)
+    // The row and its checks in one transaction. On SQLite it commits without an fsync of its
+    // own, and the group fsync below makes it durable before the caller answers (`durable`).
+    macro_rules! insert_in {
+        ($tx:expr) => {{
+            let mut tx = $tx;
+            let id = sqlx::query_scalar(INSERT)
+                .bind(j.dataset_id)
+                .bind(j.validation_dataset_id)
+                .bind(j.request)
+                .bind(j.robot)
+                .bind(j.seed)
+                .bind(quota.total)
+                .bind(j.owner)
+                .bind(&uid)
+                .bind(j.kind)
+                .bind(quota.per_user)
+                .fetch_all(&mut *tx)
+                .await
+                .map(first)?;
+            tx.commit().await?;
+            Ok::<Option<i64>, sqlx::Error>(id)
+        }};
     }
-    .await);
+    let id = match db {
+        Db::Sqlite(p) => {
+            let mut lax = super::Lax::acquire(p).await?;
+            let begin = db.dialect().begin_write();
+            let id = async { insert_in!(sqlx::Connection::begin_with(lax.conn(), begin).await?) };
+            let id = id.await;
+            lax.restore().await;
+            id
+        }
+        Db::Postgres(p) => insert_in!(begin_checked_write(db.dialect(), p).await?),
+    };
     // A new row: nothing could hold a view of it; an error wrote nothing (one transaction).
     if let Some(id) = id? {
+        super::durable::committed(db)
+            .durable()
+            .await
+            .map_err(sqlx::Error::Io)?;
         wrote_job(id, ());
         return Ok(Submitted::Queued(id, uid));
     }
