@@ -109,7 +109,12 @@ const FINISH_STOPPED: &str = "UPDATE jobs SET
          error = COALESCE($3, error), lease_owner = NULL, lease_expires_at = NULL
      WHERE id = $1 AND claims = $2 AND status = 'running'";
 
-/// Records the end of a run; `false` if the claim had lost the job (nothing written).
+/// Records the end of a run; `false` if the claim had lost the job (nothing written). It
+/// returns once the end is on disk: on SQLite it commits without an fsync of its own and waits
+/// for the group fsync (`db::durable`), and every read that shows an ended job waits for the
+/// same (`durable::barrier`), so no one sees an end that a power cut could take back. (If that
+/// fsync fails the end stays committed, to be synced by the next; the retry then finds the job
+/// ended and reports the claim lost.)
 pub async fn finish(db: &Db, id: i64, claim: i64, outcome: Outcome<'_>) -> sqlx::Result<bool> {
     let (sql, text) = match outcome {
         Outcome::Succeeded(result) => (FINISH_SUCCEEDED, Some(result)),
@@ -117,13 +122,18 @@ pub async fn finish(db: &Db, id: i64, claim: i64, outcome: Outcome<'_>) -> sqlx:
         Outcome::Stopped => (FINISH_STOPPED, None),
     };
     let sql = db.sql(sql);
-    let done = with_pool!(db, p => sqlx::query(sql)
+    let commit = super::super::durable::begin(db);
+    let done = with_lax!(db, p => sqlx::query(sql)
         .bind(id)
         .bind(claim)
         .bind(text)
         .execute(p)
         .await
         .map(|d| d.rows_affected()));
+    let pending = commit.returned();
+    if done.is_ok() {
+        pending.durable().await.map_err(sqlx::Error::Io)?;
+    }
     Ok(wrote_job(id, done)? == 1)
 }
 

@@ -196,12 +196,15 @@ pub async fn insert(db: &Db, j: NewJob<'_>, quota: QueueQuota) -> sqlx::Result<S
             Ok::<Option<i64>, sqlx::Error>(id)
         }};
     }
+    let mut pending = None;
     let id = match db {
         Db::Sqlite(p) => {
             let mut lax = super::Lax::acquire(p).await?;
             let begin = db.dialect().begin_write();
+            let commit = super::durable::begin(db);
             let id = async { insert_in!(sqlx::Connection::begin_with(lax.conn(), begin).await?) };
             let id = id.await;
+            pending = Some(commit.returned());
             lax.restore().await;
             id
         }
@@ -209,10 +212,9 @@ pub async fn insert(db: &Db, j: NewJob<'_>, quota: QueueQuota) -> sqlx::Result<S
     };
     // A new row: nothing could hold a view of it; an error wrote nothing (one transaction).
     if let Some(id) = id? {
-        super::durable::committed(db)
-            .durable()
-            .await
-            .map_err(sqlx::Error::Io)?;
+        if let Some(p) = pending {
+            p.durable().await.map_err(sqlx::Error::Io)?;
+        }
         wrote_job(id, ());
         return Ok(Submitted::Queued(id, uid));
     }
@@ -246,23 +248,60 @@ pub async fn id_of(db: &Db, uid: &str) -> sqlx::Result<Option<i64>> {
 /// The job with public id `uid`.
 pub async fn get_by_uid(db: &Db, uid: &str) -> sqlx::Result<Option<JobRow>> {
     let sql = format!("SELECT {COLUMNS} FROM jobs WHERE uid = $1");
-    with_pool!(db, p => sqlx::query_as(sqlx::AssertSqlSafe(sql))
+    let row = with_pool!(db, p => sqlx::query_as(sqlx::AssertSqlSafe(sql))
         .bind(uid)
         .fetch_optional(p)
-        .await)
+        .await)?;
+    shown(db, row).await
 }
 
 pub async fn get(db: &Db, id: i64) -> sqlx::Result<Option<JobRow>> {
     let sql = format!("SELECT {COLUMNS} FROM jobs WHERE id = $1");
-    with_pool!(db, p => sqlx::query_as(sqlx::AssertSqlSafe(sql))
+    let row = with_pool!(db, p => sqlx::query_as(sqlx::AssertSqlSafe(sql))
         .bind(id)
         .fetch_optional(p)
-        .await)
+        .await)?;
+    shown(db, row).await
+}
+
+/// Rows read to be shown: an ended job may have ended in a commit not yet on disk (`finish`),
+/// so it is shown only once that commit is (at once, when nothing waits for an fsync).
+async fn shown<R: Ended>(db: &Db, rows: R) -> sqlx::Result<R> {
+    if rows.any_ended() {
+        super::durable::barrier(db).await.map_err(sqlx::Error::Io)?;
+    }
+    Ok(rows)
+}
+
+trait Ended {
+    fn any_ended(&self) -> bool;
+}
+
+impl Ended for Option<JobRow> {
+    fn any_ended(&self) -> bool {
+        self.as_ref().is_some_and(|r| r.status.has_ended())
+    }
+}
+
+impl Ended for Vec<JobRow> {
+    fn any_ended(&self) -> bool {
+        self.iter().any(|r| r.status.has_ended())
+    }
+}
+
+impl JobStatus {
+    /// Succeeded, failed or cancelled: nothing more will happen to the job.
+    pub fn has_ended(self) -> bool {
+        matches!(
+            self,
+            JobStatus::Succeeded | JobStatus::Failed | JobStatus::Cancelled
+        )
+    }
 }
 
 /// Newest first, optionally only one status; results are left out of the listing.
 pub async fn list(db: &Db, status: Option<&str>, limit: i64) -> sqlx::Result<Vec<JobRow>> {
-    with_pool!(db, p => sqlx::query_as(
+    let rows = with_pool!(db, p => sqlx::query_as(
         "SELECT id, uid, kind, dataset_uid, validation_dataset_uid, status, request, seed,
                 attempt, progress, cancel_requested, error, NULL AS result, created_at,
                 started_at, finished_at, owner
@@ -271,7 +310,8 @@ pub async fn list(db: &Db, status: Option<&str>, limit: i64) -> sqlx::Result<Vec
     .bind(status)
     .bind(limit)
     .fetch_all(p)
-    .await)
+    .await)?;
+    shown(db, rows).await
 }
 
 pub enum Cancel {
@@ -337,7 +377,7 @@ pub async fn list_page(
     before: Option<&str>,
     limit: i64,
 ) -> sqlx::Result<Vec<JobRow>> {
-    with_pool!(db, p => sqlx::query_as(
+    let rows = with_pool!(db, p => sqlx::query_as(
         "SELECT id, uid, kind, dataset_uid, validation_dataset_uid, status, request, seed,
                 attempt, progress, cancel_requested, error, NULL AS result, created_at,
                 started_at, finished_at, owner
@@ -350,7 +390,8 @@ pub async fn list_page(
     .bind(limit)
     .bind(owner)
     .fetch_all(p)
-    .await)
+    .await)?;
+    shown(db, rows).await
 }
 
 /// How often a job was claimed, tried and charged with a crash (see the module comment).
