@@ -5,9 +5,9 @@ mod common;
 
 use common::{dh_minus, measurements, robot, sim, true_deltas};
 use kincal::calib::kinematics::tool_point;
-use kincal::calib::metrics::align::fit_rigid;
 use kincal::calib::objective::{Objective, rotation_angles};
 use kincal::calib::params::{BoundSettings, Method};
+use kincal::calib::rigid::fit_rigid;
 use kincal::calib::solve::{Control, Settings, SolverKind};
 use kincal::calib::stage2::{Stage2Input, Stage2Result, calibrate};
 use nalgebra::Vector3;

@@ -5,10 +5,10 @@
 //! must do clearly better, and the planner's prediction must match what the trials show.
 
 use kincal::calib::kinematics::{Geometry, rot_y, rot_z, tool_point};
-use kincal::calib::metrics::align::fit_rigid;
 use kincal::calib::objective::{Measurements, Objective};
 use kincal::calib::params::{BoundSettings, Method, ModelKind, Selection, build_model};
 use kincal::calib::plan::{Goal, PlanResult, PlanSpec, default_limits, plan};
+use kincal::calib::rigid::fit_rigid;
 use kincal::calib::robots::{Robot, find_preset};
 use kincal::calib::solve::{Control, Settings, SolverKind};
 use kincal::calib::stage2::{Stage2Input, calibrate};

@@ -28,9 +28,9 @@
 
 use super::identify;
 use super::kinematics::{Frames, ParamKind, frames_into_target};
-use super::metrics::align::fit_rigid;
 use super::objective::{MeasuredValues, Measurements, Objective, Problem};
 use super::params::{BoundSettings, Method, ModelKind, Selection, build_model, visible_model};
+use super::rigid::fit_rigid;
 use super::robots::Robot;
 use super::solve::{Control, Settings, SolverKind, Termination};
 use super::stage2::{self, CalibError, Stage2Input};

@@ -13,6 +13,7 @@ pub mod objective;
 pub mod outliers;
 pub mod params;
 pub mod plan;
+pub mod rigid;
 pub mod robots;
 pub mod solve;
 pub mod stage1;

@@ -23,7 +23,7 @@
 use super::kinematics::{
     Frames, Geometry, frames_into_target, point_jacobian, rot_x, rot_y, rot_z,
 };
-use super::metrics::align::fit_rigid;
+use super::rigid::fit_rigid;
 use super::params::Method;
 use super::solve::Interrupt;
 use nalgebra::{Matrix3, Vector3};

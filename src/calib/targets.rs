@@ -8,8 +8,8 @@
 //! estimates the offsets with the robot's errors.
 
 use super::kinematics::{Frames, Geometry, frames_into};
-use super::metrics::align::fit_rigid;
 use super::objective::{MeasuredValues, Measurements};
+use super::rigid::fit_rigid;
 use nalgebra::Vector3;
 
 /// Starting offsets of the targets `1..meas.targets()` (0-based) on the nominal `geo` (whose

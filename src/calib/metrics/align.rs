@@ -1,9 +1,10 @@
 //! The alignment test of §4.1: a best rigid fit, then the misfit.
 //!
 //! The model's points `p_i` (robot base frame) are mapped into the measuring frame by the rigid
-//! transform `(R, t)` minimising `sum |m_i - (R p_i + t)|^2` (no scale). Kabsch/Horn: with the
-//! centroids `p_bar`, `m_bar` and `H = sum (p_i - p_bar)(m_i - m_bar)^T = U S V^T`,
-//! `R = V diag(1, 1, det(V U^T)) U^T` (the last sign rules out a reflection), `t = m_bar - R p_bar`.
+//! transform `(R, t)` minimising `sum |m_i - (R p_i + t)|^2` (no scale), `calib::rigid`'s
+//! Kabsch/Horn fit: with the centroids `p_bar`, `m_bar` and
+//! `H = sum (p_i - p_bar)(m_i - m_bar)^T = U S V^T`, `R = V diag(1, 1, det(V U^T)) U^T` (the last
+//! sign rules out a reflection), `t = m_bar - R p_bar`.
 //! The residual `e_i = m_i - (R p_i + t)` is expressed in the measuring frame; `dX, dY, dZ` of
 //! Table 4.1 are `sqrt(mean_i e_{i,x}^2)` etc. in that frame (`axis_rms`), and `axis_rms_base`
 //! gives the same with `R^T e_i`, along the robot's base axes. The position error of Table 4.3 is
@@ -13,92 +14,10 @@ use super::iso::{IsoComparison, iso_comparison};
 use super::per_test::TestStats;
 use super::{ErrorStats, Improvement, MetricsError, error_stats, improvement_percent, rms};
 use crate::calib::kinematics::{Frames, Geometry, frames_into_target};
-use nalgebra::{Matrix3, Vector3};
+use crate::calib::rigid::{RigidTransform, fit_rigid};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
-
-/// A rigid transform `x -> R x + t` (mm); `rotation` is row-major.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(as = RigidTransformDoc)]
-pub struct RigidTransform {
-    pub rotation: [[f64; 3]; 3],
-    pub translation: [f64; 3],
-}
-
-impl RigidTransform {
-    pub fn new(r: &Matrix3<f64>, t: &Vector3<f64>) -> Self {
-        let row = |i: usize| [r[(i, 0)], r[(i, 1)], r[(i, 2)]];
-        RigidTransform {
-            rotation: [row(0), row(1), row(2)],
-            translation: [t.x, t.y, t.z],
-        }
-    }
-
-    pub fn rotation_matrix(&self) -> Matrix3<f64> {
-        let r = &self.rotation;
-        Matrix3::new(
-            r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
-        )
-    }
-
-    pub fn translation_vector(&self) -> Vector3<f64> {
-        Vector3::from(self.translation)
-    }
-
-    /// `R p + t`.
-    pub fn apply(&self, p: &Vector3<f64>) -> Vector3<f64> {
-        self.rotation_matrix() * p + self.translation_vector()
-    }
-}
-
-/// The rigid transform (no scale) that best maps `from` onto `to` in least squares.
-pub fn fit_rigid(
-    from: &[Vector3<f64>],
-    to: &[Vector3<f64>],
-) -> Result<RigidTransform, MetricsError> {
-    check_points(from, to)?;
-    let n = from.len() as f64;
-    let cf = from.iter().sum::<Vector3<f64>>() / n;
-    let ct = to.iter().sum::<Vector3<f64>>() / n;
-    let mut h = Matrix3::zeros();
-    for (f, t) in from.iter().zip(to) {
-        h += (f - cf) * (t - ct).transpose();
-    }
-    let svd = h.svd(true, true);
-    let (u, v_t) = match (svd.u, svd.v_t) {
-        (Some(u), Some(v_t)) => (u, v_t),
-        _ => return Err(MetricsError::NonFinite("the points")),
-    };
-    let v = v_t.transpose();
-    let d = (v * u.transpose()).determinant().signum();
-    let r = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
-    Ok(RigidTransform::new(&r, &(ct - r * cf)))
-}
-
-fn check_points(from: &[Vector3<f64>], to: &[Vector3<f64>]) -> Result<(), MetricsError> {
-    if from.len() != to.len() {
-        return Err(MetricsError::Length {
-            what: "the measured points",
-            got: to.len(),
-            expected: from.len(),
-        });
-    }
-    if from.len() < 3 {
-        return Err(MetricsError::TooFew {
-            what: "a rigid fit",
-            need: 3,
-            got: from.len(),
-        });
-    }
-    let finite = |p: &Vector3<f64>| p.iter().all(|v| v.is_finite());
-    if !from.iter().all(finite) {
-        return Err(MetricsError::NonFinite("the computed points"));
-    }
-    if !to.iter().all(finite) {
-        return Err(MetricsError::NonFinite("the measured points"));
-    }
-    Ok(())
-}
 
 /// The outcome of the alignment test for one model (mm).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -234,7 +153,9 @@ pub fn validate_3d(
     );
     let (an, ac) = (align(&pn, measured)?, align(&pc, measured)?);
     let iso9283 = match poses {
-        Some(labels) => iso_comparison((&pn, &an), (&pc, &ac), measured, labels)?,
+        Some(labels) => {
+            iso_comparison((&pn, &an.transform), (&pc, &ac.transform), measured, labels)?
+        }
         None => None,
     };
     let imp = |b: f64, a: f64| improvement_percent(b, a);

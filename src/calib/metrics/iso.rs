@@ -7,8 +7,8 @@
 //! Repeatability `RP_l = l_bar + 3 S_l` with `l_j = |m_j - m_bar|` and `S_l` the sample standard
 //! deviation of the `l_j`. `RP_l` sees only the measurements, so it is the same for every model.
 
-use super::align::{Alignment, RigidTransform};
 use super::{IMPROVEMENT_FORMULA, MetricsError, group_rows, improvement_percent};
+use crate::calib::rigid::RigidTransform;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -129,13 +129,13 @@ fn iso_pose(
 
 /// ISO 9283 of both models, each with its own alignment transform.
 pub(crate) fn iso_comparison(
-    nominal: (&[Vector3<f64>], &Alignment),
-    calibrated: (&[Vector3<f64>], &Alignment),
+    nominal: (&[Vector3<f64>], &RigidTransform),
+    calibrated: (&[Vector3<f64>], &RigidTransform),
     measured: &[Vector3<f64>],
     labels: &[String],
 ) -> Result<Option<IsoComparison>, MetricsError> {
-    let n = iso9283(nominal.0, measured, &nominal.1.transform, labels)?;
-    let c = iso9283(calibrated.0, measured, &calibrated.1.transform, labels)?;
+    let n = iso9283(nominal.0, measured, nominal.1, labels)?;
+    let c = iso9283(calibrated.0, measured, calibrated.1, labels)?;
     Ok(n.zip(c).map(|(nominal, calibrated)| IsoComparison {
         ap_mean_improvement: improvement_percent(nominal.ap_mean, calibrated.ap_mean),
         ap_max_improvement: improvement_percent(nominal.ap_max, calibrated.ap_max),

@@ -16,15 +16,15 @@ pub mod per_test;
 pub mod radial;
 pub mod trend;
 
-pub use align::{
-    Alignment, RigidTransform, Validation3d, align, fit_rigid, model_points, validate_3d,
-};
+pub use crate::calib::rigid::RigidTransform;
+pub use align::{Alignment, Validation3d, align, model_points, validate_3d};
 pub use iso::{IsoComparison, IsoPose, IsoReport, iso9283};
 pub use per_test::{TestStats, per_test};
 pub use radial::{
     GroupDeviation, Improvement1d, Radial1d, Validation1d, fit_encoder, radial_metrics, validate_1d,
 };
 
+use crate::calib::rigid::RigidError;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -45,6 +45,24 @@ pub enum MetricsError {
     },
     #[error("{0} contains a value that is not a finite number")]
     NonFinite(&'static str),
+}
+
+impl From<RigidError> for MetricsError {
+    fn from(e: RigidError) -> Self {
+        match e {
+            RigidError::Length { got, expected } => MetricsError::Length {
+                what: "the measured points",
+                got,
+                expected,
+            },
+            RigidError::TooFew { got } => MetricsError::TooFew {
+                what: "a rigid fit",
+                need: 3,
+                got,
+            },
+            RigidError::NonFinite(what) => MetricsError::NonFinite(what),
+        }
+    }
 }
 
 /// Statistics of a set of errors (Table 4.3), mm; `std_dev` is the sample standard deviation
