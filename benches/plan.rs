@@ -9,6 +9,7 @@ use kincal::calib::plan::{
     DEFAULT_CANDIDATES, DEFAULT_NOISE_MM, Goal, PlanSpec, default_limits, plan,
 };
 use kincal::calib::robots::find_preset;
+use kincal::calib::solve::Control;
 use std::hint::black_box;
 
 fn plans(c: &mut Criterion) {
@@ -34,7 +35,7 @@ fn plans(c: &mut Criterion) {
         };
         let name = format!("plan {} HP20D {points} poses", method.as_str());
         c.bench_function(&name, |b| {
-            b.iter(|| black_box(plan(&robot, &spec).unwrap()))
+            b.iter(|| black_box(plan(&robot, &spec, Control::default()).unwrap()))
         });
     }
 }

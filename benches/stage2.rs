@@ -6,7 +6,7 @@ use kincal::calib::objective::{Measurements, Objective};
 use kincal::calib::params::{BoundSettings, Method, ModelKind, build_model, parse_selection};
 use kincal::calib::robots::{Robot, find_preset};
 use kincal::calib::solve::{Control, Settings, SolverKind};
-use kincal::calib::stage1::{AssessControl, AssessSpec, assess};
+use kincal::calib::stage1::{AssessSpec, assess};
 use kincal::calib::stage2::{Stage2Input, calibrate};
 use kincal::calib::synth::{SimSpec, simulate};
 use std::hint::black_box;
@@ -100,17 +100,10 @@ fn stage1(c: &mut Criterion) {
     g.bench_function("stage1 HP20D 3d 14 params 50 starts sa", |b| {
         b.iter(|| {
             black_box(
-                assess(
-                    &robot,
-                    &meas,
-                    &sel,
-                    &bounds,
-                    &spec,
-                    AssessControl::default(),
-                )
-                .unwrap()
-                .solutions
-                .len(),
+                assess(&robot, &meas, &sel, &bounds, &spec, Control::default())
+                    .unwrap()
+                    .solutions
+                    .len(),
             )
         })
     });

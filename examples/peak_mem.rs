@@ -16,7 +16,7 @@ use kincal::calib::params::{
 };
 use kincal::calib::robots::find_preset;
 use kincal::calib::solve::{Control, Settings, SolverKind};
-use kincal::calib::stage1::{AssessControl, AssessSpec, assess};
+use kincal::calib::stage1::{AssessSpec, assess};
 use kincal::calib::stage2::{Stage2Input, calibrate, identifiability};
 use kincal::calib::synth::{SimSpec, simulate};
 use std::process::Command;
@@ -96,7 +96,7 @@ fn stage1(meas: &Measurements, sel: &Selection, objective: Objective, starts: us
         sel,
         &BoundSettings::default(),
         &spec,
-        AssessControl::default(),
+        Control::default(),
     )
     .unwrap();
     std::hint::black_box(r.solutions.len());
@@ -154,7 +154,7 @@ fn rate() {
                         &sel,
                         &BoundSettings::default(),
                         &spec,
-                        AssessControl::default(),
+                        Control::default(),
                     )
                     .unwrap();
                 });

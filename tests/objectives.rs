@@ -129,7 +129,7 @@ fn auto_widens_a_bound_that_holds_a_parameter_and_says_so() {
     .unwrap();
     let job = kincal::job::prepare::prepare(&spec, robot("HP20D"), &data).unwrap();
     let doc = serde_json::to_value(
-        kincal::job::execute::execute(&job, kincal::job::execute::Progress::default()).unwrap(),
+        kincal::job::execute::execute(&job, kincal::calib::solve::Control::default()).unwrap(),
     )
     .unwrap();
     let widened = doc["auto"]["widened_bounds"].as_array().unwrap();
@@ -155,7 +155,7 @@ fn auto_widens_a_bound_that_holds_a_parameter_and_says_so() {
         serde_json::from_value(serde_json::json!({"model": "auto"})).unwrap();
     let job = kincal::job::prepare::prepare(&spec, robot("HP20D"), &data).unwrap();
     let doc = serde_json::to_value(
-        kincal::job::execute::execute(&job, kincal::job::execute::Progress::default()).unwrap(),
+        kincal::job::execute::execute(&job, kincal::calib::solve::Control::default()).unwrap(),
     )
     .unwrap();
     assert!(
@@ -184,12 +184,14 @@ fn a_cancelled_auto_job_stops_as_cancelled_and_reports_progress_on_the_way() {
     };
     let out = kincal::job::execute::execute(
         &job,
-        kincal::job::execute::Progress {
-            cancel: Some(&cancel),
-            on_progress: Some(&on),
-        },
+        kincal::calib::solve::Control::new(Some(&cancel), None).with_progress(&on),
     );
-    assert_eq!(out.unwrap_err(), kincal::job::RunError::Cancelled);
+    assert_eq!(
+        out.unwrap_err(),
+        kincal::job::RunError::Calib(kincal::calib::Error::Stopped(
+            kincal::calib::Stop::Cancelled
+        ))
+    );
     let seen = seen.into_inner().unwrap();
     assert!(
         seen.len() >= 2 && seen.iter().all(|p| (0.0..0.9).contains(p)),
@@ -200,10 +202,7 @@ fn a_cancelled_auto_job_stops_as_cancelled_and_reports_progress_on_the_way() {
     let on = |p: f64| *last.lock().unwrap() = p;
     kincal::job::execute::execute(
         &job,
-        kincal::job::execute::Progress {
-            cancel: None,
-            on_progress: Some(&on),
-        },
+        kincal::calib::solve::Control::default().with_progress(&on),
     )
     .unwrap();
     assert_eq!(*last.lock().unwrap(), 1.0);

@@ -9,8 +9,9 @@
 mod shared_data;
 
 use kincal::calib::robots::{Robot, RobotSpec};
+use kincal::calib::solve::Control;
 use kincal::dataset::{Dataset, parse_csv};
-use kincal::job::execute::{Progress, execute};
+use kincal::job::execute::execute;
 use kincal::job::prepare::prepare;
 use kincal::job::spec::JobSpec;
 use rand::rngs::StdRng;
@@ -39,7 +40,7 @@ fn run(robot: &Robot, cal: &Dataset, val: Option<&Dataset>, request: Value) -> V
     if let Some(v) = val {
         job = job.with_validation(v.clone()).unwrap();
     }
-    serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap()
+    serde_json::to_value(execute(&job, Control::default()).unwrap()).unwrap()
 }
 
 fn lines(doc: &Value, key: &str) -> Vec<u64> {

@@ -11,7 +11,7 @@ use kincal::calib::params::{
 use kincal::calib::robots::find_preset;
 use kincal::calib::solve::anneal::SaSettings;
 use kincal::calib::solve::{Control, Settings, SolverKind};
-use kincal::calib::stage1::{AssessControl, AssessSpec, assess};
+use kincal::calib::stage1::{AssessSpec, assess};
 use kincal::calib::stage2::{Stage2Input, calibrate, identifiability};
 use kincal::calib::synth::{SimSpec, simulate};
 
@@ -74,7 +74,7 @@ fn run_case(case: &str) {
                 ..AssessSpec::default()
             };
             let bounds = BoundSettings::default();
-            assess(&robot, &meas, &dh, &bounds, &spec, AssessControl::default()).unwrap();
+            assess(&robot, &meas, &dh, &bounds, &spec, Control::default()).unwrap();
         }
         other => panic!("unknown case {other}"),
     }

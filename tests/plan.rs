@@ -142,7 +142,7 @@ fn planned(
         encoder: None,
         curve: false,
     };
-    plan(robot, &spec).unwrap()
+    plan(robot, &spec, Control::default()).unwrap()
 }
 
 fn check(name: &str, method: Method, objective: Objective, points: usize, margin: f64) {

@@ -11,9 +11,10 @@ mod shared_data;
 use kincal::calib::objective::{Objective, Problem};
 use kincal::calib::params::{ModelKind, build_model};
 use kincal::calib::robots::{Robot, RobotSpec};
+use kincal::calib::solve::Control;
 use kincal::calib::stage2;
 use kincal::dataset::{Dataset, parse_csv};
-use kincal::job::execute::{Progress, execute};
+use kincal::job::execute::execute;
 use kincal::job::prepare::prepare;
 use kincal::job::spec::JobSpec;
 use serde_json::Value;
@@ -48,7 +49,7 @@ fn run(robot: &Robot, cal: &Dataset, val: &Dataset, request: Value) -> Value {
         .unwrap()
         .with_validation(val.clone())
         .unwrap();
-    serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap()
+    serde_json::to_value(execute(&job, Control::default()).unwrap()).unwrap()
 }
 
 fn val_rms(doc: &Value) -> f64 {
@@ -102,7 +103,7 @@ fn auto_against_reference(dir: &str, robot_file: &str, cal: &str, val: &str) -> 
     assert!(a < nominal, "auto {a} must beat nominal {nominal}");
     // The choice is made from the calibration data alone: the same without a validation set.
     let job = prepare(&spec(serde_json::json!({"model": "auto"})), robot, &cal).unwrap();
-    let blind = serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap();
+    let blind = serde_json::to_value(execute(&job, Control::default()).unwrap()).unwrap();
     assert_eq!(blind["auto"], auto["auto"]);
     (nominal, r, a)
 }
@@ -399,7 +400,7 @@ fn stage1_on_the_meca500_uses_positions_and_flags_what_distances_cannot_see() {
         &cal,
     )
     .unwrap();
-    let doc = serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap();
+    let doc = serde_json::to_value(execute(&job, Control::default()).unwrap()).unwrap();
     eprintln!(
         "Meca500 Stage 1 ({} parameters): {} ms, flagged {}",
         params.len(),

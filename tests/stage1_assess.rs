@@ -7,7 +7,8 @@ mod common;
 use common::*;
 use kincal::calib::params::{BoundSettings, Method, parse_selection};
 use kincal::calib::robots::Robot;
-use kincal::calib::stage1::{AssessControl, AssessResult, AssessSpec, assess};
+use kincal::calib::solve::Control;
+use kincal::calib::stage1::{AssessResult, AssessSpec, assess};
 
 const HP20D_14: [&str; 14] = [
     "a1", "a2", "a3", "d4", "d6", "theta1", "theta2", "theta3", "theta4", "theta5", "theta6",
@@ -31,7 +32,7 @@ fn run(r: &Robot, method: Method, names: &[&str], data_seed: u64, seed: u64) -> 
         &sel,
         &BoundSettings::default(),
         &spec,
-        AssessControl::default(),
+        Control::default(),
     )
     .unwrap()
 }
@@ -139,10 +140,7 @@ fn a_cancelled_assessment_stops_and_says_so() {
     let meas = measurements(&r, &s, Method::ThreeD);
     let sel = parse_selection(&HP20D_14, 6).unwrap();
     let flag = std::sync::atomic::AtomicBool::new(true);
-    let ctl = AssessControl {
-        cancel: Some(&flag),
-        progress: None,
-    };
+    let ctl = Control::new(Some(&flag), None);
     let res = assess(
         &r,
         &meas,

@@ -11,8 +11,9 @@ mod shared_data;
 
 use kincal::calib::kinematics::{Frames, frames_into_target};
 use kincal::calib::robots::{Robot, RobotSpec, find_preset};
+use kincal::calib::solve::Control;
 use kincal::dataset::{Dataset, ParseOptions, parse_csv, parse_paired_targets};
-use kincal::job::execute::{Progress, execute};
+use kincal::job::execute::execute;
 use kincal::job::prepare::prepare;
 use kincal::job::spec::JobSpec;
 use serde_json::{Value, json};
@@ -79,7 +80,7 @@ fn run(robot: &Robot, cal: &Dataset, val: &Dataset, request: Value) -> Value {
         .unwrap()
         .with_validation(val.clone())
         .unwrap();
-    serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap()
+    serde_json::to_value(execute(&job, Control::default()).unwrap()).unwrap()
 }
 
 fn rms(doc: &Value) -> f64 {
@@ -283,7 +284,7 @@ fn simulated_reflector_offsets_and_dh_errors_are_recovered() {
     }))
     .unwrap();
     let job = prepare(&spec, robot.clone(), &data).unwrap();
-    let doc = serde_json::to_value(execute(&job, Progress::default()).unwrap()).unwrap();
+    let doc = serde_json::to_value(execute(&job, Control::default()).unwrap()).unwrap();
     let est = |name: &str| {
         doc["parameters"]
             .as_array()
@@ -323,7 +324,7 @@ fn simulated_reflector_offsets_and_dh_errors_are_recovered() {
     let spec: JobSpec = serde_json::from_value(json!({"params": ["a2", "theta3", "d4", "tool2_x", "tool2_y", "tool2_z", "tool3_x", "tool3_y", "tool3_z"]})).unwrap();
     let doc = execute(
         &prepare(&spec, robot.clone(), &data).unwrap(),
-        Progress::default(),
+        Control::default(),
     )
     .unwrap();
     let rms = doc.stage2().expect("a Stage 2 result").rms_after_mm;

@@ -33,7 +33,8 @@ use super::objective::{MeasuredValues, Measurements, Objective, Problem};
 use super::params::{BoundSettings, Method, ModelKind, Selection, build_model, visible_model};
 use super::robots::Robot;
 use super::solve::{Control, Settings, SolverKind, Termination};
-use super::stage2::{self, CalibError, Stage2Input};
+use super::stage2::{self, Stage2Input};
+use super::{Error, refuse};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -128,6 +129,17 @@ pub fn fold_of_rows(meas: &Measurements, folds: usize, seed: u64) -> (usize, Vec
     (k, meas.pose.iter().map(|&p| fold_of_pose[p]).collect())
 }
 
+/// Why a candidate could not be scored (its `note`).
+#[derive(Debug, thiserror::Error)]
+enum Unscored {
+    #[error("fold {fold}: {error}")]
+    Fit { fold: usize, error: Error },
+    #[error("fold {0}: the fit diverged")]
+    Diverged(usize),
+    #[error("positions fit without a frame")]
+    NoFrame,
+}
+
 /// Everything the cross-validation needs, fixed across candidates.
 struct Cv<'a> {
     robot: &'a Robot,
@@ -152,8 +164,8 @@ impl Cv<'_> {
         &self,
         selection: &Selection,
         bounds: &BoundSettings,
-    ) -> Result<(f64, Vec<f64>), String> {
-        let parts: Vec<Result<(f64, usize), String>> = (0..self.folds)
+    ) -> Result<(f64, Vec<f64>), Unscored> {
+        let parts: Vec<Result<(f64, usize), Unscored>> = (0..self.folds)
             .into_par_iter()
             .map(|f| self.fold(f, selection, bounds))
             .collect();
@@ -175,7 +187,7 @@ impl Cv<'_> {
         selection: &Selection,
         bounds: &BoundSettings,
         settings: Settings,
-    ) -> Result<stage2::Fitted, CalibError> {
+    ) -> Result<stage2::Fitted, Error> {
         let input = Stage2Input {
             robot: self.robot,
             meas,
@@ -195,13 +207,13 @@ impl Cv<'_> {
         f: usize,
         selection: &Selection,
         bounds: &BoundSettings,
-    ) -> Result<(f64, usize), String> {
+    ) -> Result<(f64, usize), Unscored> {
         let settings = Settings::default().with_max_iterations(100);
         let fitted = self
             .fit_on(&self.train[f], selection, bounds, settings)
-            .map_err(|e| format!("fold {}: {e}", f + 1))?;
+            .map_err(|error| Unscored::Fit { fold: f + 1, error })?;
         if matches!(fitted.report.termination, Termination::NonFinite) {
-            return Err(format!("fold {}: the fit diverged", f + 1));
+            return Err(Unscored::Diverged(f + 1));
         }
         let x = &fitted.report.x;
         let geo = fitted.problem.geometry_at(x);
@@ -214,7 +226,7 @@ impl Cv<'_> {
             let p = frames.point;
             let e = match &self.meas.values {
                 MeasuredValues::Points(pts) => {
-                    let (r, t) = frame.ok_or("positions fit without a frame")?;
+                    let (r, t) = frame.ok_or(Unscored::NoFrame)?;
                     (p - (r * pts[i] + t)).norm()
                 }
                 MeasuredValues::Radii(radii) => {
@@ -247,7 +259,7 @@ fn candidates(
     robot: &Robot,
     meas: &Measurements,
     control: Control<'_>,
-) -> Result<Vec<(String, Selection)>, CalibError> {
+) -> Result<Vec<(String, Selection)>, Error> {
     let n = robot.joints();
     let mut out: Vec<(String, Selection)> = Vec::new();
     // 1D: the encoder located for the nominal robot, where every rank analysis is taken.
@@ -286,7 +298,7 @@ fn identifiable_part(
     sel: &Selection,
     encoder: Option<nalgebra::Vector3<f64>>,
     control: Control<'_>,
-) -> Result<(Selection, Problem, Vec<f64>), CalibError> {
+) -> Result<(Selection, Problem, Vec<f64>), Error> {
     let objective = match meas.method() {
         Method::ThreeD => Objective::Positions,
         Method::OneD => Objective::Distances,
@@ -298,9 +310,9 @@ fn identifiable_part(
     if let Some(c) = encoder {
         x0[sel.len()..].copy_from_slice(c.as_slice());
     }
-    stage2::checkpoint(control)?;
+    control.checkpoint()?;
     let id = stage2::identifiability(&mut problem, &x0, &sel.kinds);
-    stage2::checkpoint(control)?;
+    control.checkpoint()?;
     let kinds = id
         .recommended
         .iter()
@@ -316,7 +328,7 @@ fn data_drawn(
     robot: &Robot,
     meas: &Measurements,
     control: Control<'_>,
-) -> Result<Vec<(String, Selection)>, CalibError> {
+) -> Result<Vec<(String, Selection)>, Error> {
     let n = robot.joints();
     let full = visible_model(robot, ModelKind::Dh);
     let (ident, mut problem, x0) = identifiable_part(robot, meas, &full, None, control)?;
@@ -342,184 +354,33 @@ fn data_drawn(
 
 /// Chooses the parameter set by cross-validation (and widens bounds that hold parameters).
 /// Cancellation and the deadline are checked before each candidate, fold fit and widening
-/// step (and inside every fit): a stopped choice returns `CalibError::Cancelled` or
-/// `CalibError::TimeLimit`. `progress` gets the share of candidates scored.
+/// step (and inside every fit): a stopped choice returns `Error::Stopped`. `control`'s
+/// progress gets the share of candidates scored.
 pub fn choose(
     robot: &Robot,
     meas: &Measurements,
     bounds: &BoundSettings,
     spec: &AutoSpec,
     control: Control<'_>,
-    progress: Option<&(dyn Fn(f64) + Sync)>,
-) -> Result<AutoChoice, CalibError> {
-    stage2::check_minimum(
-        robot,
-        meas,
-        &Selection::new(Vec::new(), robot.joints()),
-        Objective::Positions,
-    )?;
-    let poses = meas.distinct_poses();
-    if poses < 6 {
-        return Err(CalibError::Refused(format!(
-            "model auto needs at least 6 distinct poses to cross-validate, got {poses}"
-        )));
-    }
-    let (folds, fold_of) = fold_of_rows(meas, spec.folds, spec.seed);
-    let rows = meas.points();
-    let train = (0..folds)
-        .map(|f| meas.subset(&(0..rows).filter(|&i| fold_of[i] != f).collect::<Vec<_>>()))
-        .collect();
-    let test = (0..folds)
-        .map(|f| (0..rows).filter(|&i| fold_of[i] == f).collect())
-        .collect();
-    let cv = Cv {
-        robot,
-        meas,
-        folds,
-        train,
-        test,
-        solver: spec.solver,
-        control,
-    };
-    let extra = if meas.method() == Method::OneD { 3 } else { 0 };
-    let list = candidates(robot, meas, control)?;
-    let total = list.len();
-    let mut scored: Vec<Candidate> = Vec::with_capacity(total);
-    for (done, (name, selection)) in list.into_iter().enumerate() {
-        stage2::checkpoint(control)?;
-        if let Some(p) = progress {
-            p(done as f64 / total as f64);
-        }
-        let unknowns = selection.len() + extra;
-        scored.push(match cv.score(&selection, bounds) {
-            Ok((rms, fold_rms)) => Candidate {
-                name,
-                selection,
-                unknowns,
-                cv_rms: Some(rms),
-                fold_rms,
-                note: None,
-            },
-            Err(e) => Candidate {
-                name,
-                selection,
-                unknowns,
-                cv_rms: None,
-                fold_rms: Vec::new(),
-                note: Some(e),
-            },
-        });
-    }
-    stage2::checkpoint(control)?;
+) -> Result<AutoChoice, Error> {
+    let poses = check_poses(robot, meas)?;
+    let cv = Cv::new(robot, meas, spec, control.without_progress());
+    let mut scored = score_candidates(&cv, bounds, control)?;
     let nominal = scored.len() - 1;
     let nominal_rms = scored[nominal].cv_rms.unwrap_or(f64::INFINITY);
     if meas.method() == Method::OneD {
-        for c in scored.iter_mut().filter(|c| !c.selection.is_empty()) {
-            let Some(rms) = c.cv_rms.filter(|r| *r < nominal_rms) else {
-                continue;
-            };
-            let gain = (nominal_rms * nominal_rms - rms * rms).sqrt();
-            let shape = shape_change(&c.selection, bounds, &cv);
-            if let Err(e @ (CalibError::Cancelled | CalibError::TimeLimit)) = shape {
-                return Err(e);
-            }
-            if let Ok(shape) = shape
-                && shape > UNSEEN_RATIO * gain
-            {
-                c.note = Some(format!(
-                    "moves the points {shape:.3} mm (non-rigid RMS) for a radial gain of {gain:.3} mm: {:.1} times, more than {UNSEEN_RATIO:.2}, so mostly where the encoder cannot see",
-                    shape / gain
-                ));
-                c.cv_rms = None;
-            }
-        }
+        refuse_unseen(&mut scored, nominal_rms, bounds, &cv)?;
     }
-    let best = scored
-        .iter()
-        .filter_map(|c| c.cv_rms)
-        .fold(f64::INFINITY, f64::min);
-    let (chosen, reason) = if best.partial_cmp(&nominal_rms) != Some(std::cmp::Ordering::Less) {
-        (
-            nominal,
-            format!(
-                "no parameter set predicts held-out poses better than the nominal robot ({}-fold cross-validated RMS {:.4} mm), so nothing is changed",
-                folds, nominal_rms
-            ),
-        )
-    } else {
-        let pick = (0..scored.len())
-            .filter(|&i| {
-                scored[i]
-                    .cv_rms
-                    .is_some_and(|r| r <= best * (1.0 + PARSIMONY))
-            })
-            .min_by(|&a, &b| {
-                scored[a].unknowns.cmp(&scored[b].unknowns).then(
-                    scored[a]
-                        .cv_rms
-                        .unwrap_or(f64::INFINITY)
-                        .total_cmp(&scored[b].cv_rms.unwrap_or(f64::INFINITY)),
-                )
-            })
-            .expect("the best candidate qualifies");
-        let c = &scored[pick];
-        (
-            pick,
-            format!(
-                "{} ({} parameters) is the smallest set within {:.0}% of the best {}-fold cross-validated RMS ({:.4} mm against the best {:.4} mm; nominal {:.4} mm)",
-                c.name,
-                c.selection.len(),
-                PARSIMONY * 100.0,
-                folds,
-                c.cv_rms.unwrap_or(f64::NAN),
-                best,
-                nominal_rms
-            ),
-        )
-    };
-    let selection = scored[chosen].selection.clone();
-    let mut final_bounds = bounds.clone();
-    let mut widened: Vec<Widened> = Vec::new();
-    let mut cv_rms = scored[chosen].cv_rms.unwrap_or(f64::NAN);
-    if !selection.is_empty() {
-        for _ in 0..WIDEN_STEPS {
-            stage2::checkpoint(control)?;
-            let held = held_at_bound(&selection, &final_bounds, &cv)?;
-            if held.is_empty() {
-                break;
-            }
-            let mut trial = final_bounds.clone();
-            let mut step = Vec::new();
-            for k in held {
-                let from = user_width(&final_bounds, k);
-                let to = 2.0 * from;
-                trial.overrides.retain(|(o, _)| *o != k);
-                trial.overrides.push((k, to));
-                step.push(Widened { kind: k, from, to });
-            }
-            match cv.score(&selection, &trial) {
-                Ok((rms, _)) if rms < cv_rms * (1.0 - PARSIMONY) => {
-                    cv_rms = rms;
-                    final_bounds = trial;
-                    for w in step {
-                        match widened.iter_mut().find(|v| v.kind == w.kind) {
-                            Some(v) => v.to = w.to,
-                            None => widened.push(w),
-                        }
-                    }
-                }
-                _ => break,
-            }
-        }
-    }
-    stage2::checkpoint(control)?;
+    let (chosen, reason) = pick(&scored, nominal_rms, cv.folds);
+    let (final_bounds, widened, cv_rms) = widen(&scored[chosen], bounds, &cv)?;
+    control.checkpoint()?;
     let unknowns = scored[chosen].unknowns;
     let below_rule = (poses < 2 * unknowns).then_some((unknowns, 2 * unknowns));
     Ok(AutoChoice {
         candidates: scored,
         chosen,
         reason,
-        folds,
+        folds: cv.folds,
         poses,
         bounds: final_bounds,
         widened,
@@ -528,16 +389,215 @@ pub fn choose(
     })
 }
 
-/// RMS of the non-rigid part of the motion a fit on all the data gives the calibration points.
-fn shape_change(
-    selection: &Selection,
+/// The distinct poses, refusing data too small to cross-validate.
+fn check_poses(robot: &Robot, meas: &Measurements) -> Result<usize, Error> {
+    stage2::check_minimum(
+        robot,
+        meas,
+        &Selection::new(Vec::new(), robot.joints()),
+        Objective::Positions,
+    )?;
+    let poses = meas.distinct_poses();
+    if poses < 6 {
+        return Err(refuse(format!(
+            "model auto needs at least 6 distinct poses to cross-validate, got {poses}"
+        )));
+    }
+    Ok(poses)
+}
+
+impl<'a> Cv<'a> {
+    /// The folds of `meas` (poses dealt by `spec.seed`): each one's training data and rows.
+    fn new(
+        robot: &'a Robot,
+        meas: &'a Measurements,
+        spec: &AutoSpec,
+        control: Control<'a>,
+    ) -> Self {
+        let (folds, fold_of) = fold_of_rows(meas, spec.folds, spec.seed);
+        let rows = meas.points();
+        let train = (0..folds)
+            .map(|f| meas.subset(&(0..rows).filter(|&i| fold_of[i] != f).collect::<Vec<_>>()))
+            .collect();
+        let test = (0..folds)
+            .map(|f| (0..rows).filter(|&i| fold_of[i] == f).collect())
+            .collect();
+        Cv {
+            robot,
+            meas,
+            folds,
+            train,
+            test,
+            solver: spec.solver,
+            control,
+        }
+    }
+}
+
+/// Every candidate cross-validated, the nominal robot last; progress is the share scored.
+fn score_candidates(
+    cv: &Cv<'_>,
+    bounds: &BoundSettings,
+    control: Control<'_>,
+) -> Result<Vec<Candidate>, Error> {
+    let extra = if cv.meas.method() == Method::OneD {
+        3
+    } else {
+        0
+    };
+    let list = candidates(cv.robot, cv.meas, cv.control)?;
+    let total = list.len();
+    let mut scored: Vec<Candidate> = Vec::with_capacity(total);
+    for (done, (name, selection)) in list.into_iter().enumerate() {
+        control.checkpoint()?;
+        control.report(done as f64 / total as f64);
+        let unknowns = selection.len() + extra;
+        let (cv_rms, fold_rms, note) = match cv.score(&selection, bounds) {
+            Ok((rms, fold_rms)) => (Some(rms), fold_rms, None),
+            Err(e) => (None, Vec::new(), Some(e.to_string())),
+        };
+        scored.push(Candidate {
+            name,
+            selection,
+            unknowns,
+            cv_rms,
+            fold_rms,
+            note,
+        });
+    }
+    control.checkpoint()?;
+    Ok(scored)
+}
+
+/// 1D data: unscores each candidate whose correction moves the points mostly where the encoder
+/// cannot see (non-rigid motion over `UNSEEN_RATIO` times its radial gain).
+fn refuse_unseen(
+    scored: &mut [Candidate],
+    nominal_rms: f64,
     bounds: &BoundSettings,
     cv: &Cv<'_>,
-) -> Result<f64, CalibError> {
+) -> Result<(), Error> {
+    for c in scored.iter_mut().filter(|c| !c.selection.is_empty()) {
+        let Some(rms) = c.cv_rms.filter(|r| *r < nominal_rms) else {
+            continue;
+        };
+        let gain = (nominal_rms * nominal_rms - rms * rms).sqrt();
+        let shape = shape_change(&c.selection, bounds, cv);
+        if let Err(e @ Error::Stopped(_)) = shape {
+            return Err(e);
+        }
+        if let Ok(shape) = shape
+            && shape > UNSEEN_RATIO * gain
+        {
+            c.note = Some(format!(
+                "moves the points {shape:.3} mm (non-rigid RMS) for a radial gain of {gain:.3} mm: {:.1} times, more than {UNSEEN_RATIO:.2}, so mostly where the encoder cannot see",
+                shape / gain
+            ));
+            c.cv_rms = None;
+        }
+    }
+    Ok(())
+}
+
+/// The rule: the smallest candidate within `PARSIMONY` of the best, else the nominal robot
+/// (the last); its index and the reason in words.
+fn pick(scored: &[Candidate], nominal_rms: f64, folds: usize) -> (usize, String) {
+    let best = scored
+        .iter()
+        .filter_map(|c| c.cv_rms)
+        .fold(f64::INFINITY, f64::min);
+    if best.partial_cmp(&nominal_rms) != Some(std::cmp::Ordering::Less) {
+        return (
+            scored.len() - 1,
+            format!(
+                "no parameter set predicts held-out poses better than the nominal robot ({}-fold cross-validated RMS {:.4} mm), so nothing is changed",
+                folds, nominal_rms
+            ),
+        );
+    }
+    let rms = |i: usize| scored[i].cv_rms.unwrap_or(f64::INFINITY);
+    let pick = (0..scored.len())
+        .filter(|&i| {
+            scored[i]
+                .cv_rms
+                .is_some_and(|r| r <= best * (1.0 + PARSIMONY))
+        })
+        .min_by(|&a, &b| {
+            scored[a]
+                .unknowns
+                .cmp(&scored[b].unknowns)
+                .then(rms(a).total_cmp(&rms(b)))
+        })
+        .expect("the best candidate qualifies");
+    let c = &scored[pick];
+    (
+        pick,
+        format!(
+            "{} ({} parameters) is the smallest set within {:.0}% of the best {}-fold cross-validated RMS ({:.4} mm against the best {:.4} mm; nominal {:.4} mm)",
+            c.name,
+            c.selection.len(),
+            PARSIMONY * 100.0,
+            folds,
+            c.cv_rms.unwrap_or(f64::NAN),
+            best,
+            nominal_rms
+        ),
+    )
+}
+
+/// Doubles the bounds that hold the chosen set's parameters for as long as cross-validation
+/// improves by more than `PARSIMONY` (at most `WIDEN_STEPS` times): the bounds, what was
+/// widened, and the chosen set's cross-validated RMS under them.
+fn widen(
+    chosen: &Candidate,
+    bounds: &BoundSettings,
+    cv: &Cv<'_>,
+) -> Result<(BoundSettings, Vec<Widened>, f64), Error> {
+    let selection = &chosen.selection;
+    let mut final_bounds = bounds.clone();
+    let mut widened: Vec<Widened> = Vec::new();
+    let mut cv_rms = chosen.cv_rms.unwrap_or(f64::NAN);
+    if selection.is_empty() {
+        return Ok((final_bounds, widened, cv_rms));
+    }
+    for _ in 0..WIDEN_STEPS {
+        cv.control.checkpoint()?;
+        let held = held_at_bound(selection, &final_bounds, cv)?;
+        if held.is_empty() {
+            break;
+        }
+        let mut trial = final_bounds.clone();
+        let mut step = Vec::new();
+        for k in held {
+            let from = user_width(&final_bounds, k);
+            let to = 2.0 * from;
+            trial.overrides.retain(|(o, _)| *o != k);
+            trial.overrides.push((k, to));
+            step.push(Widened { kind: k, from, to });
+        }
+        match cv.score(selection, &trial) {
+            Ok((rms, _)) if rms < cv_rms * (1.0 - PARSIMONY) => {
+                cv_rms = rms;
+                final_bounds = trial;
+                for w in step {
+                    match widened.iter_mut().find(|v| v.kind == w.kind) {
+                        Some(v) => v.to = w.to,
+                        None => widened.push(w),
+                    }
+                }
+            }
+            _ => break,
+        }
+    }
+    Ok((final_bounds, widened, cv_rms))
+}
+
+/// RMS of the non-rigid part of the motion a fit on all the data gives the calibration points.
+fn shape_change(selection: &Selection, bounds: &BoundSettings, cv: &Cv<'_>) -> Result<f64, Error> {
     let mut fitted = cv.fit_on(cv.meas, selection, bounds, Settings::default())?;
     let moved = fitted.problem.points_at(&fitted.report.x);
     let before = fitted.problem.points_at(&vec![0.0; fitted.report.x.len()]);
-    let t = fit_rigid(&before, &moved).map_err(|e| CalibError::Refused(e.to_string()))?;
+    let t = fit_rigid(&before, &moved).map_err(|e| refuse(e.to_string()))?;
     let ss: f64 = before
         .iter()
         .zip(&moved)
@@ -557,7 +617,7 @@ fn held_at_bound(
     selection: &Selection,
     bounds: &BoundSettings,
     cv: &Cv<'_>,
-) -> Result<Vec<ParamKind>, CalibError> {
+) -> Result<Vec<ParamKind>, Error> {
     let fitted = cv.fit_on(cv.meas, selection, bounds, Settings::default())?;
     let at = fitted.bounds.at_bound(&fitted.report.x);
     Ok((0..selection.len())

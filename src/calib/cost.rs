@@ -13,6 +13,7 @@
 
 use super::objective::Objective;
 use super::params::Method;
+use super::{Error, refuse};
 
 /// Operations per configuration and parameter for the tool point and its Jacobian.
 const FK_OPS: f64 = 60.0;
@@ -238,7 +239,7 @@ fn most_rows(s: &CostSpec, fits: impl Fn(&CostSpec) -> bool) -> Option<usize> {
 /// Accepts a job whose estimate is at most `limit` Gop and whose passes are short enough to
 /// stop quickly; otherwise says what it costs and the cheaper ways that would pass, with their
 /// numbers: the positions objective (3D distances), fewer starts (Stage 1), fewer points.
-pub fn check(s: &CostSpec, limit: f64) -> Result<JobCost, String> {
+pub fn check(s: &CostSpec, limit: f64) -> Result<JobCost, Error> {
     let c = estimate(s);
     let ok = |s: &CostSpec| estimate(s).total_gop <= limit;
     if ok(s) {
@@ -249,91 +250,111 @@ pub fn check(s: &CostSpec, limit: f64) -> Result<JobCost, String> {
         c.describe(),
         fmt_gop(limit)
     );
-    let mut ways: Vec<String> = Vec::new();
-    let distances = |o: Objective| s.method == Method::ThreeD && o == Objective::Distances;
-    let uses_distances = match s.stage {
-        CostStage::Identify => distances(s.objective),
-        CostStage::Assess { objective, .. } => distances(objective),
-    };
-    if uses_distances {
-        let alt = CostSpec {
-            objective: Objective::Positions,
-            stage: match s.stage {
-                CostStage::Assess {
-                    starts,
-                    annealing,
-                    tr_iterations,
-                    ..
-                } => CostStage::Assess {
-                    starts,
-                    objective: Objective::Positions,
-                    annealing,
-                    tr_iterations,
-                },
-                st => st,
-            },
-            ..s.clone()
-        };
-        let ca = estimate(&alt);
-        if ok(&alt) {
-            ways.push(format!(
-                "the positions objective (\"objective\": \"positions\": {} rows instead of {} pairs) costs {}",
-                3 * s.rows,
-                s.pairs,
-                ca.describe()
-            ));
-        }
-    }
-    if let CostStage::Assess {
-        starts,
-        objective,
-        annealing,
-        tr_iterations,
-    } = s.stage
-    {
-        let with = |k: usize| CostSpec {
-            stage: CostStage::Assess {
-                starts: k,
-                objective,
-                annealing,
-                tr_iterations,
-            },
-            ..s.clone()
-        };
-        if starts > 2 && ok(&with(2)) {
-            let (mut lo, mut hi) = (2usize, starts);
-            while lo + 1 < hi {
-                let mid = lo + (hi - lo) / 2;
-                if ok(&with(mid)) {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            ways.push(format!(
-                "at most {lo} starts (\"starts\": {lo}, instead of {starts}) cost {}",
-                estimate(&with(lo)).describe()
-            ));
-        }
-    }
-    if let Some(n) = most_rows(s, ok) {
-        ways.push(format!(
-            "at most {n} points (of {}) cost {}",
-            s.rows,
-            estimate(&CostSpec {
-                rows: n,
-                pairs: (s.pairs as f64 * (n as f64 / s.rows.max(1) as f64).powi(2)) as usize,
-                ..s.clone()
-            })
-            .describe()
-        ));
-    }
+    let ways: Vec<String> = [
+        by_positions(s, &ok),
+        by_fewer_starts(s, &ok),
+        by_fewer_points(s, &ok),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
     if ways.is_empty() {
         why.push_str("; no smaller variant of this job fits either: raise --max-job-cost");
     } else {
         why.push_str(&format!(". Cheaper: {}", ways.join("; or ")));
     }
-    Err(why)
+    Err(refuse(why))
+}
+
+/// 3D pair distances: the positions objective, if it fits.
+fn by_positions(s: &CostSpec, ok: &dyn Fn(&CostSpec) -> bool) -> Option<String> {
+    let distances = |o: Objective| s.method == Method::ThreeD && o == Objective::Distances;
+    let uses_distances = match s.stage {
+        CostStage::Identify => distances(s.objective),
+        CostStage::Assess { objective, .. } => distances(objective),
+    };
+    if !uses_distances {
+        return None;
+    }
+    let alt = CostSpec {
+        objective: Objective::Positions,
+        stage: match s.stage {
+            CostStage::Assess {
+                starts,
+                annealing,
+                tr_iterations,
+                ..
+            } => CostStage::Assess {
+                starts,
+                objective: Objective::Positions,
+                annealing,
+                tr_iterations,
+            },
+            st => st,
+        },
+        ..s.clone()
+    };
+    ok(&alt).then(|| {
+        format!(
+            "the positions objective (\"objective\": \"positions\": {} rows instead of {} pairs) costs {}",
+            3 * s.rows,
+            s.pairs,
+            estimate(&alt).describe()
+        )
+    })
+}
+
+/// Stage 1: the most starts (at least 2) that fit, by bisection.
+fn by_fewer_starts(s: &CostSpec, ok: &dyn Fn(&CostSpec) -> bool) -> Option<String> {
+    let CostStage::Assess {
+        starts,
+        objective,
+        annealing,
+        tr_iterations,
+    } = s.stage
+    else {
+        return None;
+    };
+    let with = |k: usize| CostSpec {
+        stage: CostStage::Assess {
+            starts: k,
+            objective,
+            annealing,
+            tr_iterations,
+        },
+        ..s.clone()
+    };
+    if starts <= 2 || !ok(&with(2)) {
+        return None;
+    }
+    let (mut lo, mut hi) = (2usize, starts);
+    while lo + 1 < hi {
+        let mid = lo + (hi - lo) / 2;
+        if ok(&with(mid)) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(format!(
+        "at most {lo} starts (\"starts\": {lo}, instead of {starts}) cost {}",
+        estimate(&with(lo)).describe()
+    ))
+}
+
+/// The most points that fit.
+fn by_fewer_points(s: &CostSpec, ok: &dyn Fn(&CostSpec) -> bool) -> Option<String> {
+    let n = most_rows(s, ok)?;
+    Some(format!(
+        "at most {n} points (of {}) cost {}",
+        s.rows,
+        estimate(&CostSpec {
+            rows: n,
+            pairs: (s.pairs as f64 * (n as f64 / s.rows.max(1) as f64).powi(2)) as usize,
+            ..s.clone()
+        })
+        .describe()
+    ))
 }
 
 #[cfg(test)]
@@ -400,7 +421,7 @@ mod tests {
             Objective::Distances,
         );
         let limit = DEFAULT_MAX_JOB_GOP;
-        let msg = check(&s, limit).unwrap_err();
+        let msg = check(&s, limit).unwrap_err().to_string();
         assert!(msg.contains("positions"), "{msg}");
         assert!(msg.contains("points (of 3000)"), "{msg}");
         // The suggested point count passes and one more point does not.
@@ -428,7 +449,7 @@ mod tests {
             },
             Objective::Positions,
         );
-        let msg = check(&many, 1000.0).unwrap_err();
+        let msg = check(&many, 1000.0).unwrap_err().to_string();
         assert!(msg.contains("starts (\"starts\":"), "{msg}");
         assert!(!msg.contains("positions objective"), "{msg}");
     }

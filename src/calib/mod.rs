@@ -19,3 +19,26 @@ pub mod stage1;
 pub mod stage2;
 pub mod synth;
 pub mod targets;
+
+pub use solve::{Control, Stop};
+
+/// Why the core did not give a result: it refused the work as asked (a message a person can act
+/// on), or it was stopped from outside (a cancel, the time limit) through its [`Control`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Error {
+    #[error("{0}")]
+    Refused(String),
+    #[error("{0}")]
+    Stopped(Stop),
+}
+
+impl From<Stop> for Error {
+    fn from(s: Stop) -> Self {
+        Error::Stopped(s)
+    }
+}
+
+/// A refusal with `msg`.
+pub(crate) fn refuse(msg: impl Into<String>) -> Error {
+    Error::Refused(msg.into())
+}

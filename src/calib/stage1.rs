@@ -20,12 +20,14 @@ use super::objective::{Measurements, Objective, Problem};
 use super::params::{BoundSettings, Method, Selection};
 use super::robots::Robot;
 use super::solve::anneal::{SaSettings, anneal, uniform_point};
-use super::solve::{Control, Settings, Stop, tr};
-use super::stage2::{self, CalibError};
+use super::solve::{Bounds, Control, Settings, Stop, tr};
+use super::stage2;
+use super::{Error, refuse};
+use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 /// Where the trust region's starting points come from.
@@ -96,13 +98,6 @@ impl Default for AssessSpec {
     }
 }
 
-/// Hooks: cancel flag and progress `(starts done, starts)`.
-#[derive(Default, Clone, Copy)]
-pub struct AssessControl<'a> {
-    pub cancel: Option<&'a AtomicBool>,
-    pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
-}
-
 /// Spread of one parameter across the solutions, in user units (mm or degrees).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParamSpread {
@@ -144,94 +139,127 @@ pub fn check(
     meas: &Measurements,
     selection: &Selection,
     spec: &AssessSpec,
-) -> Result<(), CalibError> {
+) -> Result<(), Error> {
     stage2::check_points(robot, meas, selection)?;
     if spec.starts < 2 {
-        return Err(CalibError::Refused(
-            "Stage 1 needs at least 2 starts to measure a variance".into(),
+        return Err(refuse(
+            "Stage 1 needs at least 2 starts to measure a variance",
         ));
     }
     Ok(())
 }
 
-/// Runs the SA-TR global search and the Jacobian analysis.
+/// Runs the SA-TR global search and the Jacobian analysis, under a watch of `control` (every
+/// start's problem reads its interrupt) and telling its progress the share of starts done.
+/// Past the deadline every start stops and the result is `Error::Stopped(Stop::TimeLimit)`;
+/// a cancel still gives a result, with `cancelled` set.
 pub fn assess(
     robot: &Robot,
     meas: &Measurements,
     selection: &Selection,
     bounds: &BoundSettings,
     spec: &AssessSpec,
-    control: AssessControl<'_>,
-) -> Result<AssessResult, CalibError> {
-    assess_until(robot, meas, selection, bounds, spec, control, None)
+    control: Control<'_>,
+) -> Result<AssessResult, Error> {
+    control.watch(|ctl| {
+        let started = Instant::now();
+        check(robot, meas, selection, spec)?;
+        let search = Search::new(robot, meas, selection, bounds, spec, ctl)?;
+        let runs: Vec<Option<(Vec<f64>, Solution)>> = (0..spec.starts)
+            .into_par_iter()
+            .map(|k| search.start(k))
+            .collect();
+        if let Some(r) = search.stopped(started)? {
+            return Ok(r);
+        }
+        search.analyse(runs.into_iter().flatten().collect(), started)
+    })
 }
 
-/// `assess` with a deadline: past it every start stops and the result is
-/// `CalibError::TimeLimit` (a cancel still gives a result with `cancelled` set).
-pub fn assess_until(
-    robot: &Robot,
-    meas: &Measurements,
-    selection: &Selection,
-    bounds: &BoundSettings,
-    spec: &AssessSpec,
-    control: AssessControl<'_>,
-    deadline: Option<Instant>,
-) -> Result<AssessResult, CalibError> {
-    Control::new(control.cancel, deadline)
-        .watch(|ctl| assess_watched(robot, meas, selection, bounds, spec, control, ctl))
+/// What every start shares: the base problem (its measurements and distance cache behind
+/// `Arc`s), the box Omega (and the annealing's, frame variables held), the encoder's guess.
+struct Search<'a> {
+    robot: &'a Robot,
+    selection: &'a Selection,
+    spec: &'a AssessSpec,
+    control: Control<'a>,
+    method: Method,
+    encoder: Option<(Vector3<f64>, f64)>,
+    base: Problem,
+    vb: Bounds,
+    vb_search: Bounds,
+    positions: bool,
+    done: AtomicUsize,
 }
 
-/// `assess_until` under a watch: `ctl` carries the interrupt every start's problem reads.
-fn assess_watched(
-    robot: &Robot,
-    meas: &Measurements,
-    selection: &Selection,
-    bounds: &BoundSettings,
-    spec: &AssessSpec,
-    control: AssessControl<'_>,
-    ctl: Control<'_>,
-) -> Result<AssessResult, CalibError> {
-    let start = Instant::now();
-    check(robot, meas, selection, spec)?;
-    let method = meas.method();
-    let m = selection.len();
-    let encoder = match method {
-        Method::OneD => {
-            let (c, r) = stage2::locate_encoder(robot, meas)?;
-            Some((c, r + base_motion_reach(selection, bounds, c.xy().norm())))
+impl<'a> Search<'a> {
+    fn new(
+        robot: &'a Robot,
+        meas: &Measurements,
+        selection: &'a Selection,
+        bounds: &BoundSettings,
+        spec: &'a AssessSpec,
+        control: Control<'a>,
+    ) -> Result<Self, Error> {
+        let method = meas.method();
+        let encoder = match method {
+            Method::OneD => {
+                let (c, r) = stage2::locate_encoder(robot, meas)?;
+                Some((c, r + base_motion_reach(selection, bounds, c.xy().norm())))
+            }
+            Method::ThreeD => None,
+        };
+        let base = Problem::new(robot.geometry(), selection.indices.clone(), meas.clone())
+            .single_threaded()
+            .with_objective(spec.objective)
+            .with_interrupt(control.interrupt());
+        let vb = stage2::problem_bounds(&base, selection, bounds, encoder);
+        let positions = base.objective() == Objective::Positions;
+        // The annealing searches the errors only; the frame follows by a rigid fit.
+        let mut vb_search = vb.clone();
+        if positions {
+            for k in selection.len()..vb.lower.len() {
+                vb_search.lower[k] = 0.0;
+                vb_search.upper[k] = 0.0;
+            }
         }
-        Method::ThreeD => None,
-    };
-    let base = Problem::new(robot.geometry(), selection.indices.clone(), meas.clone())
-        .single_threaded()
-        .with_objective(spec.objective)
-        .with_interrupt(ctl.interrupt());
-    let vb = stage2::problem_bounds(&base, selection, bounds, encoder);
-    let positions = base.objective() == Objective::Positions;
-    // The annealing searches the errors only; the frame follows by a rigid fit.
-    let mut vb_search = vb.clone();
-    if positions {
-        for k in m..vb.lower.len() {
-            vb_search.lower[k] = 0.0;
-            vb_search.upper[k] = 0.0;
-        }
+        Ok(Search {
+            robot,
+            selection,
+            spec,
+            control,
+            method,
+            encoder,
+            base,
+            vb,
+            vb_search,
+            positions,
+            done: AtomicUsize::new(0),
+        })
     }
-    let done = AtomicUsize::new(0);
-    let run = |k: usize| -> Option<(Vec<f64>, Solution)> {
+
+    /// Start `k`: an annealing run (or a uniform point) polished by the trust region; `None`
+    /// once the work is stopped.
+    fn start(&self, k: usize) -> Option<(Vec<f64>, Solution)> {
+        let (spec, ctl) = (self.spec, self.control);
         if ctl.cancelled() {
             return None;
         }
         // Shares `base`'s measurements and distance cache; only the scratch is copied.
-        let mut problem = base.clone();
+        let mut problem = self.base.clone();
         let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
         rng.set_stream(k as u64);
-        problem.set_profile_frame(positions);
+        problem.set_profile_frame(self.positions);
         let x0 = match spec.starts_from {
-            StartsFrom::Sa => anneal(&mut problem, &vb_search, &spec.sa, &mut rng, ctl).0,
-            StartsFrom::Uniform => uniform_point(&vb_search, &mut rng),
+            StartsFrom::Sa => anneal(&mut problem, &self.vb_search, &spec.sa, &mut rng, ctl).0,
+            StartsFrom::Uniform => uniform_point(&self.vb_search, &mut rng),
         };
         problem.set_profile_frame(false);
-        let x0 = if positions { problem.reframe(&x0) } else { x0 };
+        let x0 = if self.positions {
+            problem.reframe(&x0)
+        } else {
+            x0
+        };
         if ctl.cancelled() {
             return None;
         }
@@ -239,15 +267,13 @@ fn assess_watched(
         let settings = Settings::default()
             .with_max_iterations(spec.tr_iterations)
             .with_linearised_trials(false);
-        let rep = tr::minimize(&mut problem, &x0, &vb, &settings, ctl);
+        let rep = tr::minimize(&mut problem, &x0, &self.vb, &settings, ctl);
         if ctl.cancelled() {
             return None;
         }
         let count = problem.residual_count().max(1) as f64;
-        let n = done.fetch_add(1, Ordering::Relaxed) + 1;
-        if let Some(p) = control.progress {
-            p(n, spec.starts);
-        }
+        let n = self.done.fetch_add(1, Ordering::Relaxed) + 1;
+        ctl.report(n as f64 / spec.starts.max(1) as f64);
         let sol = Solution {
             objective: 2.0 * rep.cost / count,
             start_objective: 2.0 * start_cost / count,
@@ -255,73 +281,83 @@ fn assess_watched(
             evaluations: rep.evaluations,
         };
         Some((rep.x, sol))
-    };
-    let runs: Vec<Option<(Vec<f64>, Solution)>> =
-        (0..spec.starts).into_par_iter().map(run).collect();
-    let stopped = || -> Result<Option<AssessResult>, CalibError> {
-        match ctl.stopped() {
+    }
+
+    /// Past the deadline `Err`; on a cancel the cancelled (empty) result; else `None`.
+    fn stopped(&self, started: Instant) -> Result<Option<AssessResult>, Error> {
+        match self.control.stopped() {
             None => Ok(None),
-            Some(Stop::TimeLimit) => Err(CalibError::TimeLimit),
+            Some(Stop::TimeLimit) => Err(Stop::TimeLimit.into()),
             Some(Stop::Cancelled) => Ok(Some(AssessResult {
-                method,
-                objective: base.objective(),
+                method: self.method,
+                objective: self.base.objective(),
                 params: Vec::new(),
                 solutions: Vec::new(),
                 at_nominal: empty_identifiability(),
                 at_solution: empty_identifiability(),
                 cancelled: true,
-                elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
+                elapsed_ms: started.elapsed().as_secs_f64() * 1e3,
             })),
         }
-    };
-    if let Some(r) = stopped()? {
-        return Ok(r);
     }
-    let runs: Vec<(Vec<f64>, Solution)> = runs.into_iter().flatten().collect();
-    let geo = robot.geometry();
-    let params = (0..m)
-        .map(|k| {
-            let kind = selection.kinds[k];
-            let to_user = |v: f64| if kind.is_angle() { v.to_degrees() } else { v };
-            let nominal = geo.values[selection.indices[k]];
-            let vals: Vec<f64> = runs.iter().map(|(x, _)| to_user(nominal + x[k])).collect();
-            spread(kind, to_user(nominal), &vals, spec.threshold)
+
+    /// Each parameter's spread across the polished starts, in user units.
+    fn spreads(&self, runs: &[(Vec<f64>, Solution)]) -> Vec<ParamSpread> {
+        let (geo, sel) = (self.robot.geometry(), self.selection);
+        (0..sel.len())
+            .map(|k| {
+                let kind = sel.kinds[k];
+                let to_user = |v: f64| if kind.is_angle() { v.to_degrees() } else { v };
+                let nominal = geo.values[sel.indices[k]];
+                let vals: Vec<f64> = runs.iter().map(|(x, _)| to_user(nominal + x[k])).collect();
+                spread(kind, to_user(nominal), &vals, self.spec.threshold)
+            })
+            .collect()
+    }
+
+    /// The spreads and the Jacobian analysis at nominal and at the best solution.
+    fn analyse(
+        &self,
+        runs: Vec<(Vec<f64>, Solution)>,
+        started: Instant,
+    ) -> Result<AssessResult, Error> {
+        let (m, kinds) = (self.selection.len(), &self.selection.kinds);
+        let params = self.spreads(&runs);
+        let mut problem = self.base.clone();
+        let mut x_nom = vec![0.0; problem.dim()];
+        if let Some((c, _)) = self.encoder {
+            x_nom[m..].copy_from_slice(c.as_slice());
+        }
+        let at_nominal = stage2::identifiability(&mut problem, &x_nom, kinds);
+        if let Some(r) = self.stopped(started)? {
+            return Ok(r);
+        }
+        let best = runs
+            .iter()
+            .min_by(|a, b| a.1.objective.total_cmp(&b.1.objective))
+            .map(|r| r.0.clone())
+            .unwrap_or(x_nom);
+        // Each start's frame variables are relative to its own reference: re-reference here.
+        let best = if self.positions {
+            problem.reframe(&best)
+        } else {
+            best
+        };
+        let at_solution = stage2::identifiability(&mut problem, &best, kinds);
+        if let Some(r) = self.stopped(started)? {
+            return Ok(r);
+        }
+        Ok(AssessResult {
+            method: self.method,
+            objective: self.base.objective(),
+            params,
+            solutions: runs.into_iter().map(|r| r.1).collect(),
+            at_nominal,
+            at_solution,
+            cancelled: false,
+            elapsed_ms: started.elapsed().as_secs_f64() * 1e3,
         })
-        .collect();
-    let mut problem = base.clone();
-    let mut x_nom = vec![0.0; problem.dim()];
-    if let Some((c, _)) = encoder {
-        x_nom[m..].copy_from_slice(c.as_slice());
     }
-    let at_nominal = stage2::identifiability(&mut problem, &x_nom, &selection.kinds);
-    if let Some(r) = stopped()? {
-        return Ok(r);
-    }
-    let best = runs
-        .iter()
-        .min_by(|a, b| a.1.objective.total_cmp(&b.1.objective))
-        .map(|r| r.0.clone())
-        .unwrap_or(x_nom);
-    // Each start's frame variables are relative to its own reference: re-reference here.
-    let best = if positions {
-        problem.reframe(&best)
-    } else {
-        best
-    };
-    let at_solution = stage2::identifiability(&mut problem, &best, &selection.kinds);
-    if let Some(r) = stopped()? {
-        return Ok(r);
-    }
-    Ok(AssessResult {
-        method,
-        objective: base.objective(),
-        params,
-        solutions: runs.into_iter().map(|r| r.1).collect(),
-        at_nominal,
-        at_solution,
-        cancelled: false,
-        elapsed_ms: start.elapsed().as_secs_f64() * 1e3,
-    })
 }
 
 fn empty_identifiability() -> Identifiability {

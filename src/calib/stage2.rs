@@ -12,47 +12,13 @@ use super::kinematics::{Geometry, ParamKind};
 use super::objective::{Measurements, Objective, Problem, rotation_angles};
 use super::params::{BoundSettings, Method, Selection, invisible_reason};
 use super::robots::Robot;
-use super::solve::{self, Bounds, Control, Report, Settings, SolverKind, Stop, Termination};
+use super::solve::{self, Bounds, Control, Report, Settings, SolverKind, Termination};
+use super::{Error, refuse};
 use nalgebra::{DMatrix, Matrix4, Vector3, Vector4};
 use std::time::Instant;
 
 /// Smallest radius of the encoder's sphere V, mm.
 pub const MIN_V_RADIUS: f64 = 10.0;
-
-/// A refusal to calibrate, with a message a person can act on.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum CalibError {
-    #[error("{0}")]
-    Refused(String),
-    /// The caller's cancel flag was set.
-    #[error("cancelled")]
-    Cancelled,
-    /// The caller's deadline passed.
-    #[error("time limit: the work ran past its deadline")]
-    TimeLimit,
-}
-
-impl From<Stop> for CalibError {
-    fn from(s: Stop) -> Self {
-        match s {
-            Stop::Cancelled => CalibError::Cancelled,
-            Stop::TimeLimit => CalibError::TimeLimit,
-        }
-    }
-}
-
-/// `Err` once `control` says stop (cancelled or past its deadline): called between the passes
-/// over the data, so a stop is seen within about one pass wherever the work is.
-pub fn checkpoint(control: Control<'_>) -> Result<(), CalibError> {
-    match control.stopped() {
-        Some(s) => Err(s.into()),
-        None => Ok(()),
-    }
-}
-
-fn refuse(msg: impl Into<String>) -> CalibError {
-    CalibError::Refused(msg.into())
-}
 
 /// Everything a Stage 2 solve needs.
 #[derive(Debug, Clone)]
@@ -117,7 +83,7 @@ pub fn check_points(
     robot: &Robot,
     meas: &Measurements,
     selection: &Selection,
-) -> Result<(), CalibError> {
+) -> Result<(), Error> {
     if meas.joints != robot.joints() {
         return Err(refuse(format!(
             "the data has {} joint columns but robot {} has {} joints",
@@ -150,7 +116,7 @@ pub fn check_minimum(
     meas: &Measurements,
     selection: &Selection,
     objective: Objective,
-) -> Result<(), CalibError> {
+) -> Result<(), Error> {
     if meas.joints != robot.joints() {
         return check_points(robot, meas, selection);
     }
@@ -173,13 +139,13 @@ pub fn check_selection(
     robot: &Robot,
     meas: &Measurements,
     selection: &Selection,
-) -> Result<(), CalibError> {
+) -> Result<(), Error> {
     check_points(robot, meas, selection)?;
     check_visible(selection)
 }
 
 /// Refuses parameters no distance can see.
-pub fn check_visible(selection: &Selection) -> Result<(), CalibError> {
+pub fn check_visible(selection: &Selection) -> Result<(), Error> {
     for k in &selection.kinds {
         if let Some(why) = invisible_reason(*k) {
             return Err(refuse(format!(
@@ -205,7 +171,7 @@ pub fn identifiability(problem: &mut Problem, x: &[f64], kinds: &[ParamKind]) ->
 }
 
 /// Refuses a rank-deficient selection, naming the dependent parameters.
-fn check_rank(problem: &mut Problem, x: &[f64], sel: &Selection) -> Result<(), CalibError> {
+fn check_rank(problem: &mut Problem, x: &[f64], sel: &Selection) -> Result<(), Error> {
     let id = identifiability(problem, x, &sel.kinds);
     let extras = problem.extra_names();
     let name = |k: usize| {
@@ -286,7 +252,7 @@ pub struct Fitted {
 }
 
 /// Checks, sets up and solves one Stage 2 problem (no summaries or covariance).
-pub fn fit(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Fitted, CalibError> {
+pub fn fit(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Fitted, Error> {
     let sel = input.selection;
     if input.relax_points_rule {
         check_minimum(input.robot, input.meas, sel, input.objective)?;
@@ -310,9 +276,9 @@ pub fn fit(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Fitted, Cali
     if let Some((c, _)) = encoder0 {
         x0[sel.len()..].copy_from_slice(c.as_slice());
     }
-    checkpoint(control)?;
+    control.checkpoint()?;
     check_rank(&mut problem, &x0, sel)?;
-    checkpoint(control)?;
+    control.checkpoint()?;
     let report = solve::solve(
         input.solver,
         &mut problem,
@@ -322,7 +288,7 @@ pub fn fit(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Fitted, Cali
         control,
     );
     if report.termination == Termination::Cancelled {
-        checkpoint(control)?;
+        control.checkpoint()?;
     }
     Ok(Fitted {
         problem,
@@ -333,10 +299,7 @@ pub fn fit(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Fitted, Cali
 }
 
 /// Locates the encoder for the nominal robot (eqs. 3.14-3.15) and the sphere V around it.
-pub fn locate_encoder(
-    robot: &Robot,
-    meas: &Measurements,
-) -> Result<(Vector3<f64>, f64), CalibError> {
+pub fn locate_encoder(robot: &Robot, meas: &Measurements) -> Result<(Vector3<f64>, f64), Error> {
     let super::objective::MeasuredValues::Radii(radii) = &meas.values else {
         return Err(refuse("encoder location needs radial (1D) data"));
     };
@@ -375,10 +338,7 @@ pub fn locate_encoder(
 }
 
 /// Runs Stage 2.
-pub fn calibrate(
-    input: &Stage2Input<'_>,
-    control: Control<'_>,
-) -> Result<Stage2Result, CalibError> {
+pub fn calibrate(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Stage2Result, Error> {
     let start = Instant::now();
     let sel = input.selection;
     let method = input.meas.method();
@@ -389,9 +349,9 @@ pub fn calibrate(
         bounds,
     } = fit(input, control)?;
     let before = problem.summary(&x0);
-    checkpoint(control)?;
+    control.checkpoint()?;
     let after = problem.summary(&report.x);
-    checkpoint(control)?;
+    control.checkpoint()?;
     let (cov, sigma) = covariance(&mut problem, &report.x, report.cost, control)?;
     let at_bound = bounds.at_bound(&report.x);
     let nominal = input.robot.geometry();
@@ -458,19 +418,19 @@ fn covariance(
     x: &[f64],
     cost: f64,
     control: Control<'_>,
-) -> Result<(DMatrix<f64>, f64), CalibError> {
+) -> Result<(DMatrix<f64>, f64), Error> {
     let dim = problem.dim();
     let mut h = vec![0.0; dim * dim];
     let mut g = vec![0.0; dim];
     problem.normal(x, &mut h, &mut g);
-    checkpoint(control)?;
+    control.checkpoint()?;
     let hm = DMatrix::from_row_slice(dim, dim, &h);
     let Some(hinv) = pseudo_inverse(&hm) else {
         return Ok((DMatrix::from_element(dim, dim, f64::NAN), f64::NAN));
     };
     let ssr = 2.0 * cost;
     let gram = problem.jtb_gram(x);
-    checkpoint(control)?;
+    control.checkpoint()?;
     Ok(match gram {
         Some(c) => {
             let c = DMatrix::from_row_slice(dim, dim, &c);

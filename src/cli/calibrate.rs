@@ -5,9 +5,9 @@ use super::files::{self, FileArgs};
 use super::{CLI_MAX_ROWS, RobotArg};
 use crate::calib::objective::Objective;
 use crate::calib::params::Scenario;
+use crate::calib::solve::Control;
 use crate::calib::solve::SolverKind;
 use crate::calib::stage1::StartsFrom;
-use crate::job::execute::Progress;
 use crate::job::spec::{JobSpec, RobotRef, Stage};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -163,13 +163,7 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
     let job = job.with_time_limit(limit);
     let bar = progress_bar(stage == Stage::Assess);
     let cb = |p: f64| bar.tick(p);
-    let doc = crate::job::execute::execute(
-        &job,
-        Progress {
-            cancel: None,
-            on_progress: Some(&cb),
-        },
-    )?;
+    let doc = crate::job::execute::execute(&job, Control::default().with_progress(&cb))?;
     bar.finish();
     for w in doc.warnings() {
         eprintln!("warning: {w}");

@@ -1,6 +1,7 @@
 //! `kincal plan`: which poses to measure (see `calib::plan`).
 
 use super::RobotArg;
+use crate::calib::solve::Control;
 use crate::job::plan::{self, PlanRequest};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -137,8 +138,8 @@ fn request(a: &PlanArgs) -> Result<PlanRequest> {
 pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     let robot = a.robot.load()?;
     let req = request(a)?;
-    let prepared = plan::prepare(&req, &robot).map_err(anyhow::Error::msg)?;
-    let doc = plan::execute(&prepared, &robot).map_err(anyhow::Error::msg)?;
+    let prepared = plan::prepare(&req, &robot)?;
+    let doc = plan::execute(&prepared, &robot, Control::default())?;
     std::fs::write(&a.out, crate::docs::plan::poses_csv(&doc))
         .with_context(|| format!("cannot write {}", a.out.display()))?;
     for w in &doc.warnings {

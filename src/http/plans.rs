@@ -11,7 +11,7 @@ use super::jobs::Submitted;
 use super::middleware::access::AuditAs;
 use super::robots::resolve;
 use crate::accounts::{Identity, Role};
-use crate::calib::plan::Watch;
+use crate::calib::solve::Control;
 use crate::db::{self, jobs::JobKind};
 use crate::job::plan::{self, PlanRequest};
 use axum::extract::State;
@@ -19,7 +19,6 @@ use axum::extract::State;
 use axum::response::{IntoResponse, Response};
 use axum::routing::post;
 use axum::{Extension, Router};
-use std::sync::atomic::Ordering;
 
 /// Largest `points x candidates` (for a target: the most points tried) planned at once; a
 /// larger plan runs as a job.
@@ -44,7 +43,8 @@ pub async fn create_plan(
     ApiJson(req): ApiJson<PlanRequest>,
 ) -> ApiResult<Response> {
     let robot = resolve(&state.pool, req.robot.as_ref()).await?;
-    let prepared = plan::prepare(&req, &robot).map_err(ApiError::unprocessable)?;
+    let prepared =
+        plan::prepare(&req, &robot).map_err(|e| ApiError::unprocessable(e.to_string()))?;
     let work = plan::work(&prepared);
     if work > SYNC_PLAN_WORK {
         return queue_plan(&state, &who, &req, &robot, work).await;
@@ -52,15 +52,10 @@ pub async fn create_plan(
     let doc = state
         .compute
         .run(&who, "plan", move |cancel| {
-            let stop = || cancel.load(Ordering::Relaxed);
-            let watch = Watch {
-                stop: &stop,
-                progress: &|_| {},
-            };
-            plan::execute_watched(&prepared, &robot, &watch)
+            plan::execute(&prepared, &robot, Control::new(Some(cancel), None))
         })
         .await?
-        .map_err(ApiError::unprocessable)?;
+        .map_err(|e| ApiError::unprocessable(e.to_string()))?;
     Ok(ApiJson(PlanResponse::new(doc)).into_response())
 }
 

@@ -4,11 +4,12 @@
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult};
 use crate::accounts::Identity;
+use crate::calib::Error;
 use crate::calib::robots::{Robot, RobotSpec};
 use crate::db;
 use crate::docs::residuals::{JointResidualsDoc, joint_residuals as joint_residuals_doc};
 use crate::docs::{CorrectionDoc, ResultDoc, Stage2Doc, ValidationDoc};
-use crate::job::post::{self, ExportFormat, PostError, TargetSpec};
+use crate::job::post::{self, ExportFormat, TargetSpec};
 use axum::extract::{Path, Query, State};
 use axum::http::header;
 use axum::response::{Html, IntoResponse, Response};
@@ -26,10 +27,10 @@ pub fn router() -> Router<AppState> {
         .route("/api/report.css", get(report_css))
 }
 
-fn run_err(e: PostError) -> ApiError {
+fn run_err(e: Error) -> ApiError {
     match e {
-        PostError::Invalid(m) => ApiError::Unprocessable(m),
-        PostError::Cancelled => ApiError::Conflict("the computation was stopped".into()),
+        Error::Refused(m) => ApiError::Unprocessable(m),
+        Error::Stopped(_) => ApiError::Conflict("the computation was stopped".into()),
     }
 }
 

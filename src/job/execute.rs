@@ -5,14 +5,15 @@ use super::spec::Stage;
 use super::{RunError, invalid};
 use crate::calib::auto::{self, AutoChoice, AutoSpec};
 use crate::calib::cost::{self};
+use crate::calib::objective::Measurements;
 use crate::calib::outliers;
 use crate::calib::solve::{Control, Settings};
-use crate::calib::stage1::{self};
-use crate::calib::stage2::{self, CalibError, Stage2Input};
+use crate::calib::stage1;
+use crate::calib::stage2::{self, Stage2Input};
+use crate::calib::{Error, Stop};
 pub use crate::docs::build::TargetStart;
 use crate::docs::{ResultDoc, Stage2Doc};
 use crate::job::screen;
-use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// One Stage 2 fit (or two, with `drop_outliers`): the document with the outlier screen and
@@ -23,16 +24,16 @@ fn identify(
     control: Control<'_>,
 ) -> Result<Stage2Doc, RunError> {
     let res = stage2::calibrate(input, control)?;
-    checkpoint(control)?;
+    control.checkpoint()?;
     let mut doc = crate::docs::build::stage2_doc(&job.context(), &res);
     let scr = screen::screen_fit(input.meas, &res);
-    checkpoint(control)?;
+    control.checkpoint()?;
     let suspects = scr.as_ref().map_or(&[][..], |s| &s.suspects[..]);
     let validate = |doc: &mut Stage2Doc| -> Result<(), RunError> {
         if let Some(v) = &job.validation {
-            checkpoint(control)?;
+            control.checkpoint()?;
             doc.validation = Some(crate::job::post::validate(doc, &job.robot, v)?);
-            checkpoint(control)?;
+            control.checkpoint()?;
         }
         Ok(())
     };
@@ -49,13 +50,13 @@ fn identify(
             control,
         )
         .map_err(|e| match e {
-            CalibError::Refused(_) => invalid(format!(
+            Error::Refused(_) => invalid(format!(
                 "after dropping {} suspected outliers: {e}",
                 suspects.len()
             )),
             e => e.into(),
         })?;
-        checkpoint(control)?;
+        control.checkpoint()?;
         let mut refit = crate::docs::build::stage2_doc(&job.context(), &res2);
         refit.points = keep.len();
         validate(&mut doc)?;
@@ -75,107 +76,46 @@ fn identify(
     Ok(doc)
 }
 
-/// Runs a prepared job and renders its result as the CLI's `--json` output. A job with a time
-/// limit stops once it is spent, wherever it is, and fails with "time limit".
-pub fn execute(job: &Prepared, progress: Progress<'_>) -> Result<ResultDoc, RunError> {
+/// Runs a prepared job and renders its result as the CLI's `--json` output, telling `control`'s
+/// progress the share done and stopping on its cancel. A job with a time limit stops once it is
+/// spent, wherever it is, and fails with "time limit". Under a watch, every pass over the data
+/// sees a cancel or the deadline within a block of rows; whatever a stopped pass made fail is
+/// reported as the stop.
+pub fn execute(job: &Prepared, control: Control<'_>) -> Result<ResultDoc, RunError> {
     let deadline = job.time_limit.map(|d| Instant::now() + d);
-    execute_until(job, progress, deadline).map_err(|e| match e {
-        RunError::TimeLimit(_) => RunError::TimeLimit(format!(
-            "time limit: the job ran longer than {} s (--max-job-secs) and was stopped; estimated cost {}",
-            job.time_limit.map_or(0.0, |d| d.as_secs_f64()),
-            cost::estimate(&job.cost_spec()).describe()
-        )),
-        e => e,
-    })
-}
-
-fn execute_until(
-    job: &Prepared,
-    progress: Progress<'_>,
-    deadline: Option<Instant>,
-) -> Result<ResultDoc, RunError> {
-    // Under a watch, every pass over the data sees a cancel or the deadline within a block of
-    // rows; whatever a stopped pass made fail is reported as the stop.
-    Control::new(progress.cancel, deadline).watch(|control| {
-        execute_watched(job, progress, deadline, control).or_else(|e| {
-            checkpoint(control)?;
-            Err(e)
+    control
+        .until(deadline)
+        .watch(|control| {
+            run(job, control).or_else(|e| {
+                control.checkpoint()?;
+                Err(e)
+            })
         })
-    })
+        .map_err(|e| match e {
+            RunError::Calib(Error::Stopped(Stop::TimeLimit)) => RunError::TimeLimit {
+                secs: job.time_limit.map_or(0.0, |d| d.as_secs_f64()),
+                cost: cost::estimate(&job.cost_spec()).describe(),
+            },
+            e => e,
+        })
 }
 
-fn execute_watched(
-    job: &Prepared,
-    progress: Progress<'_>,
-    deadline: Option<Instant>,
-    control: Control<'_>,
-) -> Result<ResultDoc, RunError> {
+/// The job's stage, its document with the warnings about the data's joint limits.
+fn run(job: &Prepared, control: Control<'_>) -> Result<ResultDoc, RunError> {
     let meas = job.dataset.measurements();
-    let out = match job.stage {
-        Stage::Identify => {
-            let choice: Option<AutoChoice> = if job.auto {
-                let spec = AutoSpec {
-                    seed: job.assess.seed,
-                    solver: job.solver,
-                    ..AutoSpec::default()
-                };
-                // The choice takes most of an auto job: its share of the progress is 0.9.
-                let share = |p: f64| {
-                    if let Some(f) = progress.on_progress {
-                        f(0.9 * p);
-                    }
-                };
-                let chosen =
-                    auto::choose(&job.robot, &meas, &job.bounds, &spec, control, Some(&share));
-                checkpoint(control)?;
-                let c = chosen?;
-                if let Some(f) = progress.on_progress {
-                    f(0.9);
-                }
-                Some(c)
-            } else {
-                None
-            };
-            let selection = choice.as_ref().map_or(&job.selection, |c| c.selection());
-            let bounds = choice.as_ref().map_or(&job.bounds, |c| &c.bounds);
-            let input = Stage2Input {
-                robot: &job.robot,
-                meas: &meas,
-                selection,
-                bounds,
-                solver: job.solver,
-                settings: Settings::default(),
-                objective: job.objective,
-                relax_points_rule: job.auto,
-            };
-            let mut doc = identify(job, &input, control)?;
-            if let Some(c) = &choice {
-                doc.model = Some("auto".into());
-                doc.auto = Some(crate::docs::build::auto_doc(c));
-            }
-            ResultDoc::Identify(Box::new(doc))
-        }
+    let mut out = match job.stage {
+        Stage::Identify => ResultDoc::Identify(Box::new(calibrate(job, &meas, control)?)),
         Stage::Assess => {
-            let cb = |done: usize, total: usize| {
-                if let Some(f) = progress.on_progress {
-                    f(done as f64 / total.max(1) as f64);
-                }
-            };
-            let ctl = stage1::AssessControl {
-                cancel: progress.cancel,
-                progress: Some(&cb),
-            };
-            let res = stage1::assess_until(
+            let res = stage1::assess(
                 &job.robot,
                 &meas,
                 &job.selection,
                 &job.bounds,
                 &job.assess,
-                ctl,
-                deadline,
+                control,
             )?;
             if res.cancelled {
-                return Err(RunError::Cancelled);
+                return Err(Stop::Cancelled.into());
             }
             ResultDoc::Assess(Box::new(crate::docs::build::stage1_doc(
                 &job.context(),
@@ -183,26 +123,67 @@ fn execute_watched(
             )))
         }
     };
-    let mut out = out;
     let mut warnings = limit_warnings(&job.robot, &job.dataset, "calibration data");
     if let Some(v) = &job.validation {
         warnings.extend(limit_warnings(&job.robot, v, "validation data"));
     }
     *out.warnings_mut() = warnings;
-    if let Some(f) = progress.on_progress {
-        f(1.0);
-    }
+    control.report(1.0);
     Ok(out)
 }
 
-/// `Err` once the job is cancelled or past its deadline.
-fn checkpoint(control: Control<'_>) -> Result<(), RunError> {
-    Ok(stage2::checkpoint(control)?)
+/// Stage 2 with the job's parameters, or with those `--model auto` chooses.
+fn calibrate(
+    job: &Prepared,
+    meas: &Measurements,
+    control: Control<'_>,
+) -> Result<Stage2Doc, RunError> {
+    let choice = choose(job, meas, control)?;
+    let selection = choice.as_ref().map_or(&job.selection, |c| c.selection());
+    let bounds = choice.as_ref().map_or(&job.bounds, |c| &c.bounds);
+    let input = Stage2Input {
+        robot: &job.robot,
+        meas,
+        selection,
+        bounds,
+        solver: job.solver,
+        settings: Settings::default(),
+        objective: job.objective,
+        relax_points_rule: job.auto,
+    };
+    let mut doc = identify(job, &input, control)?;
+    if let Some(c) = &choice {
+        doc.model = Some("auto".into());
+        doc.auto = Some(crate::docs::build::auto_doc(c));
+    }
+    Ok(doc)
 }
 
-/// Hooks for a running job: a cancel flag and a progress callback (0..1).
-#[derive(Default, Clone, Copy)]
-pub struct Progress<'a> {
-    pub cancel: Option<&'a AtomicBool>,
-    pub on_progress: Option<&'a (dyn Fn(f64) + Sync)>,
+/// `--model auto`: the cross-validated choice, which takes most of the job (0.9 of its
+/// progress); `None` for a job with its parameters given.
+fn choose(
+    job: &Prepared,
+    meas: &Measurements,
+    control: Control<'_>,
+) -> Result<Option<AutoChoice>, RunError> {
+    if !job.auto {
+        return Ok(None);
+    }
+    let spec = AutoSpec {
+        seed: job.assess.seed,
+        solver: job.solver,
+        ..AutoSpec::default()
+    };
+    let share = |p: f64| control.report(0.9 * p);
+    let chosen = auto::choose(
+        &job.robot,
+        meas,
+        &job.bounds,
+        &spec,
+        control.with_progress(&share),
+    );
+    control.checkpoint()?;
+    let c = chosen?;
+    control.report(0.9);
+    Ok(Some(c))
 }

@@ -13,42 +13,29 @@ pub mod request;
 pub mod screen;
 pub mod spec;
 
-use crate::calib::stage2::CalibError;
+use crate::calib::{Error, Stop};
 pub use crate::docs::build::TargetStart;
-use crate::job::post::PostError;
 
-/// Why a job was refused or stopped.
+/// Why a job was refused or stopped: the core's [`Error`], except that a job stopped at its
+/// own time limit (`--max-job-secs`) says what the limit and the job's estimated cost were.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RunError {
-    /// The request or data cannot be calibrated as asked (a client error).
-    #[error("{0}")]
-    Invalid(String),
-    #[error("cancelled")]
-    Cancelled,
-    /// The job ran past its time limit (`--max-job-secs`) and was stopped.
-    #[error("{0}")]
-    TimeLimit(String),
+    /// Refused as asked (a client error), or stopped by a cancel.
+    #[error(transparent)]
+    Calib(#[from] Error),
+    /// The job ran past its time limit and was stopped.
+    #[error(
+        "time limit: the job ran longer than {secs} s (--max-job-secs) and was stopped; estimated cost {cost}"
+    )]
+    TimeLimit { secs: f64, cost: String },
 }
 
-impl From<CalibError> for RunError {
-    fn from(e: CalibError) -> Self {
-        match e {
-            CalibError::Refused(m) => RunError::Invalid(m),
-            CalibError::Cancelled => RunError::Cancelled,
-            CalibError::TimeLimit => RunError::TimeLimit(e.to_string()),
-        }
-    }
-}
-
-impl From<PostError> for RunError {
-    fn from(e: PostError) -> Self {
-        match e {
-            PostError::Invalid(m) => RunError::Invalid(m),
-            PostError::Cancelled => RunError::Cancelled,
-        }
+impl From<Stop> for RunError {
+    fn from(s: Stop) -> Self {
+        RunError::Calib(s.into())
     }
 }
 
 pub(crate) fn invalid(m: impl Into<String>) -> RunError {
-    RunError::Invalid(m.into())
+    RunError::Calib(Error::Refused(m.into()))
 }

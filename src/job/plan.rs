@@ -4,9 +4,11 @@
 //! `target_um`).
 
 use crate::calib::objective::Objective;
-use crate::calib::params::{Method, ModelKind, build_model, parse_selection};
+use crate::calib::params::{Method, ModelKind, Selection, build_model, parse_selection};
 use crate::calib::plan::{self, Goal, PlanResult, PlanSpec};
 use crate::calib::robots::Robot;
+use crate::calib::solve::Control;
+use crate::calib::{Error, refuse};
 use crate::docs::build::{PlanContext, plan_doc};
 use crate::docs::plan::PlanDoc;
 use crate::job::spec::RobotRef;
@@ -74,7 +76,7 @@ fn parse_limits(
     robot: &Robot,
     over: Option<&BTreeMap<String, [f64; 2]>>,
     warnings: &mut Vec<String>,
-) -> Result<Vec<[f64; 2]>, String> {
+) -> Result<Vec<[f64; 2]>, Error> {
     if robot.limits.is_none() {
         warnings.push(format!(
             "robot {} has no joint limits: +-{} deg assumed for every joint not given in limits",
@@ -90,16 +92,16 @@ fn parse_limits(
             .and_then(|s| s.parse::<usize>().ok())
             .filter(|j| (1..=robot.joints()).contains(j))
             .ok_or_else(|| {
-                format!(
+                refuse(format!(
                     "limits: unknown joint '{name}': use q1..q{}",
                     robot.joints()
-                )
+                ))
             })?;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) || lo.abs() > 3600.0 || hi.abs() > 3600.0
         {
-            return Err(format!(
+            return Err(refuse(format!(
                 "limits {name}: give min < max in degrees (within +-3600), got {lo}:{hi}"
-            ));
+            )));
         }
         let (lo, hi) = (lo.to_radians(), hi.to_radians());
         if let Some(r) = &robot.limits {
@@ -120,84 +122,44 @@ fn parse_limits(
     Ok(lim)
 }
 
-fn check_box(b: &[[f64; 2]; 3]) -> Result<(), String> {
+fn check_box(b: &[[f64; 2]; 3]) -> Result<(), Error> {
     for (k, [lo, hi]) in b.iter().enumerate() {
         let axis = ["x", "y", "z"][k];
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-            return Err(format!(
+            return Err(refuse(format!(
                 "workspace {axis}: give min < max in mm, got {lo}:{hi}"
-            ));
+            )));
         }
     }
     Ok(())
 }
 
 /// Checks a request for `robot` and turns it into a plan spec.
-pub fn prepare(req: &PlanRequest, robot: &Robot) -> Result<PreparedPlan, String> {
+pub fn prepare(req: &PlanRequest, robot: &Robot) -> Result<PreparedPlan, Error> {
     let method = match req.kind.trim().to_ascii_lowercase().as_str() {
         "3d" => Method::ThreeD,
         "1d" => Method::OneD,
-        k => return Err(format!("unknown kind '{k}': use 3d or 1d")),
+        k => return Err(refuse(format!("unknown kind '{k}': use 3d or 1d"))),
     };
     let auto = req
         .model
         .as_deref()
         .is_some_and(|m| m.trim().eq_ignore_ascii_case("auto"));
-    let (selection, model) = match (&req.params, &req.model) {
-        (Some(_), Some(_)) => return Err("give either params or model, not both".into()),
-        (None, None) => return Err("give model (auto, dh, dh- or dh--) or params".into()),
-        (Some(p), None) => (
-            parse_selection(p, robot.joints()).map_err(|e| e.to_string())?,
-            "params".to_string(),
-        ),
-        (None, Some(_)) if auto => (
-            build_model(robot, ModelKind::DhMinus, true).selection,
-            "auto (planned for dh- with the tool)".to_string(),
-        ),
-        (None, Some(m)) => {
-            let kind = ModelKind::parse(m)
-                .ok_or_else(|| format!("unknown model '{m}': use auto, dh, dh- or dh--"))?;
-            (
-                build_model(robot, kind, req.calibrate_tool).selection,
-                kind.as_str().to_string(),
-            )
-        }
-    };
-    let objective = match (&req.objective, method) {
-        (Some(_), Method::OneD) => {
-            return Err(
-                "objective applies to 3D data; 1D data always fits radial distances".into(),
-            );
-        }
-        (None, Method::OneD) => Objective::Distances,
-        (None, Method::ThreeD) if auto => Objective::Positions,
-        (None, Method::ThreeD) => Objective::Distances,
-        (Some(o), Method::ThreeD) => Objective::parse(o)
-            .ok_or_else(|| format!("unknown objective '{o}': use distances or positions"))?,
-    };
-    let goal = match (req.points, req.target_um) {
-        (Some(_), Some(_)) => {
-            return Err("give points or target_um (with points auto), not both".into());
-        }
-        (Some(n), None) => Goal::Points(n),
-        (None, Some(t)) => Goal::Target {
-            rms_mm: t / 1000.0,
-            max_points: req.max_points.unwrap_or(DEFAULT_MAX_POINTS),
-        },
-        (None, None) => return Err("give points N, or points auto with target_um".into()),
-    };
+    let (selection, model) = selection(req, robot, auto)?;
+    let objective = objective(req, method, auto)?;
+    let goal = goal(req)?;
     let mut warnings = Vec::new();
     let limits = parse_limits(robot, req.limits.as_ref(), &mut warnings)?;
     if let Some(b) = &req.workspace {
         check_box(b)?;
     }
     if method == Method::ThreeD && req.encoder.is_some() {
-        return Err("encoder applies to 1D plans only".into());
+        return Err(refuse("encoder applies to 1D plans only"));
     }
     if let Some(e) = req.encoder
         && e.iter().any(|v| !v.is_finite() || v.abs() > 100_000.0)
     {
-        return Err("encoder: give x, y, z in mm (finite, within 100 m)".into());
+        return Err(refuse("encoder: give x, y, z in mm (finite, within 100 m)"));
     }
     let max_goal = match goal {
         Goal::Points(n) => n,
@@ -228,19 +190,67 @@ pub fn prepare(req: &PlanRequest, robot: &Robot) -> Result<PreparedPlan, String>
     })
 }
 
-/// Runs a prepared plan and renders it.
-pub fn execute(p: &PreparedPlan, robot: &Robot) -> Result<PlanDoc, String> {
-    let r = plan::plan(robot, &p.spec)?;
-    Ok(render(p, robot, &r))
+/// The parameters to plan for (given, or a model's) and the model's name for the document.
+fn selection(req: &PlanRequest, robot: &Robot, auto: bool) -> Result<(Selection, String), Error> {
+    match (&req.params, &req.model) {
+        (Some(_), Some(_)) => Err(refuse("give either params or model, not both")),
+        (None, None) => Err(refuse("give model (auto, dh, dh- or dh--) or params")),
+        (Some(p), None) => Ok((
+            parse_selection(p, robot.joints()).map_err(|e| refuse(e.to_string()))?,
+            "params".to_string(),
+        )),
+        (None, Some(_)) if auto => Ok((
+            build_model(robot, ModelKind::DhMinus, true).selection,
+            "auto (planned for dh- with the tool)".to_string(),
+        )),
+        (None, Some(m)) => {
+            let kind = ModelKind::parse(m)
+                .ok_or_else(|| refuse(format!("unknown model '{m}': use auto, dh, dh- or dh--")))?;
+            Ok((
+                build_model(robot, kind, req.calibrate_tool).selection,
+                kind.as_str().to_string(),
+            ))
+        }
+    }
 }
 
-/// `execute`, followed and stopped by `watch` (a plan job).
-pub fn execute_watched(
-    p: &PreparedPlan,
-    robot: &Robot,
-    watch: &plan::Watch,
-) -> Result<PlanDoc, String> {
-    let r = plan::plan_watched(robot, &p.spec, watch)?;
+/// The objective the plan predicts for: 1D data fit radial distances; 3D the one asked for,
+/// else positions with `model: auto` and distances without.
+fn objective(req: &PlanRequest, method: Method, auto: bool) -> Result<Objective, Error> {
+    match (&req.objective, method) {
+        (Some(_), Method::OneD) => Err(refuse(
+            "objective applies to 3D data; 1D data always fits radial distances",
+        )),
+        (None, Method::OneD) => Ok(Objective::Distances),
+        (None, Method::ThreeD) if auto => Ok(Objective::Positions),
+        (None, Method::ThreeD) => Ok(Objective::Distances),
+        (Some(o), Method::ThreeD) => Objective::parse(o).ok_or_else(|| {
+            refuse(format!(
+                "unknown objective '{o}': use distances or positions"
+            ))
+        }),
+    }
+}
+
+/// A number of points, or the fewest that reach `target_um`.
+fn goal(req: &PlanRequest) -> Result<Goal, Error> {
+    match (req.points, req.target_um) {
+        (Some(_), Some(_)) => Err(refuse(
+            "give points or target_um (with points auto), not both",
+        )),
+        (Some(n), None) => Ok(Goal::Points(n)),
+        (None, Some(t)) => Ok(Goal::Target {
+            rms_mm: t / 1000.0,
+            max_points: req.max_points.unwrap_or(DEFAULT_MAX_POINTS),
+        }),
+        (None, None) => Err(refuse("give points N, or points auto with target_um")),
+    }
+}
+
+/// Runs a prepared plan and renders it, telling `control`'s progress the share done and
+/// stopping once it says so.
+pub fn execute(p: &PreparedPlan, robot: &Robot, control: Control<'_>) -> Result<PlanDoc, Error> {
+    let r = plan::plan(robot, &p.spec, control)?;
     Ok(render(p, robot, &r))
 }
 

@@ -8,28 +8,20 @@ use crate::calib::kinematics::Geometry;
 use crate::calib::metrics::{per_test, validate_1d, validate_3d};
 use crate::calib::params::Method;
 use crate::calib::robots::{MAX_ANGLE_DEG, MAX_LENGTH_MM, Robot, check_magnitude};
+use crate::calib::{Error, Stop};
 use crate::dataset::Dataset;
 use crate::docs::{CalibratedRobot, CorrectionDoc, PulsesDoc, Stage2Doc, ValidationDoc};
 use nalgebra::Vector3;
 use serde::Deserialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Why a post-processing step was refused or stopped.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PostError {
-    /// The result, robot or input cannot be used as asked (a client error).
-    #[error("{0}")]
-    Invalid(String),
-    #[error("cancelled")]
-    Cancelled,
-}
-
-fn invalid(m: impl Into<String>) -> PostError {
-    PostError::Invalid(m.into())
+/// A post-processing step refused as asked (a client error).
+fn invalid(m: impl Into<String>) -> Error {
+    Error::Refused(m.into())
 }
 
 /// The calibrated geometry a Stage 2 result describes.
-pub fn calibrated_geometry(result: &Stage2Doc, nominal: &Robot) -> Result<Geometry, PostError> {
+pub fn calibrated_geometry(result: &Stage2Doc, nominal: &Robot) -> Result<Geometry, Error> {
     let robot = result
         .calibrated_robot
         .as_ref()
@@ -91,7 +83,7 @@ pub fn validate(
     result: &Stage2Doc,
     nominal: &Robot,
     data: &Dataset,
-) -> Result<ValidationDoc, PostError> {
+) -> Result<ValidationDoc, Error> {
     let cal = calibrated_geometry(result, nominal)?;
     if data.joints != nominal.joints() {
         return Err(invalid(format!(
@@ -188,7 +180,7 @@ pub fn export(
     result: &Stage2Doc,
     nominal: &Robot,
     format: ExportFormat,
-) -> Result<(&'static str, String), PostError> {
+) -> Result<(&'static str, String), Error> {
     let cal = calibrated_geometry(result, nominal)?;
     let nom = nominal_robot(result, nominal).geometry();
     let table = dh_table(&nominal.name, &nom, &cal).map_err(|e| invalid(e.to_string()))?;
@@ -240,7 +232,7 @@ pub fn correct(
     result: &Stage2Doc,
     nominal: &Robot,
     targets: &[TargetSpec],
-) -> Result<CorrectionDoc, PostError> {
+) -> Result<CorrectionDoc, Error> {
     correct_with(
         result,
         nominal,
@@ -258,7 +250,7 @@ pub fn correct_with(
     targets: &[TargetSpec],
     max_targets: usize,
     cancel: &AtomicBool,
-) -> Result<CorrectionDoc, PostError> {
+) -> Result<CorrectionDoc, Error> {
     let cal = calibrated_geometry(result, nominal)?;
     let nom = nominal_robot(result, nominal).geometry();
     if targets.is_empty() || targets.len() > max_targets {
@@ -275,7 +267,7 @@ pub fn correct_with(
     let mut out = Vec::with_capacity(targets.len());
     for (i, t) in targets.iter().enumerate() {
         if cancel.load(Ordering::Relaxed) {
-            return Err(PostError::Cancelled);
+            return Err(Error::Stopped(Stop::Cancelled));
         }
         let at = |m: String| invalid(format!("target {}: {m}", i + 1));
         let c = match (&t.q, t.x, t.y, t.z) {
@@ -338,7 +330,7 @@ fn check_target(t: &TargetSpec, joints: usize) -> Result<(), String> {
 }
 
 /// Reads targets from CSV: `x,y,z[,rx,ry,rz][,q1..qn]` (the q columns are the seed) or `q1..qn`.
-pub fn targets_from_csv(text: &str, joints: usize) -> Result<Vec<TargetSpec>, PostError> {
+pub fn targets_from_csv(text: &str, joints: usize) -> Result<Vec<TargetSpec>, Error> {
     let mut rdr = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .from_reader(text.trim_start_matches('\u{feff}').as_bytes());
@@ -354,7 +346,7 @@ pub fn targets_from_csv(text: &str, joints: usize) -> Result<Vec<TargetSpec>, Po
     for (row, rec) in rdr.records().enumerate() {
         let line = row + 2;
         let rec = rec.map_err(|e| invalid(format!("targets line {line}: {e}")))?;
-        let num = |c: Option<usize>| -> Result<Option<f64>, PostError> {
+        let num = |c: Option<usize>| -> Result<Option<f64>, Error> {
             let Some(c) = c else { return Ok(None) };
             let s = rec.get(c).unwrap_or("");
             s.parse::<f64>()

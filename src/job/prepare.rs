@@ -176,7 +176,7 @@ impl Prepared {
     /// Refuses a job whose estimated cost is above `limit` (work units, see `calib::cost`),
     /// naming the cheaper ways to run it.
     pub fn check_cost(&self, limit: f64) -> Result<JobCost, RunError> {
-        cost::check(&self.cost_spec(), limit).map_err(RunError::Invalid)
+        Ok(cost::check(&self.cost_spec(), limit)?)
     }
 
     /// Whether the job is estimated to take at most `QUICK_JOB_CORE_SECONDS` (see there).
@@ -404,12 +404,12 @@ pub fn prepare_job(
 ) -> Result<Prepared, RunError> {
     let data = data
         .parse(usize::MAX)
-        .map_err(|e| RunError::Invalid(format!("dataset: {e}")))?;
+        .map_err(|e| invalid(format!("dataset: {e}")))?;
     let mut prepared = prepare(spec, robot, &data)?;
     if let Some(v) = validation {
         let v = v
             .parse(usize::MAX)
-            .map_err(|e| RunError::Invalid(format!("validation dataset: {e}")))?;
+            .map_err(|e| invalid(format!("validation dataset: {e}")))?;
         prepared = prepared.with_validation(v)?;
     }
     Ok(prepared)

@@ -3,10 +3,13 @@
 
 use super::{Ctx, lease_until};
 use crate::calib::robots::RobotSpec;
+use crate::calib::solve::Control;
+use crate::calib::{Error, Stop};
 use crate::dataset::Source;
 use crate::db::{self, jobs::JobKind, jobs::Outcome};
 use crate::job::RunError;
-use crate::job::execute::{Progress, execute};
+use crate::job::execute::execute;
+use crate::job::invalid;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
@@ -99,11 +102,11 @@ async fn solve(
 ) -> Ended {
     let work = move || -> Result<crate::docs::ResultDoc, RunError> {
         let req: crate::job::request::JobRequest = serde_json::from_str(&request)
-            .map_err(|e| RunError::Invalid(format!("the stored request: {e}")))?;
+            .map_err(|e| invalid(format!("the stored request: {e}")))?;
         let robot = inputs
             .robot
             .to_robot()
-            .map_err(|e| RunError::Invalid(e.to_string()))?;
+            .map_err(|e| invalid(e.to_string()))?;
         let validation = inputs.validation_csv.as_ref();
         // The time limit runs from here: past it the solve stops wherever it is (the same
         // checks as a cancel) and the job fails with "time limit", freeing this worker.
@@ -113,11 +116,10 @@ async fn solve(
         };
         let report = |p: f64| progress.store(p.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
         let run = |prepared: &crate::job::prepare::Prepared| {
-            let progress = Progress {
-                cancel: Some(&cancel),
-                on_progress: Some(&report),
-            };
-            execute(prepared, progress)
+            execute(
+                prepared,
+                Control::new(Some(&cancel), None).with_progress(&report),
+            )
         };
         // A quick job (small inputs, a small estimate) runs here at normal priority, any other
         // on the job's own low-priority pool (see `QUICK_JOB_CORE_SECONDS`).
@@ -139,7 +141,7 @@ async fn solve(
             Ok(s) => Ended::Done(s),
             Err(e) => Ended::Failed(format!("the result could not be serialised: {e}")),
         },
-        Ok(Err(RunError::Cancelled)) => Ended::Stopped,
+        Ok(Err(RunError::Calib(Error::Stopped(Stop::Cancelled)))) => Ended::Stopped,
         Ok(Err(e)) => Ended::Failed(e.to_string()),
         Err(e) => Ended::Failed(panic_message(e)),
     }
@@ -169,29 +171,22 @@ async fn plan(
         };
         let prepared = match crate::job::plan::prepare(&req, &robot) {
             Ok(p) => p,
-            Err(e) => return Ended::Failed(e),
+            Err(e) => return Ended::Failed(e.to_string()),
         };
-        let started = std::time::Instant::now();
-        let out_of_time = || time_limit.is_some_and(|t| started.elapsed() > t);
-        let stop = || cancel.load(Ordering::Relaxed) || out_of_time();
+        let deadline = time_limit.map(|t| std::time::Instant::now() + t);
         let report = |p: f64| progress.store(p.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
-        let watch = crate::calib::plan::Watch {
-            stop: &stop,
-            progress: &report,
-        };
-        match crate::job::plan::execute_watched(&prepared, &robot, &watch) {
+        let control = Control::new(Some(&cancel), deadline).with_progress(&report);
+        match crate::job::plan::execute(&prepared, &robot, control) {
             Ok(doc) => match serde_json::to_string(&crate::docs::plan::PlanResponse::new(doc)) {
                 Ok(s) => Ended::Done(s),
                 Err(e) => Ended::Failed(format!("the plan could not be serialised: {e}")),
             },
-            Err(e) if e == crate::calib::plan::STOPPED && cancel.load(Ordering::Relaxed) => {
-                Ended::Stopped
-            }
-            Err(e) if e == crate::calib::plan::STOPPED => Ended::Failed(format!(
+            Err(Error::Stopped(Stop::Cancelled)) => Ended::Stopped,
+            Err(Error::Stopped(Stop::TimeLimit)) => Ended::Failed(format!(
                 "time limit: the plan ran longer than {} s (--max-job-secs) and was stopped; plan fewer points or candidates",
                 time_limit.map_or(0.0, |d| d.as_secs_f64())
             )),
-            Err(e) => Ended::Failed(e),
+            Err(e) => Ended::Failed(e.to_string()),
         }
     };
     let task = tokio::task::spawn_blocking(move || on_compute_pool(job, work));

@@ -5,10 +5,12 @@ use crate::helpers::{csv_3d, error_of, heavy_csv, heavy_job, job, spawn_app, spa
 use kincal::calib::cost::DEFAULT_MAX_JOB_GOP;
 use kincal::calib::params::Method;
 use kincal::calib::robots::{RobotSpec, find_preset};
+use kincal::calib::solve::Control;
 use kincal::calib::synth::{SimSpec, simulate};
+use kincal::calib::{Error, Stop};
 use kincal::dataset::parse_csv;
 use kincal::job::RunError;
-use kincal::job::execute::{Progress, execute};
+use kincal::job::execute::execute;
 use kincal::job::prepare::prepare;
 use kincal::job::spec::JobSpec;
 use serde_json::{Value, json};
@@ -221,7 +223,7 @@ fn cancel_is_seen_promptly_in_every_phase_of_a_stage_2_job() {
         .with_validation(val)
         .unwrap();
     let t = Instant::now();
-    execute(&job, Progress::default()).unwrap();
+    execute(&job, Control::default()).unwrap();
     let whole = t.elapsed();
     let mut cut = 0;
     for k in 1..8 {
@@ -229,13 +231,7 @@ fn cancel_is_seen_promptly_in_every_phase_of_a_stage_2_job() {
         let flag = AtomicBool::new(false);
         let (out, latency) = std::thread::scope(|s| {
             let h = s.spawn(|| {
-                let out = execute(
-                    &job,
-                    Progress {
-                        cancel: Some(&flag),
-                        on_progress: None,
-                    },
-                );
+                let out = execute(&job, Control::new(Some(&flag), None));
                 (out, Instant::now())
             });
             std::thread::sleep(at);
@@ -245,7 +241,7 @@ fn cancel_is_seen_promptly_in_every_phase_of_a_stage_2_job() {
             (out, end.saturating_duration_since(set))
         });
         match out {
-            Err(RunError::Cancelled) => {
+            Err(RunError::Calib(Error::Stopped(Stop::Cancelled))) => {
                 cut += 1;
                 assert!(latency < Duration::from_secs(2), "at {at:?}: {latency:?}");
             }

@@ -2,8 +2,9 @@ use crate::helpers::{
     TestApp, csv_1d, csv_3d, error_of, heavy_csv, heavy_job, id_of, job, spawn_app, spawn_app_with,
 };
 use kincal::calib::robots::find_preset;
+use kincal::calib::solve::Control;
 use kincal::dataset::parse_csv;
-use kincal::job::execute::{Progress, execute};
+use kincal::job::execute::execute;
 use kincal::job::prepare::prepare;
 use kincal::job::spec::JobSpec;
 use serde_json::{Value, json};
@@ -17,14 +18,7 @@ fn expected_result(request: &Value, csv: &str) -> Value {
     let spec: JobSpec = serde_json::from_value(spec).unwrap();
     let data = parse_csv(csv.as_bytes(), usize::MAX).unwrap();
     let prepared = prepare(&spec, find_preset("HP20D").unwrap(), &data).unwrap();
-    let doc = execute(
-        &prepared,
-        Progress {
-            cancel: None,
-            on_progress: None,
-        },
-    )
-    .unwrap();
+    let doc = execute(&prepared, Control::default()).unwrap();
     serde_json::to_value(doc).unwrap()
 }
 

@@ -10,6 +10,7 @@
 use crate::calib::kinematics::{
     Frames, Geometry, ParamKind, frames_into, point_jacobian, rot_x, rot_y, rot_z,
 };
+use crate::calib::{Error, refuse};
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 
 /// A Cartesian target in the robot base frame (mm; orientation of the tool frame, optional).
@@ -66,10 +67,12 @@ impl IkSettings {
         max_iterations: usize,
         position_tol_mm: f64,
         orientation_tol_rad: f64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, Error> {
         let ok = |v: f64| v.is_finite() && v > 0.0;
         if max_iterations == 0 || !ok(position_tol_mm) || !ok(orientation_tol_rad) {
-            return Err("need max_iterations >= 1 and positive, finite tolerances".into());
+            return Err(refuse(
+                "need max_iterations >= 1 and positive, finite tolerances",
+            ));
         }
         Ok(IkSettings {
             max_iterations,

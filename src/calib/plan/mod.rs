@@ -20,6 +20,8 @@ mod sample;
 use super::objective::Objective;
 use super::params::{Method, Selection};
 use super::robots::Robot;
+use super::solve::Control;
+use super::{Error, refuse};
 use design::{Design, trace_product};
 use nalgebra::{DMatrix, Vector3};
 use predict::Linear;
@@ -132,53 +134,53 @@ pub fn default_limits(robot: &Robot) -> Vec<[f64; 2]> {
 }
 
 /// Checks a plan before it runs (a plan job is checked before it is queued); the fewest points.
-pub fn check(spec: &PlanSpec, robot: &Robot) -> Result<usize, String> {
+pub fn check(spec: &PlanSpec, robot: &Robot) -> Result<usize, Error> {
     if spec.selection.is_empty() {
-        return Err("no parameters to plan for".into());
+        return Err(refuse("no parameters to plan for"));
     }
-    super::stage2::check_visible(&spec.selection).map_err(|e| e.to_string())?;
+    super::stage2::check_visible(&spec.selection)?;
     if !(spec.noise_mm.is_finite() && spec.noise_mm > 0.0 && spec.noise_mm <= 100.0) {
-        return Err(format!(
+        return Err(refuse(format!(
             "noise must be a positive number of mm up to 100, got {}",
             spec.noise_mm
-        ));
+        )));
     }
     if spec.limits.len() != robot.joints() {
-        return Err(format!(
+        return Err(refuse(format!(
             "{} joint limits for a robot of {} joints",
             spec.limits.len(),
             robot.joints()
-        ));
+        )));
     }
     let min = min_points(spec.method, &spec.selection);
     let want = match spec.goal {
         Goal::Points(n) => n,
         Goal::Target { rms_mm, max_points } => {
             if !(rms_mm.is_finite() && rms_mm > 0.0) {
-                return Err(format!(
+                return Err(refuse(format!(
                     "the target must be a positive error, got {rms_mm} mm"
-                ));
+                )));
             }
             max_points
         }
     };
     if want < min {
-        return Err(format!(
+        return Err(refuse(format!(
             "{want} points are too few: {} unknowns need at least {min} (twice the unknowns, §4.3)",
             min / 2
-        ));
+        )));
     }
     if want > MAX_POINTS {
-        return Err(format!(
+        return Err(refuse(format!(
             "at most {MAX_POINTS} points can be planned, asked for {want}"
-        ));
+        )));
     }
     if spec.candidates < 2 * want || spec.candidates > MAX_CANDIDATES {
-        return Err(format!(
+        return Err(refuse(format!(
             "candidates must be at least twice the points ({}) and at most {MAX_CANDIDATES}, got {}",
             2 * want,
             spec.candidates
-        ));
+        )));
     }
     Ok(min)
 }
@@ -199,7 +201,7 @@ fn random_baseline(
     points: usize,
     designs: usize,
     rng: &mut ChaCha8Rng,
-) -> Result<(f64, Vec<f64>), String> {
+) -> Result<(f64, Vec<f64>), Error> {
     let (mut mse, mut var, mut ok) = (0.0, vec![0.0; lin.errors()], 0usize);
     for _ in 0..designs {
         let q = sample(lin, spec, points, rng)?;
@@ -239,41 +241,16 @@ pub(crate) fn greedy(
     Some((d, c))
 }
 
-/// How a caller follows a plan and stops it (a plan job: its cancel flag and time limit).
-pub struct Watch<'a> {
-    /// Polled between steps; once true the plan ends with `STOPPED`.
-    pub stop: &'a dyn Fn() -> bool,
-    /// Called with the fraction done, 0..1.
-    pub progress: &'a dyn Fn(f64),
+/// `Err` once `control` says stop; else tells it the share `done` (0..1).
+fn step(control: Control<'_>, done: f64) -> Result<(), Error> {
+    control.checkpoint()?;
+    control.report(done);
+    Ok(())
 }
 
-/// The error of a plan its `Watch` stopped.
-pub const STOPPED: &str = "the plan was stopped";
-
-impl Watch<'_> {
-    fn check(&self, done: f64) -> Result<(), String> {
-        if (self.stop)() {
-            return Err(STOPPED.into());
-        }
-        (self.progress)(done);
-        Ok(())
-    }
-}
-
-/// Plans the poses.
-pub fn plan(robot: &Robot, spec: &PlanSpec) -> Result<PlanResult, String> {
-    plan_watched(
-        robot,
-        spec,
-        &Watch {
-            stop: &|| false,
-            progress: &|_| {},
-        },
-    )
-}
-
-/// Plans the poses, reporting progress to `watch` and stopping when it says so.
-pub fn plan_watched(robot: &Robot, spec: &PlanSpec, watch: &Watch) -> Result<PlanResult, String> {
+/// Plans the poses, telling `control`'s progress the share done and stopping (with
+/// `Error::Stopped`) once it says so.
+pub fn plan(robot: &Robot, spec: &PlanSpec, control: Control<'_>) -> Result<PlanResult, Error> {
     let min = check(spec, robot)?;
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let mut lin = Linear {
@@ -287,7 +264,6 @@ pub fn plan_watched(robot: &Robot, spec: &PlanSpec, watch: &Watch) -> Result<Pla
         },
         encoder: spec.encoder,
     };
-    let joints = robot.joints();
     let cand_q = sample(&lin, spec, spec.candidates, &mut rng)?;
     let val_q = sample(&lin, spec, VALIDATION_POSES, &mut rng)?;
     let w = lin.validation_weight(&val_q);
@@ -296,70 +272,145 @@ pub fn plan_watched(robot: &Robot, spec: &PlanSpec, watch: &Watch) -> Result<Pla
         Goal::Target { .. } => min,
     };
     let proposed = spec.method == Method::OneD && spec.encoder.is_none();
-    watch.check(0.05)?;
+    step(control, 0.05)?;
     if proposed {
         lin.encoder = Some(propose_encoder(&lin, &cand_q, &w, first)?);
     }
-    watch.check(0.15)?;
-    let cands = lin.candidates(&cand_q);
-    check_rank(&lin, &cands, &spec.selection)?;
-    let mut design = Design::new(&cands, lin.padded(&w))
-        .ok_or("the candidate poses cannot identify the parameters")?;
-    let exact = |idx: &[usize]| predict(&lin, &w, &pick(&cand_q, joints, idx), spec.noise_mm);
-    let (n, target_reached) = match spec.goal {
-        Goal::Points(n) => {
-            design.grow_until(&cands, n, watch.stop);
-            (n, None)
-        }
-        Goal::Target { rms_mm, max_points } => {
-            let goal = rms_mm * rms_mm;
-            let meets = |idx: &[usize]| exact(idx).is_some_and(|(e, _)| e <= goal);
-            let (mut lo, mut hi) = (min - 1, min);
-            design.grow(&cands, hi);
-            while !meets(&design.chosen) && hi < max_points {
-                watch.check(0.15 + 0.35 * hi as f64 / max_points as f64)?;
-                lo = hi;
-                hi = (hi + hi / 2).min(max_points);
-                design.grow_until(&cands, hi, watch.stop);
-            }
-            let reached = meets(&design.chosen);
-            if reached {
-                while hi - lo > 1 {
-                    let mid = (lo + hi) / 2;
-                    if meets(&design.chosen[..mid]) {
-                        hi = mid;
-                    } else {
-                        lo = mid;
-                    }
-                }
-                let prefix = design.chosen[..hi].to_vec();
-                design = Design::new(&cands, lin.padded(&w)).ok_or("no design")?;
-                prefix.iter().for_each(|&i| design.add(&cands, i));
-            }
-            (hi, Some(reached))
-        }
+    step(control, 0.15)?;
+    let pool = Pool {
+        lin: &lin,
+        cand_q: &cand_q,
+        cands: lin.candidates(&cand_q),
+        w: &w,
+        noise: spec.noise_mm,
     };
+    check_rank(&lin, &pool.cands, &spec.selection)?;
+    let (mut design, n, target_reached) = pool.grow(spec.goal, min, control)?;
     // The exchange optimises the design's information; for the distances objective that is a
     // surrogate, so the greedy design is kept if the exact prediction says it is better.
-    watch.check(0.5)?;
-    let greedy_q = pick(&cand_q, joints, &design.chosen);
-    let greedy_pred = predict(&lin, &w, &greedy_q, spec.noise_mm);
-    let swaps = design.exchange_until(&cands, watch.stop);
-    watch.check(0.8)?;
-    let exchanged_q = pick(&cand_q, joints, &design.chosen);
-    let exchanged_pred = predict(&lin, &w, &exchanged_q, spec.noise_mm);
-    let ((mse, var), q, swaps) = match (greedy_pred, exchanged_pred) {
-        (Some(g), Some(e)) if g.0 < e.0 => (g, greedy_q, 0),
-        (_, Some(e)) => (e, exchanged_q, swaps),
-        (Some(g), None) => (g, greedy_q, 0),
-        (None, None) => {
-            return Err("the planned poses cannot identify the parameters (rank-deficient); choose fewer parameters".into());
-        }
-    };
+    step(control, 0.5)?;
+    let ((mse, var), q, swaps) = pool.exchange(&mut design, control)?;
     let (rmse, rvar) = random_baseline(&lin, spec, &w, n, RANDOM_DESIGNS, &mut rng)?;
-    watch.check(0.85)?;
-    let params = spec
-        .selection
+    step(control, 0.85)?;
+    let curve = if spec.curve {
+        curve(&pool, spec, (min, n), &mut rng, control)?
+    } else {
+        Vec::new()
+    };
+    Ok(PlanResult {
+        tool_points: lin.points(&q).0,
+        q,
+        points: n,
+        params: predictions(&spec.selection, &var, &rvar),
+        predicted_rms_mm: mse.sqrt(),
+        random_rms_mm: rmse.sqrt(),
+        random_designs: RANDOM_DESIGNS,
+        encoder: lin.encoder,
+        encoder_proposed: proposed,
+        curve,
+        target_reached,
+        min_points: min,
+        candidates: spec.candidates,
+        swaps,
+    })
+}
+
+/// What the design steps share: the linearisation, the candidate poses (and their rows) and
+/// the validation weight.
+struct Pool<'a> {
+    lin: &'a Linear,
+    cand_q: &'a [f64],
+    cands: design::Candidates,
+    w: &'a DMatrix<f64>,
+    noise: f64,
+}
+
+impl Pool<'_> {
+    /// The exact prediction for the candidates `idx`.
+    fn exact(&self, idx: &[usize]) -> Option<(f64, Vec<f64>)> {
+        let q = pick(self.cand_q, self.lin.geometry.joints, idx);
+        predict(self.lin, self.w, &q, self.noise)
+    }
+
+    fn new_design(&self) -> Result<Design, Error> {
+        Design::new(&self.cands, self.lin.padded(self.w))
+            .ok_or_else(|| refuse("the candidate poses cannot identify the parameters"))
+    }
+
+    /// The greedy design for `goal`: its size and, for a target, whether it was reached (the
+    /// fewest poses that reach it, by doubling by halves and bisection).
+    fn grow(
+        &self,
+        goal: Goal,
+        min: usize,
+        control: Control<'_>,
+    ) -> Result<(Design, usize, Option<bool>), Error> {
+        let stop = || control.cancelled();
+        let mut design = self.new_design()?;
+        let (rms_mm, max_points) = match goal {
+            Goal::Points(n) => {
+                design.grow_until(&self.cands, n, &stop);
+                return Ok((design, n, None));
+            }
+            Goal::Target { rms_mm, max_points } => (rms_mm, max_points),
+        };
+        let goal = rms_mm * rms_mm;
+        let meets = |idx: &[usize]| self.exact(idx).is_some_and(|(e, _)| e <= goal);
+        let (mut lo, mut hi) = (min - 1, min);
+        design.grow(&self.cands, hi);
+        while !meets(&design.chosen) && hi < max_points {
+            step(control, 0.15 + 0.35 * hi as f64 / max_points as f64)?;
+            lo = hi;
+            hi = (hi + hi / 2).min(max_points);
+            design.grow_until(&self.cands, hi, &stop);
+        }
+        let reached = meets(&design.chosen);
+        if reached {
+            while hi - lo > 1 {
+                let mid = (lo + hi) / 2;
+                if meets(&design.chosen[..mid]) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            let prefix = design.chosen[..hi].to_vec();
+            design = Design::new(&self.cands, self.lin.padded(self.w))
+                .ok_or_else(|| refuse("no design"))?;
+            prefix.iter().for_each(|&i| design.add(&self.cands, i));
+        }
+        Ok((design, hi, Some(reached)))
+    }
+
+    /// Fedorov exchange on `design`, kept only if the exact prediction says it beats the greedy
+    /// design: the prediction, the poses and the swaps made.
+    #[allow(clippy::type_complexity)]
+    fn exchange(
+        &self,
+        design: &mut Design,
+        control: Control<'_>,
+    ) -> Result<((f64, Vec<f64>), Vec<f64>, usize), Error> {
+        let joints = self.lin.geometry.joints;
+        let greedy_q = pick(self.cand_q, joints, &design.chosen);
+        let greedy_pred = predict(self.lin, self.w, &greedy_q, self.noise);
+        let swaps = design.exchange_until(&self.cands, &|| control.cancelled());
+        step(control, 0.8)?;
+        let exchanged_q = pick(self.cand_q, joints, &design.chosen);
+        let exchanged_pred = predict(self.lin, self.w, &exchanged_q, self.noise);
+        match (greedy_pred, exchanged_pred) {
+            (Some(g), Some(e)) if g.0 < e.0 => Ok((g, greedy_q, 0)),
+            (_, Some(e)) => Ok((e, exchanged_q, swaps)),
+            (Some(g), None) => Ok((g, greedy_q, 0)),
+            (None, None) => Err(refuse(
+                "the planned poses cannot identify the parameters (rank-deficient); choose fewer parameters",
+            )),
+        }
+    }
+}
+
+/// Each parameter's predicted standard error, planned and random, in mm or degrees.
+fn predictions(selection: &Selection, var: &[f64], rvar: &[f64]) -> Vec<ParamPrediction> {
+    selection
         .kinds
         .iter()
         .enumerate()
@@ -375,32 +426,11 @@ pub fn plan_watched(robot: &Robot, spec: &PlanSpec, watch: &Watch) -> Result<Pla
                 random: conv(rvar[k]),
             }
         })
-        .collect();
-    let curve = if spec.curve {
-        curve(&lin, spec, &cand_q, &w, (min, n), &mut rng, watch)?
-    } else {
-        Vec::new()
-    };
-    Ok(PlanResult {
-        tool_points: lin.points(&q).0,
-        q,
-        points: n,
-        params,
-        predicted_rms_mm: mse.sqrt(),
-        random_rms_mm: rmse.sqrt(),
-        random_designs: RANDOM_DESIGNS,
-        encoder: lin.encoder,
-        encoder_proposed: proposed,
-        curve,
-        target_reached,
-        min_points: min,
-        candidates: spec.candidates,
-        swaps,
-    })
+        .collect()
 }
 
 /// Refuses a selection the candidates cannot identify, naming the dependent parameters.
-fn check_rank(lin: &Linear, cands: &design::Candidates, sel: &Selection) -> Result<(), String> {
+fn check_rank(lin: &Linear, cands: &design::Candidates, sel: &Selection) -> Result<(), Error> {
     let info = cands.mean_information();
     let d = lin.design_dim();
     let h: Vec<f64> = (0..d * d).map(|k| info[(k / d, k % d)]).collect();
@@ -417,17 +447,17 @@ fn check_rank(lin: &Linear, cands: &design::Candidates, sel: &Selection) -> Resu
         }
     };
     if let Some(k) = id.unidentifiable.first() {
-        return Err(format!(
+        return Err(refuse(format!(
             "no pose in these limits moves the measurement when {} changes: remove it or widen the limits",
             name(*k)
-        ));
+        )));
     }
     if let Some(g) = id.dependent_groups.first() {
         let names: Vec<String> = g.iter().map(|&k| name(k)).collect();
-        return Err(format!(
+        return Err(refuse(format!(
             "{} are linearly dependent for every pose: freeze one of them (a model dh- or dh-- does)",
             names.join(", ")
-        ));
+        )));
     }
     Ok(())
 }
@@ -435,20 +465,17 @@ fn check_rank(lin: &Linear, cands: &design::Candidates, sel: &Selection) -> Resu
 /// Predicted error against N: greedy designs (nested) and random ones, from the fewest poses
 /// to about twice the plan's.
 fn curve(
-    lin: &Linear,
+    pool: &Pool<'_>,
     spec: &PlanSpec,
-    cand_q: &[f64],
-    w: &DMatrix<f64>,
     (min, n): (usize, usize),
     rng: &mut ChaCha8Rng,
-    watch: &Watch,
-) -> Result<Vec<CurvePoint>, String> {
-    let joints = lin.geometry.joints;
+    control: Control<'_>,
+) -> Result<Vec<CurvePoint>, Error> {
+    let (lin, w) = (pool.lin, pool.w);
     let top = (2 * n).max(3 * min).min(spec.candidates / 2).max(min);
-    let Some((mut d, _)) = greedy(lin, cand_q, w, min) else {
+    let Some((mut d, _)) = greedy(lin, pool.cand_q, w, min) else {
         return Ok(Vec::new());
     };
-    let cands = lin.candidates(cand_q);
     let steps = 10usize;
     let ratio = (top as f64 / min as f64).powf(1.0 / (steps - 1) as f64);
     let mut ns: Vec<usize> = (0..steps)
@@ -460,10 +487,9 @@ fn curve(
     let mut out = Vec::new();
     let steps = ns.len();
     for (k, m) in ns.into_iter().enumerate() {
-        watch.check(0.85 + 0.15 * k as f64 / steps as f64)?;
-        d.grow_until(&cands, m, watch.stop);
-        let q = pick(cand_q, joints, &d.chosen);
-        let planned = predict(lin, w, &q, spec.noise_mm).map_or(f64::INFINITY, |(e, _)| e);
+        step(control, 0.85 + 0.15 * k as f64 / steps as f64)?;
+        d.grow_until(&pool.cands, m, &|| control.cancelled());
+        let planned = pool.exact(&d.chosen).map_or(f64::INFINITY, |(e, _)| e);
         let (random, _) = random_baseline(lin, spec, w, m, 4, rng)?;
         out.push(CurvePoint {
             points: m,

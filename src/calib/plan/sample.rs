@@ -5,6 +5,7 @@
 
 use super::predict::Linear;
 use super::{ENCODER_CLEARANCE_MM, ENCODER_SEARCH_CANDIDATES, PlanSpec, greedy};
+use crate::calib::{Error, refuse};
 use nalgebra::{DMatrix, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -16,7 +17,7 @@ pub fn sample(
     spec: &PlanSpec,
     count: usize,
     rng: &mut ChaCha8Rng,
-) -> Result<Vec<f64>, String> {
+) -> Result<Vec<f64>, Error> {
     let n = lin.geometry.joints;
     let tries = count.saturating_mul(200).max(10_000);
     let mut out = Vec::with_capacity(count * n);
@@ -40,10 +41,10 @@ pub fn sample(
         out.extend_from_slice(&q);
     }
     if out.len() < count * n {
-        return Err(format!(
+        return Err(refuse(format!(
             "only {} of {tries} random poses within the joint limits put the tool point inside the workspace box (needed {count}); widen the box or the limits",
             out.len() / n
-        ));
+        )));
     }
     Ok(out)
 }
@@ -86,7 +87,7 @@ pub fn propose_encoder(
     cand_q: &[f64],
     w: &DMatrix<f64>,
     n: usize,
-) -> Result<Vector3<f64>, String> {
+) -> Result<Vector3<f64>, Error> {
     let joints = lin.geometry.joints;
     let sub = (cand_q.len() / joints).min(ENCODER_SEARCH_CANDIDATES);
     let sub_q = &cand_q[..sub * joints];
@@ -105,6 +106,6 @@ pub fn propose_encoder(
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|(_, e)| e)
         .ok_or_else(|| {
-            "no encoder location around the workspace gives an identifiable design; give one with --encoder".to_string()
+            refuse("no encoder location around the workspace gives an identifiable design; give one with --encoder")
         })
 }

@@ -9,6 +9,7 @@
 
 use super::{Bounds, Control};
 use crate::calib::objective::Problem;
+use crate::calib::{Error, refuse};
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -39,17 +40,16 @@ impl SaSettings {
         iterations: usize,
         initial_temperature: f64,
         reanneal_interval: usize,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, Error> {
         if iterations == 0 || reanneal_interval == 0 {
-            return Err(
-                "annealing needs at least one iteration and a re-anneal interval of at least one"
-                    .into(),
-            );
+            return Err(refuse(
+                "annealing needs at least one iteration and a re-anneal interval of at least one",
+            ));
         }
         if !(initial_temperature.is_finite() && initial_temperature > 0.0) {
-            return Err(format!(
+            return Err(refuse(format!(
                 "initial temperature must be positive, got {initial_temperature}"
-            ));
+            )));
         }
         Ok(SaSettings {
             iterations,

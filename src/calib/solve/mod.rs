@@ -22,6 +22,8 @@ use std::time::{Duration, Instant};
 
 pub(crate) use state::Linearised;
 
+use super::{Error, refuse};
+
 /// A nonlinear least-squares problem `min 0.5 |r(x)|^2` seen through its normal equations.
 pub trait LeastSquares {
     /// Number of variables.
@@ -99,16 +101,16 @@ impl Default for Settings {
 impl Settings {
     /// Validated constructor for the trust-region constants (`0 < eta1 < 0.5 < eta2 <= 1`,
     /// `0 < gamma1 < 1 < gamma2`).
-    pub fn with_constants(eta1: f64, eta2: f64, gamma1: f64, gamma2: f64) -> Result<Self, String> {
+    pub fn with_constants(eta1: f64, eta2: f64, gamma1: f64, gamma2: f64) -> Result<Self, Error> {
         if !(0.0 < eta1 && eta1 < 0.5 && 0.5 < eta2 && eta2 <= 1.0) {
-            return Err(format!(
+            return Err(refuse(format!(
                 "need 0 < eta1 < 0.5 < eta2 <= 1, got {eta1}, {eta2}"
-            ));
+            )));
         }
         if !(0.0 < gamma1 && gamma1 < 1.0 && 1.0 < gamma2) {
-            return Err(format!(
+            return Err(refuse(format!(
                 "need 0 < gamma1 < 1 < gamma2, got {gamma1}, {gamma2}"
-            ));
+            )));
         }
         Ok(Settings {
             eta1,
@@ -207,18 +209,32 @@ impl Bounds {
     }
 }
 
-/// Cooperative cancellation and the job's time limit, checked once per iteration of every
-/// solver and between the passes over the data that follow a solve (rank check, summaries,
-/// covariance, validation), and, under [`Control::watch`], inside each pass too: the objective
-/// reads its [`Interrupt`] every block of rows, so a stop is seen within a block (tens of
-/// milliseconds) however large the data.
-#[derive(Debug, Default, Clone, Copy)]
+/// How a caller follows and stops the work: cooperative cancellation, the job's time limit and
+/// a progress callback. The stop is checked once per iteration of every solver and between the
+/// passes over the data that follow a solve (rank check, summaries, covariance, validation),
+/// and, under [`Control::watch`], inside each pass too: the objective reads its [`Interrupt`]
+/// every block of rows, so a stop is seen within a block (tens of milliseconds) however large
+/// the data. `progress` is told the share of the work done (0..1) by the work that reports it
+/// (Stage 1's starts, the automatic choice's candidates, a plan's steps).
+#[derive(Default, Clone, Copy)]
 pub struct Control<'a> {
     pub cancel: Option<&'a AtomicBool>,
     /// Past this instant the work stops as if cancelled, and reports `Stop::TimeLimit`.
     pub deadline: Option<Instant>,
+    pub progress: Option<&'a (dyn Fn(f64) + Sync)>,
     /// Set while a [`Control::watch`] runs: what the passes over the data read.
-    pub interrupt: Option<&'a Interrupt>,
+    interrupt: Option<&'a Interrupt>,
+}
+
+impl std::fmt::Debug for Control<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Control")
+            .field("cancel", &self.cancel)
+            .field("deadline", &self.deadline)
+            .field("progress", &self.progress.is_some())
+            .field("interrupt", &self.interrupt)
+            .finish()
+    }
 }
 
 /// A stop as a pass over the data sees it: the deadline, and a flag that a watcher sets once
@@ -245,9 +261,13 @@ impl Interrupt {
 const WATCH_PERIOD: Duration = Duration::from_millis(5);
 
 /// Why work was stopped from outside.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum Stop {
+    /// The caller's cancel flag was set.
+    #[error("cancelled")]
     Cancelled,
+    /// The caller's deadline passed.
+    #[error("time limit: the work ran past its deadline")]
     TimeLimit,
 }
 
@@ -256,7 +276,45 @@ impl<'a> Control<'a> {
         Control {
             cancel,
             deadline,
+            progress: None,
             interrupt: None,
+        }
+    }
+
+    /// This control, reporting progress to `progress` instead.
+    pub fn with_progress<'b>(self, progress: &'b (dyn Fn(f64) + Sync)) -> Control<'b>
+    where
+        'a: 'b,
+    {
+        Control {
+            progress: Some(progress),
+            ..self
+        }
+    }
+
+    /// This control, stopping at `deadline` too (the earlier of the two).
+    pub fn until(self, deadline: Option<Instant>) -> Self {
+        Control {
+            deadline: match (self.deadline, deadline) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            },
+            ..self
+        }
+    }
+
+    /// This control, reporting no progress (for work inside a step that reports its own).
+    pub fn without_progress(self) -> Self {
+        Control {
+            progress: None,
+            ..self
+        }
+    }
+
+    /// Tells the caller the share of the work done (0..1).
+    pub fn report(&self, done: f64) {
+        if let Some(p) = self.progress {
+            p(done);
         }
     }
 
@@ -322,6 +380,12 @@ impl<'a> Control<'a> {
         self.deadline
             .is_some_and(|d| Instant::now() >= d)
             .then_some(Stop::TimeLimit)
+    }
+
+    /// `Err` once the work must stop: called between the passes over the data, so a stop is
+    /// seen within about one pass wherever the work is.
+    pub fn checkpoint(&self) -> Result<(), Stop> {
+        self.stopped().map_or(Ok(()), Err)
     }
 }
 
