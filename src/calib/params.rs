@@ -252,18 +252,41 @@ pub fn visible_model(robot: &Robot, kind: ModelKind) -> Selection {
 /// Applies chapter 3.1's guidelines to any DH robot.
 pub fn build_model(robot: &Robot, kind: ModelKind, calibrate_tool: bool) -> Model {
     let n = robot.joints();
-    let geo = robot.geometry();
     let mut frozen: Vec<(ParamKind, String)> = Vec::new();
     let mut keep: Vec<ParamKind> = Vec::new();
+    let decisions = joint_reasons(robot, kind, calibrate_tool)
+        .into_iter()
+        .chain(tool_reasons(robot, kind, calibrate_tool));
+    for (k, reason) in decisions {
+        match reason {
+            Some(r) => frozen.push((k, r)),
+            None => keep.push(k),
+        }
+    }
+    debug_assert_eq!(
+        keep.len() + frozen.len(),
+        4 * n + TOOL_PARAMS + 3 * robot.targets.len()
+    );
+    Model {
+        kind,
+        calibrate_tool,
+        selection: Selection::new(keep, n),
+        frozen,
+    }
+}
+
+/// Each DH parameter of every joint with the reason `kind` freezes it (`None`: estimated).
+fn joint_reasons(
+    robot: &Robot,
+    kind: ModelKind,
+    calibrate_tool: bool,
+) -> Vec<(ParamKind, Option<String>)> {
+    let n = robot.joints();
+    let geo = robot.geometry();
     let zero_len = |v: f64| v.abs() < ZERO_MM;
     let tool = geo.tool();
     let tool_on_axis = zero_len(tool.x) && zero_len(tool.y);
-
-    let mut decide = |k: ParamKind, reason: Option<String>| match reason {
-        Some(r) => frozen.push((k, r)),
-        None => keep.push(k),
-    };
-
+    let mut out = Vec::with_capacity(4 * n);
     for i in 0..n {
         let row = geo.row(i);
         let last = i + 1 == n;
@@ -302,9 +325,24 @@ pub fn build_model(robot: &Robot, kind: ModelKind, calibrate_tool: bool) -> Mode
                     _ => Some("DH(-)(-) calibrates the home position (joint offsets) only (§3.1, Table 3.5)".into()),
                 },
             };
-            decide(k, reason);
+            out.push((k, reason));
         }
     }
+    out
+}
+
+/// The tool's six parameters and the extra targets' offsets with the reason each is frozen:
+/// all of them without `calibrate_tool`, else the tool's angles that no distance sees (but in
+/// the full DH model).
+fn tool_reasons(
+    robot: &Robot,
+    kind: ModelKind,
+    calibrate_tool: bool,
+) -> Vec<(ParamKind, Option<String>)> {
+    let known = || {
+        (!calibrate_tool)
+            .then(|| "tool not calibrated: its definition is taken as known".to_string())
+    };
     let tool_kinds = [
         ParamKind::ToolX,
         ParamKind::ToolY,
@@ -313,34 +351,26 @@ pub fn build_model(robot: &Robot, kind: ModelKind, calibrate_tool: bool) -> Mode
         ParamKind::ToolRy,
         ParamKind::ToolRz,
     ];
-    for k in tool_kinds {
-        let angle = matches!(k, ParamKind::ToolRx | ParamKind::ToolRy | ParamKind::ToolRz);
-        let reason = if !calibrate_tool {
-            Some("tool not calibrated: its definition is taken as known".to_string())
-        } else if angle && kind != ModelKind::Dh {
-            invisible_reason(k).map(str::to_string)
-        } else {
-            None
-        };
-        decide(k, reason);
-    }
+    let mut out: Vec<(ParamKind, Option<String>)> = tool_kinds
+        .into_iter()
+        .map(|k| {
+            let angle = matches!(k, ParamKind::ToolRx | ParamKind::ToolRy | ParamKind::ToolRz);
+            let reason = if !calibrate_tool {
+                known()
+            } else if angle && kind != ModelKind::Dh {
+                invisible_reason(k).map(str::to_string)
+            } else {
+                None
+            };
+            (k, reason)
+        })
+        .collect();
     for t in 1..=robot.targets.len() {
         for axis in 0..3 {
-            let reason = (!calibrate_tool)
-                .then(|| "tool not calibrated: its definition is taken as known".to_string());
-            decide(ParamKind::Target(t, axis), reason);
+            out.push((ParamKind::Target(t, axis), known()));
         }
     }
-    debug_assert_eq!(
-        keep.len() + frozen.len(),
-        4 * n + TOOL_PARAMS + 3 * robot.targets.len()
-    );
-    Model {
-        kind,
-        calibrate_tool,
-        selection: Selection::new(keep, n),
-        frozen,
-    }
+    out
 }
 
 fn theta1_reason() -> String {

@@ -104,44 +104,47 @@ pub struct DhRowSpec {
     pub theta: f64,
 }
 
-/// The tool as users write it: mm and degrees.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct ToolSpec {
-    #[serde(default)]
-    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
-    pub x: f64,
-    #[serde(default)]
-    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
-    pub y: f64,
-    #[serde(default)]
-    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
-    pub z: f64,
-    #[serde(default)]
-    #[schema(minimum = -3600.0, maximum = 3600.0)]
-    pub rx: f64,
-    #[serde(default)]
-    #[schema(minimum = -3600.0, maximum = 3600.0)]
-    pub ry: f64,
-    #[serde(default)]
-    #[schema(minimum = -3600.0, maximum = 3600.0)]
-    pub rz: f64,
+/// Declares a user-facing struct that opens with an offset `x, y, z` in mm (each 0 when left
+/// out, within 100 m), followed by `rest`: the tool and the extra targets share these fields.
+macro_rules! offset_spec {
+    ($(#[$doc:meta])* $name:ident { $($rest:tt)* }) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            #[serde(default)]
+            #[schema(minimum = -100_000.0, maximum = 100_000.0)]
+            pub x: f64,
+            #[serde(default)]
+            #[schema(minimum = -100_000.0, maximum = 100_000.0)]
+            pub y: f64,
+            #[serde(default)]
+            #[schema(minimum = -100_000.0, maximum = 100_000.0)]
+            pub z: f64,
+            $($rest)*
+        }
+    };
 }
 
-/// The offset of an extra target (reflector) on the tool, mm in the last link frame: the
-/// point whose parameters are `tool{k}_x, tool{k}_y, tool{k}_z` (`k = 2..`).
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct TargetSpec {
-    #[serde(default)]
-    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
-    pub x: f64,
-    #[serde(default)]
-    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
-    pub y: f64,
-    #[serde(default)]
-    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
-    pub z: f64,
+offset_spec! {
+    /// The tool as users write it: mm and degrees.
+    ToolSpec {
+        #[serde(default)]
+        #[schema(minimum = -3600.0, maximum = 3600.0)]
+        pub rx: f64,
+        #[serde(default)]
+        #[schema(minimum = -3600.0, maximum = 3600.0)]
+        pub ry: f64,
+        #[serde(default)]
+        #[schema(minimum = -3600.0, maximum = 3600.0)]
+        pub rz: f64,
+    }
+}
+
+offset_spec! {
+    /// The offset of an extra target (reflector) on the tool, mm in the last link frame: the
+    /// point whose parameters are `tool{k}_x, tool{k}_y, tool{k}_z` (`k = 2..`).
+    TargetSpec {}
 }
 
 /// A robot file (JSON): DH rows, tool, optional extra targets (`targets`: the offsets of

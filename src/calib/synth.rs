@@ -180,6 +180,30 @@ pub enum SimError {
     Noise(f64),
 }
 
+/// A random device for `method`: the 3D frame (a random rotation, a translation within 2 m),
+/// or the 1D encoder (beside the robot, on either side).
+fn random_device(
+    method: Method,
+    rng: &mut ChaCha8Rng,
+) -> (Option<(Matrix3<f64>, Vector3<f64>)>, Option<Vector3<f64>>) {
+    match method {
+        Method::ThreeD => {
+            let r = random_rotation(rng);
+            let t = Vector3::from_fn(|_, _| rng.gen_range(-2000.0..2000.0));
+            (Some((r, t)), None)
+        }
+        Method::OneD => {
+            let side = if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
+            let e = Vector3::new(
+                rng.gen_range(-300.0..300.0),
+                side * rng.gen_range(450.0..650.0),
+                rng.gen_range(-150.0..150.0),
+            );
+            (None, Some(e))
+        }
+    }
+}
+
 /// Runs the simulation for `robot`.
 pub fn simulate(robot: &Robot, spec: &SimSpec) -> Result<Simulation, SimError> {
     if spec.points < 3 {
@@ -210,22 +234,7 @@ pub fn simulate(robot: &Robot, spec: &SimSpec) -> Result<Simulation, SimError> {
             0.0
         }
     };
-    let (frame, encoder) = match spec.method {
-        Method::ThreeD => {
-            let r = random_rotation(&mut rng);
-            let t = Vector3::from_fn(|_, _| rng.gen_range(-2000.0..2000.0));
-            (Some((r, t)), None)
-        }
-        Method::OneD => {
-            let side = if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
-            let e = Vector3::new(
-                rng.gen_range(-300.0..300.0),
-                side * rng.gen_range(450.0..650.0),
-                rng.gen_range(-150.0..150.0),
-            );
-            (None, Some(e))
-        }
-    };
+    let (frame, encoder) = random_device(spec.method, &mut rng);
     let windows: Vec<[f64; 2]> = (0..n)
         .map(|i| joint_window(robot.limits.as_deref(), i, spec.joint_range))
         .collect();

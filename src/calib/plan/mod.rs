@@ -384,7 +384,6 @@ impl Pool<'_> {
 
     /// Fedorov exchange on `design`, kept only if the exact prediction says it beats the greedy
     /// design: the prediction, the poses and the swaps made.
-    #[allow(clippy::type_complexity)]
     fn exchange(
         &self,
         design: &mut Design,

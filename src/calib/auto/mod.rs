@@ -26,19 +26,20 @@
 //! `PARSIMONY`. Below §4.3's "twice the unknowns" rule a candidate is kept only if it has full
 //! rank in every fold, and the result says by how much the rule was missed.
 
-use super::identify;
-use super::kinematics::{Frames, ParamKind, frames_into_target};
-use super::metrics::align::fit_rigid;
-use super::objective::{MeasuredValues, Measurements, Objective, Problem};
-use super::params::{BoundSettings, Method, ModelKind, Selection, build_model, visible_model};
+mod candidates;
+mod cv;
+
+pub use cv::fold_of_rows;
+
+use super::kinematics::ParamKind;
+use super::objective::{Measurements, Objective};
+use super::params::{BoundSettings, Method, Selection};
 use super::robots::Robot;
-use super::solve::{Control, Settings, SolverKind, Termination};
-use super::stage2::{self, Stage2Input};
+use super::solve::{Control, SolverKind};
+use super::stage2;
 use super::{Error, refuse};
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
-use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
+use candidates::candidates;
+use cv::{Cv, held_at_bound, shape_change};
 
 /// Folds of the cross-validation (fewer when there are fewer poses).
 pub const DEFAULT_FOLDS: usize = 5;
@@ -116,242 +117,6 @@ impl AutoChoice {
     }
 }
 
-/// Pose-to-fold assignment: the distinct poses shuffled with `seed`, dealt round-robin.
-pub fn fold_of_rows(meas: &Measurements, folds: usize, seed: u64) -> (usize, Vec<usize>) {
-    let poses = meas.distinct_poses();
-    let k = folds.clamp(2, poses.max(2));
-    let mut order: Vec<usize> = (0..poses).collect();
-    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
-    let mut fold_of_pose = vec![0; poses];
-    for (rank, &p) in order.iter().enumerate() {
-        fold_of_pose[p] = rank % k;
-    }
-    (k, meas.pose.iter().map(|&p| fold_of_pose[p]).collect())
-}
-
-/// Why a candidate could not be scored (its `note`).
-#[derive(Debug, thiserror::Error)]
-enum Unscored {
-    #[error("fold {fold}: {error}")]
-    Fit { fold: usize, error: Error },
-    #[error("fold {0}: the fit diverged")]
-    Diverged(usize),
-    #[error("positions fit without a frame")]
-    NoFrame,
-}
-
-/// Everything the cross-validation needs, fixed across candidates.
-struct Cv<'a> {
-    robot: &'a Robot,
-    meas: &'a Measurements,
-    folds: usize,
-    train: Vec<Measurements>,
-    test: Vec<Vec<usize>>,
-    solver: SolverKind,
-    control: Control<'a>,
-}
-
-impl Cv<'_> {
-    fn objective(&self) -> Objective {
-        match self.meas.method() {
-            Method::ThreeD => Objective::Positions,
-            Method::OneD => Objective::Distances,
-        }
-    }
-
-    /// Held-out RMS of `selection` under `bounds`, per fold and pooled.
-    fn score(
-        &self,
-        selection: &Selection,
-        bounds: &BoundSettings,
-    ) -> Result<(f64, Vec<f64>), Unscored> {
-        let parts: Vec<Result<(f64, usize), Unscored>> = (0..self.folds)
-            .into_par_iter()
-            .map(|f| self.fold(f, selection, bounds))
-            .collect();
-        let mut fold_rms = Vec::with_capacity(self.folds);
-        let (mut ss, mut count) = (0.0, 0usize);
-        for p in parts {
-            let (s, c) = p?;
-            fold_rms.push((s / c.max(1) as f64).sqrt());
-            ss += s;
-            count += c;
-        }
-        Ok(((ss / count.max(1) as f64).sqrt(), fold_rms))
-    }
-
-    /// One fit of `selection` on `meas` (all or part of the data) with the CV's objective.
-    fn fit_on(
-        &self,
-        meas: &Measurements,
-        selection: &Selection,
-        bounds: &BoundSettings,
-        settings: Settings,
-    ) -> Result<stage2::Fitted, Error> {
-        let input = Stage2Input {
-            robot: self.robot,
-            meas,
-            selection,
-            bounds,
-            solver: self.solver,
-            settings,
-            objective: self.objective(),
-            relax_points_rule: true,
-        };
-        stage2::fit(&input, self.control)
-    }
-
-    /// Sum of squared held-out errors of fold `f`, and their count.
-    fn fold(
-        &self,
-        f: usize,
-        selection: &Selection,
-        bounds: &BoundSettings,
-    ) -> Result<(f64, usize), Unscored> {
-        let settings = Settings::default().with_max_iterations(100);
-        let fitted = self
-            .fit_on(&self.train[f], selection, bounds, settings)
-            .map_err(|error| Unscored::Fit { fold: f + 1, error })?;
-        if matches!(fitted.report.termination, Termination::NonFinite) {
-            return Err(Unscored::Diverged(f + 1));
-        }
-        let x = &fitted.report.x;
-        let geo = fitted.problem.geometry_at(x);
-        let m = selection.len();
-        let mut frames = Frames::with_joints(geo.joints);
-        let frame = fitted.problem.frame_at(x);
-        let mut ss = 0.0;
-        for &i in &self.test[f] {
-            frames_into_target(&geo, self.meas.q_row(i), self.meas.target[i], &mut frames);
-            let p = frames.point;
-            let e = match &self.meas.values {
-                MeasuredValues::Points(pts) => {
-                    let (r, t) = frame.ok_or(Unscored::NoFrame)?;
-                    (p - (r * pts[i] + t)).norm()
-                }
-                MeasuredValues::Radii(radii) => {
-                    let pe = super::objective::encoder(x, m);
-                    (pe - p).norm() - radii[i]
-                }
-            };
-            ss += e * e;
-        }
-        Ok((ss, self.test[f].len()))
-    }
-}
-
-/// Adds `sel` to `out` unless a candidate with the same parameters is there.
-fn push_unique(out: &mut Vec<(String, Selection)>, name: String, sel: Selection) {
-    let key = |s: &Selection| {
-        let mut k = s.indices.clone();
-        k.sort_unstable();
-        k
-    };
-    let k = key(&sel);
-    if !out.iter().any(|(_, s)| key(s) == k) {
-        out.push((name, sel));
-    }
-}
-
-/// The candidate parameter sets, deduplicated: the structural models, then (3D) the sets the
-/// rank analysis and the pivot order draw from the data, then the nominal robot.
-fn candidates(
-    robot: &Robot,
-    meas: &Measurements,
-    control: Control<'_>,
-) -> Result<Vec<(String, Selection)>, Error> {
-    let n = robot.joints();
-    let mut out: Vec<(String, Selection)> = Vec::new();
-    // 1D: the encoder located for the nominal robot, where every rank analysis is taken.
-    let encoder = match meas.method() {
-        Method::OneD => Some(stage2::locate_encoder(robot, meas)?.0),
-        Method::ThreeD => None,
-    };
-    for (name, kind) in [
-        ("dh--", ModelKind::DhMinusMinus),
-        ("dh-", ModelKind::DhMinus),
-    ] {
-        let sel = build_model(robot, kind, true).selection;
-        let sel = match encoder {
-            // The radial data may not see all of a structural model: keep what it identifies.
-            Some(_) => identifiable_part(robot, meas, &sel, encoder, control)?.0,
-            None => sel,
-        };
-        if !sel.is_empty() {
-            push_unique(&mut out, name.into(), sel);
-        }
-    }
-    if encoder.is_none() {
-        for (name, sel) in data_drawn(robot, meas, control)? {
-            push_unique(&mut out, name, sel);
-        }
-    }
-    out.push(("nominal".into(), Selection::new(Vec::new(), n)));
-    Ok(out)
-}
-
-/// The rank analysis of `sel` at nominal (with the encoder at `encoder` for 1D data): the
-/// recommended (full-rank) part of `sel`, the problem it was taken on, and the start point.
-fn identifiable_part(
-    robot: &Robot,
-    meas: &Measurements,
-    sel: &Selection,
-    encoder: Option<nalgebra::Vector3<f64>>,
-    control: Control<'_>,
-) -> Result<(Selection, Problem, Vec<f64>), Error> {
-    let objective = match meas.method() {
-        Method::ThreeD => Objective::Positions,
-        Method::OneD => Objective::Distances,
-    };
-    let mut problem = Problem::new(robot.geometry(), sel.indices.clone(), meas.clone())
-        .with_objective(objective)
-        .with_interrupt(control.interrupt());
-    let mut x0 = vec![0.0; problem.dim()];
-    if let Some(c) = encoder {
-        x0[sel.len()..].copy_from_slice(c.as_slice());
-    }
-    control.checkpoint()?;
-    let id = stage2::identifiability(&mut problem, &x0, &sel.kinds);
-    control.checkpoint()?;
-    let kinds = id
-        .recommended
-        .iter()
-        .filter(|&&k| k < sel.len())
-        .map(|&k| sel.kinds[k])
-        .collect();
-    Ok((Selection::new(kinds, robot.joints()), problem, x0))
-}
-
-/// 3D only: the identifiable set of the full continuous model (less what no distance can see)
-/// and the nested sets along its pivot order, largest share of the residual first.
-fn data_drawn(
-    robot: &Robot,
-    meas: &Measurements,
-    control: Control<'_>,
-) -> Result<Vec<(String, Selection)>, Error> {
-    let n = robot.joints();
-    let full = visible_model(robot, ModelKind::Dh);
-    let (ident, mut problem, x0) = identifiable_part(robot, meas, &full, None, control)?;
-    let recommended: Vec<usize> = ident
-        .kinds
-        .iter()
-        .filter_map(|k| full.kinds.iter().position(|f| f == k))
-        .collect();
-    let dim = problem.dim();
-    let (mut h, mut g) = (vec![0.0; dim * dim], vec![0.0; dim]);
-    problem.normal(&x0, &mut h, &mut g);
-    let forced: Vec<usize> = (full.len()..dim).collect();
-    let order = identify::pivot_order(&h, &g, dim, &forced, &recommended);
-    let kinds_of = |idx: &[usize]| Selection::new(idx.iter().map(|&k| full.kinds[k]).collect(), n);
-    let mut out = vec![("identifiable".to_string(), ident.clone())];
-    for k in 1..order.len() {
-        let mut prefix = order[..k].to_vec();
-        prefix.sort_unstable();
-        out.push((format!("pivot-{k}"), kinds_of(&prefix)));
-    }
-    Ok(out)
-}
-
 /// Chooses the parameter set by cross-validation (and widens bounds that hold parameters).
 /// Cancellation and the deadline are checked before each candidate, fold fit and widening
 /// step (and inside every fit): a stopped choice returns `Error::Stopped`. `control`'s
@@ -404,34 +169,6 @@ fn check_poses(robot: &Robot, meas: &Measurements) -> Result<usize, Error> {
         )));
     }
     Ok(poses)
-}
-
-impl<'a> Cv<'a> {
-    /// The folds of `meas` (poses dealt by `spec.seed`): each one's training data and rows.
-    fn new(
-        robot: &'a Robot,
-        meas: &'a Measurements,
-        spec: &AutoSpec,
-        control: Control<'a>,
-    ) -> Self {
-        let (folds, fold_of) = fold_of_rows(meas, spec.folds, spec.seed);
-        let rows = meas.points();
-        let train = (0..folds)
-            .map(|f| meas.subset(&(0..rows).filter(|&i| fold_of[i] != f).collect::<Vec<_>>()))
-            .collect();
-        let test = (0..folds)
-            .map(|f| (0..rows).filter(|&i| fold_of[i] == f).collect())
-            .collect();
-        Cv {
-            robot,
-            meas,
-            folds,
-            train,
-            test,
-            solver: spec.solver,
-            control,
-        }
-    }
 }
 
 /// Every candidate cross-validated, the nominal robot last; progress is the share scored.
@@ -592,36 +329,8 @@ fn widen(
     Ok((final_bounds, widened, cv_rms))
 }
 
-/// RMS of the non-rigid part of the motion a fit on all the data gives the calibration points.
-fn shape_change(selection: &Selection, bounds: &BoundSettings, cv: &Cv<'_>) -> Result<f64, Error> {
-    let mut fitted = cv.fit_on(cv.meas, selection, bounds, Settings::default())?;
-    let moved = fitted.problem.points_at(&fitted.report.x);
-    let before = fitted.problem.points_at(&vec![0.0; fitted.report.x.len()]);
-    let t = fit_rigid(&before, &moved).map_err(|e| refuse(e.to_string()))?;
-    let ss: f64 = before
-        .iter()
-        .zip(&moved)
-        .map(|(b, m)| (m - t.apply(b)).norm_squared())
-        .sum();
-    Ok((ss / before.len().max(1) as f64).sqrt())
-}
-
 /// A half-width of Omega in user units (mm or degrees).
 fn user_width(b: &BoundSettings, k: ParamKind) -> f64 {
     let w = b.half_width(k);
     if k.is_angle() { w.to_degrees() } else { w }
-}
-
-/// Parameters that a fit on all the data leaves on their bounds.
-fn held_at_bound(
-    selection: &Selection,
-    bounds: &BoundSettings,
-    cv: &Cv<'_>,
-) -> Result<Vec<ParamKind>, Error> {
-    let fitted = cv.fit_on(cv.meas, selection, bounds, Settings::default())?;
-    let at = fitted.bounds.at_bound(&fitted.report.x);
-    Ok((0..selection.len())
-        .filter(|&k| at[k])
-        .map(|k| selection.kinds[k])
-        .collect())
 }
