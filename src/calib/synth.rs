@@ -180,12 +180,12 @@ pub enum SimError {
     Noise(f64),
 }
 
+/// A 3D device frame `m = R p + t`.
+type Frame = (Matrix3<f64>, Vector3<f64>);
+
 /// A random device for `method`: the 3D frame (a random rotation, a translation within 2 m),
 /// or the 1D encoder (beside the robot, on either side).
-fn random_device(
-    method: Method,
-    rng: &mut ChaCha8Rng,
-) -> (Option<(Matrix3<f64>, Vector3<f64>)>, Option<Vector3<f64>>) {
+fn random_device(method: Method, rng: &mut ChaCha8Rng) -> (Option<Frame>, Option<Vector3<f64>>) {
     match method {
         Method::ThreeD => {
             let r = random_rotation(rng);

@@ -289,7 +289,7 @@ pub fn plan(robot: &Robot, spec: &PlanSpec, control: Control<'_>) -> Result<Plan
     // The exchange optimises the design's information; for the distances objective that is a
     // surrogate, so the greedy design is kept if the exact prediction says it is better.
     step(control, 0.5)?;
-    let ((mse, var), q, swaps) = pool.exchange(&mut design, control)?;
+    let Chosen { mse, var, q, swaps } = pool.exchange(&mut design, control)?;
     let (rmse, rvar) = random_baseline(&lin, spec, &w, n, RANDOM_DESIGNS, &mut rng)?;
     step(control, 0.85)?;
     let curve = if spec.curve {
@@ -313,6 +313,15 @@ pub fn plan(robot: &Robot, spec: &PlanSpec, control: Control<'_>) -> Result<Plan
         candidates: spec.candidates,
         swaps,
     })
+}
+
+/// The design kept: its predicted mean squared error (mm^2) and variances, its poses and the
+/// exchange's swaps (0 when the greedy design is kept).
+struct Chosen {
+    mse: f64,
+    var: Vec<f64>,
+    q: Vec<f64>,
+    swaps: usize,
 }
 
 /// What the design steps share: the linearisation, the candidate poses (and their rows) and
@@ -384,11 +393,7 @@ impl Pool<'_> {
 
     /// Fedorov exchange on `design`, kept only if the exact prediction says it beats the greedy
     /// design: the prediction, the poses and the swaps made.
-    fn exchange(
-        &self,
-        design: &mut Design,
-        control: Control<'_>,
-    ) -> Result<((f64, Vec<f64>), Vec<f64>, usize), Error> {
+    fn exchange(&self, design: &mut Design, control: Control<'_>) -> Result<Chosen, Error> {
         let joints = self.lin.geometry.joints;
         let greedy_q = pick(self.cand_q, joints, &design.chosen);
         let greedy_pred = predict(self.lin, self.w, &greedy_q, self.noise);
@@ -396,10 +401,11 @@ impl Pool<'_> {
         step(control, 0.8)?;
         let exchanged_q = pick(self.cand_q, joints, &design.chosen);
         let exchanged_pred = predict(self.lin, self.w, &exchanged_q, self.noise);
+        let chosen = |(mse, var), q, swaps| Ok(Chosen { mse, var, q, swaps });
         match (greedy_pred, exchanged_pred) {
-            (Some(g), Some(e)) if g.0 < e.0 => Ok((g, greedy_q, 0)),
-            (_, Some(e)) => Ok((e, exchanged_q, swaps)),
-            (Some(g), None) => Ok((g, greedy_q, 0)),
+            (Some(g), Some(e)) if g.0 < e.0 => chosen(g, greedy_q, 0),
+            (_, Some(e)) => chosen(e, exchanged_q, swaps),
+            (Some(g), None) => chosen(g, greedy_q, 0),
             (None, None) => Err(refuse(
                 "the planned poses cannot identify the parameters (rank-deficient); choose fewer parameters",
             )),
