@@ -8,7 +8,7 @@
 //! viewers together at most all but one, so readers can never take the slot an operator's
 //! upload needs. A server without accounts has one user, who may use every slot.
 
-use super::error::{ApiError, ApiResult};
+use super::error::{ApiError, ApiResult, RETRY_AFTER_SECS};
 use crate::accounts::{Identity, Role};
 use std::collections::HashMap;
 use std::panic::AssertUnwindSafe;
@@ -54,9 +54,6 @@ impl Drop for Slot {
         }
     }
 }
-
-/// Seconds a client is asked to wait before retrying when every slot is busy.
-pub const RETRY_AFTER_SECS: u64 = 1;
 
 impl Compute {
     /// `capacity` computations at once, each on one of as many low-priority threads.

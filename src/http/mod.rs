@@ -11,6 +11,7 @@ pub mod job_views;
 pub mod jobs;
 pub mod metrics;
 pub mod middleware;
+pub mod model_view;
 pub mod models;
 pub mod openapi;
 pub mod page;

@@ -4,9 +4,9 @@
 
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult};
-use super::robots::{FrozenParam, ModelView};
+use super::model_view::{ModelView, model_view_placed};
 use crate::calib::kinematics::{MAX_TARGETS, ParamKind};
-use crate::calib::params::{ModelKind, build_model};
+use crate::calib::params::ModelKind;
 use crate::calib::robots::Robot;
 use crate::job::spec::RobotRef;
 use axum::Router;
@@ -49,42 +49,6 @@ pub struct ModelsView {
 
 pub fn router() -> Router<AppState> {
     Router::new().route("/api/models", post(build_models))
-}
-
-/// The model of `kind` for `robot`, as the API shows it.
-pub fn model_view(robot: &Robot, kind: ModelKind, calibrate_tool: bool) -> ModelView {
-    model_view_placed(robot, kind, calibrate_tool, robot.targets.len() + 1)
-}
-
-/// As `model_view`, for data with `targets` targets of which only the first
-/// `robot.targets.len() + 1` have an offset in the robot: the others are placed from the
-/// data when a job runs, so they are estimates and always estimated (as `run::prepare` does).
-fn model_view_placed(
-    robot: &Robot,
-    kind: ModelKind,
-    calibrate_tool: bool,
-    declared: usize,
-) -> ModelView {
-    let m = build_model(robot, kind, calibrate_tool);
-    let placed = |k: &ParamKind| matches!(k, ParamKind::Target(t, _) if *t >= declared);
-    let mut params = m.selection.names();
-    let mut frozen = Vec::new();
-    for (k, reason) in &m.frozen {
-        if placed(k) {
-            params.push(k.name());
-        } else {
-            frozen.push(FrozenParam {
-                param: k.name(),
-                reason: reason.clone(),
-            });
-        }
-    }
-    ModelView {
-        model: kind.as_str(),
-        calibrate_tool,
-        params,
-        frozen,
-    }
 }
 
 /// Every model of `robot` for data with `targets` targets.

@@ -127,7 +127,7 @@ pub async fn joint_residuals(
 #[serde(deny_unknown_fields)]
 pub struct ExportQuery {
     /// json (DH table, the default), csv, urdf, or pulses (robots with axis resolutions)
-    #[param(value_type = Option<super::openapi::ExportFormatName>)]
+    #[param(value_type = Option<ExportFormat>)]
     pub format: Option<String>,
 }
 

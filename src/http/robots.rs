@@ -2,6 +2,7 @@
 
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult};
+use super::model_view::{ModelView, model_view};
 use crate::accounts::Identity;
 use crate::calib::params::ModelKind;
 use crate::calib::robots::{Robot, RobotSpec, find_preset, presets};
@@ -22,21 +23,6 @@ pub struct RobotSummary {
     pub joints: usize,
     /// Who saved it (null for presets, and for robots saved while accounts were off).
     pub owner: Option<String>,
-}
-
-#[derive(Debug, Serialize, utoipa::ToSchema)]
-pub struct FrozenParam {
-    pub param: String,
-    pub reason: String,
-}
-
-#[derive(Debug, Serialize, utoipa::ToSchema)]
-pub struct ModelView {
-    /// "dh-" or "dh--".
-    pub model: &'static str,
-    pub calibrate_tool: bool,
-    pub params: Vec<String>,
-    pub frozen: Vec<FrozenParam>,
 }
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
@@ -61,7 +47,7 @@ fn view(robot: &Robot, source: &'static str, owner: Option<String>) -> RobotView
     let mut models = Vec::new();
     for kind in [ModelKind::DhMinus, ModelKind::DhMinusMinus] {
         for tool in [false, true] {
-            models.push(super::models::model_view(robot, kind, tool));
+            models.push(model_view(robot, kind, tool));
         }
     }
     RobotView {

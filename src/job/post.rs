@@ -160,6 +160,16 @@ pub enum ExportFormat {
 }
 
 impl ExportFormat {
+    /// Every format, in the order of `WORDS`.
+    const ALL: [ExportFormat; 4] = [
+        ExportFormat::Json,
+        ExportFormat::Csv,
+        ExportFormat::Urdf,
+        ExportFormat::Pulses,
+    ];
+    /// The names `parse` takes (in any case).
+    pub const WORDS: &[&str] = &["json", "csv", "urdf", "pulses"];
+
     /// The format's name, as `parse` takes it.
     pub fn name(self) -> &'static str {
         match self {
@@ -172,13 +182,26 @@ impl ExportFormat {
 
     /// A format by name, in any letter case; nothing else (no spaces or control characters).
     pub fn parse(s: &str) -> Option<Self> {
-        match s.to_ascii_lowercase().as_str() {
-            "json" => Some(ExportFormat::Json),
-            "csv" => Some(ExportFormat::Csv),
-            "urdf" => Some(ExportFormat::Urdf),
-            "pulses" => Some(ExportFormat::Pulses),
-            _ => None,
-        }
+        Self::ALL
+            .into_iter()
+            .find(|f| f.name().eq_ignore_ascii_case(s))
+    }
+}
+
+/// `format` of `GET /api/jobs/{id}/export`: the words `parse` takes.
+impl utoipa::PartialSchema for ExportFormat {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        utoipa::openapi::schema::ObjectBuilder::new()
+            .schema_type(utoipa::openapi::schema::Type::String)
+            .enum_values(Some(Self::WORDS.iter().copied()))
+            .description(Some("`format` of `GET /api/jobs/{id}/export` (any case)."))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for ExportFormat {
+    fn name() -> std::borrow::Cow<'static, str> {
+        "ExportFormatName".into()
     }
 }
 

@@ -393,39 +393,4 @@ mod tests {
                 .contains("dataset_id")
         );
     }
-
-    #[test]
-    fn the_schema_enums_are_the_keywords_the_parser_takes() {
-        let doc =
-            serde_json::to_value(<crate::http::openapi::ApiDoc as utoipa::OpenApi>::openapi())
-                .unwrap();
-        let schemas = &doc["components"]["schemas"];
-        for (field, schema) in [
-            ("stage", "Stage"),
-            ("model", "Model"),
-            ("solver", "Solver"),
-            ("bounds", "Bounds"),
-            ("objective", "Objective"),
-            ("starts_from", "StartsFrom"),
-        ] {
-            let prop = &schemas["JobRequest"]["properties"][field];
-            assert!(
-                prop.to_string()
-                    .contains(&format!("#/components/schemas/{schema}")),
-                "{field} does not name {schema}: {prop}"
-            );
-            let words = schemas[schema]["enum"].as_array().unwrap_or_else(|| {
-                panic!("{schema} has no enum: {}", schemas[schema]);
-            });
-            for w in words {
-                let mut body = json!({ "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77", "robot": "HP20D" });
-                body[field] = w.clone();
-                assert!(split(&body).is_ok(), "{field}: {w} is refused");
-            }
-            let mut body =
-                json!({ "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77", "robot": "HP20D" });
-            body[field] = json!("no-such-word");
-            assert!(split(&body).is_err(), "{field}: any word is taken");
-        }
-    }
 }

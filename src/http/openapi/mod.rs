@@ -54,8 +54,8 @@ use utoipa::OpenApi;
     components(schemas(
         robots::RobotSummary,
         robots::RobotView,
-        robots::ModelView,
-        robots::FrozenParam,
+        crate::http::model_view::ModelView,
+        crate::http::model_view::FrozenParam,
         models::ModelsRequest,
         models::ModelsView,
         datasets::DatasetView,
@@ -101,7 +101,7 @@ use utoipa::OpenApi;
         crate::calib::robots::DhRowSpec,
         crate::calib::robots::ToolSpec,
         crate::calib::robots::TargetSpec,
-        ExportFormatName,
+        crate::job::post::ExportFormat,
     )),
     modifiers(&BearerAuth),
     security(("bearer" = []))
@@ -136,17 +136,6 @@ pub struct ErrorBody {
     pub column: Option<u64>,
 }
 
-/// `format` of `GET /api/jobs/{id}/export` (any case).
-#[allow(dead_code)]
-#[derive(utoipa::ToSchema)]
-#[serde(rename_all = "lowercase")]
-pub enum ExportFormatName {
-    Json,
-    Csv,
-    Urdf,
-    Pulses,
-}
-
 /// The document as served: utoipa's, completed by `contract` with the statuses every
 /// operation can return and the links from each create operation.
 pub fn document() -> Value {
@@ -166,4 +155,44 @@ pub fn router() -> Router<AppState> {
             )
         }),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::job::request::split;
+    use serde_json::json;
+
+    #[test]
+    fn the_schema_enums_are_the_keywords_the_parser_takes() {
+        let doc = serde_json::to_value(<ApiDoc as OpenApi>::openapi()).unwrap();
+        let schemas = &doc["components"]["schemas"];
+        for (field, schema) in [
+            ("stage", "Stage"),
+            ("model", "Model"),
+            ("solver", "Solver"),
+            ("bounds", "Bounds"),
+            ("objective", "Objective"),
+            ("starts_from", "StartsFrom"),
+        ] {
+            let prop = &schemas["JobRequest"]["properties"][field];
+            assert!(
+                prop.to_string()
+                    .contains(&format!("#/components/schemas/{schema}")),
+                "{field} does not name {schema}: {prop}"
+            );
+            let words = schemas[schema]["enum"].as_array().unwrap_or_else(|| {
+                panic!("{schema} has no enum: {}", schemas[schema]);
+            });
+            for w in words {
+                let mut body = json!({ "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77", "robot": "HP20D" });
+                body[field] = w.clone();
+                assert!(split(&body).is_ok(), "{field}: {w} is refused");
+            }
+            let mut body =
+                json!({ "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77", "robot": "HP20D" });
+            body[field] = json!("no-such-word");
+            assert!(split(&body).is_err(), "{field}: any word is taken");
+        }
+    }
 }
