@@ -209,11 +209,10 @@ pub async fn create_job(
     let spec = req.spec.clone();
     let max_cost = state.config.max_job_cost;
     let quick = crate::job::prepare::quick_to_parse(&csv, validation_csv.as_ref());
-    let check = move || -> Result<(), String> {
+    let check = move || {
         crate::job::prepare::prepare_job(&spec, robot, &csv, validation_csv.as_ref())
             .and_then(|job| job.check_cost(max_cost))
             .map(|_| ())
-            .map_err(|e| e.to_string())
     };
     // Small inputs are checked at once on a blocking thread at normal priority (milliseconds,
     // see `QUICK_PARSE_BYTES`); large ones take a slot of the low-priority compute pool.
@@ -229,7 +228,7 @@ pub async fn create_job(
             })
             .await?
     };
-    checked.map_err(ApiError::Unprocessable)?;
+    checked.map_err(|e| ApiError::Unprocessable(e.to_string()))?;
 
     // The normalised request, not the body as sent (see `JobRequest::to_json`).
     let request_json = serde_json::to_string(&req.to_json()).map_err(anyhow::Error::from)?;

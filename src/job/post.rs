@@ -331,30 +331,43 @@ pub fn correct_with(
     })
 }
 
+/// Why one target of a correction is refused (before the target's number is put in front).
+#[derive(Debug, thiserror::Error)]
+enum TargetError {
+    #[error(transparent)]
+    Magnitude(#[from] crate::calib::robots::MagnitudeError),
+    #[error("{field} has {given} values but the robot has {joints} joints")]
+    Joints {
+        field: &'static str,
+        given: usize,
+        joints: usize,
+    },
+}
+
 /// Magnitudes and lengths of one target: positions within `MAX_LENGTH_MM`, angles within
 /// `MAX_ANGLE_DEG`, `q` and `seed` one value per joint.
-fn check_target(t: &TargetSpec, joints: usize) -> Result<(), String> {
+fn check_target(t: &TargetSpec, joints: usize) -> Result<(), TargetError> {
     for (f, v) in [("x", t.x), ("y", t.y), ("z", t.z)] {
         if let Some(v) = v {
-            check_magnitude(f, v, MAX_LENGTH_MM, "mm").map_err(|e| e.to_string())?;
+            check_magnitude(f, v, MAX_LENGTH_MM, "mm")?;
         }
     }
     for (f, v) in [("rx", t.rx), ("ry", t.ry), ("rz", t.rz)] {
         if let Some(v) = v {
-            check_magnitude(f, v, MAX_ANGLE_DEG, "degrees").map_err(|e| e.to_string())?;
+            check_magnitude(f, v, MAX_ANGLE_DEG, "degrees")?;
         }
     }
     for (f, list) in [("q", &t.q), ("seed", &t.seed)] {
         let Some(list) = list else { continue };
         if list.len() != joints {
-            return Err(format!(
-                "{f} has {} values but the robot has {joints} joints",
-                list.len()
-            ));
+            return Err(TargetError::Joints {
+                field: f,
+                given: list.len(),
+                joints,
+            });
         }
         for (k, v) in list.iter().enumerate() {
-            check_magnitude(&format!("{f}[{}]", k + 1), *v, MAX_ANGLE_DEG, "degrees")
-                .map_err(|e| e.to_string())?;
+            check_magnitude(&format!("{f}[{}]", k + 1), *v, MAX_ANGLE_DEG, "degrees")?;
         }
     }
     Ok(())

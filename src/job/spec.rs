@@ -80,9 +80,16 @@ pub fn keyword_error(what: &str, given: &str, choices: &str) -> String {
 }
 
 /// Parses a keyword given on the command line (clap's value parser).
-pub fn parse_keyword<T: for<'de> Deserialize<'de>>(s: &str) -> Result<T, String> {
+pub fn parse_keyword<T: for<'de> Deserialize<'de>>(s: &str) -> Result<T, KeywordError> {
     T::deserialize(serde::de::value::StrDeserializer::<serde::de::value::Error>::new(s))
-        .map_err(|e| e.to_string())
+        .map_err(KeywordError::Unknown)
+}
+
+/// A keyword `parse_keyword` refused: serde's words, which list the keywords taken.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum KeywordError {
+    #[error("{0}")]
+    Unknown(serde::de::value::Error),
 }
 
 /// A robot by preset/saved name, or given whole.
@@ -174,6 +181,7 @@ mod tests {
         assert!(
             parse_keyword::<StartsFrom>("random")
                 .unwrap_err()
+                .to_string()
                 .contains("sa or uniform")
         );
     }

@@ -340,25 +340,15 @@ mod tests {
             m
         };
         let public = vec!["kincal.plant.example".to_string()];
-        for ok in [
-            "localhost",
-            "LOCALHOST:8080",
-            "gui.localhost:3000",
-            "127.0.0.1:8080",
-            "10.1.2.3",
-            "[::1]:8080",
-            "kincal.plant.example:443",
-            "Kincal.Plant.Example",
-        ] {
+        // Host headers, one per word.
+        let answered = "localhost LOCALHOST:8080 gui.localhost:3000 127.0.0.1:8080 10.1.2.3 \
+                        [::1]:8080 kincal.plant.example:443 Kincal.Plant.Example";
+        for ok in answered.split_whitespace() {
             assert!(check_host(&with_host(ok), &public).is_ok(), "{ok}");
         }
-        for bad in [
-            "rebind.evil.example",
-            "rebind.evil.example:8080",
-            "localhost.evil.example",
-            "127.0.0.1.nip.io",
-            "kincal.plant.example.evil.example",
-        ] {
+        let refused = "rebind.evil.example rebind.evil.example:8080 localhost.evil.example \
+                       127.0.0.1.nip.io kincal.plant.example.evil.example";
+        for bad in refused.split_whitespace() {
             let e = check_host(&with_host(bad), &public).unwrap_err();
             assert!(e.to_string().contains("--public-host"), "{bad}: {e}");
         }
@@ -367,28 +357,13 @@ mod tests {
 
     #[test]
     fn dotfiles_and_database_files_are_private_also_when_percent_encoded() {
-        for p in [
-            "/.env",
-            "/.git/config",
-            "/sub/.hidden/x.js",
-            "/%2Egit/HEAD",
-            "/kincal.db",
-            "/KINCAL.DB-WAL",
-            "/a/kincal.db-shm",
-            "/data.sqlite3",
-            "/x%2edb",
-            "/..%2f.env",
-        ] {
+        // Paths, one per word.
+        let private = "/.env /.git/config /sub/.hidden/x.js /%2Egit/HEAD /kincal.db \
+                       /KINCAL.DB-WAL /a/kincal.db-shm /data.sqlite3 /x%2edb /..%2f.env";
+        for p in private.split_whitespace() {
             assert!(is_private(p), "{p} should be private");
         }
-        for p in [
-            "/",
-            "/index.html",
-            "/app.js",
-            "/style.css",
-            "/db.js",
-            "/a.dbx",
-        ] {
+        for p in "/ /index.html /app.js /style.css /db.js /a.dbx".split_whitespace() {
             assert!(!is_private(p), "{p} should be served");
         }
     }
