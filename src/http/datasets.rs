@@ -177,34 +177,7 @@ pub async fn create_dataset(
     super::refuse_declared_length(&headers, state.config.upload_limit, "(--upload-limit)")?;
     let Query(q) = q?;
     let opts = q.options()?;
-    let ctype = headers
-        .get(header::CONTENT_TYPE)
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    let up = if ctype.starts_with("multipart/form-data") {
-        let mp = Multipart::from_request(req, &state)
-            .await
-            .map_err(|r| ApiError::BadRequest(r.body_text()))?;
-        read_multipart(mp, q.name, state.config.upload_limit).await?
-    } else if ctype.starts_with("text/csv") {
-        let bytes = Bytes::from_request(req, &state).await.map_err(|r| {
-            if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
-                too_large(state.config.upload_limit)
-            } else {
-                ApiError::BadRequest(r.body_text())
-            }
-        })?;
-        Upload {
-            data: bytes,
-            positions: Vec::new(),
-            name: q.name,
-        }
-    } else {
-        return Err(ApiError::UnsupportedMediaType(format!(
-            "unsupported content type '{ctype}': {MEDIA_HELP}"
-        )));
-    };
+    let up = read_upload(&state, &headers, q.name, req).await?;
     let name = clean_name(up.name)?;
     let max_rows = state.config.max_rows;
     let source = Source {
@@ -254,6 +227,43 @@ pub async fn create_dataset(
         ApiJson(DatasetView::from(row)),
     )
         .into_response())
+}
+
+/// The upload's files, by its content type: a CSV body, or a multipart form.
+async fn read_upload(
+    state: &AppState,
+    headers: &HeaderMap,
+    name: Option<String>,
+    req: Request,
+) -> ApiResult<Upload> {
+    let ctype = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    if ctype.starts_with("multipart/form-data") {
+        let mp = Multipart::from_request(req, state)
+            .await
+            .map_err(|r| ApiError::BadRequest(r.body_text()))?;
+        read_multipart(mp, name, state.config.upload_limit).await
+    } else if ctype.starts_with("text/csv") {
+        let bytes = Bytes::from_request(req, state).await.map_err(|r| {
+            if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                too_large(state.config.upload_limit)
+            } else {
+                ApiError::BadRequest(r.body_text())
+            }
+        })?;
+        Ok(Upload {
+            data: bytes,
+            positions: Vec::new(),
+            name,
+        })
+    } else {
+        Err(ApiError::UnsupportedMediaType(format!(
+            "unsupported content type '{ctype}': {MEDIA_HELP}"
+        )))
+    }
 }
 
 fn too_large(limit: usize) -> ApiError {

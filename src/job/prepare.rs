@@ -236,51 +236,9 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
     let meas = data.measurements();
     let (robot, targets) = fit_targets(robot, data, &meas)?;
     let auto = spec.model == Some(ModelChoice::Auto);
-    let (selection, model) = match (&spec.params, &spec.model) {
-        (Some(_), Some(_)) => return Err(invalid("give either params or model, not both")),
-        (None, None) => {
-            return Err(invalid(
-                "give params (a list of parameter names) or model (auto, dh, dh- or dh--)",
-            ));
-        }
-        (None, Some(ModelChoice::Auto)) => (Selection::new(Vec::new(), robot.joints()), None),
-        (Some(p), None) => (
-            parse_selection(p, robot.joints()).map_err(|e| invalid(e.to_string()))?,
-            None,
-        ),
-        (None, Some(ModelChoice::Kind(kind))) => {
-            let kind = *kind;
-            let mut sel = build_model(&robot, kind, spec.calibrate_tool).selection;
-            // Offsets placed from the data are estimates, never known: fitted even when the
-            // tool is taken as known.
-            for (k, t) in targets.iter().enumerate().skip(1) {
-                for axis in 0..3 {
-                    let kind = ParamKind::Target(k, axis);
-                    if t.from == "data" && !sel.kinds.contains(&kind) {
-                        sel.kinds.push(kind);
-                    }
-                }
-            }
-            (Selection::new(sel.kinds, robot.joints()), Some(kind))
-        }
-    };
+    let (selection, model) = selection_of(spec, &robot, &targets)?;
     let solver = spec.solver.unwrap_or(SolverKind::TrustRegion);
-    let scenario = spec.bounds.unwrap_or(Scenario::Repaired);
-    let mut overrides = Vec::new();
-    for (name, v) in spec.bound_overrides.iter().flatten() {
-        let k = ParamKind::parse(name, robot.joints())
-            .ok_or_else(|| invalid(format!("bound_overrides: unknown parameter '{name}'")))?;
-        overrides.push((k, *v));
-    }
-    check_targets(
-        selection
-            .kinds
-            .iter()
-            .chain(overrides.iter().map(|(k, _)| k)),
-        targets.len(),
-    )?;
-    let bounds = BoundSettings::new(scenario, spec.tool_bound.unwrap_or(10.0), overrides)
-        .map_err(|e| invalid(e.to_string()))?;
+    let bounds = bounds_of(spec, &robot, &selection, targets.len())?;
     let objective = match spec.objective {
         None if auto && data.kind == crate::calib::params::Method::ThreeD => Objective::Positions,
         None => Objective::Distances,
@@ -330,6 +288,69 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
         targets,
         time_limit: None,
     })
+}
+
+/// The parameters a job estimates, from its `params` or its `model` (with `auto`, none yet:
+/// the choice makes them).
+fn selection_of(
+    spec: &JobSpec,
+    robot: &Robot,
+    targets: &[TargetStart],
+) -> Result<(Selection, Option<ModelKind>), RunError> {
+    Ok(match (&spec.params, &spec.model) {
+        (Some(_), Some(_)) => return Err(invalid("give either params or model, not both")),
+        (None, None) => {
+            return Err(invalid(
+                "give params (a list of parameter names) or model (auto, dh, dh- or dh--)",
+            ));
+        }
+        (None, Some(ModelChoice::Auto)) => (Selection::new(Vec::new(), robot.joints()), None),
+        (Some(p), None) => (
+            parse_selection(p, robot.joints()).map_err(|e| invalid(e.to_string()))?,
+            None,
+        ),
+        (None, Some(ModelChoice::Kind(kind))) => {
+            let kind = *kind;
+            let mut sel = build_model(robot, kind, spec.calibrate_tool).selection;
+            // Offsets placed from the data are estimates, never known: fitted even when the
+            // tool is taken as known.
+            for (k, t) in targets.iter().enumerate().skip(1) {
+                for axis in 0..3 {
+                    let kind = ParamKind::Target(k, axis);
+                    if t.from == "data" && !sel.kinds.contains(&kind) {
+                        sel.kinds.push(kind);
+                    }
+                }
+            }
+            (Selection::new(sel.kinds, robot.joints()), Some(kind))
+        }
+    })
+}
+
+/// The bounds Omega of a job: its scenario, tool bound and per-parameter overrides, each
+/// parameter named being one the data has a target for.
+fn bounds_of(
+    spec: &JobSpec,
+    robot: &Robot,
+    selection: &Selection,
+    targets: usize,
+) -> Result<BoundSettings, RunError> {
+    let scenario = spec.bounds.unwrap_or(Scenario::Repaired);
+    let mut overrides = Vec::new();
+    for (name, v) in spec.bound_overrides.iter().flatten() {
+        let k = ParamKind::parse(name, robot.joints())
+            .ok_or_else(|| invalid(format!("bound_overrides: unknown parameter '{name}'")))?;
+        overrides.push((k, *v));
+    }
+    check_targets(
+        selection
+            .kinds
+            .iter()
+            .chain(overrides.iter().map(|(k, _)| k)),
+        targets,
+    )?;
+    BoundSettings::new(scenario, spec.tool_bound.unwrap_or(10.0), overrides)
+        .map_err(|e| invalid(e.to_string()))
 }
 
 fn assess_spec(spec: &JobSpec) -> Result<AssessSpec, RunError> {

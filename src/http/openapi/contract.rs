@@ -148,6 +148,12 @@ fn add_statuses(method: &Method, path: &str, op: &mut Value) {
              nothing was stored",
         );
     }
+    describe_responses(op);
+}
+
+/// A description for every response that has none, and the error body (and the headers of
+/// 401 and 503) on every error response.
+fn describe_responses(op: &mut Value) {
     let Some(responses) = op["responses"].as_object_mut() else {
         return;
     };
@@ -201,36 +207,20 @@ fn link(op: &str, description: &str, params: &[(&str, &str)], body: Option<Value
     Value::Object(l)
 }
 
-/// The links of each create operation: its new resource's id (or name) into the operations
-/// that take it. A plan answered at once (200) stores nothing; one queued as a job (202)
-/// links to the job.
-fn add_links(doc: &mut Value) {
-    const ID: &str = "$response.body#/id";
-    const NAME: &str = "$response.body#/name";
-    let by_id = |ops: &[(&str, &str)], name: &str, expr: &str| -> Vec<(String, Value)> {
-        ops.iter()
-            .map(|(op, what)| ((*op).to_owned(), link(op, what, &[(name, expr)], None)))
-            .collect()
-    };
-    let mut dataset = by_id(
-        &[
-            ("get_dataset", "the new dataset"),
-            ("get_dataset_csv", "the new dataset as CSV"),
-            ("delete_dataset", "delete the new dataset"),
-        ],
-        "id",
-        ID,
-    );
-    dataset.push((
-        "create_job".into(),
-        link(
-            "create_job",
-            "a DH(-) job on the new dataset (the upload example is an HP20D's)",
-            &[],
-            Some(json!({ "dataset_id": ID, "robot": "HP20D", "model": "dh-" })),
-        ),
-    ));
-    let job = by_id(
+const ID: &str = "$response.body#/id";
+const NAME: &str = "$response.body#/name";
+
+/// Links to each of `ops` (operation, what it does) with the path parameter `name` taken
+/// from `expr`.
+fn by_id(ops: &[(&str, &str)], name: &str, expr: &str) -> Vec<(String, Value)> {
+    ops.iter()
+        .map(|(op, what)| ((*op).to_owned(), link(op, what, &[(name, expr)], None)))
+        .collect()
+}
+
+/// The links of a new job: the operations that take its id.
+fn job_links() -> Vec<(String, Value)> {
+    by_id(
         &[
             ("get_job", "the new job"),
             ("cancel_job", "cancel the new job"),
@@ -249,7 +239,32 @@ fn add_links(doc: &mut Value) {
         ],
         "id",
         ID,
+    )
+}
+
+/// The links of each create operation: its new resource's id (or name) into the operations
+/// that take it. A plan answered at once (200) stores nothing; one queued as a job (202)
+/// links to the job.
+fn add_links(doc: &mut Value) {
+    let mut dataset = by_id(
+        &[
+            ("get_dataset", "the new dataset"),
+            ("get_dataset_csv", "the new dataset as CSV"),
+            ("delete_dataset", "delete the new dataset"),
+        ],
+        "id",
+        ID,
     );
+    dataset.push((
+        "create_job".into(),
+        link(
+            "create_job",
+            "a DH(-) job on the new dataset (the upload example is an HP20D's)",
+            &[],
+            Some(json!({ "dataset_id": ID, "robot": "HP20D", "model": "dh-" })),
+        ),
+    ));
+    let job = job_links();
     let mut robot = by_id(
         &[
             ("get_robot", "the saved robot"),
