@@ -69,19 +69,18 @@ impl From<db::datasets::DatasetRow> for DatasetView {
     }
 }
 
-/// The multipart form of an upload (schema only).
-#[allow(dead_code)]
-#[derive(utoipa::ToSchema)]
+/// The multipart form of an upload.
+#[derive(Default, utoipa::ToSchema)]
 pub struct UploadForm {
     /// One CSV file (kincal's columns, or named by `columns`).
     #[schema(value_type = Option<String>, format = Binary)]
-    file: Option<String>,
+    file: Option<Bytes>,
     /// A joints file, paired row by row with `positions`.
     #[schema(value_type = Option<String>, format = Binary)]
-    joints: Option<String>,
+    joints: Option<Bytes>,
     /// A positions file (repeat the field for each target, in order).
     #[schema(value_type = Option<String>, format = Binary)]
-    positions: Option<String>,
+    positions: Vec<Bytes>,
     /// A name for the dataset.
     name: Option<String>,
 }
@@ -282,11 +281,13 @@ fn multipart_error(e: axum::extract::multipart::MultipartError, limit: usize) ->
 
 async fn read_multipart(
     mut mp: Multipart,
-    mut name: Option<String>,
+    name: Option<String>,
     limit: usize,
 ) -> ApiResult<Upload> {
-    let (mut file, mut joints) = (None, None);
-    let mut positions: Vec<Bytes> = Vec::new();
+    let mut form = UploadForm {
+        name,
+        ..UploadForm::default()
+    };
     let mut file_name = None;
     while let Some(field) = mp
         .next_field()
@@ -294,21 +295,22 @@ async fn read_multipart(
         .map_err(|e| multipart_error(e, limit))?
     {
         let slot = match field.name() {
-            Some("file") => &mut file,
-            Some("joints") => &mut joints,
+            Some("file") => &mut form.file,
+            Some("joints") => &mut form.joints,
             Some("positions") => {
-                if positions.len() >= crate::calib::kinematics::MAX_TARGETS {
+                if form.positions.len() >= crate::calib::kinematics::MAX_TARGETS {
                     return Err(ApiError::unprocessable(format!(
                         "more than {} 'positions' fields: at most {} targets are accepted",
                         crate::calib::kinematics::MAX_TARGETS,
                         crate::calib::kinematics::MAX_TARGETS
                     )));
                 }
-                positions.push(field.bytes().await.map_err(|e| multipart_error(e, limit))?);
+                form.positions
+                    .push(field.bytes().await.map_err(|e| multipart_error(e, limit))?);
                 continue;
             }
             Some("name") => {
-                name = Some(field.text().await.map_err(|e| multipart_error(e, limit))?);
+                form.name = Some(field.text().await.map_err(|e| multipart_error(e, limit))?);
                 continue;
             }
             other => {
@@ -324,35 +326,45 @@ async fn read_multipart(
         }
         *slot = Some(field.bytes().await.map_err(|e| multipart_error(e, limit))?);
     }
-    let (data, positions) = match (file, joints, positions.is_empty()) {
-        (Some(f), None, true) => (f, Vec::new()),
-        (None, Some(j), false) => (j, positions),
-        (Some(_), _, _) => {
-            return Err(ApiError::unprocessable(
-                "give either a field 'file' or the two fields 'joints' and 'positions', not both",
-            ));
-        }
-        (None, Some(_), true) => {
-            return Err(ApiError::unprocessable(
-                "the field 'joints' needs a field 'positions' with the measured positions, row by row",
-            ));
-        }
-        (None, None, false) => {
-            return Err(ApiError::unprocessable(
-                "the field 'positions' needs a field 'joints' with the joint readings, row by row",
-            ));
-        }
-        (None, None, true) => {
-            return Err(ApiError::unprocessable(format!(
-                "the multipart body has no field 'file': {MEDIA_HELP}"
-            )));
-        }
-    };
-    Ok(Upload {
-        data,
-        positions,
-        name: name.or(file_name),
-    })
+    form.name = form.name.or(file_name);
+    form.try_into()
+}
+
+/// The files of a form: `file` alone, or `joints` and `positions`.
+impl TryFrom<UploadForm> for Upload {
+    type Error = ApiError;
+
+    fn try_from(form: UploadForm) -> ApiResult<Upload> {
+        let (data, positions) = match (form.file, form.joints, form.positions.is_empty()) {
+            (Some(f), None, true) => (f, Vec::new()),
+            (None, Some(j), false) => (j, form.positions),
+            (Some(_), _, _) => {
+                return Err(ApiError::unprocessable(
+                    "give either a field 'file' or the two fields 'joints' and 'positions', not both",
+                ));
+            }
+            (None, Some(_), true) => {
+                return Err(ApiError::unprocessable(
+                    "the field 'joints' needs a field 'positions' with the measured positions, row by row",
+                ));
+            }
+            (None, None, false) => {
+                return Err(ApiError::unprocessable(
+                    "the field 'positions' needs a field 'joints' with the joint readings, row by row",
+                ));
+            }
+            (None, None, true) => {
+                return Err(ApiError::unprocessable(format!(
+                    "the multipart body has no field 'file': {MEDIA_HELP}"
+                )));
+            }
+        };
+        Ok(Upload {
+            data,
+            positions,
+            name: form.name,
+        })
+    }
 }
 
 /// The name stored: control and bidi characters removed; 422 for NUL or a name too long.

@@ -166,7 +166,7 @@ const SUBMIT_PATIENCE: std::time::Duration = std::time::Duration::from_secs(10);
 const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
 
 #[utoipa::path(post, path = "/api/jobs", tag = "jobs",
-    request_body = crate::job::request::JobRequestSchema,
+    request_body = crate::job::request::JobRequestBody,
     responses((status = 202, description = "queued", body = Submitted,
             headers(("location" = String, description = "/api/jobs/{id}"))),
         (status = 403, description = "an operator names another owner's dataset"),

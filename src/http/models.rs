@@ -18,7 +18,6 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields)]
 pub struct ModelsRequest {
     /// A preset's or saved robot's name, or a robot description, as `POST /api/jobs` takes it.
-    #[schema(value_type = crate::job::request::RobotRefSchema)]
     pub robot: RobotRef,
     /// The targets (reflectors) of the data (a dataset's `targets` list): 1, the default, is
     /// the tool point alone; each further one adds an offset `tool{k}_x..z`.

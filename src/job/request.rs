@@ -1,10 +1,18 @@
-//! A job request: the `JobSpec` fields plus the dataset references, parsed, checked against the
-//! caps below and trimmed, then stored re-serialised (`JobRequest::to_json`), never as the raw
-//! body. The API handler takes it whole; the worker reads the stored one back the same way.
+//! A job request: the `JobSpec` fields plus the dataset references. serde reads the body as a
+//! `JobRequestBody` (whose derived schema is the OpenAPI document's `JobRequest`), and one
+//! `TryFrom` checks it against the caps below and trims it into a `JobRequest`, stored
+//! re-serialised (`JobRequest::to_json`), never as the raw body. The API handler takes it
+//! whole; the worker reads the stored one back the same way.
 
+use crate::calib::objective::Objective;
+use crate::calib::params::Scenario;
 use crate::calib::robots::short_number;
-use crate::job::spec::{JobSpec, RobotRef};
+use crate::calib::solve::SolverKind;
+use crate::calib::stage1::StartsFrom;
+use crate::job::spec::{JobSpec, ModelChoice, RobotRef, Stage};
+use serde::Deserialize;
 use serde_json::{Map, Value};
+use std::collections::BTreeMap;
 
 /// Longest robot name or parameter name, in characters (the keywords model, solver, bounds,
 /// objective and starts_from are enums).
@@ -19,17 +27,12 @@ pub const MAX_BOUND: f64 = 1_000.0;
 /// Why a job request is refused; the message names the field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RequestError {
-    #[error("the job request must be a JSON object")]
-    NotAnObject,
     #[error("missing field `dataset_id` (the id POST /api/datasets returned)")]
     NoDataset,
     #[error(
         "`{field}` must be a dataset id (the UUID string POST /api/datasets returned), found {found}"
     )]
     NotAnId { field: &'static str, found: String },
-    /// A field the `JobSpec` reader refused: its path and serde's words.
-    #[error("{0}")]
-    Field(String),
     #[error("{field}: {given} characters, more than the limit of {MAX_NAME_CHARS}")]
     TooLong { field: String, given: usize },
     #[error("{field}: {given} entries, more than the limit of {MAX_PARAMS}")]
@@ -43,7 +46,81 @@ pub enum RequestError {
     Bound { name: String, value: f64 },
 }
 
-#[derive(Debug, Clone)]
+// The body of `POST /api/jobs` as serde reads it (the `JobSpec` fields plus the dataset
+// references); `TryFrom` makes it a `JobRequest`. Its doc comment is the schema's description.
+/// A job request: the data, the robot, and what to estimate. Keywords are read in any case.
+#[derive(Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(as = JobRequest, example = json!({
+    "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77", "robot": "HP20D", "model": "dh-",
+    "calibrate_tool": true
+}))]
+pub struct JobRequestBody {
+    /// The calibration data: the id (a UUID) `POST /api/datasets` returned.
+    #[serde(default)]
+    #[schema(value_type = uuid::Uuid, required = true)]
+    dataset_id: Option<Value>,
+    /// Held-out data scored after a Stage 2 fit (a dataset's UUID).
+    #[serde(default)]
+    #[schema(value_type = Option<uuid::Uuid>)]
+    validation_dataset_id: Option<Value>,
+    #[schema(value_type = RobotRef, required = true)]
+    robot: Option<RobotRef>,
+    /// `identify` (Stage 2, the default) or `assess` (Stage 1).
+    #[serde(default, deserialize_with = "given")]
+    #[schema(default = "identify")]
+    stage: Option<Stage>,
+    /// Parameter names to estimate (`d1`, `a2`, `theta3`, `tool_x`, `tool2_x`...); give this
+    /// or `model`, not both.
+    #[schema(max_items = 200)]
+    params: Option<Vec<String>>,
+    /// An error model (chapter 3.1), or `auto` (Stage 2: chosen by cross-validation).
+    model: Option<ModelChoice>,
+    /// With `model`: calibrate the tool too.
+    #[serde(default, deserialize_with = "given")]
+    #[schema(default = false)]
+    calibrate_tool: Option<bool>,
+    /// `tr` (trust region, the default) or `lm` (Levenberg-Marquardt).
+    solver: Option<SolverKind>,
+    /// The bounds Omega: `repaired` (the default) or `out-of-box`.
+    bounds: Option<Scenario>,
+    /// Half-width of Omega for the tool offsets, mm (default 10).
+    #[schema(minimum = 0.0, exclusive_minimum = 0.0, maximum = 1000.0)]
+    tool_bound: Option<f64>,
+    /// Per-parameter half-widths of Omega, mm or degrees (at most 200 entries).
+    #[schema(value_type = Option<std::collections::HashMap<String, f64>>)]
+    bound_overrides: Option<BTreeMap<String, f64>>,
+    /// Stage 1: the number of starts (default 50; at least 2 to measure a variance).
+    #[serde(default, deserialize_with = "crate::job::integral::option")]
+    #[schema(value_type = Option<u32>, minimum = 1, maximum = 1000)]
+    starts: Option<usize>,
+    /// Stage 1: the random seed (stored with the job, so a run can be repeated).
+    #[serde(default, deserialize_with = "crate::job::integral::option")]
+    seed: Option<u64>,
+    /// Stage 1: the variance (unit squared) above which a parameter is flagged (default 0.1).
+    #[schema(minimum = 0.0, exclusive_minimum = 0.0)]
+    threshold: Option<f64>,
+    /// Stage 1: where the starts come from, `sa` (simulated annealing, the default) or `uniform`.
+    starts_from: Option<StartsFrom>,
+    /// 3D data: `distances` (eq. 3.9, the default) or `positions`.
+    objective: Option<Objective>,
+    /// Stage 2: refit without the rows the outlier screen suspects.
+    #[serde(default, deserialize_with = "given")]
+    #[schema(default = false)]
+    drop_outliers: Option<bool>,
+}
+
+/// A field that may be left out but not given as null (`deserialize_with`, with
+/// `#[serde(default)]`): its value, as `JobSpec` reads it.
+fn given<'de, D: serde::Deserializer<'de>, T: Deserialize<'de>>(
+    d: D,
+) -> Result<Option<T>, D::Error> {
+    T::deserialize(d).map(Some)
+}
+
+/// A job request, read (`JobRequestBody`), checked against the caps above and trimmed.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(try_from = "JobRequestBody")]
 pub struct JobRequest {
     /// Public ids (UUIDs), as `POST /api/datasets` returned them.
     pub dataset_id: uuid::Uuid,
@@ -51,44 +128,42 @@ pub struct JobRequest {
     pub spec: JobSpec,
 }
 
-/// Read through `split`, so a body and a stored request get the same checks and messages.
-impl<'de> serde::Deserialize<'de> for JobRequest {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let body = Value::deserialize(d)?;
-        split(&body).map_err(serde::de::Error::custom)
-    }
-}
+impl TryFrom<JobRequestBody> for JobRequest {
+    type Error = RequestError;
 
-/// Takes the dataset ids out of a request body and reads the rest as a `JobSpec`; the error
-/// says which field is wrong.
-pub fn split(body: &Value) -> Result<JobRequest, RequestError> {
-    let Value::Object(obj) = body else {
-        return Err(RequestError::NotAnObject);
-    };
-    let mut rest: Map<String, Value> = obj.clone();
-    let dataset_id = match rest.remove("dataset_id") {
-        None | Some(Value::Null) => return Err(RequestError::NoDataset),
-        Some(v) => id_field("dataset_id", &v)?,
-    };
-    let validation_dataset_id = match rest.remove("validation_dataset_id") {
-        None | Some(Value::Null) => None,
-        Some(v) => Some(id_field("validation_dataset_id", &v)?),
-    };
-    let spec: JobSpec = serde_path_to_error::deserialize(Value::Object(rest)).map_err(|e| {
-        let path = e.path().to_string();
-        RequestError::Field(if path == "." {
-            e.into_inner().to_string()
-        } else {
-            format!("{path}: {}", e.into_inner())
+    fn try_from(b: JobRequestBody) -> Result<Self, RequestError> {
+        let dataset_id = match b.dataset_id {
+            None | Some(Value::Null) => return Err(RequestError::NoDataset),
+            Some(v) => id_field("dataset_id", &v)?,
+        };
+        let validation_dataset_id = match b.validation_dataset_id {
+            None | Some(Value::Null) => None,
+            Some(v) => Some(id_field("validation_dataset_id", &v)?),
+        };
+        let mut spec = JobSpec {
+            robot: b.robot,
+            stage: b.stage.unwrap_or_default(),
+            params: b.params,
+            model: b.model,
+            calibrate_tool: b.calibrate_tool.unwrap_or_default(),
+            solver: b.solver,
+            bounds: b.bounds,
+            tool_bound: b.tool_bound,
+            bound_overrides: b.bound_overrides,
+            starts: b.starts,
+            seed: b.seed,
+            threshold: b.threshold,
+            starts_from: b.starts_from,
+            objective: b.objective,
+            drop_outliers: b.drop_outliers.unwrap_or_default(),
+        };
+        normalise(&mut spec)?;
+        Ok(JobRequest {
+            dataset_id,
+            validation_dataset_id,
+            spec,
         })
-    })?;
-    let mut spec = spec;
-    normalise(&mut spec)?;
-    Ok(JobRequest {
-        dataset_id,
-        validation_dataset_id,
-        spec,
-    })
+    }
 }
 
 impl JobRequest {
@@ -143,7 +218,7 @@ fn normalise(spec: &mut JobSpec) -> Result<(), RequestError> {
                 given: o.len(),
             });
         }
-        let mut trimmed = std::collections::BTreeMap::new();
+        let mut trimmed = BTreeMap::new();
         for (mut name, v) in o {
             trim_field("bound_overrides", &mut name)?;
             if v.is_finite() && v.abs() > MAX_BOUND {
@@ -190,139 +265,6 @@ fn id_field(name: &'static str, v: &Value) -> Result<uuid::Uuid, RequestError> {
         })
 }
 
-/// The OpenAPI schema of a job request (`JobRequest` is parsed by hand, so it has no derived
-/// schema). Schema only: never built; `the_schema_names_every_field_the_parser_takes` keeps
-/// its field names equal to what `split` accepts. Keywords are read in any case.
-#[allow(dead_code)]
-#[derive(utoipa::ToSchema)]
-#[schema(as = JobRequest, example = json!({
-    "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77", "robot": "HP20D", "model": "dh-",
-    "calibrate_tool": true
-}))]
-pub struct JobRequestSchema {
-    /// The calibration data: the id (a UUID) `POST /api/datasets` returned.
-    dataset_id: uuid::Uuid,
-    /// Held-out data scored after a Stage 2 fit (a dataset's UUID).
-    validation_dataset_id: Option<uuid::Uuid>,
-    robot: RobotRefSchema,
-    /// `identify` (Stage 2, the default) or `assess` (Stage 1).
-    #[schema(default = "identify")]
-    stage: Option<StageSchema>,
-    /// Parameter names to estimate (`d1`, `a2`, `theta3`, `tool_x`, `tool2_x`...); give this
-    /// or `model`, not both.
-    #[schema(max_items = 200)]
-    params: Option<Vec<String>>,
-    /// An error model (chapter 3.1), or `auto` (Stage 2: chosen by cross-validation).
-    model: Option<ModelSchema>,
-    /// With `model`: calibrate the tool too.
-    #[schema(default = false)]
-    calibrate_tool: Option<bool>,
-    /// `tr` (trust region, the default) or `lm` (Levenberg-Marquardt).
-    solver: Option<SolverSchema>,
-    /// The bounds Omega: `repaired` (the default) or `out-of-box`.
-    bounds: Option<BoundsSchema>,
-    /// Half-width of Omega for the tool offsets, mm (default 10).
-    #[schema(minimum = 0.0, exclusive_minimum = 0.0, maximum = 1000.0)]
-    tool_bound: Option<f64>,
-    /// Per-parameter half-widths of Omega, mm or degrees (at most 200 entries).
-    #[schema(value_type = Option<std::collections::HashMap<String, f64>>)]
-    bound_overrides: Option<std::collections::BTreeMap<String, f64>>,
-    /// Stage 1: the number of starts (default 50; at least 2 to measure a variance).
-    #[schema(minimum = 1, maximum = 1000)]
-    starts: Option<u32>,
-    /// Stage 1: the random seed (stored with the job, so a run can be repeated).
-    seed: Option<u64>,
-    /// Stage 1: the variance (unit squared) above which a parameter is flagged (default 0.1).
-    #[schema(minimum = 0.0, exclusive_minimum = 0.0)]
-    threshold: Option<f64>,
-    /// Stage 1: where the starts come from, `sa` (simulated annealing, the default) or `uniform`.
-    starts_from: Option<StartsFromSchema>,
-    /// 3D data: `distances` (eq. 3.9, the default) or `positions`.
-    objective: Option<ObjectiveSchema>,
-    /// Stage 2: refit without the rows the outlier screen suspects.
-    #[schema(default = false)]
-    drop_outliers: Option<bool>,
-}
-
-/// A robot: a preset's or saved robot's name (any case), or a robot description.
-#[allow(dead_code)]
-#[derive(utoipa::ToSchema)]
-#[serde(untagged)]
-#[schema(as = RobotRef)]
-pub enum RobotRefSchema {
-    Name(String),
-    Spec(crate::calib::robots::RobotSpec),
-}
-
-#[allow(dead_code)]
-#[derive(utoipa::ToSchema)]
-#[serde(rename_all = "lowercase")]
-#[schema(as = Stage)]
-pub enum StageSchema {
-    Identify,
-    Assess,
-}
-
-#[allow(dead_code)]
-#[derive(utoipa::ToSchema)]
-#[schema(as = Model)]
-pub enum ModelSchema {
-    #[serde(rename = "auto")]
-    Auto,
-    #[serde(rename = "dh")]
-    Dh,
-    #[serde(rename = "dh-")]
-    DhMinus,
-    #[serde(rename = "dh--")]
-    DhMinusMinus,
-    #[serde(rename = "dh(-)")]
-    DhMinusSpelt,
-    #[serde(rename = "dh(-)(-)")]
-    DhMinusMinusSpelt,
-}
-
-#[allow(dead_code)]
-#[derive(utoipa::ToSchema)]
-#[schema(as = Solver)]
-pub enum SolverSchema {
-    #[serde(rename = "tr")]
-    Tr,
-    #[serde(rename = "lm")]
-    Lm,
-    #[serde(rename = "trust-region")]
-    TrustRegion,
-    #[serde(rename = "levenberg-marquardt")]
-    LevenbergMarquardt,
-}
-
-#[allow(dead_code)]
-#[derive(utoipa::ToSchema)]
-#[schema(as = Bounds)]
-pub enum BoundsSchema {
-    #[serde(rename = "repaired")]
-    Repaired,
-    #[serde(rename = "out-of-box")]
-    OutOfBox,
-}
-
-#[allow(dead_code)]
-#[derive(utoipa::ToSchema)]
-#[serde(rename_all = "lowercase")]
-#[schema(as = Objective)]
-pub enum ObjectiveSchema {
-    Distances,
-    Positions,
-}
-
-#[allow(dead_code)]
-#[derive(utoipa::ToSchema)]
-#[serde(rename_all = "lowercase")]
-#[schema(as = StartsFrom)]
-pub enum StartsFromSchema {
-    Sa,
-    Uniform,
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -331,7 +273,7 @@ mod tests {
     use utoipa::PartialSchema;
 
     fn schema_fields() -> (BTreeSet<String>, BTreeSet<String>) {
-        let s = serde_json::to_value(JobRequestSchema::schema()).unwrap();
+        let s = serde_json::to_value(JobRequestBody::schema()).unwrap();
         let props = s["properties"]
             .as_object()
             .unwrap()
@@ -345,6 +287,10 @@ mod tests {
             .map(|v| v.as_str().unwrap().to_owned())
             .collect();
         (props, required)
+    }
+
+    fn read(body: &Value) -> Result<JobRequest, serde_json::Error> {
+        serde_json::from_value(body.clone())
     }
 
     /// A request with every field set, as the parser takes it.
@@ -367,14 +313,14 @@ mod tests {
         let given: BTreeSet<String> = body.as_object().unwrap().keys().cloned().collect();
         assert_eq!(props, given, "the schema's fields are the parser's");
         // Every field of the full request survives parsing and storing.
-        let stored = split(&body).unwrap().to_json();
+        let stored = read(&body).unwrap().to_json();
         let kept: BTreeSet<String> = stored.as_object().unwrap().keys().cloned().collect();
         assert_eq!(kept, given);
         // A field the schema does not name is refused by the parser.
         let mut extra = body.clone();
         extra["dataset"] = json!(1);
         assert!(
-            split(&extra)
+            read(&extra)
                 .unwrap_err()
                 .to_string()
                 .contains("unknown field `dataset`")
@@ -386,11 +332,6 @@ mod tests {
         );
         let mut no_id = body;
         no_id.as_object_mut().unwrap().remove("dataset_id");
-        assert!(
-            split(&no_id)
-                .unwrap_err()
-                .to_string()
-                .contains("dataset_id")
-        );
+        assert!(read(&no_id).unwrap_err().to_string().contains("dataset_id"));
     }
 }

@@ -10,7 +10,7 @@ pub use crate::docs::build::TargetStart;
 use serde::{Deserialize, Serialize};
 
 /// Stage 2 (`identify`, the default) or Stage 1 (`assess`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Stage {
     #[default]
@@ -42,9 +42,15 @@ impl ModelChoice {
 }
 
 /// The keywords of a job request as serde enums: written as their canonical word, read from
-/// any spelling `parse` takes (any case, surrounding blanks), refused with the words to use.
+/// any spelling `parse` takes (any case, surrounding blanks), refused with the words to use;
+/// their OpenAPI schema (named as given) lists `WORDS`, every spelling `parse` takes.
 macro_rules! keyword_serde {
-    ($($ty:ty => $what:literal, $choices:literal;)*) => {$(
+    ($($ty:ty => $what:literal, $choices:literal, $schema:literal, [$($word:literal),*];)*) => {$(
+        impl $ty {
+            /// The words `parse` takes (in any case), as the OpenAPI schema lists them.
+            pub const WORDS: &[&str] = &[$($word),*];
+        }
+
         impl Serialize for $ty {
             fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
                 s.serialize_str(self.as_str())
@@ -57,15 +63,37 @@ macro_rules! keyword_serde {
                 <$ty>::parse(&s).ok_or_else(|| serde::de::Error::custom(keyword_error($what, &s, $choices)))
             }
         }
+
+        impl utoipa::PartialSchema for $ty {
+            fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+                keyword_schema(Self::WORDS)
+            }
+        }
+
+        impl utoipa::ToSchema for $ty {
+            fn name() -> std::borrow::Cow<'static, str> {
+                $schema.into()
+            }
+        }
     )*};
 }
 
 keyword_serde! {
-    ModelChoice => "model", "auto, dh, dh- or dh--";
-    SolverKind => "solver", "tr or lm";
-    Scenario => "bounds", "repaired or out-of-box";
-    Objective => "objective", "distances or positions";
-    StartsFrom => "starts_from", "sa or uniform";
+    ModelChoice => "model", "auto, dh, dh- or dh--", "Model",
+        ["auto", "dh", "dh-", "dh--", "dh(-)", "dh(-)(-)"];
+    SolverKind => "solver", "tr or lm", "Solver",
+        ["tr", "lm", "trust-region", "levenberg-marquardt"];
+    Scenario => "bounds", "repaired or out-of-box", "Bounds", ["repaired", "out-of-box"];
+    Objective => "objective", "distances or positions", "Objective", ["distances", "positions"];
+    StartsFrom => "starts_from", "sa or uniform", "StartsFrom", ["sa", "uniform"];
+}
+
+/// A string schema that takes `words` alone.
+fn keyword_schema(words: &[&str]) -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+    utoipa::openapi::schema::ObjectBuilder::new()
+        .schema_type(utoipa::openapi::schema::Type::String)
+        .enum_values(Some(words.iter().copied()))
+        .into()
 }
 
 /// "unknown model 'x': use auto, dh, dh- or dh--", with a long value cut short.
@@ -92,8 +120,8 @@ pub enum KeywordError {
     Unknown(serde::de::value::Error),
 }
 
-/// A robot by preset/saved name, or given whole.
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+/// A robot: a preset's or saved robot's name (any case), or a robot description.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(untagged)]
 pub enum RobotRef {
     Name(String),

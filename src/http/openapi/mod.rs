@@ -89,14 +89,14 @@ use utoipa::OpenApi;
         crate::docs::residuals::JointResidualsDoc,
         crate::docs::residuals::ResidualPoints,
         health::Health,
-        crate::job::request::JobRequestSchema,
-        crate::job::request::RobotRefSchema,
-        crate::job::request::StageSchema,
-        crate::job::request::ModelSchema,
-        crate::job::request::SolverSchema,
-        crate::job::request::BoundsSchema,
-        crate::job::request::ObjectiveSchema,
-        crate::job::request::StartsFromSchema,
+        crate::job::request::JobRequestBody,
+        crate::job::spec::RobotRef,
+        crate::job::spec::Stage,
+        crate::job::spec::ModelChoice,
+        crate::calib::solve::SolverKind,
+        crate::calib::params::Scenario,
+        crate::calib::objective::Objective,
+        crate::calib::stage1::StartsFrom,
         crate::calib::robots::RobotSpec,
         crate::calib::robots::DhRowSpec,
         crate::calib::robots::ToolSpec,
@@ -160,8 +160,12 @@ pub fn router() -> Router<AppState> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::job::request::split;
+    use crate::job::request::JobRequest;
     use serde_json::json;
+
+    fn split(body: &Value) -> Result<JobRequest, serde_json::Error> {
+        serde_json::from_value(body.clone())
+    }
 
     #[test]
     fn the_schema_enums_are_the_keywords_the_parser_takes() {
