@@ -27,19 +27,31 @@ pub struct JobView {
     pub request: Value,
     /// A calibration's: exactly what `kincal calibrate --json` prints; a plan's: the body
     /// `POST /api/plans` answers a small plan with. Null until the job succeeds (and in lists).
-    #[schema(value_type = Option<JobResult>)]
-    pub result: Option<Value>,
+    pub result: Option<JobResult>,
 }
 
-/// The result of a job, by its `kind`: `calibrate` gives a result document (Stage 2 or
-/// Stage 1, by `stage`), `plan` the planned poses. Schema only: the stored JSON is served as is.
-#[allow(dead_code)]
-#[derive(Serialize, utoipa::ToSchema)]
-#[serde(untagged)]
-pub enum JobResult {
-    Calibration(Box<crate::docs::ResultDoc>),
-    Plan(Box<crate::docs::plan::PlanResponse>),
+/// A job's result as stored (the stored JSON served as is): by the job's `kind`, a
+/// calibration's result document or a plan's planned poses.
+#[derive(Debug, Serialize)]
+#[serde(transparent)]
+pub struct JobResult(pub Value);
+
+/// `oneOf` the two documents a job's result can be.
+impl utoipa::PartialSchema for JobResult {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{OneOfBuilder, Ref};
+        OneOfBuilder::new()
+            .item(Ref::from_schema_name("ResultDoc"))
+            .item(Ref::from_schema_name("PlanResponse"))
+            .description(Some(
+                "The result of a job, by its `kind`: `calibrate` gives a result document (Stage 2 or\n\
+                 Stage 1, by `stage`), `plan` the planned poses. The stored JSON is served as is.",
+            ))
+            .into()
+    }
 }
+
+impl utoipa::ToSchema for JobResult {}
 
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct JobMeta {
@@ -120,7 +132,7 @@ fn view(row: JobRow) -> JobView {
     JobView {
         meta: meta(&row),
         request: parse(&row.request),
-        result: row.result.as_deref().map(parse),
+        result: row.result.as_deref().map(|r| JobResult(parse(r))),
     }
 }
 
@@ -177,8 +189,12 @@ const MAX_AUTO_SEED: u64 = (1 << 53) - 1;
 pub async fn create_job(
     State(state): State<AppState>,
     Extension(who): Extension<Identity>,
-    ApiJson(mut req): ApiJson<JobRequest>,
+    body: Result<ApiJson<JobRequest>, ApiError>,
 ) -> ApiResult<Response> {
+    let ApiJson(mut req) = body.map_err(|e| match e {
+        ApiError::Unprocessable(m) => ApiError::Unprocessable(crate::job::request::refusal(&m)),
+        e => e,
+    })?;
     let seed = match req.spec.seed {
         Some(s) => s,
         None => {

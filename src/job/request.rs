@@ -27,6 +27,8 @@ pub const MAX_BOUND: f64 = 1_000.0;
 /// Why a job request is refused; the message names the field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RequestError {
+    #[error("the job request must be a JSON object")]
+    NotAnObject,
     #[error("missing field `dataset_id` (the id POST /api/datasets returned)")]
     NoDataset,
     #[error(
@@ -164,6 +166,28 @@ impl TryFrom<JobRequestBody> for JobRequest {
             spec,
         })
     }
+}
+
+/// serde's words for a refused request body, as the API has always given them: without the
+/// reader's position, a body that is no object called that, and an unknown field answered with
+/// the `JobSpec` fields (the dataset references are named by their own messages).
+pub fn refusal(serde: &str) -> String {
+    let mut m = serde;
+    if let Some((head, tail)) = m.rsplit_once(" at line ")
+        && tail
+            .split_once(" column ")
+            .is_some_and(|(l, c)| is_number(l) && is_number(c))
+    {
+        m = head;
+    }
+    if m.contains("expected struct JobRequestBody") {
+        return RequestError::NotAnObject.to_string();
+    }
+    m.replace("`dataset_id`, `validation_dataset_id`, ", "")
+}
+
+fn is_number(s: &str) -> bool {
+    !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit())
 }
 
 impl JobRequest {
@@ -333,5 +357,24 @@ mod tests {
         let mut no_id = body;
         no_id.as_object_mut().unwrap().remove("dataset_id");
         assert!(read(&no_id).unwrap_err().to_string().contains("dataset_id"));
+    }
+
+    #[test]
+    fn a_refused_body_keeps_the_words_the_api_gave() {
+        assert_eq!(
+            refusal("stage: invalid type: null, expected string or map at line 1 column 78"),
+            "stage: invalid type: null, expected string or map"
+        );
+        assert_eq!(
+            refusal("invalid type: integer `5`, expected struct JobRequestBody at line 1 column 1"),
+            "the job request must be a JSON object"
+        );
+        let unknown = "colour: unknown field `colour`, expected one of `dataset_id`, \
+                       `validation_dataset_id`, `robot`, `stage` at line 1 column 77";
+        assert_eq!(
+            refusal(unknown),
+            "colour: unknown field `colour`, expected one of `robot`, `stage`"
+        );
+        assert_eq!(refusal("robot: at line one"), "robot: at line one");
     }
 }

@@ -10,12 +10,34 @@ pub use crate::docs::build::TargetStart;
 use serde::{Deserialize, Serialize};
 
 /// Stage 2 (`identify`, the default) or Stage 1 (`assess`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Stage {
     #[default]
     Identify,
     Assess,
+}
+
+/// Read from a string alone, in lowercase; anything else (null, a number) is a wrong type,
+/// whatever reads it (serde_json's own enum reader calls those a syntax error).
+impl<'de> Deserialize<'de> for Stage {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Word;
+        impl serde::de::Visitor<'_> for Word {
+            type Value = Stage;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("string or map")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Stage, E> {
+                match v {
+                    "identify" => Ok(Stage::Identify),
+                    "assess" => Ok(Stage::Assess),
+                    _ => Err(E::unknown_variant(v, &["identify", "assess"])),
+                }
+            }
+        }
+        d.deserialize_any(Word)
+    }
 }
 
 /// `model` of a job: `auto` (chosen by cross-validation in Stage 2) or a DH error model.
