@@ -163,7 +163,7 @@ mod tests {
     use crate::job::request::JobRequest;
     use serde_json::json;
 
-    fn split(body: &Value) -> Result<JobRequest, serde_json::Error> {
+    fn read(body: &Value) -> Result<JobRequest, serde_json::Error> {
         serde_json::from_value(body.clone())
     }
 
@@ -191,12 +191,12 @@ mod tests {
             for w in words {
                 let mut body = json!({ "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77", "robot": "HP20D" });
                 body[field] = w.clone();
-                assert!(split(&body).is_ok(), "{field}: {w} is refused");
+                assert!(read(&body).is_ok(), "{field}: {w} is refused");
             }
             let mut body =
                 json!({ "dataset_id": "0193b6f2-5c1e-7a41-9d0e-2f6c8b1a4e77", "robot": "HP20D" });
             body[field] = json!("no-such-word");
-            assert!(split(&body).is_err(), "{field}: any word is taken");
+            assert!(read(&body).is_err(), "{field}: any word is taken");
         }
     }
 }
