@@ -69,19 +69,18 @@ impl From<db::datasets::DatasetRow> for DatasetView {
     }
 }
 
-/// The multipart form of an upload (schema only).
-#[allow(dead_code)]
-#[derive(utoipa::ToSchema)]
+/// The multipart form of an upload.
+#[derive(Default, utoipa::ToSchema)]
 pub struct UploadForm {
     /// One CSV file (kincal's columns, or named by `columns`).
     #[schema(value_type = Option<String>, format = Binary)]
-    file: Option<String>,
+    file: Option<Bytes>,
     /// A joints file, paired row by row with `positions`.
     #[schema(value_type = Option<String>, format = Binary)]
-    joints: Option<String>,
+    joints: Option<Bytes>,
     /// A positions file (repeat the field for each target, in order).
     #[schema(value_type = Option<String>, format = Binary)]
-    positions: Option<String>,
+    positions: Vec<Bytes>,
     /// A name for the dataset.
     name: Option<String>,
 }
@@ -177,34 +176,7 @@ pub async fn create_dataset(
     super::refuse_declared_length(&headers, state.config.upload_limit, "(--upload-limit)")?;
     let Query(q) = q?;
     let opts = q.options()?;
-    let ctype = headers
-        .get(header::CONTENT_TYPE)
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    let up = if ctype.starts_with("multipart/form-data") {
-        let mp = Multipart::from_request(req, &state)
-            .await
-            .map_err(|r| ApiError::BadRequest(r.body_text()))?;
-        read_multipart(mp, q.name, state.config.upload_limit).await?
-    } else if ctype.starts_with("text/csv") {
-        let bytes = Bytes::from_request(req, &state).await.map_err(|r| {
-            if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
-                too_large(state.config.upload_limit)
-            } else {
-                ApiError::BadRequest(r.body_text())
-            }
-        })?;
-        Upload {
-            data: bytes,
-            positions: Vec::new(),
-            name: q.name,
-        }
-    } else {
-        return Err(ApiError::UnsupportedMediaType(format!(
-            "unsupported content type '{ctype}': {MEDIA_HELP}"
-        )));
-    };
+    let up = read_upload(&state, &headers, q.name, req).await?;
     let name = clean_name(up.name)?;
     let max_rows = state.config.max_rows;
     let source = Source {
@@ -256,6 +228,43 @@ pub async fn create_dataset(
         .into_response())
 }
 
+/// The upload's files, by its content type: a CSV body, or a multipart form.
+async fn read_upload(
+    state: &AppState,
+    headers: &HeaderMap,
+    name: Option<String>,
+    req: Request,
+) -> ApiResult<Upload> {
+    let ctype = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    if ctype.starts_with("multipart/form-data") {
+        let mp = Multipart::from_request(req, state)
+            .await
+            .map_err(|r| ApiError::BadRequest(r.body_text()))?;
+        read_multipart(mp, name, state.config.upload_limit).await
+    } else if ctype.starts_with("text/csv") {
+        let bytes = Bytes::from_request(req, state).await.map_err(|r| {
+            if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                too_large(state.config.upload_limit)
+            } else {
+                ApiError::BadRequest(r.body_text())
+            }
+        })?;
+        Ok(Upload {
+            data: bytes,
+            positions: Vec::new(),
+            name,
+        })
+    } else {
+        Err(ApiError::UnsupportedMediaType(format!(
+            "unsupported content type '{ctype}': {MEDIA_HELP}"
+        )))
+    }
+}
+
 fn too_large(limit: usize) -> ApiError {
     ApiError::PayloadTooLarge(format!(
         "the upload is larger than this server's limit of {limit} bytes (--upload-limit)"
@@ -272,11 +281,13 @@ fn multipart_error(e: axum::extract::multipart::MultipartError, limit: usize) ->
 
 async fn read_multipart(
     mut mp: Multipart,
-    mut name: Option<String>,
+    name: Option<String>,
     limit: usize,
 ) -> ApiResult<Upload> {
-    let (mut file, mut joints) = (None, None);
-    let mut positions: Vec<Bytes> = Vec::new();
+    let mut form = UploadForm {
+        name,
+        ..UploadForm::default()
+    };
     let mut file_name = None;
     while let Some(field) = mp
         .next_field()
@@ -284,21 +295,22 @@ async fn read_multipart(
         .map_err(|e| multipart_error(e, limit))?
     {
         let slot = match field.name() {
-            Some("file") => &mut file,
-            Some("joints") => &mut joints,
+            Some("file") => &mut form.file,
+            Some("joints") => &mut form.joints,
             Some("positions") => {
-                if positions.len() >= crate::calib::kinematics::MAX_TARGETS {
+                if form.positions.len() >= crate::calib::kinematics::MAX_TARGETS {
                     return Err(ApiError::unprocessable(format!(
                         "more than {} 'positions' fields: at most {} targets are accepted",
                         crate::calib::kinematics::MAX_TARGETS,
                         crate::calib::kinematics::MAX_TARGETS
                     )));
                 }
-                positions.push(field.bytes().await.map_err(|e| multipart_error(e, limit))?);
+                form.positions
+                    .push(field.bytes().await.map_err(|e| multipart_error(e, limit))?);
                 continue;
             }
             Some("name") => {
-                name = Some(field.text().await.map_err(|e| multipart_error(e, limit))?);
+                form.name = Some(field.text().await.map_err(|e| multipart_error(e, limit))?);
                 continue;
             }
             other => {
@@ -314,35 +326,45 @@ async fn read_multipart(
         }
         *slot = Some(field.bytes().await.map_err(|e| multipart_error(e, limit))?);
     }
-    let (data, positions) = match (file, joints, positions.is_empty()) {
-        (Some(f), None, true) => (f, Vec::new()),
-        (None, Some(j), false) => (j, positions),
-        (Some(_), _, _) => {
-            return Err(ApiError::unprocessable(
-                "give either a field 'file' or the two fields 'joints' and 'positions', not both",
-            ));
-        }
-        (None, Some(_), true) => {
-            return Err(ApiError::unprocessable(
-                "the field 'joints' needs a field 'positions' with the measured positions, row by row",
-            ));
-        }
-        (None, None, false) => {
-            return Err(ApiError::unprocessable(
-                "the field 'positions' needs a field 'joints' with the joint readings, row by row",
-            ));
-        }
-        (None, None, true) => {
-            return Err(ApiError::unprocessable(format!(
-                "the multipart body has no field 'file': {MEDIA_HELP}"
-            )));
-        }
-    };
-    Ok(Upload {
-        data,
-        positions,
-        name: name.or(file_name),
-    })
+    form.name = form.name.or(file_name);
+    form.try_into()
+}
+
+/// The files of a form: `file` alone, or `joints` and `positions`.
+impl TryFrom<UploadForm> for Upload {
+    type Error = ApiError;
+
+    fn try_from(form: UploadForm) -> ApiResult<Upload> {
+        let (data, positions) = match (form.file, form.joints, form.positions.is_empty()) {
+            (Some(f), None, true) => (f, Vec::new()),
+            (None, Some(j), false) => (j, form.positions),
+            (Some(_), _, _) => {
+                return Err(ApiError::unprocessable(
+                    "give either a field 'file' or the two fields 'joints' and 'positions', not both",
+                ));
+            }
+            (None, Some(_), true) => {
+                return Err(ApiError::unprocessable(
+                    "the field 'joints' needs a field 'positions' with the measured positions, row by row",
+                ));
+            }
+            (None, None, false) => {
+                return Err(ApiError::unprocessable(
+                    "the field 'positions' needs a field 'joints' with the joint readings, row by row",
+                ));
+            }
+            (None, None, true) => {
+                return Err(ApiError::unprocessable(format!(
+                    "the multipart body has no field 'file': {MEDIA_HELP}"
+                )));
+            }
+        };
+        Ok(Upload {
+            data,
+            positions,
+            name: form.name,
+        })
+    }
 }
 
 /// The name stored: control and bidi characters removed; 422 for NUL or a name too long.

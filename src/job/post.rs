@@ -152,6 +152,16 @@ pub enum ExportFormat {
 }
 
 impl ExportFormat {
+    /// Every format, in the order of `WORDS`.
+    const ALL: [ExportFormat; 4] = [
+        ExportFormat::Json,
+        ExportFormat::Csv,
+        ExportFormat::Urdf,
+        ExportFormat::Pulses,
+    ];
+    /// The names `parse` takes (in any case).
+    pub const WORDS: &[&str] = &["json", "csv", "urdf", "pulses"];
+
     /// The format's name, as `parse` takes it.
     pub fn name(self) -> &'static str {
         match self {
@@ -164,13 +174,26 @@ impl ExportFormat {
 
     /// A format by name, in any letter case; nothing else (no spaces or control characters).
     pub fn parse(s: &str) -> Option<Self> {
-        match s.to_ascii_lowercase().as_str() {
-            "json" => Some(ExportFormat::Json),
-            "csv" => Some(ExportFormat::Csv),
-            "urdf" => Some(ExportFormat::Urdf),
-            "pulses" => Some(ExportFormat::Pulses),
-            _ => None,
-        }
+        Self::ALL
+            .into_iter()
+            .find(|f| f.name().eq_ignore_ascii_case(s))
+    }
+}
+
+/// `format` of `GET /api/jobs/{id}/export`: the words `parse` takes.
+impl utoipa::PartialSchema for ExportFormat {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        utoipa::openapi::schema::ObjectBuilder::new()
+            .schema_type(utoipa::openapi::schema::Type::String)
+            .enum_values(Some(Self::WORDS.iter().copied()))
+            .description(Some("`format` of `GET /api/jobs/{id}/export` (any case)."))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for ExportFormat {
+    fn name() -> std::borrow::Cow<'static, str> {
+        "ExportFormatName".into()
     }
 }
 
@@ -300,30 +323,43 @@ pub fn correct_with(
     })
 }
 
+/// Why one target of a correction is refused (before the target's number is put in front).
+#[derive(Debug, thiserror::Error)]
+enum TargetError {
+    #[error(transparent)]
+    Magnitude(#[from] crate::calib::robots::MagnitudeError),
+    #[error("{field} has {given} values but the robot has {joints} joints")]
+    Joints {
+        field: &'static str,
+        given: usize,
+        joints: usize,
+    },
+}
+
 /// Magnitudes and lengths of one target: positions within `MAX_LENGTH_MM`, angles within
 /// `MAX_ANGLE_DEG`, `q` and `seed` one value per joint.
-fn check_target(t: &TargetSpec, joints: usize) -> Result<(), String> {
+fn check_target(t: &TargetSpec, joints: usize) -> Result<(), TargetError> {
     for (f, v) in [("x", t.x), ("y", t.y), ("z", t.z)] {
         if let Some(v) = v {
-            check_magnitude(f, v, MAX_LENGTH_MM, "mm").map_err(|e| e.to_string())?;
+            check_magnitude(f, v, MAX_LENGTH_MM, "mm")?;
         }
     }
     for (f, v) in [("rx", t.rx), ("ry", t.ry), ("rz", t.rz)] {
         if let Some(v) = v {
-            check_magnitude(f, v, MAX_ANGLE_DEG, "degrees").map_err(|e| e.to_string())?;
+            check_magnitude(f, v, MAX_ANGLE_DEG, "degrees")?;
         }
     }
     for (f, list) in [("q", &t.q), ("seed", &t.seed)] {
         let Some(list) = list else { continue };
         if list.len() != joints {
-            return Err(format!(
-                "{f} has {} values but the robot has {joints} joints",
-                list.len()
-            ));
+            return Err(TargetError::Joints {
+                field: f,
+                given: list.len(),
+                joints,
+            });
         }
         for (k, v) in list.iter().enumerate() {
-            check_magnitude(&format!("{f}[{}]", k + 1), *v, MAX_ANGLE_DEG, "degrees")
-                .map_err(|e| e.to_string())?;
+            check_magnitude(&format!("{f}[{}]", k + 1), *v, MAX_ANGLE_DEG, "degrees")?;
         }
     }
     Ok(())

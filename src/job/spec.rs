@@ -10,12 +10,34 @@ pub use crate::docs::build::TargetStart;
 use serde::{Deserialize, Serialize};
 
 /// Stage 2 (`identify`, the default) or Stage 1 (`assess`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Stage {
     #[default]
     Identify,
     Assess,
+}
+
+/// Read from a string alone, in lowercase; anything else (null, a number) is a wrong type,
+/// whatever reads it (serde_json's own enum reader calls those a syntax error).
+impl<'de> Deserialize<'de> for Stage {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Word;
+        impl serde::de::Visitor<'_> for Word {
+            type Value = Stage;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("string or map")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Stage, E> {
+                match v {
+                    "identify" => Ok(Stage::Identify),
+                    "assess" => Ok(Stage::Assess),
+                    _ => Err(E::unknown_variant(v, &["identify", "assess"])),
+                }
+            }
+        }
+        d.deserialize_any(Word)
+    }
 }
 
 /// `model` of a job: `auto` (chosen by cross-validation in Stage 2) or a DH error model.
@@ -42,9 +64,15 @@ impl ModelChoice {
 }
 
 /// The keywords of a job request as serde enums: written as their canonical word, read from
-/// any spelling `parse` takes (any case, surrounding blanks), refused with the words to use.
+/// any spelling `parse` takes (any case, surrounding blanks), refused with the words to use;
+/// their OpenAPI schema (named as given) lists `WORDS`, every spelling `parse` takes.
 macro_rules! keyword_serde {
-    ($($ty:ty => $what:literal, $choices:literal;)*) => {$(
+    ($($ty:ty => $what:literal, $choices:literal, $schema:literal, [$($word:literal),*];)*) => {$(
+        impl $ty {
+            /// The words `parse` takes (in any case), as the OpenAPI schema lists them.
+            pub const WORDS: &[&str] = &[$($word),*];
+        }
+
         impl Serialize for $ty {
             fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
                 s.serialize_str(self.as_str())
@@ -57,15 +85,37 @@ macro_rules! keyword_serde {
                 <$ty>::parse(&s).ok_or_else(|| serde::de::Error::custom(keyword_error($what, &s, $choices)))
             }
         }
+
+        impl utoipa::PartialSchema for $ty {
+            fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+                keyword_schema(Self::WORDS)
+            }
+        }
+
+        impl utoipa::ToSchema for $ty {
+            fn name() -> std::borrow::Cow<'static, str> {
+                $schema.into()
+            }
+        }
     )*};
 }
 
 keyword_serde! {
-    ModelChoice => "model", "auto, dh, dh- or dh--";
-    SolverKind => "solver", "tr or lm";
-    Scenario => "bounds", "repaired or out-of-box";
-    Objective => "objective", "distances or positions";
-    StartsFrom => "starts_from", "sa or uniform";
+    ModelChoice => "model", "auto, dh, dh- or dh--", "Model",
+        ["auto", "dh", "dh-", "dh--", "dh(-)", "dh(-)(-)"];
+    SolverKind => "solver", "tr or lm", "Solver",
+        ["tr", "lm", "trust-region", "levenberg-marquardt"];
+    Scenario => "bounds", "repaired or out-of-box", "Bounds", ["repaired", "out-of-box"];
+    Objective => "objective", "distances or positions", "Objective", ["distances", "positions"];
+    StartsFrom => "starts_from", "sa or uniform", "StartsFrom", ["sa", "uniform"];
+}
+
+/// A string schema that takes `words` alone.
+fn keyword_schema(words: &[&str]) -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+    utoipa::openapi::schema::ObjectBuilder::new()
+        .schema_type(utoipa::openapi::schema::Type::String)
+        .enum_values(Some(words.iter().copied()))
+        .into()
 }
 
 /// "unknown model 'x': use auto, dh, dh- or dh--", with a long value cut short.
@@ -80,13 +130,20 @@ pub fn keyword_error(what: &str, given: &str, choices: &str) -> String {
 }
 
 /// Parses a keyword given on the command line (clap's value parser).
-pub fn parse_keyword<T: for<'de> Deserialize<'de>>(s: &str) -> Result<T, String> {
+pub fn parse_keyword<T: for<'de> Deserialize<'de>>(s: &str) -> Result<T, KeywordError> {
     T::deserialize(serde::de::value::StrDeserializer::<serde::de::value::Error>::new(s))
-        .map_err(|e| e.to_string())
+        .map_err(KeywordError::Unknown)
 }
 
-/// A robot by preset/saved name, or given whole.
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+/// A keyword `parse_keyword` refused: serde's words, which list the keywords taken.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum KeywordError {
+    #[error("{0}")]
+    Unknown(serde::de::value::Error),
+}
+
+/// A robot: a preset's or saved robot's name (any case), or a robot description.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(untagged)]
 pub enum RobotRef {
     Name(String),
@@ -174,6 +231,7 @@ mod tests {
         assert!(
             parse_keyword::<StartsFrom>("random")
                 .unwrap_err()
+                .to_string()
                 .contains("sa or uniform")
         );
     }
