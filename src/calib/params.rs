@@ -19,6 +19,15 @@ pub enum Method {
 }
 
 impl Method {
+    /// `3d` or `1d`, in any case, with surrounding blanks.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "3d" => Some(Method::ThreeD),
+            "1d" => Some(Method::OneD),
+            _ => None,
+        }
+    }
+
     pub fn as_str(self) -> &'static str {
         match self {
             Method::ThreeD => "3d",

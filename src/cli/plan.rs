@@ -3,6 +3,7 @@
 use super::RobotArg;
 use crate::calib::solve::Control;
 use crate::job::plan::{self, PlanRequest};
+use crate::job::spec::parse_keyword;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use std::collections::BTreeMap;
@@ -115,16 +116,19 @@ fn request(a: &PlanArgs) -> Result<PlanRequest> {
         Some(e) if e.len() == 3 => Some([e[0], e[1], e[2]]),
         Some(_) => bail!("--encoder: expected x,y,z in mm"),
     };
+    let kind = parse_keyword(&a.kind)?;
+    let model = a.model.as_deref().map(parse_keyword).transpose()?;
+    let objective = a.objective.as_deref().map(parse_keyword).transpose()?;
     Ok(PlanRequest {
         robot: None,
-        kind: a.kind.clone(),
+        kind,
         points,
         target_um,
         max_points: a.max_points,
-        model: a.model.clone(),
+        model,
         calibrate_tool: a.calibrate_tool,
         params: a.params.clone(),
-        objective: a.objective.clone(),
+        objective,
         seed: Some(a.seed),
         candidates: a.candidates,
         noise_um: Some(a.noise_um),

@@ -11,20 +11,20 @@ use crate::calib::solve::Control;
 use crate::calib::{Error, refuse};
 use crate::docs::build::{PlanContext, plan_doc};
 use crate::docs::plan::PlanDoc;
-use crate::job::spec::RobotRef;
+use crate::job::spec::{ModelChoice, RobotRef};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// What to plan; every field but `kind` is optional.
-#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlanRequest {
     /// A preset or saved robot's name, or a whole robot description (API only).
     #[schema(value_type = Object)]
     pub robot: Option<RobotRef>,
     /// `3d` (positions, fitted by pair distances or positions) or `1d` (radial distances).
-    pub kind: String,
+    pub kind: Method,
     /// Number of poses; leave out (or `auto` on the CLI) with `target_um` for the fewest
     /// that reach it.
     #[serde(default, deserialize_with = "crate::job::integral::option")]
@@ -35,13 +35,13 @@ pub struct PlanRequest {
     #[serde(default, deserialize_with = "crate::job::integral::option")]
     pub max_points: Option<usize>,
     /// `auto`, `dh`, `dh-` or `dh--` (or give `params`).
-    pub model: Option<String>,
+    pub model: Option<ModelChoice>,
     #[serde(default)]
     pub calibrate_tool: bool,
     /// The parameters to estimate, instead of a model.
     pub params: Option<Vec<String>>,
     /// 3D: `distances` (default) or `positions` (the default with `model: auto`).
-    pub objective: Option<String>,
+    pub objective: Option<Objective>,
     #[serde(default, deserialize_with = "crate::job::integral::option")]
     pub seed: Option<u64>,
     /// Candidate poses drawn (default 2000).
@@ -136,16 +136,9 @@ fn check_box(b: &[[f64; 2]; 3]) -> Result<(), Error> {
 
 /// Checks a request for `robot` and turns it into a plan spec.
 pub fn prepare(req: &PlanRequest, robot: &Robot) -> Result<PreparedPlan, Error> {
-    let method = match req.kind.trim().to_ascii_lowercase().as_str() {
-        "3d" => Method::ThreeD,
-        "1d" => Method::OneD,
-        k => return Err(refuse(format!("unknown kind '{k}': use 3d or 1d"))),
-    };
-    let auto = req
-        .model
-        .as_deref()
-        .is_some_and(|m| m.trim().eq_ignore_ascii_case("auto"));
-    let (selection, model) = selection(req, robot, auto)?;
+    let method = req.kind;
+    let auto = req.model == Some(ModelChoice::Auto);
+    let (selection, model) = selection(req, robot)?;
     let objective = objective(req, method, auto)?;
     let goal = goal(req)?;
     let mut warnings = Vec::new();
@@ -191,7 +184,7 @@ pub fn prepare(req: &PlanRequest, robot: &Robot) -> Result<PreparedPlan, Error> 
 }
 
 /// The parameters to plan for (given, or a model's) and the model's name for the document.
-fn selection(req: &PlanRequest, robot: &Robot, auto: bool) -> Result<(Selection, String), Error> {
+fn selection(req: &PlanRequest, robot: &Robot) -> Result<(Selection, String), Error> {
     match (&req.params, &req.model) {
         (Some(_), Some(_)) => Err(refuse("give either params or model, not both")),
         (None, None) => Err(refuse("give model (auto, dh, dh- or dh--) or params")),
@@ -199,18 +192,14 @@ fn selection(req: &PlanRequest, robot: &Robot, auto: bool) -> Result<(Selection,
             parse_selection(p, robot.joints()).map_err(|e| refuse(e.to_string()))?,
             "params".to_string(),
         )),
-        (None, Some(_)) if auto => Ok((
+        (None, Some(ModelChoice::Auto)) => Ok((
             build_model(robot, ModelKind::DhMinus, true).selection,
             "auto (planned for dh- with the tool)".to_string(),
         )),
-        (None, Some(m)) => {
-            let kind = ModelKind::parse(m)
-                .ok_or_else(|| refuse(format!("unknown model '{m}': use auto, dh, dh- or dh--")))?;
-            Ok((
-                build_model(robot, kind, req.calibrate_tool).selection,
-                kind.as_str().to_string(),
-            ))
-        }
+        (None, Some(ModelChoice::Kind(kind))) => Ok((
+            build_model(robot, *kind, req.calibrate_tool).selection,
+            kind.as_str().to_string(),
+        )),
     }
 }
 
@@ -224,11 +213,7 @@ fn objective(req: &PlanRequest, method: Method, auto: bool) -> Result<Objective,
         (None, Method::OneD) => Ok(Objective::Distances),
         (None, Method::ThreeD) if auto => Ok(Objective::Positions),
         (None, Method::ThreeD) => Ok(Objective::Distances),
-        (Some(o), Method::ThreeD) => Objective::parse(o).ok_or_else(|| {
-            refuse(format!(
-                "unknown objective '{o}': use distances or positions"
-            ))
-        }),
+        (Some(o), Method::ThreeD) => Ok(*o),
     }
 }
 
@@ -273,4 +258,47 @@ fn render(p: &PreparedPlan, robot: &Robot, r: &PlanResult) -> PlanDoc {
         warnings: &p.warnings,
     };
     plan_doc(&context, r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn a_request_is_stored_as_before_and_read_from_any_spelling() {
+        let body = json!({"robot": "HP20D", "kind": " 3D", "points": 30, "model": "DH(-)",
+                          "objective": "Positions"});
+        let req: PlanRequest = serde_json::from_value(body).unwrap();
+        assert_eq!(req.kind, Method::ThreeD);
+        assert_eq!(req.model, Some(ModelChoice::Kind(ModelKind::DhMinus)));
+        assert_eq!(req.objective, Some(Objective::Positions));
+        // The JSON a plan job stores: the String fields' bytes for the canonical words.
+        assert_eq!(
+            serde_json::to_string(&req).unwrap(),
+            r#"{"robot":"HP20D","kind":"3d","points":30,"target_um":null,"max_points":null,"model":"dh-","calibrate_tool":false,"params":null,"objective":"positions","seed":null,"candidates":null,"noise_um":null,"limits":null,"workspace":null,"encoder":null,"curve":false}"#
+        );
+    }
+
+    #[test]
+    fn a_wrong_keyword_is_refused_with_the_words_to_use() {
+        for (field, word, message) in [
+            ("kind", "2d", "unknown kind '2d': use 3d or 1d"),
+            (
+                "model",
+                "dh3",
+                "unknown model 'dh3': use auto, dh, dh- or dh--",
+            ),
+            (
+                "objective",
+                "angles",
+                "unknown objective 'angles': use distances or positions",
+            ),
+        ] {
+            let mut body = json!({"robot": "HP20D", "kind": "3d", "points": 30, "model": "dh"});
+            body[field] = json!(word);
+            let e = serde_json::from_value::<PlanRequest>(body).unwrap_err();
+            assert!(e.to_string().contains(message), "{field}: {e}");
+        }
+    }
 }

@@ -2,7 +2,7 @@
 //! parameters, the solver and the options, with keyword enums read from any spelling.
 
 use crate::calib::objective::Objective;
-use crate::calib::params::{ModelKind, Scenario};
+use crate::calib::params::{Method, ModelKind, Scenario};
 use crate::calib::robots::RobotSpec;
 use crate::calib::solve::SolverKind;
 use crate::calib::stage1::StartsFrom;
@@ -108,6 +108,7 @@ keyword_serde! {
     Scenario => "bounds", "repaired or out-of-box", "Bounds", ["repaired", "out-of-box"];
     Objective => "objective", "distances or positions", "Objective", ["distances", "positions"];
     StartsFrom => "starts_from", "sa or uniform", "StartsFrom", ["sa", "uniform"];
+    Method => "kind", "3d or 1d", "Kind", ["3d", "1d"];
 }
 
 /// A string schema that takes `words` alone.

@@ -1,5 +1,5 @@
 //! Rules the server checks that the derived schemas do not state: fixed-length pairs and
-//! triples, keyword lists, non-blank names, and the shapes of a correction target. With them
+//! triples, non-blank names, and the shapes of a correction target. With them
 //! a request the schema allows is one the server takes, but for the rules JSON Schema cannot
 //! say (one entry per joint of the robot named, `min < max`, a reachable target), which each
 //! operation's description lists and which are answered with 422.
@@ -59,18 +59,6 @@ pub fn apply(doc: &mut Value) {
     plan["robot"] = described(
         &plan["robot"],
         json!({ "$ref": "#/components/schemas/RobotRef" }),
-    );
-    plan["kind"] = described(
-        &plan["kind"],
-        json!({ "type": "string", "enum": ["3d", "1d"] }),
-    );
-    plan["model"] = described(
-        &plan["model"],
-        json!({ "type": ["string", "null"], "enum": ["auto", "dh", "dh-", "dh--", "dh(-)", "dh(-)(-)", null] }),
-    );
-    plan["objective"] = described(
-        &plan["objective"],
-        json!({ "type": ["string", "null"], "enum": ["distances", "positions", null] }),
     );
     plan["limits"]["additionalProperties"] = limit_pair();
     plan["limits"]["propertyNames"] = json!({ "type": "string", "pattern": "^q([1-9]|1[0-2])$" });
