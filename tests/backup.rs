@@ -140,7 +140,7 @@ async fn a_backup_under_write_load_restores_whole_with_every_acknowledged_write(
     ]);
     assert!(forced.status.success(), "{}", stderr(&forced));
 
-    assert_eq!(integrity(&restored).await, ["ok"]);
+    assert_eq!(integrity(&restored).await.as_deref(), Some("ok"));
     let (restored_server, url) = start_server(&restored, &["--workers", "0"], false);
     for id in &before {
         let r = c
@@ -166,16 +166,13 @@ fn bak(p: &Path) -> String {
     p.to_str().unwrap().to_owned()
 }
 
-async fn integrity(path: &Path) -> Vec<String> {
-    use sqlx::Connection;
-    let mut conn = sqlx::SqliteConnection::connect(&format!("sqlite://{}", path.display()))
+/// `PRAGMA integrity_check` of a SQLite file, through `db::` ("ok" when it is sound).
+async fn integrity(path: &Path) -> Option<String> {
+    let db = kincal::db::connect(&kincal::db::Location::File(path.to_owned()))
         .await
         .unwrap();
-    let report = sqlx::query_scalar("PRAGMA integrity_check")
-        .fetch_all(&mut conn)
-        .await
-        .unwrap();
-    conn.close().await.unwrap();
+    let report = kincal::db::integrity_check(&db).await.unwrap();
+    db.close().await;
     report
 }
 
