@@ -8,7 +8,7 @@
 
 use super::{Dataset, DatasetError, Source};
 use std::collections::hash_map::RandomState;
-use std::hash::{BuildHasher, Hash, Hasher};
+use std::hash::BuildHasher;
 use std::sync::{Arc, LazyLock, Mutex};
 
 /// Most datasets kept.
@@ -43,12 +43,7 @@ fn source_bytes(s: &Source) -> usize {
 }
 
 fn hash_of(s: &Source, max_rows: usize) -> u64 {
-    let mut h = HASHER.build_hasher();
-    s.data.hash(&mut h);
-    s.positions.hash(&mut h);
-    format!("{:?}", s.options).hash(&mut h);
-    max_rows.hash(&mut h);
-    h.finish()
+    HASHER.hash_one((s, max_rows))
 }
 
 fn dataset_bytes(d: &Dataset) -> usize {

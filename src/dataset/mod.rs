@@ -561,7 +561,7 @@ fn check_whole(data: &Dataset, opts: &ParseOptions) -> Result<(), DatasetError> 
 /// A stored dataset as it was sent: one file, or a joints file with one positions file per
 /// target, and how to read them. Parsing it again gives the same dataset, with the lines of the
 /// files that were sent.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Hash)]
 pub struct Source {
     pub data: Vec<u8>,
     /// The positions files of a pair (empty: `data` is one file), target 1 first.

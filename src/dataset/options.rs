@@ -21,7 +21,7 @@ pub enum OptionError {
 }
 
 /// The length unit of the positions (x, y, z) or radial distances (r) in a file.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, Hash)]
 #[serde(rename_all = "lowercase")]
 pub enum LengthUnit {
     #[default]
@@ -65,7 +65,7 @@ impl FromStr for LengthUnit {
 }
 
 /// The angle unit of the joint readings (and of target orientations).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, Hash)]
 #[serde(rename_all = "lowercase")]
 pub enum AngleUnit {
     #[default]
@@ -121,7 +121,7 @@ impl FromStr for AngleUnit {
 }
 
 /// What separates the fields of a row.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Hash)]
 #[serde(rename_all = "lowercase")]
 pub enum Delimiter {
     Comma,
@@ -226,7 +226,7 @@ pub fn parse_columns(s: &str) -> Result<Vec<String>, OptionError> {
 
 /// How to read a file: units (converted to mm and degrees while parsing), the delimiter (`None`:
 /// detected from the first non-empty line) and the column names of a file without a header.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize, Hash)]
 pub struct ParseOptions {
     #[serde(default)]
     pub length_unit: LengthUnit,

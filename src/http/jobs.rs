@@ -457,12 +457,7 @@ fn has_ended(body: &[u8]) -> bool {
     struct Status {
         status: JobStatus,
     }
-    serde_json::from_slice::<Status>(body).is_ok_and(|s| {
-        matches!(
-            s.status,
-            JobStatus::Succeeded | JobStatus::Failed | JobStatus::Cancelled
-        )
-    })
+    serde_json::from_slice::<Status>(body).is_ok_and(|s| s.status.has_ended())
 }
 
 /// An operator may cancel or delete only its own jobs (a missing job is left to the caller's 404).

@@ -252,7 +252,8 @@ pub async fn get_by_uid(db: &Db, uid: &str) -> sqlx::Result<Option<JobRow>> {
         .bind(uid)
         .fetch_optional(p)
         .await)?;
-    shown(db, row).await
+    shown(db, row.as_slice()).await?;
+    Ok(row)
 }
 
 pub async fn get(db: &Db, id: i64) -> sqlx::Result<Option<JobRow>> {
@@ -261,32 +262,17 @@ pub async fn get(db: &Db, id: i64) -> sqlx::Result<Option<JobRow>> {
         .bind(id)
         .fetch_optional(p)
         .await)?;
-    shown(db, row).await
+    shown(db, row.as_slice()).await?;
+    Ok(row)
 }
 
 /// Rows read to be shown: an ended job may have ended in a commit not yet on disk (`finish`),
 /// so it is shown only once that commit is (at once, when nothing waits for an fsync).
-async fn shown<R: Ended>(db: &Db, rows: R) -> sqlx::Result<R> {
-    if rows.any_ended() {
+async fn shown(db: &Db, rows: &[JobRow]) -> sqlx::Result<()> {
+    if rows.iter().any(|r| r.status.has_ended()) {
         super::durable::barrier(db).await.map_err(sqlx::Error::Io)?;
     }
-    Ok(rows)
-}
-
-trait Ended {
-    fn any_ended(&self) -> bool;
-}
-
-impl Ended for Option<JobRow> {
-    fn any_ended(&self) -> bool {
-        self.as_ref().is_some_and(|r| r.status.has_ended())
-    }
-}
-
-impl Ended for Vec<JobRow> {
-    fn any_ended(&self) -> bool {
-        self.iter().any(|r| r.status.has_ended())
-    }
+    Ok(())
 }
 
 impl JobStatus {
@@ -311,7 +297,8 @@ pub async fn list(db: &Db, status: Option<&str>, limit: i64) -> sqlx::Result<Vec
     .bind(limit)
     .fetch_all(p)
     .await)?;
-    shown(db, rows).await
+    shown(db, &rows).await?;
+    Ok(rows)
 }
 
 pub enum Cancel {
@@ -391,7 +378,8 @@ pub async fn list_page(
     .bind(owner)
     .fetch_all(p)
     .await)?;
-    shown(db, rows).await
+    shown(db, &rows).await?;
+    Ok(rows)
 }
 
 /// How often a job was claimed, tried and charged with a crash (see the module comment).
