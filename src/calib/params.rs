@@ -139,6 +139,13 @@ impl Scenario {
     }
 }
 
+/// Half-width of Omega for a compliance, deg per kN m. A stiff industrial joint (1e6 N m/rad)
+/// is 0.06 deg/kNm; a light arm, or the 1 kg lumped masses of a robot file without masses
+/// (the compliance then absorbs the scale), needs far more.
+pub const COMPLIANCE_BOUND: f64 = 10.0;
+/// Half-width of Omega for a transmission harmonic, degrees: gear errors are arcminutes.
+pub const HARMONIC_BOUND_DEG: f64 = 0.2;
+
 /// Half-widths of Omega in user units (mm, degrees).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BoundSettings {
@@ -194,7 +201,7 @@ impl BoundSettings {
     /// Half-width of Omega for one parameter, in core units (mm or radians).
     pub fn half_width(&self, kind: ParamKind) -> f64 {
         if let Some((_, v)) = self.overrides.iter().find(|(k, _)| *k == kind) {
-            return if kind.is_angle() { v.to_radians() } else { *v };
+            return kind.from_user(*v);
         }
         let (deg, mm) = match self.scenario {
             Scenario::Repaired => (3.0, 2.0),
@@ -204,6 +211,8 @@ impl BoundSettings {
             ParamKind::ToolX | ParamKind::ToolY | ParamKind::ToolZ | ParamKind::Target(..) => {
                 self.tool_mm
             }
+            ParamKind::Compliance(_) => kind.from_user(COMPLIANCE_BOUND),
+            ParamKind::Harmonic { .. } => HARMONIC_BOUND_DEG.to_radians(),
             k if k.is_angle() => f64::to_radians(deg),
             _ => mm,
         }

@@ -307,7 +307,7 @@ impl<'a> Search<'a> {
         (0..sel.len())
             .map(|k| {
                 let kind = sel.kinds[k];
-                let to_user = |v: f64| if kind.is_angle() { v.to_degrees() } else { v };
+                let to_user = |v: f64| kind.to_user(v);
                 let nominal = geo.values[sel.indices[k]];
                 let vals: Vec<f64> = runs.iter().map(|(x, _)| to_user(nominal + x[k])).collect();
                 spread(kind, to_user(nominal), &vals, self.spec.threshold)

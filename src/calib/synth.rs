@@ -80,7 +80,7 @@ pub fn default_errors(robot: &Robot, rng: &mut impl Rng) -> Vec<(ParamKind, f64)
                 let delta = if k.is_angle() {
                     v.to_radians()
                 } else {
-                    v - geo.values[k.index(robot.joints())]
+                    k.from_user(*v) - geo.values[k.index(robot.joints())]
                 };
                 Some((k, delta))
             })

@@ -114,9 +114,8 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         .errors
         .iter()
         .map(|(k, d)| {
-            let conv = |v: f64| if k.is_angle() { v.to_degrees() } else { v };
-            json!({"name": k.name(), "unit": if k.is_angle() {"deg"} else {"mm"},
-                   "delta": conv(*d), "true_value": conv(nominal.values[k.index(n)] + d)})
+            json!({"name": k.name(), "unit": k.unit(),
+                   "delta": k.to_user(*d), "true_value": k.to_user(nominal.values[k.index(n)] + d)})
         })
         .collect();
     let mut truth = json!({

@@ -18,11 +18,11 @@ use crate::docs::{
 };
 
 fn unit(k: ParamKind) -> &'static str {
-    if k.is_angle() { "deg" } else { "mm" }
+    k.unit()
 }
 
 fn user(k: ParamKind, v: f64) -> f64 {
-    if k.is_angle() { v.to_degrees() } else { v }
+    k.to_user(v)
 }
 
 /// One target of the data: its label and its starting offset (mm in the last link frame).

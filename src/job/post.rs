@@ -71,8 +71,11 @@ pub fn target_labels(result: &Stage2Doc) -> Vec<String> {
 pub fn calibrated_robot(nominal: &Robot, calibrated: &Geometry) -> Option<CalibratedRobot> {
     let t = dh_table(&nominal.name, &nominal.geometry(), calibrated).ok()?;
     let mut spec = t.to_robot_spec(nominal.pulses_per_rev.clone());
-    // The joint limits are the controller's, on joint readings: calibration keeps them.
-    spec.limits = nominal.to_spec().limits;
+    // The joint limits are the controller's, on joint readings, and the masses the robot's:
+    // calibration keeps them.
+    let own = nominal.to_spec();
+    (spec.limits, spec.masses, spec.payload, spec.gravity) =
+        (own.limits, own.masses, own.payload, own.gravity);
     Some(CalibratedRobot(spec))
 }
 

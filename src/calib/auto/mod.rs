@@ -331,6 +331,5 @@ fn widen(
 
 /// A half-width of Omega in user units (mm or degrees).
 fn user_width(b: &BoundSettings, k: ParamKind) -> f64 {
-    let w = b.half_width(k);
-    if k.is_angle() { w.to_degrees() } else { w }
+    k.to_user(b.half_width(k))
 }

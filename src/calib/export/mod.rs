@@ -38,7 +38,7 @@ pub enum ExportError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct ParamRow {
     pub parameter: String,
-    /// `"mm"` or `"deg"`.
+    /// `"mm"`, `"deg"`, or `"deg/kNm"` for a compliance.
     pub unit: String,
     pub nominal: f64,
     pub calibrated: f64,
@@ -71,7 +71,15 @@ pub struct DhTable {
     /// The calibrated offsets of extra targets (mm), when the data had several.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub targets: Vec<TargetSpec>,
+    /// The geometric entries: joints, tool, extra targets.
     pub parameters: Vec<ParamRow>,
+    /// Why this table is not the whole model, when the calibration found pose-dependent terms.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geometry_only: Option<String>,
+    /// The pose-dependent terms (compliance in deg/kNm, harmonics in deg) that are not zero:
+    /// they are not part of the DH table.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub nongeometric: Vec<ParamRow>,
 }
 
 /// Builds the table of `calibrated` against `nominal`.
@@ -82,19 +90,25 @@ pub fn dh_table(
 ) -> Result<DhTable, ExportError> {
     check_joints(nominal, calibrated)?;
     let n = nominal.joints;
-    let parameters: Vec<ParamRow> = (0..nominal.len())
-        .map(|idx| {
-            let kind = ParamKind::from_index(idx, n);
-            let user = |v: f64| if kind.is_angle() { v.to_degrees() } else { v };
-            let (nom, cal) = (user(nominal.values[idx]), user(calibrated.values[idx]));
-            ParamRow {
-                parameter: kind.name(),
-                unit: if kind.is_angle() { "deg" } else { "mm" }.into(),
-                nominal: nom,
-                calibrated: cal,
-                delta: user(calibrated.values[idx] - nominal.values[idx]),
-            }
-        })
+    let row = |idx: usize| {
+        let kind = ParamKind::from_index(idx, n);
+        let (nom, cal) = (nominal.values[idx], calibrated.values[idx]);
+        ParamRow {
+            parameter: kind.name(),
+            unit: kind.unit().into(),
+            nominal: kind.to_user(nom),
+            calibrated: kind.to_user(cal),
+            delta: kind.to_user(cal - nom),
+        }
+    };
+    // The geometry (joints, tool, extra targets); the pose-dependent terms apart.
+    let (geometric, nongeo): (Vec<usize>, Vec<usize>) =
+        (0..nominal.len()).partition(|&idx| !ParamKind::from_index(idx, n).is_nongeometric());
+    let parameters: Vec<ParamRow> = geometric.into_iter().map(row).collect();
+    let nongeometric: Vec<ParamRow> = nongeo
+        .into_iter()
+        .filter(|&idx| nominal.values[idx] != 0.0 || calibrated.values[idx] != 0.0)
+        .map(row)
         .collect();
     let joints = (0..n)
         .map(|i| {
@@ -135,8 +149,17 @@ pub fn dh_table(
         tool,
         targets,
         parameters,
+        geometry_only: (!nongeometric.is_empty()).then(|| GEOMETRY_ONLY.to_string()),
+        nongeometric,
     })
 }
+
+/// What the DH table and URDF say when the calibration also found pose-dependent terms.
+pub const GEOMETRY_ONLY: &str = "this table carries the geometry only: the calibration also \
+    found pose-dependent joint errors (compliance, transmission harmonics; listed under \
+    nongeometric) that no DH table or URDF can hold. A controller loaded with this geometry \
+    misses by what those terms move; to reach the whole model's accuracy, compensate targets \
+    through kincal correct (or POST /api/jobs/{id}/correct), which uses every term.";
 
 fn check_joints(nominal: &Geometry, calibrated: &Geometry) -> Result<(), ExportError> {
     if nominal.joints != calibrated.joints || nominal.len() != calibrated.len() {
@@ -149,9 +172,14 @@ fn check_joints(nominal: &Geometry, calibrated: &Geometry) -> Result<(), ExportE
 }
 
 impl DhTable {
-    /// CSV text: `parameter,unit,nominal,calibrated,delta`, one line per entry, full precision.
+    /// CSV text: `parameter,unit,nominal,calibrated,delta`, one line per geometric entry, full
+    /// precision; a first line `# ...` says when the model has terms the table cannot hold.
     pub fn to_csv(&self) -> String {
-        let mut out = String::from("parameter,unit,nominal,calibrated,delta\n");
+        let mut out = String::new();
+        if let Some(why) = &self.geometry_only {
+            out.push_str(&format!("# {why}\n"));
+        }
+        out.push_str("parameter,unit,nominal,calibrated,delta\n");
         for p in &self.parameters {
             out.push_str(&format!(
                 "{},{},{},{},{}\n",
@@ -179,6 +207,15 @@ impl DhTable {
             targets: self.targets.clone(),
             pulses_per_rev,
             limits: None,
+            masses: None,
+            payload: None,
+            gravity: None,
+            nongeometric: self
+                .nongeometric
+                .iter()
+                .filter(|p| p.calibrated != 0.0)
+                .map(|p| (p.parameter.clone(), p.calibrated))
+                .collect(),
         }
     }
 }

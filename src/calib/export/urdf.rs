@@ -31,6 +31,14 @@ pub fn to_urdf(name: &str, geo: &Geometry) -> String {
         "  <!-- kincal: links base_link, frame_1..frame_{n} are the DH frames; metres, radians -->",
         n = geo.joints
     );
+    if geo.has_joint_errors() {
+        let why = super::GEOMETRY_ONLY.replace("this table", "this URDF");
+        let _ = writeln!(
+            s,
+            "  <!-- kincal: {} -->",
+            xml_escape(&why).replace("--", "- -")
+        );
+    }
     let _ = writeln!(s, "  <link name=\"base_link\"/>");
     for i in 1..=geo.joints {
         let _ = writeln!(s, "  <link name=\"link_{i}\"/>");
@@ -179,10 +187,23 @@ mod tests {
     fn perturbed(name: &str, seed: u64) -> Geometry {
         let mut geo = find_preset(name).unwrap().geometry();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        for v in geo.values.iter_mut() {
-            *v += rng.gen_range(-0.02..0.02);
+        let n = geo.joints;
+        for (idx, v) in geo.values.iter_mut().enumerate() {
+            if !crate::calib::kinematics::ParamKind::from_index(idx, n).is_nongeometric() {
+                *v += rng.gen_range(-0.02..0.02);
+            }
         }
         geo
+    }
+
+    #[test]
+    fn a_model_with_joint_errors_says_its_urdf_is_the_geometry_only() {
+        let mut geo = perturbed("HP20D", 5);
+        assert!(!to_urdf("x", &geo).contains("geometry only"));
+        geo.values[crate::calib::kinematics::ParamKind::Compliance(1).index(6)] = 1e-5;
+        let text = to_urdf("x", &geo);
+        assert!(text.contains("geometry only") && text.contains("kincal correct"));
+        urdf_rs::read_from_string(&text).unwrap();
     }
 
     #[test]

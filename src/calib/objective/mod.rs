@@ -16,7 +16,7 @@
 //! `Problem` holds one of the three residual kinds (`Residuals`), so a 1D problem cannot have a
 //! device frame nor a 3D one an encoder.
 
-use super::kinematics::{Frames, Geometry, frames_into_target, point_jacobian};
+use super::kinematics::{Frames, Geometry, frames_with, point_jacobian};
 use super::params::Method;
 use super::solve::Interrupt;
 use nalgebra::Vector3;
@@ -92,6 +92,9 @@ pub struct Problem {
     jac: Vec<f64>,
     /// Each row's point (pose and target): pairs of one point are never residuals.
     point: Arc<Vec<usize>>,
+    /// Each row's gravity torques on the nominal geometry (`joints` per row, N m): what the
+    /// compliance scales, taken once.
+    torques: Arc<Vec<f64>>,
     /// `meas.residual_count()`, taken once (the sums ask for it every evaluation).
     measured_residuals: usize,
     /// The last `normal` call: point, cost, `J^T J`, `J^T r`.
@@ -130,8 +133,14 @@ impl Problem {
         let m = selection.len();
         let residuals = default_residuals(&meas.values);
         let point = Arc::new(meas.point_ids());
+        let joints = nominal.joints;
+        let mut torques = vec![0.0; n * joints];
+        for (i, t) in torques.chunks_exact_mut(joints.max(1)).enumerate().take(n) {
+            nominal.torques(meas.q_row(i), t);
+        }
         Problem {
             point,
+            torques: Arc::new(torques),
             measured_residuals: meas.residual_count(),
             work: nominal.clone(),
             frames: Frames::with_joints(nominal.joints),
@@ -251,10 +260,17 @@ impl Problem {
     /// Tool points (and their Jacobians when `with_jac`) of every configuration at `x`.
     fn forward(&mut self, x: &[f64], with_jac: bool) {
         self.set_geometry(x);
-        let m = self.selection.len();
+        let (m, n) = (self.selection.len(), self.work.joints);
         for i in 0..self.meas.points() {
             let t = self.meas.target[i];
-            frames_into_target(&self.work, self.meas.q_row(i), t, &mut self.frames);
+            let tau = &self.torques[i * n..(i + 1) * n];
+            frames_with(
+                &self.work,
+                self.meas.q_row(i),
+                Some(tau),
+                t,
+                &mut self.frames,
+            );
             self.pts[i] = self.frames.point;
             if with_jac {
                 let jac = &mut self.jac[i * 3 * m..(i + 1) * 3 * m];

@@ -420,13 +420,10 @@ fn predictions(selection: &Selection, var: &[f64], rvar: &[f64]) -> Vec<ParamPre
         .iter()
         .enumerate()
         .map(|(k, kind)| {
-            let conv = |v: f64| {
-                let s = v.max(0.0).sqrt();
-                if kind.is_angle() { s.to_degrees() } else { s }
-            };
+            let conv = |v: f64| kind.to_user(v.max(0.0).sqrt());
             ParamPrediction {
                 name: kind.name(),
-                unit: if kind.is_angle() { "deg" } else { "mm" },
+                unit: kind.unit(),
                 planned: conv(var[k]),
                 random: conv(rvar[k]),
             }

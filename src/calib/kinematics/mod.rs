@@ -11,10 +11,23 @@
 //!
 //! Several targets (reflectors) on one tool: target 1 is the tool frame's origin; target
 //! `k >= 2` is the point `o_n + R_n [x_k y_k z_k]^T`, its offset `tool{k}_x, tool{k}_y, tool{k}_z`
-//! stored after the tool in the geometry vector. A row measured on target `k` sees only its own
+//! stored at the end of the geometry vector. A row measured on target `k` sees only its own
 //! offset. Everything here is in millimetres and radians.
+//!
+//! The joint angle may also carry pose-dependent errors (`gravity`): compliance
+//! `dtheta_i = c_i tau_i(q)` and transmission harmonics `s_ik sin(k q_i) + c_ik cos(k q_i)`.
+//! Each moves the point as the joint offset does, so its Jacobian column is `theta_i`'s times
+//! `tau_i`, `sin(k q_i)` or `cos(k q_i)`. `param` gives the layout of the geometry vector.
+
+mod gravity;
+mod param;
+
+pub use gravity::{MassModel, STANDARD_GRAVITY};
+pub use param::{DEFAULT_HARMONICS, MAX_HARMONICS, MAX_TARGETS, ParamKind};
 
 use nalgebra::{Matrix3, Vector3};
+use param::{compliance_start, harmonics_start, targets_start};
+use std::sync::Arc;
 
 /// One DH row: `d`, `a` in mm, `alpha` and the joint offset `theta` in radians.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,23 +53,29 @@ pub struct Tool {
 pub const TOOL_PARAMS: usize = 6;
 
 /// The flat geometry vector: `[d_1, a_1, alpha_1, theta_1, ..., d_n, ..., theta_n, x, y, z, rx, ry, rz]`,
-/// then `x_k, y_k, z_k` for each extra target `k = 2..` (see `ParamKind::Target`).
+/// the compliances and harmonics, then `x_k, y_k, z_k` for each extra target `k = 2..` (see
+/// `param` for the layout), with the masses the compliance's torques come from.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Geometry {
     pub values: Vec<f64>,
     pub joints: usize,
+    pub masses: Arc<MassModel>,
 }
 
 impl Geometry {
+    /// The geometry of `rows` and `tool`, without pose-dependent errors, with default masses.
     pub fn new(rows: &[DhRow], tool: &Tool) -> Self {
-        let mut values = Vec::with_capacity(rows.len() * 4 + TOOL_PARAMS);
+        let n = rows.len();
+        let mut values = Vec::with_capacity(targets_start(n));
         for r in rows {
             values.extend_from_slice(&[r.d, r.a, r.alpha, r.theta]);
         }
         values.extend_from_slice(&[tool.x, tool.y, tool.z, tool.rx, tool.ry, tool.rz]);
+        values.resize(targets_start(n), 0.0);
         Geometry {
             values,
-            joints: rows.len(),
+            joints: n,
+            masses: Arc::default(),
         }
     }
 
@@ -73,11 +92,7 @@ impl Geometry {
 
     /// Number of targets: 1 (the tool point) plus the extra ones.
     pub fn targets(&self) -> usize {
-        1 + (self
-            .values
-            .len()
-            .saturating_sub(4 * self.joints + TOOL_PARAMS))
-            / 3
+        1 + (self.values.len().saturating_sub(targets_start(self.joints))) / 3
     }
 
     /// The offset of target `t` (0-based: 0 is the tool point) in the last link frame.
@@ -85,10 +100,40 @@ impl Geometry {
         let base = if t == 0 {
             4 * self.joints
         } else {
-            4 * self.joints + TOOL_PARAMS + 3 * (t - 1)
+            ParamKind::Target(t, 0).index(self.joints)
         };
         let v = &self.values[base..base + 3];
         Vector3::new(v[0], v[1], v[2])
+    }
+
+    /// The compliances `c_1..c_n` (rad per N m).
+    pub fn compliance(&self) -> &[f64] {
+        &self.values[compliance_start(self.joints)..harmonics_start(self.joints)]
+    }
+
+    /// The harmonics: joint `i`'s `[s_1, c_1, s_2, c_2, ..]` at `2 MAX_HARMONICS i` (rad).
+    pub fn harmonics(&self) -> &[f64] {
+        &self.values[harmonics_start(self.joints)..targets_start(self.joints)]
+    }
+
+    /// True when some pose-dependent joint error is not zero.
+    pub fn has_joint_errors(&self) -> bool {
+        self.values[compliance_start(self.joints)..targets_start(self.joints)]
+            .iter()
+            .any(|v| *v != 0.0)
+    }
+
+    /// The same geometry with other masses.
+    pub fn with_masses(mut self, masses: MassModel) -> Self {
+        self.masses = Arc::new(masses);
+        self
+    }
+
+    /// The gravity torques `tau_i` (N m) at readings `q` (rad), on the rigid geometry.
+    pub fn torques(&self, q: &[f64], out: &mut [f64]) {
+        let mut f = Frames::with_joints(self.joints);
+        rigid_frames(self, q, &mut f);
+        self.masses.torques(&f, &self.tool(), out);
     }
 
     /// The extra targets' offsets (targets 2..), mm.
@@ -128,169 +173,6 @@ impl Geometry {
     }
 }
 
-/// What one geometry entry is: which joint (or the tool) and which quantity.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum ParamKind {
-    D(usize),
-    A(usize),
-    Alpha(usize),
-    Theta(usize),
-    ToolX,
-    ToolY,
-    ToolZ,
-    ToolRx,
-    ToolRy,
-    ToolRz,
-    /// Offset of an extra target: `Target(t, axis)` with `t >= 1` the 0-based target (so
-    /// `Target(1, 0)` is `tool2_x`) and `axis` 0, 1, 2 for x, y, z.
-    Target(usize, usize),
-}
-
-/// Most targets one dataset may carry.
-pub const MAX_TARGETS: usize = 16;
-
-impl ParamKind {
-    /// Index of this entry in the flat geometry vector of a robot with `joints` joints.
-    pub fn index(self, joints: usize) -> usize {
-        match self {
-            ParamKind::D(i) => 4 * i,
-            ParamKind::A(i) => 4 * i + 1,
-            ParamKind::Alpha(i) => 4 * i + 2,
-            ParamKind::Theta(i) => 4 * i + 3,
-            ParamKind::ToolX => 4 * joints,
-            ParamKind::ToolY => 4 * joints + 1,
-            ParamKind::ToolZ => 4 * joints + 2,
-            ParamKind::ToolRx => 4 * joints + 3,
-            ParamKind::ToolRy => 4 * joints + 4,
-            ParamKind::ToolRz => 4 * joints + 5,
-            ParamKind::Target(t, axis) => 4 * joints + TOOL_PARAMS + 3 * (t - 1) + axis,
-        }
-    }
-
-    pub fn from_index(index: usize, joints: usize) -> Self {
-        if index < 4 * joints {
-            let i = index / 4;
-            match index % 4 {
-                0 => ParamKind::D(i),
-                1 => ParamKind::A(i),
-                2 => ParamKind::Alpha(i),
-                _ => ParamKind::Theta(i),
-            }
-        } else if index >= 4 * joints + TOOL_PARAMS {
-            let k = index - 4 * joints - TOOL_PARAMS;
-            ParamKind::Target(k / 3 + 1, k % 3)
-        } else {
-            match index - 4 * joints {
-                0 => ParamKind::ToolX,
-                1 => ParamKind::ToolY,
-                2 => ParamKind::ToolZ,
-                3 => ParamKind::ToolRx,
-                4 => ParamKind::ToolRy,
-                _ => ParamKind::ToolRz,
-            }
-        }
-    }
-
-    /// True for the angles (alpha, theta, tool rx/ry/rz), false for lengths.
-    pub fn is_angle(self) -> bool {
-        matches!(
-            self,
-            ParamKind::Alpha(_)
-                | ParamKind::Theta(_)
-                | ParamKind::ToolRx
-                | ParamKind::ToolRy
-                | ParamKind::ToolRz
-        )
-    }
-
-    pub fn is_tool(self) -> bool {
-        matches!(
-            self,
-            ParamKind::ToolX
-                | ParamKind::ToolY
-                | ParamKind::ToolZ
-                | ParamKind::ToolRx
-                | ParamKind::ToolRy
-                | ParamKind::ToolRz
-                | ParamKind::Target(..)
-        )
-    }
-
-    /// The target whose offset this is (0 for the tool's x, y, z), or `None`.
-    pub fn target(self) -> Option<usize> {
-        match self {
-            ParamKind::ToolX | ParamKind::ToolY | ParamKind::ToolZ => Some(0),
-            ParamKind::Target(t, _) => Some(t),
-            _ => None,
-        }
-    }
-
-    /// The user-facing name: `d1..dn`, `a1..an`, `alpha1..alphan`, `theta1..thetan`, `tool_*`.
-    pub fn name(self) -> String {
-        match self {
-            ParamKind::D(i) => format!("d{}", i + 1),
-            ParamKind::A(i) => format!("a{}", i + 1),
-            ParamKind::Alpha(i) => format!("alpha{}", i + 1),
-            ParamKind::Theta(i) => format!("theta{}", i + 1),
-            ParamKind::ToolX => "tool_x".into(),
-            ParamKind::ToolY => "tool_y".into(),
-            ParamKind::ToolZ => "tool_z".into(),
-            ParamKind::ToolRx => "tool_rx".into(),
-            ParamKind::ToolRy => "tool_ry".into(),
-            ParamKind::ToolRz => "tool_rz".into(),
-            ParamKind::Target(t, axis) => format!("tool{}_{}", t + 1, ["x", "y", "z"][axis.min(2)]),
-        }
-    }
-
-    /// Parses a user-facing name for a robot with `joints` joints.
-    pub fn parse(name: &str, joints: usize) -> Option<Self> {
-        let tool = match name {
-            "tool_x" => Some(ParamKind::ToolX),
-            "tool_y" => Some(ParamKind::ToolY),
-            "tool_z" => Some(ParamKind::ToolZ),
-            "tool_rx" => Some(ParamKind::ToolRx),
-            "tool_ry" => Some(ParamKind::ToolRy),
-            "tool_rz" => Some(ParamKind::ToolRz),
-            _ => None,
-        };
-        if tool.is_some() {
-            return tool;
-        }
-        if let Some(rest) = name.strip_prefix("tool") {
-            // tool2_x .. tool16_z: the offsets of extra targets.
-            let (k, axis) = rest.split_once('_')?;
-            let axis = ["x", "y", "z"].iter().position(|a| *a == axis)?;
-            if k.is_empty() || !k.bytes().all(|b| b.is_ascii_digit()) || k.starts_with('0') {
-                return None;
-            }
-            let k: usize = k.parse().ok()?;
-            return (2..=MAX_TARGETS)
-                .contains(&k)
-                .then_some(ParamKind::Target(k - 1, axis));
-        }
-        let (ctor, digits): (fn(usize) -> ParamKind, &str) =
-            if let Some(rest) = name.strip_prefix("alpha") {
-                (ParamKind::Alpha, rest)
-            } else if let Some(rest) = name.strip_prefix("theta") {
-                (ParamKind::Theta, rest)
-            } else if let Some(rest) = name.strip_prefix('d') {
-                (ParamKind::D, rest)
-            } else if let Some(rest) = name.strip_prefix('a') {
-                (ParamKind::A, rest)
-            } else {
-                return None;
-            };
-        if digits.is_empty()
-            || !digits.bytes().all(|b| b.is_ascii_digit())
-            || digits.starts_with('0')
-        {
-            return None;
-        }
-        let k: usize = digits.parse().ok()?;
-        (1..=joints).contains(&k).then(|| ctor(k - 1))
-    }
-}
-
 /// Frames of one configuration: origins `o_0..o_n` and rotations `R_0..R_n`, plus the measured
 /// point: the tool point, or the point of extra target `target` (see `frames_into_target`).
 #[derive(Debug, Clone)]
@@ -300,6 +182,12 @@ pub struct Frames {
     pub point: Vector3<f64>,
     /// Which target `point` is (0: the tool point).
     pub target: usize,
+    /// The joint readings (rad) and the gravity torques (N m) the frames were taken at: what
+    /// the compliance and harmonic columns of the Jacobian scale `theta_i`'s by.
+    pub q: Vec<f64>,
+    pub tau: Vec<f64>,
+    /// Scratch: the readings plus their pose-dependent errors.
+    angles: Vec<f64>,
 }
 
 impl Frames {
@@ -309,14 +197,69 @@ impl Frames {
             rots: vec![Matrix3::identity(); n + 1],
             point: Vector3::zeros(),
             target: 0,
+            q: vec![0.0; n],
+            tau: vec![0.0; n],
+            angles: vec![0.0; n],
         }
     }
 }
 
-/// Computes all frames for joint angles `q` (radians, DH offsets not included) into `out`.
+/// Computes all frames for joint angles `q` (radians, DH offsets not included) into `out`,
+/// with the pose-dependent joint errors and the geometry's own gravity torques.
 pub fn frames_into(geo: &Geometry, q: &[f64], out: &mut Frames) {
+    frames_with(geo, q, None, 0, out);
+}
+
+/// As `frames_into`, for target `target` and with the gravity torques `tau` given (a problem
+/// takes them once per pose, on its nominal geometry), or taken from the geometry if `None`.
+pub fn frames_with(
+    geo: &Geometry,
+    q: &[f64],
+    tau: Option<&[f64]>,
+    target: usize,
+    out: &mut Frames,
+) {
     let n = geo.joints;
     debug_assert_eq!(q.len(), n);
+    out.q.copy_from_slice(q);
+    let errors = geo.has_joint_errors();
+    match tau {
+        Some(t) => out.tau.copy_from_slice(t),
+        None => {
+            rigid_frames(geo, q, out);
+            let mut tau = std::mem::take(&mut out.tau);
+            geo.masses.torques(out, &geo.tool(), &mut tau);
+            out.tau = tau;
+        }
+    }
+    if errors {
+        let mut angles = std::mem::take(&mut out.angles);
+        let (c, h) = (geo.compliance(), geo.harmonics());
+        for i in 0..n {
+            let mut dt = c[i] * out.tau[i];
+            let hi = &h[2 * MAX_HARMONICS * i..2 * MAX_HARMONICS * (i + 1)];
+            for (k, sc) in hi.chunks_exact(2).enumerate() {
+                if sc[0] != 0.0 || sc[1] != 0.0 {
+                    let (s, co) = ((k + 1) as f64 * q[i]).sin_cos();
+                    dt += sc[0] * s + sc[1] * co;
+                }
+            }
+            angles[i] = q[i] + dt;
+        }
+        rigid_frames(geo, &angles, out);
+        out.angles = angles;
+    } else if tau.is_some() {
+        rigid_frames(geo, q, out);
+    }
+    if target > 0 {
+        out.point = out.origins[n] + out.rots[n] * geo.target_offset(target);
+        out.target = target;
+    }
+}
+
+/// The frames of the DH angles `q + offset` alone, with the tool point.
+fn rigid_frames(geo: &Geometry, q: &[f64], out: &mut Frames) {
+    let n = geo.joints;
     let mut rot = Matrix3::identity();
     let mut org = Vector3::zeros();
     out.rots[0] = rot;
@@ -340,12 +283,7 @@ pub fn frames_into(geo: &Geometry, q: &[f64], out: &mut Frames) {
 
 /// As `frames_into`, with `out.point` the point of target `target` (0: the tool point).
 pub fn frames_into_target(geo: &Geometry, q: &[f64], target: usize, out: &mut Frames) {
-    frames_into(geo, q, out);
-    if target > 0 {
-        let n = geo.joints;
-        out.point = out.origins[n] + out.rots[n] * geo.target_offset(target);
-        out.target = target;
-    }
+    frames_with(geo, q, None, target, out);
 }
 
 /// Position of the tool point for joint angles `q` (radians, without DH offsets).
@@ -363,10 +301,7 @@ pub fn point_jacobian(frames: &Frames, joints: usize, selection: &[usize], jac: 
     let p = frames.point;
     for (c, &idx) in selection.iter().enumerate() {
         let col = match ParamKind::from_index(idx, joints) {
-            ParamKind::Theta(i) => {
-                let z = frames.rots[i].column(2).into_owned();
-                z.cross(&(p - frames.origins[i]))
-            }
+            ParamKind::Theta(i) => theta_column(frames, i),
             ParamKind::D(i) => frames.rots[i].column(2).into_owned(),
             ParamKind::A(i) => frames.rots[i + 1].column(0).into_owned(),
             ParamKind::Alpha(i) => {
@@ -389,11 +324,24 @@ pub fn point_jacobian(frames: &Frames, joints: usize, selection: &[usize], jac: 
                 }
             }
             ParamKind::ToolRx | ParamKind::ToolRy | ParamKind::ToolRz => Vector3::zeros(),
+            ParamKind::Compliance(i) => theta_column(frames, i) * frames.tau[i],
+            ParamKind::Harmonic { joint, order, cos } => {
+                let (s, c) = (order as f64 * frames.q[joint]).sin_cos();
+                theta_column(frames, joint) * if cos { c } else { s }
+            }
         };
         jac[c] = col.x;
         jac[m + c] = col.y;
         jac[2 * m + c] = col.z;
     }
+}
+
+/// `dp/dtheta_i = z_{i-1} x (p - o_{i-1})`.
+fn theta_column(frames: &Frames, i: usize) -> Vector3<f64> {
+    frames.rots[i]
+        .column(2)
+        .into_owned()
+        .cross(&(frames.point - frames.origins[i]))
 }
 
 /// Full tool pose (rotation, translation) including the tool orientation; used for exports.
@@ -423,30 +371,6 @@ pub fn rot_z(a: f64) -> Matrix3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn names_round_trip_and_reject_unknown() {
-        for idx in 0..(4 * 6 + 6) {
-            let k = ParamKind::from_index(idx, 6);
-            assert_eq!(ParamKind::parse(&k.name(), 6), Some(k));
-            assert_eq!(k.index(6), idx);
-        }
-        for bad in [
-            "d0", "d7", "theta", "a01", "beta2", "tool_q", "D1", "", "tool1_x", "tool2_w",
-            "tool02_x", "tool17_x", "tool2_rx",
-        ] {
-            assert_eq!(ParamKind::parse(bad, 6), None, "{bad}");
-        }
-        for (name, k) in [
-            ("tool2_x", ParamKind::Target(1, 0)),
-            ("tool3_z", ParamKind::Target(2, 2)),
-        ] {
-            assert_eq!(ParamKind::parse(name, 6), Some(k));
-            assert_eq!(k.name(), name);
-            assert_eq!(ParamKind::from_index(k.index(6), 6), k);
-        }
-        assert_eq!(ParamKind::Target(2, 2).index(6), 4 * 6 + 6 + 3 + 2);
-    }
 
     #[test]
     fn an_extra_target_sees_only_its_own_offset() {
