@@ -1,7 +1,14 @@
-//! Experiment (temporary): compliance and harmonics on real data.
+//! Real laser-tracker data (`../shared/data/real`): with the pose-dependent joint errors among
+//! its candidates, `--model auto` must predict held-out poses at most 0.87 times as far off as
+//! the best unbounded geometric fit on the IRB120's reflectors 1 and 2, at most 0.80 times on
+//! the Meca500, and never more than 1.05 times anywhere (reflector 3).
+
+#[macro_use]
+#[path = "support/shared_data.rs"]
+mod shared_data;
 
 use kincal::calib::objective::{Objective, Problem};
-use kincal::calib::params::ModelKind;
+use kincal::calib::params::{ModelKind, visible_model};
 use kincal::calib::robots::{Robot, RobotSpec};
 use kincal::calib::solve::Control;
 use kincal::calib::stage2;
@@ -12,15 +19,18 @@ use kincal::job::spec::JobSpec;
 use serde_json::{Value, json};
 
 fn real(path: &str) -> std::path::PathBuf {
-    std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/real")).join(path)
+    std::path::Path::new(shared_data::REAL_DATA).join(path)
 }
+
 fn robot(path: &str) -> Robot {
     let spec: RobotSpec = serde_json::from_slice(&std::fs::read(real(path)).unwrap()).unwrap();
     spec.to_robot().unwrap()
 }
+
 fn data(path: &str) -> Dataset {
     parse_csv(&std::fs::read(real(path)).unwrap(), usize::MAX).unwrap()
 }
+
 fn run(robot: &Robot, cal: &Dataset, val: &Dataset, request: Value) -> Value {
     let spec: JobSpec = serde_json::from_value(request).unwrap();
     let job = prepare(&spec, robot.clone(), cal)
@@ -29,94 +39,87 @@ fn run(robot: &Robot, cal: &Dataset, val: &Dataset, request: Value) -> Value {
         .unwrap();
     serde_json::to_value(execute(&job, Control::default()).unwrap()).unwrap()
 }
-fn identifiable(robot: &Robot, cal: &Dataset, extra: &[String]) -> Vec<String> {
-    let mut sel = kincal::calib::params::visible_model(robot, ModelKind::Dh);
-    let mut kinds = sel.kinds.clone();
-    for e in extra {
-        kinds.push(kincal::calib::kinematics::ParamKind::parse(e, robot.joints()).unwrap());
-    }
-    sel = kincal::calib::params::Selection::new(kinds, robot.joints());
+
+fn held_out(doc: &Value) -> f64 {
+    doc["validation"]["calibrated"]["rms"].as_f64().unwrap()
+}
+
+/// The best geometric fit: every DH parameter and tool entry the data identifies (the rank
+/// analysis at nominal), with the device frame, and bounds too wide to hold any of them.
+fn best_geometric(robot: &Robot, cal: &Dataset, val: &Dataset) -> f64 {
+    let sel = visible_model(robot, ModelKind::Dh);
     let mut p = Problem::new(robot.geometry(), sel.indices.clone(), cal.measurements())
         .with_objective(Objective::Positions);
     let x0 = vec![0.0; p.dim()];
     let id = stage2::identifiability(&mut p, &x0, &sel.kinds);
-    id.recommended
+    let params: Vec<String> = id
+        .recommended
         .iter()
         .filter(|&&k| k < sel.len())
         .map(|&k| sel.kinds[k].name())
-        .collect()
+        .collect();
+    let wide: serde_json::Map<String, Value> = sel
+        .kinds
+        .iter()
+        .map(|k| (k.name(), json!(if k.is_angle() { 20.0 } else { 100.0 })))
+        .collect();
+    held_out(&run(
+        robot,
+        cal,
+        val,
+        json!({"params": params, "objective": "positions", "bound_overrides": wide, "tool_bound": 1000.0}),
+    ))
+}
+
+/// Auto against the best geometric fit: (nominal, geometric, auto) held-out RMS in mm.
+fn compare(dir: &str, robot_file: &str, cal: &str, val: &str, most: f64) -> (f64, f64, f64) {
+    let robot = robot(&format!("{dir}/{robot_file}"));
+    let (cal, val) = (data(&format!("{dir}/{cal}")), data(&format!("{dir}/{val}")));
+    let geometric = best_geometric(&robot, &cal, &val);
+    let auto = run(&robot, &cal, &val, json!({"model": "auto"}));
+    let nominal = auto["validation"]["nominal"]["rms"].as_f64().unwrap();
+    let a = held_out(&auto);
+    let terms: Vec<&str> = auto["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|p| p["name"].as_str())
+        .filter(|n| n.starts_with('c') || n.starts_with('h'))
+        .collect();
+    eprintln!(
+        "{dir}/{robot_file}: held-out RMS nominal {nominal:.4} mm, best geometric {geometric:.4} mm, auto {} {a:.4} mm ({:.3}x), pose-dependent terms {terms:?}",
+        auto["auto"]["chosen"],
+        a / geometric
+    );
+    assert!(
+        a <= most * geometric,
+        "{dir}/{robot_file}: auto {a:.4} mm is above {most} times the best geometric fit's {geometric:.4} mm"
+    );
+    (nominal, geometric, a)
 }
 
 #[test]
-#[ignore]
-fn experiment() {
-    for (dir, rf, c, v) in [
-        (
+fn auto_with_joint_errors_beats_the_best_geometric_fit_on_the_irb120() {
+    need_shared_data!();
+    for (k, most) in [(1, 0.87), (2, 0.87), (3, 1.05)] {
+        compare(
             "abb-irb120-faro",
-            "robot_smr1.json",
-            "smr1_data.csv",
-            "smr1_validate.csv",
-        ),
-        (
-            "abb-irb120-faro",
-            "robot_smr2.json",
-            "smr2_data.csv",
-            "smr2_validate.csv",
-        ),
-        (
-            "meca500-faro-2023-06",
-            "robot.json",
-            "data.csv",
-            "validate.csv",
-        ),
-    ] {
-        let r = robot(&format!("{dir}/{rf}"));
-        let cal = data(&format!("{dir}/{c}"));
-        let val = data(&format!("{dir}/{v}"));
-        let comp: Vec<String> = ["c2", "c3"].iter().map(|s| s.to_string()).collect();
-        let mut harm = Vec::new();
-        for j in 1..=3 {
-            for k in 1..=2 {
-                harm.push(format!("h{j}_s{k}"));
-                harm.push(format!("h{j}_c{k}"));
-            }
-        }
-        let both: Vec<String> = comp.iter().chain(harm.iter()).cloned().collect();
-        for (label, extra) in [
-            ("geo", vec![]),
-            ("comp", comp.clone()),
-            ("harm", harm.clone()),
-            ("both", both.clone()),
-        ] {
-            let params = identifiable(&r, &cal, &extra);
-            let wide: serde_json::Map<String, Value> = params
-                .iter()
-                .map(|p| {
-                    (
-                        p.clone(),
-                        json!(if p.starts_with('c') {
-                            1000.0
-                        } else if p.starts_with('h') {
-                            5.0
-                        } else {
-                            50.0
-                        }),
-                    )
-                })
-                .collect();
-            let doc = run(
-                &r,
-                &cal,
-                &val,
-                json!({"params": params, "objective": "positions", "bound_overrides": wide, "tool_bound": 500.0}),
-            );
-            let missing: Vec<&String> = extra.iter().filter(|e| !params.contains(e)).collect();
-            eprintln!(
-                "{dir}/{rf} {label}: {} params, val {:.4} mm (dropped {:?})",
-                params.len(),
-                doc["validation"]["calibrated"]["rms"].as_f64().unwrap(),
-                missing
-            );
-        }
+            &format!("robot_smr{k}.json"),
+            &format!("smr{k}_data.csv"),
+            &format!("smr{k}_validate.csv"),
+            most,
+        );
     }
+}
+
+#[test]
+fn auto_with_joint_errors_beats_the_best_geometric_fit_on_the_meca500() {
+    need_shared_data!();
+    compare(
+        "meca500-faro-2023-06",
+        "robot.json",
+        "data.csv",
+        "validate.csv",
+        0.80,
+    );
 }

@@ -11,6 +11,10 @@ use nalgebra::{DMatrix, SymmetricEigen};
 pub const RANK_TOL: f64 = 1e-7;
 /// A parameter belongs to a dependency when its weight in the null vector exceeds this.
 const GROUP_WEIGHT: f64 = 0.05;
+/// Two estimates this correlated (in magnitude) are told apart only weakly by the data: the
+/// analysis names them (the pose-dependent terms and the offsets or twists of their joints,
+/// over a narrow joint range, are the usual pair).
+pub const STRONG_CORRELATION: f64 = 0.9;
 
 /// What the Jacobian says about a selection.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +31,43 @@ pub struct Identifiability {
     pub dependent_groups: Vec<Vec<usize>>,
     /// Variables to keep so that the rest has full rank.
     pub recommended: Vec<usize>,
+    /// Pairs of recommended variables whose estimates would correlate beyond
+    /// `STRONG_CORRELATION`: `(a, b, rho)`, strongest first.
+    pub correlated: Vec<(usize, usize, f64)>,
+}
+
+/// The pairs of `0..dim` whose `corr(a, b)` is at least `STRONG_CORRELATION` in magnitude,
+/// strongest first.
+pub fn strong_pairs(dim: usize, corr: impl Fn(usize, usize) -> f64) -> Vec<(usize, usize, f64)> {
+    let mut out: Vec<(usize, usize, f64)> = (0..dim)
+        .flat_map(|a| (a + 1..dim).map(move |b| (a, b)))
+        .map(|(a, b)| (a, b, corr(a, b)))
+        .filter(|(_, _, r)| r.abs() >= STRONG_CORRELATION)
+        .collect();
+    out.sort_by(|x, y| y.2.abs().total_cmp(&x.2.abs()));
+    out
+}
+
+/// The correlations of the estimates of `keep` (full rank) from the normal matrix: the scaled
+/// inverse `C_ab / sqrt(C_aa C_bb)`, as `strong_pairs` of the variables' indices.
+fn correlated_among(
+    jtj: &[f64],
+    dim: usize,
+    keep: &[usize],
+    diag: &[f64],
+) -> Vec<(usize, usize, f64)> {
+    let k = keep.len();
+    let m = DMatrix::from_fn(k, k, |a, c| {
+        let (i, j) = (keep[a], keep[c]);
+        jtj[i * dim + j] / (diag[i] * diag[j])
+    });
+    let Some(inv) = m.cholesky().map(|ch| ch.inverse()) else {
+        return Vec::new();
+    };
+    strong_pairs(k, |a, b| inv[(a, b)] / (inv[(a, a)] * inv[(b, b)]).sqrt())
+        .into_iter()
+        .map(|(a, b, r)| (keep[a], keep[b], r))
+        .collect()
 }
 
 /// `protect[k]` marks variables never proposed for removal (the encoder);
@@ -87,6 +128,7 @@ pub fn analyze(jtj: &[f64], dim: usize, protect: &[bool], prefer_keep: &[bool]) 
     }
     keep = kept;
     keep.sort_unstable();
+    let correlated = correlated_among(jtj, dim, &keep, &diag);
     Identifiability {
         rank,
         condition_number,
@@ -94,6 +136,7 @@ pub fn analyze(jtj: &[f64], dim: usize, protect: &[bool], prefer_keep: &[bool]) 
         unidentifiable,
         dependent_groups,
         recommended: keep,
+        correlated,
     }
 }
 

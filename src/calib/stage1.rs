@@ -368,6 +368,7 @@ fn empty_identifiability() -> Identifiability {
         unidentifiable: Vec::new(),
         dependent_groups: Vec::new(),
         recommended: Vec::new(),
+        correlated: Vec::new(),
     }
 }
 

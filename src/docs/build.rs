@@ -2,7 +2,7 @@
 //! pose plan. Units: mm and degrees.
 
 use crate::calib::auto::AutoChoice;
-use crate::calib::identify::Identifiability;
+use crate::calib::identify::{Identifiability, strong_pairs};
 use crate::calib::kinematics::{Geometry, ParamKind};
 use crate::calib::objective::{FRAME_NAMES, Objective};
 use crate::calib::params::{BoundSettings, Method, ModelKind, Selection};
@@ -13,8 +13,9 @@ use crate::calib::stage1::{AssessResult, AssessSpec};
 use crate::calib::stage2::Stage2Result;
 use crate::docs::plan::{CurveView, EncoderView, ParamView, PlanDoc};
 use crate::docs::{
-    Agreement, AutoCandidate, AutoDoc, BelowPointsRule, EncoderDoc, Estimate, FrameDoc, FrameValue,
-    IdentifiabilityDoc, Spread, Stage1Doc, Stage1Solution, Stage2Doc, TargetDoc, WidenedBound, Xyz,
+    Agreement, AutoCandidate, AutoDoc, BelowPointsRule, Correlated, EncoderDoc, Estimate, FrameDoc,
+    FrameValue, IdentifiabilityDoc, Spread, Stage1Doc, Stage1Solution, Stage2Doc, TargetDoc,
+    WidenedBound, Xyz,
 };
 
 fn unit(k: ParamKind) -> &'static str {
@@ -82,6 +83,16 @@ pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
             .map(|c| 2.0 * c / count)
             .collect(),
         correlation: r.correlation.clone(),
+        correlated: strong_pairs(job.selection.len().min(r.correlation.len()), |a, b| {
+            r.correlation[a][b]
+        })
+        .into_iter()
+        .map(|(a, b, rho)| Correlated {
+            a: var_name(job, a),
+            b: var_name(job, b),
+            rho,
+        })
+        .collect(),
         calibrated_robot: crate::job::post::calibrated_robot(job.robot, &r.calibrated),
         point_residuals_before_mm: r.point_residuals_before.clone(),
         point_residuals_after_mm: r.point_residuals_after.clone(),
@@ -247,6 +258,15 @@ fn identifiability_doc(job: &JobContext<'_>, id: &Identifiability) -> Identifiab
         unidentifiable: names(&id.unidentifiable),
         dependent_groups: id.dependent_groups.iter().map(|g| names(g)).collect(),
         recommended: names(&id.recommended),
+        correlated: id
+            .correlated
+            .iter()
+            .map(|&(a, b, rho)| Correlated {
+                a: var_name(job, a),
+                b: var_name(job, b),
+                rho,
+            })
+            .collect(),
     }
 }
 

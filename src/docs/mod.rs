@@ -168,6 +168,9 @@ pub struct Stage2Doc {
     #[serde(default, with = "finite")]
     #[schema(value_type = Vec<Vec<Option<f64>>>)]
     pub correlation: Vec<Vec<f64>>,
+    /// The pairs of `correlation` at or beyond 0.9 in magnitude, strongest first.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub correlated: Vec<Correlated>,
     /// The calibrated robot as a robot file; `null` when it could not be tabulated.
     #[serde(default)]
     pub calibrated_robot: Option<CalibratedRobot>,
@@ -437,6 +440,19 @@ pub struct IdentifiabilityDoc {
     pub unidentifiable: Vec<String>,
     pub dependent_groups: Vec<Vec<String>>,
     pub recommended: Vec<String>,
+    /// Pairs among the recommended parameters whose estimates correlate strongly (|rho| >=
+    /// 0.9): the data tell them apart only weakly.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub correlated: Vec<Correlated>,
+}
+
+/// Two estimates that correlate strongly: the data determine a combination of them well and
+/// each alone poorly (a pose-dependent term and its joint's offset over a narrow joint range).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Correlated {
+    pub a: String,
+    pub b: String,
+    pub rho: f64,
 }
 
 /// Where the variance test and the Jacobian agree.

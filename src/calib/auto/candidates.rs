@@ -1,10 +1,14 @@
 //! The candidate parameter sets of the automatic choice (see the parent module): the
 //! structural models DH(-)(-) and DH(-) with the tool (for 1D data the part of each the radial
 //! Jacobian identifies), for 3D data the identifiable set of the full DH model and the nested
-//! sets along its pivot order, and the nominal robot.
+//! sets along its pivot order, and the nominal robot. For 3D data the structural and
+//! identifiable sets come again with the pose-dependent joint errors (`nongeometric_terms`):
+//! with compliance, with harmonics, and with both, each reduced by the rank analysis to the
+//! part the data identifies. Cross-validation then decides whether the data holds them.
 
 use crate::calib::Error;
 use crate::calib::identify;
+use crate::calib::kinematics::{DEFAULT_HARMONICS, ParamKind};
 use crate::calib::objective::{Measurements, Objective, Problem};
 use crate::calib::params::{Method, ModelKind, Selection, build_model, visible_model};
 use crate::calib::robots::Robot;
@@ -53,11 +57,78 @@ pub(super) fn candidates(
         }
     }
     if encoder.is_none() {
-        for (name, sel) in data_drawn(robot, meas, control)? {
+        let drawn = data_drawn(robot, meas, control)?;
+        let bases: Vec<(String, Selection)> =
+            out.iter().cloned().chain(drawn.first().cloned()).collect();
+        for (name, sel) in drawn {
+            push_unique(&mut out, name, sel);
+        }
+        for (name, sel) in with_joint_errors(robot, meas, &bases, control)? {
             push_unique(&mut out, name, sel);
         }
     }
     out.push(("nominal".into(), Selection::new(Vec::new(), n)));
+    Ok(out)
+}
+
+/// The pose-dependent terms a candidate may add: the compliance of every joint whose gravity
+/// torque varies over the data (a vertical first axis feels none), and the harmonics
+/// `1..DEFAULT_HARMONICS` of every joint.
+pub(super) fn nongeometric_terms(robot: &Robot, meas: &Measurements) -> [Vec<ParamKind>; 2] {
+    let n = robot.joints();
+    let geo = robot.geometry();
+    let (mut sum, mut sq) = (vec![0.0; n], vec![0.0; n]);
+    let mut tau = vec![0.0; n];
+    for i in 0..meas.points() {
+        geo.torques(meas.q_row(i), &mut tau);
+        for j in 0..n {
+            sum[j] += tau[j];
+            sq[j] += tau[j] * tau[j];
+        }
+    }
+    let rows = meas.points().max(1) as f64;
+    let spread: Vec<f64> = (0..n)
+        .map(|j| (sq[j] / rows - (sum[j] / rows).powi(2)).max(0.0).sqrt())
+        .collect();
+    let most = spread.iter().copied().fold(0.0, f64::max);
+    let compliance = (0..n)
+        .filter(|&j| most > 0.0 && spread[j] > 1e-3 * most)
+        .map(ParamKind::Compliance)
+        .collect();
+    let harmonics = (0..n)
+        .flat_map(|joint| {
+            (1..=DEFAULT_HARMONICS).flat_map(move |order| {
+                [false, true].map(|cos| ParamKind::Harmonic { joint, order, cos })
+            })
+        })
+        .collect();
+    [compliance, harmonics]
+}
+
+/// Each of `bases` with compliance, with harmonics and with both (`+c`, `+h`, `+ch` after its
+/// name), reduced by the rank analysis to the part the data identifies.
+fn with_joint_errors(
+    robot: &Robot,
+    meas: &Measurements,
+    bases: &[(String, Selection)],
+    control: Control<'_>,
+) -> Result<Vec<(String, Selection)>, Error> {
+    let [compliance, harmonics] = nongeometric_terms(robot, meas);
+    let both: Vec<ParamKind> = compliance.iter().chain(&harmonics).copied().collect();
+    let mut out = Vec::new();
+    for (name, base) in bases {
+        for (tag, terms) in [("c", &compliance), ("h", &harmonics), ("ch", &both)] {
+            if terms.is_empty() {
+                continue;
+            }
+            let kinds: Vec<ParamKind> = base.kinds.iter().chain(terms.iter()).copied().collect();
+            let sel = Selection::new(kinds, robot.joints());
+            let part = identifiable_part(robot, meas, &sel, None, control)?.0;
+            if part.kinds.iter().any(|k| k.is_nongeometric()) {
+                out.push((format!("{name}+{tag}"), part));
+            }
+        }
+    }
     Ok(out)
 }
 

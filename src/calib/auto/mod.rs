@@ -4,7 +4,12 @@
 //! Candidates: DH(-)(-) and DH(-) with the tool, built from the robot's structure by §3.1's
 //! guidelines; for 3D data also the identifiable set of the full DH model (the rank analysis'
 //! recommendation) and the nested sets along its pivot order (largest share of the residual
-//! first, so every prefix has full rank); and the nominal robot itself. Radial (1D) data see one
+//! first, so every prefix has full rank); for 3D data again DH(-)(-), DH(-) and the
+//! identifiable set each with the pose-dependent joint errors: with the compliance of every
+//! joint gravity loads (`+c`), with the harmonics 1..2 of every joint (`+h`), and with both
+//! (`+ch`), each reduced to the part the rank analysis identifies; and the nominal robot
+//! itself. The geometric sets stay candidates, so the choice can never be worse than geometry
+//! alone by cross-validation. Radial (1D) data see one
 //! direction of each point only, and a set drawn from the data by how much of the radial
 //! residual it explains is drawn for exactly what the cross-validation then scores, the radial
 //! direction, while its motion in the two unmeasured directions is judged by nothing: so for 1D

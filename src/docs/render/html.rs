@@ -141,9 +141,26 @@ fn auto_section(a: &AutoDoc, out: &mut String) {
     }
 }
 
+/// The strongly correlated pairs, in words.
+fn correlated_note(pairs: &[crate::docs::Correlated], out: &mut String) {
+    if pairs.is_empty() {
+        return;
+    }
+    let list: Vec<String> = pairs
+        .iter()
+        .map(|c| format!("{} and {} ({:+.2})", esc(&c.a), esc(&c.b), c.rho))
+        .collect();
+    let _ = write!(
+        out,
+        "<p class=\"note\">Strongly correlated estimates (|ρ| ≥ 0.9): {}. The data determine each pair's combination well and each alone poorly; a pose-dependent term and the offset or twist of its joint, over a narrow joint range, are the usual pair.</p>",
+        list.join(", ")
+    );
+}
+
 fn stage2_section(r: &Stage2Doc, out: &mut String) {
     out.push_str("<h2>Stage 2: identified parameters</h2>");
     table(&docs_table::estimates(r), out);
+    correlated_note(&r.correlated, out);
     if let Some(a) = &r.auto {
         auto_section(a, out);
     }
@@ -358,6 +375,7 @@ fn stage1_section(r: &Stage1Doc, out: &mut String) {
         list(&id.dependent_groups),
         list(&id.recommended)
     );
+    correlated_note(&id.correlated, out);
     out.push_str(&svg_bars(
         "Variance of each parameter across the starts",
         &bars,

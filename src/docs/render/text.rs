@@ -7,7 +7,7 @@
 use crate::docs::plan::PlanDoc;
 use crate::docs::table::{self, Cell, Flag, StatKind, Table};
 use crate::docs::{AutoDoc, OutlierScreen, ResultDoc, Stage1Doc, Stage2Doc, TestStatsDoc};
-use crate::docs::{FirstFit, ValidationDoc};
+use crate::docs::{Correlated, FirstFit, ValidationDoc};
 use std::fmt::Write;
 
 fn f(v: f64) -> String {
@@ -103,7 +103,24 @@ fn stage1_table(d: &Stage1Doc, s: &mut String) {
     let _ = writeln!(s, "dependent groups: {}", names(&id.dependent_groups));
     let _ = writeln!(s, "unidentifiable:   {}", names(&id.unidentifiable));
     let _ = writeln!(s, "recommended:      {}", names(&id.recommended));
+    correlated_lines(&id.correlated, s);
     let _ = writeln!(s, "elapsed {} ms", f(d.elapsed_ms));
+}
+
+/// The strongly correlated pairs, in words.
+fn correlated_lines(pairs: &[Correlated], s: &mut String) {
+    if pairs.is_empty() {
+        return;
+    }
+    let list: Vec<String> = pairs
+        .iter()
+        .map(|c| format!("{} ~ {} ({:+.2})", c.a, c.b, c.rho))
+        .collect();
+    let _ = writeln!(
+        s,
+        "strongly correlated (|rho| >= 0.9, the data tell each pair apart only weakly; their combination is well determined): {}",
+        list.join(", ")
+    );
 }
 
 fn stage2_table(d: &Stage2Doc, s: &mut String) {
@@ -113,6 +130,7 @@ fn stage2_table(d: &Stage2Doc, s: &mut String) {
         d.solver, d.robot, d.method
     );
     estimates(&table::estimates(d), s);
+    correlated_lines(&d.correlated, s);
     if let Some(fr) = &d.frame {
         let vals: Vec<String> = fr
             .values
