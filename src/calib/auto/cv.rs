@@ -201,3 +201,41 @@ pub(super) fn held_at_bound(
         .map(|k| selection.kinds[k])
         .collect())
 }
+
+/// How many standard errors from zero a pose-dependent term must be to stay in the pruned
+/// candidate (a two-sided test at about 5%).
+pub const SIGNIFICANCE: f64 = 2.0;
+
+/// `selection` fitted on all the data, less its pose-dependent terms whose estimates lie within
+/// `SIGNIFICANCE` standard errors (Gauss-Newton, `sigma^2 (J^T J)^-1`) of zero; `None` when
+/// nothing is dropped or no term is left.
+pub(super) fn significant_part(
+    selection: &Selection,
+    bounds: &BoundSettings,
+    cv: &Cv<'_>,
+) -> Result<Option<Selection>, Error> {
+    let mut fitted = cv.fit_on(cv.meas, selection, bounds, Settings::default())?;
+    let x = fitted.report.x.clone();
+    let dim = x.len();
+    let (mut h, mut g) = (vec![0.0; dim * dim], vec![0.0; dim]);
+    let cost = fitted.problem.normal(&x, &mut h, &mut g);
+    cv.control.checkpoint()?;
+    let dof = fitted.problem.residual_count().saturating_sub(dim).max(1);
+    let sigma2 = 2.0 * cost / dof as f64;
+    let Some(inv) = nalgebra::DMatrix::from_row_slice(dim, dim, &h)
+        .cholesky()
+        .map(|c| c.inverse())
+    else {
+        return Ok(None);
+    };
+    let keep: Vec<ParamKind> = (0..selection.len())
+        .filter(|&k| {
+            let se = (sigma2 * inv[(k, k)]).max(0.0).sqrt();
+            !selection.kinds[k].is_nongeometric() || x[k].abs() > SIGNIFICANCE * se
+        })
+        .map(|k| selection.kinds[k])
+        .collect();
+    let changed = keep.len() < selection.len();
+    Ok((changed && keep.iter().any(|k| k.is_nongeometric()))
+        .then(|| Selection::new(keep, cv.robot.joints())))
+}

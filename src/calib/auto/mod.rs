@@ -7,8 +7,9 @@
 //! first, so every prefix has full rank); for 3D data again DH(-)(-), DH(-) and the
 //! identifiable set each with the pose-dependent joint errors: with the compliance of every
 //! joint gravity loads (`+c`), with the harmonics 1..2 of every joint (`+h`), and with both
-//! (`+ch`), each reduced to the part the rank analysis identifies; and the nominal robot
-//! itself. The geometric sets stay candidates, so the choice can never be worse than geometry
+//! (`+ch`), each reduced to the part the rank analysis identifies, and the best-scoring of
+//! these once more without the terms whose estimate on all the data lies within two standard
+//! errors of zero (`-significant`); and the nominal robot itself. The geometric sets stay candidates, so the choice can never be worse than geometry
 //! alone by cross-validation. Radial (1D) data see one
 //! direction of each point only, and a set drawn from the data by how much of the radial
 //! residual it explains is drawn for exactly what the cross-validation then scores, the radial
@@ -44,7 +45,7 @@ use super::solve::{Control, SolverKind};
 use super::stage2;
 use super::{Error, refuse};
 use candidates::candidates;
-use cv::{Cv, held_at_bound, shape_change};
+use cv::{Cv, held_at_bound, shape_change, significant_part};
 
 /// Folds of the cross-validation (fewer when there are fewer poses).
 pub const DEFAULT_FOLDS: usize = 5;
@@ -208,7 +209,53 @@ fn score_candidates(
         });
     }
     control.checkpoint()?;
+    prune_joint_errors(&mut scored, cv, bounds)?;
     Ok(scored)
+}
+
+/// Adds the best-scoring candidate with pose-dependent terms again without those of its terms
+/// the data do not hold (`significant_part`), before the nominal robot (the last).
+fn prune_joint_errors(
+    scored: &mut Vec<Candidate>,
+    cv: &Cv<'_>,
+    bounds: &BoundSettings,
+) -> Result<(), Error> {
+    let Some(best) = scored
+        .iter()
+        .filter(|c| c.selection.kinds.iter().any(|k| k.is_nongeometric()))
+        .filter(|c| c.cv_rms.is_some())
+        .min_by(|a, b| {
+            a.cv_rms
+                .unwrap_or(f64::INFINITY)
+                .total_cmp(&b.cv_rms.unwrap_or(f64::INFINITY))
+        })
+        .cloned()
+    else {
+        return Ok(());
+    };
+    let pruned = match significant_part(&best.selection, bounds, cv) {
+        Ok(Some(sel)) => sel,
+        Ok(None) | Err(Error::Refused(_)) => return Ok(()),
+        Err(e) => return Err(e),
+    };
+    cv.control.checkpoint()?;
+    let (cv_rms, fold_rms, note) = match cv.score(&pruned, bounds) {
+        Ok((rms, fold_rms)) => (Some(rms), fold_rms, None),
+        Err(e) => (None, Vec::new(), Some(e.to_string())),
+    };
+    let at = scored.len() - 1;
+    scored.insert(
+        at,
+        Candidate {
+            name: format!("{}-significant", best.name),
+            unknowns: pruned.len() + best.unknowns - best.selection.len(),
+            selection: pruned,
+            cv_rms,
+            fold_rms,
+            note,
+        },
+    );
+    Ok(())
 }
 
 /// 1D data: unscores each candidate whose correction moves the points mostly where the encoder

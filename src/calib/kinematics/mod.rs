@@ -219,10 +219,23 @@ pub fn frames_with(
     target: usize,
     out: &mut Frames,
 ) {
+    frames_known(geo, q, tau, target, geo.has_joint_errors(), out);
+}
+
+/// `frames_with` for a caller that knows whether `geo` has joint errors (`errors`, as
+/// `has_joint_errors` says): a problem's passes over many poses of one geometry.
+pub fn frames_known(
+    geo: &Geometry,
+    q: &[f64],
+    tau: Option<&[f64]>,
+    target: usize,
+    errors: bool,
+    out: &mut Frames,
+) {
     let n = geo.joints;
     debug_assert_eq!(q.len(), n);
+    debug_assert_eq!(errors, geo.has_joint_errors());
     out.q.copy_from_slice(q);
-    let errors = geo.has_joint_errors();
     match tau {
         Some(t) => out.tau.copy_from_slice(t),
         None => {

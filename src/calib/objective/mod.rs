@@ -16,7 +16,7 @@
 //! `Problem` holds one of the three residual kinds (`Residuals`), so a 1D problem cannot have a
 //! device frame nor a 3D one an encoder.
 
-use super::kinematics::{Frames, Geometry, frames_with, point_jacobian};
+use super::kinematics::{Frames, Geometry, frames_known, point_jacobian};
 use super::params::Method;
 use super::solve::Interrupt;
 use nalgebra::Vector3;
@@ -261,16 +261,12 @@ impl Problem {
     fn forward(&mut self, x: &[f64], with_jac: bool) {
         self.set_geometry(x);
         let (m, n) = (self.selection.len(), self.work.joints);
+        let errors = self.work.has_joint_errors();
         for i in 0..self.meas.points() {
             let t = self.meas.target[i];
             let tau = &self.torques[i * n..(i + 1) * n];
-            frames_with(
-                &self.work,
-                self.meas.q_row(i),
-                Some(tau),
-                t,
-                &mut self.frames,
-            );
+            let q = self.meas.q_row(i);
+            frames_known(&self.work, q, Some(tau), t, errors, &mut self.frames);
             self.pts[i] = self.frames.point;
             if with_jac {
                 let jac = &mut self.jac[i * 3 * m..(i + 1) * 3 * m];
