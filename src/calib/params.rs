@@ -85,7 +85,7 @@ impl Selection {
 /// A refusal of a parameter list.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParamError {
-    #[error("unknown parameter '{name}': use d1..d{n}, a1..a{n}, alpha1..alpha{n}, theta1..theta{n}, tool_x, tool_y, tool_z, tool_rx, tool_ry, tool_rz, and tool2_x..tool2_z (and so on) for the extra targets of data with a target column", n = .joints)]
+    #[error("unknown parameter '{name}': use d1..d{n}, a1..a{n}, alpha1..alpha{n}, theta1..theta{n}, tool_x, tool_y, tool_z, tool_rx, tool_ry, tool_rz, tool2_x..tool2_z (and so on) for the extra targets of data with a target column, c1..c{n} for joint compliance and h{{i}}_s{{k}}, h{{i}}_c{{k}} (i = 1..{n}, k = 1..{k}) for transmission harmonics", n = .joints, k = crate::calib::kinematics::MAX_HARMONICS)]
     Unknown { name: String, joints: usize },
     #[error("parameter '{0}' is listed twice")]
     Duplicate(String),

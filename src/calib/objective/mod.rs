@@ -16,7 +16,7 @@
 //! `Problem` holds one of the three residual kinds (`Residuals`), so a 1D problem cannot have a
 //! device frame nor a 3D one an encoder.
 
-use super::kinematics::{Frames, Geometry, frames_known, point_jacobian};
+use super::kinematics::{Frames, Geometry, ParamKind, frames_known, point_jacobian};
 use super::params::Method;
 use super::solve::Interrupt;
 use nalgebra::Vector3;
@@ -135,8 +135,15 @@ impl Problem {
         let point = Arc::new(meas.point_ids());
         let joints = nominal.joints;
         let mut torques = vec![0.0; n * joints];
-        for (i, t) in torques.chunks_exact_mut(joints.max(1)).enumerate().take(n) {
-            nominal.torques(meas.q_row(i), t);
+        // Only a compliance reads them: one estimated, or one the nominal robot carries.
+        let compliant = nominal.compliance().iter().any(|c| *c != 0.0)
+            || selection
+                .iter()
+                .any(|&k| matches!(ParamKind::from_index(k, joints), ParamKind::Compliance(_)));
+        if compliant {
+            for (i, t) in torques.chunks_exact_mut(joints.max(1)).enumerate().take(n) {
+                nominal.torques(meas.q_row(i), t);
+            }
         }
         Problem {
             point,
