@@ -123,3 +123,38 @@ fn auto_with_joint_errors_beats_the_best_geometric_fit_on_the_meca500() {
         0.80,
     );
 }
+
+/// The Meca500's first 120 rows cover one region of the workspace (joint 1 over 44 degrees),
+/// the held-out poses both: a harmonic fitted over a small part of its turn would extrapolate
+/// wildly, so auto offers none there, and never validates above 1.05 times the geometric fit.
+#[test]
+fn auto_on_one_region_of_the_workspace_keeps_to_what_the_data_cover() {
+    need_shared_data!();
+    let dir = "meca500-faro-2023-06";
+    let robot = robot(&format!("{dir}/robot.json"));
+    let text = std::fs::read_to_string(real(&format!("{dir}/data.csv"))).unwrap();
+    let head: String = text.lines().take(121).map(|l| format!("{l}\n")).collect();
+    let cal = parse_csv(head.as_bytes(), usize::MAX).unwrap();
+    let val = data(&format!("{dir}/validate.csv"));
+    let geometric = best_geometric(&robot, &cal, &val);
+    let auto = run(&robot, &cal, &val, json!({"model": "auto"}));
+    let a = held_out(&auto);
+    eprintln!(
+        "{dir} first 120 rows: best geometric {geometric:.4} mm, auto {} {a:.4} mm",
+        auto["auto"]["chosen"]
+    );
+    let harmonics = auto["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["name"].as_str().is_some_and(|n| n.starts_with("h1_")))
+        .count();
+    assert_eq!(
+        harmonics, 0,
+        "joint 1 spans 44 degrees: no harmonic of it can be known"
+    );
+    assert!(
+        a <= 1.05 * geometric,
+        "auto {a:.4} mm against {geometric:.4} mm"
+    );
+}

@@ -73,7 +73,7 @@ pub(super) fn candidates(
 
 /// The pose-dependent terms a candidate may add: the compliance of every joint whose gravity
 /// torque varies over the data (a vertical first axis feels none), and the harmonics
-/// `1..DEFAULT_HARMONICS` of every joint.
+/// `1..DEFAULT_HARMONICS` of every joint whose readings span `k` quarter turns for order `k`.
 pub(super) fn nongeometric_terms(robot: &Robot, meas: &Measurements) -> [Vec<ParamKind>; 2] {
     let n = robot.joints();
     let geo = robot.geometry();
@@ -95,14 +95,34 @@ pub(super) fn nongeometric_terms(robot: &Robot, meas: &Measurements) -> [Vec<Par
         .filter(|&j| most > 0.0 && spread[j] > 1e-3 * most)
         .map(ParamKind::Compliance)
         .collect();
+    let span = joint_spans(meas, n);
     let harmonics = (0..n)
         .flat_map(|joint| {
-            (1..=DEFAULT_HARMONICS).flat_map(move |order| {
+            let orders = ((span[joint] / HARMONIC_SPAN).floor() as usize).min(DEFAULT_HARMONICS);
+            (1..=orders).flat_map(move |order| {
                 [false, true].map(|cos| ParamKind::Harmonic { joint, order, cos })
             })
         })
         .collect();
     [compliance, harmonics]
+}
+
+/// The span of joint readings a harmonic of order `k` needs, `k` times this (a quarter turn of
+/// the harmonic's argument): over less, `sin(k q)` and `cos(k q)` are nearly a constant and a
+/// slope, the joint's offset and a scale, and a fit of them says nothing about the rest of the
+/// turn, where it would be used.
+const HARMONIC_SPAN: f64 = std::f64::consts::FRAC_PI_2;
+
+/// Each joint's span of readings over the data (rad).
+fn joint_spans(meas: &Measurements, n: usize) -> Vec<f64> {
+    let (mut lo, mut hi) = (vec![f64::INFINITY; n], vec![f64::NEG_INFINITY; n]);
+    for i in 0..meas.points() {
+        for (j, q) in meas.q_row(i).iter().enumerate() {
+            lo[j] = lo[j].min(*q);
+            hi[j] = hi[j].max(*q);
+        }
+    }
+    (0..n).map(|j| (hi[j] - lo[j]).max(0.0)).collect()
 }
 
 /// Each of `bases` with compliance, with harmonics and with both (`+c`, `+h`, `+ch` after its
