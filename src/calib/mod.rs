@@ -12,6 +12,7 @@ pub mod metrics;
 pub mod objective;
 pub mod outliers;
 pub mod params;
+pub mod predict;
 pub mod plan;
 pub mod rigid;
 pub mod robots;

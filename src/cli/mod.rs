@@ -10,6 +10,7 @@ mod export;
 mod files;
 mod model;
 mod plan;
+mod predict;
 mod robots;
 mod simulate;
 mod users;
@@ -20,6 +21,7 @@ use correct::CorrectArgs;
 use db::DbCmd;
 use export::ExportArgs;
 use plan::PlanArgs;
+use predict::PredictArgs;
 use simulate::SimulateArgs;
 use users::UsersCmd;
 
@@ -77,6 +79,9 @@ pub enum Command {
     Export(ExportArgs),
     /// Joint values to command so the calibrated robot reaches targets (from a Stage 2 result).
     Correct(CorrectArgs),
+    /// Where the whole model puts the tool for joint readings (a robot file, or a Stage 2
+    /// result's calibrated robot): x, y, z in mm, and rx, ry, rz with --orientation.
+    Predict(PredictArgs),
     /// Choose which poses to measure: minimise the predicted error after calibration.
     Plan(Box<PlanArgs>),
     /// Run the web service (REST API, job queue, browser GUI).
@@ -161,6 +166,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Calibrate(a) => calibrate::calibrate_cmd(&a),
         Command::Export(a) => export::export_cmd(&a),
         Command::Correct(a) => correct::correct_cmd(&a),
+        Command::Predict(a) => predict::predict_cmd(&a),
         Command::Users(c) => users::users_cmd(&c),
         Command::Audit(a) => audit::audit_cmd(&a),
         Command::Db(c) => db::db_cmd(&c),

@@ -60,3 +60,15 @@ pub struct CorrectionDoc {
 
 /// One target's correction (degrees, mm).
 pub use crate::calib::correct::Correction as CorrectionRow;
+
+/// Where the whole calibrated model (geometry and pose-dependent joint errors) puts the tool
+/// for each row of joint readings: `kincal predict --json` and `POST /api/jobs/{id}/predict`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct PredictionDoc {
+    /// One per row of readings, in order: the tool point in the base frame (mm), and its
+    /// orientation `rx, ry, rz` (degrees, `R = Rz Ry Rx`) when asked for.
+    pub points: Vec<PredictionPoint>,
+}
+
+/// One predicted tool pose (mm, degrees).
+pub use crate::calib::predict::PredictedPoint as PredictionPoint;

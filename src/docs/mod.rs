@@ -18,7 +18,8 @@ pub mod table;
 mod validation;
 
 pub use calibrated::{
-    CalibratedRobot, CorrectionDoc, CorrectionRow, DhTableDoc, PulseAxisDoc, PulsesDoc,
+    CalibratedRobot, CorrectionDoc, CorrectionRow, DhTableDoc, PredictionDoc, PredictionPoint,
+    PulseAxisDoc, PulsesDoc,
 };
 pub use validation::{
     AlignmentDoc, ErrorStatsDoc, GroupDeviationDoc, Improvement1dDoc, ImprovementDoc,

@@ -8,7 +8,7 @@ use crate::calib::Error;
 use crate::calib::robots::{Robot, RobotSpec};
 use crate::db;
 use crate::docs::residuals::{JointResidualsDoc, joint_residuals as joint_residuals_doc};
-use crate::docs::{CorrectionDoc, ResultDoc, Stage2Doc, ValidationDoc};
+use crate::docs::{CorrectionDoc, PredictionDoc, ResultDoc, Stage2Doc, ValidationDoc};
 use crate::job::post::{self, ExportFormat, TargetSpec};
 use axum::extract::{Path, Query, State};
 use axum::http::header;
@@ -21,6 +21,7 @@ pub fn router() -> Router<AppState> {
     Router::new()
         .route("/api/jobs/{id}/export", get(export_job))
         .route("/api/jobs/{id}/correct", post(correct_targets))
+        .route("/api/jobs/{id}/predict", post(predict_points))
         .route("/api/jobs/{id}/validate", post(validate_job))
         .route("/api/jobs/{id}/report", get(job_report))
         .route("/api/jobs/{id}/joint-residuals", get(joint_residuals))
@@ -210,6 +211,51 @@ pub async fn correct_targets(
         .compute
         .run(&who, "target correction", move |cancel| {
             post::correct_with(&result, &robot, &body.targets, max, cancel)
+        })
+        .await?
+        .map_err(run_err)?;
+    Ok(ApiJson(out))
+}
+
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PredictRequest {
+    /// Rows of joint readings `[q1, .., qn]`, degrees (the controller's, without DH offsets).
+    #[schema(min_items = 1, max_items = 10_000)]
+    pub joints: Vec<Vec<f64>>,
+    /// Add each tool frame's orientation `rx, ry, rz` (degrees, `R = Rz Ry Rx`).
+    #[serde(default)]
+    pub orientation: bool,
+}
+
+/// Where the job's whole calibrated model (geometry, compliance, harmonics) puts the tool for
+/// each row of joint readings.
+#[utoipa::path(post, path = "/api/jobs/{id}/predict", tag = "results", request_body = PredictRequest,
+    responses((status = 200, description = "the tool point (and orientation) of each row", body = PredictionDoc),
+        (status = 404, description = "no such job"),
+        (status = 409, description = "the job has not succeeded, or is a Stage 1 job or a pose plan"),
+        (status = 413, description = "more rows than one request may carry"),
+        (status = 422, description = "a row of the wrong length or a reading out of range, named by its row"),
+        (status = 503, description = "the server's synchronous computations are all busy")))]
+pub async fn predict_points(
+    State(state): State<AppState>,
+    Extension(who): Extension<Identity>,
+    Path(id): Path<String>,
+    ApiJson(body): ApiJson<PredictRequest>,
+) -> ApiResult<ApiJson<PredictionDoc>> {
+    let (result, robot) = finished(&state, &id).await?;
+    let max = crate::job::predict::MAX_PREDICT_ROWS;
+    if body.joints.len() > max {
+        return Err(ApiError::PayloadTooLarge(format!(
+            "joints: {} rows, more than the limit of {max} per request; send them in several requests",
+            body.joints.len()
+        )));
+    }
+    let out = state
+        .compute
+        .run(&who, "prediction", move |cancel| {
+            let geo = crate::job::predict::model(Some(&result), &robot)?;
+            crate::job::predict::predict_with(&geo, &body.joints, body.orientation, max, cancel)
         })
         .await?
         .map_err(run_err)?;

@@ -1,13 +1,14 @@
 //! One job from request to document, shared by `kincal calibrate`, the service's worker and its
 //! HTTP handlers so all give the same answer: `spec` (what is asked), `request` (the API's body,
 //! typed and normalised once), `prepare` (checked before anything is queued), `execute` (Stage 1
-//! or Stage 2), `screen` (outliers), `post` (validate, export, correct a stored result) and
-//! `plan` (pose planning jobs).
+//! or Stage 2), `screen` (outliers), `post` (validate, export, correct a stored result), `predict` (the
+//! tool poses of a robot file or a stored result) and `plan` (pose planning jobs).
 
 pub mod execute;
 pub mod integral;
 pub mod plan;
 pub mod post;
+pub mod predict;
 pub mod prepare;
 pub mod request;
 pub mod screen;

@@ -46,7 +46,7 @@ const fn rule_of(role: Role, action: Option<&'static str>) -> Rule {
 }
 
 /// The access table, by method and route template. Reads need a viewer; computations that
-/// store nothing (`/correct`, `/validate`, `/api/plans`, `/api/models`) are reads too. A write no row names
+/// store nothing (`/correct`, `/predict`, `/validate`, `/api/plans`, `/api/models`) are reads too. A write no row names
 /// (an unknown route, a method a route does not take) needs a viewer and is audited as `other`.
 pub fn rule(method: &Method, route: &str) -> Rule {
     use Role::{Admin, Operator, Viewer};
@@ -68,7 +68,11 @@ pub fn rule(method: &Method, route: &str) -> Rule {
         (
             true,
             "POST",
-            "/api/jobs/{id}/correct" | "/api/jobs/{id}/validate" | "/api/plans" | "/api/models",
+            "/api/jobs/{id}/correct"
+            | "/api/jobs/{id}/predict"
+            | "/api/jobs/{id}/validate"
+            | "/api/plans"
+            | "/api/models",
         ) => rule_of(Viewer, None),
         (true, "POST", "/api/robots") => rule_of(Admin, Some("robot.create")),
         (true, "DELETE", "/api/robots/{name}") => rule_of(Admin, Some("robot.delete")),
@@ -416,6 +420,7 @@ mod tests {
         );
         assert_eq!(rule(&Method::PUT, "/api/{*rest}").action, Some("other"));
         assert_eq!(rule(&post, "/api/jobs/{id}/correct").action, None);
+        assert_eq!(rule(&post, "/api/jobs/{id}/predict").action, None);
         assert_eq!(rule(&post, "/api/models").need, Need::Role(Role::Viewer));
         assert_eq!(rule(&post, "/api/models").action, None);
     }

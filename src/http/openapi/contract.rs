@@ -230,6 +230,10 @@ fn job_links() -> Vec<(String, Value)> {
                 "correct_targets",
                 "joint values for targets, once the job succeeded",
             ),
+            (
+                "predict_points",
+                "the calibrated model's tool poses for joint readings, once the job succeeded",
+            ),
             ("validate_job", "the job's models on held-out data"),
             ("job_report", "the job's HTML report"),
             (
