@@ -10,14 +10,46 @@ import { may, whyNot } from './signin.js';
 
 const TARGET_KEYS = ['x', 'y', 'z'];
 
+/** Harmonic orders the grid offers per joint (the server's default K). */
+export const HARMONICS = 2;
+
+/** The non-geometric group of an n-joint robot, as POST /api/models lists it: compliances
+ *  c1..cn (deg/kNm), then h{i}_s{k}, h{i}_c{k} (degrees) per joint for k = 1..HARMONICS. */
+export function nongeometricParams(n) {
+  const out = [];
+  for (let i = 1; i <= n; i++) out.push(`c${i}`);
+  for (let i = 1; i <= n; i++) {
+    for (let k = 1; k <= HARMONICS; k++) out.push(`h${i}_s${k}`, `h${i}_c${k}`);
+  }
+  return out;
+}
+
 /** Every parameter name of an n-joint robot whose data has `targets` targets (Table 3.1):
- *  d1..theta{n}, tool_x..tool_rz, then tool{k}_x..z for each further target. */
+ *  d1..theta{n}, tool_x..tool_rz, then tool{k}_x..z for each further target, then the
+ *  non-geometric group. */
 export function allParams(n, targets = 1) {
   const out = [];
   for (let i = 1; i <= n; i++) for (const c of COLS) out.push(`${c}${i}`);
   out.push(...TOOL_KEYS.map((k) => `tool_${k}`));
   for (let k = 2; k <= targets; k++) out.push(...TARGET_KEYS.map((a) => `tool${k}_${a}`));
+  out.push(...nongeometricParams(n));
   return out;
+}
+
+/** The rows of the non-geometric group: a heading, the compliances on one row, then each
+ *  joint's harmonics on a row of its own. Frozen unless ticked, like any other parameter. */
+function nongeometricRows(n) {
+  if (n === 0) return [];
+  const rows = [`<tr class="nongeo-head"><th scope="rowgroup" colspan="5">Non-geometric <span class="muted small">pose-dependent joint errors: compliance c<sub>i</sub> (Δθ = c·τ, deg/kNm), harmonics s<sub>k</sub>, c<sub>k</sub> (Δθ = s·sin kq + c·cos kq, deg)</span></th></tr>`];
+  const comp = [];
+  for (let i = 1; i <= n; i++) comp.push(gridCell(`c${i}`, `c${i}`));
+  rows.push(`<tr class="nongeo-row" data-group="compliance"><th scope="row">Compliance</th><td colspan="4"><div class="tool-cells">${comp.join('')}</div></td></tr>`);
+  for (let i = 1; i <= n; i++) {
+    const cells = [];
+    for (let k = 1; k <= HARMONICS; k++) cells.push(gridCell(`h${i}_s${k}`, `s${k}`), gridCell(`h${i}_c${k}`, `c${k}`));
+    rows.push(`<tr class="nongeo-row" data-group="harmonics" data-joint="${i}"><th scope="row">Harmonics ${i}</th><td colspan="4"><div class="harm-cells">${cells.join('')}</div></td></tr>`);
+  }
+  return rows;
 }
 
 // The server's models of the robot and targets asked for last (one request per change).
@@ -55,6 +87,7 @@ export function renderGrid() {
   for (let k = 2; k <= t.length; k++) {
     rows.push(`<tr class="tool-row" data-target="${k}"><th scope="row">Tool ${k}${label(k)}</th><td colspan="4"><div class="tool-cells">${TARGET_KEYS.map((a) => gridCell(`tool${k}_${a}`, a)).join('')}</div></td></tr>`);
   }
+  rows.push(...nongeometricRows(n));
   $('param-grid').querySelector('tbody').innerHTML = rows.join('');
   syncGrid();
 }

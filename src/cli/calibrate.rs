@@ -8,6 +8,7 @@ use crate::calib::params::Scenario;
 use crate::calib::solve::Control;
 use crate::calib::solve::SolverKind;
 use crate::calib::stage1::StartsFrom;
+use crate::calib::robots::MassSpec;
 use crate::job::spec::{JobSpec, RobotRef, Stage};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -95,8 +96,35 @@ pub struct CalibrateArgs {
     /// Stop the job after this many seconds ("time limit"); none by default.
     #[arg(long)]
     pub max_job_secs: Option<f64>,
+    /// The payload's mass, kg, behind the compliance's gravity torques (instead of the robot
+    /// file's payload).
+    #[arg(long, value_name = "KG")]
+    pub payload_kg: Option<f64>,
+    /// The payload's centre of gravity X,Y,Z in mm in the tool frame (default 0,0,0).
+    #[arg(long, value_name = "X,Y,Z", requires = "payload_kg")]
+    pub payload_cog: Option<String>,
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--payload-kg` and `--payload-cog` as a payload (checked by `prepare`).
+fn payload(a: &CalibrateArgs) -> Result<Option<MassSpec>> {
+    let Some(mass_kg) = a.payload_kg else {
+        return Ok(None);
+    };
+    let [x, y, z] = match a.payload_cog.as_deref() {
+        None => [0.0; 3],
+        Some(s) => {
+            let v = s
+                .split(',')
+                .map(|f| f.trim().parse::<f64>())
+                .collect::<Result<Vec<f64>, _>>()
+                .ok()
+                .and_then(|v| <[f64; 3]>::try_from(v).ok());
+            v.with_context(|| format!("--payload-cog {s}: expected X,Y,Z in mm, e.g. 0,0,120"))?
+        }
+    };
+    Ok(Some(MassSpec { mass_kg, x, y, z }))
 }
 
 fn parse_overrides(items: &[String]) -> Result<Option<std::collections::BTreeMap<String, f64>>> {
@@ -148,6 +176,7 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         starts_from: a.starts_from,
         objective: a.objective,
         drop_outliers: a.drop_outliers,
+        payload: payload(a)?,
     };
     let mut job = crate::job::prepare::prepare(&spec, robot, &data)?;
     let pair = (a.validate_joints.as_ref(), &a.validate_positions[..]);

@@ -29,6 +29,7 @@ const PAGES: &[(&str, &str)] = pages![
     "guide/data-files.md",
     "guide/models.md",
     "guide/real-measurements.md",
+    "guide/nongeometric.md",
     "guide/planning.md",
     "guide/results.md",
     "guide/benchmarks.md",

@@ -4,8 +4,8 @@
 
 use super::AppState;
 use super::error::{ApiError, ApiJson, ApiResult};
-use super::model_view::{ModelView, model_view_placed};
-use crate::calib::kinematics::{MAX_TARGETS, ParamKind};
+use super::model_view::{FrozenParam, ModelView, model_view_placed};
+use crate::calib::kinematics::{DEFAULT_HARMONICS, MAX_TARGETS, ParamKind};
 use crate::calib::params::ModelKind;
 use crate::calib::robots::Robot;
 use crate::job::spec::RobotRef;
@@ -40,7 +40,9 @@ pub struct ModelsView {
     pub joints: usize,
     pub targets: usize,
     /// Every parameter of this robot and data, in the order of Table 3.1 (joints, tool,
-    /// further targets); each model estimates some of them and freezes the rest.
+    /// further targets), then the non-geometric group (compliances `c1..cn`, harmonics
+    /// `h{i}_s{k}`, `h{i}_c{k}`, k = 1..2); each model estimates some of them and freezes the
+    /// rest (the non-geometric ones always, until a client selects them in `params`).
     pub parameters: Vec<String>,
     /// `dh`, `dh-` and `dh--`, each without and with the tool calibrated.
     pub models: Vec<ModelView>,
@@ -48,6 +50,26 @@ pub struct ModelsView {
 
 pub fn router() -> Router<AppState> {
     Router::new().route("/api/models", post(build_models))
+}
+
+/// Why a non-geometric parameter is frozen in every model.
+const NONGEOMETRIC_REASON: &str = "non-geometric (pose-dependent joint error): frozen unless you select it; it needs data spread over the joint's range";
+
+/// The non-geometric parameters the grid offers, in the geometry's order: the compliances
+/// `c1..cn` (deg/kNm), then each joint's harmonics `h{i}_s{k}`, `h{i}_c{k}` (degrees) for
+/// `k = 1..DEFAULT_HARMONICS`.
+pub fn nongeometric_params(joints: usize) -> Vec<String> {
+    let mut out: Vec<String> = (0..joints)
+        .map(|i| ParamKind::Compliance(i).name())
+        .collect();
+    for joint in 0..joints {
+        for order in 1..=DEFAULT_HARMONICS {
+            for cos in [false, true] {
+                out.push(ParamKind::Harmonic { joint, order, cos }.name());
+            }
+        }
+    }
+    out
 }
 
 /// Every model of `robot` for data with `targets` targets.
@@ -65,9 +87,18 @@ pub fn models_for(robot: &Robot, targets: usize) -> ModelsView {
         }
     }
     let n = robot.joints();
-    let parameters = (0..4 * n + crate::calib::kinematics::TOOL_PARAMS + 3 * extra)
+    let mut parameters: Vec<String> = (0..4 * n + crate::calib::kinematics::TOOL_PARAMS + 3 * extra)
         .map(|i| ParamKind::from_index(i, n).name())
         .collect();
+    // The non-geometric group: no model estimates it; a client selects its terms by name.
+    let nongeometric = nongeometric_params(n);
+    for m in &mut models {
+        m.frozen.extend(nongeometric.iter().map(|p| FrozenParam {
+            param: p.clone(),
+            reason: NONGEOMETRIC_REASON.into(),
+        }));
+    }
+    parameters.extend(nongeometric);
     ModelsView {
         robot: robot.name.clone(),
         joints: n,
@@ -108,7 +139,7 @@ mod tests {
     fn placed_targets_are_estimated_even_with_the_tool_known() {
         let robot = find_preset("HP20D").unwrap();
         let v = models_for(&robot, 3);
-        assert_eq!(v.parameters.len(), 4 * 6 + 6 + 6);
+        assert_eq!(v.parameters.len(), 4 * 6 + 6 + 6 + 6 + 6 * 4);
         let dh_minus = v
             .models
             .iter()
@@ -118,6 +149,24 @@ mod tests {
         assert!(dh_minus.frozen.iter().any(|f| f.param == "tool_x"));
         for m in &v.models {
             assert_eq!(m.params.len() + m.frozen.len(), v.parameters.len());
+        }
+    }
+
+    #[test]
+    fn the_nongeometric_group_is_offered_frozen_by_name() {
+        let v = models_for(&find_preset("HP20D").unwrap(), 1);
+        let names = nongeometric_params(6);
+        assert_eq!(names[..3], ["c1", "c2", "c3"]);
+        assert_eq!(names[6..10], ["h1_s1", "h1_c1", "h1_s2", "h1_c2"]);
+        assert_eq!(names.len(), 6 + 6 * 2 * DEFAULT_HARMONICS);
+        for name in &names {
+            let k = ParamKind::parse(name, 6).unwrap();
+            assert!(k.is_nongeometric(), "{name}");
+            assert!(v.parameters.contains(name), "{name}");
+            for m in &v.models {
+                assert!(!m.params.contains(name));
+                assert!(m.frozen.iter().any(|f| &f.param == name && f.reason.contains("non-geometric")));
+            }
         }
     }
 

@@ -222,8 +222,13 @@ pub fn quick_to_parse(data: &Source, validation: Option<&Source>) -> bool {
 /// Largest number of Stage 1 starts a job may ask for.
 pub const MAX_STARTS: usize = 1000;
 
-/// Checks a request against its robot and data.
-pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared, RunError> {
+/// Checks a request against its robot and data; the request's payload, if any, replaces the
+/// robot's.
+pub fn prepare(spec: &JobSpec, mut robot: Robot, data: &Dataset) -> Result<Prepared, RunError> {
+    if let Some(p) = &spec.payload {
+        // The request's payload replaces the robot file's in the masses of the gravity torques.
+        robot.masses.payload = Some(p.check("payload").map_err(|e| invalid(e.to_string()))?);
+    }
     if data.joints != robot.joints() {
         return Err(invalid(format!(
             "the dataset has {} joint columns (q1..q{}) but robot {} has {} joints",

@@ -6,7 +6,7 @@
 
 use crate::calib::objective::Objective;
 use crate::calib::params::Scenario;
-use crate::calib::robots::short_number;
+use crate::calib::robots::{MassSpec, RobotError, short_number};
 use crate::calib::solve::SolverKind;
 use crate::calib::stage1::StartsFrom;
 use crate::job::spec::{JobSpec, ModelChoice, RobotRef, Stage};
@@ -46,6 +46,9 @@ pub enum RequestError {
         short_number(*.value)
     )]
     Bound { name: String, value: f64 },
+    /// A payload that is not finite, negative or beyond its limits (the message names the field).
+    #[error(transparent)]
+    Payload(#[from] RobotError),
 }
 
 // The body of `POST /api/jobs` as serde reads it (the `JobSpec` fields plus the dataset
@@ -110,6 +113,9 @@ pub struct JobRequestBody {
     #[serde(default, deserialize_with = "given")]
     #[schema(default = false)]
     drop_outliers: Option<bool>,
+    /// The payload behind the compliance's gravity torques, instead of the robot file's: kg
+    /// (0 to 100000) and its centre of gravity `x, y, z` in mm in the tool frame.
+    payload: Option<MassSpec>,
 }
 
 /// A field that may be left out but not given as null (`deserialize_with`, with
@@ -158,6 +164,7 @@ impl TryFrom<JobRequestBody> for JobRequest {
             starts_from: b.starts_from,
             objective: b.objective,
             drop_outliers: b.drop_outliers.unwrap_or_default(),
+            payload: b.payload,
         };
         normalise(&mut spec)?;
         Ok(JobRequest {
@@ -234,6 +241,9 @@ fn normalise(spec: &mut JobSpec) -> Result<(), RequestError> {
         && t > MAX_TOOL_BOUND_MM
     {
         return Err(RequestError::ToolBound(t));
+    }
+    if let Some(p) = &spec.payload {
+        p.check("payload")?;
     }
     if let Some(o) = spec.bound_overrides.take() {
         if o.len() > MAX_PARAMS {
@@ -327,6 +337,7 @@ mod tests {
             "bounds": "out-of-box", "tool_bound": 5.0, "bound_overrides": {"a1": 1.0},
             "starts": 4, "seed": 7, "threshold": 0.5, "starts_from": "uniform",
             "objective": "positions", "drop_outliers": true,
+            "payload": {"mass_kg": 2.5, "x": 0.0, "y": 10.0, "z": 80.0},
         })
     }
 
@@ -357,6 +368,26 @@ mod tests {
         let mut no_id = body;
         no_id.as_object_mut().unwrap().remove("dataset_id");
         assert!(read(&no_id).unwrap_err().to_string().contains("dataset_id"));
+    }
+
+    #[test]
+    fn a_payload_is_checked_by_field() {
+        let mut body = full();
+        let ok = read(&body).unwrap();
+        assert_eq!(ok.spec.payload.as_ref().unwrap().mass_kg, 2.5);
+        assert_eq!(ok.to_json()["payload"]["z"], 80.0);
+        body["payload"] = json!({ "mass_kg": -1.0 });
+        let e = read(&body).unwrap_err().to_string();
+        assert!(e.contains("payload mass_kg must not be negative"), "{e}");
+        body["payload"] = json!({ "mass_kg": 1.0, "y": 1e9 });
+        let e = read(&body).unwrap_err().to_string();
+        assert!(e.contains("payload y") && e.contains("100000"), "{e}");
+        body["payload"] = json!({ "mass_kg": 1.0, "colour": 1 });
+        let e = read(&body).unwrap_err().to_string();
+        assert!(e.contains("unknown field `colour`"), "{e}");
+        body["payload"] = json!({ "x": 1.0 });
+        let e = read(&body).unwrap_err().to_string();
+        assert!(e.contains("mass_kg"), "{e}");
     }
 
     #[test]

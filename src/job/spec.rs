@@ -3,7 +3,7 @@
 
 use crate::calib::objective::Objective;
 use crate::calib::params::{Method, ModelKind, Scenario};
-use crate::calib::robots::RobotSpec;
+use crate::calib::robots::{MassSpec, RobotSpec};
 use crate::calib::solve::SolverKind;
 use crate::calib::stage1::StartsFrom;
 pub use crate::docs::build::TargetStart;
@@ -179,6 +179,10 @@ pub struct JobSpec {
     /// Stage 2: refit without the rows the outlier screen suspects.
     #[serde(default)]
     pub drop_outliers: bool,
+    /// The payload (kg, centre of gravity in mm in the tool frame) behind the compliance's
+    /// gravity torques, instead of the robot file's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload: Option<MassSpec>,
 }
 
 #[cfg(test)]

@@ -306,6 +306,13 @@ async fn every_route_answers_each_caller_as_the_access_table_says() {
         ),
         (
             p.clone(),
+            format!("/api/jobs/{jid}/predict"),
+            Body::Json(json!({ "joints": [[10, 20, -10, 5, 30, 0]] })),
+            Fresh::Nothing,
+            READ,
+        ),
+        (
+            p.clone(),
             format!("/api/jobs/{jid}/validate"),
             Body::Json(json!({ "dataset_id": ds })),
             Fresh::Nothing,

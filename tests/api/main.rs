@@ -19,6 +19,7 @@ mod models;
 mod openapi;
 mod outliers;
 mod plans;
+mod predict;
 mod proptests;
 mod protect;
 mod queue;

@@ -42,7 +42,16 @@ async fn a_preset_gets_every_model_with_a_reason_for_each_frozen_parameter() {
     assert_eq!(v["targets"], 1);
     assert_eq!(v["models"].as_array().unwrap().len(), 6);
     let all = names(&v["parameters"]);
-    assert_eq!(all.len(), 4 * 6 + 6);
+    // The geometry (Table 3.1), then the non-geometric group: c1..c6 and h{i}_s{k}, h{i}_c{k}
+    // for k = 1, 2, frozen in every model until selected.
+    assert_eq!(all.len(), 4 * 6 + 6 + 6 + 6 * 4);
+    assert_eq!(all[30..33], ["c1", "c2", "c3"]);
+    assert_eq!(all[36..40], ["h1_s1", "h1_c1", "h1_s2", "h1_c2"]);
+    assert!(
+        reason(model(&v, "dh", true), "c2")
+            .unwrap()
+            .contains("non-geometric")
+    );
     for m in v["models"].as_array().unwrap() {
         assert_eq!(
             m["params"].as_array().unwrap().len() + m["frozen"].as_array().unwrap().len(),

@@ -242,13 +242,18 @@ async function main() {
   let stage2Id = '';
   let stage1Id = '';
 
-  await test('page loads, lists HP20D and shows its 30-parameter grid', async () => {
+  await test('page loads, lists HP20D and shows its 30-parameter grid and the non-geometric group', async () => {
     const robots = await page.$$eval('#robot-select option', (os) => os.map((o) => o.value));
     assert(robots.includes('HP20D'), `robots listed: ${robots}`);
     await page.selectOption('#robot-select', 'HP20D');
     await page.waitForSelector('#robot-card[data-loaded="HP20D"]');
-    const n = await page.$$eval('#param-grid input[data-param]', (xs) => xs.length);
-    assert(n === 30, `grid has ${n} checkboxes, expected 30`);
+    const n = await page.$$eval('#param-grid tr:not(.nongeo-row) input[data-param]', (xs) => xs.length);
+    assert(n === 30, `grid has ${n} geometric checkboxes, expected 30`);
+    // The non-geometric group: c1..c6 on one row, h{i}_s{k}, h{i}_c{k} (k = 1, 2) per joint.
+    const groups = await page.$$eval('#param-grid tr.nongeo-row', (trs) => trs.map((tr) => [...tr.querySelectorAll('input[data-param]')].map((i) => i.dataset.param)));
+    assert(groups.length === 7, `the non-geometric group has ${groups.length} rows, expected 7`);
+    assert(JSON.stringify(groups[0]) === JSON.stringify(['c1', 'c2', 'c3', 'c4', 'c5', 'c6']), `compliance row: ${groups[0]}`);
+    assert(JSON.stringify(groups[2]) === JSON.stringify(['h2_s1', 'h2_c1', 'h2_s2', 'h2_c2']), `joint 2's harmonics: ${groups[2]}`);
     // A new calibration starts on Auto, the recipe for real data.
     await page.waitForSelector('#model-auto[aria-pressed="true"]');
     assert(!(await page.$eval('#auto-note', (e) => e.hidden)), 'the Auto note is hidden on a new calibration');
@@ -390,6 +395,32 @@ async function main() {
     const back = await page.$$eval('#param-grid tr.tool-row', (trs) => trs.length);
     assert(back === 1, `after choosing the one-target dataset the grid has ${back} tool lines`);
     await page.click('#format-details summary');
+  });
+
+  await test('a ticked compliance c2 is sent in params and estimated; the non-geometric group starts frozen', async () => {
+    if (!(await page.isChecked('#calibrate-tool'))) await page.check('#calibrate-tool');
+    await pickModel(page, '#model-dh-');
+    const frozen = await page.$$eval('#param-grid tr.nongeo-row input[data-param]', (xs) => xs.filter((x) => x.checked).map((x) => x.dataset.param));
+    assert(frozen.length === 0, `DH(-) ticks non-geometric terms: ${frozen}`);
+    const why = await page.getAttribute('[data-cell="c2"]', 'title');
+    assert(/frozen/i.test(why || '') && /non-geometric/i.test(why || ''), `c2 hover says: ${why}`);
+    await page.check('[data-param="c2"]');
+    const chosen = await checkedParams(page);
+    assert(chosen.includes('c2'), `c2 is not checked: ${chosen}`);
+    const shownId = await page.$eval('#results', (r) => r.dataset.jobId || '');
+    const sent = page.waitForRequest((r) => r.method() === 'POST' && new URL(r.url()).pathname === '/api/jobs');
+    await page.click('#run-stage2');
+    const body = JSON.parse((await sent).postData() || '{}');
+    assert(Array.isArray(body.params) && body.params.includes('c2'), `the request's params: ${JSON.stringify(body.params)}`);
+    assert(JSON.stringify([...body.params].sort()) === JSON.stringify(chosen), `params ${body.params}, grid ${chosen}`);
+    const id = await waitForJobResult(page, 'identify', shownId);
+    const job = await apiJson(`/api/jobs/${id}`);
+    assert(job.request.params.includes('c2'), `stored request ${JSON.stringify(job.request)}`);
+    assert(job.status === 'succeeded', `job ${id} is ${job.status}: ${job.error || ''}`);
+    const names = job.result.parameters.map((p) => p.name);
+    assert(names.includes('c2'), `API estimated ${names}`);
+    await page.waitForSelector('#result-table tbody tr[data-param="c2"]');
+    log(`job ${id} with c2: ${names.length} parameters, rms ${job.result.rms_before_mm} -> ${job.result.rms_after_mm} mm`);
   });
 
   await test('Auto: Stage 2 chooses the parameters by cross-validation and lists every candidate', async () => {

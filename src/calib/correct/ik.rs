@@ -1,6 +1,7 @@
 //! Inverse kinematics by damped least squares (Levenberg-Marquardt) on the analytic Jacobian.
 //!
-//! Jacobian rows `z_{i-1} x (p - o_{i-1})` for position and `w z_{i-1}` for orientation, where
+//! Jacobian rows `z_{i-1} x (p - o_{i-1})` for position and `w z_{i-1}` for orientation (times
+//! `dtheta_i/dq_i` when the model has pose-dependent joint errors: `joint_rates`), where
 //! the orientation error is the rotation vector `w log(R_target R^T)` (base frame) and `w`
 //! (mm per rad) weighs it against millimetres. Step `dq = J^T (J J^T + mu I)^-1 e`, accepted
 //! when the error shrinks (then mu / 10), else retried with 10 mu. Orientations are `rx, ry, rz`
@@ -8,7 +9,7 @@
 //! Not converging is reported (`converged`, the residual errors), not an error.
 
 use crate::calib::kinematics::{
-    Frames, Geometry, ParamKind, frames_into, point_jacobian, rot_x, rot_y, rot_z,
+    Frames, Geometry, MAX_HARMONICS, ParamKind, frames_into, point_jacobian, rot_x, rot_y, rot_z,
 };
 use crate::calib::{Error, refuse};
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
@@ -125,13 +126,37 @@ pub(crate) fn rotation_vector(m: &Matrix3<f64>) -> Vector3<f64> {
     }
 }
 
-fn jacobian(f: &Frames, n: usize, rows: usize, w: f64) -> DMatrix<f64> {
+/// `dtheta_i / dq_i` of the harmonics: `1 + sum_k k (s_ik cos(k q_i) - c_ik sin(k q_i))`. The
+/// compliance's `c_i dtau_i/dq_j` is left out (a few thousandths of the column for 1 deg/kNm under
+/// 200 N m): the step is then slightly off, and the iteration, whose residual is the whole
+/// model's, still converges, a little more slowly.
+pub(crate) fn joint_rates(geo: &Geometry, q: &[f64]) -> Vec<f64> {
+    let h = geo.harmonics();
+    (0..geo.joints)
+        .map(|i| {
+            let hi = &h[2 * MAX_HARMONICS * i..2 * MAX_HARMONICS * (i + 1)];
+            1.0 + hi
+                .chunks_exact(2)
+                .enumerate()
+                .map(|(k, sc)| {
+                    let k = (k + 1) as f64;
+                    let (s, c) = (k * q[i]).sin_cos();
+                    k * (sc[0] * c - sc[1] * s)
+                })
+                .sum::<f64>()
+        })
+        .collect()
+}
+
+fn jacobian(geo: &Geometry, f: &Frames, rows: usize, w: f64) -> DMatrix<f64> {
+    let n = geo.joints;
     let sel: Vec<usize> = (0..n).map(|i| ParamKind::Theta(i).index(n)).collect();
     let mut jp = vec![0.0; 3 * n];
     point_jacobian(f, n, &sel, &mut jp);
+    let rate = joint_rates(geo, &f.q);
     DMatrix::from_fn(rows, n, |r, c| match r {
-        0..=2 => jp[r * n + c],
-        _ => w * f.rots[c][(r - 3, 2)],
+        0..=2 => jp[r * n + c] * rate[c],
+        _ => w * f.rots[c][(r - 3, 2)] * rate[c],
     })
 }
 
@@ -149,7 +174,7 @@ pub fn solve_ik(geo: &Geometry, target: &Target, seed: &[f64], s: &IkSettings) -
             break;
         }
         iterations += 1;
-        let j = jacobian(&f, n, e.len(), w);
+        let j = jacobian(geo, &f, e.len(), w);
         let jjt = &j * j.transpose();
         let damp = mu * jjt.trace().max(1e-300) / e.len() as f64;
         let Some(chol) = (jjt + DMatrix::identity(e.len(), e.len()) * damp).cholesky() else {

@@ -207,6 +207,87 @@ mod tests {
         }
     }
 
+    /// HP20D's nominal model, the "real" robot's geometry (Table 4.1's deltas) under a 15 kg
+    /// payload, and the same with compliance and harmonics: the whole model.
+    fn with_joint_errors() -> (Geometry, Geometry, Geometry) {
+        let (nominal, real) = hp20d();
+        let masses = crate::calib::kinematics::MassModel {
+            payload: Some((15.0, Vector3::new(0.0, 0.0, 100.0))),
+            ..Default::default()
+        };
+        let geometric = real.with_masses(masses);
+        let mut whole = geometric.clone();
+        let terms = [
+            ("c2", 1.0),
+            ("c3", -0.8),
+            ("h1_s1", 0.02),
+            ("h2_c1", -0.015),
+            ("h3_s2", 0.01),
+        ];
+        for (name, v) in terms {
+            let k = crate::calib::kinematics::ParamKind::parse(name, 6).unwrap();
+            whole.values[k.index(6)] = k.from_user(v);
+        }
+        assert!(whole.has_joint_errors() && !geometric.has_joint_errors());
+        (nominal, geometric, whole)
+    }
+
+    #[test]
+    fn corrections_bring_the_whole_models_point_onto_the_target() {
+        let (nominal, geometric, whole) = with_joint_errors();
+        let s = IkSettings::default();
+        let mut worst_iterations = 0;
+        for (k, q_t) in targets(20).into_iter().enumerate() {
+            let c = correct_joints(&nominal, &whole, &q_t, &s).unwrap();
+            let (r_want, p_want) = tool_pose(&nominal, &rad(&q_t));
+            let (r_got, p_got) = tool_pose(&whole, &rad(&c.q_deg));
+            let miss = (p_got - p_want).norm();
+            assert!(c.converged && miss <= s.position_tol_mm, "miss {miss} mm {c:?}");
+            assert!((r_got - r_want).abs().max() < 1e-9, "orientation");
+            worst_iterations = worst_iterations.max(c.iterations);
+            // Corrected for the geometry alone, the whole model would miss: the terms count.
+            let g = correct_joints(&nominal, &geometric, &q_t, &s).unwrap();
+            let geo_miss = (tool_point(&whole, &rad(&g.q_deg)) - p_want).norm();
+            assert!(geo_miss > 0.1, "geometry-only correction misses by {geo_miss} mm");
+            let target = Target {
+                position: p_want + Vector3::new(-4.0, 2.0, 3.0),
+                orientation: (k % 2 == 0).then_some(r_want),
+            };
+            let c = correct_cartesian(&nominal, &whole, &target, &q_t, &s).unwrap();
+            let miss = (tool_point(&whole, &rad(&c.q_deg)) - target.position).norm();
+            assert!(c.converged && miss <= s.position_tol_mm, "miss {miss} mm");
+        }
+        assert!(worst_iterations < 50, "{worst_iterations} iterations");
+    }
+
+    #[test]
+    fn the_ik_jacobian_carries_the_harmonics_rate() {
+        let (_, _, whole) = with_joint_errors();
+        let q = rad(&[20.0, 30.0, -15.0, 40.0, 35.0, 10.0]);
+        let rate = ik::joint_rates(&whole, &q);
+        let h = 1e-7;
+        for i in [0, 1, 2] {
+            let theta = |q: &[f64]| {
+                let hi = &whole.harmonics()[8 * i..8 * i + 8];
+                q[i] + hi
+                    .chunks_exact(2)
+                    .enumerate()
+                    .map(|(k, sc)| {
+                        let (s, c) = ((k + 1) as f64 * q[i]).sin_cos();
+                        sc[0] * s + sc[1] * c
+                    })
+                    .sum::<f64>()
+            };
+            let (mut up, mut down) = (q.clone(), q.clone());
+            up[i] += h;
+            down[i] -= h;
+            let fd = (theta(&up) - theta(&down)) / (2.0 * h);
+            assert!((rate[i] - fd).abs() < 1e-8, "joint {i}: {} vs {fd}", rate[i]);
+            assert!((rate[i] - 1.0).abs() > 1e-5, "joint {i} has harmonics");
+        }
+        assert_eq!(rate[5], 1.0);
+    }
+
     #[test]
     fn a_perfect_robot_needs_no_correction_and_bad_input_is_refused() {
         let (nominal, _) = hp20d();

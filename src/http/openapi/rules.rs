@@ -1,5 +1,5 @@
 //! Rules the server checks that the derived schemas do not state: fixed-length pairs and
-//! triples, non-blank names, and the shapes of a correction target. With them
+//! triples, non-blank names, the shapes of a correction target and of a prediction's rows. With them
 //! a request the schema allows is one the server takes, but for the rules JSON Schema cannot
 //! say (one entry per joint of the robot named, `min < max`, a reachable target), which each
 //! operation's description lists and which are answered with 422.
@@ -82,13 +82,19 @@ pub fn apply(doc: &mut Value) {
                 "additionalProperties": false })
     };
     s["CorrectRequest"]["properties"]["targets"]["items"] = json!({ "oneOf": [
-        { "type": "object", "properties": { "q": joints }, "required": ["q"],
+        { "type": "object", "properties": { "q": joints.clone() }, "required": ["q"],
           "additionalProperties": false,
           "description": "joint values (degrees) for the nominal controller" },
         xyz(&[]),
         xyz(&["rx", "ry", "rz"]),
     ] });
     s["CorrectRequest"]["properties"]["targets"]["minItems"] = json!(1);
+    let rows = &mut s["PredictRequest"]["properties"]["joints"];
+    *rows = described(
+        rows,
+        json!({ "type": "array", "items": joints, "minItems": 1,
+                "maxItems": crate::job::predict::MAX_PREDICT_ROWS }),
+    );
     s["UploadForm"]["additionalProperties"] = json!(false);
     for (schema, field) in [
         ("JobRequest", "dataset_id"),
