@@ -10,6 +10,8 @@ use std::process::{Command, Output};
 
 #[path = "cli/layouts.rs"]
 mod layouts;
+#[path = "cli/payload.rs"]
+mod payload;
 #[path = "cli/predict.rs"]
 mod predict;
 #[path = "cli/real.rs"]

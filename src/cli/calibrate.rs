@@ -98,10 +98,10 @@ pub struct CalibrateArgs {
     pub max_job_secs: Option<f64>,
     /// The payload's mass, kg, behind the compliance's gravity torques (instead of the robot
     /// file's payload).
-    #[arg(long, value_name = "KG")]
+    #[arg(long, value_name = "KG", allow_hyphen_values = true)]
     pub payload_kg: Option<f64>,
     /// The payload's centre of gravity X,Y,Z in mm in the tool frame (default 0,0,0).
-    #[arg(long, value_name = "X,Y,Z", requires = "payload_kg")]
+    #[arg(long, value_name = "X,Y,Z", requires = "payload_kg", allow_hyphen_values = true)]
     pub payload_cog: Option<String>,
     #[arg(long)]
     pub json: bool,
