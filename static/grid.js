@@ -47,7 +47,7 @@ function nongeometricRows(n) {
   for (let i = 1; i <= n; i++) {
     const cells = [];
     for (let k = 1; k <= HARMONICS; k++) cells.push(gridCell(`h${i}_s${k}`, `s${k}`), gridCell(`h${i}_c${k}`, `c${k}`));
-    rows.push(`<tr class="nongeo-row" data-group="harmonics" data-joint="${i}"><th scope="row">Harmonics ${i}</th><td colspan="4"><div class="harm-cells">${cells.join('')}</div></td></tr>`);
+    rows.push(`<tr class="nongeo-row" data-group="harmonics" data-joint="${i}"><th scope="row" title="transmission harmonics of joint ${i}">h${i}<span class="sr-only"> harmonics of joint ${i}</span></th><td colspan="4"><div class="harm-cells">${cells.join('')}</div></td></tr>`);
   }
   return rows;
 }

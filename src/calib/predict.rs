@@ -144,15 +144,22 @@ mod tests {
             assert!((got - f.point).norm() < 1e-9, "{got} vs {}", f.point);
             let t = whole.tool();
             let r_want = f.rots[6] * rpy_matrix([t.rx, t.ry, t.rz]);
-            let r_got = rpy_matrix([p.rx.unwrap(), p.ry.unwrap(), p.rz.unwrap()].map(f64::to_radians));
+            let r_got =
+                rpy_matrix([p.rx.unwrap(), p.ry.unwrap(), p.rz.unwrap()].map(f64::to_radians));
             assert!((r_got - r_want).abs().max() < 1e-9);
             let (_, geometric) = tool_pose(&rigid, &q);
             let apart = (got - geometric).norm();
-            assert!(apart > 0.05, "the joint errors move the point by {apart} mm");
+            assert!(
+                apart > 0.05,
+                "the joint errors move the point by {apart} mm"
+            );
         }
         let plain = predict(&whole, &poses(), false).unwrap();
         assert!(plain.iter().all(|p| p.rx.is_none() && p.rz.is_none()));
-        assert_eq!((plain[1].x, plain[1].y, plain[1].z), (out[1].x, out[1].y, out[1].z));
+        assert_eq!(
+            (plain[1].x, plain[1].y, plain[1].z),
+            (out[1].x, out[1].y, out[1].z)
+        );
     }
 
     #[test]

@@ -5,10 +5,10 @@ use super::files::{self, FileArgs};
 use super::{CLI_MAX_ROWS, RobotArg};
 use crate::calib::objective::Objective;
 use crate::calib::params::Scenario;
+use crate::calib::robots::MassSpec;
 use crate::calib::solve::Control;
 use crate::calib::solve::SolverKind;
 use crate::calib::stage1::StartsFrom;
-use crate::calib::robots::MassSpec;
 use crate::job::spec::{JobSpec, RobotRef, Stage};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -101,7 +101,12 @@ pub struct CalibrateArgs {
     #[arg(long, value_name = "KG", allow_hyphen_values = true)]
     pub payload_kg: Option<f64>,
     /// The payload's centre of gravity X,Y,Z in mm in the tool frame (default 0,0,0).
-    #[arg(long, value_name = "X,Y,Z", requires = "payload_kg", allow_hyphen_values = true)]
+    #[arg(
+        long,
+        value_name = "X,Y,Z",
+        requires = "payload_kg",
+        allow_hyphen_values = true
+    )]
     pub payload_cog: Option<String>,
     #[arg(long)]
     pub json: bool,

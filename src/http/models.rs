@@ -87,9 +87,10 @@ pub fn models_for(robot: &Robot, targets: usize) -> ModelsView {
         }
     }
     let n = robot.joints();
-    let mut parameters: Vec<String> = (0..4 * n + crate::calib::kinematics::TOOL_PARAMS + 3 * extra)
-        .map(|i| ParamKind::from_index(i, n).name())
-        .collect();
+    let mut parameters: Vec<String> =
+        (0..4 * n + crate::calib::kinematics::TOOL_PARAMS + 3 * extra)
+            .map(|i| ParamKind::from_index(i, n).name())
+            .collect();
     // The non-geometric group: no model estimates it; a client selects its terms by name.
     let nongeometric = nongeometric_params(n);
     for m in &mut models {
@@ -165,7 +166,11 @@ mod tests {
             assert!(v.parameters.contains(name), "{name}");
             for m in &v.models {
                 assert!(!m.params.contains(name));
-                assert!(m.frozen.iter().any(|f| &f.param == name && f.reason.contains("non-geometric")));
+                assert!(
+                    m.frozen
+                        .iter()
+                        .any(|f| &f.param == name && f.reason.contains("non-geometric"))
+                );
             }
         }
     }

@@ -60,7 +60,10 @@ pub fn predict_with(
 }
 
 /// The fields of each non-blank line of `text` with its line number.
-fn split_lines(text: &str, delimiter: Option<Delimiter>) -> Result<Vec<(usize, Vec<String>)>, Error> {
+fn split_lines(
+    text: &str,
+    delimiter: Option<Delimiter>,
+) -> Result<Vec<(usize, Vec<String>)>, Error> {
     let text = text.trim_start_matches('\u{feff}');
     let Some(first) = text.lines().find(|l| !l.trim().is_empty()) else {
         return Err(invalid("joints: the file is empty"));
@@ -123,14 +126,18 @@ pub fn joints_from_csv(
         let mut q = Vec::with_capacity(joints);
         for (k, &c) in cols.iter().enumerate() {
             let s = fields.get(c).map_or("", String::as_str);
-            let v = s.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
-                invalid(format!(
-                    "joints line {line}, column {} (q{}): '{}' is not a number",
-                    c + 1,
-                    k + 1,
-                    s.chars().take(40).collect::<String>().escape_debug()
-                ))
-            })?;
+            let v = s
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    invalid(format!(
+                        "joints line {line}, column {} (q{}): '{}' is not a number",
+                        c + 1,
+                        k + 1,
+                        s.chars().take(40).collect::<String>().escape_debug()
+                    ))
+                })?;
             q.push(unit.to_deg(v));
         }
         check_row(rows.len() + 1, &q, joints)
@@ -157,12 +164,16 @@ mod tests {
         let c = joints_from_csv("q1;q2\n1;2\n", 2, AngleUnit::Deg, None).unwrap();
         assert_eq!(c, vec![vec![1.0, 2.0]]);
         let e = joints_from_csv("1,2\n3,4\n", 2, AngleUnit::Deg, None).unwrap_err();
-        assert!(e.to_string().contains("line 1: the file needs a header"), "{e}");
+        assert!(
+            e.to_string().contains("line 1: the file needs a header"),
+            "{e}"
+        );
         let e = joints_from_csv("q1,q3\n1,2\n", 2, AngleUnit::Deg, None).unwrap_err();
         assert!(e.to_string().contains("no column q2"), "{e}");
         let e = joints_from_csv("q1,q2\n1,2\n1,abc\n", 2, AngleUnit::Deg, None).unwrap_err();
         assert!(
-            e.to_string().contains("joints line 3, column 2 (q2): 'abc'"),
+            e.to_string()
+                .contains("joints line 3, column 2 (q2): 'abc'"),
             "{e}"
         );
         let e = joints_from_csv("q1,q2\n1,9000\n", 2, AngleUnit::Deg, None).unwrap_err();
@@ -182,7 +193,7 @@ mod tests {
         assert!(e.to_string().contains("got 4"), "{e}");
         let e = predict_with(&geo, &[row.clone(), vec![0.0; 5]], false, 3, &no).unwrap_err();
         assert!(e.to_string().contains("joints: row 2 has 5"), "{e}");
-        let doc = predict_with(&geo, &[row.clone()], false, 3, &no).unwrap();
+        let doc = predict_with(&geo, std::slice::from_ref(&row), false, 3, &no).unwrap();
         assert_eq!(doc.points.len(), 1);
         let yes = AtomicBool::new(true);
         assert_eq!(

@@ -148,7 +148,7 @@ pub enum KeywordError {
 #[serde(untagged)]
 pub enum RobotRef {
     Name(String),
-    Spec(RobotSpec),
+    Spec(Box<RobotSpec>),
 }
 
 /// What a client asks for; the same fields as the CLI's flags.

@@ -18,6 +18,7 @@ mod misc;
 mod models;
 mod openapi;
 mod outliers;
+mod payload;
 mod plans;
 mod predict;
 mod proptests;

@@ -28,7 +28,10 @@ async fn predict_uses_the_jobs_whole_calibrated_model_and_names_bad_rows() {
     spec.nongeometric = [("c2".to_string(), 3.0), ("h1_s1".to_string(), 0.01)].into();
     let ds = app.dataset(&csv_3d(40)).await;
     let id = app
-        .submit(job(&ds, json!({ "robot": serde_json::to_value(&spec).unwrap() })))
+        .submit(job(
+            &ds,
+            json!({ "robot": serde_json::to_value(&spec).unwrap() }),
+        ))
         .await;
     let done = app.wait_finished(&id).await;
     assert_eq!(done["status"], "succeeded", "{done}");
@@ -42,7 +45,11 @@ async fn predict_uses_the_jobs_whole_calibrated_model_and_names_bad_rows() {
     assert_eq!(points.len(), 3);
     let cal: RobotSpec =
         serde_json::from_value(done["result"]["calibrated_robot"].clone()).unwrap();
-    assert!(cal.nongeometric.contains_key("c2"), "{:?}", cal.nongeometric);
+    assert!(
+        cal.nongeometric.contains_key("c2"),
+        "{:?}",
+        cal.nongeometric
+    );
     let whole = cal.to_robot().unwrap();
     let mut plain = whole.clone();
     plain.joint_errors.clear();
@@ -82,7 +89,10 @@ async fn predict_uses_the_jobs_whole_calibrated_model_and_names_bad_rows() {
     assert_eq!(unknown.status(), 422);
     let missing = uuid::Uuid::now_v7();
     let resp = app
-        .post_json(&format!("/api/jobs/{missing}/predict"), &json!({ "joints": [ROWS[0]] }))
+        .post_json(
+            &format!("/api/jobs/{missing}/predict"),
+            &json!({ "joints": [ROWS[0]] }),
+        )
         .await;
     assert_eq!(resp.status(), 404);
 }
@@ -92,11 +102,17 @@ async fn predict_needs_a_succeeded_stage_two_job() {
     let app = spawn_app().await;
     let ds = app.dataset(&csv_3d(40)).await;
     let id = app
-        .submit(job(&ds, json!({ "stage": "assess", "starts": 4, "seed": 1 })))
+        .submit(job(
+            &ds,
+            json!({ "stage": "assess", "starts": 4, "seed": 1 }),
+        ))
         .await;
     app.wait_finished(&id).await;
     let resp = app
-        .post_json(&format!("/api/jobs/{id}/predict"), &json!({ "joints": [ROWS[0]] }))
+        .post_json(
+            &format!("/api/jobs/{id}/predict"),
+            &json!({ "joints": [ROWS[0]] }),
+        )
         .await;
     assert_eq!(resp.status(), 409);
     assert!(error_of(resp).await.contains("Stage 1"));

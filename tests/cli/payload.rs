@@ -47,7 +47,16 @@ fn the_payload_of_the_request_drives_the_compliance_and_is_checked() {
     let data = dir.path().join("bent.csv");
     std::fs::write(&data, bent_data()).unwrap();
     let data = data.to_str().unwrap();
-    let base = ["calibrate", "--robot", "HP20D", "--data", data, "--params", "c2", "--json"];
+    let base = [
+        "calibrate",
+        "--robot",
+        "HP20D",
+        "--data",
+        data,
+        "--params",
+        "c2",
+        "--json",
+    ];
     let with = |extra: &[&str]| {
         let args: Vec<&str> = base.iter().chain(extra).copied().collect();
         ok_json(&args)
@@ -56,16 +65,29 @@ fn the_payload_of_the_request_drives_the_compliance_and_is_checked() {
     // each frame origin) gives another scale and leaves an error.
     let right = with(&["--payload-kg", "12", "--payload-cog", "0,0,150"]);
     assert!((c2_of(&right) - 2.0).abs() < 1e-4, "c2 = {}", c2_of(&right));
-    assert!(right["rms_after_mm"].as_f64().unwrap() < 1e-5, "{}", right["rms_after_mm"]);
+    assert!(
+        right["rms_after_mm"].as_f64().unwrap() < 1e-5,
+        "{}",
+        right["rms_after_mm"]
+    );
     assert_eq!(right["calibrated_robot"]["payload"]["mass_kg"], 12.0);
     assert_eq!(right["calibrated_robot"]["payload"]["z"], 150.0);
     let none = with(&[]);
     assert!((c2_of(&none) - 2.0).abs() > 0.5, "c2 = {}", c2_of(&none));
     assert!(none["calibrated_robot"].get("payload").is_none());
     let msg = refused(&[&base[..], &["--payload-kg", "-3"]].concat());
-    assert!(msg.contains("payload mass_kg must not be negative"), "{msg}");
+    assert!(
+        msg.contains("payload mass_kg must not be negative"),
+        "{msg}"
+    );
     let msg = refused(&[&base[..], &["--payload-kg", "3", "--payload-cog", "-1,2"]].concat());
     assert!(msg.contains("--payload-cog -1,2: expected X,Y,Z"), "{msg}");
-    let msg = refused(&[&base[..], &["--payload-kg", "3", "--payload-cog", "0,0,1e9"]].concat());
+    let msg = refused(
+        &[
+            &base[..],
+            &["--payload-kg", "3", "--payload-cog", "0,0,1e9"],
+        ]
+        .concat(),
+    );
     assert!(msg.contains("payload z") && msg.contains("100000"), "{msg}");
 }

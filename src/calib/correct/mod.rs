@@ -242,13 +242,19 @@ mod tests {
             let (r_want, p_want) = tool_pose(&nominal, &rad(&q_t));
             let (r_got, p_got) = tool_pose(&whole, &rad(&c.q_deg));
             let miss = (p_got - p_want).norm();
-            assert!(c.converged && miss <= s.position_tol_mm, "miss {miss} mm {c:?}");
+            assert!(
+                c.converged && miss <= s.position_tol_mm,
+                "miss {miss} mm {c:?}"
+            );
             assert!((r_got - r_want).abs().max() < 1e-9, "orientation");
             worst_iterations = worst_iterations.max(c.iterations);
             // Corrected for the geometry alone, the whole model would miss: the terms count.
             let g = correct_joints(&nominal, &geometric, &q_t, &s).unwrap();
             let geo_miss = (tool_point(&whole, &rad(&g.q_deg)) - p_want).norm();
-            assert!(geo_miss > 0.1, "geometry-only correction misses by {geo_miss} mm");
+            assert!(
+                geo_miss > 0.1,
+                "geometry-only correction misses by {geo_miss} mm"
+            );
             let target = Target {
                 position: p_want + Vector3::new(-4.0, 2.0, 3.0),
                 orientation: (k % 2 == 0).then_some(r_want),
@@ -282,7 +288,11 @@ mod tests {
             up[i] += h;
             down[i] -= h;
             let fd = (theta(&up) - theta(&down)) / (2.0 * h);
-            assert!((rate[i] - fd).abs() < 1e-8, "joint {i}: {} vs {fd}", rate[i]);
+            assert!(
+                (rate[i] - fd).abs() < 1e-8,
+                "joint {i}: {} vs {fd}",
+                rate[i]
+            );
             assert!((rate[i] - 1.0).abs() > 1e-5, "joint {i} has harmonics");
         }
         assert_eq!(rate[5], 1.0);
