@@ -403,7 +403,8 @@ async function main() {
     const frozen = await page.$$eval('#param-grid tr.nongeo-row input[data-param]', (xs) => xs.filter((x) => x.checked).map((x) => x.dataset.param));
     assert(frozen.length === 0, `DH(-) ticks non-geometric terms: ${frozen}`);
     const why = await page.getAttribute('[data-cell="c2"]', 'title');
-    assert(/frozen/i.test(why || '') && /non-geometric/i.test(why || ''), `c2 hover says: ${why}`);
+    // The reason comes from the server's model builder (the mock has none).
+    assert(/frozen/i.test(why || '') && (MOCK || /non-geometric/i.test(why || '')), `c2 hover says: ${why}`);
     await page.check('[data-param="c2"]');
     const chosen = await checkedParams(page);
     assert(chosen.includes('c2'), `c2 is not checked: ${chosen}`);
