@@ -6,16 +6,15 @@
 #[macro_use]
 #[path = "support/shared_data.rs"]
 mod shared_data;
+#[path = "support/held_out.rs"]
+mod held_out;
 
+use held_out::{rms, run};
 use kincal::calib::objective::{Objective, Problem};
 use kincal::calib::params::{ModelKind, visible_model};
 use kincal::calib::robots::{Robot, RobotSpec};
-use kincal::calib::solve::Control;
 use kincal::calib::stage2;
 use kincal::dataset::{Dataset, parse_csv};
-use kincal::job::execute::execute;
-use kincal::job::prepare::prepare;
-use kincal::job::spec::JobSpec;
 use serde_json::{Value, json};
 
 fn real(path: &str) -> std::path::PathBuf {
@@ -29,19 +28,6 @@ fn robot(path: &str) -> Robot {
 
 fn data(path: &str) -> Dataset {
     parse_csv(&std::fs::read(real(path)).unwrap(), usize::MAX).unwrap()
-}
-
-fn run(robot: &Robot, cal: &Dataset, val: &Dataset, request: Value) -> Value {
-    let spec: JobSpec = serde_json::from_value(request).unwrap();
-    let job = prepare(&spec, robot.clone(), cal)
-        .unwrap()
-        .with_validation(val.clone())
-        .unwrap();
-    serde_json::to_value(execute(&job, Control::default()).unwrap()).unwrap()
-}
-
-fn held_out(doc: &Value) -> f64 {
-    doc["validation"]["calibrated"]["rms"].as_f64().unwrap()
 }
 
 /// The best geometric fit: every DH parameter and tool entry the data identifies (the rank
@@ -63,7 +49,7 @@ fn best_geometric(robot: &Robot, cal: &Dataset, val: &Dataset) -> f64 {
         .iter()
         .map(|k| (k.name(), json!(if k.is_angle() { 20.0 } else { 100.0 })))
         .collect();
-    held_out(&run(
+    rms(&run(
         robot,
         cal,
         val,
@@ -78,7 +64,7 @@ fn compare(dir: &str, robot_file: &str, cal: &str, val: &str, most: f64) -> (f64
     let geometric = best_geometric(&robot, &cal, &val);
     let auto = run(&robot, &cal, &val, json!({"model": "auto"}));
     let nominal = auto["validation"]["nominal"]["rms"].as_f64().unwrap();
-    let a = held_out(&auto);
+    let a = rms(&auto);
     let terms: Vec<&str> = auto["parameters"]
         .as_array()
         .unwrap()
@@ -138,7 +124,7 @@ fn auto_on_one_region_of_the_workspace_keeps_to_what_the_data_cover() {
     let val = data(&format!("{dir}/validate.csv"));
     let geometric = best_geometric(&robot, &cal, &val);
     let auto = run(&robot, &cal, &val, json!({"model": "auto"}));
-    let a = held_out(&auto);
+    let a = rms(&auto);
     eprintln!(
         "{dir} first 120 rows: best geometric {geometric:.4} mm, auto {} {a:.4} mm",
         auto["auto"]["chosen"]

@@ -9,10 +9,10 @@ use common::*;
 use kincal::calib::kinematics::{ParamKind, tool_point};
 use kincal::calib::objective::{Measurements, Objective};
 use kincal::calib::params::Method;
-use kincal::calib::params::{BoundSettings, Selection};
+use kincal::calib::params::Selection;
 use kincal::calib::rigid::fit_rigid;
-use kincal::calib::solve::{Control, Settings, SolverKind};
-use kincal::calib::stage2::{Stage2Input, Stage2Result, calibrate};
+use kincal::calib::solve::SolverKind;
+use kincal::calib::stage2::Stage2Result;
 use kincal::calib::synth::{SimSpec, simulate};
 use nalgebra::Vector3;
 
@@ -31,18 +31,13 @@ const TERMS: [(&str, f64); 8] = [
 ];
 
 fn fit(robot: &kincal::calib::robots::Robot, meas: &Measurements, sel: &Selection) -> Stage2Result {
-    let bounds = BoundSettings::default();
-    let input = Stage2Input {
+    solve_by(
         robot,
         meas,
-        selection: sel,
-        bounds: &bounds,
-        solver: SolverKind::TrustRegion,
-        settings: Settings::default(),
-        objective: Objective::Positions,
-        relax_points_rule: false,
-    };
-    calibrate(&input, Control::default()).unwrap()
+        sel,
+        SolverKind::TrustRegion,
+        Objective::Positions,
+    )
 }
 
 /// RMS distance of the held-out points from the model's prediction, the device frame fitted.

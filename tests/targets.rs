@@ -8,7 +8,10 @@
 #[macro_use]
 #[path = "support/shared_data.rs"]
 mod shared_data;
+#[path = "support/held_out.rs"]
+mod held_out;
 
+use held_out::{rms, run};
 use kincal::calib::kinematics::{Frames, frames_into_target};
 use kincal::calib::robots::{Robot, RobotSpec, find_preset};
 use kincal::calib::solve::Control;
@@ -72,19 +75,6 @@ fn combined(part: &str, first: usize) -> Dataset {
 
 fn single(part: &str, k: usize) -> Dataset {
     parse_csv(read(&format!("smr{k}_{part}.csv")).as_bytes(), usize::MAX).unwrap()
-}
-
-fn run(robot: &Robot, cal: &Dataset, val: &Dataset, request: Value) -> Value {
-    let spec: JobSpec = serde_json::from_value(request).unwrap();
-    let job = prepare(&spec, robot.clone(), cal)
-        .unwrap()
-        .with_validation(val.clone())
-        .unwrap();
-    serde_json::to_value(execute(&job, Control::default()).unwrap()).unwrap()
-}
-
-fn rms(doc: &Value) -> f64 {
-    doc["validation"]["calibrated"]["rms"].as_f64().unwrap()
 }
 
 /// The held-out RMS of each reflector (the `test` column carries the target's label).

@@ -38,6 +38,23 @@ pub fn solve(
     sel: &Selection,
     solver: SolverKind,
 ) -> Stage2Result {
+    solve_by(
+        robot,
+        meas,
+        sel,
+        solver,
+        kincal::calib::objective::Objective::Distances,
+    )
+}
+
+/// `solve` with the objective given.
+pub fn solve_by(
+    robot: &Robot,
+    meas: &Measurements,
+    sel: &Selection,
+    solver: SolverKind,
+    objective: kincal::calib::objective::Objective,
+) -> Stage2Result {
     let bounds = BoundSettings::default();
     let input = Stage2Input {
         robot,
@@ -46,7 +63,7 @@ pub fn solve(
         bounds: &bounds,
         solver,
         settings: Settings::default(),
-        objective: kincal::calib::objective::Objective::Distances,
+        objective,
         relax_points_rule: false,
     };
     calibrate(&input, Control::default()).unwrap()

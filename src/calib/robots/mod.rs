@@ -8,10 +8,7 @@ use super::kinematics::{DhRow, Geometry, MAX_TARGETS, MassModel, ParamKind, Tool
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-mod physics;
 mod presets;
-
-pub use physics::{MAX_MASS_KG, MassSpec};
 
 pub use presets::{MH5_HI_PULSES, MH5_PULSES, find_preset, presets, reference_estimates};
 
@@ -139,7 +136,7 @@ pub struct DhRowSpec {
 macro_rules! offset_spec {
     ($(#[$doc:meta])* $name:ident { $($rest:tt)* }) => {
         $(#[$doc])*
-        #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
+        #[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
         #[serde(deny_unknown_fields)]
         pub struct $name {
             #[serde(default)]
@@ -176,6 +173,10 @@ offset_spec! {
     /// point whose parameters are `tool{k}_x, tool{k}_y, tool{k}_z` (`k = 2..`).
     TargetSpec {}
 }
+
+mod physics;
+
+pub use physics::{MAX_MASS_KG, MassSpec};
 
 /// A robot file (JSON): DH rows, tool, optional extra targets (`targets`: the offsets of
 /// targets 2.., for data measured on several reflectors), optional pulses per revolution.

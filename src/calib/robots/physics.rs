@@ -5,27 +5,17 @@
 use super::{MAX_LENGTH_MM, RobotError, RobotSpec, check_magnitude};
 use crate::calib::kinematics::{MassModel, ParamKind};
 use nalgebra::Vector3;
-use serde::{Deserialize, Serialize};
 
 /// Largest mass a link or payload may have, kg.
 pub const MAX_MASS_KG: f64 = 100_000.0;
 
-/// A lumped mass: kg, with its centre of gravity in mm (in the link's DH frame for a link, in
-/// the tool frame for a payload).
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct MassSpec {
-    #[schema(minimum = 0.0, maximum = 100_000.0)]
-    pub mass_kg: f64,
-    #[serde(default)]
-    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
-    pub x: f64,
-    #[serde(default)]
-    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
-    pub y: f64,
-    #[serde(default)]
-    #[schema(minimum = -100_000.0, maximum = 100_000.0)]
-    pub z: f64,
+offset_spec! {
+    /// A lumped mass: kg, with its centre of gravity in mm (in the link's DH frame for a link,
+    /// in the tool frame for a payload).
+    MassSpec {
+        #[schema(minimum = 0.0, maximum = 100_000.0)]
+        pub mass_kg: f64,
+    }
 }
 
 impl MassSpec {
