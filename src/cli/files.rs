@@ -1,7 +1,7 @@
 //! Reading data files on the command line: units, delimiter, columns, and pairs of files.
 
 use crate::dataset::{
-    AngleUnit, Dataset, Delimiter, LengthUnit, ParseOptions, parse, parse_columns,
+    AngleUnit, Dataset, Delimiter, EulerOrder, LengthUnit, ParseOptions, parse, parse_columns,
     parse_paired_targets,
 };
 use anyhow::{Context, Result};
@@ -15,7 +15,8 @@ pub struct FileArgs {
     /// Unit of x, y, z or r in the files: mm, m or in (converted to mm).
     #[arg(long, default_value = "mm", value_name = "mm|m|in")]
     pub length_unit: LengthUnit,
-    /// Unit of the joint readings in the files: deg or rad (converted to degrees).
+    /// Unit of the joint readings (and of orientation angles rx, ry, rz) in the files: deg or
+    /// rad (converted to degrees).
     #[arg(long, default_value = "deg", value_name = "deg|rad")]
     pub angle_unit: AngleUnit,
     /// Field separator: comma, semicolon, tab or whitespace (default: detected from the first
@@ -26,6 +27,10 @@ pub struct FileArgs {
     /// ('-' skips a column); also for --validate unless --validate-columns is given.
     #[arg(long, value_name = "NAMES")]
     pub columns: Option<String>,
+    /// How orientation columns rx, ry, rz compose: zyx (R = Rz(rz) Ry(ry) Rx(rx), the tool's
+    /// convention), xyz (R = Rx(rx) Ry(ry) Rz(rz)) or zyz (R = Rz(rx) Ry(ry) Rz(rz)).
+    #[arg(long, default_value = "zyx", value_name = "zyx|xyz|zyz")]
+    pub euler: EulerOrder,
     /// Unit of lengths in the --validate file(s), if not --length-unit's.
     #[arg(long, value_name = "mm|m|in")]
     pub validate_length_unit: Option<LengthUnit>,
@@ -56,6 +61,7 @@ impl FileArgs {
                 _ => self.angle_unit,
             },
             delimiter: self.delimiter,
+            euler: self.euler,
             columns: cols
                 .map(parse_columns)
                 .transpose()

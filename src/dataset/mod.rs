@@ -10,7 +10,9 @@
 //! A UTF-8 BOM and CRLF line ends are accepted. Every error names the file, line and column.
 
 pub mod cache;
+mod checks;
 mod options;
+mod orientation;
 mod paired;
 mod rows;
 pub mod text;
@@ -19,6 +21,7 @@ pub use options::{
     AngleUnit, ConvertedFrom, Delimiter, LABEL_COLUMNS, LengthUnit, OptionError, ParseOptions,
     SKIP, VALUE_COLUMNS, parse_columns,
 };
+pub use orientation::{EulerError, EulerOrder, ORIENTATION_COLUMNS, QUAT_TOLERANCE, rotation_of};
 pub use paired::{parse_paired, parse_paired_targets};
 
 use crate::calib::objective::Measurements;
@@ -46,6 +49,9 @@ pub struct Dataset {
     /// Targets are numbered in order of first appearance: the first is the tool point
     /// (`tool_x..`), the k-th has the offset `tool{k}_x, tool{k}_y, tool{k}_z`.
     pub target: Option<Vec<String>>,
+    /// Optional orientation columns (6D): each row's measured tool frame as a unit quaternion
+    /// `[w, x, y, z]`, `None` for a row that measured the position only (`orientation`).
+    pub orientation: Option<Vec<Option<[f64; 4]>>>,
     /// The line each row came from (in the joints file of a pair).
     pub lines: Vec<u64>,
 }
@@ -66,7 +72,9 @@ impl Dataset {
             Method::ThreeD => Measurements::three_d(self.joints, q, self.values.clone()),
             Method::OneD => Measurements::one_d(self.joints, q, self.values.clone()),
         };
+        let rot = self.orientation.iter().flatten();
         m.with_targets(self.target_ids(&self.target_labels()).unwrap_or_default())
+            .with_rotations(rot.map(|o| o.as_ref().map(rotation_of)).collect())
     }
 
     /// The target labels in order of first appearance (`["1"]` without a `target` column).
@@ -142,6 +150,11 @@ impl Dataset {
             &["r"]
         };
         head.extend(vals.iter().map(|s| s.to_string()));
+        let ori = self.orientation.as_ref();
+        head.extend(
+            ori.iter()
+                .flat_map(|_| ORIENTATION_COLUMNS[3..].iter().map(|s| s.to_string())),
+        );
         let labels: Vec<(&str, &Vec<String>)> = [
             ("group", &self.group),
             ("pose", &self.pose),
@@ -162,6 +175,7 @@ impl Dataset {
                     .iter()
                     .map(|v| v.to_string()),
             );
+            rec.extend(ori.iter().flat_map(|o| orientation::csv_cells(&o[i])));
             rec.extend(
                 labels
                     .iter()
@@ -226,6 +240,7 @@ struct Layout {
     q_cols: Vec<usize>,
     value_cols: Vec<usize>,
     label_cols: [Option<usize>; 4],
+    orientation: Option<orientation::Columns>,
 }
 
 /// A layout refusal: a message and the column it is about (an index into the names).
@@ -252,7 +267,8 @@ fn layout(names: &[String]) -> Result<Layout, LayoutError> {
             .is_some_and(|d| d.parse::<usize>().is_ok())
     };
     for (i, h) in names.iter().enumerate() {
-        let known = VALUE_COLUMNS.contains(&h.as_str()) || LABEL_COLUMNS.contains(&h.as_str());
+        let sets = [&VALUE_COLUMNS[..], &LABEL_COLUMNS, &ORIENTATION_COLUMNS];
+        let known = sets.iter().any(|k| k.contains(&h.as_str()));
         if h == SKIP || known || (is_q(h) && q_cols.contains(&i)) {
             continue;
         }
@@ -260,7 +276,7 @@ fn layout(names: &[String]) -> Result<Layout, LayoutError> {
             format!("column '{h}' without the joints before it (q1..q{joints} were found)")
         } else {
             format!(
-                "unknown column '{h}'; allowed are q1..qn, x,y,z (3D), r (1D), group, pose, test, target, and '-' to skip a column"
+                "unknown column '{h}'; allowed are q1..qn, x,y,z (3D), r (1D), rx,ry,rz or qw,qx,qy,qz (orientation), group, pose, test, target, and '-' to skip a column"
             )
         };
         return Err(LayoutError(Some(i), msg));
@@ -299,6 +315,7 @@ fn layout(names: &[String]) -> Result<Layout, LayoutError> {
         }
     };
     Ok(Layout {
+        orientation: orientation::columns(names, kind)?,
         kind,
         joints,
         q_cols,
@@ -371,6 +388,7 @@ fn build<'a>(
         pose: None,
         test: None,
         target: None,
+        orientation: lay.orientation.map(|_| Vec::with_capacity(n)),
         lines: Vec::with_capacity(n),
     };
     let mut labels: [Option<Vec<String>>; 4] = lay.label_cols.map(|c| c.map(|_| Vec::new()));
@@ -394,6 +412,10 @@ fn build<'a>(
             }
             data.values.push(v);
         }
+        if let (Some(cols), Some(o)) = (lay.orientation, data.orientation.as_mut()) {
+            let (unit, euler) = (opts.angle_unit, opts.euler);
+            o.push(orientation::read(cols, names, unit, euler, |c| cell(i, c))?);
+        }
         for (col, out) in lay.label_cols.iter().zip(labels.iter_mut()) {
             if let (Some(c), Some(v)) = (col, out.as_mut()) {
                 let at = cell(i, *c);
@@ -407,7 +429,7 @@ fn build<'a>(
     }
     let [group, pose, test, target] = labels;
     (data.group, data.pose, data.test, data.target) = (group, pose, test, target);
-    check_whole(&data, opts)?;
+    checks::check_whole(&data, opts)?;
     // After the whole-file checks, which name a unit mistake better.
     let nv = lay.value_cols.len().max(1);
     if let Some(k) = data.values.iter().position(|v| v.abs() > MAX_LENGTH_MM) {
@@ -487,75 +509,6 @@ pub fn parse(bytes: &[u8], opts: &ParseOptions, max_rows: usize) -> Result<Datas
         },
         |i| body[i].line,
     )
-}
-
-fn check_whole(data: &Dataset, opts: &ParseOptions) -> Result<(), DatasetError> {
-    let n = data.points();
-    if n < MIN_ROWS {
-        return Err(err(
-            None,
-            None,
-            format!(
-                "too few points: {n} data rows, at least {MIN_ROWS} are needed (and twice the number of parameters to calibrate)"
-            ),
-        ));
-    }
-    let targets = data.target_labels().len();
-    if data.target.is_some() && data.kind == Method::OneD && targets > 1 {
-        return Err(err(
-            None,
-            None,
-            format!(
-                "the target column names {targets} targets, but radial (1D) data measures one point, the cable's end: several targets need 3D data (x,y,z)"
-            ),
-        ));
-    }
-    if targets > crate::calib::kinematics::MAX_TARGETS {
-        return Err(err(
-            None,
-            None,
-            format!(
-                "the target column names {targets} targets; at most {} are accepted",
-                crate::calib::kinematics::MAX_TARGETS
-            ),
-        ));
-    }
-    let max_q = data.q_deg.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    if opts.angle_unit == AngleUnit::Deg && n >= 5 && max_q <= std::f64::consts::TAU + 1e-9 {
-        return Err(err(
-            None,
-            None,
-            format!(
-                "every joint reading lies within +-{max_q:.3}: these look like radians, but degrees are expected (give the angle unit rad: --angle-unit rad, API angle_unit=rad)"
-            ),
-        ));
-    }
-    let max_v = data.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    if opts.length_unit == LengthUnit::M && max_v > 100_000.0 {
-        return Err(err(
-            None,
-            None,
-            format!(
-                "read as metres, the largest x,y,z or r value is {:.0} m: is the file in millimetres? (give the length unit mm)",
-                max_v / 1000.0
-            ),
-        ));
-    }
-    if opts.length_unit == LengthUnit::Mm && max_v < 5.0 {
-        let cols = if data.kind == Method::ThreeD {
-            "x,y,z"
-        } else {
-            "r"
-        };
-        return Err(err(
-            None,
-            None,
-            format!(
-                "every {cols} value is below 5 (largest {max_v}): these look like metres, but millimetres are expected (give the length unit m: --length-unit m, API length_unit=m)"
-            ),
-        ));
-    }
-    Ok(())
 }
 
 /// A stored dataset as it was sent: one file, or a joints file with one positions file per

@@ -225,7 +225,8 @@ pub fn parse_columns(s: &str) -> Result<Vec<String>, OptionError> {
 }
 
 /// How to read a file: units (converted to mm and degrees while parsing), the delimiter (`None`:
-/// detected from the first non-empty line) and the column names of a file without a header.
+/// detected from the first non-empty line), the column names of a file without a header, and
+/// the Euler convention of orientation columns.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize, Hash)]
 pub struct ParseOptions {
     #[serde(default)]
@@ -236,6 +237,9 @@ pub struct ParseOptions {
     pub delimiter: Option<Delimiter>,
     #[serde(default)]
     pub columns: Option<Vec<String>>,
+    /// How Euler orientation columns `rx, ry, rz` compose (`zyx` by default, the tool's).
+    #[serde(default)]
+    pub euler: super::EulerOrder,
 }
 
 impl ParseOptions {

@@ -315,6 +315,7 @@ fn interleave(parts: &[Dataset]) -> Dataset {
         pose: first.pose.as_ref().map(|_| Vec::new()),
         test: first.test.as_ref().map(|_| Vec::new()),
         target: Some(Vec::with_capacity(n * t)),
+        orientation: first.orientation.as_ref().map(|_| Vec::new()),
         lines: Vec::with_capacity(n * t),
     };
     for i in 0..n {
@@ -332,6 +333,9 @@ fn interleave(parts: &[Dataset]) -> Dataset {
             }
             if let Some(tg) = out.target.as_mut() {
                 tg.push((k + 1).to_string());
+            }
+            if let Some(o) = out.orientation.as_mut() {
+                o.push(d.orientation.as_ref().and_then(|v| v[i]));
             }
             out.lines.push(d.lines[i]);
         }

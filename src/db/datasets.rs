@@ -180,6 +180,7 @@ pub async fn source(db: &Db, id: i64) -> sqlx::Result<Option<Source>> {
             .map(|c| crate::dataset::parse_columns(&c))
             .transpose()
             .map_err(decode)?,
+        euler: Default::default(),
     };
     let mut positions: Vec<Vec<u8>> = r.positions_csv.into_iter().collect();
     if !positions.is_empty() {

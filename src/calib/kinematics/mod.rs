@@ -14,6 +14,11 @@
 //! stored at the end of the geometry vector. A row measured on target `k` sees only its own
 //! offset. Everything here is in millimetres and radians.
 //!
+//! The tool frame's orientation `R = R_n Rz(rz) Ry(ry) Rx(rx)` (6D data) moves by the angular
+//! velocity `w` (`dR = [w]x R`, base frame): `dw/dtheta_i = z_{i-1}`, `dw/dalpha_i = x_i`,
+//! lengths and tool offsets give zero, `dw/dtool_rz = R_n e_z`, `dw/dtool_ry = R_n Rz e_y`,
+//! `dw/dtool_rx = R_n Rz Ry e_x` (`rotation_jacobian`).
+//!
 //! The joint angle may also carry pose-dependent errors (`gravity`): compliance
 //! `dtheta_i = c_i tau_i(q)` and transmission harmonics `s_ik sin(k q_i) + c_ik cos(k q_i)`.
 //! Each moves the point as the joint offset does, so its Jacobian column is `theta_i`'s times
@@ -334,6 +339,50 @@ pub fn point_jacobian(frames: &Frames, joints: usize, selection: &[usize], jac: 
         jac[m + c] = col.y;
         jac[2 * m + c] = col.z;
     }
+}
+
+/// Writes the tool frame's angular velocity per unit of each `geometry[idx]` in `selection`
+/// into the columns of `jac` (row-major 3 x selection.len(), base frame); `tool` is the
+/// geometry's tool (its angles).
+pub fn rotation_jacobian(
+    frames: &Frames,
+    joints: usize,
+    tool: &Tool,
+    selection: &[usize],
+    jac: &mut [f64],
+) {
+    let m = selection.len();
+    debug_assert!(jac.len() >= 3 * m);
+    let rn = frames.rots[joints];
+    let z = |i: usize| frames.rots[i].column(2).into_owned();
+    for (c, &idx) in selection.iter().enumerate() {
+        let col = match ParamKind::from_index(idx, joints) {
+            ParamKind::Theta(i) => z(i),
+            ParamKind::Alpha(i) => frames.rots[i + 1].column(0).into_owned(),
+            ParamKind::ToolRz => rn.column(2).into_owned(),
+            ParamKind::ToolRy => rn * rot_z(tool.rz).column(1),
+            ParamKind::ToolRx => rn * rot_z(tool.rz) * rot_y(tool.ry).column(0),
+            ParamKind::Compliance(i) => z(i) * frames.tau[i],
+            ParamKind::Harmonic { joint, order, cos } => {
+                let (s, c) = (order as f64 * frames.q[joint]).sin_cos();
+                z(joint) * if cos { c } else { s }
+            }
+            ParamKind::D(_)
+            | ParamKind::A(_)
+            | ParamKind::ToolX
+            | ParamKind::ToolY
+            | ParamKind::ToolZ
+            | ParamKind::Target(..) => Vector3::zeros(),
+        };
+        jac[c] = col.x;
+        jac[m + c] = col.y;
+        jac[2 * m + c] = col.z;
+    }
+}
+
+/// The tool frame's rotation `R_n Rz(rz) Ry(ry) Rx(rx)` of computed frames.
+pub fn tool_rotation(frames: &Frames, joints: usize, tool: &Tool) -> Matrix3<f64> {
+    frames.rots[joints] * rot_z(tool.rz) * rot_y(tool.ry) * rot_x(tool.rx)
 }
 
 /// `dp/dtheta_i = z_{i-1} x (p - o_{i-1})`.

@@ -4,7 +4,7 @@
 //! (eq. 3.9), `N` radial distances for 1DCAL (eq. 3.11).
 
 use crate::calib::params::Method;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 /// Measured data in core units: joint angles in radians (without DH offsets), mm.
 #[derive(Debug, Clone, PartialEq)]
@@ -18,6 +18,9 @@ pub struct Measurements {
     /// Each row's target (0-based: 0 is the tool point, `k` the extra target `k + 1`). Rows of
     /// one pose on different targets are different points.
     pub target: Vec<usize>,
+    /// Each row's measured tool orientation (6D data), in the device frame, `None` for a row
+    /// that measured the position only; all `None` for 3D and 1D data.
+    pub rotation: Vec<Option<Matrix3<f64>>>,
 }
 
 /// Pose index of every row: rows whose joint readings are equal (to 1e-9 rad) share one, numbered
@@ -57,6 +60,7 @@ impl Measurements {
             joints,
             q,
             values: MeasuredValues::Points(pts),
+            rotation: vec![None; pose.len()],
             pose,
             target,
         }
@@ -67,6 +71,26 @@ impl Measurements {
         debug_assert_eq!(target.len(), self.points());
         self.target = target;
         self
+    }
+
+    /// Sets each row's measured orientation (see `rotation`); an empty `rotation` leaves every
+    /// row without one, else its length must equal the rows.
+    pub fn with_rotations(mut self, rotation: Vec<Option<Matrix3<f64>>>) -> Self {
+        if !rotation.is_empty() {
+            debug_assert_eq!(rotation.len(), self.points());
+            self.rotation = rotation;
+        }
+        self
+    }
+
+    /// Whether any row measured an orientation (6D data).
+    pub fn has_rotations(&self) -> bool {
+        self.rotation.iter().any(Option::is_some)
+    }
+
+    /// Number of rows with a measured orientation.
+    pub fn rotation_count(&self) -> usize {
+        self.rotation.iter().filter(|r| r.is_some()).count()
     }
 
     /// Number of targets the rows use (1 + the largest target index).
@@ -96,6 +120,7 @@ impl Measurements {
             joints,
             q,
             values: MeasuredValues::Radii(r),
+            rotation: vec![None; pose.len()],
             pose,
             target,
         }
@@ -148,6 +173,7 @@ impl Measurements {
             .flat_map(|&i| self.q[i * j..(i + 1) * j].iter().copied())
             .collect();
         let target = rows.iter().map(|&i| self.target[i]).collect();
+        let rotation = rows.iter().map(|&i| self.rotation[i]).collect();
         match &self.values {
             MeasuredValues::Points(p) => {
                 let xyz = rows
@@ -161,5 +187,6 @@ impl Measurements {
             }
         }
         .with_targets(target)
+        .with_rotations(rotation)
     }
 }

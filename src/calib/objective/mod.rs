@@ -6,6 +6,8 @@
 //! - `radial`: 1DCAL (eq. 3.11), `|p_e - p_i| - r_i` over `(e, p_e)`, row `[-u_i^T J_i, u_i^T]`.
 //! - `positions`: `r_i = Rd p_i + dt - v_i` over the `N` points with the device frame's six
 //!   variables (`Objective::Positions`), O(N) per evaluation instead of O(N^2).
+//! - `orientation`: with 6D data, three more residuals per row with a measured tool frame,
+//!   the rotation vector of the frame error, weighted against the positions by the stated noise.
 //! - `measurements`: the data, its poses and targets. Repeated readings of one pose (equal joint
 //!   rows) are one pose: their pairs, whose lengths are zero on both sides, are never residuals.
 //! - `accumulate` (with `gram`): the normal equations `J^T J`, `J^T r` summed in blocks of rows
@@ -16,21 +18,25 @@
 //! `Problem` holds one of the three residual kinds (`Residuals`), so a 1D problem cannot have a
 //! device frame nor a 3D one an encoder.
 
-use super::kinematics::{Frames, Geometry, frames_with, point_jacobian};
+use super::kinematics::{
+    Frames, Geometry, frames_with, point_jacobian, rotation_jacobian, tool_rotation,
+};
 use super::params::Method;
 use super::solve::Interrupt;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use std::sync::Arc;
 
 mod accumulate;
 mod covariance;
 mod gram;
 mod measurements;
+mod orientation;
 mod pairs;
 mod positions;
 mod radial;
 
 pub use measurements::{MeasuredValues, Measurements, pose_ids};
+pub use orientation::{DEFAULT_NOISE, Noise, rotation_vector};
 pub use positions::{FRAME_NAMES, rotation_angles};
 pub use radial::encoder;
 
@@ -90,6 +96,12 @@ pub struct Problem {
     frames: Frames,
     pts: Vec<Vector3<f64>>,
     jac: Vec<f64>,
+    /// 6D data: each row's model tool rotation and its `rotation_jacobian` (3 x m), taken by
+    /// `forward` for the rows with a measured orientation (empty without 6D data).
+    rots: Vec<Matrix3<f64>>,
+    rjac: Vec<f64>,
+    /// The stated noise that weighs orientation residuals against positions.
+    noise: Noise,
     /// Each row's point (pose and target): pairs of one point are never residuals.
     point: Arc<Vec<usize>>,
     /// Each row's gravity torques on the nominal geometry (`joints` per row, N m): what the
@@ -134,6 +146,7 @@ impl Problem {
         let residuals = default_residuals(&meas.values);
         let point = Arc::new(meas.point_ids());
         let joints = nominal.joints;
+        let six_d = meas.has_rotations();
         let mut torques = vec![0.0; n * joints];
         for (i, t) in torques.chunks_exact_mut(joints.max(1)).enumerate().take(n) {
             nominal.torques(meas.q_row(i), t);
@@ -149,6 +162,9 @@ impl Problem {
             parallel: true,
             pts: vec![Vector3::zeros(); n],
             jac: vec![0.0; n * 3 * m],
+            rots: vec![Matrix3::identity(); if six_d { n } else { 0 }],
+            rjac: vec![0.0; if six_d { n * 3 * m } else { 0 }],
+            noise: Noise::default(),
             last_normal: None,
             meas: Arc::new(meas),
             residuals,
@@ -160,6 +176,13 @@ impl Problem {
     /// finite, and the caller's `Control` reports why).
     pub fn with_interrupt(mut self, interrupt: Interrupt) -> Self {
         self.interrupt = interrupt;
+        self
+    }
+
+    /// Sets the stated noise that weighs orientation residuals (6D data) against positions.
+    pub fn with_noise(mut self, noise: Noise) -> Self {
+        self.noise = noise;
+        self.last_normal = None;
         self
     }
 
@@ -236,7 +259,7 @@ impl Problem {
 
     pub fn residual_count(&self) -> usize {
         match self.residuals {
-            Residuals::Positions { .. } => 3 * self.meas.points(),
+            Residuals::Positions { .. } => 3 * (self.meas.points() + self.meas.rotation_count()),
             Residuals::Pairs { .. } | Residuals::Radial => self.measured_residuals,
         }
     }
@@ -261,6 +284,7 @@ impl Problem {
     fn forward(&mut self, x: &[f64], with_jac: bool) {
         self.set_geometry(x);
         let (m, n) = (self.selection.len(), self.work.joints);
+        let tool = self.work.tool();
         for i in 0..self.meas.points() {
             let t = self.meas.target[i];
             let tau = &self.torques[i * n..(i + 1) * n];
@@ -275,6 +299,13 @@ impl Problem {
             if with_jac {
                 let jac = &mut self.jac[i * 3 * m..(i + 1) * 3 * m];
                 point_jacobian(&self.frames, self.work.joints, &self.selection, jac);
+            }
+            if self.meas.rotation[i].is_some() {
+                self.rots[i] = tool_rotation(&self.frames, n, &tool);
+                if with_jac {
+                    let jac = &mut self.rjac[i * 3 * m..(i + 1) * 3 * m];
+                    rotation_jacobian(&self.frames, n, &tool, &self.selection, jac);
+                }
             }
         }
     }
@@ -295,7 +326,8 @@ impl Problem {
     }
 
     /// Signed residuals at `x`: every pair in order (0,1),(0,2).. for 3D, every point for 1D,
-    /// each point's x, y, z for the positions objective.
+    /// each point's x, y, z for the positions objective (then, with 6D data, the weighted
+    /// orientation residuals of the rows that have one).
     pub fn residuals(&mut self, x: &[f64]) -> Vec<f64> {
         self.forward(x, false);
         let mut out = Vec::with_capacity(self.residual_count());

@@ -9,7 +9,8 @@
 //! `dr_i/de = Rd J_i`, `dr_i/d(dt) = I`, and `dr_i/d(rx, ry, rz)` the columns
 //! `Rz Ry (x × Rx p_i)`, `Rz (y × Ry Rx p_i)`, `z × Rd p_i`. The frame reported maps measured
 //! points into the base, `p = R m + t` with `R = Rd^T R0`, `t = Rd^T (t0 - dt)`. The cost is O(N)
-//! per evaluation instead of O(N^2).
+//! per evaluation instead of O(N^2). With 6D data each row's orientation adds its residuals
+//! after the point's (`orientation`).
 
 use super::accumulate::Gather;
 use super::{Problem, ResidualSummary, Residuals};
@@ -25,7 +26,7 @@ pub const FRAME_NAMES: [&str; 6] = [
 /// The reference frame of the positions objective: `R0`, `t0`, and `v_i = R0 m_i + t0`.
 #[derive(Debug, Clone)]
 pub(super) struct FrameRef {
-    r0: Matrix3<f64>,
+    pub(super) r0: Matrix3<f64>,
     t0: Vector3<f64>,
     v: Vec<Vector3<f64>>,
 }
@@ -119,11 +120,18 @@ impl Problem {
         match fit_rigid(meas, &self.pts) {
             Ok(t) => {
                 let (r, tv) = (t.rotation_matrix(), t.translation_vector());
-                0.5 * meas
+                let wt = self.noise.orientation_weight();
+                let id = Matrix3::identity();
+                let ori: f64 = (0..self.pts.len())
+                    .filter_map(|i| self.orientation_error(i, &r, &id))
+                    .map(|w| (w * wt).norm_squared())
+                    .sum();
+                0.5 * (meas
                     .iter()
                     .zip(&self.pts)
                     .map(|(m, p)| (p - (r * m + tv)).norm_squared())
                     .sum::<f64>()
+                    + ori)
             }
             Err(_) => f64::NAN,
         }
@@ -172,6 +180,7 @@ impl Problem {
                 }
                 g.advance(3);
             }
+            cost += self.orientation_rows(f, i, (a, &rd), gather);
         }
         cost
     }
@@ -185,13 +194,37 @@ impl Problem {
             let d = rd * p + dt - v;
             out.extend_from_slice(&[d.x, d.y, d.z]);
         }
+        let wt = self.noise.orientation_weight();
+        for i in 0..self.pts.len() {
+            if let Some(w) = self.orientation_error(i, &f.r0, &rd) {
+                out.extend_from_slice((w * wt).as_slice());
+            }
+        }
+    }
+
+    /// 6D data: RMS and largest orientation error (rad) of the rows with a measured
+    /// orientation at `x`, `None` without any (or outside the positions objective).
+    pub fn orientation_summary(&mut self, x: &[f64]) -> Option<(f64, f64)> {
+        if !self.meas.has_rotations() {
+            return None;
+        }
+        let Residuals::Positions { frame, .. } = &self.residuals else {
+            return None;
+        };
+        let frame = frame.clone();
+        self.forward(x, false);
+        let m = self.selection.len();
+        let a = self.orientation_angles(&frame, &small_rotation(&x[m + 3..m + 6]));
+        let ss: f64 = a.iter().map(|v| v * v).sum();
+        let max = a.iter().fold(0.0f64, |m, v| m.max(*v));
+        Some(((ss / a.len().max(1) as f64).sqrt(), max))
     }
 
     /// RMS and largest of the points' distances `|r_i|` at `x`, and each point's.
     pub(super) fn position_summary(&mut self, x: &[f64]) -> ResidualSummary {
         let n = self.meas.points();
         let r = self.residuals(x);
-        let per_point: Vec<f64> = r
+        let per_point: Vec<f64> = r[..3 * n]
             .chunks_exact(3)
             .map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt())
             .collect();
