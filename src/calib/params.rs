@@ -40,9 +40,17 @@ impl Method {
 const ZERO_MM: f64 = 1e-9;
 const ZERO_RAD: f64 = 1e-9;
 
-/// Why the data can never see a parameter, or `None` if it can in principle.
+/// Why the data can never see a parameter, or `None` if it can in principle (position data:
+/// `invisible_reason_for` with `oriented` data sees the tool's angles).
 pub fn invisible_reason(kind: ParamKind) -> Option<&'static str> {
+    invisible_reason_for(kind, false)
+}
+
+/// As `invisible_reason`, for data that measures the tool's orientation too (`oriented`, 6D):
+/// then the tool's angles are visible.
+pub fn invisible_reason_for(kind: ParamKind, oriented: bool) -> Option<&'static str> {
     match kind {
+        ParamKind::ToolRx | ParamKind::ToolRy | ParamKind::ToolRz if oriented => None,
         ParamKind::ToolRx | ParamKind::ToolRy | ParamKind::ToolRz => Some(
             "the measured point is the tool frame's origin, so the tool orientation never moves it",
         ),
@@ -267,14 +275,25 @@ pub fn visible_model(robot: &Robot, kind: ModelKind) -> Selection {
     Selection::new(kinds, robot.joints())
 }
 
-/// Applies chapter 3.1's guidelines to any DH robot.
+/// Applies chapter 3.1's guidelines to any DH robot, for position data.
 pub fn build_model(robot: &Robot, kind: ModelKind, calibrate_tool: bool) -> Model {
+    build_model_for(robot, kind, calibrate_tool, false)
+}
+
+/// As `build_model`, for data that measures the tool's orientation too (`oriented`, 6D): a
+/// calibrated tool then keeps its angles.
+pub fn build_model_for(
+    robot: &Robot,
+    kind: ModelKind,
+    calibrate_tool: bool,
+    oriented: bool,
+) -> Model {
     let n = robot.joints();
     let mut frozen: Vec<(ParamKind, String)> = Vec::new();
     let mut keep: Vec<ParamKind> = Vec::new();
     let decisions = joint_reasons(robot, kind, calibrate_tool)
         .into_iter()
-        .chain(tool_reasons(robot, kind, calibrate_tool));
+        .chain(tool_reasons(robot, kind, calibrate_tool, oriented));
     for (k, reason) in decisions {
         match reason {
             Some(r) => frozen.push((k, r)),
@@ -356,6 +375,7 @@ fn tool_reasons(
     robot: &Robot,
     kind: ModelKind,
     calibrate_tool: bool,
+    oriented: bool,
 ) -> Vec<(ParamKind, Option<String>)> {
     let known = || {
         (!calibrate_tool)
@@ -376,7 +396,7 @@ fn tool_reasons(
             let reason = if !calibrate_tool {
                 known()
             } else if angle && kind != ModelKind::Dh {
-                invisible_reason(k).map(str::to_string)
+                invisible_reason_for(k, oriented).map(str::to_string)
             } else {
                 None
             };

@@ -10,7 +10,7 @@
 use super::identify::{self, Identifiability};
 use super::kinematics::{Geometry, ParamKind};
 use super::objective::{Measurements, Objective, Problem, rotation_angles};
-use super::params::{BoundSettings, Method, Selection, invisible_reason};
+use super::params::{BoundSettings, Method, Selection, invisible_reason_for};
 use super::robots::Robot;
 use super::solve::{self, Bounds, Control, Report, Settings, SolverKind, Termination};
 use super::{Error, refuse};
@@ -71,6 +71,10 @@ pub struct Stage2Result {
     pub max_after: f64,
     pub point_residuals_before: Vec<f64>,
     pub point_residuals_after: Vec<f64>,
+    /// 6D data: the orientation error's RMS and largest (rad) before and after the fit,
+    /// `[rms_before, max_before, rms_after, max_after]` (the RMS fields above are positions),
+    /// and the rows with an orientation.
+    pub orientation: Option<([f64; 4], usize)>,
     /// Estimated measurement noise, mm.
     pub sigma: f64,
     pub residual_count: usize,
@@ -141,13 +145,18 @@ pub fn check_selection(
     selection: &Selection,
 ) -> Result<(), Error> {
     check_points(robot, meas, selection)?;
-    check_visible(selection)
+    check_visible_for(selection, meas.has_rotations())
 }
 
 /// Refuses parameters no distance can see.
 pub fn check_visible(selection: &Selection) -> Result<(), Error> {
+    check_visible_for(selection, false)
+}
+
+/// As `check_visible`, for data that measures orientations too when `oriented`.
+pub fn check_visible_for(selection: &Selection, oriented: bool) -> Result<(), Error> {
     for k in &selection.kinds {
-        if let Some(why) = invisible_reason(*k) {
+        if let Some(why) = invisible_reason_for(*k, oriented) {
             return Err(refuse(format!(
                 "{} cannot be identified: {why}. Remove it, or run Stage 1 (--stage assess) to examine it",
                 k.name()
@@ -256,7 +265,7 @@ pub fn fit(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Fitted, Erro
     let sel = input.selection;
     if input.relax_points_rule {
         check_minimum(input.robot, input.meas, sel, input.objective)?;
-        check_visible(sel)?;
+        check_visible_for(sel, input.meas.has_rotations())?;
     } else {
         check_selection(input.robot, input.meas, sel)?;
     }
@@ -351,6 +360,10 @@ pub fn calibrate(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Stage2
     let before = problem.summary(&x0);
     control.checkpoint()?;
     let after = problem.summary(&report.x);
+    let orientation = problem
+        .orientation_summary(&x0)
+        .zip(problem.orientation_summary(&report.x))
+        .map(|(b, a)| ([b.0, b.1, a.0, a.1], input.meas.rotation_count()));
     control.checkpoint()?;
     let (cov, sigma) = covariance(&mut problem, &report.x, report.cost, control)?;
     let at_bound = bounds.at_bound(&report.x);
@@ -403,6 +416,7 @@ pub fn calibrate(input: &Stage2Input<'_>, control: Control<'_>) -> Result<Stage2
         point_residuals_before: before.per_point,
         point_residuals_after: after.per_point,
         residual_count: problem.residual_count(),
+        orientation,
         report,
         correlation,
         sigma,

@@ -50,6 +50,12 @@ pub struct CalibrateArgs {
     pub objective: Option<Objective>,
     #[arg(long)]
     pub calibrate_tool: bool,
+    /// 6D data: stated noise of the positions, mm (weighs them against the orientations)
+    #[arg(long, value_name = "MM")]
+    pub position_noise_mm: Option<f64>,
+    /// 6D data: stated noise of the orientations, degrees
+    #[arg(long, value_name = "DEG")]
+    pub orientation_noise_deg: Option<f64>,
     /// Stage 2: refit without the rows the outlier screen suspects (median + 6 robust sigmas)
     #[arg(long)]
     pub drop_outliers: bool,
@@ -148,6 +154,8 @@ pub fn calibrate_cmd(a: &CalibrateArgs) -> Result<()> {
         starts_from: a.starts_from,
         objective: a.objective,
         drop_outliers: a.drop_outliers,
+        position_noise_mm: a.position_noise_mm,
+        orientation_noise_deg: a.orientation_noise_deg,
     };
     let mut job = crate::job::prepare::prepare(&spec, robot, &data)?;
     let pair = (a.validate_joints.as_ref(), &a.validate_positions[..]);

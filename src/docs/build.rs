@@ -102,6 +102,13 @@ pub fn stage2_doc(job: &JobContext<'_>, r: &Stage2Result) -> Stage2Doc {
         drop_outliers: false,
         auto: None,
         warnings: Vec::new(),
+        orientation_fit: r.orientation.map(|(o, rows)| super::OrientationFit {
+            rows,
+            rms_before_deg: o[0].to_degrees(),
+            max_before_deg: o[1].to_degrees(),
+            rms_after_deg: o[2].to_degrees(),
+            max_after_deg: o[3].to_degrees(),
+        }),
     }
 }
 

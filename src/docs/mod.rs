@@ -204,6 +204,9 @@ pub struct Stage2Doc {
     pub auto: Option<AutoDoc>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// 6D data: the orientation error of the fitted rows (the RMS fields are positions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation_fit: Option<OrientationFit>,
 }
 
 /// One estimated parameter, in its unit.
@@ -291,6 +294,17 @@ pub struct OutlierScreen {
     /// After `drop_outliers`: the fit before the suspects were dropped.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub first_fit: Option<FirstFit>,
+}
+
+/// The orientation error (the angle between the model's and the measured tool frame) of the
+/// fitted rows with an orientation, degrees.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct OrientationFit {
+    pub rows: usize,
+    pub rms_before_deg: f64,
+    pub max_before_deg: f64,
+    pub rms_after_deg: f64,
+    pub max_after_deg: f64,
 }
 
 /// The fit with every row, and how each estimate moved in the refit.

@@ -102,7 +102,7 @@ pub fn execute(job: &Prepared, control: Control<'_>) -> Result<ResultDoc, RunErr
 
 /// The job's stage, its document with the warnings about the data's joint limits.
 fn run(job: &Prepared, control: Control<'_>) -> Result<ResultDoc, RunError> {
-    let meas = job.dataset.measurements();
+    let meas = job.dataset.measurements().with_noise(job.noise);
     let mut out = match job.stage {
         Stage::Identify => ResultDoc::Identify(Box::new(calibrate(job, &meas, control)?)),
         Stage::Assess => {

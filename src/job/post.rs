@@ -5,7 +5,7 @@
 use crate::calib::correct::{IkSettings, Target, correct_cartesian, correct_joints};
 use crate::calib::export::{dh_table, home_pulses, to_urdf};
 use crate::calib::kinematics::Geometry;
-use crate::calib::metrics::{per_test, validate_1d, validate_3d};
+use crate::calib::metrics::{per_test, validate_1d, validate_3d, validate_orientation};
 use crate::calib::params::Method;
 use crate::calib::robots::{MAX_ANGLE_DEG, MAX_LENGTH_MM, Robot, check_magnitude};
 use crate::calib::{Error, Stop};
@@ -130,6 +130,12 @@ pub fn validate(
                 "repeated joint readings (identical q1..qn)"
             };
             v.iso9283_poses_from = Some(from.into());
+            if data.orientation.is_some() {
+                let rot = data.measurements().rotation;
+                let aligns = (&v.nominal.transform, &v.calibrated.transform);
+                v.orientation =
+                    validate_orientation((&nom, &cal), &q, &rot, aligns, Some(&poses));
+            }
             ValidationDoc::ThreeD(Box::new(v))
         }
         Method::OneD => {

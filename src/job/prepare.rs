@@ -5,9 +5,9 @@ use super::spec::{JobSpec, ModelChoice, Stage};
 use super::{RunError, invalid};
 use crate::calib::cost::{self, CostSpec, CostStage, JobCost};
 use crate::calib::kinematics::ParamKind;
-use crate::calib::objective::{Measurements, Objective};
+use crate::calib::objective::{DEFAULT_NOISE, Measurements, Noise, Objective};
 use crate::calib::params::{
-    BoundSettings, ModelKind, Scenario, Selection, build_model, parse_selection,
+    BoundSettings, ModelKind, Scenario, Selection, build_model, build_model_for, parse_selection,
 };
 use crate::calib::robots::Robot;
 use crate::calib::solve::SolverKind;
@@ -40,6 +40,8 @@ pub struct Prepared {
     pub drop_outliers: bool,
     /// The data's targets (reflectors), in order: label and where the start offset came from.
     pub targets: Vec<TargetStart>,
+    /// The stated noise of 6D data (positions against orientations).
+    pub noise: Noise,
     /// Past this much time the job stops and fails with "time limit" (`--max-job-secs`).
     pub time_limit: Option<Duration>,
 }
@@ -136,7 +138,7 @@ impl Prepared {
     pub fn cost_spec(&self) -> CostSpec {
         let meas_rows = self.dataset.points();
         let (distinct, pairs) = {
-            let meas = self.dataset.measurements();
+            let meas = self.dataset.measurements().with_noise(self.noise);
             (meas.distinct_poses(), meas.residual_count())
         };
         let full_model = if self.auto {
@@ -233,13 +235,21 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
             robot.joints()
         )));
     }
-    let meas = data.measurements();
+    let noise = noise_of(spec)?;
+    let meas = data.measurements().with_noise(noise);
     let (robot, targets) = fit_targets(robot, data, &meas)?;
     let auto = spec.model == Some(ModelChoice::Auto);
-    let (selection, model) = selection_of(spec, &robot, &targets)?;
+    let six_d = meas.has_rotations();
+    let (selection, model) = selection_of(spec, &robot, &targets, six_d)?;
     let solver = spec.solver.unwrap_or(SolverKind::TrustRegion);
     let bounds = bounds_of(spec, &robot, &selection, targets.len())?;
     let objective = match spec.objective {
+        None if six_d => Objective::Positions,
+        Some(Objective::Distances) if six_d => {
+            return Err(invalid(
+                "the data has orientation columns (6D), which only the positions objective fits: give objective positions, or leave it out",
+            ));
+        }
         None if auto && data.kind == crate::calib::params::Method::ThreeD => Objective::Positions,
         None => Objective::Distances,
         Some(o) => o,
@@ -251,6 +261,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
     }
     let mut assess = assess_spec(spec)?;
     assess.objective = match &spec.objective {
+        _ if six_d => objective,
         Some(_) => objective,
         None => stage1::default_objective(&meas),
     };
@@ -286,6 +297,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
         validation: None,
         drop_outliers: spec.drop_outliers,
         targets,
+        noise,
         time_limit: None,
     })
 }
@@ -296,6 +308,7 @@ fn selection_of(
     spec: &JobSpec,
     robot: &Robot,
     targets: &[TargetStart],
+    six_d: bool,
 ) -> Result<(Selection, Option<ModelKind>), RunError> {
     Ok(match (&spec.params, &spec.model) {
         (Some(_), Some(_)) => return Err(invalid("give either params or model, not both")),
@@ -311,7 +324,7 @@ fn selection_of(
         ),
         (None, Some(ModelChoice::Kind(kind))) => {
             let kind = *kind;
-            let mut sel = build_model(robot, kind, spec.calibrate_tool).selection;
+            let mut sel = build_model_for(robot, kind, spec.calibrate_tool, six_d).selection;
             // Offsets placed from the data are estimates, never known: fitted even when the
             // tool is taken as known.
             for (k, t) in targets.iter().enumerate().skip(1) {
@@ -324,6 +337,27 @@ fn selection_of(
             }
             (Selection::new(sel.kinds, robot.joints()), Some(kind))
         }
+    })
+}
+
+/// The stated noise of a job's 6D data: each given value positive and finite.
+fn noise_of(spec: &JobSpec) -> Result<Noise, RunError> {
+    let check = |field: &str, v: Option<f64>, default: f64| match v {
+        None => Ok(default),
+        Some(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Some(v) => Err(invalid(format!(
+            "{field} must be a positive finite number, got {v}"
+        ))),
+    };
+    let d = DEFAULT_NOISE;
+    Ok(Noise {
+        position_mm: check("position_noise_mm", spec.position_noise_mm, d.position_mm)?,
+        orientation_rad: check(
+            "orientation_noise_deg",
+            spec.orientation_noise_deg,
+            d.orientation_rad.to_degrees(),
+        )?
+        .to_radians(),
     })
 }
 

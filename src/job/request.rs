@@ -110,6 +110,12 @@ pub struct JobRequestBody {
     #[serde(default, deserialize_with = "given")]
     #[schema(default = false)]
     drop_outliers: Option<bool>,
+    /// 6D data: the stated noise of the positions, mm (default 0.02).
+    #[schema(minimum = 0.0, exclusive_minimum = 0.0)]
+    position_noise_mm: Option<f64>,
+    /// 6D data: the stated noise of the orientations, degrees (default 0.01).
+    #[schema(minimum = 0.0, exclusive_minimum = 0.0)]
+    orientation_noise_deg: Option<f64>,
 }
 
 /// A field that may be left out but not given as null (`deserialize_with`, with
@@ -158,6 +164,8 @@ impl TryFrom<JobRequestBody> for JobRequest {
             starts_from: b.starts_from,
             objective: b.objective,
             drop_outliers: b.drop_outliers.unwrap_or_default(),
+            position_noise_mm: b.position_noise_mm,
+            orientation_noise_deg: b.orientation_noise_deg,
         };
         normalise(&mut spec)?;
         Ok(JobRequest {

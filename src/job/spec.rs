@@ -179,6 +179,10 @@ pub struct JobSpec {
     /// Stage 2: refit without the rows the outlier screen suspects.
     #[serde(default)]
     pub drop_outliers: bool,
+    /// 6D data: the stated noise of the positions (mm, default 0.02) and of the orientations
+    /// (degrees, default 0.01) that weigh the two kinds of residual.
+    pub position_noise_mm: Option<f64>,
+    pub orientation_noise_deg: Option<f64>,
 }
 
 #[cfg(test)]

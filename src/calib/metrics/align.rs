@@ -84,6 +84,10 @@ pub struct Validation3d {
     /// or `repeated joint readings (identical q1..qn)`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub iso9283_poses_from: Option<String>,
+    /// 6D data: the tool frames' orientation error and ISO 9283 orientation accuracy
+    /// (`orientation::validate_orientation`, which the caller runs when rows have frames).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation: Option<super::OrientationValidation>,
 }
 
 /// Tool points of every configuration; `q` is row-major `points x joints`, radians.
@@ -172,6 +176,7 @@ pub fn validate_3d(
         iso9283,
         per_test: Vec::new(),
         iso9283_poses_from: None,
+        orientation: None,
     })
 }
 

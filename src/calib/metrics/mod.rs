@@ -5,6 +5,7 @@
 //!   statistics of Table 4.3 (mean, min, max, spread, standard deviation).
 //! - `radial`: the 1D "deviation" metric of §4.2 (Table 4.6) and radial residual statistics.
 //! - `iso`: ISO 9283 position accuracy `AP_p` and repeatability `RP_l` over repeated poses.
+//! - `orientation`: 6D data, the tool frames' error angle and ISO 9283's `AP_a, AP_b, AP_c`.
 //! - `per_test`: the statistics of each validation test (step, cube, roll of Table 4.3).
 //!
 //! Every comparison gives the improvement percent `(before - after) / before * 100` as Table 4.5
@@ -12,6 +13,7 @@
 
 pub mod align;
 pub mod iso;
+pub mod orientation;
 pub mod per_test;
 pub mod radial;
 pub mod trend;
@@ -19,6 +21,10 @@ pub mod trend;
 pub use crate::calib::rigid::RigidTransform;
 pub use align::{Alignment, Validation3d, align, model_points, validate_3d};
 pub use iso::{IsoComparison, IsoPose, IsoReport, iso9283};
+pub use orientation::{
+    IsoOrientation, IsoOrientationPose, OrientationErrors, OrientationValidation,
+    validate_orientation,
+};
 pub use per_test::{TestStats, per_test};
 pub use radial::{
     GroupDeviation, Improvement1d, Radial1d, Validation1d, fit_encoder, radial_metrics, validate_1d,

@@ -3,6 +3,7 @@
 //! residual count of each method: `N(N-1)/2` pairs less the pairs of one point for 3DCAL
 //! (eq. 3.9), `N` radial distances for 1DCAL (eq. 3.11).
 
+use super::orientation::Noise;
 use crate::calib::params::Method;
 use nalgebra::{Matrix3, Vector3};
 
@@ -21,6 +22,8 @@ pub struct Measurements {
     /// Each row's measured tool orientation (6D data), in the device frame, `None` for a row
     /// that measured the position only; all `None` for 3D and 1D data.
     pub rotation: Vec<Option<Matrix3<f64>>>,
+    /// The stated noise, weighing orientation residuals against positions (6D data).
+    pub noise: Noise,
 }
 
 /// Pose index of every row: rows whose joint readings are equal (to 1e-9 rad) share one, numbered
@@ -61,6 +64,7 @@ impl Measurements {
             q,
             values: MeasuredValues::Points(pts),
             rotation: vec![None; pose.len()],
+            noise: Noise::default(),
             pose,
             target,
         }
@@ -80,6 +84,12 @@ impl Measurements {
             debug_assert_eq!(rotation.len(), self.points());
             self.rotation = rotation;
         }
+        self
+    }
+
+    /// Sets the stated noise (see `noise`).
+    pub fn with_noise(mut self, noise: Noise) -> Self {
+        self.noise = noise;
         self
     }
 
@@ -121,6 +131,7 @@ impl Measurements {
             q,
             values: MeasuredValues::Radii(r),
             rotation: vec![None; pose.len()],
+            noise: Noise::default(),
             pose,
             target,
         }
@@ -188,5 +199,6 @@ impl Measurements {
         }
         .with_targets(target)
         .with_rotations(rotation)
+        .with_noise(self.noise)
     }
 }

@@ -100,8 +100,6 @@ pub struct Problem {
     /// `forward` for the rows with a measured orientation (empty without 6D data).
     rots: Vec<Matrix3<f64>>,
     rjac: Vec<f64>,
-    /// The stated noise that weighs orientation residuals against positions.
-    noise: Noise,
     /// Each row's point (pose and target): pairs of one point are never residuals.
     point: Arc<Vec<usize>>,
     /// Each row's gravity torques on the nominal geometry (`joints` per row, N m): what the
@@ -164,7 +162,6 @@ impl Problem {
             jac: vec![0.0; n * 3 * m],
             rots: vec![Matrix3::identity(); if six_d { n } else { 0 }],
             rjac: vec![0.0; if six_d { n * 3 * m } else { 0 }],
-            noise: Noise::default(),
             last_normal: None,
             meas: Arc::new(meas),
             residuals,
@@ -176,13 +173,6 @@ impl Problem {
     /// finite, and the caller's `Control` reports why).
     pub fn with_interrupt(mut self, interrupt: Interrupt) -> Self {
         self.interrupt = interrupt;
-        self
-    }
-
-    /// Sets the stated noise that weighs orientation residuals (6D data) against positions.
-    pub fn with_noise(mut self, noise: Noise) -> Self {
-        self.noise = noise;
-        self.last_normal = None;
         self
     }
 

@@ -111,7 +111,7 @@ impl Problem {
         let Some(w) = self.orientation_error(i, &f.r0, rd) else {
             return 0.0;
         };
-        let wt = self.noise.orientation_weight();
+        let wt = self.meas.noise.orientation_weight();
         let r = w * wt;
         if let Some(g) = gather.as_mut() {
             let m = self.selection.len();

@@ -120,7 +120,7 @@ impl Problem {
         match fit_rigid(meas, &self.pts) {
             Ok(t) => {
                 let (r, tv) = (t.rotation_matrix(), t.translation_vector());
-                let wt = self.noise.orientation_weight();
+                let wt = self.meas.noise.orientation_weight();
                 let id = Matrix3::identity();
                 let ori: f64 = (0..self.pts.len())
                     .filter_map(|i| self.orientation_error(i, &r, &id))
@@ -194,7 +194,7 @@ impl Problem {
             let d = rd * p + dt - v;
             out.extend_from_slice(&[d.x, d.y, d.z]);
         }
-        let wt = self.noise.orientation_weight();
+        let wt = self.meas.noise.orientation_weight();
         for i in 0..self.pts.len() {
             if let Some(w) = self.orientation_error(i, &f.r0, &rd) {
                 out.extend_from_slice((w * wt).as_slice());
