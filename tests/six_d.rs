@@ -39,10 +39,7 @@ fn measure(truth: &Geometry, poses: usize, repeats: usize, rng: &mut ChaCha8Rng)
     let mut csv = String::from("q1,q2,q3,q4,q5,q6,x,y,z,rx,ry,rz\n");
     let mut f = Frames::with_joints(6);
     for _ in 0..poses {
-        let q: Vec<f64> = ranges
-            .iter()
-            .map(|r: &f64| rng.gen_range(-r..*r))
-            .collect();
+        let q: Vec<f64> = ranges.iter().map(|r: &f64| rng.gen_range(-r..*r)).collect();
         let qr: Vec<f64> = q.iter().map(|v| v.to_radians()).collect();
         frames_into(truth, &qr, &mut f);
         let rt = tool_rotation(&f, 6, &truth.tool());
@@ -107,7 +104,10 @@ fn dh_errors_and_a_tool_rotation_are_recovered_from_6d_data_within_3_standard_er
         &val,
         json!({"robot": "HP20D", "model": "dh-", "calibrate_tool": true}),
     );
-    assert_eq!(doc["objective"], "positions", "6D data defaults to positions");
+    assert_eq!(
+        doc["objective"], "positions",
+        "6D data defaults to positions"
+    );
     let params = doc["parameters"].as_array().unwrap();
     assert_eq!(params.len(), six.len());
     let mut worst = 0.0f64;
@@ -115,7 +115,10 @@ fn dh_errors_and_a_tool_rotation_are_recovered_from_6d_data_within_3_standard_er
         let name = p["name"].as_str().unwrap();
         let k = ParamKind::parse(name, 6).unwrap();
         let want = k.to_user(truth.values[k.index(6)]);
-        let (got, se) = (p["estimate"].as_f64().unwrap(), p["std_error"].as_f64().unwrap());
+        let (got, se) = (
+            p["estimate"].as_f64().unwrap(),
+            p["std_error"].as_f64().unwrap(),
+        );
         assert!(se > 0.0 && se.is_finite(), "{name}: standard error {se}");
         worst = worst.max((got - want).abs() / se);
         assert!(
@@ -128,7 +131,10 @@ fn dh_errors_and_a_tool_rotation_are_recovered_from_6d_data_within_3_standard_er
     let fit = &doc["orientation_fit"];
     assert_eq!(fit["rows"], 120);
     let noise_angle = 3f64.sqrt() * NOISE_DEG;
-    assert!(fit["rms_after_deg"].as_f64().unwrap() < 1.3 * noise_angle, "{fit}");
+    assert!(
+        fit["rms_after_deg"].as_f64().unwrap() < 1.3 * noise_angle,
+        "{fit}"
+    );
     assert!(doc["rms_after_mm"].as_f64().unwrap() < 1.3 * 3f64.sqrt() * NOISE_MM);
     // Held out: orientation error at the noise level, far below nominal's.
     let v = &doc["validation"];
@@ -143,8 +149,14 @@ fn dh_errors_and_a_tool_rotation_are_recovered_from_6d_data_within_3_standard_er
         params.len(),
         v["calibrated"]["rms"]
     );
-    assert!(calib < 1.5 * noise_angle, "held-out orientation RMS {calib} deg");
-    assert!(nom > 10.0 * calib, "nominal {nom} deg, calibrated {calib} deg");
+    assert!(
+        calib < 1.5 * noise_angle,
+        "held-out orientation RMS {calib} deg"
+    );
+    assert!(
+        nom > 10.0 * calib,
+        "nominal {nom} deg, calibrated {calib} deg"
+    );
     assert!(v["calibrated"]["rms"].as_f64().unwrap() < 1.5 * 3f64.sqrt() * NOISE_MM);
     // ISO 9283 orientation accuracy over the repeated poses, at the noise level too.
     let iso = &o["iso9283_calibrated"];
@@ -153,7 +165,10 @@ fn dh_errors_and_a_tool_rotation_are_recovered_from_6d_data_within_3_standard_er
         assert!(ap.as_f64().unwrap() < 4.0 * NOISE_DEG, "{iso}");
     }
     let nominal_ap = o["iso9283_nominal"]["ap_abc_max_deg"].as_array().unwrap();
-    assert!(nominal_ap.iter().any(|a| a.as_f64().unwrap() > 0.1), "{nominal_ap:?}");
+    assert!(
+        nominal_ap.iter().any(|a| a.as_f64().unwrap() > 0.1),
+        "{nominal_ap:?}"
+    );
 }
 
 #[test]
@@ -172,9 +187,15 @@ fn noise_options_must_be_positive_and_6d_data_refuses_the_distances_objective() 
         r
     };
     let e = refused(with("orientation_noise_deg", json!(0.0)));
-    assert!(e.contains("orientation_noise_deg must be a positive finite"), "{e}");
+    assert!(
+        e.contains("orientation_noise_deg must be a positive finite"),
+        "{e}"
+    );
     let e = refused(with("position_noise_mm", json!(-1.0)));
-    assert!(e.contains("position_noise_mm must be a positive finite"), "{e}");
+    assert!(
+        e.contains("position_noise_mm must be a positive finite"),
+        "{e}"
+    );
     let e = refused(with("objective", json!("distances")));
     assert!(e.contains("only the positions objective"), "{e}");
 }

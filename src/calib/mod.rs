@@ -20,6 +20,7 @@ pub mod stage1;
 pub mod stage2;
 pub mod synth;
 pub mod targets;
+pub mod tool_start;
 
 pub use solve::{Control, Stop};
 

@@ -40,9 +40,18 @@ fn euler_columns_read_in_each_convention_and_quaternions_agree() {
     let mut rad = String::from("q1,q2,q3,x,y,z,rx,ry,rz\n");
     for i in 0..6 {
         let a = (10.0 * i as f64).to_radians();
-        rad += &format!("{},0.3,-0.5,{},200,300,{a},{b},{c}\n", 0.1 * i as f64, 100 + i);
+        rad += &format!(
+            "{},0.3,-0.5,{},200,300,{a},{b},{c}\n",
+            0.1 * i as f64,
+            100 + i
+        );
     }
-    let rd = parse(rad.as_bytes(), &opts(|o| o.angle_unit = AngleUnit::Rad), 100).unwrap();
+    let rd = parse(
+        rad.as_bytes(),
+        &opts(|o| o.angle_unit = AngleUnit::Rad),
+        100,
+    )
+    .unwrap();
     assert!(close(&rd.measurements().rotation[3].unwrap(), &zyx));
     // The same rotation as a quaternion, and the dataset's own CSV reads back to it.
     let q = nalgebra::UnitQuaternion::from_matrix(&zyx);

@@ -32,7 +32,7 @@ fn identify(
     let validate = |doc: &mut Stage2Doc| -> Result<(), RunError> {
         if let Some(v) = &job.validation {
             control.checkpoint()?;
-            doc.validation = Some(crate::job::post::validate(doc, &job.robot, v)?);
+            doc.validation = Some(crate::job::post::validate(doc, &job.file_robot, v)?);
             control.checkpoint()?;
         }
         Ok(())

@@ -133,8 +133,7 @@ pub fn validate(
             if data.orientation.is_some() {
                 let rot = data.measurements().rotation;
                 let aligns = (&v.nominal.transform, &v.calibrated.transform);
-                v.orientation =
-                    validate_orientation((&nom, &cal), &q, &rot, aligns, Some(&poses));
+                v.orientation = validate_orientation((&nom, &cal), &q, &rot, aligns, Some(&poses));
             }
             ValidationDoc::ThreeD(Box::new(v))
         }

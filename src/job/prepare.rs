@@ -24,6 +24,9 @@ use std::time::Duration;
 pub struct Prepared {
     pub stage: Stage,
     pub robot: Robot,
+    /// The robot as given, before 6D data placed the tool's rotation (`place_tool_rotation`):
+    /// the nominal robot a validation compares with.
+    pub file_robot: Robot,
     pub dataset: Dataset,
     pub selection: Selection,
     pub model: Option<ModelKind>,
@@ -237,10 +240,20 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
     }
     let noise = noise_of(spec)?;
     let meas = data.measurements().with_noise(noise);
-    let (robot, targets) = fit_targets(robot, data, &meas)?;
+    let file_robot = robot.clone();
+    let (mut robot, targets) = fit_targets(robot, data, &meas)?;
     let auto = spec.model == Some(ModelChoice::Auto);
     let six_d = meas.has_rotations();
     let (selection, model) = selection_of(spec, &robot, &targets, six_d)?;
+    if six_d
+        && (auto
+            || selection
+                .kinds
+                .iter()
+                .any(|k| matches!(k, ParamKind::ToolRx | ParamKind::ToolRy | ParamKind::ToolRz)))
+    {
+        place_tool_rotation(&mut robot, &meas);
+    }
     let solver = spec.solver.unwrap_or(SolverKind::TrustRegion);
     let bounds = bounds_of(spec, &robot, &selection, targets.len())?;
     let objective = match spec.objective {
@@ -285,6 +298,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
     Ok(Prepared {
         stage: spec.stage,
         robot,
+        file_robot,
         dataset: data.clone(),
         selection,
         model,
@@ -338,6 +352,16 @@ fn selection_of(
             (Selection::new(sel.kinds, robot.joints()), Some(kind))
         }
     })
+}
+
+/// 6D data with the tool's angles estimated: starts them at the closed-form rotation the data
+/// gives (`calib::tool_start`), which may be far from the robot file's (a probe or a triad of
+/// reflectors mounted at any angle), so the bounds Omega are about the data's start.
+fn place_tool_rotation(robot: &mut Robot, meas: &Measurements) {
+    if let Some(r) = crate::calib::tool_start::starting_tool_rotation(&robot.geometry(), meas) {
+        let [rx, ry, rz] = crate::calib::objective::rotation_angles(&r);
+        (robot.tool.rx, robot.tool.ry, robot.tool.rz) = (rx, ry, rz);
+    }
 }
 
 /// The stated noise of a job's 6D data: each given value positive and finite.

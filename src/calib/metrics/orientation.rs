@@ -88,7 +88,11 @@ fn row_errors(
 }
 
 fn summary(errors: &[Option<Vector3<f64>>]) -> Option<OrientationErrors> {
-    let deg: Vec<f64> = errors.iter().flatten().map(|w| w.norm().to_degrees()).collect();
+    let deg: Vec<f64> = errors
+        .iter()
+        .flatten()
+        .map(|w| w.norm().to_degrees())
+        .collect();
     Some(OrientationErrors {
         rms_deg: rms(deg.iter().copied()),
         max_deg: deg.iter().fold(0.0, |m: f64, v| m.max(*v)),
@@ -115,7 +119,12 @@ fn iso(errors: &[Option<Vector3<f64>>], labels: &[String]) -> Option<IsoOrientat
     if poses.is_empty() {
         return None;
     }
-    let max = |k: usize| poses.iter().map(|p| p.ap_abc_deg[k].abs()).fold(0.0, f64::max);
+    let max = |k: usize| {
+        poses
+            .iter()
+            .map(|p| p.ap_abc_deg[k].abs())
+            .fold(0.0, f64::max)
+    };
     Some(IsoOrientation {
         ap_abc_max_deg: [max(0), max(1), max(2)],
         poses,
