@@ -256,22 +256,7 @@ pub fn prepare(spec: &JobSpec, robot: Robot, data: &Dataset) -> Result<Prepared,
     }
     let solver = spec.solver.unwrap_or(SolverKind::TrustRegion);
     let bounds = bounds_of(spec, &robot, &selection, targets.len())?;
-    let objective = match spec.objective {
-        None if six_d => Objective::Positions,
-        Some(Objective::Distances) if six_d => {
-            return Err(invalid(
-                "the data has orientation columns (6D), which only the positions objective fits: give objective positions, or leave it out",
-            ));
-        }
-        None if auto && data.kind == crate::calib::params::Method::ThreeD => Objective::Positions,
-        None => Objective::Distances,
-        Some(o) => o,
-    };
-    if objective == Objective::Positions && data.kind == crate::calib::params::Method::OneD {
-        return Err(invalid(
-            "objective positions needs 3D data (x,y,z); 1D data always fits radial distances",
-        ));
-    }
+    let objective = objective_of(spec, auto, six_d, data.kind)?;
     let mut assess = assess_spec(spec)?;
     assess.objective = match &spec.objective {
         _ if six_d => objective,
@@ -352,6 +337,33 @@ fn selection_of(
             (Selection::new(sel.kinds, robot.joints()), Some(kind))
         }
     })
+}
+
+/// The objective a job fits: as asked, else positions for 6D data and for auto on 3D data,
+/// else distances; refused where the data cannot take it.
+fn objective_of(
+    spec: &JobSpec,
+    auto: bool,
+    six_d: bool,
+    kind: crate::calib::params::Method,
+) -> Result<Objective, RunError> {
+    let objective = match spec.objective {
+        None if six_d => Objective::Positions,
+        Some(Objective::Distances) if six_d => {
+            return Err(invalid(
+                "the data has orientation columns (6D), which only the positions objective fits: give objective positions, or leave it out",
+            ));
+        }
+        None if auto && kind == crate::calib::params::Method::ThreeD => Objective::Positions,
+        None => Objective::Distances,
+        Some(o) => o,
+    };
+    if objective == Objective::Positions && kind == crate::calib::params::Method::OneD {
+        return Err(invalid(
+            "objective positions needs 3D data (x,y,z); 1D data always fits radial distances",
+        ));
+    }
+    Ok(objective)
 }
 
 /// 6D data with the tool's angles estimated: starts them at the closed-form rotation the data

@@ -146,6 +146,8 @@ pub enum KeywordError {
 /// A robot: a preset's or saved robot's name (any case), or a robot description.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(untagged)]
+// A request holds one robot reference, read once: the size of the inline spec costs nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum RobotRef {
     Name(String),
     Spec(RobotSpec),
