@@ -335,6 +335,7 @@ mod tests {
             "bounds": "out-of-box", "tool_bound": 5.0, "bound_overrides": {"a1": 1.0},
             "starts": 4, "seed": 7, "threshold": 0.5, "starts_from": "uniform",
             "objective": "positions", "drop_outliers": true,
+            "position_noise_mm": 0.05, "orientation_noise_deg": 0.02,
         })
     }
 

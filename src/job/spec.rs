@@ -183,7 +183,9 @@ pub struct JobSpec {
     pub drop_outliers: bool,
     /// 6D data: the stated noise of the positions (mm, default 0.02) and of the orientations
     /// (degrees, default 0.01) that weigh the two kinds of residual.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub position_noise_mm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub orientation_noise_deg: Option<f64>,
 }
 
