@@ -199,3 +199,27 @@ fn noise_options_must_be_positive_and_6d_data_refuses_the_distances_objective() 
     let e = refused(with("objective", json!("distances")));
     assert!(e.contains("only the positions objective"), "{e}");
 }
+
+#[test]
+fn auto_chooses_on_6d_data_and_starts_the_tool_rotation_from_it() {
+    let robot = find_preset("HP20D").unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut truth = robot.geometry();
+    truth.values[ParamKind::ToolRz.index(6)] += 20f64.to_radians();
+    truth.values[ParamKind::Theta(2).index(6)] += 0.05f64.to_radians();
+    let cal = measure(&truth, 80, 1, &mut rng);
+    let val = measure(&truth, 20, 1, &mut rng);
+    let doc = run(&cal, &val, json!({"robot": "HP20D", "model": "auto"}));
+    assert!(doc["auto"].is_object(), "no auto section: {doc}");
+    let o = &doc["validation"]["orientation"];
+    let (nom, calib) = (
+        o["nominal"]["rms_deg"].as_f64().unwrap(),
+        o["calibrated"]["rms_deg"].as_f64().unwrap(),
+    );
+    eprintln!("6D auto: held-out orientation RMS nominal {nom:.4} deg, calibrated {calib:.4} deg");
+    assert!(nom > 19.0, "nominal {nom}");
+    assert!(
+        calib < 0.01 * nom,
+        "calibrated {calib} deg against nominal {nom} deg"
+    );
+}

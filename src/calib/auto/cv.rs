@@ -1,11 +1,13 @@
 //! The K-fold cross-validation over poses that scores a candidate (see the parent module): the
 //! poses dealt to folds, one fit per fold on the others, and the held-out error of each row,
 //! the distance of a 3D point from its prediction through the fitted device frame or the
-//! radial residual to the fitted encoder; the RMS over all held-out rows.
+//! radial residual to the fitted encoder; the RMS over all held-out rows. A 6D row adds its
+//! orientation error (rad) times `sigma_p / sigma_o` (mm per rad), the weight the positions
+//! objective gives it, so the choice uses both (position-only data scores as before).
 
 use super::AutoSpec;
 use crate::calib::Error;
-use crate::calib::kinematics::{Frames, ParamKind, frames_into_target};
+use crate::calib::kinematics::{Frames, ParamKind, frames_into_target, tool_rotation};
 use crate::calib::objective::{self, MeasuredValues, Measurements, Objective};
 use crate::calib::params::{BoundSettings, Method, Selection};
 use crate::calib::refuse;
@@ -157,6 +159,12 @@ impl Cv<'_> {
             let e = match &self.meas.values {
                 MeasuredValues::Points(pts) => {
                     let (r, t) = frame.ok_or(Unscored::NoFrame)?;
+                    if let Some(mi) = &self.meas.rotation[i] {
+                        // 6D: the orientation error too, in mm by the noise ratio.
+                        let rm = tool_rotation(&frames, geo.joints, &geo.tool());
+                        let w = objective::rotation_vector(&(rm * (r * mi).transpose())).norm();
+                        ss += (w * self.meas.noise.orientation_weight()).powi(2);
+                    }
                     (p - (r * pts[i] + t)).norm()
                 }
                 MeasuredValues::Radii(radii) => {
