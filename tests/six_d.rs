@@ -9,6 +9,7 @@ use kincal::calib::params::{ModelKind, build_model, build_model_for};
 use kincal::calib::robots::find_preset;
 use kincal::calib::solve::Control;
 use kincal::dataset::{Dataset, parse_csv};
+use kincal::docs::ResultDoc;
 use kincal::job::execute::execute;
 use kincal::job::prepare::prepare;
 use kincal::job::spec::JobSpec;
@@ -66,13 +67,18 @@ fn measure(truth: &Geometry, poses: usize, repeats: usize, rng: &mut ChaCha8Rng)
 }
 
 fn run(cal: &Dataset, val: &Dataset, request: Value) -> Value {
+    run_doc(cal, val, request).0
+}
+
+fn run_doc(cal: &Dataset, val: &Dataset, request: Value) -> (Value, ResultDoc) {
     let spec: JobSpec = serde_json::from_value(request).unwrap();
     let robot = find_preset("HP20D").unwrap();
     let job = prepare(&spec, robot, cal)
         .unwrap()
         .with_validation(val.clone())
         .unwrap();
-    serde_json::to_value(execute(&job, Control::default()).unwrap()).unwrap()
+    let doc = execute(&job, Control::default()).unwrap();
+    (serde_json::to_value(&doc).unwrap(), doc)
 }
 
 #[test]
@@ -99,11 +105,24 @@ fn dh_errors_and_a_tool_rotation_are_recovered_from_6d_data_within_3_standard_er
     let cal = measure(&truth, 120, 1, &mut rng);
     let val = measure(&truth, 30, 2, &mut rng);
     assert!(cal.orientation.is_some());
-    let doc = run(
+    let (doc, result) = run_doc(
         &cal,
         &val,
         json!({"robot": "HP20D", "model": "dh-", "calibrate_tool": true}),
     );
+    // The text report shows the orientation figures apart from the positions'.
+    let text = kincal::docs::render::text::table(&result);
+    assert!(text.contains("orientation error (120 rows) RMS"), "{text}");
+    let ResultDoc::Identify(d) = &result else {
+        panic!("a Stage 2 result")
+    };
+    let summary = kincal::docs::render::text::summary(d.validation.as_ref().unwrap());
+    assert!(
+        summary.contains("held-out orientation error (60 rows)"),
+        "{summary}"
+    );
+    let iso = "ISO 9283 orientation accuracy over 30 repeated poses";
+    assert!(summary.contains(iso), "{summary}");
     assert_eq!(
         doc["objective"], "positions",
         "6D data defaults to positions"

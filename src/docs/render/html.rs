@@ -158,6 +158,8 @@ fn stage2_section(r: &Stage2Doc, out: &mut String) {
         r.evaluations,
         esc(&r.termination)
     );
+    let fit: Vec<String> = super::orientation::fit_line(r).into_iter().collect();
+    out.push_str(&super::orientation::html(&fit));
     if let Some(e) = &r.encoder {
         let _ = write!(
             out,
@@ -308,6 +310,9 @@ fn validation_section(v: &ValidationDoc, out: &mut String) {
         ValidationDoc::OneD(v) => &v.improvement.formula,
     };
     let _ = write!(out, "</table><p class=\"note\">{}</p>", esc(formula));
+    out.push_str(&super::orientation::html(
+        &super::orientation::validation_lines(v),
+    ));
     per_test_section(v.per_test(), out);
 }
 

@@ -2,6 +2,7 @@
 //! and `svg` (its plots).
 
 pub mod html;
+mod orientation;
 pub mod svg;
 pub mod text;
 pub mod verdict;

@@ -130,6 +130,9 @@ fn stage2_table(d: &Stage2Doc, s: &mut String) {
     if let Some(scr) = &d.outlier_screen {
         outlier_lines(d, scr, s);
     }
+    if let Some(l) = super::orientation::fit_line(d) {
+        let _ = writeln!(s, "{l}");
+    }
     let _ = writeln!(
         s,
         "residual RMS {} -> {} mm, max {} -> {} mm; {} iterations, {} ({})",
@@ -363,6 +366,9 @@ pub fn summary(v: &ValidationDoc) -> String {
             pct(iso.ap_mean_improvement),
             num(Some(iso.calibrated.rp_max), 4),
         );
+    }
+    for l in super::orientation::validation_lines(v) {
+        let _ = writeln!(s, "{l}");
     }
     per_test(v.per_test(), &mut s);
     s
