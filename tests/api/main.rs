@@ -27,3 +27,4 @@ mod retention;
 mod robots;
 #[path = "../server/mod.rs"]
 mod server;
+mod six_d;
