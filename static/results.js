@@ -80,7 +80,21 @@ function validationTable(v) {
   const iso = v.iso9283 && typeof v.iso9283 === 'object' ? `<p class="small">ISO 9283${v.iso9283_poses_from ? ` (poses from ${esc(text(v.iso9283_poses_from))})` : ''}:</p>${scalarList(v.iso9283)}` : '';
   return `<h3>Validation: ${esc(text(n))} held-out points, after alignment</h3>
 <table id="validation-table" class="stats-table"><thead><tr><th>Statistic</th><th>Nominal</th><th>Calibrated</th><th>Better by</th></tr></thead>
-<tbody>${body || `<tr><td colspan="4">${DASH}</td></tr>`}</tbody></table>${iso}${perTestTable(v.per_test)}`;
+<tbody>${body || `<tr><td colspan="4">${DASH}</td></tr>`}</tbody></table>${iso}${orientationTable(v.orientation)}${perTestTable(v.per_test)}`;
+}
+
+/** 6D data: the held-out orientation error (degrees) and ISO 9283's AP_a, AP_b, AP_c. */
+function orientationTable(o) {
+  if (!o || typeof o !== 'object') return '';
+  const n = o.nominal || {};
+  const c = o.calibrated || {};
+  const ap = (x, i) => (x && Array.isArray(x.ap_abc_max_deg) ? x.ap_abc_max_deg[i] : undefined);
+  const rows = [['RMS', n.rms_deg, c.rms_deg], ['Max', n.max_deg, c.max_deg],
+    ...['a', 'b', 'c'].map((k, i) => [`ISO 9283 max |AP_${k}|`, ap(o.iso9283_nominal, i), ap(o.iso9283_calibrated, i)])]
+    .filter(([, a, b]) => isNum(a) || isNum(b));
+  const body = rows.map(([k, a, b]) => `<tr><th scope="row">${k}, deg</th><td>${fixed(a, 4)}</td><td>${fixed(b, 4)}</td></tr>`).join('');
+  return `<h3>Orientation: ${esc(text(o.rows))} held-out rows</h3>
+<table id="orientation-table" class="stats-table"><thead><tr><th>Statistic</th><th>Nominal</th><th>Calibrated</th></tr></thead><tbody>${body}</tbody></table>`;
 }
 
 /** One block of rows per validation test (Table 4.3's Step, Cube, Roll), in one common frame. */
