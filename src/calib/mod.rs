@@ -21,6 +21,7 @@ pub mod stage1;
 pub mod stage2;
 pub mod synth;
 pub mod targets;
+pub mod tool_start;
 
 pub use solve::{Control, Stop};
 

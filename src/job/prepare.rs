@@ -5,9 +5,9 @@ use super::spec::{JobSpec, ModelChoice, Stage};
 use super::{RunError, invalid};
 use crate::calib::cost::{self, CostSpec, CostStage, JobCost};
 use crate::calib::kinematics::ParamKind;
-use crate::calib::objective::{Measurements, Objective};
+use crate::calib::objective::{DEFAULT_NOISE, Measurements, Noise, Objective};
 use crate::calib::params::{
-    BoundSettings, ModelKind, Scenario, Selection, build_model, parse_selection,
+    BoundSettings, ModelKind, Scenario, Selection, build_model, build_model_for, parse_selection,
 };
 use crate::calib::robots::Robot;
 use crate::calib::solve::SolverKind;
@@ -24,6 +24,9 @@ use std::time::Duration;
 pub struct Prepared {
     pub stage: Stage,
     pub robot: Robot,
+    /// The robot as given, before 6D data placed the tool's rotation (`place_tool_rotation`):
+    /// the nominal robot a validation compares with.
+    pub file_robot: Robot,
     pub dataset: Dataset,
     pub selection: Selection,
     pub model: Option<ModelKind>,
@@ -40,6 +43,8 @@ pub struct Prepared {
     pub drop_outliers: bool,
     /// The data's targets (reflectors), in order: label and where the start offset came from.
     pub targets: Vec<TargetStart>,
+    /// The stated noise of 6D data (positions against orientations).
+    pub noise: Noise,
     /// Past this much time the job stops and fails with "time limit" (`--max-job-secs`).
     pub time_limit: Option<Duration>,
 }
@@ -136,7 +141,7 @@ impl Prepared {
     pub fn cost_spec(&self) -> CostSpec {
         let meas_rows = self.dataset.points();
         let (distinct, pairs) = {
-            let meas = self.dataset.measurements();
+            let meas = self.dataset.measurements().with_noise(self.noise);
             (meas.distinct_poses(), meas.residual_count())
         };
         let full_model = if self.auto {
@@ -238,24 +243,28 @@ pub fn prepare(spec: &JobSpec, mut robot: Robot, data: &Dataset) -> Result<Prepa
             robot.joints()
         )));
     }
-    let meas = data.measurements();
-    let (robot, targets) = fit_targets(robot, data, &meas)?;
+    let noise = noise_of(spec)?;
+    let meas = data.measurements().with_noise(noise);
+    let file_robot = robot.clone();
+    let (mut robot, targets) = fit_targets(robot, data, &meas)?;
     let auto = spec.model == Some(ModelChoice::Auto);
-    let (selection, model) = selection_of(spec, &robot, &targets)?;
+    let six_d = meas.has_rotations();
+    let (selection, model) = selection_of(spec, &robot, &targets, six_d)?;
+    if six_d
+        && (auto
+            || selection
+                .kinds
+                .iter()
+                .any(|k| matches!(k, ParamKind::ToolRx | ParamKind::ToolRy | ParamKind::ToolRz)))
+    {
+        place_tool_rotation(&mut robot, &meas);
+    }
     let solver = spec.solver.unwrap_or(SolverKind::TrustRegion);
     let bounds = bounds_of(spec, &robot, &selection, targets.len())?;
-    let objective = match spec.objective {
-        None if auto && data.kind == crate::calib::params::Method::ThreeD => Objective::Positions,
-        None => Objective::Distances,
-        Some(o) => o,
-    };
-    if objective == Objective::Positions && data.kind == crate::calib::params::Method::OneD {
-        return Err(invalid(
-            "objective positions needs 3D data (x,y,z); 1D data always fits radial distances",
-        ));
-    }
+    let objective = objective_of(spec, auto, six_d, data.kind)?;
     let mut assess = assess_spec(spec)?;
     assess.objective = match &spec.objective {
+        _ if six_d => objective,
         Some(_) => objective,
         None => stage1::default_objective(&meas),
     };
@@ -279,6 +288,7 @@ pub fn prepare(spec: &JobSpec, mut robot: Robot, data: &Dataset) -> Result<Prepa
     Ok(Prepared {
         stage: spec.stage,
         robot,
+        file_robot,
         dataset: data.clone(),
         selection,
         model,
@@ -291,6 +301,7 @@ pub fn prepare(spec: &JobSpec, mut robot: Robot, data: &Dataset) -> Result<Prepa
         validation: None,
         drop_outliers: spec.drop_outliers,
         targets,
+        noise,
         time_limit: None,
     })
 }
@@ -301,6 +312,7 @@ fn selection_of(
     spec: &JobSpec,
     robot: &Robot,
     targets: &[TargetStart],
+    six_d: bool,
 ) -> Result<(Selection, Option<ModelKind>), RunError> {
     Ok(match (&spec.params, &spec.model) {
         (Some(_), Some(_)) => return Err(invalid("give either params or model, not both")),
@@ -316,7 +328,7 @@ fn selection_of(
         ),
         (None, Some(ModelChoice::Kind(kind))) => {
             let kind = *kind;
-            let mut sel = build_model(robot, kind, spec.calibrate_tool).selection;
+            let mut sel = build_model_for(robot, kind, spec.calibrate_tool, six_d).selection;
             // Offsets placed from the data are estimates, never known: fitted even when the
             // tool is taken as known.
             for (k, t) in targets.iter().enumerate().skip(1) {
@@ -329,6 +341,64 @@ fn selection_of(
             }
             (Selection::new(sel.kinds, robot.joints()), Some(kind))
         }
+    })
+}
+
+/// The objective a job fits: as asked, else positions for 6D data and for auto on 3D data,
+/// else distances; refused where the data cannot take it.
+fn objective_of(
+    spec: &JobSpec,
+    auto: bool,
+    six_d: bool,
+    kind: crate::calib::params::Method,
+) -> Result<Objective, RunError> {
+    let objective = match spec.objective {
+        None if six_d => Objective::Positions,
+        Some(Objective::Distances) if six_d => {
+            return Err(invalid(
+                "the data has orientation columns (6D), which only the positions objective fits: give objective positions, or leave it out",
+            ));
+        }
+        None if auto && kind == crate::calib::params::Method::ThreeD => Objective::Positions,
+        None => Objective::Distances,
+        Some(o) => o,
+    };
+    if objective == Objective::Positions && kind == crate::calib::params::Method::OneD {
+        return Err(invalid(
+            "objective positions needs 3D data (x,y,z); 1D data always fits radial distances",
+        ));
+    }
+    Ok(objective)
+}
+
+/// 6D data with the tool's angles estimated: starts them at the closed-form rotation the data
+/// gives (`calib::tool_start`), which may be far from the robot file's (a probe or a triad of
+/// reflectors mounted at any angle), so the bounds Omega are about the data's start.
+fn place_tool_rotation(robot: &mut Robot, meas: &Measurements) {
+    if let Some(r) = crate::calib::tool_start::starting_tool_rotation(&robot.geometry(), meas) {
+        let [rx, ry, rz] = crate::calib::objective::rotation_angles(&r);
+        (robot.tool.rx, robot.tool.ry, robot.tool.rz) = (rx, ry, rz);
+    }
+}
+
+/// The stated noise of a job's 6D data: each given value positive and finite.
+fn noise_of(spec: &JobSpec) -> Result<Noise, RunError> {
+    let check = |field: &str, v: Option<f64>, default: f64| match v {
+        None => Ok(default),
+        Some(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Some(v) => Err(invalid(format!(
+            "{field} must be a positive finite number, got {v}"
+        ))),
+    };
+    let d = DEFAULT_NOISE;
+    Ok(Noise {
+        position_mm: check("position_noise_mm", spec.position_noise_mm, d.position_mm)?,
+        orientation_rad: check(
+            "orientation_noise_deg",
+            spec.orientation_noise_deg,
+            d.orientation_rad.to_degrees(),
+        )?
+        .to_radians(),
     })
 }
 

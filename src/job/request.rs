@@ -116,6 +116,12 @@ pub struct JobRequestBody {
     /// The payload behind the compliance's gravity torques, instead of the robot file's: kg
     /// (0 to 100000) and its centre of gravity `x, y, z` in mm in the tool frame.
     payload: Option<MassSpec>,
+    /// 6D data: the stated noise of the positions, mm (default 0.02).
+    #[schema(minimum = 0.0, exclusive_minimum = 0.0)]
+    position_noise_mm: Option<f64>,
+    /// 6D data: the stated noise of the orientations, degrees (default 0.01).
+    #[schema(minimum = 0.0, exclusive_minimum = 0.0)]
+    orientation_noise_deg: Option<f64>,
 }
 
 /// A field that may be left out but not given as null (`deserialize_with`, with
@@ -165,6 +171,8 @@ impl TryFrom<JobRequestBody> for JobRequest {
             objective: b.objective,
             drop_outliers: b.drop_outliers.unwrap_or_default(),
             payload: b.payload,
+            position_noise_mm: b.position_noise_mm,
+            orientation_noise_deg: b.orientation_noise_deg,
         };
         normalise(&mut spec)?;
         Ok(JobRequest {
@@ -338,6 +346,7 @@ mod tests {
             "starts": 4, "seed": 7, "threshold": 0.5, "starts_from": "uniform",
             "objective": "positions", "drop_outliers": true,
             "payload": {"mass_kg": 2.5, "x": 0.0, "y": 10.0, "z": 80.0},
+            "position_noise_mm": 0.05, "orientation_noise_deg": 0.02,
         })
     }
 

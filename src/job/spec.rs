@@ -183,6 +183,12 @@ pub struct JobSpec {
     /// gravity torques, instead of the robot file's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub payload: Option<MassSpec>,
+    /// 6D data: the stated noise of the positions (mm, default 0.02) and of the orientations
+    /// (degrees, default 0.01) that weigh the two kinds of residual.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_noise_mm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation_noise_deg: Option<f64>,
 }
 
 #[cfg(test)]
