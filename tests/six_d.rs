@@ -241,4 +241,6 @@ fn auto_chooses_on_6d_data_and_starts_the_tool_rotation_from_it() {
         calib < 0.01 * nom,
         "calibrated {calib} deg against nominal {nom} deg"
     );
+    // The held-out orientation error falls to the noise level (0.01 deg per axis).
+    assert!(calib < 0.03, "calibrated {calib} deg");
 }

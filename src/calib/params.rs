@@ -266,11 +266,16 @@ pub struct Model {
 /// The model `kind` with the tool, less the parameters no distance can see
 /// (`invisible_reason`): where a rank analysis of the data starts.
 pub fn visible_model(robot: &Robot, kind: ModelKind) -> Selection {
-    let kinds = build_model(robot, kind, true)
+    visible_model_for(robot, kind, false)
+}
+
+/// As `visible_model`, for data that measures the tool's orientation too (`oriented`).
+pub fn visible_model_for(robot: &Robot, kind: ModelKind, oriented: bool) -> Selection {
+    let kinds = build_model_for(robot, kind, true, oriented)
         .selection
         .kinds
         .into_iter()
-        .filter(|k| invisible_reason(*k).is_none())
+        .filter(|k| invisible_reason_for(*k, oriented).is_none())
         .collect();
     Selection::new(kinds, robot.joints())
 }

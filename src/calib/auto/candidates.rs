@@ -1,5 +1,6 @@
 //! The candidate parameter sets of the automatic choice (see the parent module): the
-//! structural models DH(-)(-) and DH(-) with the tool (for 1D data the part of each the radial
+//! structural models DH(-)(-) and DH(-) with the tool (its angles too on data with
+//! orientations) (for 1D data the part of each the radial
 //! Jacobian identifies), for 3D data the identifiable set of the full DH model and the nested
 //! sets along its pivot order, and the nominal robot. For 3D data the structural and
 //! identifiable sets come again with the pose-dependent joint errors (`nongeometric_terms`):
@@ -10,7 +11,7 @@ use crate::calib::Error;
 use crate::calib::identify;
 use crate::calib::kinematics::{DEFAULT_HARMONICS, ParamKind};
 use crate::calib::objective::{Measurements, Objective, Problem};
-use crate::calib::params::{Method, ModelKind, Selection, build_model, visible_model};
+use crate::calib::params::{Method, ModelKind, Selection, build_model_for, visible_model_for};
 use crate::calib::robots::Robot;
 use crate::calib::solve::Control;
 use crate::calib::stage2;
@@ -46,7 +47,7 @@ pub(super) fn candidates(
         ("dh--", ModelKind::DhMinusMinus),
         ("dh-", ModelKind::DhMinus),
     ] {
-        let sel = build_model(robot, kind, true).selection;
+        let sel = build_model_for(robot, kind, true, meas.has_rotations()).selection;
         let sel = match encoder {
             // The radial data may not see all of a structural model: keep what it identifies.
             Some(_) => identifiable_part(robot, meas, &sel, encoder, control)?.0,
@@ -192,7 +193,7 @@ fn data_drawn(
     control: Control<'_>,
 ) -> Result<Vec<(String, Selection)>, Error> {
     let n = robot.joints();
-    let full = visible_model(robot, ModelKind::Dh);
+    let full = visible_model_for(robot, ModelKind::Dh, meas.has_rotations());
     let (ident, mut problem, x0) = identifiable_part(robot, meas, &full, None, control)?;
     let recommended: Vec<usize> = ident
         .kinds
