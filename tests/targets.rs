@@ -167,9 +167,12 @@ fn three_reflectors_together_calibrate_the_tool_at_least_as_well_as_the_best_sin
         );
         best = best.min(whole);
     }
+    // Auto's own rule takes the smallest set within PARSIMONY of the best cross-validated
+    // error, so two choices on different data can differ by that much either way.
+    let slack = 1.0 + kincal::calib::auto::PARSIMONY;
     assert!(
-        together <= best,
-        "all three reflectors validate at {together:.4} mm on the tool's held-out poses, worse than the best single reflector's {best:.4} mm"
+        together <= best * slack,
+        "all three reflectors validate at {together:.4} mm on the tool's held-out poses, worse than the best single reflector's {best:.4} mm by more than auto's parsimony"
     );
 }
 
