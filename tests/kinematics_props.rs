@@ -75,11 +75,8 @@ fn robot_strategy() -> impl Strategy<Value = (Geometry, Vec<f64>, Vec<usize>)> {
                 let n4 = 4 * rows.len() + 6;
                 for (k, e) in errors.iter().enumerate() {
                     // Compliances in rad per N m: 1e-3 rad at about 100 N m.
-                    let scale = if ParamKind::from_index(n4 + k, rows.len()).is_nongeometric()
-                        && matches!(
-                            ParamKind::from_index(n4 + k, rows.len()),
-                            ParamKind::Compliance(_)
-                        ) {
+                    let kind = ParamKind::from_index(n4 + k, rows.len());
+                    let scale = if matches!(kind, ParamKind::Compliance(_)) {
                         1e-2
                     } else {
                         1.0

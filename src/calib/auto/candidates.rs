@@ -80,8 +80,9 @@ pub(super) fn nongeometric_terms(robot: &Robot, meas: &Measurements) -> [Vec<Par
     let geo = robot.geometry();
     let (mut sum, mut sq) = (vec![0.0; n], vec![0.0; n]);
     let mut tau = vec![0.0; n];
+    let mut scratch = crate::calib::kinematics::Frames::with_joints(n);
     for i in 0..meas.points() {
-        geo.torques(meas.q_row(i), &mut tau);
+        geo.torques_with(meas.q_row(i), &mut scratch, &mut tau);
         for j in 0..n {
             sum[j] += tau[j];
             sq[j] += tau[j] * tau[j];

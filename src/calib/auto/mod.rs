@@ -195,18 +195,7 @@ fn score_candidates(
         control.checkpoint()?;
         control.report(done as f64 / total as f64);
         let unknowns = selection.len() + extra;
-        let (cv_rms, fold_rms, note) = match cv.score(&selection, bounds) {
-            Ok((rms, fold_rms)) => (Some(rms), fold_rms, None),
-            Err(e) => (None, Vec::new(), Some(e.to_string())),
-        };
-        scored.push(Candidate {
-            name,
-            selection,
-            unknowns,
-            cv_rms,
-            fold_rms,
-            note,
-        });
+        scored.push(Candidate::scored(name, selection, unknowns, cv, bounds));
     }
     control.checkpoint()?;
     prune_joint_errors(&mut scored, cv, bounds)?;
@@ -239,23 +228,35 @@ fn prune_joint_errors(
         Err(e) => return Err(e),
     };
     cv.control.checkpoint()?;
-    let (cv_rms, fold_rms, note) = match cv.score(&pruned, bounds) {
-        Ok((rms, fold_rms)) => (Some(rms), fold_rms, None),
-        Err(e) => (None, Vec::new(), Some(e.to_string())),
-    };
+    let unknowns = pruned.len() + best.unknowns - best.selection.len();
+    let name = format!("{}-significant", best.name);
     let at = scored.len() - 1;
-    scored.insert(
-        at,
+    scored.insert(at, Candidate::scored(name, pruned, unknowns, cv, bounds));
+    Ok(())
+}
+
+impl Candidate {
+    /// `selection` cross-validated under `bounds`, with why it was not scored if it was not.
+    fn scored(
+        name: String,
+        selection: Selection,
+        unknowns: usize,
+        cv: &Cv<'_>,
+        bounds: &BoundSettings,
+    ) -> Self {
+        let (cv_rms, fold_rms, note) = match cv.score(&selection, bounds) {
+            Ok((rms, fold_rms)) => (Some(rms), fold_rms, None),
+            Err(e) => (None, Vec::new(), Some(e.to_string())),
+        };
         Candidate {
-            name: format!("{}-significant", best.name),
-            unknowns: pruned.len() + best.unknowns - best.selection.len(),
-            selection: pruned,
+            name,
+            selection,
+            unknowns,
             cv_rms,
             fold_rms,
             note,
-        },
-    );
-    Ok(())
+        }
+    }
 }
 
 /// 1D data: unscores each candidate whose correction moves the points mostly where the encoder

@@ -136,9 +136,13 @@ impl Geometry {
 
     /// The gravity torques `tau_i` (N m) at readings `q` (rad), on the rigid geometry.
     pub fn torques(&self, q: &[f64], out: &mut [f64]) {
-        let mut f = Frames::with_joints(self.joints);
-        rigid_frames(self, q, &mut f);
-        self.masses.torques(&f, &self.tool(), out);
+        self.torques_with(q, &mut Frames::with_joints(self.joints), out);
+    }
+
+    /// `torques` with `scratch` for the frames, for a caller taking many poses.
+    pub fn torques_with(&self, q: &[f64], scratch: &mut Frames, out: &mut [f64]) {
+        rigid_frames(self, q, scratch);
+        self.masses.torques(scratch, &self.tool(), out);
     }
 
     /// The extra targets' offsets (targets 2..), mm.

@@ -152,8 +152,9 @@ impl Problem {
                 .iter()
                 .any(|&k| matches!(ParamKind::from_index(k, joints), ParamKind::Compliance(_)));
         if compliant {
+            let mut scratch = Frames::with_joints(joints);
             for (i, t) in torques.chunks_exact_mut(joints.max(1)).enumerate().take(n) {
-                nominal.torques(meas.q_row(i), t);
+                nominal.torques_with(meas.q_row(i), &mut scratch, t);
             }
         }
         Problem {
